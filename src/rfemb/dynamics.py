@@ -25,7 +25,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .kinematics import Kinematics, _skew, kinematics
+from .kinematics import Kinematics, _cross, _skew, kinematics
 from .model import Model
 
 __all__ = [
@@ -85,14 +85,14 @@ def interaction_tables(model: Model, kin: Kinematics, f_ext=None, t_ext=None) ->
     linear[:, :, n + 1] = -f_e
     angular = np.empty((n, 3, n + 2))  # about each body's mass centre
     angular[:, :, :n] = I_world @ kin.A2
-    angular[:, :, n] = np.einsum("kab,kb->ka", I_world, kin.omega_R) + np.cross(
+    angular[:, :, n] = np.einsum("kab,kb->ka", I_world, kin.omega_R) + _cross(
         kin.omega, np.einsum("kab,kb->ka", I_world, kin.omega)
     )
     angular[:, :, n + 1] = -t_e
 
     # Eq. 5, kinetostatic principle: J^i carries the loads of every body of its subtree;
     # the moment about the joint location o^i is sum_k [angular_k + (x^k - o^i) x linear_k].
-    subtree = model.ancestors.T.astype(float)  # subtree[i, k]: B^k is a successor of B^i or k = i
+    subtree = model.subtree  # subtree[i, k]: B^k is B^i or one of its successors
     moment_about_base = angular + _skew(kin.com) @ linear
     force = (subtree @ linear.reshape(n, -1)).reshape(n, 3, n + 2)
     torque = (subtree @ moment_about_base.reshape(n, -1)).reshape(n, 3, n + 2) - _skew(kin.origin) @ force

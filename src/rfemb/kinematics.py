@@ -20,15 +20,18 @@ __all__ = ["Kinematics", "kinematics", "relative_rotations", "orientations", "po
 
 def _skew(v: np.ndarray) -> np.ndarray:
     """Cross-product matrices, (..., 3) -> (..., 3, 3), skew(v) @ w = v x w."""
-    z = np.zeros(v.shape[:-1])
-    return np.stack(
-        [
-            np.stack([z, -v[..., 2], v[..., 1]], -1),
-            np.stack([v[..., 2], z, -v[..., 0]], -1),
-            np.stack([-v[..., 1], v[..., 0], z], -1),
-        ],
-        -2,
-    )
+    S = np.zeros(v.shape + (3,))
+    S[..., 0, 1], S[..., 0, 2] = -v[..., 2], v[..., 1]
+    S[..., 1, 0], S[..., 1, 2] = v[..., 2], -v[..., 0]
+    S[..., 2, 0], S[..., 2, 1] = -v[..., 1], v[..., 0]
+    return S
+
+
+def _cross(u: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """u x v along the last axis, broadcasting (a lean np.cross for small arrays)."""
+    u0, u1, u2 = u[..., 0], u[..., 1], u[..., 2]
+    v0, v1, v2 = v[..., 0], v[..., 1], v[..., 2]
+    return np.stack([u1 * v2 - u2 * v1, u2 * v0 - u0 * v2, u0 * v1 - u1 * v0], axis=-1)
 
 
 def relative_rotations(model: Model, q: np.ndarray) -> np.ndarray:
@@ -78,7 +81,7 @@ def positions(model: Model, q: np.ndarray, T: np.ndarray, T_parent: np.ndarray):
     """
     slide = np.where(model.is_revolute, 0.0, q)[..., None] * model.axis
     step = np.einsum("...kab,kb->...ka", T_parent, model.origin) + np.einsum("...kab,...kb->...ka", T_parent, slide)
-    origin = np.einsum("ik,...ka->...ia", model.ancestors.astype(float), step)
+    origin = np.einsum("ik,...ka->...ia", model.chain, step)
     joint_point = origin - np.einsum("...kab,...kb->...ka", T_parent, slide)
     com = origin + np.einsum("...kab,kb->...ka", T, model.com)
     return joint_point, origin, com
@@ -136,13 +139,13 @@ def kinematics(model: Model, q: np.ndarray, qd: np.ndarray) -> Kinematics:
     # Eq. 2a-2b grouped by joint rates give the tables of Eq. 3:
     #   omega^i = sum_k q'_k e^k,   x'^i = sum_k q'_k (a^k + e^k x (x^i - joint_point^k))
     lever = com[:, None, :] - joint_point[None, :, :]  # (i, k, 3)
-    A1 = np.where(chain[:, :, None], a[None] + np.cross(e[None], lever), 0.0).transpose(0, 2, 1)
+    A1 = np.where(chain[:, :, None], a[None] + _cross(e[None], lever), 0.0).transpose(0, 2, 1)
     A2 = np.where(chain[:, :, None], e[None], 0.0).transpose(0, 2, 1)
     omega = A2 @ qd
     com_velocity = A1 @ qd
 
     # Eq. 2c remainder: omega^{i,R} = sum_k q'_k omega^k x e^k
-    omega_R = chain.astype(float) @ (qd[:, None] * np.cross(omega, e))
+    omega_R = chain.astype(float) @ (qd[:, None] * _cross(omega, e))
 
     # Eq. 2d remainder: x^{i,R} = sum_k [omega^{k,R} x l^{ki} + 2 p'_k omega^k x a^k
     #                                    + omega^k x (omega^k x l^{ki})]
@@ -151,7 +154,7 @@ def kinematics(model: Model, q: np.ndarray, qd: np.ndarray) -> Kinematics:
     end = np.where((nxt >= 0)[:, :, None], joint_point[np.maximum(nxt, 0)], com[:, None, :])
     l = end - joint_point[None, :, :]  # (i, k, 3)
     w = omega[None, :, :]
-    terms = np.cross(omega_R[None], l) + np.cross(w, np.cross(w, l)) + 2.0 * (qd[:, None] * np.cross(omega, a))[None]
+    terms = _cross(omega_R[None], l) + _cross(w, _cross(w, l)) + 2.0 * (qd[:, None] * _cross(omega, a))[None]
     com_accel_R = np.where(chain[:, :, None], terms, 0.0).sum(axis=1)
 
     return Kinematics(T, joint_point, origin, com, e, a, omega, com_velocity, A1, A2, omega_R, com_accel_R)

@@ -21,6 +21,7 @@ The editable :class:`TreeBuilder` compiles into a frozen, validated array
 from __future__ import annotations
 
 import enum
+from functools import cached_property
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -300,6 +301,11 @@ class TreeBuilder:
         return model
 
 
+def _frozen(a: np.ndarray) -> np.ndarray:
+    a.setflags(write=False)
+    return a
+
+
 def _shift_inertia(inertia: np.ndarray, mass: float, offset: np.ndarray) -> np.ndarray:
     """Inertia about a point displaced by -offset from the COM (parallel-axis theorem)."""
     return inertia + mass * (offset @ offset * np.eye(3) - np.outer(offset, offset))
@@ -346,10 +352,21 @@ class Model:
     def n(self) -> int:
         return len(self.names)
 
-    @property
+    # derived, read-only tables used by every evaluation
+    @cached_property
     def is_revolute(self) -> np.ndarray:
         """(n,) bool."""
-        return self.kind == JointKind.REVOLUTE
+        return _frozen(self.kind == JointKind.REVOLUTE)
+
+    @cached_property
+    def chain(self) -> np.ndarray:
+        """(n, n) float, ancestors as 0/1 (sums along reference chains)."""
+        return _frozen(self.ancestors.astype(float))
+
+    @cached_property
+    def subtree(self) -> np.ndarray:
+        """(n, n) float, subtree[i, k] = 1 when B^k is B^i or one of its successors."""
+        return _frozen(self.ancestors.T.astype(float))
 
     def joint_index(self, joint: int | str) -> int:
         """Index of a joint given by name or 0-based index."""
