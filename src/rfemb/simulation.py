@@ -268,7 +268,7 @@ def _check_options(model, t_start, t_end, method, rtol, atol, sample_dt, max_ste
 
 
 def simulate(model: Model, drives: Mapping, t_end: float, *, t_start: float = 0.0, q_free0=None,
-             qd_free0=None, method: str = "Radau", rtol: float = 1e-9, atol: float = 1e-11,
+             qd_free0=None, method: str = "Radau", rtol: float = 1e-6, atol: float = 1e-8,
              sample_dt: float = 1e-3, loads_at=(), max_step: float = math.inf) -> SimulationResult:
     """Simulate `model` with the joints in `drives` prescribed and the others free.
 
