@@ -20,5 +20,7 @@ class SimulationError(RuntimeError):
 
     def __init__(self, message: str, t: float, q: np.ndarray, qd: np.ndarray):
         self.t, self.q, self.qd = float(t), np.asarray(q), np.asarray(qd)
-        with np.printoptions(precision=6, threshold=50):
-            super().__init__(f"{message} at t = {self.t:.9g} s; q = {self.q}, q' = {self.qd}")
+        def fmt(v):
+            return np.array2string(v, precision=6, max_line_width=10**6, threshold=10**6)
+
+        super().__init__(f"{message} at t = {self.t:.9g} s; q = {fmt(self.q)}, q' = {fmt(self.qd)}")
