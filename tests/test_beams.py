@@ -15,23 +15,15 @@ against Euler-Bernoulli (all positive: the RFE chain is slightly too stiff):
        5       9.253e-3    3.274e-2    5.084e-2
       10       2.299e-3    8.017e-3    1.303e-2
       20       5.738e-4    1.995e-3    3.267e-3
-      40       1.434e-4    4.982e-4    8.174e-4     (axial moments zeroed, see below)
+      40       1.434e-4    4.982e-4    8.174e-4
 
 i.e. error·m² ≈ 0.229, 0.80, 1.31: O(1/m²). Static tip load: the RFE deflection is exactly
 P L³/(3EI)·(1 - 1/(4m²)) (error -1.0e-2, -2.5e-3, -6.25e-4, -1.5625e-4 at 5/10/20/40
 sections). Own weight, nonlinear solve: within 5e-6 of w L⁴/(8EI)·(1 - 1/(2m²)),
 errors -2.0e-2, -5.0e-3, -1.25e-3 against w L⁴/(8EI) at 5/10/20 sections.
 
-Known src defect (see test_thin_rod_beam_with_short_elements_attaches, strict xfail):
-``beam_from_physics(..., inertia="thin-rod")`` gives every element the perpendicular
-moment m·l²/12 but the axial moment ρ·l·(I1 + I2) = m·r²/2; for l < √3·r that tensor
-violates the triangle inequality and ``add_beam`` rejects it (TreeBuilder.add_mass raises
-ModelError). With d = 0.02 m the half end elements (l = Δ/2) are too short from 29
-sections on, so the 40-section beam of the convergence study cannot be attached as built.
-The convergence test therefore zeroes the axial moments (the thin-rod limit) of every
-beam; the axial moment is about the beam axis, which no bending coordinate rotates about
-at q = 0, so it does not enter the linearised bending problem (checked exactly by
-test_axial_moment_does_not_enter_bending_modes where the unmodified beams attach).
+Thin-rod elements are line masses (no lengthwise moment), so they stay physical however
+short they get; "solid" elements carry the section's own moments.
 """
 
 from __future__ import annotations
@@ -63,12 +55,6 @@ SECTIONS = (5, 10, 20, 40)
 # -- helpers ------------------------------------------------------------------------------
 def paper_beam(sections: int, **kw) -> rfemb.RFEBeam:
     return rfemb.beam_from_physics(L, sections, E=E, density=RHO, diameter=D, **kw)
-
-
-def without_axial_moments(beam: rfemb.RFEBeam) -> rfemb.RFEBeam:
-    """The same beam with zero lengthwise moments (works around the thin-rod defect)."""
-    elements = tuple(dataclasses.replace(el, moments=(0.0,) + tuple(el.moments[1:])) for el in beam.elements)
-    return dataclasses.replace(beam, elements=elements)
 
 
 def clamped(beam: rfemb.RFEBeam, *, variant="planar", axis="x", bending_axis="z", gravity=(0.0, 0.0, 0.0),
@@ -116,7 +102,7 @@ def frequency_errors() -> dict[int, np.ndarray]:
     """Relative error of the first three frequencies per section count."""
     out = {}
     for m in SECTIONS:
-        model, attached = clamped(without_axial_moments(paper_beam(m)), clamp_mass=0.1)
+        model, attached = clamped(paper_beam(m), clamp_mass=0.1)
         out[m] = frequencies(model, attached) / F_EB - 1.0
     return out
 
@@ -139,26 +125,24 @@ def test_cantilever_frequencies_converge_to_euler_bernoulli(frequency_errors):
 
 
 def test_axial_moment_does_not_enter_bending_modes():
-    """The workaround used above changes nothing where the unmodified beam can be attached."""
+    """The lengthwise moment is about the beam axis, which no bending coordinate turns about
+    at q = 0: thin-rod (none) and solid-style lengthwise moments give identical modes."""
     for m in (10, 20):
         beam = paper_beam(m)
-        lam = eigenvalues(*clamped(beam))
-        lam_zeroed = eigenvalues(*clamped(without_axial_moments(beam)))
+        with_axial = dataclasses.replace(beam, elements=tuple(
+            dataclasses.replace(el, moments=(el.mass * (D / 2) ** 2 / 2,) + el.moments[1:]) for el in beam.elements))
         # identical problems up to round-off of the parallel-axis sums (~1e-15 relative)
-        np.testing.assert_allclose(lam_zeroed, lam, rtol=1e-12)
+        np.testing.assert_allclose(eigenvalues(*clamped(with_axial)), eigenvalues(*clamped(beam)), rtol=1e-12)
 
 
-@pytest.mark.xfail(strict=True, raises=rfemb.ModelError,
-                   reason="src bug: thin-rod elements shorter than sqrt(3)*r get an axial moment m r²/2 "
-                          "> 2·m l²/12, violating the triangle inequality; add_beam rejects them")
-def test_thin_rod_beam_with_short_elements_attaches():
-    # 40 sections: RFE_0 is 0.0125 m long < sqrt(3)·0.01 m = 0.0173 m
-    beam = paper_beam(40, inertia="thin-rod")
-    model, attached = clamped(beam)
-    assert attached.sde_joints.shape == (40, 1)
+@pytest.mark.parametrize("inertia", ["thin-rod", "solid"])
+def test_short_elements_stay_physical(inertia):
+    # 160 sections: RFE_0 is 3.1 mm long, far below the rod's radius of 10 mm
+    model, attached = clamped(paper_beam(160, inertia=inertia))
+    assert attached.sde_joints.shape == (160, 1)
+    assert np.all(np.linalg.eigvalsh(model.inertia) >= -1e-18)
 
 
-# -- 2. static deflection ------------------------------------------------------------------
 def test_tip_jacobian_tables_match_finite_differences():
     model, attached = clamped(paper_beam(10))
     q0 = np.zeros(model.n)
@@ -179,7 +163,7 @@ def test_static_tip_load_matches_discrete_closed_form(m):
     """δ = Σ_j P (L - s_j)² / k with s_j = (j - ½)Δ, k = EI/Δ:
     Σ_{j=1..m} (j - ½)² = m(4m² - 1)/12, so δ = P Δ³ m(4m² - 1)/(12 EI) = P L³/(3EI)·(1 - 1/(4m²))."""
     P = 10.0  # N, along -y
-    beam = paper_beam(m) if m < 29 else without_axial_moments(paper_beam(m))  # see module docstring
+    beam = paper_beam(m)
     model, attached = clamped(beam)
     free = attached.sde_joints.ravel()
     J = tip_jacobian(model, np.zeros(model.n))[:, free]
@@ -261,8 +245,8 @@ def test_paper_beam_element_data():
     np.testing.assert_allclose(perp, np.column_stack([printed_perp, printed_perp]), rtol=1e-4)
     np.testing.assert_allclose(beam.stiffness, 1.5865e4, rtol=1e-4)
     np.testing.assert_array_equal(beam.damping, 0.0)
-    # axial moment ρ·l·(I1 + I2) = m r²/2 (documented)
-    np.testing.assert_allclose([el.moments[0] for el in beam.elements], masses * (D / 2) ** 2 / 2, rtol=1e-12)
+    # thin rod = line mass: no lengthwise moment (documented)
+    np.testing.assert_array_equal([el.moments[0] for el in beam.elements], 0.0)
 
 
 @pytest.mark.parametrize("m", (1, 3, 10))
@@ -296,7 +280,7 @@ def test_solid_inertia_adds_quarter_r_squared():
     lengths = np.diff(thin.element_bounds())
     for a, b, l in zip(thin.elements, solid.elements, lengths):
         assert (b.mass, b.center) == (a.mass, a.center)
-        assert b.moments[0] == pytest.approx(a.moments[0], rel=1e-12)  # axial unchanged (round-off)
+        assert a.moments[0] == 0.0 and b.moments[0] == pytest.approx(a.mass * r**2 / 2, rel=1e-12)  # m r²/2
         # thin rod: m l²/12 about both bending axes; solid adds ρ l I = m r²/4 (round-off only)
         np.testing.assert_allclose(a.moments[1:], [a.mass * l**2 / 12] * 2, rtol=1e-12)
         np.testing.assert_allclose(b.moments[1:], [a.mass * l**2 / 12 + a.mass * r**2 / 4] * 2, rtol=1e-12)

@@ -152,9 +152,11 @@ def beam_from_physics(length: float, sections: int, *, E: float, density: float,
       E: Pa, Young's modulus.  density: kg/m³.
       section: a :class:`CrossSection`, or give `diameter` (m) of a solid circle.
       damping: N·m·s/rad, of every SDE (both axes).
-      inertia: "thin-rod" (perpendicular moments m·l²/12, the paper's values) or
-        "solid" (adds the section's own term ρ·l·I, m·r²/4 for a circle). The axial
-        moment is ρ·l·(I1 + I2) in both cases.
+      inertia: "thin-rod" (the paper's values: the rod as a line mass, moments m·l²/12
+        across it and none along it) or "solid" (a solid piece of the section: adds the
+        section's own term ρ·l·I across, m·r²/4 for a circle, and ρ·l·(I1 + I2) along,
+        m·r²/2 for a circle). A thin-rod tensor with the lengthwise term kept would be
+        unphysical (it violates the triangle inequality) for pieces shorter than √3·r.
     """
     where = "beam_from_physics"
     L = _positive("length", length, where=where)
@@ -176,9 +178,12 @@ def beam_from_physics(length: float, sections: int, *, E: float, density: float,
     for lo, hi in zip(bounds[:-1], bounds[1:]):
         l = hi - lo
         m = rho * sec.area * l
-        own = (rho * l * sec.I1, rho * l * sec.I2) if inertia == "solid" else (0.0, 0.0)
         perp = m * l**2 / 12.0
-        elements.append(RigidElement(m, 0.5 * (lo + hi), (rho * l * (sec.I1 + sec.I2), perp + own[0], perp + own[1])))
+        if inertia == "solid":
+            moments = (rho * l * (sec.I1 + sec.I2), perp + rho * l * sec.I1, perp + rho * l * sec.I2)
+        else:
+            moments = (0.0, perp, perp)
+        elements.append(RigidElement(m, 0.5 * (lo + hi), moments))
     stiffness = np.array([[E * sec.I1 / dx, E * sec.I2 / dx]] * sections)
     return RFEBeam(L, sde, tuple(elements), stiffness, np.full((sections, 2), float(damping)))
 
