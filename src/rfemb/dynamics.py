@@ -26,6 +26,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .kinematics import Kinematics, _cross, _skew, kinematics
+from .errors import ModelError
 from .model import Model
 
 __all__ = [
@@ -60,9 +61,13 @@ class InteractionTables:
 def _external(model: Model, f_ext, t_ext) -> tuple[np.ndarray, np.ndarray]:
     """External force (gravity added) and torque on every body, each (n, 3), base frame."""
     f = model.mass[:, None] * model.gravity[None, :]
-    if f_ext is not None:
-        f = f + np.asarray(f_ext, dtype=float).reshape(model.n, 3)
-    t = np.zeros((model.n, 3)) if t_ext is None else np.asarray(t_ext, dtype=float).reshape(model.n, 3)
+    t = np.zeros((model.n, 3))
+    for name, value, total in (("f_ext", f_ext, f), ("t_ext", t_ext, t)):
+        if value is not None:
+            v = np.asarray(value, dtype=float)
+            if v.shape != (model.n, 3) or not np.isfinite(v).all():
+                raise ModelError(f"`{name}` must be a finite array of shape ({model.n}, 3), got shape {v.shape}")
+            total += v
     return f, t
 
 
@@ -120,7 +125,7 @@ def mass_matrix_and_bias(model: Model, q, qd, *, f_ext=None, t_ext=None) -> tupl
       q: (n,) rad or m.  qd: (n,) rad/s or m/s.
       f_ext, t_ext: optional (n, 3) external force (N) at each mass centre and torque (N·m).
     """
-    kin = kinematics(model, q, qd)
+    kin = kinematics(model, model.state_vector("q", q), model.state_vector("qd", qd))
     tab = interaction_tables(model, kin, f_ext, t_ext)
     M = _project(kin, tab.C1, tab.C2)
     F = _project(kin, tab.D1 + tab.E1, tab.D2 + tab.E2)
@@ -130,7 +135,7 @@ def mass_matrix_and_bias(model: Model, q, qd, *, f_ext=None, t_ext=None) -> tupl
 def inverse_dynamics(model: Model, q, qd, qdd, *, f_ext=None, t_ext=None) -> np.ndarray:
     """Joint forces Q = M(q) q'' + F(q, q') (n,) needed for the motion (q, q', q'')."""
     M, F = mass_matrix_and_bias(model, q, qd, f_ext=f_ext, t_ext=t_ext)
-    return M @ np.asarray(qdd, dtype=float) + F
+    return M @ model.state_vector("qdd", qdd) + F
 
 
 def joint_loads(model: Model, q, qd, qdd, joints=None, *, f_ext=None, t_ext=None) -> tuple[np.ndarray, np.ndarray]:
@@ -145,10 +150,10 @@ def joint_loads(model: Model, q, qd, qdd, joints=None, *, f_ext=None, t_ext=None
     Returns:
       force: (k, 3) N;  torque: (k, 3) N·m.
     """
-    kin = kinematics(model, q, qd)
+    kin = kinematics(model, model.state_vector("q", q), model.state_vector("qd", qd))
     tab = interaction_tables(model, kin, f_ext, t_ext)
-    idx = np.arange(model.n) if joints is None else np.asarray(joints, dtype=np.intp)
-    qdd = np.asarray(qdd, dtype=float)
+    idx = np.arange(model.n) if joints is None else np.array([model.joint_index(j) for j in np.atleast_1d(joints)])
+    qdd = model.state_vector("qdd", qdd)
     force = tab.C1[idx] @ qdd + tab.D1[idx] + tab.E1[idx]
     torque = tab.C2[idx] @ qdd + tab.D2[idx] + tab.E2[idx]
     return force, torque
@@ -156,6 +161,7 @@ def joint_loads(model: Model, q, qd, qdd, joints=None, *, f_ext=None, t_ext=None
 
 def mechanical_energy(model: Model, q, qd) -> float:
     """Kinetic + gravitational + spring energy, J, at (q (n,), q' (n,))."""
+    q, qd = model.state_vector("q", q), model.state_vector("qd", qd)
     kin = kinematics(model, q, qd)
     kinetic = 0.5 * (model.mass @ np.einsum("ka,ka->k", kin.com_velocity, kin.com_velocity))
     I_world = kin.T @ model.inertia @ kin.T.transpose(0, 2, 1)

@@ -379,6 +379,18 @@ class Model:
             return int(joint)
         raise ModelError(f"joint index {joint!r} out of range 0..{self.n - 1}")
 
+    def state_vector(self, name: str, value) -> np.ndarray:
+        """`value` as a finite float array of shape (n,), or a ModelError naming `name`."""
+        try:
+            v = np.asarray(value, dtype=float)
+        except (TypeError, ValueError):
+            raise ModelError(f"`{name}` must be a vector of {self.n} numbers, got {value!r}") from None
+        if v.shape != (self.n,):
+            raise ModelError(f"`{name}` must have shape ({self.n},), got shape {v.shape}")
+        if not np.isfinite(v).all():
+            raise ModelError(f"`{name}` must be finite, got {v.tolist()}")
+        return v
+
     def spring_damper_forces(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
         """Joint forces of the spring-dampers, Q = -k (q - rest) - c q', shape (n,)."""
         return -self.stiffness * (q - self.rest) - self.damping * qd
