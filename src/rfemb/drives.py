@@ -23,6 +23,9 @@ __all__ = ["AbstractDrive", "Locked", "Braking", "Prescribed", "braking_profile"
 class AbstractDrive(abc.ABC):
     """Prescribed motion of one joint."""
 
+    vectorized: typing.ClassVar[bool] = False
+    """True when ``__call__`` accepts an array of times (with a scalar `piece`)."""
+
     @property
     def breakpoints(self) -> tuple[float, ...]:
         """Times (s) where q'' may jump."""
@@ -39,6 +42,7 @@ class Locked(AbstractDrive):
     """Joint held at `value` (rad or m)."""
 
     value: float = 0.0
+    vectorized: typing.ClassVar[bool] = True
 
     def __post_init__(self):
         if not math.isfinite(self.value):
@@ -65,6 +69,7 @@ class Braking(AbstractDrive):
     t_brake: float
     duration: float
     start: float = 0.0
+    vectorized: typing.ClassVar[bool] = True
 
     def __post_init__(self):
         for key in ("speed", "t_brake", "duration", "start"):

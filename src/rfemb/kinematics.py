@@ -80,10 +80,11 @@ def positions(model: Model, q: np.ndarray, T: np.ndarray, T_parent: np.ndarray):
       com: (..., n, 3) m, mass centres x^i.
     """
     slide = np.where(model.is_revolute, 0.0, q)[..., None] * model.axis
-    step = np.einsum("...kab,kb->...ka", T_parent, model.origin) + np.einsum("...kab,...kb->...ka", T_parent, slide)
-    origin = np.einsum("ik,...ka->...ia", model.chain, step)
-    joint_point = origin - np.einsum("...kab,...kb->...ka", T_parent, slide)
-    com = origin + np.einsum("...kab,kb->...ka", T, model.com)
+    slide_world = (T_parent @ slide[..., None])[..., 0]
+    step = (T_parent @ model.origin[..., None])[..., 0] + slide_world
+    origin = model.chain @ step
+    joint_point = origin - slide_world
+    com = origin + (T @ model.com[..., None])[..., 0]
     return joint_point, origin, com
 
 

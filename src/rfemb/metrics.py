@@ -9,6 +9,7 @@ import numpy as np
 
 from .errors import ModelError
 from .kinematics import frame_position
+from .modal import LinearResponse
 from .simulation import SimulationResult
 
 __all__ = ["ResidualVibration", "residual_vibration", "sample_times"]
@@ -58,13 +59,46 @@ def residual_vibration(result: SimulationResult, window: tuple[float, float], *,
     if vertical not in (0, 1, 2):
         raise ModelError(f"`vertical` must be 0, 1 or 2, got {vertical!r}")
     t = sample_times(lo, min(hi, t_hi), dt)
-    q, _ = result.state(t)
     if frame not in result.model.frames:
         raise ModelError(f"unknown frame {frame!r}; frames: {sorted(result.model.frames)}")
-    tip = frame_position(result.model, q, frame)
+    last = result.dense[-1]
+    if isinstance(last, LinearResponse) and lo >= last.t0:
+        tip, joint_signals, tip_final = _linear_signals(result, last, t, frame, vertical, joints)
+    else:
+        q, _ = result.state(t)
+        positions = frame_position(result.model, q, frame)
+        tip, tip_final = positions[:, vertical], positions[-1]
+        joint_signals = {int(j): q[:, j] for j in joints}
     return ResidualVibration(
         window=(lo, hi),
-        tip_range=float(np.ptp(tip[:, vertical])),
-        joint_range={int(j): float(np.ptp(q[:, j])) for j in joints},
-        tip_final=tip[-1],
+        tip_range=float(np.ptp(tip)),
+        joint_range={j: float(np.ptp(v)) for j, v in joint_signals.items()},
+        tip_final=tip_final,
     )
+
+
+def _linear_signals(result: SimulationResult, response: LinearResponse, t, frame, vertical, joints):
+    """Tip vertical coordinate and joint coordinates from the exact linearised solution.
+
+    The tip is mapped through its Jacobian at the equilibrium (central differences); the
+    neglected second-order term is ~θ_eq·δθ relative (~1e-5 for the paper's cases).
+    """
+    model, free = result.model, result.free
+    nf = free.size
+    q_eq, _ = result.state([response.t0])
+    q_eq[0, free] = response.z_eq[:nf]
+    step = 1e-7
+    probes = np.repeat(q_eq, 2 * nf, axis=0)
+    probes[np.arange(nf), free] += step
+    probes[nf + np.arange(nf), free] -= step
+    p = frame_position(model, probes, frame)
+    rows = np.zeros((1 + len(joints), 2 * nf))
+    rows[0, :nf] = (p[:nf, vertical] - p[nf:, vertical]) / (2 * step)
+    index = {int(j): k for k, j in enumerate(free)}
+    for r, j in enumerate(joints, start=1):
+        if int(j) not in index:
+            raise ModelError(f"joint {int(j) + 1} is driven; residual ranges are for free joints")
+        rows[r, index[int(j)]] = 1.0
+    signals = response.observe(rows, t)
+    tip_final = frame_position(model, result.state([t[-1]])[0][0], frame)
+    return signals[0], {int(j): signals[r] for r, j in enumerate(joints, start=1)}, tip_final

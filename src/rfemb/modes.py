@@ -16,8 +16,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.linalg import eig, eigh
 
-from .dynamics import mass_matrix_and_bias
-from .simulation import PartitionedSystem, initial_equilibrium
+from .compiled import fast_mass_matrix_and_bias
+from .partitioned import PartitionedSystem, initial_equilibrium
 
 __all__ = ["LinearModel", "Modes", "linearize", "natural_modes"]
 
@@ -70,7 +70,7 @@ def linearize(system: PartitionedSystem, t: float, *, step: float = 1e-7) -> Lin
 
     def free_force(q_f, qd_f):
         q, qd, _ = system.full_state(t, q_f, qd_f, piece)
-        _, F = mass_matrix_and_bias(system.model, q, qd)
+        _, F = fast_mass_matrix_and_bias(system.model, q, qd)
         return system.model.spring_damper_forces(q, qd)[f] - F[f]
 
     zero = np.zeros(nf)
@@ -80,7 +80,7 @@ def linearize(system: PartitionedSystem, t: float, *, step: float = 1e-7) -> Lin
         K[:, j] = -(free_force(q_f + e, zero) - free_force(q_f - e, zero)) / (2 * step)
         C[:, j] = -(free_force(q_f, e) - free_force(q_f, -e)) / (2 * step)
     q, qd, _ = system.full_state(t, q_f, zero, piece)
-    M, _ = mass_matrix_and_bias(system.model, q, qd)
+    M, _ = fast_mass_matrix_and_bias(system.model, q, qd)
     return LinearModel(float(t), q, f.copy(), M[np.ix_(f, f)], C, K)
 
 

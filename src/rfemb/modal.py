@@ -1,0 +1,317 @@
+"""Structure-exploiting integrator for RFE beams: exponential integration in modal coordinates.
+
+The free (SDE) dynamics M_ff(q) q''_f = -K q_f - C q'_f - F_f - M_fd q''_d are split
+exactly into a constant linear part and a remainder,
+
+    z' = A z + [0; N(t, z)],   z = (q_f, q'_f),   A = [[0, I], [-M0⁻¹K, -M0⁻¹C]],
+    N = q''_f(t, z) - (-M0⁻¹K q_f - M0⁻¹C q'_f),
+
+with M0 the beam's mass matrix at the initial state and K, C the SDE springs and dampers.
+A holds every stiff mode and is integrated exactly mode by mode (A = V Λ V⁻¹); N —
+gravity, the inertial forcing of the robot's motion, Coriolis and centrifugal terms and
+the mass matrix's change — is smooth and small and is stepped explicitly with the
+fourth-order exponential Runge-Kutta method ETDRK4 (Cox & Matthews 2002; φ-function
+coefficients by contour integrals, Kassam & Trefethen 2005). N is evaluated exactly
+(compiled kernel of the paper's formulation), so the method only approximates its time
+dependence within a step.
+
+Step rule (documented instead of an error estimate): within every smooth piece of the
+drives the step is the largest h ≤ `max_step` that divides the piece evenly; pieces
+restart exactly at drive breakpoints.
+
+After the stop (all drives at rest) the system is autonomous; its solution is taken as
+the exact solution of the system linearised about the final static equilibrium,
+δz(t) = V_c exp(Λ_c (t - t_stop)) V_c⁻¹ δz(t_stop), which errs by the square of the
+residual deflection (relative ~1e-5 for the paper's cases).
+
+Assumptions checked (the caller falls back to the general Radau method when one fails,
+and records why): drives are `Braking` or `Locked`; A is diagonalisable with a
+well-conditioned eigenbasis; during the motion the deflections stay small
+(|q_f| ≤ `max_deflection`) and the mass matrix close to M0 (relative change ≤
+`max_mass_change`); after the stop the residual deflection is small enough for the
+linearisation (≤ `max_linear_deflection`).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit
+
+from .compiled import kernel_model, mass_matrix_and_bias_into
+from .drives import Braking, Locked
+
+__all__ = ["ModalUnsupported", "ModalSetup", "modal_setup", "integrate_piece", "phi_coefficients",
+           "LinearResponse", "ModalPiece", "linear_response", "drive_table"]
+
+MAX_DEFLECTION = 0.05
+"""rad, largest SDE angle for which the modal split is trusted."""
+MAX_MASS_CHANGE = 0.02
+"""largest relative change of M_ff from M0 during the motion."""
+MAX_LINEAR_DEFLECTION = 0.01
+"""rad, largest SDE deviation from the final equilibrium for the linear post-stop solution."""
+
+
+class ModalUnsupported(Exception):
+    """The modal integrator's assumptions do not hold; the message says which."""
+
+
+def drive_table(drives) -> np.ndarray:
+    """(k, 4) [speed, t_brake, duration, start] of Braking/Locked drives (Locked: speed 0)."""
+    rows = []
+    for d in drives:
+        if isinstance(d, Braking):
+            rows.append((d.speed, d.t_brake, d.duration, d.start))
+        elif isinstance(d, Locked):
+            rows.append((0.0, 0.0, 1.0, d.value))
+        else:
+            raise ModalUnsupported(f"drive {type(d).__name__} is not compiled (only Braking and Locked are)")
+    return np.array(rows, dtype=np.float64).reshape(-1, 4)
+
+
+@njit(cache=True)
+def _driven_motion(table, t, piece, q, qd, qdd):
+    """Braking/Locked drives (one row each) at t on the smooth piece containing `piece`."""
+    for j in range(table.shape[0]):
+        w, t0, dt, s = table[j, 0], table[j, 1], table[j, 2], table[j, 3]
+        if piece < t0:
+            q[j], qd[j], qdd[j] = s + w * t, w, 0.0
+        elif piece < t0 + dt:
+            tau = t - t0
+            q[j], qd[j], qdd[j] = s + w * t0 + w * tau - 0.5 * w * tau * tau / dt, w * (1.0 - tau / dt), -w / dt
+        else:
+            q[j], qd[j], qdd[j] = s + w * (t0 + 0.5 * dt), 0.0, 0.0
+
+
+@njit(cache=True)
+def free_accelerations(kern, free, driven, table, stiffness, damping, rest, t, piece, qf, vf, out_acc):
+    """Fill out_acc with q''_f (nf,) of the partitioned dynamics at t; returns M_ff (nf, nf)."""
+    parent, revolute, axis, origin, com, mass, inertia, gravity = kern
+    n = parent.size
+    nf, nd = free.size, driven.size
+    q = np.empty(n)
+    qd = np.empty(n)
+    qdd_d = np.empty(nd)
+    qd_d = np.empty(nd)
+    q_d = np.empty(nd)
+    _driven_motion(table, t, piece, q_d, qd_d, qdd_d)
+    for j in range(nd):
+        q[driven[j]] = q_d[j]
+        qd[driven[j]] = qd_d[j]
+    for j in range(nf):
+        q[free[j]] = qf[j]
+        qd[free[j]] = vf[j]
+    M = np.empty((n, n))
+    F = np.empty(n)
+    mass_matrix_and_bias_into(parent, revolute, axis, origin, com, mass, inertia, gravity, q, qd, M, F)
+    Mff = np.empty((nf, nf))
+    rhs = np.empty(nf)
+    for a in range(nf):
+        i = free[a]
+        s = -stiffness[i] * (q[i] - rest[i]) - damping[i] * qd[i] - F[i]
+        for b in range(nd):
+            s -= M[i, driven[b]] * qdd_d[b]
+        rhs[a] = s
+        for b in range(nf):
+            Mff[a, b] = M[i, free[b]]
+    out_acc[:] = np.linalg.solve(Mff, rhs)
+    return Mff
+
+
+@njit(cache=True)
+def _remainder(kern, free, driven, table, stiffness, damping, rest, A_v, V, Vinv_v, t, piece, w, out):
+    """N in modal coordinates: out = V⁻¹[0; q''_f - A_v z] with z = Re(V w); returns (max|q_f|, M_ff)."""
+    nf = free.size
+    z = (V @ w).real
+    acc = np.empty(nf)
+    Mff = free_accelerations(kern, free, driven, table, stiffness, damping, rest, t, piece, z[:nf], z[nf:], acc)
+    Nv = acc - A_v @ z
+    out[:] = Vinv_v @ (Nv + 0j)
+    return np.abs(z[:nf]).max(), Mff
+
+
+@njit(cache=True)
+def _etdrk4_piece(kern, free, driven, table, stiffness, damping, rest, A_v, V, Vinv_v, M0,
+                  t0, h, steps, w0, E, E2, Q, f1, f2, f3, max_deflection, max_mass_change,
+                  W, Nstore):
+    """ETDRK4 over `steps` equal steps from t0; fills W (steps+1, 2nf) and N (steps+1, 2nf).
+
+    Returns 0 on success, 1 if a deflection or mass-matrix check failed (index in W stops).
+    """
+    piece = t0 + 0.5 * h * steps
+    m = w0.size
+    W[0] = w0
+    Na = np.empty(m, dtype=np.complex128)
+    Nb = np.empty(m, dtype=np.complex128)
+    Nc = np.empty(m, dtype=np.complex128)
+    Nw = np.empty(m, dtype=np.complex128)
+    M0norm = np.abs(M0).max()
+    w = w0.copy()
+    for s in range(steps):
+        t = t0 + s * h
+        dmax, Mff = _remainder(kern, free, driven, table, stiffness, damping, rest, A_v, V, Vinv_v, t, piece, w, Nw)
+        if dmax > max_deflection or np.abs(Mff - M0).max() > max_mass_change * M0norm:
+            return 1, s
+        Nstore[s] = Nw
+        a = E2 * w + Q * Nw
+        _remainder(kern, free, driven, table, stiffness, damping, rest, A_v, V, Vinv_v, t + 0.5 * h, piece, a, Na)
+        b = E2 * w + Q * Na
+        _remainder(kern, free, driven, table, stiffness, damping, rest, A_v, V, Vinv_v, t + 0.5 * h, piece, b, Nb)
+        c = E2 * a + Q * (2.0 * Nb - Nw)
+        _remainder(kern, free, driven, table, stiffness, damping, rest, A_v, V, Vinv_v, t + h, piece, c, Nc)
+        w = E * w + f1 * Nw + 2.0 * f2 * (Na + Nb) + f3 * Nc
+        W[s + 1] = w
+    _remainder(kern, free, driven, table, stiffness, damping, rest, A_v, V, Vinv_v, t0 + steps * h, piece, w, Nw)
+    Nstore[steps] = Nw
+    return 0, steps
+
+
+def phi_coefficients(lam: np.ndarray, h: float, points: int = 32):
+    """ETDRK4 coefficients (E, E2, Q, f1, f2, f3), each (m,) complex, for modal rates `lam`.
+
+    Contour integrals over a circle of radius 1 around each h·λ avoid the cancellation of
+    the φ-functions for small |h·λ| (Kassam & Trefethen 2005).
+    """
+    z = h * lam[:, None] + np.exp(2j * np.pi * (np.arange(points) + 0.5) / points)[None, :]
+    ez, ez2 = np.exp(z), np.exp(z / 2)
+    Q = h * np.mean((ez2 - 1.0) / z, axis=1)
+    f1 = h * np.mean((-4.0 - z + ez * (4.0 - 3.0 * z + z * z)) / z**3, axis=1)
+    f2 = h * np.mean((2.0 + z + ez * (z - 2.0)) / z**3, axis=1)
+    f3 = h * np.mean((-4.0 - 3.0 * z - z * z + ez * (4.0 - z)) / z**3, axis=1)
+    return np.exp(h * lam), np.exp(0.5 * h * lam), Q, f1, f2, f3
+
+
+def _phi12(z: np.ndarray):
+    """φ1(z) = (e^z - 1)/z and φ2(z) = (e^z - 1 - z)/z², accurate for small |z| too."""
+    small = np.abs(z) < 0.1
+    zs = np.where(small, 1.0, z)
+    phi1 = np.where(small, 1 + z / 2 + z * z / 6 + z**3 / 24 + z**4 / 120, (np.exp(zs) - 1) / zs)
+    phi2 = np.where(small, 0.5 + z / 6 + z * z / 24 + z**3 / 120 + z**4 / 720, (np.exp(zs) - 1 - zs) / zs**2)
+    return phi1, phi2
+
+
+@dataclass(frozen=True, eq=False)
+class ModalSetup:
+    """What the modal integrator precomputes for a partitioned system.
+
+    Attributes:
+      M0: (nf, nf) beam mass matrix at the initial state.  lam: (2nf,) eigenvalues of A.
+      V, Vinv: (2nf, 2nf) its eigenvectors and their inverse.  A_v: (nf, 2nf) lower rows of A.
+      table: (k, 4) compiled drives.
+    """
+
+    M0: np.ndarray
+    lam: np.ndarray
+    V: np.ndarray
+    Vinv: np.ndarray
+    A_v: np.ndarray
+    table: np.ndarray
+
+
+def modal_setup(system, q_free0: np.ndarray, *, max_condition: float = 1e8) -> ModalSetup:
+    """Modal split of `system` (a PartitionedSystem) about its initial free state."""
+    table = drive_table(system.drives)
+    model, f = system.model, system.free
+    nf = f.size
+    acc = np.empty(nf)
+    km = kernel_model(model)
+    M0 = free_accelerations(km.arrays(), f, system.driven, table, km.stiffness, km.damping, km.rest,
+                            0.0, 0.0, q_free0, np.zeros(nf), acc)
+    M0inv = np.linalg.inv(M0)
+    A_v = np.hstack([-M0inv * km.stiffness[f], -M0inv * km.damping[f]])
+    A = np.vstack([np.hstack([np.zeros((nf, nf)), np.eye(nf)]), A_v])
+    lam, V = np.linalg.eig(A)
+    cond = np.linalg.cond(V)
+    if not np.isfinite(cond) or cond > max_condition:
+        raise ModalUnsupported(f"the linear part's eigenbasis is ill-conditioned (cond {cond:.2g} > {max_condition:.0e})")
+    return ModalSetup(M0, lam.astype(np.complex128), V.astype(np.complex128), np.linalg.inv(V).astype(np.complex128),
+                      A_v, table)
+
+
+@dataclass(frozen=True, eq=False)
+class ModalPiece:
+    """Dense solution over one smooth piece [t0, t0 + steps·h]: callable t (m,) -> y (2nf, m)."""
+
+    t0: float
+    h: float
+    lam: np.ndarray
+    V: np.ndarray
+    W: np.ndarray
+    N: np.ndarray
+
+    def __call__(self, t) -> np.ndarray:
+        t = np.atleast_1d(np.asarray(t, dtype=float))
+        steps = self.W.shape[0] - 1
+        k = np.clip(np.floor((t - self.t0) / self.h).astype(int), 0, steps - 1)
+        tau = (t - (self.t0 + k * self.h))[:, None]
+        z = self.lam[None, :] * tau
+        phi1, phi2 = _phi12(z)
+        slope = (self.N[k + 1] - self.N[k]) / self.h
+        w = np.exp(z) * self.W[k] + tau * phi1 * self.N[k] + tau**2 * phi2 * slope
+        return (self.V @ w.T).real
+
+
+@dataclass(frozen=True, eq=False)
+class LinearResponse:
+    """Exact solution of the system linearised about an equilibrium z_eq, from t0.
+
+    y(t) = z_eq + Re(V diag(exp(λ (t - t0))) c), callable t (m,) -> y (2nf, m).
+    """
+
+    t0: float
+    z_eq: np.ndarray
+    lam: np.ndarray
+    V: np.ndarray
+    c: np.ndarray
+
+    def __call__(self, t) -> np.ndarray:
+        t = np.atleast_1d(np.asarray(t, dtype=float))
+        return self.z_eq[:, None] + (self.V @ (np.exp(np.outer(self.lam, t - self.t0)) * self.c[:, None])).real
+
+    def observe(self, rows: np.ndarray, t: np.ndarray, *, negligible: float = 1e-10) -> np.ndarray:
+        """rows (k, 2nf) @ (y(t) - z_eq) at increasing times t (m,): (k, m).
+
+        Modes whose contribution at t[0] is below `negligible` times the largest one are
+        dropped (they only decay afterwards), so a long window costs a few modes only.
+        """
+        amp = (rows @ self.V) * self.c[None, :]  # (k, 2nf) modal amplitudes at t0
+        tau = np.asarray(t, dtype=float) - self.t0
+        size = np.abs(amp).max(axis=0) * np.exp(self.lam.real * tau[0])
+        alive = size > negligible * size.max()
+        return (amp[:, alive] @ np.exp(np.outer(self.lam[alive], tau))).real
+
+
+def integrate_piece(system, setup: ModalSetup, t0: float, t1: float, z0: np.ndarray, max_step: float, *,
+                    max_deflection: float = MAX_DEFLECTION, max_mass_change: float = MAX_MASS_CHANGE):
+    """ETDRK4 over one smooth piece; returns (ModalPiece, z(t1) (2nf,), evaluations)."""
+    steps = max(1, math.ceil((t1 - t0) / max_step - 1e-9))
+    h = (t1 - t0) / steps
+    coeffs = phi_coefficients(setup.lam, h)
+    km = kernel_model(system.model)
+    m = setup.lam.size
+    nf = m // 2
+    W = np.empty((steps + 1, m), dtype=np.complex128)
+    N = np.empty((steps + 1, m), dtype=np.complex128)
+    w0 = setup.Vinv @ z0.astype(np.complex128)
+    status, done = _etdrk4_piece(km.arrays(), system.free, system.driven, setup.table, km.stiffness, km.damping,
+                                 km.rest, setup.A_v, setup.V, np.ascontiguousarray(setup.Vinv[:, nf:]), setup.M0,
+                                 float(t0), float(h), steps, w0, *coeffs, max_deflection, max_mass_change, W, N)
+    if status != 0:
+        raise ModalUnsupported(
+            f"at t = {t0 + done * h:.6g} s the deflection exceeds {max_deflection} rad or the mass matrix "
+            f"changed by more than {max_mass_change:.0%} from M0"
+        )
+    piece = ModalPiece(float(t0), float(h), setup.lam, setup.V, W, N)
+    return piece, (setup.V @ W[-1]).real, 4 * steps + 1
+
+
+def linear_response(linear, z_eq: np.ndarray, t0: float, z0: np.ndarray) -> LinearResponse:
+    """Exact linear solution from state z0 at t0 about equilibrium z_eq (both (2nf,))."""
+    nf = linear.M.shape[0]
+    Minv = np.linalg.inv(linear.M)
+    A = np.block([[np.zeros((nf, nf)), np.eye(nf)], [-Minv @ linear.K, -Minv @ linear.C]])
+    lam, V = np.linalg.eig(A)
+    c = np.linalg.solve(V, (z0 - z_eq).astype(np.complex128))
+    return LinearResponse(float(t0), z_eq, lam, V, c)
