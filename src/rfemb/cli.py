@@ -62,9 +62,10 @@ def _parser() -> argparse.ArgumentParser:
     sim.add_argument("--damping", type=_finite("--damping"), metavar="C",
                      help="SDE damping, N·m·s/rad (default: planar 1, spatial 10)")
     sim.add_argument("--t-end", type=_finite("--t-end"), metavar="T", help="end of the simulation, s (default t_stop + 1.5)")
-    sim.add_argument("--method", default="Radau", help=f"integrator: {', '.join(METHODS)} (default Radau)")
-    sim.add_argument("--rtol", type=_finite("--rtol"), default=1e-6, help="relative tolerance (default 1e-6)")
-    sim.add_argument("--atol", type=_finite("--atol"), default=1e-8, help="absolute tolerance (default 1e-8)")
+    sim.add_argument("--method", default="modal",
+                     help=f"integrator: {', '.join(METHODS)} (default modal: exponential, stiff part exact)")
+    sim.add_argument("--rtol", type=_finite("--rtol"), default=1e-6, help="relative tolerance of SciPy methods (default 1e-6)")
+    sim.add_argument("--atol", type=_finite("--atol"), default=1e-8, help="absolute tolerance of SciPy methods (default 1e-8)")
     sim.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     sim.add_argument("--out", type=Path, metavar="FILE.csv", help="write the time series (t, q1..qn, tip_x, tip_y, tip_z)")
     return p
@@ -142,8 +143,10 @@ def _simulate(args) -> int:
         "n_coordinates": scenario.model.n,
         "driven_joints": [int(j) + 1 for j in result.driven],
         "method": result.method,
+        "fallback": result.fallback,
         "rtol": result.rtol,
         "atol": result.atol,
+        "max_step_s": result.max_step,
         "n_steps": result.n_steps,
         "nfev": result.nfev,
         "status": result.status.name.lower(),
@@ -152,7 +155,7 @@ def _simulate(args) -> int:
     if args.out is not None:
         _write_csv(args.out, scenario, result, {"rfemb": __version__} | {
             k: summary[k] for k in ("scenario", "braking_time", "damping", "t_brake_start", "t_stop", "t_end",
-                                    "method", "rtol", "atol", "status")})
+                                    "method", "fallback", "rtol", "atol", "status")})
     if args.json:
         print(json.dumps(summary))
     else:

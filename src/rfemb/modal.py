@@ -270,18 +270,6 @@ class LinearResponse:
         t = np.atleast_1d(np.asarray(t, dtype=float))
         return self.z_eq[:, None] + (self.V @ (np.exp(np.outer(self.lam, t - self.t0)) * self.c[:, None])).real
 
-    def observe(self, rows: np.ndarray, t: np.ndarray, *, negligible: float = 1e-10) -> np.ndarray:
-        """rows (k, 2nf) @ (y(t) - z_eq) at increasing times t (m,): (k, m).
-
-        Modes whose contribution at t[0] is below `negligible` times the largest one are
-        dropped (they only decay afterwards), so a long window costs a few modes only.
-        """
-        amp = (rows @ self.V) * self.c[None, :]  # (k, 2nf) modal amplitudes at t0
-        tau = np.asarray(t, dtype=float) - self.t0
-        size = np.abs(amp).max(axis=0) * np.exp(self.lam.real * tau[0])
-        alive = size > negligible * size.max()
-        return (amp[:, alive] @ np.exp(np.outer(self.lam[alive], tau))).real
-
 
 def integrate_piece(system, setup: ModalSetup, t0: float, t1: float, z0: np.ndarray, max_step: float, *,
                     max_deflection: float = MAX_DEFLECTION, max_mass_change: float = MAX_MASS_CHANGE):

@@ -9,13 +9,14 @@ same for every Δt_b; the simulation runs to t_bf + 1.5 s.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
 import numpy as np
 
 from .beams import add_beam, beam_from_elements
-from .drives import Locked, braking_profile
+from .drives import Braking, Locked, braking_profile
 from .errors import ModelError
 from .model import Model, TreeBuilder, axis_symmetric_inertia
 from .simulation import SimulationResult, simulate
@@ -43,6 +44,7 @@ class Scenario:
       vertical: index (1 = y, 2 = z) of the vertical base axis.
       residual_joints: 0-based SDE joints whose residual range is reported (paper: 4; 6, 7).
       tip_frame: name of the beam-tip frame.  gripper_joint: 0-based joint holding the beam.
+      equivalent_time: T_eq, s (each braked joint moves w·T_eq in total).
     """
 
     name: str
@@ -57,6 +59,15 @@ class Scenario:
     residual_joints: tuple[int, ...]
     tip_frame: str
     gripper_joint: int
+    equivalent_time: float
+
+    def with_braking(self, braking_time: float, *, t_end: float | None = None) -> Scenario:
+        """The same model and robot with another braking length Δt_b (no model rebuild)."""
+        profile, t_brake, t_stop, end = _timing(braking_time, self.equivalent_time, t_end)
+        braked = sorted(j for j, d in self.drives.items() if isinstance(d, Braking))
+        drives = self.drives | dict(zip(braked, profile))
+        return dataclasses.replace(self, drives=drives, braking_time=float(braking_time), t_brake=t_brake,
+                                   t_stop=t_stop, t_end=end)
 
     @property
     def window(self) -> tuple[float, float]:
@@ -132,7 +143,7 @@ def planar(braking_time: float = 0.509, damping: float = 1.0, *, t_end: float | 
     attached = add_beam(b, beam, parent=j3, axis="x", bending_axis="z", variant="planar", root="merge")
     model = b.compile()
     return Scenario("planar", model, dict(zip((j1, j2, j3), profile)), float(braking_time), c, t_brake,
-                    t_stop, end, 1, (int(attached.sde_joints[0, 0]),), attached.tip_frame, j3)
+                    t_stop, end, 1, (int(attached.sde_joints[0, 0]),), attached.tip_frame, j3, 1.0)
 
 
 def spatial(braking_time: float = 2.0, damping: float = 10.0, *, t_end: float | None = None) -> Scenario:
@@ -190,7 +201,7 @@ def spatial(braking_time: float = 2.0, damping: float = 10.0, *, t_end: float | 
     drives = dict(zip((j1, j2, j3), profile)) | {j4: Locked(0.0), j5: Locked(0.0)}
     sde1 = attached.sde_joints[0]
     return Scenario("spatial", model, drives, float(braking_time), c, t_brake, t_stop, end, 2,
-                    (int(sde1[0]), int(sde1[1])), attached.tip_frame, j5)
+                    (int(sde1[0]), int(sde1[1])), attached.tip_frame, j5, 2.0)
 
 
 SCENARIOS = {"planar": planar, "spatial": spatial}
