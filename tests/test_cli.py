@@ -6,9 +6,9 @@ import contextlib
 import io
 import json
 import math
-import shutil
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -92,8 +92,8 @@ def test_bad_input_is_one_line_exit_2(argv, fragment, capsys):
 
 def test_console_script_exit_status():
     """The installed `rfemb` script itself: exit 2 and one line, no traceback."""
-    exe = shutil.which("rfemb") or [sys.executable, "-m", "rfemb.cli"]
-    cmd = [exe] if isinstance(exe, str) else exe
+    script = Path(sys.executable).with_name("rfemb")
+    cmd = [str(script)] if script.exists() else [sys.executable, "-m", "rfemb.cli"]
     proc = subprocess.run(cmd + ["simulate", "planar", "--braking", "-3"], capture_output=True, text=True)
     assert proc.returncode == 2
     assert proc.stdout == "" and len(proc.stderr.strip().splitlines()) == 1

@@ -1,89 +1,50 @@
-"""Command line: ``rfemb simulate planar|spatial ...`` (DESIGN §4).
-
-Bad input prints one line on stderr and exits with status 2; a numerical failure prints
-one line naming the time and exits with status 1.
-"""
+"""`rfemb simulate SCENARIO`: one simulation, its residual vibration, optional CSV (DESIGN §4)."""
 
 from __future__ import annotations
 
-import argparse
 import json
-import math
 import os
-import sys
 import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
 
-from . import __version__
-from .errors import ModelError, SimulationError
-from .metrics import residual_vibration
-from .modes import linearize, natural_modes
-from .scenarios import SCENARIOS, Scenario
-from .simulation import METHODS, PartitionedSystem, SimulationResult
+from .. import __version__
+from ..metrics import residual_vibration
+from ..modes import linearize, natural_modes
+from ..partitioned import PartitionedSystem
+from ..scenarios import SCENARIOS, Scenario
+from ..simulation import METHODS, SimulationResult
+from ._common import InputError, finite, scenario_defaults
 
-__all__ = ["main"]
-
-DEFAULTS = {"planar": {"braking": 0.509, "damping": 1.0}, "spatial": {"braking": 2.0, "damping": 10.0}}
-
-
-class _InputError(Exception):
-    """Bad command-line input; the message is printed as one line."""
-
-
-class _Parser(argparse.ArgumentParser):
-    def error(self, message):  # one line, exit 2, no usage dump
-        raise _InputError(message)
-
-
-def _finite(kind: str):
-    def convert(text: str) -> float:
-        try:
-            value = float(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{kind} must be a number, got {text!r}") from None
-        if not math.isfinite(value):
-            raise argparse.ArgumentTypeError(f"{kind} must be finite, got {text!r}")
-        return value
-
-    return convert
-
-
-def _parser() -> argparse.ArgumentParser:
-    p = _Parser(prog="rfemb", description="Robots carrying elastic beams: simulate the paper's scenarios.")
-    p.add_argument("--version", action="version", version=f"rfemb {__version__}")
-    sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
+def register(sub) -> None:
+    """Add the `simulate` subcommand to the subparsers `sub`."""
     sim = sub.add_parser("simulate", help="simulate a scenario and report its residual vibration")
     sim.add_argument("scenario", help="planar or spatial")
-    sim.add_argument("--braking", type=_finite("--braking"), metavar="S",
+    sim.add_argument("--braking", type=finite("--braking"), metavar="S",
                      help="braking length Δt_b, s (default: planar 0.509, spatial 2.0)")
-    sim.add_argument("--damping", type=_finite("--damping"), metavar="C",
+    sim.add_argument("--damping", type=finite("--damping"), metavar="C",
                      help="SDE damping, N·m·s/rad (default: planar 1, spatial 10)")
-    sim.add_argument("--t-end", type=_finite("--t-end"), metavar="T", help="end of the simulation, s (default t_stop + 1.5)")
+    sim.add_argument("--t-end", type=finite("--t-end"), metavar="T", help="end of the simulation, s (default t_stop + 1.5)")
     sim.add_argument("--method", default="modal",
                      help=f"integrator: {', '.join(METHODS)} (default modal: exponential, stiff part exact)")
-    sim.add_argument("--rtol", type=_finite("--rtol"), default=1e-6, help="relative tolerance of SciPy methods (default 1e-6)")
-    sim.add_argument("--atol", type=_finite("--atol"), default=1e-8, help="absolute tolerance of SciPy methods (default 1e-8)")
+    sim.add_argument("--rtol", type=finite("--rtol"), default=1e-6, help="relative tolerance of SciPy methods (default 1e-6)")
+    sim.add_argument("--atol", type=finite("--atol"), default=1e-8, help="absolute tolerance of SciPy methods (default 1e-8)")
     sim.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     sim.add_argument("--out", type=Path, metavar="FILE.csv", help="write the time series (t, q1..qn, tip_x, tip_y, tip_z)")
-    return p
+    sim.set_defaults(run=run)
 
 
 def _scenario(args) -> Scenario:
-    if args.scenario not in SCENARIOS:
-        raise _InputError(f"unknown scenario {args.scenario!r}; expected one of: {', '.join(SCENARIOS)}")
-    defaults = DEFAULTS[args.scenario]
-    braking = defaults["braking"] if args.braking is None else args.braking
-    damping = defaults["damping"] if args.damping is None else args.damping
+    braking, damping = scenario_defaults(args)
     if args.method not in METHODS:
-        raise _InputError(f"--method must be one of {', '.join(METHODS)}, got {args.method!r}")
+        raise InputError(f"--method must be one of {', '.join(METHODS)}, got {args.method!r}")
     for flag, value in (("--rtol", args.rtol), ("--atol", args.atol)):
         if value <= 0:
-            raise _InputError(f"{flag} must be > 0, got {value}")
+            raise InputError(f"{flag} must be > 0, got {value}")
     if args.out is not None and args.out.parent != Path("") and not args.out.parent.is_dir():
-        raise _InputError(f"--out: directory {str(args.out.parent)!r} does not exist")
+        raise InputError(f"--out: directory {str(args.out.parent)!r} does not exist")
     return SCENARIOS[args.scenario](braking, damping, t_end=args.t_end)
 
 
@@ -110,14 +71,15 @@ def _write_csv(path: Path, scenario: Scenario, result: SimulationResult, metadat
         raise
 
 
-def _simulate(args) -> int:
+def run(args) -> int:
+    """Run `rfemb simulate`; returns the exit status."""
     start = time.perf_counter()
     scenario = _scenario(args)
     if args.t_end is not None:
         period = _first_period(scenario)
         need = scenario.t_stop + 0.05 + period
         if args.t_end < need:
-            raise _InputError(
+            raise InputError(
                 f"--t-end must be ≥ t_stop + 0.05 s + one first-mode period ({period:.4g} s) = {need:.4g} s, got {args.t_end}"
             )
     result = scenario.simulate(method=args.method, rtol=args.rtol, atol=args.atol)
@@ -166,20 +128,3 @@ def _simulate(args) -> int:
               f"(window {residual.window[0]:.4g}–{residual.window[1]:.4g} s)")
         print(f"{result.n_steps} steps, {result.nfev} evaluations, {wall:.2f} s")
     return 0
-
-
-def main(argv=None) -> int:
-    """Entry point of the ``rfemb`` console script; returns the exit status."""
-    try:
-        args = _parser().parse_args(argv)
-        return _simulate(args)
-    except (_InputError, ModelError) as err:
-        print(f"rfemb: error: {err}", file=sys.stderr)
-        return 2
-    except SimulationError as err:
-        print(f"rfemb: simulation failed: {err}", file=sys.stderr)
-        return 1
-
-
-if __name__ == "__main__":
-    sys.exit(main())

@@ -1,0 +1,45 @@
+"""The ``rfemb`` command line (DESIGN §4): one module per subcommand.
+
+Bad input prints one line on stderr and exits with status 2; a numerical failure prints
+one line naming the time and exits with status 1.
+"""
+
+from __future__ import annotations
+
+import sys
+
+from .. import __version__
+from ..errors import ModelError, SimulationError
+from . import simulate
+from ._common import InputError, Parser
+
+__all__ = ["main"]
+
+SUBCOMMANDS = (simulate,)
+"""Modules with ``register(subparsers)``; each sets ``run(args) -> int`` as default."""
+
+
+def _parser() -> Parser:
+    p = Parser(prog="rfemb", description="Robots carrying elastic beams: simulate the paper's scenarios.")
+    p.add_argument("--version", action="version", version=f"rfemb {__version__}")
+    sub = p.add_subparsers(dest="command", required=True, parser_class=Parser)
+    for command in SUBCOMMANDS:
+        command.register(sub)
+    return p
+
+
+def main(argv=None) -> int:
+    """Entry point of the ``rfemb`` console script; returns the exit status."""
+    try:
+        args = _parser().parse_args(argv)
+        return args.run(args)
+    except (InputError, ModelError) as err:
+        print(f"rfemb: error: {err}", file=sys.stderr)
+        return 2
+    except SimulationError as err:
+        print(f"rfemb: simulation failed: {err}", file=sys.stderr)
+        return 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
