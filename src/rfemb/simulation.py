@@ -38,8 +38,9 @@ SCIPY_METHODS = ("Radau", "BDF", "LSODA", "DOP853", "RK45")
 METHODS = ("modal",) + SCIPY_METHODS
 """Integration methods accepted by :func:`simulate`."""
 
-MODAL_MAX_STEP = 5e-3
-"""s, default largest step of the modal integrator during the motion."""
+MODAL_MAX_STEP = 1e-2
+"""s, default largest step of the modal integrator during the motion (worst error 2e-5 relative
+over the 200-case planar sweep against h = 0.5 ms; 4th order in h)."""
 
 
 class Status(enum.Enum):
@@ -228,7 +229,7 @@ def simulate(model: Model, drives, t_end: float, *, t_start: float = 0.0, q_free
       rtol, atol: error tolerances of the SciPy methods (and of a modal fallback).
       sample_dt: s, spacing of the samples (`t`, `q`, ...; the dense solution is exact).
       loads_at: joints whose full interaction loads (Eq. 5) are sampled.
-      max_step: s, largest step (default: 5 ms for "modal", unbounded for SciPy).
+      max_step: s, largest step (default: 10 ms for "modal", unbounded for SciPy).
 
     Raises:
       ModelError: bad input.  SimulationError: the integrator failed (time and state given).
