@@ -13,12 +13,15 @@ Compiled functions are cached on disk (``cache=True``): only the first run ever 
 
 from __future__ import annotations
 
+import weakref
+
 import numpy as np
 from numba import njit
 
 from .model import Model
 
-__all__ = ["KernelModel", "kernel_model", "mass_matrix_and_bias_into", "fast_mass_matrix_and_bias"]
+__all__ = ["KernelModel", "kernel_model", "make_workspace", "mass_matrix_and_bias_into", "mass_matrix_and_bias_ws",
+           "fast_mass_matrix_and_bias"]
 
 
 class KernelModel:
@@ -47,14 +50,14 @@ class KernelModel:
         return (self.parent, self.revolute, self.axis, self.origin, self.com, self.mass, self.inertia, self.gravity)
 
 
-_CACHE: dict[int, KernelModel] = {}
+_CACHE: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 
 
 def kernel_model(model: Model) -> KernelModel:
-    """The (cached) :class:`KernelModel` of a model."""
-    km = _CACHE.get(id(model))
-    if km is None or km.n != model.n:
-        km = _CACHE[id(model)] = KernelModel(model)
+    """The :class:`KernelModel` of a model, cached for as long as the model lives."""
+    km = _CACHE.get(model)
+    if km is None:
+        km = _CACHE[model] = KernelModel(model)
     return km
 
 
@@ -104,26 +107,35 @@ def _accumulate_cross(out, a, b, scale):
 
 
 @njit(cache=True)
+def make_workspace(n: int):
+    """Scratch arrays for :func:`mass_matrix_and_bias_ws` (allocated once, reused per call)."""
+    return (np.empty((n, 3, 3)), np.empty((8, n, 3)), np.empty((2, n, 3, n + 1)), np.empty((3, 3, 3)),
+            np.empty((6, 3)))
+
+
+@njit(cache=True)
 def mass_matrix_and_bias_into(parent, revolute, axis, origin, com, mass, inertia, gravity, q, qd, M, F):
     """Fill M (n, n) and F (n,) of Eq. 6 (gravity included, no spring-dampers) at (q, q')."""
+    mass_matrix_and_bias_ws(parent, revolute, axis, origin, com, mass, inertia, gravity, q, qd, M, F, make_workspace(q.size))
+
+
+@njit(cache=True)
+def mass_matrix_and_bias_ws(parent, revolute, axis, origin, com, mass, inertia, gravity, q, qd, M, F, ws):
+    """:func:`mass_matrix_and_bias_into` with the scratch arrays `ws` of :func:`make_workspace`."""
     n = q.size
-    T = np.empty((n, 3, 3))
-    R = np.empty((3, 3))
-    TI = np.empty((3, 3))
-    Iw = np.empty((3, 3))
-    o = np.empty((n, 3))  # body origins (Eq. 1b)
-    x = np.empty((n, 3))  # mass centres
-    e = np.zeros((n, 3))  # world rotation axes
-    a = np.zeros((n, 3))  # world slide axes
-    w = np.zeros((n, 3))  # angular velocities (Eq. 2a)
-    wR = np.zeros((n, 3))  # angular-acceleration remainders (Eq. 2c)
-    oR = np.zeros((n, 3))  # origin acceleration remainders (Eq. 2d)
-    xR = np.zeros((n, 3))  # mass-centre acceleration remainders
-    step = np.empty(3)
-    tmp = np.empty(3)
-    r = np.empty(3)
-    lin = np.empty(3)
-    ang = np.empty(3)
+    T, vec, C, mat3, v3 = ws
+    R, TI, Iw = mat3[0], mat3[1], mat3[2]
+    vec[2:] = 0.0
+    C[:] = 0.0
+    o = vec[0]  # body origins (Eq. 1b)
+    x = vec[1]  # mass centres
+    e = vec[2]  # world rotation axes
+    a = vec[3]  # world slide axes
+    w = vec[4]  # angular velocities (Eq. 2a)
+    wR = vec[5]  # angular-acceleration remainders (Eq. 2c)
+    oR = vec[6]  # origin acceleration remainders (Eq. 2d)
+    xR = vec[7]  # mass-centre acceleration remainders
+    step, tmp, r, lin, ang, lever = v3[0], v3[1], v3[2], v3[3], v3[4], v3[5]
     # -- forward pass: Eqs. 1-2 along each reference chain --------------------------------
     for i in range(n):
         p = parent[i]
@@ -145,10 +157,9 @@ def mass_matrix_and_bias_into(parent, revolute, axis, origin, com, mass, inertia
             a[i] = tmp
             for c in range(3):
                 step[c] += q[i] * tmp[c]
-            if p < 0:
-                T[i] = np.eye(3)
-            else:
-                T[i] = T[p]
+            for rr in range(3):
+                for cc in range(3):
+                    T[i, rr, cc] = (1.0 if rr == cc else 0.0) if p < 0 else T[p, rr, cc]
         if p >= 0:
             for c in range(3):
                 o[i, c] = o[p, c] + step[c]
@@ -173,9 +184,7 @@ def mass_matrix_and_bias_into(parent, revolute, axis, origin, com, mass, inertia
         _cross(w[i], r, tmp)
         _accumulate_cross(xR[i], w[i], tmp, 1.0)
     # -- Eq. 4 per body, Eq. 5 accumulated backwards (columns 0..n-1: q''; n: bias) -----------
-    C1 = np.zeros((n, 3, n + 1))
-    C2 = np.zeros((n, 3, n + 1))
-    lever = np.empty(3)
+    C1, C2 = C[0], C[1]
     for k in range(n - 1, -1, -1):
         _matmul(T[k], inertia[k], TI)
         for rr in range(3):

@@ -96,7 +96,7 @@ class Braking(AbstractDrive):
             return self.start + w * t, w, 0.0
         if at < t0 + dt:  # phase B
             tau = t - t0
-            return self.start + w * t0 + w * tau - 0.5 * w * tau**2 / dt, w * (1.0 - tau / dt), -w / dt
+            return self.start + w * t0 + w * tau - 0.5 * w * tau * tau / dt, w * (1.0 - tau / dt), -w / dt
         return self.start + w * (t0 + 0.5 * dt), 0.0, 0.0  # phase C
 
 

@@ -40,7 +40,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from .compiled import kernel_model, mass_matrix_and_bias_into
+from .compiled import kernel_model, make_workspace, mass_matrix_and_bias_ws
 from .drives import Braking, Locked
 
 __all__ = ["ModalUnsupported", "ModalSetup", "modal_setup", "integrate_piece", "phi_coefficients",
@@ -86,50 +86,100 @@ def _driven_motion(table, t, piece, q, qd, qdd):
 
 
 @njit(cache=True)
-def free_accelerations(kern, free, driven, table, stiffness, damping, rest, t, piece, qf, vf, out_acc):
-    """Fill out_acc with q''_f (nf,) of the partitioned dynamics at t; returns M_ff (nf, nf)."""
+def make_stage_workspace(n, nf, nd):
+    """Scratch arrays of :func:`free_accelerations` (allocated once per integration)."""
+    return (make_workspace(n), np.empty((2, n)), np.empty((3, nd)), np.empty((n, n)), np.empty(n),
+            np.empty((2, nf, nf)), np.empty((4, nf)))
+
+
+@njit(cache=True)
+def _cholesky_solve(A, b, L, out):
+    """Solve A out = b for symmetric positive-definite A (nf, nf); L is scratch (nf, nf)."""
+    m = b.size
+    for i in range(m):
+        for j in range(i + 1):
+            s = A[i, j]
+            for k in range(j):
+                s -= L[i, k] * L[j, k]
+            L[i, j] = np.sqrt(s) if i == j else s / L[j, j]
+    for i in range(m):  # forward: L y = b
+        s = b[i]
+        for k in range(i):
+            s -= L[i, k] * out[k]
+        out[i] = s / L[i, i]
+    for i in range(m - 1, -1, -1):  # backward: Lᵀ x = y
+        s = out[i]
+        for k in range(i + 1, m):
+            s -= L[k, i] * out[k]
+        out[i] = s / L[i, i]
+
+
+@njit(cache=True)
+def free_accelerations(kern, free, driven, table, stiffness, damping, rest, t, piece, qf, vf, out_acc, ws):
+    """Fill out_acc with q''_f (nf,) of the partitioned dynamics at t; returns M_ff (nf, nf).
+
+    `ws` from :func:`make_stage_workspace`; the returned M_ff is a view into it.
+    """
     parent, revolute, axis, origin, com, mass, inertia, gravity = kern
-    n = parent.size
+    kernel_ws, state, motion, M, F, mats, vecs = ws
+    q, qd = state[0], state[1]
     nf, nd = free.size, driven.size
-    q = np.empty(n)
-    qd = np.empty(n)
-    qdd_d = np.empty(nd)
-    qd_d = np.empty(nd)
-    q_d = np.empty(nd)
-    _driven_motion(table, t, piece, q_d, qd_d, qdd_d)
+    _driven_motion(table, t, piece, motion[0], motion[1], motion[2])
     for j in range(nd):
-        q[driven[j]] = q_d[j]
-        qd[driven[j]] = qd_d[j]
+        q[driven[j]] = motion[0, j]
+        qd[driven[j]] = motion[1, j]
     for j in range(nf):
         q[free[j]] = qf[j]
         qd[free[j]] = vf[j]
-    M = np.empty((n, n))
-    F = np.empty(n)
-    mass_matrix_and_bias_into(parent, revolute, axis, origin, com, mass, inertia, gravity, q, qd, M, F)
-    Mff = np.empty((nf, nf))
-    rhs = np.empty(nf)
+    mass_matrix_and_bias_ws(parent, revolute, axis, origin, com, mass, inertia, gravity, q, qd, M, F, kernel_ws)
+    Mff, L = mats[0], mats[1]
+    rhs = vecs[0]
     for a in range(nf):
         i = free[a]
         s = -stiffness[i] * (q[i] - rest[i]) - damping[i] * qd[i] - F[i]
         for b in range(nd):
-            s -= M[i, driven[b]] * qdd_d[b]
+            s -= M[i, driven[b]] * motion[2, b]
         rhs[a] = s
         for b in range(nf):
             Mff[a, b] = M[i, free[b]]
-    out_acc[:] = np.linalg.solve(Mff, rhs)
+    _cholesky_solve(Mff, rhs, L, out_acc)
     return Mff
 
 
 @njit(cache=True)
-def _remainder(kern, free, driven, table, stiffness, damping, rest, A_v, V, Vinv_v, t, piece, w, out):
+def _remainder(kern, free, driven, table, stiffness, damping, rest, A_v, V, Vinv_v, t, piece, w, out, ws):
     """N in modal coordinates: out = V⁻¹[0; q''_f - A_v z] with z = Re(V w); returns (max|q_f|, M_ff)."""
     nf = free.size
-    z = (V @ w).real
-    acc = np.empty(nf)
-    Mff = free_accelerations(kern, free, driven, table, stiffness, damping, rest, t, piece, z[:nf], z[nf:], acc)
-    Nv = acc - A_v @ z
-    out[:] = Vinv_v @ (Nv + 0j)
-    return np.abs(z[:nf]).max(), Mff
+    m = w.size
+    acc, zq, zv = ws[6][1], ws[6][2], ws[6][3]
+    dmax = 0.0
+    for r in range(m):
+        s = 0.0
+        for c in range(m):
+            s += (V[r, c] * w[c]).real
+        if r < nf:
+            zq[r] = s
+            dmax = max(dmax, abs(s))
+        else:
+            zv[r - nf] = s
+    Mff = free_accelerations(kern, free, driven, table, stiffness, damping, rest, t, piece, zq, zv, acc, ws)
+    for r in range(nf):  # N_v = q''_f - A_v z, kept in acc
+        s = acc[r]
+        for c in range(nf):
+            s -= A_v[r, c] * zq[c] + A_v[r, nf + c] * zv[c]
+        acc[r] = s
+    for r in range(m):
+        s = 0.0 + 0.0j
+        for c in range(nf):
+            s += Vinv_v[r, c] * acc[c]
+        out[r] = s
+    return dmax, Mff
+
+
+@njit(cache=True)
+def parent_count(kern):
+    """Number of bodies n of a kernel model tuple."""
+    return kern[0].size
 
 
 @njit(cache=True)
@@ -148,22 +198,23 @@ def _etdrk4_piece(kern, free, driven, table, stiffness, damping, rest, A_v, V, V
     Nc = np.empty(m, dtype=np.complex128)
     Nw = np.empty(m, dtype=np.complex128)
     M0norm = np.abs(M0).max()
+    ws = make_stage_workspace(parent_count(kern), free.size, driven.size)
     w = w0.copy()
     for s in range(steps):
         t = t0 + s * h
-        dmax, Mff = _remainder(kern, free, driven, table, stiffness, damping, rest, A_v, V, Vinv_v, t, piece, w, Nw)
+        dmax, Mff = _remainder(kern, free, driven, table, stiffness, damping, rest, A_v, V, Vinv_v, t, piece, w, Nw, ws)
         if dmax > max_deflection or np.abs(Mff - M0).max() > max_mass_change * M0norm:
             return 1, s
         Nstore[s] = Nw
         a = E2 * w + Q * Nw
-        _remainder(kern, free, driven, table, stiffness, damping, rest, A_v, V, Vinv_v, t + 0.5 * h, piece, a, Na)
+        _remainder(kern, free, driven, table, stiffness, damping, rest, A_v, V, Vinv_v, t + 0.5 * h, piece, a, Na, ws)
         b = E2 * w + Q * Na
-        _remainder(kern, free, driven, table, stiffness, damping, rest, A_v, V, Vinv_v, t + 0.5 * h, piece, b, Nb)
+        _remainder(kern, free, driven, table, stiffness, damping, rest, A_v, V, Vinv_v, t + 0.5 * h, piece, b, Nb, ws)
         c = E2 * a + Q * (2.0 * Nb - Nw)
-        _remainder(kern, free, driven, table, stiffness, damping, rest, A_v, V, Vinv_v, t + h, piece, c, Nc)
+        _remainder(kern, free, driven, table, stiffness, damping, rest, A_v, V, Vinv_v, t + h, piece, c, Nc, ws)
         w = E * w + f1 * Nw + 2.0 * f2 * (Na + Nb) + f3 * Nc
         W[s + 1] = w
-    _remainder(kern, free, driven, table, stiffness, damping, rest, A_v, V, Vinv_v, t0 + steps * h, piece, w, Nw)
+    _remainder(kern, free, driven, table, stiffness, damping, rest, A_v, V, Vinv_v, t0 + steps * h, piece, w, Nw, ws)
     Nstore[steps] = Nw
     return 0, steps
 
@@ -217,8 +268,9 @@ def modal_setup(system, q_free0: np.ndarray, *, max_condition: float = 1e8) -> M
     nf = f.size
     acc = np.empty(nf)
     km = kernel_model(model)
+    ws = make_stage_workspace(model.n, nf, system.driven.size)
     M0 = free_accelerations(km.arrays(), f, system.driven, table, km.stiffness, km.damping, km.rest,
-                            0.0, 0.0, q_free0, np.zeros(nf), acc)
+                            0.0, 0.0, q_free0, np.zeros(nf), acc, ws).copy()
     M0inv = np.linalg.inv(M0)
     A_v = np.hstack([-M0inv * km.stiffness[f], -M0inv * km.damping[f]])
     A = np.vstack([np.hstack([np.zeros((nf, nf)), np.eye(nf)]), A_v])
