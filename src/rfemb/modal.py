@@ -177,6 +177,43 @@ def _remainder(kern, free, driven, table, stiffness, damping, rest, A_v, V, Vinv
 
 
 @njit(cache=True)
+def sample_partitioned(kern, free, driven, table, stiffness, damping, rest, t, piece, y, loads,
+                       q_out, qd_out, qdd_out, Q_out, force_out, torque_out):
+    """Full q, q', q'', Q = M q'' + F and the Eq. 5 loads at `loads` joints, for samples t (N,).
+
+    piece: (N,) a time inside each sample's smooth piece.  y: (N, 2nf) free states.
+    force_out, torque_out: (N, L, 3), base frame, torque about the joint's location.
+    """
+    n, nf, nd = parent_count(kern), free.size, driven.size
+    ws = make_stage_workspace(n, nf, nd)
+    acc = np.empty(nf)
+    qdd = np.empty(n)
+    for s in range(t.size):
+        free_accelerations(kern, free, driven, table, stiffness, damping, rest, t[s], piece[s], y[s, :nf],
+                           y[s, nf:], acc, ws)
+        q, qd, motion, M, F = ws[1][0], ws[1][1], ws[2], ws[3], ws[4]
+        C1, C2 = ws[0][2][0], ws[0][2][1]
+        for j in range(nd):
+            qdd[driven[j]] = motion[2, j]
+        for j in range(nf):
+            qdd[free[j]] = acc[j]
+        for i in range(n):
+            v = F[i]
+            for j in range(n):
+                v += M[i, j] * qdd[j]
+            Q_out[s, i] = v
+            q_out[s, i], qd_out[s, i], qdd_out[s, i] = q[i], qd[i], qdd[i]
+        for m in range(loads.size):
+            i = loads[m]
+            for c in range(3):
+                f, tq = C1[i, c, n], C2[i, c, n]
+                for j in range(n):
+                    f += C1[i, c, j] * qdd[j]
+                    tq += C2[i, c, j] * qdd[j]
+                force_out[s, m, c], torque_out[s, m, c] = f, tq
+
+
+@njit(cache=True)
 def parent_count(kern):
     """Number of bodies n of a kernel model tuple."""
     return kern[0].size

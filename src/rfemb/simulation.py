@@ -25,6 +25,7 @@ import numpy as np
 from scipy.integrate import solve_ivp
 
 from . import modal
+from .compiled import kernel_model
 from .dynamics import joint_loads
 from .errors import ModelError, SimulationError
 from .kinematics import frame_position
@@ -154,20 +155,37 @@ class SimulationResult:
         times = np.array([a for a, _ in self.segments] + [hi])
         t = np.unique(np.concatenate([np.arange(lo, hi, self.sample_dt), times]))
         y = self.free_state(t)
-        which = self._piece_of(t)
+        pieces = np.array([0.5 * sum(self.segments[s]) for s in self._piece_of(t)])
+        try:
+            out, loads = self._samples_compiled(t, pieces, y)
+        except modal.ModalUnsupported:  # drives without a compiled form
+            out, loads = self._samples_python(t, pieces, y)
+        frames = {name: frame_position(self.model, out["q"], name) for name in self.model.frames}
+        return {"t": t, **out, "loads": loads, "frames": frames}
+
+    def _samples_compiled(self, t, pieces, y):
+        km = kernel_model(self.model)
+        table = modal.drive_table(self.system.drives)
+        n, L = self.model.n, len(self.loads_at)
+        out = {key: np.empty((t.size, n)) for key in ("q", "qd", "qdd", "Q")}
+        force, torque = np.empty((t.size, L, 3)), np.empty((t.size, L, 3))
+        modal.sample_partitioned(km.arrays(), self.free, self.driven, table, km.stiffness, km.damping, km.rest,
+                                 t, pieces, np.ascontiguousarray(y), np.array(self.loads_at, dtype=np.int64),
+                                 out["q"], out["qd"], out["qdd"], out["Q"], force, torque)
+        return out, {j: (force[:, m], torque[:, m]) for m, j in enumerate(self.loads_at)}
+
+    def _samples_python(self, t, pieces, y):
         nf, n = self.free.size, self.model.n
         out = {key: np.empty((t.size, n)) for key in ("q", "qd", "qdd", "Q")}
         loads = {j: (np.empty((t.size, 3)), np.empty((t.size, 3))) for j in self.loads_at}
         for i in range(t.size):
-            piece = 0.5 * sum(self.segments[which[i]])
-            q, qd, qdd, Q = self.system.accelerations(t[i], y[i, :nf], y[i, nf:], piece)
+            q, qd, qdd, Q = self.system.accelerations(t[i], y[i, :nf], y[i, nf:], pieces[i])
             out["q"][i], out["qd"][i], out["qdd"][i], out["Q"][i] = q, qd, qdd, Q
             if self.loads_at:
                 force, torque = joint_loads(self.model, q, qd, qdd, self.loads_at)
                 for m, j in enumerate(self.loads_at):
                     loads[j][0][i], loads[j][1][i] = force[m], torque[m]
-        frames = {name: frame_position(self.model, out["q"], name) for name in self.model.frames}
-        return {"t": t, **out, "loads": loads, "frames": frames}
+        return out, loads
 
     @property
     def t(self) -> np.ndarray:
