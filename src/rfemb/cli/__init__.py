@@ -10,12 +10,12 @@ import sys
 
 from .. import __version__
 from ..errors import ModelError, SimulationError
-from . import simulate
+from . import modes, simulate
 from ._common import InputError, Parser
 
 __all__ = ["main"]
 
-SUBCOMMANDS = (simulate,)
+SUBCOMMANDS = (simulate, modes)
 """Modules with ``register(subparsers)``; each sets ``run(args) -> int`` as default."""
 
 
