@@ -6,13 +6,18 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.signal import find_peaks
 
+from .dynamics import joint_loads
 from .errors import ModelError
-from .kinematics import frame_position
+from .kinematics import frame_position, orientations, positions
 from .modal import LinearResponse
+from .modes import frame_jacobian
+from .partitioned import initial_equilibrium
 from .simulation import SimulationResult
 
-__all__ = ["ResidualVibration", "residual_vibration", "sample_times", "observation_rows", "modal_ranges"]
+__all__ = ["ResidualVibration", "residual_vibration", "sample_times", "observation_rows", "modal_ranges",
+           "VibrationReport", "vibration_report", "peak_driving_torques", "beam_axis", "decay_rate"]
 
 SAMPLE_DT = 1e-4
 """s, spacing of the dense-output samples used by the metrics (DESIGN §3: 1e-4 s or finer)."""
@@ -77,18 +82,13 @@ def residual_vibration(result: SimulationResult, window: tuple[float, float], *,
 def observation_rows(model, q_eq: np.ndarray, free: np.ndarray, frame: str, vertical: int, joints) -> np.ndarray:
     """Linear map (1 + k, 2nf) from a free-state deviation to (tip vertical, joint coordinates).
 
-    The tip row is the frame's vertical Jacobian at the equilibrium `q_eq` (n,) by central
-    differences; the neglected second-order term is ~θ_eq·δθ relative (~1e-5 for the
-    paper's cases).
+    The tip row is the frame's vertical Jacobian at the equilibrium `q_eq` (n,)
+    (:func:`rfemb.modes.frame_jacobian`); the neglected second-order term is ~θ_eq·δθ
+    relative (~1e-5 for the paper's cases).
     """
     nf = free.size
-    step = 1e-7
-    probes = np.repeat(np.asarray(q_eq, dtype=float)[None, :], 2 * nf, axis=0)
-    probes[np.arange(nf), free] += step
-    probes[nf + np.arange(nf), free] -= step
-    p = frame_position(model, probes, frame)
     rows = np.zeros((1 + len(joints), 2 * nf))
-    rows[0, :nf] = (p[:nf, vertical] - p[nf:, vertical]) / (2 * step)
+    rows[0, :nf] = frame_jacobian(model, q_eq, free, frame)[vertical]
     index = {int(j): k for k, j in enumerate(free)}
     for r, j in enumerate(joints, start=1):
         if int(j) not in index:
@@ -143,3 +143,169 @@ def _linear_ranges(result: SimulationResult, response: LinearResponse, window, f
     spans = modal_ranges(amplitudes, response.lam, window[0] - response.t0, window[1] - response.t0)
     tip_final = frame_position(result.model, result.state([window[1]])[0][0], frame)
     return float(spans[0]), {int(j): float(spans[r]) for r, j in enumerate(joints, start=1)}, tip_final
+
+
+@dataclass(frozen=True)
+class VibrationReport:
+    """Residual vibration in a window after the stop, and peak loads over the whole motion.
+
+    Window quantities, from the continuous solution sampled every `dt` (DESIGN §3):
+      window: (t0, t1) s.  tip_equilibrium: (3,) m, the tip at the static equilibrium of
+        the pose at t1 (the final pose once the robot has stopped).
+      tip_ptp, tip_rms: (3,) m, peak-to-peak and RMS about the window mean of tip x, y, z.
+      displacement_ptp, displacement_rms, displacement_max: m, the same and the maximum for
+        the magnitude d(t) = |tip(t) - tip_equilibrium|.
+      joint_ptp, joint_rms: joint index (0-based) -> rad, for the chosen SDE coordinates.
+      decay_rate: 1/s, σ of the envelope a·exp(-σ (t - t0)) fitted to the successive peaks
+        of d(t) (:func:`decay_rate`; nan with fewer than 3 peaks).
+      decay_amplitude: m, that envelope at t0.  decay_peaks: number of peaks fitted.
+    Whole motion (the result's sample grid plus both one-sided limits at every piece end):
+      peak_torques: (k,) N·m (N if prismatic), max |Q_d| of each driven joint.
+      peak_torque_times: (k,) s.
+      peak_bending_moment: N·m, max over time of the gripper torque's component across the
+        beam axis, |a × τ| (τ about the gripper joint, world frame; a from :func:`beam_axis`);
+        nan when no gripper is given.  peak_bending_time: s.
+    """
+
+    window: tuple[float, float]
+    tip_equilibrium: np.ndarray
+    tip_ptp: np.ndarray
+    tip_rms: np.ndarray
+    displacement_ptp: float
+    displacement_rms: float
+    displacement_max: float
+    joint_ptp: dict
+    joint_rms: dict
+    decay_rate: float
+    decay_amplitude: float
+    decay_peaks: int
+    peak_torques: np.ndarray
+    peak_torque_times: np.ndarray
+    peak_bending_moment: float
+    peak_bending_time: float
+
+
+def vibration_report(result: SimulationResult, window: tuple[float, float], *, frame: str = "tip", joints=(),
+                     gripper: int | None = None, dt: float = SAMPLE_DT) -> VibrationReport:
+    """Residual vibration statistics over `window` and peak driving / gripper loads.
+
+    Args:
+      window: (t0, t1) s inside the simulated span, e.g. ``Scenario.window``.
+      frame: the tip frame.  joints: free joint indices (0-based) to report.
+      gripper: joint index holding the beam (``Scenario.gripper_joint``); its loads must
+        have been recorded (`loads_at`). None skips the bending moment.
+      dt: s, sample spacing in the window (≤ 1e-4 s keeps sampled peaks within 1e-5 of the
+        true ones for the paper's first modes).
+    """
+    lo, hi = (float(w) for w in window)
+    t_lo, t_hi = result.t_span
+    if not (t_lo <= lo < hi <= t_hi + 1e-12):
+        raise ModelError(f"window {window} must be an interval inside the simulated span [{t_lo}, {t_hi}] s")
+    free = {int(j) for j in result.free}
+    for j in joints:
+        if int(j) not in free:
+            raise ModelError(f"joint {int(j) + 1} is driven; residual statistics are for free joints")
+    if gripper is not None and gripper not in result.loads_at:
+        raise ModelError(f"the loads of joint {gripper + 1} were not recorded (simulate with loads_at)")
+    t = sample_times(lo, min(hi, t_hi), dt)
+    q, _ = result.state(t)
+    tip = frame_position(result.model, q, frame)
+    q_eq = result.state([t[-1]])[0][0]
+    q_eq[result.free] = initial_equilibrium(result.system, t[-1])
+    tip_eq = frame_position(result.model, q_eq, frame)
+    deviation = tip - tip_eq
+    d = np.linalg.norm(deviation, axis=1)
+    sigma, amplitude, count = decay_rate(t, deviation)
+    peaks, times = peak_driving_torques(result)
+    bending, when = _peak_bending(result, gripper, frame) if gripper is not None else (math.nan, math.nan)
+    return VibrationReport(
+        window=(lo, hi), tip_equilibrium=tip_eq, tip_ptp=np.ptp(tip, axis=0), tip_rms=tip.std(axis=0),
+        displacement_ptp=float(np.ptp(d)), displacement_rms=float(d.std()), displacement_max=float(d.max()),
+        joint_ptp={int(j): float(np.ptp(q[:, j])) for j in joints},
+        joint_rms={int(j): float(q[:, j].std()) for j in joints},
+        decay_rate=sigma, decay_amplitude=amplitude, decay_peaks=count,
+        peak_torques=peaks, peak_torque_times=times, peak_bending_moment=bending, peak_bending_time=when)
+
+
+def decay_rate(t: np.ndarray, deviation: np.ndarray) -> tuple[float, float, int]:
+    """Exponential decay of a vibration from the successive peaks of its magnitude.
+
+    d(t) = |deviation(t)| peaks twice per period of the dominant mode. The half-period
+    comes from the zero crossings of the principal coordinate (the projection on the
+    deviation's main direction); peaks closer than 0.6 half-periods are skipped (ripples of
+    higher modes), and log d_peak = log a - σ (t - t0) is fitted by least squares.
+
+    Args:
+      t: (N,) s, equally spaced.  deviation: (N, r) a vector signal about its equilibrium.
+    Returns:
+      (σ 1/s, a, number of peaks); σ and a are nan when fewer than 3 peaks are found.
+    """
+    d = np.linalg.norm(deviation, axis=1)
+    direction = np.linalg.svd(deviation, full_matrices=False)[2][0]
+    crossings = np.flatnonzero(np.diff(np.signbit(deviation @ direction)))
+    if crossings.size < 3:
+        return math.nan, math.nan, 0
+    half = (t[crossings[-1]] - t[crossings[0]]) / (crossings.size - 1)
+    peaks, _ = find_peaks(d, distance=max(1, int(0.6 * half / (t[1] - t[0]))))
+    peaks = peaks[d[peaks] > 0]
+    if peaks.size < 3:
+        return math.nan, math.nan, int(peaks.size)
+    slope, intercept = np.polyfit(t[peaks] - t[0], np.log(d[peaks]), 1)
+    return float(-slope), float(math.exp(intercept)), int(peaks.size)
+
+
+def _piece_ends(result: SimulationResult):
+    """(time, piece) pairs for both ends of every smooth piece: the one-sided limits."""
+    return [(t, 0.5 * (a + b)) for a, b in result.segments for t in (a, b)]
+
+
+def peak_driving_torques(result: SimulationResult) -> tuple[np.ndarray, np.ndarray]:
+    """Max |Q_d| (k,) N·m (N) of each driven joint over the whole motion, and when (k,) s.
+
+    On the result's sample grid (`sample_dt`) plus both one-sided limits at every piece end
+    (q''_d jumps there, and so do the torques).
+    """
+    t, Q = [result.t], [result.driving_torques]
+    nf = result.free.size
+    for time_, piece in _piece_ends(result):
+        y = result.free_state([time_])[0]
+        Q.append(result.system.accelerations(time_, y[:nf], y[nf:], piece)[3][None, result.driven])
+        t.append([time_])
+    t, Q = np.concatenate(t), np.abs(np.concatenate(Q))
+    worst = Q.argmax(axis=0)
+    return Q[worst, np.arange(Q.shape[1])], t[worst]
+
+
+def beam_axis(model, gripper: int, frame: str) -> np.ndarray:
+    """(3,) unit beam direction in the gripper body's frame.
+
+    The beam is straight at q = 0, where every body frame is parallel to the base: the
+    direction from the first joint beyond the gripper (the first SDE) to the tip frame.
+    """
+    beyond = np.flatnonzero(model.ancestors[:, gripper])
+    beyond = beyond[beyond != gripper]
+    if beyond.size == 0:
+        raise ModelError(f"joint {gripper + 1} holds no beam: no joint beyond it")
+    zero = np.zeros(model.n)
+    T, T_parent = orientations(model, zero)
+    start = positions(model, zero, T, T_parent)[0][beyond.min()]
+    d = frame_position(model, zero, frame) - start
+    return d / np.linalg.norm(d)
+
+
+def _peak_bending(result: SimulationResult, gripper: int, frame: str) -> tuple[float, float]:
+    """Peak |a × τ| N·m at the gripper joint and its time, on the grid plus piece ends."""
+    axis = beam_axis(result.model, gripper, frame)
+    q, torque, t = [result.q], [result.loads[gripper][1]], [result.t]
+    nf = result.free.size
+    for time_, piece in _piece_ends(result):
+        y = result.free_state([time_])[0]
+        qi, qdi, qddi, _ = result.system.accelerations(time_, y[:nf], y[nf:], piece)
+        q.append(qi[None])
+        torque.append(joint_loads(result.model, qi, qdi, qddi, [gripper])[1])
+        t.append([time_])
+    q, torque, t = np.concatenate(q), np.concatenate(torque), np.concatenate(t)
+    a = orientations(result.model, q)[0][:, gripper] @ axis
+    moment = np.linalg.norm(np.cross(a, torque), axis=1)
+    k = int(moment.argmax())
+    return float(moment[k]), float(t[k])

@@ -3,20 +3,18 @@
 from __future__ import annotations
 
 import json
-import os
-import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
 
 from .. import __version__
-from ..metrics import residual_vibration
+from ..metrics import VibrationReport, residual_vibration, vibration_report
 from ..modes import linearize, natural_modes
 from ..partitioned import PartitionedSystem
 from ..scenarios import SCENARIOS, Scenario
 from ..simulation import METHODS, SimulationResult
-from ._common import InputError, finite, scenario_defaults
+from ._common import InputError, atomic_write, check_output, finite, scenario_defaults
 
 def register(sub) -> None:
     """Add the `simulate` subcommand to the subparsers `sub`."""
@@ -43,15 +41,37 @@ def _scenario(args) -> Scenario:
     for flag, value in (("--rtol", args.rtol), ("--atol", args.atol)):
         if value <= 0:
             raise InputError(f"{flag} must be > 0, got {value}")
-    if args.out is not None and args.out.parent != Path("") and not args.out.parent.is_dir():
-        raise InputError(f"--out: directory {str(args.out.parent)!r} does not exist")
+    check_output("--out", args.out)
     return SCENARIOS[args.scenario](braking, damping, t_end=args.t_end)
 
 
-def _first_period(scenario: Scenario) -> float:
-    """s, period of the lowest beam mode at the final (stopped) pose."""
+def _first_mode(scenario: Scenario) -> tuple[float, float]:
+    """(period s, decay rate ζω 1/s) of the lowest beam mode at the final (stopped) pose."""
     system = PartitionedSystem(scenario.model, scenario.drives)
-    return float(natural_modes(linearize(system, scenario.t_stop)).periods_s[0])
+    modes = natural_modes(linearize(system, scenario.t_stop))
+    return float(modes.periods_s[0]), float(modes.damping_ratios[0] * 2 * np.pi * modes.frequencies_hz[0])
+
+
+def _report_keys(report: VibrationReport, driven, modal_decay: float) -> dict:
+    """The extra `--json` keys of the vibration report (mm, mrad, N·m, s)."""
+    xyz = ("x", "y", "z")
+    return {
+        "tip_equilibrium_m": report.tip_equilibrium.tolist(),
+        "residual_tip_ptp_mm": dict(zip(xyz, (report.tip_ptp * 1e3).tolist())),
+        "residual_tip_rms_mm": dict(zip(xyz, (report.tip_rms * 1e3).tolist())),
+        "residual_tip_displacement_ptp_mm": report.displacement_ptp * 1e3,
+        "residual_tip_displacement_rms_mm": report.displacement_rms * 1e3,
+        "residual_tip_displacement_max_mm": report.displacement_max * 1e3,
+        "residual_joint_rms_mrad": {str(j + 1): v * 1e3 for j, v in report.joint_rms.items()},
+        "decay_rate_per_s": report.decay_rate,
+        "decay_amplitude_mm": report.decay_amplitude * 1e3,
+        "decay_peaks": report.decay_peaks,
+        "modal_decay_rate_per_s": modal_decay,
+        "peak_driving_torque_Nm": {str(j + 1): float(v) for j, v in zip(driven, report.peak_torques)},
+        "peak_driving_torque_time_s": {str(j + 1): float(v) for j, v in zip(driven, report.peak_torque_times)},
+        "peak_bending_moment_Nm": report.peak_bending_moment,
+        "peak_bending_moment_time_s": report.peak_bending_time,
+    }
 
 
 def _write_csv(path: Path, scenario: Scenario, result: SimulationResult, metadata: dict) -> None:
@@ -59,24 +79,18 @@ def _write_csv(path: Path, scenario: Scenario, result: SimulationResult, metadat
     n = scenario.model.n
     header = ["t"] + [f"q{i + 1}" for i in range(n)] + ["tip_x", "tip_y", "tip_z"]
     table = np.column_stack([result.t, result.q, result.frames[scenario.tip_frame]])
-    fd, tmp = tempfile.mkstemp(dir=path.parent if str(path.parent) else ".", prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w") as fh:
-            for key, value in metadata.items():
-                fh.write(f"# {key}: {json.dumps(value)}\n")
-            np.savetxt(fh, table, delimiter=",", header=",".join(header), comments="", fmt="%.12g")
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    with atomic_write(path) as fh:
+        for key, value in metadata.items():
+            fh.write(f"# {key}: {json.dumps(value)}\n")
+        np.savetxt(fh, table, delimiter=",", header=",".join(header), comments="", fmt="%.12g")
 
 
 def run(args) -> int:
     """Run `rfemb simulate`; returns the exit status."""
     start = time.perf_counter()
     scenario = _scenario(args)
+    period, modal_decay = _first_mode(scenario)
     if args.t_end is not None:
-        period = _first_period(scenario)
         need = scenario.t_stop + 0.05 + period
         if args.t_end < need:
             raise InputError(
@@ -85,8 +99,10 @@ def run(args) -> int:
     result = scenario.simulate(method=args.method, rtol=args.rtol, atol=args.atol)
     residual = residual_vibration(result, scenario.window, frame=scenario.tip_frame, vertical=scenario.vertical,
                                   joints=scenario.residual_joints)
-    wall = time.perf_counter() - start
+    report = vibration_report(result, scenario.window, frame=scenario.tip_frame, joints=scenario.residual_joints,
+                              gripper=scenario.gripper_joint)
     grip_force, grip_torque = result.loads[scenario.gripper_joint]
+    wall = time.perf_counter() - start
     summary = {
         "scenario": scenario.name,
         "braking_time": scenario.braking_time,
@@ -98,8 +114,7 @@ def run(args) -> int:
         "residual_joint_range_mrad": {str(j + 1): v * 1e3 for j, v in residual.joint_range.items()},
         "residual_window_s": list(residual.window),
         "tip_final_m": residual.tip_final.tolist(),
-        "peak_driving_torque_Nm": {str(j + 1): float(np.abs(result.driving_torques[:, k]).max())
-                                   for k, j in enumerate(result.driven)},
+        **_report_keys(report, result.driven, modal_decay),
         "peak_gripper_force_N": float(np.linalg.norm(grip_force, axis=1).max()),
         "peak_gripper_torque_Nm": float(np.linalg.norm(grip_torque, axis=1).max()),
         "n_coordinates": scenario.model.n,
