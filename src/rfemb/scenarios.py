@@ -15,13 +15,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .beams import add_beam, beam_from_elements
+from .beams import AttachedBeam, add_beam, beam_from_elements, beam_from_physics
 from .drives import Braking, Locked, braking_profile
 from .errors import ModelError
 from .model import Model, TreeBuilder, axis_symmetric_inertia
 from .simulation import SimulationResult, simulate
 
-__all__ = ["Scenario", "planar", "spatial", "SCENARIOS"]
+__all__ = ["Scenario", "planar", "spatial", "SCENARIOS", "PLANAR_BEAM"]
 
 SPEEDS = (math.pi / 4.0, math.pi / 4.0, math.pi / 2.0)
 """Phase-A speeds of joints 1, 2, 3, rad/s."""
@@ -31,6 +31,12 @@ SETTLE = 1.5
 
 WINDOW_DELAY = 0.05
 """s after the stop before the residual-vibration window opens."""
+
+PLANAR_BEAM = {"length": 1.0, "diameter": 0.02, "EI": 1586.5, "mass_per_length": 3.15, "sections": 10,
+               "G_over_E": 1.0 / 2.6}
+"""The planar beam's physics as the printed element data imply it (DESIGN §3): EI = k·Δ =
+1.5865e4 N·m/rad · 0.1 m, ρA = 0.315 kg / 0.1 m, d = 0.02 m, and G = E/2.6 (ν = 0.3);
+used when :func:`planar` builds the beam from physics."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -45,6 +51,8 @@ class Scenario:
       residual_joints: 0-based SDE joints whose residual range is reported (paper: 4; 6, 7).
       tip_frame: name of the beam-tip frame.  gripper_joint: 0-based joint holding the beam.
       equivalent_time: T_eq, s (each braked joint moves w·T_eq in total).
+      rfe: "modified" or "classical" (the beam's RFE method).  beam: where the beam's SDE
+        joints are (:class:`rfemb.beams.AttachedBeam`).
     """
 
     name: str
@@ -60,6 +68,8 @@ class Scenario:
     tip_frame: str
     gripper_joint: int
     equivalent_time: float
+    rfe: str = "modified"
+    beam: AttachedBeam | None = None
 
     def with_braking(self, braking_time: float, *, t_end: float | None = None) -> Scenario:
         """The same model and robot with another braking length Δt_b (no model rebuild)."""
@@ -105,7 +115,8 @@ def _rod(mass, length, direction, lengthwise=None, perpendicular=None, radius=0.
     return axis_symmetric_inertia(perp, axial, direction)
 
 
-def planar(braking_time: float = 0.509, damping: float = 1.0, *, t_end: float | None = None) -> Scenario:
+def planar(braking_time: float = 0.509, damping: float = 1.0, *, t_end: float | None = None,
+           rfe: str = "modified", sections: int | None = None, inertia: str | None = None) -> Scenario:
     """The paper's planar RRR robot with a 1 m elastic beam (paper section 4, DESIGN §3).
 
     * Vertical plane, gravity 9.81 m/s² along -y; all joints revolute about +z (CCW > 0).
@@ -123,11 +134,40 @@ def planar(braking_time: float = 0.509, damping: float = 1.0, *, t_end: float | 
       (k = EI/Δ); a steel beam built from physics would have its first mode near 14.2 Hz
       rather than 12.6 Hz. The scenario uses the printed data.
 
+    Beam from physics (`sections` or `inertia` given, or ``rfe="classical"``): the beam of
+    :data:`PLANAR_BEAM` (EI = 1586.5 N·m², ρA = 3.15 kg/m, d = 0.02 m, so E = EI/I ≈
+    2.02e11 Pa and ρ ≈ 10,027 kg/m³; G = E/2.6, κ = 0.886) cut into `sections` sections
+    (default 10) by :func:`rfemb.beams.beam_from_physics`. The SDE damping is scaled with
+    the section count, c_SDE = `damping`·sections/10: Kelvin-Voigt material damping gives
+    c_SDE = η·I/Δ, proportional to 1/Δ like k = EI/Δ, so c/k (the loss time) stays the
+    paper's, and `damping` keeps meaning the paper's c of a 0.1 m section.
+
+    * ``rfe="modified"`` (default): planar variant, one bending joint per SDE; thin-rod
+      inertia (the printed values; with `sections` = 10 the printed data to round-off).
+    * ``rfe="classical"``: classical RFE, every SDE six joints (axial, shear in the plane
+      and across it, torsion, bending about z (in the plane) and about the beam's second
+      bending axis x × z = -y), stiffnesses EA/Δ, κGA/Δ, κGA/Δ, GJ/Δ, EI/Δ, EI/Δ;
+      the axial, shear and torsion DOFs damped with the bending SDE's loss time c/k
+      (stiffness-proportional); "solid" inertia (torsion needs the lengthwise moment
+      m·r²/2; it also adds m·r²/4 to the bending moments). 3 + 6·sections coordinates
+      (63 for 10 sections); the reported residual joint is SDE 1's in-plane bending.
+
     Args:
-      braking_time: Δt_b, s, 0 < Δt_b ≤ 2 s.  damping: c of every SDE, N·m·s/rad, ≥ 0.
+      braking_time: Δt_b, s, 0 < Δt_b ≤ 2 s.  damping: c of every SDE, N·m·s/rad, ≥ 0
+        (of a 0.1 m section when the beam is built from physics, see above).
       t_end: s, default t_bf + 1.5 s.
+      rfe: "modified" or "classical".
+      sections: None (the printed 10-element data; 10 for "classical") or the number of
+        sections of the beam built from physics.
+      inertia: RFE inertia of a beam from physics, "thin-rod" or "solid"; default
+        "thin-rod" (modified), "solid" (classical, which refuses "thin-rod").
     """
     c = _check("damping", damping, strict=False)
+    if rfe not in ("modified", "classical"):
+        raise ModelError(f"`rfe` must be 'modified' or 'classical', got {rfe!r}")
+    if sections is not None and (not isinstance(sections, (int, np.integer)) or isinstance(sections, bool)
+                                 or sections < 1):
+        raise ModelError(f"`sections` must be None or an integer ≥ 1, got {sections!r}")
     profile, t_brake, t_stop, end = _timing(braking_time, 1.0, t_end)
     b = TreeBuilder(gravity=(0.0, -9.81, 0.0))
     j1 = b.revolute("joint1", parent=None, axis="z")
@@ -135,15 +175,32 @@ def planar(braking_time: float = 0.509, damping: float = 1.0, *, t_end: float | 
     j2 = b.revolute("joint2", parent=j1, axis="z", origin=(0.0, 0.2, 0.0))
     b.add_mass(j2, mass=0.95, com=(0.0, 0.15, 0.0), inertia=_rod(0.95, 0.3, "y", perpendicular=0.001781))
     j3 = b.revolute("joint3", parent=j2, axis="z", origin=(0.0, 0.3, 0.0))
-    half = np.isin(np.arange(11), [0, 10])  # RFE_0 and RFE_10 are half elements
-    masses = np.where(half, 0.1575, 0.315)
-    perp = np.where(half, 3.28125e-5, 0.0002625)
-    beam = beam_from_elements(length=1.0, sde_positions=0.05 + 0.1 * np.arange(10), masses=masses,
-                              perpendicular=perp, axial=masses * 0.01**2 / 2.0, stiffness=1.5865e4, damping=c)
-    attached = add_beam(b, beam, parent=j3, axis="x", bending_axis="z", variant="planar", root="merge")
+    if sections is None and inertia is None and rfe == "modified":
+        half = np.isin(np.arange(11), [0, 10])  # RFE_0 and RFE_10 are half elements
+        masses = np.where(half, 0.1575, 0.315)
+        perp = np.where(half, 3.28125e-5, 0.0002625)
+        beam = beam_from_elements(length=1.0, sde_positions=0.05 + 0.1 * np.arange(10), masses=masses,
+                                  perpendicular=perp, axial=masses * 0.01**2 / 2.0, stiffness=1.5865e4, damping=c)
+    else:
+        beam = _planar_beam(PLANAR_BEAM["sections"] if sections is None else int(sections), c,
+                            inertia=inertia or ("solid" if rfe == "classical" else "thin-rod"))
+    variant = "classical" if rfe == "classical" else "planar"
+    attached = add_beam(b, beam, parent=j3, axis="x", bending_axis="z", variant=variant, root="merge")
     model = b.compile()
     return Scenario("planar", model, dict(zip((j1, j2, j3), profile)), float(braking_time), c, t_brake,
-                    t_stop, end, 1, (int(attached.sde_joints[0, 0]),), attached.tip_frame, j3, 1.0)
+                    t_stop, end, 1, (int(attached.joints_of("bend1")[0]),), attached.tip_frame, j3, 1.0,
+                    rfe=rfe, beam=attached)
+
+
+def _planar_beam(sections: int, damping: float, *, inertia: str):
+    """The planar beam of :data:`PLANAR_BEAM` from physics, c scaled by sections/10."""
+    p = PLANAR_BEAM
+    d = p["diameter"]
+    second_moment = math.pi * d**4 / 64.0
+    E = p["EI"] / second_moment
+    density = p["mass_per_length"] / (math.pi * d**2 / 4.0)
+    return beam_from_physics(p["length"], sections, E=E, density=density, diameter=d, G=E * p["G_over_E"],
+                             damping=damping * sections / p["sections"], inertia=inertia)
 
 
 def spatial(braking_time: float = 2.0, damping: float = 10.0, *, t_end: float | None = None) -> Scenario:
@@ -201,7 +258,7 @@ def spatial(braking_time: float = 2.0, damping: float = 10.0, *, t_end: float | 
     drives = dict(zip((j1, j2, j3), profile)) | {j4: Locked(0.0), j5: Locked(0.0)}
     sde1 = attached.sde_joints[0]
     return Scenario("spatial", model, drives, float(braking_time), c, t_brake, t_stop, end, 2,
-                    (int(sde1[0]), int(sde1[1])), attached.tip_frame, j5, 2.0)
+                    (int(sde1[0]), int(sde1[1])), attached.tip_frame, j5, 2.0, beam=attached)
 
 
 SCENARIOS = {"planar": planar, "spatial": spatial}
