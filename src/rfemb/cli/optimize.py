@@ -1,0 +1,107 @@
+"""`rfemb optimize SCENARIO`: the braking length that minimises the residual vibration (DESIGN §4)."""
+
+from __future__ import annotations
+
+import json
+
+from ..drives import Braking
+from ..optimize import BrakingOptimum, optimize_braking
+from ..partitioned import PartitionedSystem
+from ..scenarios import SCENARIOS, Scenario
+from ._common import InputError, finite, scenario_defaults
+
+
+def register(sub) -> None:
+    """Add the `optimize` subcommand to the subparsers `sub`."""
+    p = sub.add_parser("optimize", help="the braking length that leaves the least residual vibration")
+    p.add_argument("scenario", help="planar or spatial")
+    p.add_argument("--damping", type=finite("--damping"), metavar="C",
+                   help="SDE damping, N·m·s/rad (default: planar 1, spatial 10)")
+    where = p.add_mutually_exclusive_group()
+    where.add_argument("--near", type=finite("--near"), metavar="S",
+                       help="the braking length asked about (baseline; default: planar 0.509, spatial 2.0)")
+    where.add_argument("--range", type=finite("--range"), nargs=2, metavar=("A", "B"),
+                       help="search only braking lengths in [A, B] s")
+    p.add_argument("--objective", default="tip", metavar="tip|joint:N",
+                   help="tip: residual tip range (default); joint:N: residual range of SDE joint N")
+    p.add_argument("--max-decel", type=finite("--max-decel"), metavar="A",
+                   help="largest deceleration of any driven joint, rad/s² (Δt_b ≥ max|w_i|/A)")
+    p.add_argument("--max-torque", type=finite("--max-torque"), metavar="T",
+                   help="largest peak driving torque of any driven joint, N·m (checked by simulation)")
+    p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+    p.set_defaults(run=run)
+
+
+def _joint(text: str, scenario: Scenario) -> int | None:
+    """0-based joint of `--objective joint:N` (None for tip), validated as a free SDE joint."""
+    if text == "tip":
+        return None
+    free = PartitionedSystem(scenario.model, scenario.drives).free
+    name, _, number = text.partition(":")
+    if name != "joint" or not number.isdigit() or int(number) - 1 not in set(free.tolist()):
+        raise InputError(f"--objective must be 'tip' or 'joint:N' with N a free SDE joint "
+                         f"({free[0] + 1}..{free[-1] + 1}), got {text!r}")
+    return int(number) - 1
+
+
+def _check(args, longest: float) -> None:
+    for flag, value in (("--max-decel", args.max_decel), ("--max-torque", args.max_torque)):
+        if value is not None and value <= 0:
+            raise InputError(f"{flag} must be > 0, got {value}")
+    if args.near is not None and not 0 < args.near <= longest:
+        raise InputError(f"--near must be in (0, {longest:g}] s (0 < Δt_b ≤ 2·T_eq), got {args.near}")
+    if args.range is not None and not 0 < args.range[0] < args.range[1] <= longest:
+        raise InputError(f"--range A B must satisfy 0 < A < B ≤ {longest:g} s, got {args.range[0]} {args.range[1]}")
+
+
+def _summary(opt: BrakingOptimum, scenario: Scenario, args) -> dict:
+    d = opt.diagnosis
+    speeds = [abs(dr.speed) for dr in scenario.drives.values() if isinstance(dr, Braking)]
+    unit = "mm" if opt.objective == "tip" else "mrad"
+    return {
+        "scenario": scenario.name, "damping": scenario.damping, "objective": opt.objective, "objective_unit": unit,
+        "braking_time": opt.braking_time, "residual_tip_range_mm": opt.tip_range * 1e3,
+        "objective_value": opt.value * 1e3,
+        "estimate_s": opt.estimate, "mode_number": opt.mode_number, "period_s": opt.period,
+        "estimate_residual_tip_range_mm": opt.estimate_tip_range * 1e3, "estimate_objective_value": opt.estimate_value * 1e3,
+        "offset_from_estimate_ms": (opt.braking_time - opt.estimate) * 1e3,
+        "baseline_braking_time": opt.baseline, "baseline_residual_tip_range_mm": opt.baseline_tip_range * 1e3,
+        "baseline_objective_value": opt.baseline_value * 1e3,
+        "reduction_factor": opt.reduction_factor,
+        "bounds_s": list(opt.bounds), "at_bound": opt.at_bound,
+        "max_decel": args.max_decel, "max_torque": args.max_torque,
+        "peak_deceleration_rad_s2": max(speeds) / opt.braking_time,
+        "peak_driving_torque_Nm": opt.peak_torque,
+        "linear_optimum_s": d.linear_optimum, "linear_objective_value": d.linear_value * 1e3,
+        "damping_ratio": d.damping_ratio, "decay_during_braking": d.decay_during_braking,
+        "frequency_start_hz": d.frequency_start_hz, "frequency_stop_hz": d.frequency_stop_hz,
+        "speed_deflection_mm": d.speed_deflection * 1e3, "decel_deflection_mm": d.decel_deflection * 1e3,
+        "explanation": opt.explanation,
+        "n_simulations": opt.n_simulations, "wall_time_s": opt.wall_time_s,
+    }
+
+
+def run(args) -> int:
+    """Run `rfemb optimize`; returns the exit status."""
+    braking, damping = scenario_defaults(args)
+    scenario = SCENARIOS[args.scenario](braking, damping)
+    _check(args, 2.0 * scenario.equivalent_time)
+    joint = _joint(args.objective, scenario)
+    opt = optimize_braking(scenario, near=args.near, bounds=None if args.range is None else tuple(args.range),
+                           joint=joint, max_decel=args.max_decel, max_torque=args.max_torque)
+    summary = _summary(opt, scenario, args)
+    if args.json:
+        print(json.dumps(summary))
+        return 0
+    unit = summary["objective_unit"]
+    print(f"{scenario.name}, c = {scenario.damping:g} N·m·s/rad, objective {opt.objective}")
+    print(f"optimum   Δt_b = {opt.braking_time:.6f} s: {summary['objective_value']:.4g} {unit}")
+    print(f"estimate  {opt.mode_number}·T₁ = {opt.estimate:.6f} s: {summary['estimate_objective_value']:.4g} {unit} "
+          f"({summary['offset_from_estimate_ms']:+.3f} ms to the optimum)")
+    print(f"baseline  Δt_b = {opt.baseline:.6f} s: {summary['baseline_objective_value']:.4g} {unit}; "
+          f"reduction factor {opt.reduction_factor:.3g}")
+    if opt.peak_torque is not None:
+        print(f"peak driving torque at the optimum {opt.peak_torque:.4g} N·m (limit {args.max_torque:g})")
+    print(opt.explanation)
+    print(f"{opt.n_simulations} simulations in {opt.wall_time_s:.2f} s")
+    return 0

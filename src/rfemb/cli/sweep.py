@@ -1,0 +1,276 @@
+"""`rfemb sweep SCENARIO`: residual vibration over a range of braking lengths (DESIGN §4).
+
+The braking lengths are cut into chunks of `CHUNK` consecutive cases; each chunk is one
+batched :func:`rfemb.sweep.braking_sweep` (shared phase A and phase C), and `--jobs N`
+runs N chunks at a time in worker processes. The chunks do not depend on N, so every N
+gives the same numbers, bit for bit. CSV rows are appended (and flushed) in Δt_b order as
+soon as their chunk and every earlier one have finished.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures
+import json
+import math
+import multiprocessing
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from .. import __version__
+from ..modes import linearize, natural_modes
+from ..partitioned import PartitionedSystem
+from ..scenarios import SCENARIOS, Scenario
+from ..sweep import SweepResult, braking_sweep
+from ._common import InputError, atomic_write, check_output, finite, positive_int, scenario_defaults
+
+CHUNK = 20
+"""Cases per chunk: the unit of parallel work and of CSV output."""
+
+MAX_CASES = 100_000
+"""Largest sweep accepted (a typo in --step should not start a week-long run)."""
+
+MAX_LABELS = 12
+"""Most local minima labelled on the plot (the deepest ones)."""
+
+
+def register(sub) -> None:
+    """Add the `sweep` subcommand to the subparsers `sub`."""
+    p = sub.add_parser("sweep", help="residual vibration for a range of braking lengths")
+    p.add_argument("scenario", help="planar or spatial")
+    p.add_argument("--from", dest="start", type=finite("--from"), required=True, metavar="A",
+                   help="shortest braking length, s")
+    p.add_argument("--to", dest="stop", type=finite("--to"), required=True, metavar="B", help="longest braking length, s")
+    grid = p.add_mutually_exclusive_group(required=True)
+    grid.add_argument("--step", type=finite("--step"), metavar="S", help="spacing, s (A, A+S, ... ≤ B)")
+    grid.add_argument("--num", type=int, metavar="N", help="N equally spaced lengths, both ends included")
+    p.add_argument("--damping", type=finite("--damping"), metavar="C",
+                   help="SDE damping, N·m·s/rad (default: planar 1, spatial 10)")
+    p.add_argument("--jobs", type=positive_int("--jobs"), default=1, metavar="N",
+                   help="worker processes (default 1; the numbers do not depend on it)")
+    p.add_argument("--out", type=Path, metavar="FILE.csv", help="write one row per case as the sweep runs")
+    p.add_argument("--plot", type=Path, metavar="FILE.png", help="plot the residual tip range (needs matplotlib)")
+    p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+    p.set_defaults(run=run)
+
+
+def braking_lengths(start: float, stop: float, *, step: float | None, num: int | None, longest: float) -> np.ndarray:
+    """The sweep's braking lengths (N,) s, validated against (0, longest]."""
+    if not start < stop:
+        raise InputError(f"--from must be < --to, got {start} and {stop}")
+    if start <= 0 or stop > longest:
+        raise InputError(f"braking lengths must lie in (0, {longest:g}] s (0 < Δt_b ≤ 2·T_eq), got {start}..{stop}")
+    if step is not None:
+        if step <= 0:
+            raise InputError(f"--step must be > 0, got {step}")
+        count = math.floor((stop - start) / step * (1 + 1e-12)) + 1
+    else:
+        if num < 2:
+            raise InputError(f"--num must be ≥ 2, got {num}")
+        count = num
+    if count > MAX_CASES:
+        raise InputError(f"the sweep would have {count} cases; at most {MAX_CASES}")
+    if step is not None:
+        return start + step * np.arange(count)
+    return np.linspace(start, stop, count)
+
+
+def _chunk(name: str, damping: float, times: np.ndarray) -> SweepResult:
+    """One chunk, in a worker or in-process (the scenario is rebuilt: cheap, nothing to pickle)."""
+    scenario = SCENARIOS[name](float(times[0]), damping)
+    return braking_sweep(scenario, times)
+
+
+class _Progress:
+    """A progress bar on stderr, shown only when stderr is a terminal."""
+
+    def __init__(self, total: int):
+        self.total, self.stream, self.start = total, sys.stderr, time.perf_counter()
+        self.on = self.stream.isatty()
+
+    def update(self, done: int) -> None:
+        if self.on:
+            bar = "#" * round(30 * done / self.total)
+            self.stream.write(f"\rsweep [{bar:<30}] {done}/{self.total} cases, {time.perf_counter() - self.start:.1f} s")
+            self.stream.flush()
+
+    def close(self) -> None:
+        if self.on:
+            self.stream.write("\n")
+
+
+class _Rows:
+    """CSV rows appended in case order as chunks arrive (metadata lines, header first)."""
+
+    def __init__(self, path: Path | None, metadata: dict, joints):
+        self.fh = None if path is None else open(path, "w")
+        self.pending, self.next = {}, 0
+        if self.fh:
+            for key, value in metadata.items():
+                self.fh.write(f"# {key}: {json.dumps(value)}\n")
+            columns = ["braking_time", "residual_tip_range_mm"] + [f"residual_joint_range_mrad_{j + 1}" for j in joints]
+            self.fh.write(",".join(columns + ["method"]) + "\n")
+            self.fh.flush()
+
+    def add(self, index: int, result: SweepResult) -> None:
+        self.pending[index] = result
+        while self.next in self.pending:
+            res = self.pending.pop(self.next)
+            if self.fh:
+                for b, tip, joint, method in zip(res.braking_times, res.tip_range, res.joint_range, res.methods):
+                    values = [f"{b:.12g}", f"{tip * 1e3:.12g}"] + [f"{v * 1e3:.12g}" for v in joint]
+                    self.fh.write(",".join(values + [method]) + "\n")
+                self.fh.flush()
+            self.next += 1
+
+    def close(self) -> None:
+        if self.fh:
+            self.fh.close()
+
+
+def run_chunks(name: str, damping: float, times: np.ndarray, jobs: int, on_chunk) -> list[SweepResult]:
+    """All chunks of the sweep, `jobs` at a time; `on_chunk(index, result)` as each finishes."""
+    chunks = [times[i:i + CHUNK] for i in range(0, times.size, CHUNK)]
+    results = [None] * len(chunks)
+    if jobs == 1:
+        for i, chunk in enumerate(chunks):
+            results[i] = _chunk(name, damping, chunk)
+            on_chunk(i, results[i])
+        return results
+    methods = multiprocessing.get_all_start_methods()
+    context = multiprocessing.get_context("fork" if "fork" in methods else None)
+    with concurrent.futures.ProcessPoolExecutor(max_workers=min(jobs, len(chunks)), mp_context=context) as pool:
+        futures = {pool.submit(_chunk, name, damping, chunk): i for i, chunk in enumerate(chunks)}
+        for future in concurrent.futures.as_completed(futures):
+            i = futures[future]
+            results[i] = future.result()
+            on_chunk(i, results[i])
+    return results
+
+
+def local_minima(values: np.ndarray) -> np.ndarray:
+    """Indices of the interior points below their left and not above their right neighbour."""
+    v = np.asarray(values)
+    inner = np.flatnonzero((v[1:-1] < v[:-2]) & (v[1:-1] <= v[2:])) + 1
+    return inner
+
+
+def _matplotlib_formats() -> set:
+    """File formats the Agg canvas writes; InputError if matplotlib is missing."""
+    try:
+        from matplotlib.backends.backend_agg import FigureCanvasAgg
+        from matplotlib.figure import Figure
+    except ImportError:
+        raise InputError("--plot needs matplotlib: pip install 'rfemb[plot]'") from None
+    return set(FigureCanvasAgg(Figure()).get_supported_filetypes())
+
+
+def plot_sweep(path: Path, braking_times, tip_range_mm, period: float, title: str) -> None:
+    """Residual tip range (log scale) against Δt_b, n·T₁ marked, local minima labelled.
+
+    Args:
+      path: image file (format from the suffix, default png), written atomically.
+      braking_times: (N,) s.  tip_range_mm: (N,) mm.  period: T₁, s.  title: plot title.
+    """
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+    from matplotlib.ticker import FuncFormatter
+
+    b, r = np.asarray(braking_times), np.asarray(tip_range_mm)
+    fig = Figure(figsize=(9, 5), layout="constrained")
+    FigureCanvasAgg(fig)
+    ax = fig.add_subplot()
+    ax.semilogy(b, r, "-", color="C0", lw=1.2, label="residual tip range")
+    for n in range(math.ceil(b[0] / period), math.floor(b[-1] / period) + 1):
+        ax.axvline(n * period, color="C3", ls="--", lw=0.8, label="n·T₁ (modal estimate)" if n == math.ceil(b[0] / period) else None)
+        ax.annotate(f"{n}T₁", (n * period, 1.0), xycoords=("data", "axes fraction"), ha="center", va="bottom",
+                    fontsize=8, color="C3")
+    minima = local_minima(r)
+    deepest = minima[np.argsort(r[minima])[:MAX_LABELS]]
+    ax.plot(b[minima], r[minima], "o", color="C1", ms=4, label="local minima")
+    for i in deepest:
+        ax.annotate(f"{b[i]:.4f} s\n{r[i]:.3g} mm", (b[i], r[i]), textcoords="offset points", xytext=(0, -26),
+                    ha="center", fontsize=7, color="C1")
+    ax.set_ylim(r.min() / 4, r.max() * 1.5)  # room for the labels under the minima
+    plain = FuncFormatter(lambda v, _: f"{v:g}")
+    ax.yaxis.set_major_formatter(plain)
+    ax.yaxis.set_minor_formatter(plain)
+    ax.tick_params(axis="y", which="minor", labelsize=7)
+    ax.set_xlabel("braking length Δt_b (s)")
+    ax.set_ylabel("residual tip range (mm)")
+    ax.set_title(title, pad=14)
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(loc="upper right", fontsize=8)
+    fmt = path.suffix[1:].lower() or "png"
+    with atomic_write(path, "wb") as fh:
+        fig.savefig(fh, format=fmt, dpi=150)
+
+
+def _first_period(scenario: Scenario) -> float:
+    system = PartitionedSystem(scenario.model, scenario.drives)
+    return float(natural_modes(linearize(system, scenario.t_stop)).periods_s[0])
+
+
+def run(args) -> int:
+    """Run `rfemb sweep`; returns the exit status."""
+    start = time.perf_counter()
+    braking, damping = scenario_defaults(args)
+    scenario = SCENARIOS[args.scenario](braking, damping)
+    times = braking_lengths(args.start, args.stop, step=args.step, num=args.num,
+                            longest=2.0 * scenario.equivalent_time)
+    check_output("--out", args.out)
+    check_output("--plot", args.plot)
+    if args.plot is not None and (args.plot.suffix[1:].lower() or "png") not in _matplotlib_formats():
+        raise InputError(f"--plot: unknown image format {args.plot.suffix!r}; use .png, .pdf or .svg")
+    period = _first_period(scenario)
+    joints = scenario.residual_joints
+    metadata = {"rfemb": __version__, "scenario": scenario.name, "damping": scenario.damping,
+                "from": args.start, "to": args.stop, "n_cases": int(times.size), "first_period_s": period}
+    rows, progress, done = _Rows(args.out, metadata, joints), _Progress(times.size), [0]
+
+    def on_chunk(index, result):
+        rows.add(index, result)
+        done[0] += result.braking_times.size
+        progress.update(done[0])
+
+    try:
+        results = run_chunks(scenario.name, scenario.damping, times, args.jobs, on_chunk)
+    finally:
+        rows.close()
+        progress.close()
+    tip = np.concatenate([r.tip_range for r in results]) * 1e3
+    joint = np.concatenate([r.joint_range for r in results]) * 1e3
+    methods = [m for r in results for m in r.methods]
+    minima = local_minima(tip)
+    if args.plot is not None:
+        plot_sweep(args.plot, times, tip, period,
+                   f"{scenario.name}, c = {scenario.damping:g} N·m·s/rad: residual tip range (T₁ = {period:.5f} s)")
+    wall = time.perf_counter() - start
+    cases = [{"braking_time": float(b), "residual_tip_range_mm": float(t),
+              "residual_joint_range_mrad": {str(j + 1): float(v) for j, v in zip(joints, row)}, "method": m}
+             for b, t, row, m in zip(times, tip, joint, methods)]
+    summary = {
+        "scenario": scenario.name, "damping": scenario.damping, "n_cases": int(times.size), "jobs": args.jobs,
+        "first_period_s": period,
+        "modal_estimates_s": [n * period for n in range(math.ceil(times[0] / period), math.floor(times[-1] / period) + 1)],
+        "local_minima": [{"braking_time": float(times[i]), "residual_tip_range_mm": float(tip[i])} for i in minima],
+        "out": None if args.out is None else str(args.out), "plot": None if args.plot is None else str(args.plot),
+        "wall_time_s": wall, "cases": cases,
+    }
+    if args.json:
+        print(json.dumps(summary))
+        return 0
+    names = "".join(f"  joint {j + 1} (mrad)" for j in joints)
+    print(f"{scenario.name}, c = {scenario.damping:g} N·m·s/rad, {times.size} braking lengths, T₁ = {period:.6f} s")
+    print(f"  Δt_b (s)   tip (mm){names}")
+    for c in cases:
+        print(f"  {c['braking_time']:8.5f} {c['residual_tip_range_mm']:10.5g}"
+              + "".join(f" {v:17.5g}" for v in c["residual_joint_range_mrad"].values()))
+    for m in summary["local_minima"]:
+        n = round(m["braking_time"] / period)
+        print(f"local minimum at {m['braking_time']:.5f} s: {m['residual_tip_range_mm']:.4g} mm "
+              f"({n}·T₁ = {n * period:.5f} s)")
+    print(f"{times.size} cases in {wall:.2f} s")
+    return 0
