@@ -321,7 +321,13 @@ def modal_setup(system, q_free0: np.ndarray, *, max_condition: float = 1e8) -> M
 
 @dataclass(frozen=True, eq=False)
 class ModalPiece:
-    """Dense solution over one smooth piece [t0, t0 + steps·h]: callable t (m,) -> y (2nf, m)."""
+    """Dense solution over one smooth piece [t0, t0 + steps·h]: callable t (m,) -> y (2nf, m).
+
+    Within step k: the linear part exactly, the remainder linear between its values at the
+    step's ends (w = e^{λτ} w_k + τ φ1 N_k + τ² φ2 (N_{k+1} - N_k)/h), plus (τ/h)² times
+    that formula's O(h³) miss of the ETDRK4 value at the step's end, so the dense solution
+    passes through every step value and is continuous across steps and pieces.
+    """
 
     t0: float
     h: float
@@ -335,11 +341,15 @@ class ModalPiece:
         steps = self.W.shape[0] - 1
         k = np.clip(np.floor((t - self.t0) / self.h).astype(int), 0, steps - 1)
         tau = (t - (self.t0 + k * self.h))[:, None]
+        w = self._interpolant(k, tau)
+        miss = self.W[k + 1] - self._interpolant(k, np.full_like(tau, self.h))
+        return (self.V @ (w + (tau / self.h) ** 2 * miss).T).real
+
+    def _interpolant(self, k: np.ndarray, tau: np.ndarray) -> np.ndarray:
         z = self.lam[None, :] * tau
         phi1, phi2 = _phi12(z)
         slope = (self.N[k + 1] - self.N[k]) / self.h
-        w = np.exp(z) * self.W[k] + tau * phi1 * self.N[k] + tau**2 * phi2 * slope
-        return (self.V @ w.T).real
+        return np.exp(z) * self.W[k] + tau * phi1 * self.N[k] + tau**2 * phi2 * slope
 
 
 @dataclass(frozen=True, eq=False)

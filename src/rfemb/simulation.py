@@ -6,6 +6,8 @@ Two integrators, selected by `method`:
   :mod:`rfemb.modal` — the stiff linear SDE part exact mode by mode, the smooth remainder
   by ETDRK4, and the exact linearised solution after the stop. When its assumptions do
   not hold it falls back to ``"Radau"`` and records why (`SimulationResult.fallback`).
+* ``"modal-radau"``: the general stiff method of :mod:`rfemb.radau`, Radau IIA-5 in the
+  same modal coordinates with the linear part's Jacobian, on every piece (no linearisation).
 * a SciPy ``solve_ivp`` method (``"Radau"``, L-stable, order 5, with the SDE springs'
   Jacobian; ``"BDF"``, ``"LSODA"``, ``"DOP853"``, ``"RK45"``), adaptive error control.
 
@@ -24,7 +26,7 @@ from functools import cached_property
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from . import modal
+from . import modal, radau
 from .compiled import kernel_model
 from .dynamics import joint_loads
 from .errors import ModelError, SimulationError
@@ -36,12 +38,21 @@ from .partitioned import PartitionedSystem, _NonFinite, initial_equilibrium
 __all__ = ["PartitionedSystem", "SimulationResult", "Status", "simulate", "initial_equilibrium", "METHODS"]
 
 SCIPY_METHODS = ("Radau", "BDF", "LSODA", "DOP853", "RK45")
-METHODS = ("modal",) + SCIPY_METHODS
+METHODS = ("modal", "modal-radau") + SCIPY_METHODS
 """Integration methods accepted by :func:`simulate`."""
 
 MODAL_MAX_STEP = 1e-2
 """s, default largest step of the modal integrator during the motion (worst error 2e-5 relative
 over the 200-case planar sweep against h = 0.5 ms; 4th order in h)."""
+
+MODAL_RADAU_MAX_STEP = 2e-3
+"""s, default step of the compiled Radau IIA-5 in modal coordinates (planar case: 5e-6 relative
+error of the residual at 2 ms, 3e-4 at 5 ms)."""
+
+_MODAL_METHODS = {  # method -> (piece stepper, exact linear tail after the stop, default step)
+    "modal": (modal.integrate_piece, True, MODAL_MAX_STEP),
+    "modal-radau": (radau.integrate_piece, False, MODAL_RADAU_MAX_STEP),
+}
 
 
 class Status(enum.Enum):
@@ -247,12 +258,14 @@ def simulate(model: Model, drives, t_end: float, *, t_start: float = 0.0, q_free
       rtol, atol: error tolerances of the SciPy methods (and of a modal fallback).
       sample_dt: s, spacing of the samples (`t`, `q`, ...; the dense solution is exact).
       loads_at: joints whose full interaction loads (Eq. 5) are sampled.
-      max_step: s, largest step (default: 10 ms for "modal", unbounded for SciPy).
+      max_step: s, largest step (default: 10 ms for "modal", 2 ms for "modal-radau",
+        unbounded for SciPy).
 
     Raises:
       ModelError: bad input.  SimulationError: the integrator failed (time and state given).
     """
-    step = (MODAL_MAX_STEP if method == "modal" else math.inf) if max_step is None else max_step
+    default = _MODAL_METHODS[method][2] if method in _MODAL_METHODS else math.inf
+    step = default if max_step is None else max_step
     loads_idx = _check_options(model, t_start, t_end, method, rtol, atol, sample_dt, step, loads_at)
     system = PartitionedSystem(model, drives)
     nf = system.free.size
@@ -264,14 +277,17 @@ def simulate(model: Model, drives, t_end: float, *, t_start: float = 0.0, q_free
     common = dict(system=system, segments=tuple(zip(times[:-1], times[1:])), status=Status.SUCCESS,
                   sample_dt=sample_dt, loads_at=loads_idx)
     fallback = None
-    if method == "modal":
+    if method in _MODAL_METHODS:
+        stepper, linear_tail, _ = _MODAL_METHODS[method]
         try:
-            dense, counts = _integrate_modal(system, times, y0, step)
-            return SimulationResult(dense=dense, nfev=counts, njev=0, nlu=0, n_steps=counts // 4,
-                                    method="modal", rtol=None, atol=None, max_step=step, **common)
+            dense, counts = _integrate_modal(system, times, y0, step, stepper, linear_tail)
+            n_steps = sum(round((b - a) / getattr(d, "h")) for (a, b), d in zip(common["segments"], dense)
+                          if hasattr(d, "h"))
+            return SimulationResult(dense=dense, nfev=counts, njev=0, nlu=0, n_steps=n_steps,
+                                    method=method, rtol=None, atol=None, max_step=step, **common)
         except modal.ModalUnsupported as why:
             fallback = str(why)
-            warnings.warn(f"modal integrator not applicable ({fallback}); using Radau", stacklevel=2)
+            warnings.warn(f"{method} integrator not applicable ({fallback}); using Radau", stacklevel=2)
             method, step = "Radau", (math.inf if max_step is None else max_step)
     dense, counts = _integrate_scipy(system, times, y0, method, rtol, atol, step)
     return SimulationResult(dense=dense, nfev=int(counts[0]), njev=int(counts[1]), nlu=int(counts[2]),
@@ -301,14 +317,15 @@ def _integrate_scipy(system, times, y, method, rtol, atol, max_step):
     return tuple(dense), counts
 
 
-def _integrate_modal(system, times, y, max_step):
-    """Modal ETDRK4 during the motion, exact linear solution once every drive is at rest."""
+def _integrate_modal(system, times, y, max_step, stepper, linear_tail):
+    """A modal-coordinates stepper on every piece; with `linear_tail` the exact linear
+    solution once every drive is at rest."""
     setup = modal.modal_setup(system, y[: system.free.size])
     at_rest = max((b for d in system.drives for b in d.breakpoints), default=times[0])
     nf = system.free.size
     dense, evals = [], 0
     for a, b in zip(times[:-1], times[1:]):
-        if a >= at_rest - 1e-12:
+        if linear_tail and a >= at_rest - 1e-12:
             linear = linearize(system, a)
             z_eq = np.concatenate([linear.q[system.free], np.zeros(nf)])
             if np.abs(y[:nf] - z_eq[:nf]).max() <= modal.MAX_LINEAR_DEFLECTION:
@@ -316,7 +333,7 @@ def _integrate_modal(system, times, y, max_step):
                 dense.append(response)
                 y = response(b)[:, 0]
                 continue
-        piece, y, n = modal.integrate_piece(system, setup, a, b, y, max_step)
+        piece, y, n = stepper(system, setup, a, b, y, max_step)
         if not np.isfinite(y).all():
             q, qd, _ = system.full_state(b, y[:nf], y[nf:], b)
             raise SimulationError("non-finite state in the modal integrator", b, q, qd)
