@@ -253,8 +253,8 @@ def simulate(model: Model, drives, t_end: float, *, t_start: float = 0.0, q_free
     **Other arguments:**
       t_start: s.  q_free0, qd_free0: (nf,) initial free coordinates and rates; default
         the initial equilibrium (:func:`initial_equilibrium`) at rest.
-      method: one of :data:`METHODS`: "modal" (default, falls back to "Radau" when its
-        assumptions fail) or a SciPy ``solve_ivp`` method.
+      method: one of :data:`METHODS`: "modal" (default), "modal-radau" (both fall back to
+        SciPy's "Radau" when their assumptions fail, and say why) or a SciPy method.
       rtol, atol: error tolerances of the SciPy methods (and of a modal fallback).
       sample_dt: s, spacing of the samples (`t`, `q`, ...; the dense solution is exact).
       loads_at: joints whose full interaction loads (Eq. 5) are sampled.
@@ -280,10 +280,8 @@ def simulate(model: Model, drives, t_end: float, *, t_start: float = 0.0, q_free
     if method in _MODAL_METHODS:
         stepper, linear_tail, _ = _MODAL_METHODS[method]
         try:
-            dense, counts = _integrate_modal(system, times, y0, step, stepper, linear_tail)
-            n_steps = sum(round((b - a) / getattr(d, "h")) for (a, b), d in zip(common["segments"], dense)
-                          if hasattr(d, "h"))
-            return SimulationResult(dense=dense, nfev=counts, njev=0, nlu=0, n_steps=n_steps,
+            dense, evaluations, n_steps = _integrate_modal(system, times, y0, step, stepper, linear_tail)
+            return SimulationResult(dense=dense, nfev=evaluations, njev=0, nlu=0, n_steps=n_steps,
                                     method=method, rtol=None, atol=None, max_step=step, **common)
         except modal.ModalUnsupported as why:
             fallback = str(why)
@@ -319,11 +317,11 @@ def _integrate_scipy(system, times, y, method, rtol, atol, max_step):
 
 def _integrate_modal(system, times, y, max_step, stepper, linear_tail):
     """A modal-coordinates stepper on every piece; with `linear_tail` the exact linear
-    solution once every drive is at rest."""
+    solution once every drive is at rest. Returns (dense pieces, evaluations, steps)."""
     setup = modal.modal_setup(system, y[: system.free.size])
     at_rest = max((b for d in system.drives for b in d.breakpoints), default=times[0])
     nf = system.free.size
-    dense, evals = [], 0
+    dense, evals, steps = [], 0, 0
     for a, b in zip(times[:-1], times[1:]):
         if linear_tail and a >= at_rest - 1e-12:
             linear = linearize(system, a)
@@ -339,7 +337,8 @@ def _integrate_modal(system, times, y, max_step, stepper, linear_tail):
             raise SimulationError("non-finite state in the modal integrator", b, q, qd)
         dense.append(piece)
         evals += n
-    return tuple(dense), evals
+        steps += round((b - a) / piece.h)
+    return tuple(dense), evals, steps
 
 
 def _vector(name, value, size):
