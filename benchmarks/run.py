@@ -1,0 +1,229 @@
+"""rfemb against its peers, measured in one run: ``python benchmarks/run.py [--quick]``.
+
+Sections (issue 3): (a) one M+F evaluation, rfemb vs Pinocchio crba+rnea, both from
+Python; (b) one planar case, rfemb's default and general-stiff methods vs MuJoCo and
+Exudyn at their largest steps within 1 % (``data/peers_planar.json``), errors against the
+converged reference (``data/reference_planar.json``); (c) the 200-case planar sweep,
+rfemb's batched sweep vs a MuJoCo loop, rfemb's worst error against the RK4 reference
+(``data/reference_sweep_planar.json``); (d) the spatial case; (e) scaling with the number
+of beam sections; (f) process wall time of ``rfemb simulate planar --json``, first run
+(empty Numba cache) and cached.
+
+Every timing is the median of repeated runs in this process (warm: compilation excluded
+except in (f)); ratios are peer time / rfemb time. ``--quick`` shortens the MuJoCo sweep
+loop to 20 cases (its total is then extrapolated, and says so) and the scaling to 80
+sections. Needs the ``bench`` extra.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import pathlib
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+import warnings
+
+import numpy as np
+
+HERE = pathlib.Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE))
+import peers  # noqa: E402
+
+import rfemb  # noqa: E402
+from rfemb.compiled import fast_mass_matrix_and_bias, kernel_model, make_workspace, mass_matrix_and_bias_ws  # noqa: E402
+from rfemb.interop import to_pinocchio  # noqa: E402
+from rfemb.metrics import residual_vibration  # noqa: E402
+from rfemb.scenarios import planar, spatial  # noqa: E402
+from rfemb.sweep import braking_sweep  # noqa: E402
+
+DATA = HERE / "data"
+QUICK = "--quick" in sys.argv[1:]
+
+
+def median_time(fn, repeats: int = 7, inner: int = 1) -> float:
+    """Median wall time (s) of `fn()` over `repeats` runs of `inner` calls each, per call."""
+    times = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        for _ in range(inner):
+            fn()
+        times.append((time.perf_counter() - start) / inner)
+    return statistics.median(times)
+
+
+def row(name: str, seconds: float, reference: float | None = None, error: float | None = None) -> str:
+    """One table row: time, ratio to `reference` (peer / rfemb), error."""
+    ratio = "" if reference is None else f"{seconds / reference:10.1f}×"
+    err = "" if error is None else f"{error * 100:+9.4f} %"
+    return f"| {name:<46} | {seconds * 1e3:12.4f} ms | {ratio:>11} | {err:>11} |"
+
+
+def header(title: str) -> None:
+    print(f"\n### {title}\n")
+    print(f"| {'what':<46} | {'median':>15} | {'vs rfemb':>11} | {'error':>11} |")
+    print(f"|{'-' * 48}|{'-' * 17}|{'-' * 13}|{'-' * 13}|")
+
+
+def tip_range(scenario, **options) -> float:
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        res = scenario.simulate(**options)
+    return residual_vibration(res, scenario.window, frame=scenario.tip_frame, vertical=scenario.vertical).tip_range
+
+
+# -- (a) ------------------------------------------------------------------------------------
+def bench_mass_matrix() -> None:
+    import pinocchio as pin
+
+    header("(a) one M + F evaluation, called from Python")
+    rng = np.random.default_rng(0)
+    for sc in (planar(), spatial()):
+        model = sc.model
+        q, qd = rng.normal(size=model.n) * 0.1, rng.normal(size=model.n)
+        pm, order = to_pinocchio(model)
+        data = pm.createData()
+        qp, vp, zero = q[order], qd[order], np.zeros(model.n)
+        t_pin = median_time(lambda: (pin.crba(pm, data, qp), pin.rnea(pm, data, qp, vp, zero)), inner=2000)
+        km = kernel_model(model)
+        arrays, ws = km.arrays(), make_workspace(model.n)
+        M, F = np.empty((model.n, model.n)), np.empty(model.n)
+        fast_mass_matrix_and_bias(model, q, qd)
+        t_public = median_time(lambda: fast_mass_matrix_and_bias(model, q, qd), inner=2000)
+        t_kernel = median_time(lambda: mass_matrix_and_bias_ws(*arrays, q, qd, M, F, ws), inner=2000)
+        t_numpy = median_time(lambda: rfemb.mass_matrix_and_bias(model, q, qd), inner=200)
+        n = model.n
+        print(row(f"Pinocchio crba + rnea, n = {n}", t_pin))
+        print(row(f"rfemb fast_mass_matrix_and_bias, n = {n}", t_public, None))
+        print(row(f"rfemb compiled kernel alone (workspace), n = {n}", t_kernel))
+        print(row(f"rfemb NumPy reference (paper's tables), n = {n}", t_numpy))
+        print(f"|   Pinocchio / rfemb public: {t_pin / t_public:.2f}×; Pinocchio / kernel: {t_pin / t_kernel:.2f}× |")
+
+
+# -- (b) ------------------------------------------------------------------------------------
+def bench_planar_case(peer_steps: dict, references: dict) -> None:
+    header("(b) one planar case, c = 1 (error against the RK4 reference)")
+    for dtb in (0.509, 0.469):
+        sc, ref = planar(dtb, 1.0), references[dtb]
+        runs = {}
+        for method in ("modal", "modal-radau"):
+            tip_range(sc, method=method)
+            runs[method] = (median_time(lambda m=method: tip_range(sc, method=m), repeats=5),
+                            tip_range(sc, method=method) / ref - 1)
+        base = runs["modal"][0]
+        print(row(f"Δt_b = {dtb}: rfemb default (modal)", base, None, runs["modal"][1]))
+        print(row(f"Δt_b = {dtb}: rfemb general stiff (modal-radau)", runs["modal-radau"][0], base,
+                  runs["modal-radau"][1]))
+        dt = peer_steps[dtb]["mujoco"]
+        mj = [peers.simulate_mujoco(sc, dt) for _ in range(3)]
+        print(row(f"Δt_b = {dtb}: MuJoCo implicitfast dt = {dt:g} s", statistics.median(r["wall_time"] for r in mj),
+                  base, mj[0]["tip_range"] / ref - 1))
+        h = peer_steps[dtb]["exudyn"]
+        ex = [peers.simulate_exudyn(sc, h) for _ in range(3)]
+        print(row(f"Δt_b = {dtb}: Exudyn generalized-α h = {h:g} s", statistics.median(r["wall_time"] for r in ex),
+                  base, ex[0]["tip_range"] / ref - 1))
+
+
+# -- (c) ------------------------------------------------------------------------------------
+def bench_sweep(peer_steps: dict) -> None:
+    header("(c) 200-case planar sweep, Δt_b 0.40-0.60 s, c = 1")
+    path = DATA / "reference_sweep_planar.json"
+    reference = json.loads(path.read_text()) if path.exists() else None
+    times = np.linspace(0.40, 0.60, 200)
+    sc = planar(damping=1.0)
+    braking_sweep(sc, times[:3])
+    t_rfemb = median_time(lambda: braking_sweep(sc, times), repeats=3)
+    result = braking_sweep(sc, times)
+    worst = None
+    if reference is not None:
+        ref = np.array(reference["residual_tip_range_mm"]) * 1e-3
+        errors = result.tip_range / ref - 1
+        worst = errors[np.argmax(np.abs(errors))]
+    print(row("rfemb braking_sweep (batched), total", t_rfemb, None, worst))
+    count = 20 if QUICK else times.size
+    dt = min(peer_steps[0.509]["mujoco"], peer_steps[0.469]["mujoco"])
+    start = time.perf_counter()
+    for dtb in times[:count]:
+        peers.simulate_mujoco(sc.with_braking(float(dtb)), dt)
+    t_mj = (time.perf_counter() - start) * times.size / count
+    note = f" (extrapolated from {count})" if count < times.size else ""
+    print(row(f"MuJoCo loop, dt = {dt:g} s{note}", t_mj, t_rfemb))
+    if worst is None:
+        print("| reference data missing: run benchmarks/reference_sweep.py |")
+    else:
+        print(f"| rfemb worst |error| over all 200 cases: {abs(worst) * 100:.5f} % |")
+
+
+# -- (d) ------------------------------------------------------------------------------------
+def bench_spatial() -> None:
+    header("(d) spatial case, c = 10, Δt_b = 2.0 s (error against modal-radau, h = 0.25 ms)")
+    sc = spatial()
+    ref = tip_range(sc, method="modal-radau", max_step=2.5e-4)
+    tip_range(sc)
+    t = median_time(lambda: tip_range(sc), repeats=5)
+    print(row("rfemb default (modal)", t, None, tip_range(sc) / ref - 1))
+    t_r = median_time(lambda: tip_range(sc, method="modal-radau"), repeats=3)
+    print(row("rfemb general stiff (modal-radau, 2 ms)", t_r, t, tip_range(sc, method="modal-radau") / ref - 1))
+
+
+# -- (e) ------------------------------------------------------------------------------------
+def bench_scaling() -> None:
+    header("(e) scaling with the number of beam sections (planar beam from physics)")
+    sections = (10, 20, 40, 80) if QUICK else (10, 20, 40, 80, 160)
+    rng = np.random.default_rng(1)
+    mf, sim = [], []
+    for m in sections:
+        sc = planar(sections=m)
+        n = sc.model.n
+        q, qd = rng.normal(size=n) * 1e-3, rng.normal(size=n) * 1e-2
+        fast_mass_matrix_and_bias(sc.model, q, qd)
+        mf.append(median_time(lambda: fast_mass_matrix_and_bias(sc.model, q, qd), inner=200))
+        tip_range(sc)
+        sim.append(median_time(lambda: tip_range(sc), repeats=3))
+        print(row(f"{m} sections (n = {n}): one M + F", mf[-1]))
+        print(row(f"{m} sections (n = {n}): one simulation (modal)", sim[-1]))
+    x = np.log(np.array(sections, dtype=float))
+    print(f"| fitted growth: M + F ∝ m^{np.polyfit(x, np.log(mf), 1)[0]:.2f}, "
+          f"simulation ∝ m^{np.polyfit(x, np.log(sim), 1)[0]:.2f} |")
+
+
+# -- (f) ------------------------------------------------------------------------------------
+def bench_cli() -> None:
+    header("(f) process wall time of `rfemb simulate planar --json`")
+    exe = pathlib.Path(sys.executable).with_name("rfemb")
+    cmd = [str(exe), "simulate", "planar", "--json"]
+    with tempfile.TemporaryDirectory() as cache:
+        env = dict(os.environ, NUMBA_CACHE_DIR=cache)
+        start = time.perf_counter()
+        subprocess.run(cmd, env=env, check=True, capture_output=True)
+        first = time.perf_counter() - start
+        cached = statistics.median(_timed_run(cmd, env) for _ in range(3))
+    print(row("first run (empty Numba cache: compiles)", first))
+    print(row("cached", cached))
+
+
+def _timed_run(cmd, env) -> float:
+    start = time.perf_counter()
+    subprocess.run(cmd, env=env, check=True, capture_output=True)
+    return time.perf_counter() - start
+
+
+def main() -> None:
+    peer_data = json.loads((DATA / "peers_planar.json").read_text())
+    steps = {c["braking_time"]: {"mujoco": c["mujoco"]["step"], "exudyn": c["exudyn"]["step"]}
+             for c in peer_data["cases"]}
+    references = {c["braking_time"]: c["reference_mm"] * 1e-3 for c in peer_data["cases"]}
+    print(f"rfemb {rfemb.__version__}; load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs")
+    bench_mass_matrix()
+    bench_planar_case(steps, references)
+    bench_sweep(steps)
+    bench_spatial()
+    bench_scaling()
+    bench_cli()
+
+
+if __name__ == "__main__":
+    main()
