@@ -1,0 +1,512 @@
+"""The modal exponential integrator (the default `simulate(method="modal")`).
+
+* Accuracy: the residual vibration of the paper's cases (tip range and SDE ranges after
+  the stop) within 0.1 % of a tight Radau reference (rtol 1e-9, atol 1e-11): planar at
+  Δt_b = 0.509 s and 0.469 s, at a near-minimum braking time found by a scan, and the
+  spatial case.
+* Convergence in the step: the residual and the dense free state during the motion.
+* The exact linear solution after the stop (`modal.LinearResponse`) and the fast metric
+  on it, against the generic sampled metric.
+* Fallback to Radau with a message and a warning (unsupported drive, large deflection).
+* Energy: conserved by a free undamped oscillation, dissipated with damping.
+* The initial state: equilibrium, and the result's state at t = 0.
+
+Module-scoped fixtures compute each Radau reference once (~25-35 s per planar case, ~12 s
+spatial on this machine; a modal run takes ~20-150 ms). "Default" below means
+`simulate`'s default modal step (`rfemb.simulation.MODAL_MAX_STEP`); tests about the step
+pass `max_step` explicitly.
+"""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+import pytest
+from scipy.integrate import simpson
+
+import rfemb
+from rfemb import modal
+from rfemb.beams import add_beam, beam_from_elements
+from rfemb.compiled import fast_mass_matrix_and_bias
+from rfemb.drives import Locked, Prescribed
+from rfemb.dynamics import mechanical_energy
+from rfemb.kinematics import frame_position
+from rfemb.metrics import residual_vibration
+from rfemb.modes import linearize, natural_modes
+from rfemb.partitioned import PartitionedSystem, initial_equilibrium
+from rfemb.scenarios import planar, spatial
+from rfemb.simulation import simulate
+
+REFERENCE = dict(method="Radau", rtol=1e-9, atol=1e-11)
+"""The tight reference integration."""
+
+# Residual vibration, modal vs the Radau reference: the brief's 0.1 %. Measured (tip,
+# SDE ranges): 0.509 s: 7.0e-6, 1.3e-6; 0.469 s: 6.2e-7, 2.5e-6; near minimum
+# (Δt_b ≈ 0.4765 s, a residual 20x smaller): 1.8e-5, 4.6e-5; spatial: 9.5e-6, 5.6e-6 /
+# 9.5e-6. Part of these differences is the metric itself: on the modal result the
+# extrema are located exactly on the linear tail, on the Radau result they are sampled
+# every 1e-4 s (misses peaks by up to (2π f dt)²/8 ≈ 8e-6 relative at 12.6 Hz).
+RESIDUAL_RTOL = 1e-3
+
+
+def residual(result, sc):
+    return residual_vibration(result, sc.window, frame=sc.tip_frame, vertical=sc.vertical, joints=sc.residual_joints)
+
+
+def residual_errors(got, ref):
+    """Relative errors of the tip range and of every joint range: dict name -> error."""
+    out = {"tip": abs(got.tip_range / ref.tip_range - 1.0)}
+    out |= {f"joint {j + 1}": abs(got.joint_range[j] / ref.joint_range[j] - 1.0) for j in ref.joint_range}
+    return out
+
+
+class Case:
+    """A scenario with its modal (default) result and its Radau reference."""
+
+    def __init__(self, sc):
+        self.sc = sc
+        self.modal = sc.simulate()
+        self.reference = sc.simulate(**REFERENCE)
+
+
+@pytest.fixture(scope="module")
+def planar_509():
+    return Case(planar(0.509, 1.0))
+
+
+@pytest.fixture(scope="module")
+def planar_469():
+    return Case(planar(0.469, 1.0))
+
+
+@pytest.fixture(scope="module")
+def spatial_case():
+    return Case(spatial(2.0, 10.0))
+
+
+@pytest.fixture(scope="module")
+def near_minimum():
+    """Scan Δt_b with the modal method near 6·T1 and return the best one's Case.
+
+    The residual nearly cancels when the braking lasts a whole number of first-mode
+    periods (the braking impulse's spectrum has a zero at 1/Δt_b); coarse scan 0.4625 ..
+    0.4900 s every 2.5 ms, then every 0.5 ms around the best.
+    """
+    def tip(dt):
+        sc = planar(float(dt), 1.0)
+        return residual(sc.simulate(), sc).tip_range
+
+    coarse = {round(float(dt), 4): tip(dt) for dt in np.arange(0.4625, 0.4901, 0.0025)}
+    best = min(coarse, key=coarse.get)
+    fine = {round(float(dt), 4): tip(dt) for dt in best + np.arange(-0.002, 0.00201, 0.0005)}
+    best = min(fine, key=fine.get)
+    case = Case(planar(best, 1.0))
+    case.scan = coarse | fine
+    return case
+
+
+# --------------------------------------------------------------------------------------
+# 1. Accuracy against the tight Radau reference
+# --------------------------------------------------------------------------------------
+
+
+def _check_case(case, tol=RESIDUAL_RTOL):
+    assert case.modal.method == "modal" and case.modal.fallback is None
+    assert case.reference.method == "Radau" and case.reference.success
+    got, ref = residual(case.modal, case.sc), residual(case.reference, case.sc)
+    errors = residual_errors(got, ref)
+    assert max(errors.values()) <= tol, f"{case.sc.name} Δt_b={case.sc.braking_time}: {errors}"
+    # the final tip position (static deflection included) agrees as well: 1e-6 m is
+    # 1e-6 of the reach; measured 2e-8 m
+    np.testing.assert_allclose(got.tip_final, ref.tip_final, rtol=0, atol=1e-6)
+    return got, ref
+
+
+@pytest.mark.parametrize("which", ["planar_509", "planar_469"])
+def test_planar_residual_matches_radau(which, request):
+    case = request.getfixturevalue(which)
+    got, ref = _check_case(case)
+    # the residual is a real, mm-sized vibration (5.0 mm and 1.7 mm peak to peak)
+    assert 1e-3 < ref.tip_range < 1e-2
+
+
+def test_near_minimum_residual_matches_radau(near_minimum, planar_509):
+    case = near_minimum
+    dt = case.sc.braking_time
+    # the scan found a genuine near-cancellation: an interior minimum, 20x below 0.509 s
+    assert min(case.scan) < dt < max(case.scan)
+    assert case.scan[dt] == min(case.scan.values())
+    assert case.scan[dt] < 0.1 * residual(planar_509.modal, planar_509.sc).tip_range
+    # ... at six first-mode periods of the stopped robot: T1 = 0.07944 s, 6·T1 = 0.4767 s,
+    # scan minimum 0.4765 s (the 0.5 ms grid; the residual curve is flat within ±0.5 ms)
+    system = PartitionedSystem(case.sc.model, case.sc.drives)
+    T1 = natural_modes(linearize(system, case.sc.t_stop)).periods_s[0]
+    assert abs(T1 - 0.0794) < 5e-4
+    assert abs(dt - 6 * T1) < 2e-3
+    # the relative error stays within 0.1 % even though the residual nearly cancels
+    # (measured at Δt_b = 0.4765 s: tip 1.8e-5, joint 4 4.6e-5)
+    _check_case(case)
+
+
+def test_spatial_residual_matches_radau(spatial_case):
+    got, ref = _check_case(spatial_case)
+    assert set(ref.joint_range) == {5, 6} and 1e-3 < ref.tip_range < 1e-2
+
+
+# --------------------------------------------------------------------------------------
+# 2. Convergence in the step
+# --------------------------------------------------------------------------------------
+
+
+def test_residual_converges_when_halving_the_step(planar_509):
+    sc = planar_509.sc
+    tips = [residual(sc.simulate(max_step=h), sc).tip_range for h in (20e-3, 10e-3, 5e-3, 2.5e-3)]
+    changes = np.abs(np.diff(tips))
+    # measured changes: 7.2e-9, 3.2e-9, 2.2e-10 m (the residual is 5.05e-3 m)
+    assert changes[0] > changes[1] > changes[2], changes
+    # all of them far below the 0.1 % accuracy asked for: even 20 ms steps are accurate
+    assert changes.max() < 1e-5 * tips[-1]
+    # and the sequence converges to the reference, up to the metric's sampling and the
+    # linearised tail (see RESIDUAL_RTOL; measured 7.6e-6)
+    ref = residual(planar_509.reference, sc).tip_range
+    assert abs(tips[-1] / ref - 1) < 3e-5
+
+
+def test_dense_state_during_motion_matches_reference(planar_509):
+    """res.state(t) in phases A and B (the ETDRK4 pieces) against the Radau reference.
+
+    Within a step the dense output integrates the modal equations exactly with the
+    remainder N interpolated *linearly* in time between its step values (second order in
+    N, local error O(h³)), corrected to pass through the ETDRK4 step values. Measured, of
+    max|q_f| and max|q'_f| over 400 random times, for h = 20, 10, 5, 2.5 ms:
+    q_f 2.5e-5, 6.7e-6, 4.5e-7, 5.2e-8 (~h³: ratios 3.7, 15, 8.7);
+    q'_f 4.7e-4, 1.7e-4, 2.8e-5, 5.7e-6 (~h²: ratios 2.8, 6.1, 4.8).
+    The Radau reference (rtol 1e-9) is far more accurate than that.
+    """
+    sc, ref = planar_509.sc, planar_509.reference
+    t = np.random.default_rng(5).uniform(0.0, sc.t_stop, 400)
+    assert (t < sc.t_brake).sum() > 100 and (t > sc.t_brake).sum() > 100  # both phases
+    y_ref = ref.free_state(t)
+    nf = ref.free.size
+    scale_q, scale_v = np.abs(y_ref[:, :nf]).max(), np.abs(y_ref[:, nf:]).max()
+    errors = {}
+    for h in (10e-3, 5e-3, 2.5e-3):
+        res = sc.simulate(max_step=h)
+        assert isinstance(res.dense[0], modal.ModalPiece) and isinstance(res.dense[1], modal.ModalPiece)
+        q, qd = res.state(t)
+        q_ref, qd_ref = ref.state(t)
+        # the driven joints are prescribed exactly in both (same Python drives): identical
+        np.testing.assert_array_equal(q[:, res.driven], q_ref[:, res.driven])
+        np.testing.assert_array_equal(qd[:, res.driven], qd_ref[:, res.driven])
+        errors[h] = (np.abs(q[:, res.free] - q_ref[:, res.free]).max() / scale_q,
+                     np.abs(qd[:, res.free] - qd_ref[:, res.free]).max() / scale_v)
+    # at 5 ms: q_f within 2e-6, q'_f within 1e-4 of their magnitudes (measured 4.5e-7
+    # and 2.8e-5: >= 3.6x margin); at 10 ms within 2e-5 and 5e-4 (6.7e-6, 1.7e-4)
+    assert errors[5e-3][0] <= 2e-6 and errors[5e-3][1] <= 1e-4, errors
+    assert errors[10e-3][0] <= 2e-5 and errors[10e-3][1] <= 5e-4, errors
+    # orders: halving h divides the q_f error by ~8 or more (O(h³)), the q'_f error by ~4
+    # or more (O(h²)); asserted >= 5 and >= 3
+    for coarse, fine in ((10e-3, 5e-3), (5e-3, 2.5e-3)):
+        assert errors[coarse][0] >= 5 * errors[fine][0], errors
+        assert errors[coarse][1] >= 3 * errors[fine][1], errors
+
+
+def test_step_values_and_dense_output_agree(planar_509):
+    """The ETDRK4 step values z_k = Re(V w_k) against the reference, and the dense output
+    through them. Measured node errors (of max|q_f|): 7.4e-7, 1.05e-7, 7.6e-9 at 10, 5,
+    2.5 ms (ratios 7 and 14, ~4th order), 4x better than between the nodes."""
+    ref = planar_509.reference
+    nf = ref.free.size
+    worst = {}
+    for h in (5e-3, 2.5e-3):
+        res = planar_509.sc.simulate(max_step=h)
+        err, scale = 0.0, 0.0
+        for piece in res.dense[:2]:
+            times = piece.t0 + piece.h * np.arange(piece.W.shape[0])
+            nodes = (piece.V @ piece.W.T).real.T
+            y_ref = ref.free_state(times)
+            err = max(err, np.abs(nodes[:, :nf] - y_ref[:, :nf]).max())
+            scale = max(scale, np.abs(y_ref[:, :nf]).max())
+            # the dense output passes through the step values (interior nodes; round-off
+            # of V·w and of the (τ/h)² correction, measured ~1e-19 rad)
+            inner = times[1:-1]
+            np.testing.assert_allclose(piece(inner).T, nodes[1:-1], rtol=0, atol=1e-12 * np.abs(nodes).max())
+        worst[h] = err / scale
+        # continuous across the breakpoint t_bo between the two pieces
+        t_bo = planar_509.sc.t_brake
+        np.testing.assert_allclose(res.dense[0](np.array([t_bo]))[:, 0], res.dense[1](np.array([t_bo]))[:, 0],
+                                   rtol=0, atol=1e-12 * scale)
+    assert worst[5e-3] <= 1e-6, worst  # measured 1.05e-7
+    assert worst[5e-3] >= 6 * worst[2.5e-3], worst  # measured ratio 14
+
+
+# --------------------------------------------------------------------------------------
+# 3. The exact linear solution after the stop
+# --------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("which", ["planar_509", "spatial_case"])
+def test_post_stop_linear_solution(which, request):
+    case = request.getfixturevalue(which)
+    sc, res, ref = case.sc, case.modal, case.reference
+    nf = res.free.size
+    tail = res.dense[-1]
+    assert isinstance(tail, modal.LinearResponse)
+    assert tail.t0 == pytest.approx(sc.t_stop, abs=1e-12) and res.segments[-1] == (tail.t0, sc.t_end)
+    # it starts from the ETDRK4 state at the stop (continuity across the switch, round-off)
+    before = res.dense[-2](np.array([tail.t0]))[:, 0]
+    np.testing.assert_allclose(tail(np.array([tail.t0]))[:, 0], before, rtol=0, atol=1e-12 * np.abs(before).max())
+    # z_eq is the static equilibrium of the stopped robot: zero rates, zero free accelerations
+    assert np.all(tail.z_eq[nf:] == 0.0)
+    system = PartitionedSystem(sc.model, sc.drives)
+    _, _, qdd, _ = system.accelerations(sc.t_end, tail.z_eq[:nf], np.zeros(nf), sc.t_end)
+    assert np.abs(qdd[res.free]).max() <= 1e-6  # rad/s², vs 158 (planar) / 79 undeflected
+    # the linear solution decays to z_eq (damped modes only)
+    assert np.all(tail.lam.real < 0)
+    # end state against Radau. The linearisation about z_eq errs by the square of the
+    # deviation δ from it (|δ| = 3.2e-4 rad planar, 1.3e-4 spatial at the end); measured:
+    # q_f error 1.8e-5 (planar) / 2.4e-5 (spatial) of max|q_f - z_eq| at the end, q'_f error
+    # 4.3e-6 / 1.1e-5 of max|q'_f|; 1e-4 gives a 4x margin at least.
+    y, y_ref = res.free_state([sc.t_end])[0], ref.free_state([sc.t_end])[0]
+    deviation = np.abs(y_ref[:nf] - tail.z_eq[:nf]).max()
+    assert np.abs(y[:nf] - y_ref[:nf]).max() <= 1e-4 * deviation
+    assert np.abs(y[nf:] - y_ref[nf:]).max() <= 1e-4 * np.abs(y_ref[nf:]).max()
+
+
+@pytest.mark.parametrize("which", ["planar_509", "spatial_case"])
+def test_fast_residual_metric_equals_generic_path(which, request):
+    """residual_vibration on the linear tail (fast path) vs sampling res.state(t) every 1e-4 s.
+
+    Two differences, both small: (1) the fast path maps the SDE deviations to the tip
+    through the tip's Jacobian at the equilibrium, neglecting the second-order term
+    ~θ_eq·δθ relative (~1e-5 here); (2) the generic path samples every 1e-4 s and so
+    misses each peak by up to (2π f dt)²/8 ≈ 8e-6 relative (12.6 Hz), while the fast
+    path locates the extrema on the modal sum. Joint ranges are linear in the state, so
+    only (2) applies to them. Measured: tip 8.6e-6 (planar) / 7.8e-7 (spatial), joints
+    2.7e-6 / 9.1e-7.
+    """
+    case = request.getfixturevalue(which)
+    sc, res = case.sc, case.modal
+    assert isinstance(res.dense[-1], modal.LinearResponse) and sc.window[0] >= res.dense[-1].t0
+    fast = residual(res, sc)
+    lo, hi = sc.window
+    t = np.linspace(lo, hi, int(round((hi - lo) / 1e-4)) + 1)
+    q, _ = res.state(t)
+    tip = frame_position(sc.model, q, sc.tip_frame)[:, sc.vertical]
+    assert abs(fast.tip_range / np.ptp(tip) - 1) <= 3e-5
+    for j in sc.residual_joints:
+        generic = np.ptp(q[:, j])
+        # exact extrema >= sampled extrema; the gap is the sampling loss only
+        assert generic * (1 - 1e-9) <= fast.joint_range[j] <= generic * (1 + 2e-5), (j, fast.joint_range[j], generic)
+    np.testing.assert_allclose(fast.tip_final, frame_position(sc.model, q[-1], sc.tip_frame), rtol=0, atol=1e-12)
+    # the generic path on the Radau reference (no linear tail) agrees just as well
+    ref = residual(case.reference, sc)
+    assert abs(ref.tip_range / np.ptp(tip) - 1) <= 3e-5
+
+
+# --------------------------------------------------------------------------------------
+# 4. Fallback to Radau, with a message
+# --------------------------------------------------------------------------------------
+
+
+def small_beam(*, gravity=(0.0, -9.81, 0.0), damping=0.05, stiffness=200.0):
+    """A 3-section planar beam (k = 200 N·m/rad) on a revolute root; 4 joints, root first.
+
+    Lowest and highest free frequencies 10.1 Hz and 212 Hz (63 and 1331 rad/s).
+    """
+    b = rfemb.TreeBuilder(gravity=gravity)
+    root = b.revolute("root", parent=None, axis="z")
+    b.add_mass(root, mass=1.0, com=(0.0, 0.1, 0.0), inertia=np.eye(3) * 0.01)
+    beam = beam_from_elements(length=0.6, sde_positions=[0.1, 0.3, 0.5], masses=[0.1, 0.2, 0.2, 0.1],
+                              perpendicular=[1e-4, 6e-4, 6e-4, 1e-4], axial=1e-6, stiffness=stiffness, damping=damping)
+    add_beam(b, beam, parent=root, axis="x", bending_axis="z", variant="planar", root="merge")
+    return b.compile()
+
+
+SHAPE = np.array([1.0, -0.6, 0.4])
+"""Initial deflection pattern of the small beam's three SDEs (times an amplitude, rad)."""
+
+
+def test_fallback_for_an_uncompiled_drive():
+    model = small_beam()
+    drives = {0: Prescribed(lambda t: (0.5 * t, 0.5, 0.0))}
+    with pytest.warns(UserWarning, match=r"modal integrator not applicable .*Prescribed.*; using Radau"):
+        res = simulate(model, drives, 0.2)
+    assert res.method == "Radau" and res.success
+    assert "Prescribed" in res.fallback and "not compiled" in res.fallback
+    assert res.rtol == 1e-6 and res.atol == 1e-8  # the fallback uses the given SciPy tolerances
+    # exactly the run Radau gives when asked directly (same deterministic integration)
+    direct = simulate(model, drives, 0.2, method="Radau")
+    t = np.linspace(0.0, 0.2, 21)
+    np.testing.assert_array_equal(res.state(t)[0], direct.state(t)[0])
+    assert direct.fallback is None
+    # and a supported drive on the same model does not fall back (no warning)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        ok = simulate(model, {0: Locked(0.0)}, 0.2)
+    assert ok.method == "modal" and ok.fallback is None
+
+
+def test_fallback_for_a_large_deflection():
+    model = small_beam()
+    q0 = 0.2 * SHAPE  # 0.2 rad: beyond the modal split's 0.05 rad (and the linear 0.01 rad)
+    with pytest.warns(UserWarning, match="deflection"):
+        res = simulate(model, {0: Locked(0.0)}, 0.1, q_free0=q0)
+    assert res.method == "Radau" and res.success
+    assert "deflection" in res.fallback and f"{modal.MAX_DEFLECTION}" in res.fallback
+    # the Radau run starts from the requested state
+    np.testing.assert_allclose(res.free_state([0.0])[0][:3], q0, rtol=0, atol=1e-15)
+    # a deflection inside the limits stays modal
+    assert simulate(model, {0: Locked(0.0)}, 0.1, q_free0=0.02 * SHAPE).method == "modal"
+
+
+# --------------------------------------------------------------------------------------
+# 5. Energy
+# --------------------------------------------------------------------------------------
+
+
+def _energy(model, res, t):
+    q, qd = res.state(t)
+    return np.array([mechanical_energy(model, a, b) for a, b in zip(q, qd)]), q, qd
+
+
+def test_energy_conserved_by_the_linear_solution_when_everything_is_locked():
+    """No gravity, no damping, robot locked: every drive is at rest from t = 0, so the
+    whole run is "after the stop": a single exact linear solution (deflection 5e-3 rad is
+    within its 0.01 rad limit).
+
+    Its quadratic energy ½q'ᵀM0q' + ½qᵀKq is conserved to round-off (measured 6e-14). The
+    full mechanical energy evaluated on it differs by the change of M(q) with the
+    deflection, O(δ²) relative for a planar chain (M depends on cosines of the SDE
+    angles): measured 2.1e-5 at δ = 5e-3 (3.3e-6 at 2e-3, scaling as δ²).
+    """
+    model = small_beam(gravity=(0.0, 0.0, 0.0), damping=0.0)
+    res = simulate(model, {0: Locked(0.0)}, 1.0, q_free0=0.005 * SHAPE)
+    assert res.method == "modal" and res.segments == ((0.0, 1.0),)
+    assert len(res.dense) == 1 and isinstance(res.dense[0], modal.LinearResponse)
+    assert np.allclose(res.dense[0].lam.real, 0.0, atol=1e-9)  # undamped: purely oscillating
+    t = np.linspace(0.0, 1.0, 2001)
+    E, q, qd = _energy(model, res, t)
+    assert E[0] == pytest.approx(0.5 * model.stiffness[1:] @ (0.005 * SHAPE) ** 2, rel=1e-12)  # all in the springs
+    assert np.ptp(E) <= 1e-4 * E[0]
+    M0, _ = fast_mass_matrix_and_bias(model, np.zeros(4), np.zeros(4))
+    quadratic = 0.5 * np.einsum("ti,ij,tj->t", qd[:, 1:], M0[1:, 1:], qd[:, 1:]) + \
+        0.5 * np.einsum("ti,i,ti->t", q[:, 1:], model.stiffness[1:], q[:, 1:])
+    assert np.ptp(quadratic) <= 1e-11 * quadratic[0]
+    # and it really oscillates: most of the energy is kinetic at some time
+    kinetic = 0.5 * np.einsum("ti,ij,tj->t", qd[:, 1:], M0[1:, 1:], qd[:, 1:])
+    assert kinetic.max() > 0.5 * E[0]
+
+
+def test_energy_conserved_by_etdrk4_above_the_linear_limit():
+    """δ = 0.02 rad: above the linear solution's 0.01 rad, inside the modal split's
+    0.05 rad, so the locked robot's whole run is one ETDRK4 piece.
+
+    The energy error is the integrator's: measured over 1 s 4.4e-3 at the default 10 ms
+    (see the xfail below), 2.7e-3 at 5 ms, 1.9e-5 at 1 ms (~h³). The remainder N here
+    holds the mass matrix's change times the stiff springs (ω up to 1331 rad/s, h·ω = 6.7
+    at 5 ms), so it is not small at these steps.
+    """
+    model = small_beam(gravity=(0.0, 0.0, 0.0), damping=0.0)
+    t = np.linspace(0.0, 1.0, 1001)
+    drift = {}
+    for h in (5e-3, 1e-3):
+        res = simulate(model, {0: Locked(0.0)}, 1.0, q_free0=0.02 * SHAPE, max_step=h)
+        assert res.method == "modal" and len(res.dense) == 1 and isinstance(res.dense[0], modal.ModalPiece)
+        E, _, _ = _energy(model, res, t)
+        drift[h] = np.ptp(E) / E[0]
+    assert drift[1e-3] <= 1e-4, drift
+    assert drift[5e-3] >= 50 * drift[1e-3], drift  # it is the step's error (measured ratio 143)
+
+
+@pytest.mark.xfail(strict=True, reason=(
+    "src (modal accuracy): the ETDRK4 path has no error control and its default step "
+    "(simulation.MODAL_MAX_STEP = 10 ms) is too long for a stiff remainder; on a small beam "
+    "(omega_max 1331 rad/s, robot locked, undamped, no gravity) an initial deflection of 0.0101 rad "
+    "(just above modal.MAX_LINEAR_DEFLECTION, far inside MAX_DEFLECTION = 0.05) drifts the energy by "
+    "1.2e-3 in 1 s, 14x worse than the linear solution used at 0.0099 rad (8.1e-5); at 0.02 rad the "
+    "drift is 4.4e-3 and the state is ~3 % off a tight Radau reference (measured at 5 ms), with no "
+    "fallback and no warning"))
+def test_modal_default_accuracy_does_not_drop_across_the_linear_limit():
+    model = small_beam(gravity=(0.0, 0.0, 0.0), damping=0.0)
+    t = np.linspace(0.0, 1.0, 1001)
+    drift = {}
+    for amp in (0.0099, 0.0101):
+        res = simulate(model, {0: Locked(0.0)}, 1.0, q_free0=amp * SHAPE)
+        assert res.method == "modal"
+        E, _, _ = _energy(model, res, t)
+        drift[amp] = np.ptp(E) / E[0]
+    # a 2 % larger deflection should not make the default result much worse
+    assert drift[0.0101] <= 2.0 * drift[0.0099], drift
+
+
+def test_energy_decreases_with_damping():
+    """Same free oscillation with SDE damping 0.05 N·m·s/rad: the energy falls monotonically
+    and obeys the power balance E(t) - E(0) = -∫ Σ c q'_f² dt. The balance is checked with
+    Simpson's rule on a 5e-5 s grid (quadrature error ~1e-8 here); measured 3.4e-8 of E(0),
+    the rest being the O(δ²) mismatch of the nonlinear energy on the linear solution."""
+    model = small_beam(gravity=(0.0, 0.0, 0.0), damping=0.05)
+    res = simulate(model, {0: Locked(0.0)}, 1.0, q_free0=0.005 * SHAPE)
+    assert isinstance(res.dense[0], modal.LinearResponse)
+    assert np.all(res.dense[0].lam.real < 0)
+    t = np.linspace(0.0, 1.0, 20001)
+    q, qd = res.state(t)
+    E = np.array([mechanical_energy(model, q[i], qd[i]) for i in range(0, t.size, 20)])  # every 1 ms
+    assert np.all(np.diff(E) < 0), np.diff(E).max()
+    assert E[-1] < 0.2 * E[0]  # measured 0.116
+    dissipated = simpson((model.damping[1:] * qd[:, 1:] ** 2).sum(axis=1), x=t)
+    assert abs(E[-1] - E[0] + dissipated) <= 1e-6 * E[0]
+
+
+# --------------------------------------------------------------------------------------
+# 6. The initial state
+# --------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("which", ["planar_509", "spatial_case"])
+def test_initial_equilibrium(which, request):
+    case = request.getfixturevalue(which)
+    sc, res = case.sc, case.modal
+    f = res.free
+    assert res.t[0] == 0.0
+    # the first free accelerations vanish: the default start is the initial equilibrium
+    # (found to 1e-9 rad/s²; measured 2.5e-11), vs 144 (planar) / 121 rad/s² (spatial)
+    # for the undeflected beam
+    assert np.abs(res.qdd[0, f]).max() <= 1e-9
+    system = PartitionedSystem(sc.model, sc.drives)
+    _, _, qdd_flat, _ = system.accelerations(0.0, np.zeros(f.size), np.zeros(f.size), 0.0)
+    assert np.abs(qdd_flat[f]).max() > 50.0
+    # the state at t = 0 is that equilibrium at rest, to round-off of V·V⁻¹ (the modal
+    # basis): measured 1e-19 rad on q_f ~ 1e-3 rad
+    q0 = initial_equilibrium(system, 0.0)
+    q, qd = res.state([0.0])
+    np.testing.assert_allclose(q[0, f], q0, rtol=0, atol=1e-14 * np.abs(q0).max())
+    # q'_f(0) = 0 up to the same round-off, amplified by the rate rows of V (|λ| up to
+    # ~1e4 1/s): measured 1.1e-15 rad/s (spatial)
+    assert np.abs(qd[0, f]).max() <= 1e-12
+    np.testing.assert_array_equal(q[0, res.driven], [d(0.0)[0] for d in system.drives])
+
+
+def test_initial_state_given_explicitly():
+    # an explicit (q_free0, qd_free0) start away from equilibrium is honoured at t = 0
+    model = small_beam()
+    q0, v0 = 0.004 * SHAPE, np.array([0.3, -0.1, 0.2])
+    for drives in ({0: Locked(0.0)}, {0: rfemb.Braking(0.8, 0.1, 0.2)}):
+        res = simulate(model, drives, 0.5, q_free0=q0, qd_free0=v0)
+        assert res.method == "modal"
+        y = res.free_state([0.0])[0]
+        np.testing.assert_allclose(y, np.concatenate([q0, v0]), rtol=0, atol=1e-15)
+
+
+@pytest.mark.xfail(strict=True, reason=(
+    "src: the modal result's state at t = 0 is Re(V (V⁻¹ z0)), not z0: it reproduces q_free0 "
+    "only to round-off (~1e-19 rad on the planar case's 1e-3 rad, qd ~1e-30 instead of 0), "
+    "whereas the initial condition could be returned exactly"))
+def test_initial_state_is_exactly_q_free0(planar_509):
+    res = planar_509.modal
+    system = PartitionedSystem(planar_509.sc.model, planar_509.sc.drives)
+    q0 = initial_equilibrium(system, 0.0)
+    q, qd = res.state([0.0])
+    np.testing.assert_array_equal(q[0, res.free], q0)
+    np.testing.assert_array_equal(qd[0, res.free], 0.0)
