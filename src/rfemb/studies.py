@@ -38,7 +38,7 @@ from scipy.linalg import eigh
 
 from .errors import ModelError
 from .metrics import residual_vibration
-from .modes import linearize, natural_modes
+from .modes import linearize
 from .partitioned import PartitionedSystem
 from .scenarios import PLANAR_BEAM, Scenario, planar
 
@@ -292,6 +292,7 @@ class DiscretisationCase:
       optimal_residual_mm: the residual there.  method: "sweep" (two batched sweeps: ±T₁/4
         around the estimate, then ±1 coarse step around its argmin, spacing
         `resolution_s`).  resolution_s: s.  n_simulations: cases run.
+      sweep_fallbacks: sweep cases that left the batched modal path (0 expected).
     """
 
     sections: int
@@ -305,6 +306,7 @@ class DiscretisationCase:
     method: str
     resolution_s: float
     n_simulations: int
+    sweep_fallbacks: int = 0
 
 
 def discretisation_study(sections=(10, 20, 40), braking_time: float = 0.509, damping: float = 1.0, *,
@@ -344,7 +346,8 @@ def discretisation_study(sections=(10, 20, 40), braking_time: float = 0.509, dam
             frequencies_hz=freqs, period_s=float(period), residual_tip_range_mm=1e3 * vib.tip_range,
             estimate_s=float(estimate), optimal_braking_s=float(fine_grid[i]),
             optimal_residual_mm=1e3 * float(second.tip_range[i]), method="sweep",
-            resolution_s=float(fine_grid[1] - fine_grid[0]), n_simulations=coarse + fine + 1))
+            resolution_s=float(fine_grid[1] - fine_grid[0]), n_simulations=coarse + fine + 1,
+            sweep_fallbacks=sum(f is not None for f in first.fallbacks + second.fallbacks)))
     return out
 
 
