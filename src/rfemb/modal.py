@@ -46,8 +46,12 @@ from .drives import Braking, Locked
 __all__ = ["ModalUnsupported", "ModalSetup", "modal_setup", "integrate_piece", "phi_coefficients",
            "LinearResponse", "ModalPiece", "linear_response", "drive_table"]
 
-MAX_DEFLECTION = 0.05
-"""rad, largest SDE angle for which the modal split is trusted."""
+MAX_DEFLECTION = 0.01
+"""rad, largest SDE angle for which the modal split is trusted (the same bound as the linear
+tail's). ETDRK4 has no error estimate here; the remainder grows with the deflection, and on
+an undamped three-section beam a 0.0101 rad oscillation already drifted the energy by 1e-3
+over 1 s at 10 ms steps, so larger deflections go to the general method. The paper's cases
+stay below 6e-3 rad."""
 MAX_MASS_CHANGE = 0.02
 """largest relative change of M_ff from M0 during the motion."""
 MAX_LINEAR_DEFLECTION = 0.01
