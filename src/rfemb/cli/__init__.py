@@ -10,12 +10,12 @@ import sys
 
 from .. import __version__
 from ..errors import ModelError, SimulationError
-from . import modes, optimize, simulate, sweep
+from . import figures, modes, optimize, simulate, sweep
 from ._common import InputError, Parser
 
 __all__ = ["main"]
 
-SUBCOMMANDS = (simulate, modes, sweep, optimize)
+SUBCOMMANDS = (simulate, modes, sweep, optimize, figures)
 """Modules with ``register(subparsers)``; each sets ``run(args) -> int`` as default."""
 
 
