@@ -275,13 +275,24 @@ def phi_coefficients(lam: np.ndarray, h: float, points: int = 32):
     return np.exp(h * lam), np.exp(0.5 * h * lam), Q, f1, f2, f3
 
 
-def _phi12(z: np.ndarray):
-    """φ1(z) = (e^z - 1)/z and φ2(z) = (e^z - 1 - z)/z², accurate for small |z| too."""
-    small = np.abs(z) < 0.1
+def phi_functions(z: np.ndarray, count: int) -> list[np.ndarray]:
+    """φ1..φ_count of z (any shape), φ_p(z) = Σ_k z^k/(k + p)!: closed forms, and the series
+    where |z| < 0.2 (the closed forms cancel there)."""
+    small = np.abs(z) < 0.2
     zs = np.where(small, 1.0, z)
-    phi1 = np.where(small, 1 + z / 2 + z * z / 6 + z**3 / 24 + z**4 / 120, (np.exp(zs) - 1) / zs)
-    phi2 = np.where(small, 0.5 + z / 6 + z * z / 24 + z**3 / 120 + z**4 / 720, (np.exp(zs) - 1 - zs) / zs**2)
-    return phi1, phi2
+    out, closed, term = [], np.exp(zs), np.ones_like(zs)
+    for p in range(1, count + 1):
+        closed = (closed - term) / zs  # φ_p = (φ_{p-1} - 1/(p-1)!)/z, φ_0 = e^z
+        term = np.full_like(zs, 1.0 / math.factorial(p))
+        series = sum(z**k / math.factorial(k + p) for k in range(8))
+        out.append(np.where(small, series, closed))
+    return out
+
+
+def step_of(t: np.ndarray, t0: float, h: float, steps: int) -> tuple[np.ndarray, np.ndarray]:
+    """(step index k (M,), time into the step τ (M, 1)) of times t (M,) on a uniform grid."""
+    k = np.clip(np.floor((t - t0) / h).astype(int), 0, steps - 1)
+    return k, (t - (t0 + k * h))[:, None]
 
 
 @dataclass(frozen=True, eq=False)
@@ -342,16 +353,14 @@ class ModalPiece:
 
     def __call__(self, t) -> np.ndarray:
         t = np.atleast_1d(np.asarray(t, dtype=float))
-        steps = self.W.shape[0] - 1
-        k = np.clip(np.floor((t - self.t0) / self.h).astype(int), 0, steps - 1)
-        tau = (t - (self.t0 + k * self.h))[:, None]
+        k, tau = step_of(t, self.t0, self.h, self.W.shape[0] - 1)
         w = self._interpolant(k, tau)
         miss = self.W[k + 1] - self._interpolant(k, np.full_like(tau, self.h))
         return (self.V @ (w + (tau / self.h) ** 2 * miss).T).real
 
     def _interpolant(self, k: np.ndarray, tau: np.ndarray) -> np.ndarray:
         z = self.lam[None, :] * tau
-        phi1, phi2 = _phi12(z)
+        phi1, phi2 = phi_functions(z, 2)
         slope = (self.N[k + 1] - self.N[k]) / self.h
         return np.exp(z) * self.W[k] + tau * phi1 * self.N[k] + tau**2 * phi2 * slope
 

@@ -97,18 +97,6 @@ def _step_matrices(lam: np.ndarray, h: float) -> tuple[np.ndarray, np.ndarray]:
     return P, P @ (h * RADAU_A)
 
 
-def _phi123(z: np.ndarray):
-    """φ1, φ2, φ3 of z (any shape), series for small |z|: φ_p(z) = Σ z^k/(k + p)!."""
-    small = np.abs(z) < 0.2
-    zs = np.where(small, 1.0, z)
-    e = np.exp(zs)
-    phi1 = (e - 1) / zs
-    phi2 = (e - 1 - zs) / zs**2
-    phi3 = (e - 1 - zs - zs**2 / 2) / zs**3
-    series = [sum(z**k / math.factorial(k + p) for k in range(8)) for p in (1, 2, 3)]
-    return tuple(np.where(small, s, d) for s, d in zip(series, (phi1, phi2, phi3)))
-
-
 @dataclass(frozen=True, eq=False)
 class RadauPiece:
     """Dense solution over one piece: callable t (M,) -> y (2nf, M).
@@ -126,14 +114,12 @@ class RadauPiece:
 
     def __call__(self, t) -> np.ndarray:
         t = np.atleast_1d(np.asarray(t, dtype=float))
-        steps = self.G.shape[0]
-        k = np.clip(np.floor((t - self.t0) / self.h).astype(int), 0, steps - 1)
-        tau = (t - (self.t0 + k * self.h))[:, None]
+        k, tau = modal.step_of(t, self.t0, self.h, self.G.shape[0])
         nodes = RADAU_C * self.h
         vander = np.vander(nodes, 3, increasing=True)  # g(node_i) = Σ_p b_p node_i^p
         b = np.einsum("pi,kim->kpm", np.linalg.inv(vander), self.G)  # (steps, 3, m)
         z = self.lam[None, :] * tau
-        phi1, phi2, phi3 = _phi123(z)
+        phi1, phi2, phi3 = modal.phi_functions(z, 3)
         bk = b[k]
         w = np.exp(z) * self.W[k] + bk[:, 0] * tau * phi1 + bk[:, 1] * tau**2 * phi2 + 2 * bk[:, 2] * tau**3 * phi3
         return (self.V @ w.T).real
