@@ -490,7 +490,8 @@ def test_initial_equilibrium(which, request):
 
 def test_initial_state_given_explicitly():
     # an explicit (q_free0, qd_free0) start away from equilibrium is honoured at t = 0
-    model = small_beam()
+    # (weightless: this soft beam's own sag, ~0.009 rad, would leave the modal bounds)
+    model = small_beam(gravity=(0.0, 0.0, 0.0))
     q0, v0 = 0.004 * SHAPE, np.array([0.3, -0.1, 0.2])
     for drives in ({0: Locked(0.0)}, {0: rfemb.Braking(0.8, 0.1, 0.2)}):
         res = simulate(model, drives, 0.5, q_free0=q0, qd_free0=v0)
