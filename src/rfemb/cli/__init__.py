@@ -6,6 +6,7 @@ one line naming the time and exits with status 1.
 
 from __future__ import annotations
 
+import os
 import sys
 
 from .. import __version__
@@ -38,6 +39,9 @@ def main(argv=None) -> int:
         return 2
     except SimulationError as err:
         print(f"rfemb: simulation failed: {err}", file=sys.stderr)
+        return 1
+    except BrokenPipeError:  # stdout closed early (piped into `head`): stop quietly
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 1
 
 
