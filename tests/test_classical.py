@@ -386,14 +386,24 @@ def test_classical_vs_modified_study():
         assert label in table
 
 
-def test_discretisation_study_small():
-    (case,) = discretisation_study(sections=(10,), coarse=11, fine=11)
-    assert case.sections == 10 and case.sde_damping == 1.0
+@pytest.mark.parametrize("optimizer", ["sweep", "optimize"])
+def test_discretisation_study_small(optimizer):
+    (case,) = discretisation_study(sections=(10,), optimizer=optimizer, coarse=11, fine=11)
+    assert case.sections == 10 and case.sde_damping == 1.0 and case.method == optimizer
     # 6·T₁ is the first-mode multiple nearest 0.509 s (T₁ = 79.4 ms)
     assert case.estimate_s == pytest.approx(6 * case.period_s)
     assert case.period_s == pytest.approx(1 / 12.5874, rel=1e-4)
     # the printed-data residual at 0.509 s (5.0491 mm measured)
     assert case.residual_tip_range_mm == pytest.approx(5.0491, rel=1e-4)
-    # the minimum near 6·T₁ (measured 0.47670 s, 0.2465 mm with the fine default grids)
-    assert abs(case.optimal_braking_s - 0.47670) < 1e-3
+    # the minimum near 6·T₁: measured 0.476693 s, 0.24640 mm (optimiser); 0.47670 s, 0.24652 mm
+    # (sweep, default grids); the small sweep here is coarser (0.8 ms)
+    assert abs(case.optimal_braking_s - 0.476693) < (1e-4 if optimizer == "optimize" else 1e-3)
     assert case.optimal_residual_mm < 0.1 * case.residual_tip_range_mm
+    assert case.sweep_fallbacks == 0
+    if optimizer == "optimize":
+        assert case.optimal_residual_mm == pytest.approx(0.24640, rel=1e-3)
+
+
+def test_discretisation_study_bad_optimizer():
+    with pytest.raises(rfemb.ModelError, match="`optimizer`"):
+        discretisation_study(sections=(10,), optimizer="brent")
