@@ -676,8 +676,8 @@ def write_report(path: Path, numbers: StudyNumbers, images: dict | None = None, 
       "those of DESIGN §3 (the paper's printed element data) and so are the residual metrics: peak-to-peak over "
       "(t_bf + 0.05 s, t_bf + 1.5 s) of the tip's vertical coordinate (mm) and of SDE coordinates (mrad), "
       "extrema located exactly on the continuous solution. The paper's numbers are those of its text (section "
-      "4: the planar c = 1 pair); its figures give no other values, so for them only the ranking the text "
-      "describes is listed.\n")
+      "4: the planar c = 1 pair); it reads no other values off its figures, so for them only the ranking its text "
+      "describes is listed (\"not given\").\n")
     if n.quick:
         w("> **Quick run** (`--quick`): coarser sweeps, one optimiser run per fitted beam, smaller studies and no "
           "Radau cross-check; the numbers are less precise than those of a full run.\n")
@@ -718,7 +718,7 @@ def write_report(path: Path, numbers: StudyNumbers, images: dict | None = None, 
       f"a ratio of {ratio1:.2f} where the paper has ≈ {p_ratio:g}. For c = 5 rfemb finds {n.tip('planar', 5, a5):.3g} "
       f"mm at {a5} s and {n.tip('planar', 5, b5):.3g} mm at {b5} s; the joint-4 ranges of Figs. 8 and 9 go "
       f"{'the same way' if same_way else 'partly the other way'} (ratios {j1:.2f} for c = 1 and {j5:.2f} for c = 5, "
-      f"where the paper's figures show the shorter length worse). It is not a numerical artefact: "
+      f"where the paper's text describes the shorter length as the worse one). It is not a numerical artefact: "
       f"{'; '.join(checks)}.\n")
 
     # -- the implied beam
