@@ -111,11 +111,14 @@ def modal_ranges(amplitudes: np.ndarray, lam: np.ndarray, tau0: float, tau1: flo
       (R,) peak-to-peak values.
     """
     tau = sample_times(tau0, tau1, coarse)
+    size = np.abs(amplitudes).max(axis=0) * np.exp(lam.real * tau0)
+    alive = size > 1e-15 * size.max()  # modes already decayed below round-off contribute nothing
+    amplitudes, lam = amplitudes[:, alive], lam[alive]
     samples = (amplitudes @ np.exp(np.outer(lam, tau))).real  # (R, S)
     spans = np.empty(amplitudes.shape[0])
     for sign, store in ((1.0, "max"), (-1.0, "min")):
         values = sign * samples
-        best = np.argsort(values, axis=1)[:, -candidates:]  # (R, c) indices of the largest samples
+        best = np.argpartition(values, -candidates, axis=1)[:, -candidates:]  # (R, c) largest samples
         t = tau[best]
         for _ in range(6):  # Newton on the derivative, kept inside the bracketing samples
             e = np.exp(t[..., None] * lam)  # (R, c, m)

@@ -25,7 +25,7 @@ from scipy.optimize import brentq
 from .compiled import fast_mass_matrix_and_bias
 from .kinematics import frame_position, orientations, positions
 from .model import Model
-from .partitioned import PartitionedSystem, initial_equilibrium
+from .partitioned import PartitionedSystem, initial_equilibrium, per_pose
 
 __all__ = ["LinearModel", "Modes", "StateSpace", "Cantilever", "linearize", "natural_modes", "state_space",
            "frame_jacobian", "uniform_cantilever", "euler_bernoulli_hz"]
@@ -68,8 +68,11 @@ class Modes:
     shapes: np.ndarray
 
 
+@per_pose
 def linearize(system: PartitionedSystem, t: float, *, step: float = 1e-7) -> LinearModel:
     """Linearise the free dynamics about their equilibrium at time t (central differences).
+
+    Cached per model and driven pose and speed (:func:`rfemb.partitioned.per_pose`).
 
     Args:
       t: s, the time whose driven pose and speed are used.

@@ -15,6 +15,8 @@ formulation in :mod:`rfemb.dynamics` to round-off.
 
 from __future__ import annotations
 
+import functools
+import weakref
 from collections.abc import Mapping
 
 import numpy as np
@@ -25,7 +27,7 @@ from .drives import AbstractDrive
 from .errors import ModelError, SimulationError
 from .model import Model
 
-__all__ = ["PartitionedSystem", "initial_equilibrium"]
+__all__ = ["PartitionedSystem", "initial_equilibrium", "per_pose"]
 
 
 class _NonFinite(ArithmeticError):
@@ -140,11 +142,39 @@ class PartitionedSystem:
         return J
 
 
+def per_pose(fn):
+    """Cache `fn(system, t, **options)` per model, driven pose and driven speed at t.
+
+    What such a function computes (an equilibrium, a linearisation) depends on nothing
+    else, so e.g. every braking length of a scenario shares the initial and the final
+    equilibrium. The cache lives as long as the model; array results are read-only.
+    """
+    cache: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+    @functools.wraps(fn)
+    def cached(system: PartitionedSystem, t: float = 0.0, **options):
+        motion = system.driven_motion(t, t + 1e-12)
+        key = (motion[0].tobytes(), motion[1].tobytes(), system.free.tobytes(), tuple(sorted(options.items())))
+        per_model = cache.setdefault(system.model, {})
+        if key not in per_model:
+            value = fn(system, t, **options)
+            if isinstance(value, np.ndarray):
+                value.setflags(write=False)
+            per_model[key] = value
+        return per_model[key]
+
+    return cached
+
+
+@per_pose
 def initial_equilibrium(system: PartitionedSystem, t: float = 0.0, *, tol: float = 1e-9) -> np.ndarray:
     """Free coordinates q_f (nf,) for which the free accelerations vanish at time t.
 
     The robot is at its pose and speed at t with zero driven acceleration, the SDEs at
     rest (q'_f = 0); gravity and centrifugal effects are included (DESIGN §3).
+
+    Results are cached per model and driven pose and speed (:func:`per_pose`); the array
+    returned is read-only.
 
     Raises:
       SimulationError: if no state with |q''_f| ≤ `tol` (rad/s²) is found.
