@@ -20,6 +20,7 @@ import weakref
 from collections.abc import Mapping
 
 import numpy as np
+from scipy.linalg import eigh
 from scipy.optimize import root
 
 from .compiled import fast_mass_matrix_and_bias
@@ -166,6 +167,13 @@ def per_pose(fn):
     return cached
 
 
+def _stiffest(system: PartitionedSystem, q, qd) -> float:
+    """ω_max² (1/s²) of the free joints' springs on their mass matrix at (q, q')."""
+    M, _ = fast_mass_matrix_and_bias(system.model, q, qd)
+    f = system.free
+    return float(eigh(np.diag(system.model.stiffness[f]), M[np.ix_(f, f)], eigvals_only=True)[-1])
+
+
 @per_pose
 def initial_equilibrium(system: PartitionedSystem, t: float = 0.0, *, tol: float = 1e-9) -> np.ndarray:
     """Free coordinates q_f (nf,) for which the free accelerations vanish at time t.
@@ -176,8 +184,12 @@ def initial_equilibrium(system: PartitionedSystem, t: float = 0.0, *, tol: float
     Results are cached per model and driven pose and speed (:func:`per_pose`); the array
     returned is read-only.
 
+    Accepted when |q''_f| ≤ `tol` (rad/s²), or when it is at the round-off floor of the
+    solve, 1e3·eps·|q_f|·ω_max² (an error of one ulp in q_f moves the stiffest mode's
+    acceleration by ω_max² times as much; finely cut beams have a large ω_max).
+
     Raises:
-      SimulationError: if no state with |q''_f| ≤ `tol` (rad/s²) is found.
+      SimulationError: if no such state is found.
     """
     nf = system.free.size
     zero = np.zeros(nf)
@@ -190,7 +202,7 @@ def initial_equilibrium(system: PartitionedSystem, t: float = 0.0, *, tol: float
     sol = root(residual, zero, method="hybr", options={"xtol": 1e-15})
     q_f = sol.x
     worst = np.abs(residual(q_f)).max()
-    if not worst <= tol:
-        q, qd, _ = system.full_state(t, q_f, zero, piece)
+    q, qd, _ = system.full_state(t, q_f, zero, piece)
+    if not (worst <= tol or worst <= 1e3 * np.finfo(float).eps * np.abs(q_f).max() * _stiffest(system, q, qd)):
         raise SimulationError(f"initial equilibrium not found (largest free acceleration {worst:.3g} rad/s²)", t, q, qd)
     return q_f
