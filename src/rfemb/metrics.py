@@ -6,7 +6,6 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.signal import find_peaks
 
 from .dynamics import joint_loads
 from .errors import ModelError
@@ -243,6 +242,7 @@ def decay_rate(t: np.ndarray, deviation: np.ndarray) -> tuple[float, float, int]
     Returns:
       (σ 1/s, a, number of peaks); σ and a are nan when fewer than 3 peaks are found.
     """
+    from scipy.signal import find_peaks  # imported here: scipy.signal costs ~0.7 s at start-up
     d = np.linalg.norm(deviation, axis=1)
     direction = np.linalg.svd(deviation, full_matrices=False)[2][0]
     crossings = np.flatnonzero(np.diff(np.signbit(deviation @ direction)))

@@ -24,7 +24,6 @@ from dataclasses import dataclass, field
 from functools import cached_property
 
 import numpy as np
-from scipy.integrate import solve_ivp
 
 from . import modal, radau
 from .compiled import kernel_model
@@ -295,6 +294,7 @@ def simulate(model: Model, drives, t_end: float, *, t_start: float = 0.0, q_free
 
 def _integrate_scipy(system, times, y, method, rtol, atol, max_step):
     """solve_ivp piece by piece; returns (dense callables, counts (nfev, njev, nlu, steps))."""
+    from scipy.integrate import solve_ivp  # imported here: scipy.integrate costs ~0.6 s at start-up
     nf = system.free.size
     dense, counts = [], np.zeros(4, dtype=int)
     for a, b in zip(times[:-1], times[1:]):
