@@ -232,24 +232,22 @@ def vibration_report(result: SimulationResult, window: tuple[float, float], *, f
 def decay_rate(t: np.ndarray, deviation: np.ndarray) -> tuple[float, float, int]:
     """Exponential decay of a vibration from the successive peaks of its magnitude.
 
-    d(t) = |deviation(t)| peaks twice per period of the dominant mode. The half-period
-    comes from the zero crossings of the principal coordinate (the projection on the
-    deviation's main direction); peaks closer than 0.6 half-periods are skipped (ripples of
-    higher modes), and log d_peak = log a - σ (t - t0) is fitted by least squares.
+    d(t) = |deviation(t)| peaks twice per period of the dominant mode: once between each
+    pair of successive zero crossings of the principal coordinate (the projection on the
+    deviation's main direction), where the largest sample is taken (so ripples of higher
+    modes are not counted), and log d_peak = log a - σ (t - t0) is fitted by least squares.
 
     Args:
       t: (N,) s, equally spaced.  deviation: (N, r) a vector signal about its equilibrium.
     Returns:
       (σ 1/s, a, number of peaks); σ and a are nan when fewer than 3 peaks are found.
     """
-    from scipy.signal import find_peaks  # imported here: scipy.signal costs ~0.7 s at start-up
     d = np.linalg.norm(deviation, axis=1)
     direction = np.linalg.svd(deviation, full_matrices=False)[2][0]
     crossings = np.flatnonzero(np.diff(np.signbit(deviation @ direction)))
     if crossings.size < 3:
         return math.nan, math.nan, 0
-    half = (t[crossings[-1]] - t[crossings[0]]) / (crossings.size - 1)
-    peaks, _ = find_peaks(d, distance=max(1, int(0.6 * half / (t[1] - t[0]))))
+    peaks = np.array([a + 1 + np.argmax(d[a + 1:b + 1]) for a, b in zip(crossings[:-1], crossings[1:])])
     peaks = peaks[d[peaks] > 0]
     if peaks.size < 3:
         return math.nan, math.nan, int(peaks.size)

@@ -34,7 +34,7 @@ from .model import Model
 from .modes import linearize
 from .partitioned import PartitionedSystem, _NonFinite, initial_equilibrium
 
-__all__ = ["PartitionedSystem", "SimulationResult", "Status", "simulate", "initial_equilibrium", "METHODS"]
+__all__ = ["PartitionedSystem", "SimulationResult", "Status", "simulate", "initial_equilibrium", "warm_up", "METHODS"]
 
 SCIPY_METHODS = ("Radau", "BDF", "LSODA", "DOP853", "RK45")
 METHODS = ("modal", "modal-radau") + SCIPY_METHODS
@@ -346,3 +346,22 @@ def _vector(name, value, size):
     if v.shape != (size,) or not np.isfinite(v).all():
         raise ModelError(f"`{name}` must be a finite vector of shape ({size},), got shape {v.shape}")
     return v
+
+
+def warm_up() -> None:
+    """Load (or, on the very first run, compile) every compiled kernel of the default path.
+
+    Simulates a one-section beam on a braked revolute joint, so that timings taken after
+    this call exclude Numba's one-time work (loading its on-disk cache costs ~1 s per process).
+    """
+    from .beams import add_beam, beam_from_elements
+    from .drives import Braking
+    from .model import TreeBuilder
+
+    builder = TreeBuilder(gravity=(0.0, -9.81, 0.0))
+    root = builder.revolute("root", parent=None, axis="z")
+    beam = beam_from_elements(length=0.2, sde_positions=[0.1], masses=[0.1, 0.1], perpendicular=[1e-4, 1e-4],
+                              axial=1e-6, stiffness=100.0, damping=0.1)
+    add_beam(builder, beam, parent=root, axis="x", bending_axis="z")
+    result = simulate(builder.compile(), {0: Braking(0.1, 0.05, 0.05)}, 0.2, loads_at=(0,))
+    result.driving_torques  # the compiled sampling

@@ -13,7 +13,7 @@ from ..metrics import VibrationReport, residual_vibration, vibration_report
 from ..modes import linearize, natural_modes
 from ..partitioned import PartitionedSystem
 from ..scenarios import SCENARIOS, Scenario
-from ..simulation import METHODS, SimulationResult
+from ..simulation import METHODS, SimulationResult, warm_up
 from ._common import InputError, atomic_write, check_output, finite, scenario_defaults
 
 def register(sub) -> None:
@@ -87,6 +87,7 @@ def _write_csv(path: Path, scenario: Scenario, result: SimulationResult, metadat
 
 def run(args) -> int:
     """Run `rfemb simulate`; returns the exit status."""
+    warm_up()  # Numba's one-time loading is not part of wall_time_s (DESIGN §4)
     start = time.perf_counter()
     scenario = _scenario(args)
     period, modal_decay = _first_mode(scenario)
