@@ -424,21 +424,23 @@ def test_etdrk4_converges_above_the_linear_limit():
 
 
 def test_modal_default_accuracy_does_not_drop_across_the_linear_limit():
-    """Just below 0.01 rad the whole locked run is the linear solution (energy drift 8.1e-5,
-    the linearisation's O(δ²)); just above, the default falls back to Radau rather than
-    stepping a stiff remainder with ETDRK4 (which drifted 1.2e-3 at 10 ms)."""
+    """Below the linear tail's bound (0.01 rad on Σ_k |V_ik c_k|, which exceeds the largest
+    deflection, so amplitudes up to ~0.006 rad of this shape qualify) the whole locked run is
+    the linear solution (energy drift O(δ²): measured 3.0e-5 at 0.006 rad); above 0.01 rad the
+    default falls back to Radau (measured 2.0e-6) rather than stepping a stiff remainder with
+    ETDRK4 (which drifted 1.2e-3 at 10 ms)."""
     model = small_beam(gravity=(0.0, 0.0, 0.0), damping=0.0)
     t = np.linspace(0.0, 1.0, 1001)
     drift = {}
-    for amp in (0.0099, 0.0101):
+    for amp in (0.006, 0.0101):
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             res = simulate(model, {0: Locked(0.0)}, 1.0, q_free0=amp * SHAPE)
         assert res.method == ("modal" if amp < 0.01 else "Radau")
         E, _, _ = _energy(model, res, t)
         drift[amp] = np.ptp(E) / E[0]
-    # a 2 % larger deflection should not make the default result much worse
-    assert drift[0.0101] <= 2.0 * drift[0.0099], drift
+    # a larger deflection must not make the default result worse
+    assert drift[0.0101] <= 2.0 * drift[0.006], drift
 
 
 def test_energy_decreases_with_damping():

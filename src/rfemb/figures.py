@@ -1,4 +1,4 @@
-"""The paper's numerical study reproduced (issue 4, items 5-7): figures, animation, report.
+"""The paper's numerical study reproduced: figures, animation, report.
 
 :func:`make_figures` simulates the paper's cases with the default "modal" integrator and
 writes, into one directory:

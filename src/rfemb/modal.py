@@ -382,6 +382,11 @@ class LinearResponse:
         t = np.atleast_1d(np.asarray(t, dtype=float))
         return self.z_eq[:, None] + (self.V @ (np.exp(np.outer(self.lam, t - self.t0)) * self.c[:, None])).real
 
+    def deflection_bound(self) -> float:
+        """rad, an upper bound of |q_f(t) - q_eq| for all t ≥ t0: Σ_k |V_ik c_k| (decaying modes)."""
+        nf = self.z_eq.size // 2
+        return float(np.abs(self.V[:nf] * self.c[None, :]).sum(axis=1).max())
+
 
 def integrate_piece(system, setup: ModalSetup, t0: float, t1: float, z0: np.ndarray, max_step: float, *,
                     max_deflection: float = MAX_DEFLECTION, max_mass_change: float = MAX_MASS_CHANGE):

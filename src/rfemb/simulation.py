@@ -326,8 +326,8 @@ def _integrate_modal(system, times, y, max_step, stepper, linear_tail):
         if linear_tail and a >= at_rest - 1e-12:
             linear = linearize(system, a)
             z_eq = np.concatenate([linear.q[system.free], np.zeros(nf)])
-            if np.abs(y[:nf] - z_eq[:nf]).max() <= modal.MAX_LINEAR_DEFLECTION:
-                response = modal.linear_response(linear, z_eq, a, y)
+            response = modal.linear_response(linear, z_eq, a, y)
+            if response.deflection_bound() <= modal.MAX_LINEAR_DEFLECTION:  # position and speed
                 dense.append(response)
                 y = response(b)[:, 0]
                 continue

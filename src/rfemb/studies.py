@@ -1,4 +1,4 @@
-"""Studies of the planar beam (issue 4, items 6 and 7).
+"""Studies of the planar beam: convergence in the discretisation, classical vs modified RFE.
 
 * :func:`classical_vs_modified` — the paper's claim that the modified RFE method shrinks
   the matrices and the computing time: the same planar beam with classical six-DOF SDEs
@@ -254,7 +254,7 @@ def _variant(braking_time, damping, repeat, **kw) -> tuple[VariantResult, Scenar
 
 def classical_vs_modified(sections: int = 10, braking_time: float = 0.509, damping: float = 1.0, *,
                           repeat: int = 3) -> ComparisonResult:
-    """The planar scenario with modified and with classical RFE (issue 4, item 7).
+    """The planar scenario with modified and with classical RFE.
 
     Modified: ``planar(braking_time, damping)`` — the printed element data for 10
     sections, else the beam from physics (thin-rod inertia). Classical:

@@ -124,16 +124,19 @@ class _PhaseC:
         self.z_eq = np.concatenate([linear.q[system.free], np.zeros(nf)])
         response = modal.linear_response(linear, self.z_eq, 0.0, self.z_eq)  # its modes only
         self.lam = response.lam
-        self.Vinv = np.linalg.inv(response.V)
+        self.V, self.Vinv = response.V, np.linalg.inv(response.V)
         rows = observation_rows(scenario.model, linear.q, system.free, scenario.tip_frame, scenario.vertical,
                                 scenario.residual_joints)
         self.modal_rows = rows @ response.V  # (1 + k, 2nf)
         self.window = (WINDOW_DELAY, scenario.t_end - scenario.t_stop)  # relative to each stop
 
     def accepts(self, states: np.ndarray) -> np.ndarray:
-        """(N,) bool: the stop state is close enough to the equilibrium for the linear tail."""
+        """(N,) bool: the motion after the stop stays close enough to the equilibrium for the
+        linear tail (the bound of :meth:`rfemb.modal.LinearResponse.deflection_bound`)."""
         nf = self.z_eq.size // 2
-        return np.abs(states[:, :nf] - self.z_eq[:nf]).max(axis=1) <= modal.MAX_LINEAR_DEFLECTION
+        c = (states - self.z_eq) @ self.Vinv.T
+        bound = np.abs(self.V[None, :nf, :] * c[:, None, :]).sum(axis=2).max(axis=1)
+        return bound <= modal.MAX_LINEAR_DEFLECTION
 
     def ranges(self, states: np.ndarray) -> np.ndarray:
         """(N, 1 + k) peak-to-peak of tip and joints over the window, for stop states (N, 2nf)."""

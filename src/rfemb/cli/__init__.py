@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import os
 import sys
+import warnings
 
 from .. import __version__
 from ..errors import ModelError, SimulationError
@@ -29,13 +30,21 @@ def _parser() -> Parser:
     return p
 
 
+def _one_line_warning(message, category, filename, lineno, file=None, line=None):
+    print(f"rfemb: warning: {message}", file=sys.stderr)
+
+
 def main(argv=None) -> int:
     """Entry point of the ``rfemb`` console script; returns the exit status."""
+    warnings.showwarning = _one_line_warning
     try:
         args = _parser().parse_args(argv)
         return args.run(args)
     except (InputError, ModelError) as err:
         print(f"rfemb: error: {err}", file=sys.stderr)
+        return 2
+    except OSError as err:  # an output path that cannot be written
+        print(f"rfemb: error: {err.strerror or err}: {err.filename or ''}".rstrip(": "), file=sys.stderr)
         return 2
     except SimulationError as err:
         print(f"rfemb: simulation failed: {err}", file=sys.stderr)

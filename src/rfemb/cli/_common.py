@@ -54,7 +54,9 @@ def positive_int(kind: str):
 
 
 def check_output(flag: str, path: Path | None) -> None:
-    """InputError unless `path` is None or its directory exists."""
+    """InputError unless `path` is None or a file name in an existing directory."""
+    if path is not None and path.is_dir():
+        raise InputError(f"{flag}: {str(path)!r} is a directory; expected a file name")
     if path is not None and path.parent != Path("") and not path.parent.is_dir():
         raise InputError(f"{flag}: directory {str(path.parent)!r} does not exist")
 

@@ -1,4 +1,4 @@
-"""`rfemb figures --out DIR`: the paper's study reproduced (DESIGN §4, issue 4 item 5).
+"""`rfemb figures --out DIR`: the paper's study reproduced (DESIGN §4).
 
 Writes into DIR the PNG and PDF of Figs. 8, 9, 10, 12, 13 and of the c = 1 and c = 5
 sweeps, the GIF of the planar motion, and the Markdown report (DIR/report.md, or

@@ -16,6 +16,10 @@ from ..scenarios import SCENARIOS, Scenario
 from ..simulation import METHODS, SimulationResult, warm_up
 from ._common import InputError, atomic_write, check_output, finite, scenario_defaults
 
+MAX_SETTLE = 100.0
+"""s, longest simulated time after the stop accepted by --t-end (samples are kept in memory)."""
+
+
 def register(sub) -> None:
     """Add the `simulate` subcommand to the subparsers `sub`."""
     sim = sub.add_parser("simulate", help="simulate a scenario and report its residual vibration")
@@ -87,11 +91,15 @@ def _write_csv(path: Path, scenario: Scenario, result: SimulationResult, metadat
 
 def run(args) -> int:
     """Run `rfemb simulate`; returns the exit status."""
+    _scenario(args)  # bad input fails before the compiled kernels load
     warm_up()  # Numba's one-time loading is not part of wall_time_s (DESIGN §4)
     start = time.perf_counter()
     scenario = _scenario(args)
     period, modal_decay = _first_mode(scenario)
     if args.t_end is not None:
+        if args.t_end > scenario.t_stop + MAX_SETTLE:
+            raise InputError(f"--t-end must be ≤ t_stop + {MAX_SETTLE:g} s = {scenario.t_stop + MAX_SETTLE:.4g} s, "
+                             f"got {args.t_end}")
         need = scenario.t_stop + 0.05 + period
         if args.t_end < need:
             raise InputError(
@@ -139,7 +147,7 @@ def run(args) -> int:
     else:
         joints = ", ".join(f"joint {k}: {v:.4g} mrad" for k, v in summary["residual_joint_range_mrad"].items())
         print(f"{scenario.name}: Δt_b = {scenario.braking_time:g} s, c = {scenario.damping:g} N·m·s/rad, "
-              f"braking {scenario.t_brake:.4g}–{scenario.t_stop:.4g} s, simulated to {scenario.t_end:.4g} s")
+              f"braking {scenario.t_brake:.6g}–{scenario.t_stop:.6g} s, simulated to {scenario.t_end:.6g} s")
         print(f"residual tip range {summary['residual_tip_range_mm']:.4g} mm; {joints} "
               f"(window {residual.window[0]:.4g}–{residual.window[1]:.4g} s)")
         print(f"{result.n_steps} steps, {result.nfev} evaluations, {wall:.2f} s")
