@@ -55,7 +55,11 @@ _MODAL_METHODS = {  # method -> (piece stepper, exact linear tail after the stop
 
 
 class Status(enum.Enum):
-    """Outcome of a simulation; values are the messages."""
+    """Outcome of a simulation; values are the messages.
+
+    A returned result always has SUCCESS: a failed integration raises
+    :class:`rfemb.SimulationError` with the time and state instead of returning a result.
+    """
 
     SUCCESS = "The integration reached the end of the time span."
 
