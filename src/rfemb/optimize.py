@@ -331,9 +331,13 @@ def explain(opt: BrakingOptimum, name: str = "") -> str:
     d = opt.diagnosis
     unit = "mm" if opt.objective == "tip" else "mrad"
     shift, linear_shift = opt.braking_time - opt.estimate, d.linear_optimum - opt.estimate
-    text = (f"{name + ': ' if name else ''}the residual's local minimum is at {opt.braking_time:.5f} s, "
-            f"{shift * 1e3:+.2f} ms from {opt.mode_number}·T₁ = {opt.estimate:.5f} s (T₁ = {opt.period * 1e3:.3f} ms "
-            f"at the final pose). The robot linearised at the final pose and driven only by the constant "
+    clipped = abs(opt.estimate - opt.mode_number * opt.period) > 1e-9
+    where = "the smallest residual in the allowed interval" if opt.at_bound else "the residual's local minimum"
+    estimate = (f"the estimate {opt.estimate:.5f} s (no multiple of T₁ lies in the interval; "
+                f"{opt.mode_number}·T₁ = {opt.mode_number * opt.period:.5f} s, clipped)") if clipped else \
+        f"{opt.mode_number}·T₁ = {opt.estimate:.5f} s"
+    text = (f"{name + ': ' if name else ''}{where} is at {opt.braking_time:.5f} s, "
+            f"{shift * 1e3:+.2f} ms from {estimate} (T₁ = {opt.period * 1e3:.3f} ms at the final pose). The robot linearised at the final pose and driven only by the constant "
             f"deceleration (the estimate's assumptions, plus damping ζ₁ = {d.damping_ratio:.4f} and every mode) has "
             f"its minimum at {d.linear_optimum:.5f} s ({linear_shift * 1e3:+.2f} ms). The other "
             f"{(opt.braking_time - d.linear_optimum) * 1e3:+.2f} ms come from what that model leaves out. Mainly the "
