@@ -35,6 +35,17 @@ def random_tree(rng: np.random.Generator, n: int = 8, *, prismatic: float = 0.3,
     return b.compile()
 
 
+def assert_one_line_error(argv, fragment: str, capsys) -> None:
+    """`rfemb argv` exits 2 with nothing on stdout and one `rfemb: error:` line naming `fragment`."""
+    from rfemb.cli import main
+
+    assert main(argv) == 2
+    captured = capsys.readouterr()
+    assert captured.out == ""
+    lines = captured.err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("rfemb: error:") and fragment in lines[0], captured.err
+
+
 @pytest.fixture
 def rng() -> np.random.Generator:
     return np.random.default_rng(20261213)

@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from conftest import assert_one_line_error
 from rfemb.cli import main
 
 CONTRACT_KEYS = {"scenario", "braking_time", "damping", "t_brake_start", "t_stop", "residual_tip_range_mm",
@@ -78,16 +79,14 @@ def test_planar_csv_columns(planar_run):
         (["simulate", "planar", "--method", "Euler"], "--method"),
         (["simulate", "planar", "--rtol", "-1e-6"], "--rtol"),
         (["simulate", "planar", "--out", "/nonexistent-dir/x.csv"], "--out"),
+        (["simulate", "planar", "--out", "."], "is a directory"),
+        (["simulate", "spatial", "--t-end", "1e9"], "--t-end must be ≤"),
         (["simulate"], "scenario"),
         (["explode"], "invalid choice"),
     ],
 )
 def test_bad_input_is_one_line_exit_2(argv, fragment, capsys):
-    assert main(argv) == 2
-    captured = capsys.readouterr()
-    assert captured.out == ""
-    lines = captured.err.strip().splitlines()
-    assert len(lines) == 1 and lines[0].startswith("rfemb: error:") and fragment in lines[0], captured.err
+    assert_one_line_error(argv, fragment, capsys)
 
 
 def test_console_script_exit_status():

@@ -10,6 +10,7 @@ import json
 import numpy as np
 import pytest
 
+from conftest import assert_one_line_error
 from rfemb.cli import main
 
 
@@ -198,8 +199,4 @@ def test_simulate_report_keys():
     ],
 )
 def test_bad_input_is_one_line_exit_2(argv, fragment, capsys):
-    assert main(argv) == 2
-    captured = capsys.readouterr()
-    assert captured.out == ""
-    lines = captured.err.strip().splitlines()
-    assert len(lines) == 1 and lines[0].startswith("rfemb: error:") and fragment in lines[0], captured.err
+    assert_one_line_error(argv, fragment, capsys)

@@ -590,3 +590,13 @@ def test_result_of_scipy_method_records_its_settings(planar_radau):
     assert r.method == "Radau" and (r.rtol, r.atol) == (1e-6, 1e-8)
     assert r.nfev > 0 and r.njev > 0 and r.nlu > 0 and r.n_steps > 0
     assert r.success
+
+
+def test_fast_motion_after_a_very_short_stop_falls_back():
+    """Braking over 1 ns leaves the beam barely bent but moving fast at the stop: the linear
+    tail's bound covers position and speed, so the default refuses it and Radau runs (the
+    post-stop amplitude, ~24 mrad undamped, is beyond the 0.01 rad linearisation limit)."""
+    sc = planar(1e-9, damping=1.0, t_end=1.1)  # 0.1 s after the stop keeps the Radau run short
+    with pytest.warns(UserWarning):
+        res = sc.simulate()
+    assert res.method == "Radau" and res.fallback
