@@ -20,6 +20,8 @@ The editable :class:`TreeBuilder` compiles into a frozen, validated array
 
 from __future__ import annotations
 
+import dataclasses
+
 import enum
 from functools import cached_property
 from dataclasses import dataclass, field
@@ -390,6 +392,19 @@ class Model:
         if not np.isfinite(v).all():
             raise ModelError(f"`{name}` must be finite, got {v.tolist()}")
         return v
+
+    def with_spring_dampers(self, *, stiffness=None, damping=None) -> Model:
+        """The same tree with other joint stiffnesses and/or dampings, (n,) each (N·m/rad,
+        N·m·s/rad; N/m, N·s/m for prismatic joints); both must be finite and ≥ 0."""
+        values = {}
+        for key, given in (("stiffness", stiffness), ("damping", damping)):
+            if given is None:
+                continue
+            v = self.state_vector(key, given).copy()
+            if (v < 0.0).any():
+                raise ModelError(f"`{key}` must be ≥ 0, got {v.min():g} at joint {self.names[int(v.argmin())]!r}")
+            values[key] = _frozen(v)
+        return dataclasses.replace(self, **values)
 
     def spring_damper_forces(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
         """Joint forces of the spring-dampers, Q = -k (q - rest) - c q', shape (n,)."""

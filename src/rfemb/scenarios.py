@@ -73,8 +73,12 @@ class Scenario:
 
     def with_braking(self, braking_time: float, *, t_end: float | None = None) -> Scenario:
         """The same model and robot with another braking length Δt_b (no model rebuild)."""
-        profile, t_brake, t_stop, end = _timing(braking_time, self.equivalent_time, t_end)
         braked = sorted(j for j, d in self.drives.items() if isinstance(d, Braking))
+        if not braked:
+            raise ModelError(f"scenario {self.name!r} has no braking drive, so its braking length cannot change")
+        speeds = [self.drives[j].speed for j in braked]
+        starts = [self.drives[j].start for j in braked]
+        profile, t_brake, t_stop, end = _timing(braking_time, self.equivalent_time, t_end, speeds, starts)
         drives = self.drives | dict(zip(braked, profile))
         return dataclasses.replace(self, drives=drives, braking_time=float(braking_time), t_brake=t_brake,
                                    t_stop=t_stop, t_end=end)
@@ -98,9 +102,9 @@ def _check(name, value, *, low=0.0, strict=True):
     return float(value)
 
 
-def _timing(braking_time, t_eq, t_end):
+def _timing(braking_time, t_eq, t_end, speeds=SPEEDS, starts=None):
     """Drives' profile plus t_bo, t_bf and t_end (validated)."""
-    profile = braking_profile(SPEEDS, braking_time, equivalent_time=t_eq)
+    profile = braking_profile(speeds, braking_time, equivalent_time=t_eq, starts=starts)
     t_stop = profile[0].t_stop
     end = t_stop + SETTLE if t_end is None else _check("t_end", t_end)
     if end <= t_stop + WINDOW_DELAY:
