@@ -53,6 +53,10 @@ class Scenario:
       equivalent_time: T_eq, s (each braked joint moves w·T_eq in total).
       rfe: "modified" or "classical" (the beam's RFE method).  beam: where the beam's SDE
         joints are (:class:`rfemb.beams.AttachedBeam`).
+      source: where the scenario came from: a model file's path, a shipped model's name, or
+        "python" (built by a factory of this module).  source_sha256: SHA-256 (hex) of the
+        model file's bytes and of every file it references, None for "python".
+      parameters: the scenario's defining parameters (JSON-compatible), for result metadata.
     """
 
     name: str
@@ -70,6 +74,9 @@ class Scenario:
     equivalent_time: float
     rfe: str = "modified"
     beam: AttachedBeam | None = None
+    source: str = "python"
+    source_sha256: str | None = None
+    parameters: dict = dataclasses.field(default_factory=dict)
 
     def with_braking(self, braking_time: float, *, t_end: float | None = None) -> Scenario:
         """The same model and robot with another braking length Δt_b (no model rebuild)."""
