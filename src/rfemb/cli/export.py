@@ -1,0 +1,57 @@
+"""`rfemb export SCENARIO --mjcf FILE.xml`: the scenario's model as a MuJoCo MJCF file (:mod:`rfemb.mjcf`)."""
+
+from __future__ import annotations
+
+import xml.etree.ElementTree as ET
+from pathlib import Path
+
+import numpy as np
+
+from ..mjcf import write_mjcf
+from ..partitioned import PartitionedSystem, initial_equilibrium
+from ..scenarios import SCENARIOS
+from ._common import check_output, finite, scenario_defaults
+
+
+def register(sub) -> None:
+    """Add the `export` subcommand to the subparsers `sub`."""
+    p = sub.add_parser("export", help="write a scenario's model as a MuJoCo MJCF file")
+    p.add_argument("scenario", help="planar or spatial")
+    p.add_argument("--mjcf", type=Path, required=True, metavar="FILE.xml",
+                   help="MJCF file to write: bodies, hinge/slide joints with the spring-dampers, inertias, "
+                        "a site per frame, a PD actuator per driven joint, keyframe 'initial'")
+    p.add_argument("--braking", type=finite("--braking"), metavar="S",
+                   help="braking length Δt_b, s: selects the scenario like the other commands; the file "
+                        "does not depend on it (its drives are exported as actuators, not as motions)")
+    p.add_argument("--damping", type=finite("--damping"), metavar="C",
+                   help="SDE damping, N·m·s/rad (default: planar 1, spatial 10)")
+    p.set_defaults(run=run)
+
+
+def _initial_state(system: PartitionedSystem) -> tuple[np.ndarray, np.ndarray]:
+    """Full q, q' (n,) at t = 0: the drives' pose and speed, the SDEs at rfemb's initial equilibrium."""
+    q, qd, _ = system.full_state(0.0, initial_equilibrium(system), np.zeros(system.free.size), 1e-12)
+    return q, qd
+
+
+def _summary(text: str) -> str:
+    """What the MJCF document holds, as counts."""
+    root = ET.fromstring(text)
+    joints = [j.get("type") for j in root.iter("joint")]
+    sites = [s.get("name") for s in root.iter("site")]
+    return (f"{sum(1 for _ in root.iter('body'))} bodies, {len(joints)} joints ({joints.count('hinge')} hinge, "
+            f"{joints.count('slide')} slide), {len(sites)} site{'s' * (len(sites) != 1)} ({', '.join(sites)}), "
+            f"{sum(1 for _ in root.iter('general'))} actuators, timestep {float(root.find('option').get('timestep')):.3g} s")
+
+
+def run(args) -> int:
+    """Run `rfemb export`; returns the exit status."""
+    braking, damping = scenario_defaults(args)
+    check_output("--mjcf", args.mjcf)
+    scenario = SCENARIOS[args.scenario](braking, damping)
+    system = PartitionedSystem(scenario.model, scenario.drives)
+    text = write_mjcf(scenario.model, args.mjcf, name=scenario.name, driven=system.driven,
+                      initial=_initial_state(system))
+    print(f"wrote {args.mjcf}: {scenario.name} (c = {scenario.damping:g} N·m·s/rad) in MuJoCo MJCF, {_summary(text)}, "
+          "keyframe 'initial'")
+    return 0
