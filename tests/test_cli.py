@@ -51,7 +51,7 @@ def test_planar_csv_columns(planar_run):
     comments = [line for line in text if line.startswith("#")]
     assert any("braking_time" in line for line in comments)
     header = text[len(comments)].split(",")
-    assert header == ["t"] + [f"q{i}" for i in range(1, 14)] + ["tip_x", "tip_y", "tip_z"]
+    assert header[:17] == ["t"] + [f"q{i}" for i in range(1, 14)] + ["tip_x", "tip_y", "tip_z"]  # DESIGN §4: first
     table = np.loadtxt(out, delimiter=",", comments="#", skiprows=len(comments) + 1)
     t = table[:, 0]
     assert t[0] == 0.0 and t[-1] == pytest.approx(data["t_end"], abs=1e-12) and np.all(np.diff(t) > 0)
@@ -67,11 +67,11 @@ def test_planar_csv_columns(planar_run):
 @pytest.mark.parametrize(
     "argv, fragment",
     [
-        (["simulate", "cylinder"], "unknown scenario"),
+        (["simulate", "cylinder"], "unknown model"),
         (["simulate", "planar", "--braking", "abc"], "--braking"),
-        (["simulate", "planar", "--braking", "0"], "braking time"),
-        (["simulate", "planar", "--braking", "2.5"], "braking time"),
-        (["simulate", "spatial", "--braking", "4.01"], "braking time"),
+        (["simulate", "planar", "--braking", "0"], "braking.time"),
+        (["simulate", "planar", "--braking", "2.5"], "braking.time"),
+        (["simulate", "spatial", "--braking", "4.01"], "braking.time"),
         (["simulate", "planar", "--damping", "-1"], "damping"),
         (["simulate", "planar", "--damping", "inf"], "--damping"),
         (["simulate", "planar", "--t-end", "1.2"], "t_end"),
@@ -81,7 +81,7 @@ def test_planar_csv_columns(planar_run):
         (["simulate", "planar", "--out", "/nonexistent-dir/x.csv"], "--out"),
         (["simulate", "planar", "--out", "."], "is a directory"),
         (["simulate", "spatial", "--t-end", "1e9"], "--t-end must be ≤"),
-        (["simulate"], "scenario"),
+        (["simulate"], "MODEL"),
         (["explode"], "invalid choice"),
     ],
 )

@@ -168,7 +168,7 @@ def test_simulate_report_keys():
 @pytest.mark.parametrize(
     "argv, fragment",
     [
-        (["modes", "cylinder"], "unknown scenario"),
+        (["modes", "cylinder"], "unknown model"),
         (["modes", "planar", "--pose", "middle"], "--pose"),
         (["modes", "planar", "--damping", "-1"], "damping"),
         (["modes", "planar", "--export", "/nonexistent-dir/m.npz"], "--export"),

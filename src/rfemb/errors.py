@@ -4,11 +4,26 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["ModelError", "SimulationError"]
+__all__ = ["ModelError", "ModelFileError", "SimulationError"]
 
 
 class ModelError(ValueError):
     """A model, a drive or an input value is invalid; the message says where and why."""
+
+
+class ModelFileError(ModelError):
+    """A model or study file is invalid.
+
+    The message is one line, ``FILE: KEY: what was found; expected ...``.
+
+    Attributes:
+      file: the file's path or shipped name.  key: the key path, e.g. ``beams[0].sections``
+        ("" for the file as a whole).  problem: the message without file and key.
+    """
+
+    def __init__(self, file: str, key: str, problem: str):
+        self.file, self.key, self.problem = str(file), key, problem
+        super().__init__(f"{self.file}: {key}: {problem}" if key else f"{self.file}: {problem}")
 
 
 class SimulationError(RuntimeError):

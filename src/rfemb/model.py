@@ -240,6 +240,17 @@ class TreeBuilder:
         i = self.body_index(body)
         self._frames[name] = (i, _vector3("position", position, where=f"frame {name!r}"))
 
+    def name_of(self, body: int) -> str:
+        """Joint (and body) name of body index `body`."""
+        return self._joints[self.body_index(body)].name
+
+    def frame_location(self, name: str) -> tuple[int, np.ndarray]:
+        """(body index, position (3,) m in the body frame) of frame `name`."""
+        if name not in self._frames:
+            raise ModelError(f"unknown frame {name!r}; known frames: {', '.join(self._frames) or 'none yet'}")
+        body, position = self._frames[name]
+        return body, position.copy()
+
     @property
     def n(self) -> int:
         """Number of joints (= bodies) defined so far."""

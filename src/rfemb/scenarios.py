@@ -57,6 +57,12 @@ class Scenario:
         "python" (built by a factory of this module).  source_sha256: SHA-256 (hex) of the
         model file's bytes and of every file it references, None for "python".
       parameters: the scenario's defining parameters (JSON-compatible), for result metadata.
+      solver: default options of :meth:`simulate` (method, rtol, atol).  loads_at: joints
+        whose loads are recorded besides the gripper's.
+
+    A scenario from a model file without braking drives has `braking_time` and
+    `equivalent_time` None; `t_brake` and `t_stop` are then its drives' first and last
+    breakpoints.
     """
 
     name: str
@@ -77,6 +83,8 @@ class Scenario:
     source: str = "python"
     source_sha256: str | None = None
     parameters: dict = dataclasses.field(default_factory=dict)
+    solver: dict = dataclasses.field(default_factory=dict)
+    loads_at: tuple[int, ...] = ()
 
     def with_braking(self, braking_time: float, *, t_end: float | None = None) -> Scenario:
         """The same model and robot with another braking length Δt_b (no model rebuild)."""
@@ -85,7 +93,8 @@ class Scenario:
             raise ModelError(f"scenario {self.name!r} has no braking drive, so its braking length cannot change")
         speeds = [self.drives[j].speed for j in braked]
         starts = [self.drives[j].start for j in braked]
-        profile, t_brake, t_stop, end = _timing(braking_time, self.equivalent_time, t_end, speeds, starts)
+        profile, t_brake, t_stop, end = _timing(braking_time, self.equivalent_time, t_end, speeds, starts,
+                                                self.t_end - self.t_stop)
         drives = self.drives | dict(zip(braked, profile))
         return dataclasses.replace(self, drives=drives, braking_time=float(braking_time), t_brake=t_brake,
                                    t_stop=t_stop, t_end=end)
@@ -98,8 +107,8 @@ class Scenario:
     def simulate(self, **options) -> SimulationResult:
         """:func:`rfemb.simulation.simulate` of this scenario (options passed through);
         the gripper joint's loads are always recorded."""
-        loads = tuple(options.pop("loads_at", ())) + (self.gripper_joint,)
-        return simulate(self.model, self.drives, self.t_end, loads_at=loads, **options)
+        loads = tuple(options.pop("loads_at", ())) + self.loads_at + (self.gripper_joint,)
+        return simulate(self.model, self.drives, self.t_end, loads_at=loads, **(self.solver | options))
 
 
 def _check(name, value, *, low=0.0, strict=True):
@@ -109,11 +118,11 @@ def _check(name, value, *, low=0.0, strict=True):
     return float(value)
 
 
-def _timing(braking_time, t_eq, t_end, speeds=SPEEDS, starts=None):
-    """Drives' profile plus t_bo, t_bf and t_end (validated)."""
+def _timing(braking_time, t_eq, t_end, speeds=SPEEDS, starts=None, settle=SETTLE):
+    """Drives' profile plus t_bo, t_bf and t_end (validated; default t_bf + `settle`)."""
     profile = braking_profile(speeds, braking_time, equivalent_time=t_eq, starts=starts)
     t_stop = profile[0].t_stop
-    end = t_stop + SETTLE if t_end is None else _check("t_end", t_end)
+    end = t_stop + settle if t_end is None else _check("t_end", t_end)
     if end <= t_stop + WINDOW_DELAY:
         raise ModelError(f"`t_end` must exceed t_stop + {WINDOW_DELAY} s = {t_stop + WINDOW_DELAY:.4g} s, got {end}")
     return profile, profile[0].t_brake, t_stop, end

@@ -1,4 +1,4 @@
-"""Shared pieces of the command line: one-line errors, number parsing, scenario defaults."""
+"""Shared pieces of the command line: one-line errors, number parsing, the MODEL argument."""
 
 from __future__ import annotations
 
@@ -7,12 +7,14 @@ import contextlib
 import math
 import os
 import tempfile
+import tomllib
 from pathlib import Path
 
-from ..scenarios import SCENARIOS
+from ..modelfile import load_scenario, shipped_models
+from ..scenarios import SCENARIOS, Scenario
 
 __all__ = ["InputError", "Parser", "finite", "positive_int", "scenario_defaults", "check_output", "atomic_write",
-           "DEFAULTS"]
+           "DEFAULTS", "add_model_arguments", "model_overrides", "scenario_of", "require_braking"]
 
 DEFAULTS = {"planar": {"braking": 0.509, "damping": 1.0}, "spatial": {"braking": 2.0, "damping": 10.0}}
 """Default braking length (s) and SDE damping (N·m·s/rad) of each scenario."""
@@ -82,3 +84,48 @@ def scenario_defaults(args) -> tuple[float, float]:
     braking = defaults["braking"] if getattr(args, "braking", None) is None else args.braking
     damping = defaults["damping"] if args.damping is None else args.damping
     return braking, damping
+
+
+def add_model_arguments(p, *, braking: bool = True) -> None:
+    """The MODEL argument (shipped name or model file) and the options that override it."""
+    p.add_argument("scenario", metavar="MODEL",
+                   help=f"a shipped model ({', '.join(shipped_models())}) or the path of a model file (.toml)")
+    if braking:
+        p.add_argument("--braking", type=finite("--braking"), metavar="S",
+                       help="braking length Δt_b, s (default: the model's [braking] time)")
+    p.add_argument("--damping", type=finite("--damping"), metavar="C",
+                   help="damping of every beam SDE, N·m·s/rad (default: the model's)")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", dest="overrides",
+                   help="override a model-file key, e.g. --set beams[0].stiffness_scale=1.1 (VALUE in TOML syntax; "
+                        "repeatable)")
+
+
+def model_overrides(args) -> dict:
+    """{key path: value} from --braking, --damping and every --set KEY=VALUE."""
+    overrides = {}
+    for item in getattr(args, "overrides", []):
+        key, sep, text = item.partition("=")
+        if not sep or not key.strip():
+            raise InputError(f"--set: expected KEY=VALUE, got {item!r}")
+        try:
+            value = tomllib.loads(f"value = {text}")["value"]
+        except tomllib.TOMLDecodeError:
+            value = text.strip()  # a bare word: a string
+        overrides[key.strip()] = value
+    if getattr(args, "braking", None) is not None:
+        overrides["braking.time"] = args.braking
+    if getattr(args, "damping", None) is not None:
+        overrides["beams[*].damping"] = {"per_sde": args.damping}
+    return overrides
+
+
+def scenario_of(args) -> Scenario:
+    """The scenario of the MODEL argument with its overrides (ModelError on bad input)."""
+    return load_scenario(args.scenario, model_overrides(args))
+
+
+def require_braking(scenario: Scenario, command: str) -> None:
+    """InputError unless the scenario brakes with the paper's profile (sweeps and optimisations need it)."""
+    if scenario.braking_time is None:
+        raise InputError(f"{command} needs a model with a [braking] table and drives of type \"braking\"; "
+                         f"{scenario.source} has none")

@@ -12,8 +12,8 @@ from .. import __version__
 from ..modes import (Cantilever, LinearModel, Modes, euler_bernoulli_hz, linearize, natural_modes, state_space,
                      uniform_cantilever)
 from ..partitioned import PartitionedSystem
-from ..scenarios import SCENARIOS, Scenario
-from ._common import atomic_write, check_output, finite, scenario_defaults
+from ..scenarios import Scenario
+from ._common import add_model_arguments, atomic_write, check_output, scenario_of
 
 EULER_BERNOULLI_MODES = 6
 """How many of the lowest modes get an Euler–Bernoulli value side by side."""
@@ -22,11 +22,9 @@ EULER_BERNOULLI_MODES = 6
 def register(sub) -> None:
     """Add the `modes` subcommand to the subparsers `sub`."""
     p = sub.add_parser("modes", help="natural frequencies and damping ratios of the beam at a robot pose")
-    p.add_argument("scenario", help="planar or spatial")
+    add_model_arguments(p, braking=False)
     p.add_argument("--pose", choices=("initial", "final"), default="final",
                    help="final: the stopped robot (default); initial: t = 0, moving at the phase-A speeds")
-    p.add_argument("--damping", type=finite("--damping"), metavar="C",
-                   help="SDE damping, N·m·s/rad (default: planar 1, spatial 10)")
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     p.add_argument("--export", type=Path, metavar="F.npz",
                    help="write M, C, K and the state space A, B, C_out, D (numpy .npz)")
@@ -70,9 +68,8 @@ def _export(path: Path, scenario: Scenario, pose: str, linear: LinearModel, mode
 def run(args) -> int:
     """Run `rfemb modes`; returns the exit status."""
     start = time.perf_counter()
-    braking, damping = scenario_defaults(args)
     check_output("--export", args.export)
-    scenario = SCENARIOS[args.scenario](braking, damping)
+    scenario = scenario_of(args)
     system, linear = _linear_model(scenario, args.pose)
     modes = natural_modes(linear)
     beam = uniform_cantilever(scenario.model, system.free, scenario.tip_frame)

@@ -1,4 +1,4 @@
-"""`rfemb simulate SCENARIO`: one simulation, its residual vibration, optional CSV (DESIGN §4)."""
+"""`rfemb simulate SCENARIO`: one simulation, its residual vibration, optional result file (DESIGN §4)."""
 
 from __future__ import annotations
 
@@ -8,13 +8,15 @@ from pathlib import Path
 
 import numpy as np
 
-from .. import __version__
+from ..errors import ModelError
 from ..metrics import VibrationReport, residual_vibration, vibration_report
 from ..modes import linearize, natural_modes
 from ..partitioned import PartitionedSystem
-from ..scenarios import SCENARIOS, Scenario
-from ..simulation import METHODS, SimulationResult, warm_up
-from ._common import InputError, atomic_write, check_output, finite, scenario_defaults
+from ..results import FORMATS, result_format, save_result
+from ..modelfile import load_scenario
+from ..scenarios import Scenario
+from ..simulation import METHODS, warm_up
+from ._common import InputError, add_model_arguments, check_output, finite, model_overrides
 
 MAX_SETTLE = 100.0
 """s, longest simulated time after the stop accepted by --t-end (samples are kept in memory)."""
@@ -23,30 +25,32 @@ MAX_SETTLE = 100.0
 def register(sub) -> None:
     """Add the `simulate` subcommand to the subparsers `sub`."""
     sim = sub.add_parser("simulate", help="simulate a scenario and report its residual vibration")
-    sim.add_argument("scenario", help="planar or spatial")
-    sim.add_argument("--braking", type=finite("--braking"), metavar="S",
-                     help="braking length Δt_b, s (default: planar 0.509, spatial 2.0)")
-    sim.add_argument("--damping", type=finite("--damping"), metavar="C",
-                     help="SDE damping, N·m·s/rad (default: planar 1, spatial 10)")
-    sim.add_argument("--t-end", type=finite("--t-end"), metavar="T", help="end of the simulation, s (default t_stop + 1.5)")
-    sim.add_argument("--method", default="modal",
-                     help=f"integrator: {', '.join(METHODS)} (default modal: exponential, stiff part exact)")
-    sim.add_argument("--rtol", type=finite("--rtol"), default=1e-6, help="relative tolerance of SciPy methods (default 1e-6)")
-    sim.add_argument("--atol", type=finite("--atol"), default=1e-8, help="absolute tolerance of SciPy methods (default 1e-8)")
+    add_model_arguments(sim)
+    sim.add_argument("--t-end", type=finite("--t-end"), metavar="T",
+                     help="end of the simulation, s (default: the model's, t_stop + 1.5 in the shipped ones)")
+    sim.add_argument("--method", help=f"integrator: {', '.join(METHODS)} (default: the model's [simulation] method, "
+                                      "modal in the shipped ones: exponential, stiff part exact)")
+    sim.add_argument("--rtol", type=finite("--rtol"), help="relative tolerance of SciPy methods (default: the model's, 1e-6)")
+    sim.add_argument("--atol", type=finite("--atol"), help="absolute tolerance of SciPy methods (default: the model's, 1e-8)")
     sim.add_argument("--json", action="store_true", help="print one JSON object on stdout")
-    sim.add_argument("--out", type=Path, metavar="FILE.csv", help="write the time series (t, q1..qn, tip_x, tip_y, tip_z)")
+    sim.add_argument("--out", type=Path, metavar="FILE",
+                     help=f"write the time series and metadata; format by suffix: {', '.join(FORMATS)} "
+                          "(CSV columns t, q1..qn, tip_x, tip_y, tip_z, then rates, torques, other frames; "
+                          "read back with rfemb.load_result)")
     sim.set_defaults(run=run)
 
 
 def _scenario(args) -> Scenario:
-    braking, damping = scenario_defaults(args)
-    if args.method not in METHODS:
+    """The scenario of the command line: the model with its overrides, solver options included."""
+    if args.method is not None and args.method not in METHODS:
         raise InputError(f"--method must be one of {', '.join(METHODS)}, got {args.method!r}")
     for flag, value in (("--rtol", args.rtol), ("--atol", args.atol)):
-        if value <= 0:
+        if value is not None and value <= 0:
             raise InputError(f"{flag} must be > 0, got {value}")
     check_output("--out", args.out)
-    return SCENARIOS[args.scenario](braking, damping, t_end=args.t_end)
+    settings = {"t_end": args.t_end, "method": args.method, "rtol": args.rtol, "atol": args.atol}
+    overrides = model_overrides(args) | {f"simulation.{k}": v for k, v in settings.items() if v is not None}
+    return load_scenario(args.scenario, overrides)
 
 
 def _first_mode(scenario: Scenario) -> tuple[float, float]:
@@ -78,19 +82,19 @@ def _report_keys(report: VibrationReport, driven, modal_decay: float) -> dict:
     }
 
 
-def _write_csv(path: Path, scenario: Scenario, result: SimulationResult, metadata: dict) -> None:
-    """Atomically write the samples: '#' metadata lines, a header, one row per sample."""
-    n = scenario.model.n
-    header = ["t"] + [f"q{i + 1}" for i in range(n)] + ["tip_x", "tip_y", "tip_z"]
-    table = np.column_stack([result.t, result.q, result.frames[scenario.tip_frame]])
-    with atomic_write(path) as fh:
-        for key, value in metadata.items():
-            fh.write(f"# {key}: {json.dumps(value)}\n")
-        np.savetxt(fh, table, delimiter=",", header=",".join(header), comments="", fmt="%.12g")
+def _check_out_format(path: Path | None) -> None:
+    """InputError unless `path` is None or a writable result-file name (suffix known, h5py present for HDF5)."""
+    check_output("--out", path)
+    if path is not None:
+        try:
+            result_format(path)
+        except ModelError as err:
+            raise InputError(f"--out: {err}") from None
 
 
 def run(args) -> int:
     """Run `rfemb simulate`; returns the exit status."""
+    _check_out_format(args.out)
     _scenario(args)  # bad input fails before the compiled kernels load
     warm_up()  # Numba's one-time loading is not part of wall_time_s (DESIGN §4)
     start = time.perf_counter()
@@ -105,7 +109,7 @@ def run(args) -> int:
             raise InputError(
                 f"--t-end must be ≥ t_stop + 0.05 s + one first-mode period ({period:.4g} s) = {need:.4g} s, got {args.t_end}"
             )
-    result = scenario.simulate(method=args.method, rtol=args.rtol, atol=args.atol)
+    result = scenario.simulate()
     residual = residual_vibration(result, scenario.window, frame=scenario.tip_frame, vertical=scenario.vertical,
                                   joints=scenario.residual_joints)
     report = vibration_report(result, scenario.window, frame=scenario.tip_frame, joints=scenario.residual_joints,
@@ -139,14 +143,13 @@ def run(args) -> int:
         "wall_time_s": wall,
     }
     if args.out is not None:
-        _write_csv(args.out, scenario, result, {"rfemb": __version__} | {
-            k: summary[k] for k in ("scenario", "braking_time", "damping", "t_brake_start", "t_stop", "t_end",
-                                    "method", "fallback", "rtol", "atol", "status")})
+        save_result(args.out, result, scenario, metadata={"summary": summary})
     if args.json:
         print(json.dumps(summary))
     else:
         joints = ", ".join(f"joint {k}: {v:.4g} mrad" for k, v in summary["residual_joint_range_mrad"].items())
-        print(f"{scenario.name}: Δt_b = {scenario.braking_time:g} s, c = {scenario.damping:g} N·m·s/rad, "
+        braking = "no braking drives" if scenario.braking_time is None else f"Δt_b = {scenario.braking_time:g} s"
+        print(f"{scenario.name}: {braking}, c = {scenario.damping:g} N·m·s/rad, "
               f"braking {scenario.t_brake:.6g}–{scenario.t_stop:.6g} s, simulated to {scenario.t_end:.6g} s")
         print(f"residual tip range {summary['residual_tip_range_mm']:.4g} mm; {joints} "
               f"(window {residual.window[0]:.4g}–{residual.window[1]:.4g} s)")

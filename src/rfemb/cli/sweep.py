@@ -22,9 +22,11 @@ import numpy as np
 from .. import __version__
 from ..modes import linearize, natural_modes
 from ..partitioned import PartitionedSystem
-from ..scenarios import SCENARIOS, Scenario
+from ..modelfile import load_scenario
+from ..scenarios import Scenario
 from ..sweep import SweepResult, braking_sweep
-from ._common import InputError, atomic_write, check_output, finite, positive_int, scenario_defaults
+from ._common import (InputError, add_model_arguments, atomic_write, check_output, finite, model_overrides,
+                      positive_int, require_braking)
 
 CHUNK = 20
 """Cases per chunk: the unit of parallel work and of CSV output."""
@@ -39,15 +41,13 @@ MAX_LABELS = 12
 def register(sub) -> None:
     """Add the `sweep` subcommand to the subparsers `sub`."""
     p = sub.add_parser("sweep", help="residual vibration for a range of braking lengths")
-    p.add_argument("scenario", help="planar or spatial")
+    add_model_arguments(p, braking=False)
     p.add_argument("--from", dest="start", type=finite("--from"), required=True, metavar="A",
                    help="shortest braking length, s")
     p.add_argument("--to", dest="stop", type=finite("--to"), required=True, metavar="B", help="longest braking length, s")
     grid = p.add_mutually_exclusive_group(required=True)
     grid.add_argument("--step", type=finite("--step"), metavar="S", help="spacing, s (A, A+S, ... ≤ B)")
     grid.add_argument("--num", type=int, metavar="N", help="N equally spaced lengths, both ends included")
-    p.add_argument("--damping", type=finite("--damping"), metavar="C",
-                   help="SDE damping, N·m·s/rad (default: planar 1, spatial 10)")
     p.add_argument("--jobs", type=positive_int("--jobs"), default=1, metavar="N",
                    help="worker processes (default 1; the numbers do not depend on it)")
     p.add_argument("--out", type=Path, metavar="FILE.csv", help="write one row per case as the sweep runs")
@@ -77,9 +77,9 @@ def braking_lengths(start: float, stop: float, *, step: float | None, num: int |
     return np.linspace(start, stop, count)
 
 
-def _chunk(name: str, damping: float, times: np.ndarray) -> SweepResult:
-    """One chunk, in a worker or in-process (the scenario is rebuilt: cheap, nothing to pickle)."""
-    scenario = SCENARIOS[name](float(times[0]), damping)
+def _chunk(source: str, overrides: dict, times: np.ndarray) -> SweepResult:
+    """One chunk, in a worker or in-process (the scenario is reloaded: cheap, nothing to pickle)."""
+    scenario = load_scenario(source, overrides | {"braking.time": float(times[0])})
     return braking_sweep(scenario, times)
 
 
@@ -130,19 +130,19 @@ class _Rows:
             self.fh.close()
 
 
-def run_chunks(name: str, damping: float, times: np.ndarray, jobs: int, on_chunk) -> list[SweepResult]:
+def run_chunks(source: str, overrides: dict, times: np.ndarray, jobs: int, on_chunk) -> list[SweepResult]:
     """All chunks of the sweep, `jobs` at a time; `on_chunk(index, result)` as each finishes."""
     chunks = [times[i:i + CHUNK] for i in range(0, times.size, CHUNK)]
     results = [None] * len(chunks)
     if jobs == 1:
         for i, chunk in enumerate(chunks):
-            results[i] = _chunk(name, damping, chunk)
+            results[i] = _chunk(source, overrides, chunk)
             on_chunk(i, results[i])
         return results
     methods = multiprocessing.get_all_start_methods()
     context = multiprocessing.get_context("fork" if "fork" in methods else None)
     with concurrent.futures.ProcessPoolExecutor(max_workers=min(jobs, len(chunks)), mp_context=context) as pool:
-        futures = {pool.submit(_chunk, name, damping, chunk): i for i, chunk in enumerate(chunks)}
+        futures = {pool.submit(_chunk, source, overrides, chunk): i for i, chunk in enumerate(chunks)}
         for future in concurrent.futures.as_completed(futures):
             i = futures[future]
             results[i] = future.result()
@@ -216,8 +216,9 @@ def _first_period(scenario: Scenario) -> float:
 def run(args) -> int:
     """Run `rfemb sweep`; returns the exit status."""
     start = time.perf_counter()
-    braking, damping = scenario_defaults(args)
-    scenario = SCENARIOS[args.scenario](braking, damping)
+    overrides = model_overrides(args)
+    scenario = load_scenario(args.scenario, overrides)
+    require_braking(scenario, "rfemb sweep")
     times = braking_lengths(args.start, args.stop, step=args.step, num=args.num,
                             longest=2.0 * scenario.equivalent_time)
     check_output("--out", args.out)
@@ -236,7 +237,7 @@ def run(args) -> int:
         progress.update(done[0])
 
     try:
-        results = run_chunks(scenario.name, scenario.damping, times, args.jobs, on_chunk)
+        results = run_chunks(args.scenario, overrides, times, args.jobs, on_chunk)
     finally:
         rows.close()
         progress.close()
