@@ -379,14 +379,16 @@ BAD_URDFS = {
     "duplicate link": ('<link name="base"/>', '<link name="base"/><link name="base"/>', ["two links are named 'base'"]),
     "duplicate joint": ("</robot>", EXTRA_LINK + '<joint name="shoulder" type="fixed"><parent link="arm"/>'
                         '<child link="hand"/></joint></robot>', ["two joints are named 'shoulder'"]),
-    "two parents": ("</robot>", '<joint name="again" type="fixed"><parent link="base"/><child link="arm"/>'
-                    "</joint></robot>", ["link 'arm' is the child of two joints, 'shoulder' and 'again'"]),
+    "two parents": ("</robot>", ('<joint name="again" type="fixed"><parent link="base"/><child link="arm"/>'
+                                 "</joint></robot>"), ["link 'arm' is the child of two joints, 'shoulder' and 'again'"]),
     "two roots": ("</robot>", '<link name="loose"/></robot>', ["one root link; root links: 'base', 'loose'"]),
-    "all in a loop": ("</robot>", '<joint name="back" type="fixed"><parent link="arm"/><child link="base"/>'
-                      "</joint></robot>", ["root links: none (the joints form a loop)"]),
-    "detached loop": ("</robot>", '<link name="a"/><link name="b"/><joint name="ab" type="fixed"><parent link="a"/>'
-                      '<child link="b"/></joint><joint name="ba" type="fixed"><parent link="b"/><child link="a"/>'
-                      "</joint></robot>", ["links 'a', 'b' are not connected to the root link 'base'"]),
+    "all in a loop": ("</robot>", ('<joint name="back" type="fixed"><parent link="arm"/><child link="base"/>'
+                                   "</joint></robot>"), ["root links: none (the joints form a loop)"]),
+    "detached loop": ("</robot>", ('<link name="a"/><link name="b"/><joint name="ab" type="fixed"><parent link="a"/>'
+                                   '<child link="b"/></joint><joint name="ba" type="fixed"><parent link="b"/>'
+                                   '<child link="a"/></joint></robot>'), ["links 'a', 'b' are not connected to the root link 'base'"]),
+    "no parent element": ('<parent link="base"/>', "", ["invalid URDF: a required element", "is missing"]),
+    "short xyz": ('xyz="0 0 0.5"', 'xyz="0 0.5"', ["invalid URDF: ValueError: could not broadcast"]),
     "no name": ('<link name="base"/>', "<link/>", ["invalid URDF: an element misses its 'name' attribute"]),
     "malformed": ("</robot>", "", ["not a well-formed XML file", "line"]),
     "not a robot": (VALID, '<model name="r"/>', ["the root element is <model>, expected <robot>"]),

@@ -37,7 +37,7 @@ import numpy as np
 from .errors import ModelError
 from .model import TreeBuilder, _vector3
 
-__all__ = ["LinkPlacement", "UrdfRobot", "add_urdf", "shipped_robot", "SUPPORTED_JOINTS"]
+__all__ = ["SUPPORTED_JOINTS", "LinkPlacement", "UrdfRobot", "add_urdf", "shipped_robot"]
 
 SUPPORTED_JOINTS = ("revolute", "continuous", "prismatic", "fixed")
 """URDF joint types :func:`add_urdf` accepts."""
@@ -136,7 +136,10 @@ def add_urdf(builder: TreeBuilder, path, *, parent=None, origin=(0.0, 0.0, 0.0),
       ModelError: the file cannot be read or parsed (the parser's reason), uses an
         unsupported feature (see the module docstring), or has invalid data (negative
         mass, non-finite numbers, an inertia that is not positive definite, a zero axis),
-        named by file and URDF element; also for a bad `parent`, `origin` or `prefix`.
+        named by file and URDF element; also for a bad `parent`, `origin` or `prefix`, or a
+        prefixed joint name the builder already has. Everything is checked before the
+        builder is changed, except a prefixed frame name the builder already has (the
+        builder offers no look-up of frames): that error leaves part of the robot added.
     """
     if not isinstance(prefix, str):
         raise ModelError(f"add_urdf: `prefix` must be a string, got {prefix!r}")
@@ -160,8 +163,8 @@ def add_urdf(builder: TreeBuilder, path, *, parent=None, origin=(0.0, 0.0, 0.0),
 def _read(path: Path):
     """(bytes of the file, yourdfpy Robot); every failure is a one-line ModelError."""
     try:
-        from lxml import etree
         import yourdfpy
+        from lxml import etree  # yourdfpy's own XML library
     except ImportError as exc:
         raise ModelError(f"reading URDF files needs yourdfpy (pip install 'rfemb[urdf]'): {exc}") from None
     try:
@@ -181,7 +184,10 @@ def _read(path: Path):
                                       load_meshes=False, load_collision_meshes=False)
     except KeyError as exc:
         raise ModelError(f"{path}: invalid URDF: an element misses its {exc} attribute") from None
-    except Exception as exc:  # the parser's own reason, whatever its type
+    except AttributeError as exc:  # yourdfpy reads <joint>'s <parent> and <child> unchecked
+        raise ModelError(f"{path}: invalid URDF: a required element (a joint's <parent> or <child>?) is "
+                         f"missing: {_one_line(exc)}") from None
+    except (ValueError, TypeError, IndexError) as exc:  # what yourdfpy's parsing raises
         raise ModelError(f"{path}: invalid URDF: {type(exc).__name__}: {_one_line(exc)}") from None
     return data, urdf.robot
 
