@@ -37,6 +37,8 @@ from .model import JointKind as JointKind
 from .model import Model as Model
 from .model import TreeBuilder as TreeBuilder
 from .model import rod_inertia as rod_inertia
+from .results import load_result as load_result
+from .results import save_result as save_result
 from .scenarios import Scenario as Scenario
 from .simulation import PartitionedSystem as PartitionedSystem
 from .simulation import SimulationResult as SimulationResult

@@ -370,7 +370,7 @@ def _csv_comments(path: Path, fh) -> tuple[dict, list[str]]:
 
 def _text_lines(path: Path, fh) -> Iterator[str]:
     try:
-        for line in fh:  # not `yield from`: closing this generator would close `fh`
+        for line in fh:  # noqa: UP028 (`yield from` would close `fh` when this generator is closed)
             yield line
     except UnicodeDecodeError:
         raise ModelError(f"{str(path)!r}: not a UTF-8 text file; expected a CSV written by save_result") from None
@@ -395,12 +395,15 @@ def _write_npz(tmp: Path, arrays: dict, layout: dict, metadata: dict) -> None:
 
 
 def _read_npz(path: Path) -> tuple[dict, dict, dict]:
+    failure = f"{str(path)!r}: not an NPZ archive written by save_result"
     try:
-        with np.load(path, allow_pickle=False) as data:
-            entries = {key: data[key] for key in data.files}
-    except (OSError, EOFError, ValueError, AttributeError, zipfile.BadZipFile) as err:
-        # AttributeError: a plain .npy (an array, not an archive) opened by `with`
-        raise ModelError(f"{str(path)!r}: not an NPZ archive written by save_result ({err})") from None
+        data = np.load(path, allow_pickle=False)
+    except (OSError, EOFError, ValueError, zipfile.BadZipFile) as err:
+        raise ModelError(f"{failure} ({err})") from None
+    if not isinstance(data, np.lib.npyio.NpzFile):
+        raise ModelError(f"{failure} (it holds a single .npy array)")
+    with data:
+        entries = {key: data[key] for key in data.files}
     texts = [entries.pop(key, None) for key in (LAYOUT_KEY, "metadata")]
     if any(text is None or text.shape != () or text.dtype.kind != "U" for text in texts):
         raise ModelError(f"{str(path)!r}: expected text entries {LAYOUT_KEY!r} and 'metadata' of an rfemb result")
