@@ -2,19 +2,11 @@
 
 Every rfemb :class:`~rfemb.model.Model` is mapped one to one (no scenario-specific code):
 
-* **MuJoCo** (:func:`to_mujoco`): nested ``<body>`` elements following ``model.parent``,
-  one ``hinge``/``slide`` joint per rfemb joint (``axis``; ``pos`` = the joint's location in
-  the MuJoCo body), ``<inertial>`` with mass, COM and ``fullinertia`` (rfemb inertia is about
-  the COM in base-frame directions, which are the body-frame directions at q = 0, so every
-  body quat is the identity), joint ``stiffness``/``springref``/``damping`` from the model,
-  gravity, a ``<site>`` per named frame, contacts disabled. MuJoCo refuses moving bodies
-  without mass ("mass and inertia of moving bodies must be larger than mjMINVAL"), so a
-  massless rfemb connector body is *merged* into its only child: MuJoCo applies several
-  joints of one body in sequence, each about an axis that turns with the previous ones, which
-  is exactly a chain through a massless connector (exact, no approximation). Where merging is
-  impossible (a massless body with several children or with a frame) or when asked for
-  (``massless="tiny"``) the body gets 1e-9 kg and 1e-12 kg·m² instead.
-  Driven joints follow their reference through one ``general`` actuator each,
+* **MuJoCo** (:func:`to_mujoco`): the MJCF of :func:`rfemb.mjcf.to_mjcf` (nested bodies,
+  hinge/slide joints with the model's spring-dampers, full inertias, a site per frame,
+  gravity; massless connectors merged into their only child, which is exact, or with
+  ``massless="tiny"`` 1e-9 kg / 1e-12 kg·m² stand-ins on every massless body; see that
+  module). Driven joints follow their reference through one ``general`` actuator each,
   force = kp (q_ref - q) + kv (q'_ref - q') (gain 1 on ctrl = kp q_ref + kv q'_ref, affine
   bias -kp q - kv q'); ``implicitfast`` treats the kv term and the joint dampers implicitly.
 * **Exudyn** (:func:`to_exudyn`): one ``ObjectKinematicTree`` (minimal coordinates, same
@@ -31,8 +23,9 @@ over ``scenario.window``), taken from the per-step samples with every extremum r
 a parabola through its neighbours.
 
 Verified (:func:`check_mujoco`, :func:`check_exudyn`, random states, both scenarios and
-random trees with oblique axes, prismatic joints and massless connectors): M, bias and
-frame positions equal rfemb's to ~1e-15 relative. With 1e-9 kg stand-ins instead of
+random trees with oblique axes, prismatic joints and massless connectors; MuJoCo also in
+``tests/test_mjcf.py``): M, bias, spring-damper forces and frame positions equal rfemb's
+to ~1e-15 relative. With 1e-9 kg stand-ins instead of
 merging (spatial scenario) MuJoCo's M differs from the massless model by ~8e-10 and its
 bias by ~2e-9 relative (round-off again against rfemb given the same stand-ins).
 
@@ -60,16 +53,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from rfemb.dynamics import mass_matrix_and_bias
-from rfemb.interop import depth_first_order
+from rfemb.mjcf import exported_model, to_mjcf
 from rfemb.model import JointKind, Model
 from rfemb.simulation import PartitionedSystem, initial_equilibrium
-
-TINY_MASS = 1e-9
-"""kg, mass given to a massless body MuJoCo cannot merge away."""
-
-TINY_INERTIA = 1e-12
-"""kg·m², principal moments given to such a body."""
-
 
 # --------------------------------------------------------------------------------------
 # shared helpers
@@ -120,120 +106,21 @@ def _random_states(model: Model, count: int, seed: int):
 # --------------------------------------------------------------------------------------
 # MuJoCo
 # --------------------------------------------------------------------------------------
-@dataclass
-class _MjBody:
-    """One MuJoCo body: the rfemb joints it carries (in order) and the placement data."""
-
-    joints: list            # rfemb joint indices, applied in this order
-    joint_pos: list         # (3,) position of each joint in this body's frame
-    pos: np.ndarray         # body position in the parent MuJoCo body's frame
-    last: int               # the rfemb body whose inertia/frames/children live here
-    offset: np.ndarray      # position of `last`'s origin in this body's frame
-    children: list
-
-
-def _mujoco_tree(model: Model, massless: str) -> list[_MjBody]:
-    """Group rfemb bodies into MuJoCo bodies (merging massless connectors), as roots."""
-    children = [[] for _ in range(model.n + 1)]
-    for i in depth_first_order(model):
-        children[model.parent[i] + 1].append(int(i))
-    framed = {b for b, _ in model.frames.values()}
-
-    def mergeable(i):
-        return (massless == "merge" and model.mass[i] == 0.0 and len(children[i + 1]) == 1
-                and i not in framed)
-
-    def build(i, pos_in_parent):
-        body = _MjBody([i], [np.zeros(3)], pos_in_parent, i, np.zeros(3), [])
-        while mergeable(body.last):
-            c = children[body.last + 1][0]
-            body.offset = body.offset + model.origin[c]
-            body.joints.append(c)
-            body.joint_pos.append(body.offset.copy())
-            body.last = c
-        body.children = [build(c, body.offset + model.origin[c]) for c in children[body.last + 1]]
-        return body
-
-    return [build(i, np.asarray(model.origin[i], float)) for i in children[0]]
-
-
-def _fmt(v) -> str:
-    """Numbers as an MJCF attribute string (full precision)."""
-    return " ".join(repr(float(x)) for x in np.ravel(v))
-
-
-def _body_xml(model: Model, body: _MjBody, lines: list, depth: int) -> None:
-    """Append the MJCF of `body` and its subtree to `lines`."""
-    pad = "  " * depth
-    lines.append(f'{pad}<body name="b_{model.names[body.last]}" pos="{_fmt(body.pos)}">')
-    for j, jpos in zip(body.joints, body.joint_pos):
-        kind = "hinge" if model.kind[j] == JointKind.REVOLUTE else "slide"
-        lines.append(
-            f'{pad}  <joint name="{model.names[j]}" type="{kind}" pos="{_fmt(jpos)}" axis="{_fmt(model.axis[j])}"'
-            f' stiffness="{float(model.stiffness[j])!r}" springref="{float(model.rest[j])!r}" damping="{float(model.damping[j])!r}"'
-            ' armature="0" frictionloss="0" limited="false"/>')
-    i = body.last
-    I = np.asarray(model.inertia[i], float)
-    if model.mass[i] > 0.0:
-        full = (I[0, 0], I[1, 1], I[2, 2], I[0, 1], I[0, 2], I[1, 2])
-        lines.append(f'{pad}  <inertial mass="{float(model.mass[i])!r}" pos="{_fmt(body.offset + model.com[i])}"'
-                     f' fullinertia="{_fmt(full)}"/>')
-    else:
-        lines.append(f'{pad}  <inertial mass="{TINY_MASS!r}" pos="{_fmt(body.offset)}"'
-                     f' diaginertia="{_fmt([TINY_INERTIA] * 3)}"/>')
-    for name, (b, p) in model.frames.items():
-        if b == i:
-            lines.append(f'{pad}  <site name="{name}" pos="{_fmt(body.offset + p)}"/>')
-    for child in body.children:
-        _body_xml(model, child, lines, depth + 1)
-    lines.append(f"{pad}</body>")
-
-
-def mjcf(model: Model, driven=(), *, kp: float = 1e9, kv: float = 1e6, timestep: float = 1.5e-4,
-         integrator: str = "implicitfast", massless: str = "merge") -> str:
-    """MJCF text of `model` (see the module docstring); `driven`: joint indices that get a
-    PD actuator named after the joint. massless: "merge" (exact) or "tiny" (1e-9 kg)."""
-    if massless not in ("merge", "tiny"):
-        raise ValueError(f"massless must be 'merge' or 'tiny', got {massless!r}")
-    lines = ['<mujoco model="rfemb">',
-             f'  <option timestep="{float(timestep)!r}" integrator="{integrator}" gravity="{_fmt(model.gravity)}">',
-             '    <flag contact="disable"/>', "  </option>", "  <worldbody>"]
-    for root in _mujoco_tree(model, massless):
-        _body_xml(model, root, lines, 2)
-    lines += ["  </worldbody>", "  <actuator>"]
-    for j in driven:
-        name = model.names[int(j)]
-        lines.append(f'    <general name="{name}" joint="{name}" gaintype="fixed" gainprm="1" biastype="affine"'
-                     f' biasprm="0 {-float(kp)!r} {-float(kv)!r}" ctrllimited="false" forcelimited="false"/>')
-    lines += ["  </actuator>", "</mujoco>"]
-    return "\n".join(lines)
-
-
 def to_mujoco(model: Model, driven=(), *, kp: float = 1e9, kv: float = 1e6, timestep: float = 1.5e-4,
               integrator: str = "implicitfast", massless: str = "merge"):
-    """``mujoco.MjModel`` of `model` (built from :func:`mjcf`) and the coordinate map.
+    """``mujoco.MjModel`` of `model` (:func:`rfemb.mjcf.to_mjcf` with these options; `driven`
+    joints get the PD actuators) and the coordinate map.
 
     Returns:
       (MjModel, order (n,) int): MuJoCo's dof k is rfemb joint ``order[k]``
-      (``qpos = q[order]``); actuator k drives ``driven[k]``.
+      (``qpos = q[order]``); actuator k drives ``driven[k]`` (sorted).
     """
     import mujoco
 
-    mj = mujoco.MjModel.from_xml_string(mjcf(model, driven, kp=kp, kv=kv, timestep=timestep,
-                                             integrator=integrator, massless=massless))
+    mj = mujoco.MjModel.from_xml_string(to_mjcf(model, driven=driven, kp=kp, kv=kv, timestep=timestep,
+                                                integrator=integrator, massless=massless))
     order = np.array([model.names.index(mj.joint(k).name) for k in range(mj.njnt)], dtype=np.intp)
     return mj, order
-
-
-def _with_tiny_masses(model: Model) -> Model:
-    """A copy of `model` whose massless bodies carry MuJoCo's tiny stand-in mass."""
-    import dataclasses
-
-    empty = model.mass == 0.0
-    mass = np.where(empty, TINY_MASS, model.mass)
-    inertia = np.array(model.inertia)
-    inertia[empty] = TINY_INERTIA * np.eye(3)
-    return dataclasses.replace(model, mass=mass, inertia=inertia)
 
 
 def _mujoco_errors(model: Model, reference: Model, massless: str, count: int, seed: int) -> dict:
@@ -244,7 +131,7 @@ def _mujoco_errors(model: Model, reference: Model, massless: str, count: int, se
     mj, order = to_mujoco(model, massless=massless)
     d = mujoco.MjData(mj)
     M_mj = np.zeros((mj.nv, mj.nv))
-    err = {"M": 0.0, "bias": 0.0, "frames": 0.0}
+    err = {"M": 0.0, "bias": 0.0, "passive": 0.0, "frames": 0.0}
     for q, qd in _random_states(model, count, seed):
         d.qpos[:], d.qvel[:] = q[order], qd[order]
         mujoco.mj_forward(mj, d)
@@ -252,6 +139,7 @@ def _mujoco_errors(model: Model, reference: Model, massless: str, count: int, se
         M, F = mass_matrix_and_bias(reference, q, qd)
         err["M"] = max(err["M"], _relative(M_mj, M[np.ix_(order, order)]))
         err["bias"] = max(err["bias"], _relative(d.qfrc_bias, F[order]))
+        err["passive"] = max(err["passive"], _relative(d.qfrc_passive, reference.spring_damper_forces(q, qd)[order]))
         for name in model.frames:
             site = d.site(name).xpos
             err["frames"] = max(err["frames"], _relative(site, frame_position(reference, q, name)))
@@ -261,16 +149,18 @@ def _mujoco_errors(model: Model, reference: Model, massless: str, count: int, se
 def check_mujoco(model: Model, *, count: int = 20, seed: int = 1) -> dict:
     """Largest relative errors max|X_mj - X_rfemb| / max|X_rfemb| of MuJoCo's mass matrix
     (``mj_fullM`` after ``mj_forward``), bias (``qfrc_bias``: gravity + Coriolis, no springs
-    or dampers) and site positions against rfemb, over `count` random states.
+    or dampers), passive forces (``qfrc_passive``: the joint spring-dampers) and site
+    positions against rfemb, over `count` random states.
 
-    Keys: "M", "bias", "frames" for the default (merged) MJCF; if the model has massless
-    bodies also "tiny_vs_model" (1e-9 kg stand-ins against the true model: the effect of
-    the stand-ins) and "tiny_vs_tiny" (against rfemb given the same stand-ins).
+    Keys: "M", "bias", "passive", "frames" for the default (merged) MJCF; if the model has
+    massless bodies also "tiny_vs_model" (1e-9 kg stand-ins against the true model: the
+    effect of the stand-ins) and "tiny_vs_tiny" (against rfemb given the same stand-ins,
+    :func:`rfemb.mjcf.exported_model`).
     """
     out = _mujoco_errors(model, model, "merge", count, seed)
     if (model.mass == 0.0).any():
         out["tiny_vs_model"] = _mujoco_errors(model, model, "tiny", count, seed)
-        out["tiny_vs_tiny"] = _mujoco_errors(model, _with_tiny_masses(model), "tiny", count, seed)
+        out["tiny_vs_tiny"] = _mujoco_errors(model, exported_model(model, massless="tiny"), "tiny", count, seed)
     return out
 
 

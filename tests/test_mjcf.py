@@ -26,7 +26,7 @@ from rfemb.cli import main
 from rfemb.dynamics import mass_matrix_and_bias
 from rfemb.interop import depth_first_order
 from rfemb.kinematics import frame_position
-from rfemb.mjcf import TINY_INERTIA, TINY_MASS, default_timestep, exported_model, to_mjcf, write_mjcf
+from rfemb.mjcf import MAX_NESTING, TINY_INERTIA, TINY_MASS, default_timestep, exported_model, to_mjcf, write_mjcf
 from rfemb.scenarios import planar
 
 RTOL = 1e-10
@@ -263,3 +263,17 @@ def test_cli_bad_output_is_one_line_error(tmp_path, capsys, target, fragment):
 def test_cli_needs_mjcf_and_a_known_scenario(tmp_path, capsys):
     assert_one_line_error(["export", "planar"], "--mjcf", capsys)
     assert_one_line_error(["export", "circular", "--mjcf", str(tmp_path / "x.xml")], "unknown scenario", capsys)
+
+
+def _chain(n):
+    b = TreeBuilder()
+    for i in range(n):
+        b.revolute(f"j{i}", parent=i - 1 if i else None, axis="z", origin=(0.01, 0.0, 0.0), stiffness=1.0)
+        b.add_mass(i, mass=0.1, inertia=1e-4 * np.eye(3))
+    return b.compile()
+
+
+def test_nesting_limit_of_mujoco_xml():
+    assert mujoco.MjModel.from_xml_string(to_mjcf(_chain(MAX_NESTING), timestep=1e-3)).nbody == MAX_NESTING + 1
+    with pytest.raises(ModelError, match=f"nests {MAX_NESTING + 1} MuJoCo bodies"):
+        to_mjcf(_chain(MAX_NESTING + 1), timestep=1e-3)

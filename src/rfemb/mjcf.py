@@ -44,12 +44,9 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import os
-import tempfile
 import textwrap
 from collections.abc import Iterable
-from dataclasses import dataclass
-from pathlib import Path
+from dataclasses import dataclass, field
 from xml.sax.saxutils import quoteattr
 
 import numpy as np
@@ -60,9 +57,18 @@ from .dynamics import mass_matrix_and_bias
 from .errors import ModelError
 from .interop import depth_first_order
 from .model import JointKind, Model
+from .results import atomic_path
 
-__all__ = ["to_mjcf", "write_mjcf", "exported_model", "default_timestep", "TINY_MASS", "TINY_INERTIA",
-           "INTEGRATORS"]
+__all__ = [
+    "INTEGRATORS",
+    "MAX_NESTING",
+    "TINY_INERTIA",
+    "TINY_MASS",
+    "default_timestep",
+    "exported_model",
+    "to_mjcf",
+    "write_mjcf",
+]
 
 TINY_MASS = 1e-9
 """kg, the least mass of an exported body (stand-in for massless bodies MuJoCo cannot merge)."""
@@ -77,6 +83,10 @@ that it stays above the round-off of MuJoCo's eigen-decomposition."""
 INTEGRATORS = ("implicitfast", "implicit", "Euler", "RK4")
 """MuJoCo integrators accepted by :func:`to_mjcf`."""
 
+MAX_NESTING = 496
+"""Deepest nesting of MuJoCo bodies in a loadable file: MuJoCo's XML parser (tinyxml2)
+refuses elements nested more than 500 deep (measured: 496 bodies load, 497 do not)."""
+
 MAX_TIMESTEP = 1e-3
 """s, the automatic timestep's upper bound (a model without stiff springs)."""
 
@@ -88,9 +98,19 @@ class _MjBody:
     joints: list            # rfemb joint indices, applied in this order
     joint_pos: list         # (3,) position of each joint in this body's frame, m
     pos: np.ndarray         # body position in the parent MuJoCo body's frame, m
-    last: int               # the rfemb body whose inertia, frames and children live here
-    offset: np.ndarray      # position of `last`'s origin in this body's frame, m
-    children: list
+    parent: int             # index of the parent MuJoCo body in document order, -1 for the world
+    depth: int              # nesting level, 1 for a child of the world
+    children: list = field(default_factory=list)   # indices of the child MuJoCo bodies
+
+    @property
+    def last(self) -> int:
+        """The rfemb body whose inertia, frames and children live here."""
+        return self.joints[-1]
+
+    @property
+    def offset(self) -> np.ndarray:
+        """Position (3,) of `last`'s origin in this body's frame, m."""
+        return self.joint_pos[-1]
 
 
 @dataclass(frozen=True)
@@ -111,42 +131,36 @@ class _Options:
 # --------------------------------------------------------------------------------------
 # the tree MuJoCo sees
 # --------------------------------------------------------------------------------------
-def _children(model: Model) -> list[list[int]]:
-    """children[i + 1]: direct successors of body i (children[0]: of the base), in the
-    depth-first order MuJoCo numbers them."""
-    children = [[] for _ in range(model.n + 1)]
-    for i in depth_first_order(model):
-        children[model.parent[i] + 1].append(int(i))
-    return children
-
-
 def _mujoco_tree(model: Model, sites: tuple, massless: str) -> list[_MjBody]:
-    """Group rfemb bodies into MuJoCo bodies, merging massless connectors; the roots."""
-    children = _children(model)
+    """Group rfemb bodies into MuJoCo bodies, merging massless connectors; the bodies in
+    document (depth-first) order."""
+    n_children = np.bincount(np.asarray(model.parent) + 1, minlength=model.n + 1)[1:]
     framed = {model.frames[name][0] for name in sites}
+    bodies, owner = [], {}                  # owner[i]: index of the MuJoCo body holding rfemb body i
 
-    def mergeable(i):
-        return massless == "merge" and model.mass[i] == 0.0 and len(children[i + 1]) == 1 and i not in framed
+    def mergeable(p):
+        return p >= 0 and massless == "merge" and model.mass[p] == 0.0 and n_children[p] == 1 and p not in framed
 
-    def build(i, pos_in_parent):
-        body = _MjBody([i], [np.zeros(3)], pos_in_parent, i, np.zeros(3), [])
-        while mergeable(body.last):
-            child = children[body.last + 1][0]
-            body.offset = body.offset + model.origin[child]
-            body.joints.append(child)
-            body.joint_pos.append(body.offset.copy())
-            body.last = child
-        body.children = [build(c, body.offset + model.origin[c]) for c in children[body.last + 1]]
-        return body
-
-    return [build(i, np.asarray(model.origin[i], float)) for i in children[0]]
-
-
-def _walk(bodies: list[_MjBody]):
-    """Every MuJoCo body of the forest, parents first."""
-    for body in bodies:
-        yield body
-        yield from _walk(body.children)
+    for i in map(int, depth_first_order(model)):
+        p = int(model.parent[i])
+        if mergeable(p):                    # the connector p's only child joins p's MuJoCo body
+            owner[i] = owner[p]
+            body = bodies[owner[i]]
+            body.joints.append(i)
+            body.joint_pos.append(body.offset + model.origin[i])
+            continue
+        up = owner.get(p, -1)
+        owner[i] = len(bodies)
+        if up < 0:
+            bodies.append(_MjBody([i], [np.zeros(3)], np.array(model.origin[i], float), -1, 1))
+        else:
+            bodies[up].children.append(owner[i])
+            bodies.append(_MjBody([i], [np.zeros(3)], bodies[up].offset + model.origin[i], up, bodies[up].depth + 1))
+    deepest = max(bodies, key=lambda b: b.depth)
+    if deepest.depth > MAX_NESTING:
+        raise ModelError(f"to_mjcf: the tree nests {deepest.depth} MuJoCo bodies (down to body "
+                         f"{model.names[deepest.last]!r}); MuJoCo's XML parser accepts at most {MAX_NESTING}")
+    return bodies
 
 
 def _inertial(model: Model, i: int) -> tuple[float, np.ndarray, bool]:
@@ -225,7 +239,7 @@ def exported_model(model: Model, *, sites=None, massless: str = "merge") -> Mode
     connectors stay massless: merging is exact). Equal to `model` when no stand-in is needed."""
     opts = _options(_check_model(model), "rfemb", None, "implicitfast", sites, (), 1.0, 0.0, None, massless)
     mass, inertia = np.array(model.mass, float), np.array(model.inertia, float)
-    for body in _walk(_mujoco_tree(model, opts.sites, opts.massless)):
+    for body in _mujoco_tree(model, opts.sites, opts.massless):
         mass[body.last], inertia[body.last], _ = _inertial(model, body.last)
     for arr in (mass, inertia):
         arr.setflags(write=False)
@@ -272,14 +286,12 @@ def to_mjcf(model: Model, *, name: str = "rfemb", timestep: float | None = None,
     opts = _options(model, name, timestep, integrator, sites, driven, kp, kv, initial, massless)
     if opts.timestep is None:
         opts = dataclasses.replace(opts, timestep=default_timestep(model))
-    roots = _mujoco_tree(model, opts.sites, opts.massless)
-    lines = [f"<mujoco model={quoteattr(opts.name)}>", *_header(model, roots, opts),
+    bodies = _mujoco_tree(model, opts.sites, opts.massless)
+    lines = [f"<mujoco model={quoteattr(opts.name)}>", *_header(model, bodies, opts),
              '  <compiler angle="radian" inertiafromgeom="false" autolimits="true"/>',
              f'  <option timestep="{opts.timestep!r}" integrator="{opts.integrator}" gravity="{_fmt(model.gravity)}">',
              '    <flag contact="disable"/>', "  </option>", "  <worldbody>"]
-    radius = _draw_radius(model)
-    for root in roots:
-        _body_xml(model, root, opts.sites, radius, lines, 2)
+    lines += _bodies_xml(model, bodies, opts.sites)
     lines.append("  </worldbody>")
     lines += _actuators_xml(model, opts)
     lines += _keyframe_xml(model, opts)
@@ -288,22 +300,16 @@ def to_mjcf(model: Model, *, name: str = "rfemb", timestep: float | None = None,
 
 
 def write_mjcf(model: Model, path, **options) -> str:
-    """Write :func:`to_mjcf` (`options` passed on) to `path` atomically (a temporary file
-    in the same directory replaces `path` only when complete); returns the text written.
+    """Write :func:`to_mjcf` (`options` passed on) to `path` atomically
+    (:func:`rfemb.results.atomic_path`: a temporary file next to `path` replaces it only
+    when complete); returns the text written.
 
     Raises:
       ModelError: as :func:`to_mjcf`.  OSError: `path` cannot be written.
     """
     text = to_mjcf(model, **options)
-    path = Path(path)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            fh.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    with atomic_path(path) as tmp:
+        tmp.write_text(text, encoding="utf-8")
     return text
 
 
@@ -323,42 +329,61 @@ def _draw_radius(model: Model) -> float:
     return float(0.01 * extent)
 
 
-def _geoms_xml(model: Model, body: _MjBody, sites: tuple, radius: float, pad: str) -> list[str]:
+_DRAWN = 'contype="0" conaffinity="0" group="1"'
+_LINK, _MASS = "0.6 0.6 0.7 1", "0.8 0.3 0.2 1"
+
+
+def _geoms_xml(model: Model, bodies: list[_MjBody], body: _MjBody, sites: tuple, radius: float,
+               pad: str) -> list[str]:
     """Massless, contact-free drawing aids: capsules from the body's origin to its joints,
     children and sites, a sphere at the COM."""
-    style = 'contype="0" conaffinity="0" group="1" rgba="0.6 0.6 0.7 1"'
-    ends = [*body.joint_pos[:-1], *(c.pos for c in body.children),
+    ends = [*body.joint_pos[:-1], *(bodies[c].pos for c in body.children),
             *(body.offset + model.frames[s][1] for s in sites if model.frames[s][0] == body.last)]
-    lines = [f'{pad}<geom type="capsule" size="{radius!r}" fromto="{_fmt(body.offset)} {_fmt(end)}" {style}/>'
+    start = _fmt(body.offset)
+    lines = [f'{pad}<geom type="capsule" size="{radius!r}" fromto="{start} {_fmt(end)}" {_DRAWN} rgba="{_LINK}"/>'
              for end in ends if np.linalg.norm(end - body.offset) > radius]
     if model.mass[body.last] > 0.0:
-        lines.append(f'{pad}<geom type="sphere" size="{2.0 * radius!r}" pos="{_fmt(body.offset + model.com[body.last])}"'
-                     f' {style.replace("0.6 0.6 0.7", "0.8 0.3 0.2")}/>')
+        com = _fmt(body.offset + model.com[body.last])
+        lines.append(f'{pad}<geom type="sphere" size="{2.0 * radius!r}" pos="{com}" {_DRAWN} rgba="{_MASS}"/>')
     return lines
 
 
-def _body_xml(model: Model, body: _MjBody, sites: tuple, radius: float, lines: list, depth: int) -> None:
-    """Append the MJCF of `body` and its subtree to `lines`."""
-    pad = "  " * depth
+def _bodies_xml(model: Model, bodies: list[_MjBody], sites: tuple) -> list[str]:
+    """The nested ``<body>`` elements of the worldbody (built without recursion)."""
+    radius = _draw_radius(model)
+    lines, open_bodies = [], []             # indices of the bodies still open, outermost first
+    for k, body in enumerate(bodies):
+        while open_bodies and open_bodies[-1] != body.parent:
+            open_bodies.pop()
+            lines.append("  " * (len(open_bodies) + 2) + "</body>")
+        lines += _body_xml(model, bodies, body, sites, radius, "  " * (len(open_bodies) + 2))
+        open_bodies.append(k)
+    while open_bodies:
+        open_bodies.pop()
+        lines.append("  " * (len(open_bodies) + 2) + "</body>")
+    return lines
+
+
+def _body_xml(model: Model, bodies: list[_MjBody], body: _MjBody, sites: tuple, radius: float,
+              pad: str) -> list[str]:
+    """The opening tag of `body` and its joints, inertial, geoms and sites."""
     i = body.last
-    lines.append(f'{pad}<body name={quoteattr("b_" + model.names[i])} pos="{_fmt(body.pos)}">')
+    lines = [f'{pad}<body name={quoteattr("b_" + model.names[i])} pos="{_fmt(body.pos)}">']
     for j, jpos in zip(body.joints, body.joint_pos):
         kind = "hinge" if model.kind[j] == JointKind.REVOLUTE else "slide"
         lines.append(
-            f'{pad}  <joint name={quoteattr(model.names[j])} type="{kind}" pos="{_fmt(jpos)}" axis="{_fmt(model.axis[j])}"'
-            f' stiffness="{float(model.stiffness[j])!r}" springref="{float(model.rest[j])!r}"'
-            f' damping="{float(model.damping[j])!r}" armature="0" frictionloss="0" limited="false"/>')
+            f'{pad}  <joint name={quoteattr(model.names[j])} type="{kind}" pos="{_fmt(jpos)}"'
+            f' axis="{_fmt(model.axis[j])}" stiffness="{float(model.stiffness[j])!r}"'
+            f' springref="{float(model.rest[j])!r}" damping="{float(model.damping[j])!r}" armature="0"'
+            ' frictionloss="0" limited="false"/>')
     mass, I, _ = _inertial(model, i)
     full = (I[0, 0], I[1, 1], I[2, 2], I[0, 1], I[0, 2], I[1, 2])
-    lines.append(f'{pad}  <inertial mass="{mass!r}" pos="{_fmt(body.offset + model.com[i])}" fullinertia="{_fmt(full)}"/>')
-    lines += _geoms_xml(model, body, sites, radius, pad + "  ")
-    for site in sites:
-        b, p = model.frames[site]
-        if b == i:
-            lines.append(f'{pad}  <site name={quoteattr(site)} pos="{_fmt(body.offset + p)}"/>')
-    for child in body.children:
-        _body_xml(model, child, sites, radius, lines, depth + 1)
-    lines.append(f"{pad}</body>")
+    lines.append(f'{pad}  <inertial mass="{mass!r}" pos="{_fmt(body.offset + model.com[i])}"'
+                 f' fullinertia="{_fmt(full)}"/>')
+    lines += _geoms_xml(model, bodies, body, sites, radius, pad + "  ")
+    lines += [f'{pad}  <site name={quoteattr(site)} pos="{_fmt(body.offset + model.frames[site][1])}"/>'
+              for site in sites if model.frames[site][0] == i]
+    return lines
 
 
 def _actuators_xml(model: Model, opts: _Options) -> list[str]:
@@ -383,23 +408,22 @@ def _keyframe_xml(model: Model, opts: _Options) -> list[str]:
             "  </keyframe>"]
 
 
-def _header(model: Model, roots: list[_MjBody], opts: _Options) -> list[str]:
+def _header(model: Model, bodies: list[_MjBody], opts: _Options) -> list[str]:
     """The comment lines saying what the file is."""
-    bodies = list(_walk(roots))
     merged = [model.names[j] for b in bodies for j in b.joints[:-1]]
     standins = [model.names[b.last] for b in bodies if _inertial(model, b.last)[2]]
     hinges = int(np.sum(model.kind == JointKind.REVOLUTE))
     text = [
         f"rfemb {__version__}: MJCF export of an rfemb joint-coordinate tree (robot + rigid finite elements).",
-        f"{model.n} rfemb bodies in {len(bodies)} MuJoCo bodies; {model.n} joints ({hinges} hinge, "
-        f"{model.n - hinges} slide); sites (rfemb frames): {', '.join(opts.sites) or 'none'}.",
+        (f"{model.n} rfemb bodies in {len(bodies)} MuJoCo bodies; {model.n} joints ({hinges} hinge, "
+        f"{model.n - hinges} slide); sites (rfemb frames): {', '.join(opts.sites) or 'none'}."),
         "SI units, angles in rad. qpos = 0 is rfemb's q = 0; body frames are parallel to the world there.",
-        "Joint spring-dampers: stiffness, damping, springref = rfemb's k, c, rest "
-        "(qfrc_passive = -k (q - rest) - c q'). Geoms only draw the tree: no mass, no contacts.",
-        f"MuJoCo body 'b_NAME' holds rfemb body NAME; massless connectors merged into their only child "
-        f"(exact): {', '.join(merged) or 'none'}.",
-        f"Stand-in inertials (mass >= {TINY_MASS:g} kg, inertia + {TINY_INERTIA:g} kg m2; MuJoCo refuses "
-        f"massless moving bodies): {', '.join(standins) or 'none'}.",
+        ("Joint spring-dampers: stiffness, damping, springref = rfemb's k, c, rest "
+        "(qfrc_passive = -k (q - rest) - c q'). Geoms only draw the tree: no mass, no contacts."),
+        (f"MuJoCo body 'b_NAME' holds rfemb body NAME; massless connectors merged into their only child "
+        f"(exact): {', '.join(merged) or 'none'}."),
+        (f"Stand-in inertials (mass >= {TINY_MASS:g} kg, inertia + {TINY_INERTIA:g} kg m2; MuJoCo refuses "
+        f"massless moving bodies): {', '.join(standins) or 'none'}."),
     ]
     if opts.driven:
         text.append(f"Driven joints: one actuator each, force = kp (q_ref - q) + kv (q'_ref - q'), kp = {opts.kp:g}, "
