@@ -184,9 +184,7 @@ class Section:
 
     def vector(self, key: str, default=REQUIRED, *, unit: str | None = None, axis: bool = False) -> np.ndarray:
         """A (3,) vector; with `axis`, also "x", "y", "z", "-x", ... and a non-zero length."""
-        if key not in self.table and default is not REQUIRED:
-            return np.asarray(default, dtype=float)
-        value = self.raw(key)
+        value = self.raw(key, default)
         if axis and isinstance(value, str):
             named = {"x": 0, "y": 1, "z": 2}
             sign, name = (-1.0, value[1:]) if value.startswith("-") else (1.0, value)
@@ -195,6 +193,8 @@ class Section:
             v = np.zeros(3)
             v[named[name]] = sign
             return v
+        if key not in self.table:
+            return np.asarray(default, dtype=float)
         v = self.array(key, shape=(3,), unit=unit)
         if axis and not np.linalg.norm(v) > 1e-12:
             raise self.error(key, f"found {v.tolist()}, a zero-length axis; expected a non-zero direction")

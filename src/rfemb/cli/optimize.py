@@ -7,19 +7,17 @@ import json
 from ..drives import Braking
 from ..optimize import BrakingOptimum, optimize_braking
 from ..partitioned import PartitionedSystem
-from ..scenarios import SCENARIOS, Scenario
-from ._common import InputError, finite, scenario_defaults
+from ..scenarios import Scenario
+from ._common import InputError, add_model_arguments, finite, require_braking, scenario_of
 
 
 def register(sub) -> None:
     """Add the `optimize` subcommand to the subparsers `sub`."""
     p = sub.add_parser("optimize", help="the braking length that leaves the least residual vibration")
-    p.add_argument("scenario", help="planar or spatial")
-    p.add_argument("--damping", type=finite("--damping"), metavar="C",
-                   help="SDE damping, N·m·s/rad (default: planar 1, spatial 10)")
+    add_model_arguments(p, braking=False)
     where = p.add_mutually_exclusive_group()
     where.add_argument("--near", type=finite("--near"), metavar="S",
-                       help="the braking length asked about (baseline; default: planar 0.509, spatial 2.0)")
+                       help="the braking length asked about (baseline; default: the model's [braking] time)")
     where.add_argument("--range", type=finite("--range"), nargs=2, metavar=("A", "B"),
                        help="search only braking lengths in [A, B] s")
     p.add_argument("--objective", default="tip", metavar="tip|joint:N",
@@ -83,8 +81,8 @@ def _summary(opt: BrakingOptimum, scenario: Scenario, args) -> dict:
 
 def run(args) -> int:
     """Run `rfemb optimize`; returns the exit status."""
-    braking, damping = scenario_defaults(args)
-    scenario = SCENARIOS[args.scenario](braking, damping)
+    scenario = scenario_of(args)
+    require_braking(scenario, "rfemb optimize")
     _check(args, 2.0 * scenario.equivalent_time)
     joint = _joint(args.objective, scenario)
     opt = optimize_braking(scenario, near=args.near, bounds=None if args.range is None else tuple(args.range),
