@@ -116,14 +116,17 @@ def test_random_trees_equal_rfemb(seed):
 
 
 def test_random_trees_cover_merges_and_standins():
-    """The trees above do exercise both ways of exporting massless bodies."""
-    merged = standins = 0
+    """The trees above do exercise both ways of exporting massless bodies; without sites,
+    framed connectors merge too."""
+    merged = standins = standins_without_sites = 0
     for seed in range(6):
         rng = np.random.default_rng(seed)
         model = with_frames_and_rest(random_tree(rng, 10, prismatic=0.4, massless=0.4), rng)
         merged += model.n - n_bodies(to_mjcf(model))
         standins += int((exported_model(model).mass != model.mass).sum())
-    assert merged > 0 and standins > 0
+        standins_without_sites += int((exported_model(model, sites=()).mass != model.mass).sum())
+        assert_equal_dynamics(model, exported_model(model, sites=()), rng, f"tree {seed}, no sites", sites=())
+    assert merged > 0 and standins > standins_without_sites
 
 
 def test_one_mujoco_body_per_rfemb_body_with_tiny(spatial_scenario, rng):

@@ -35,7 +35,7 @@ actuator each, named after the joint, with force ``kp (q_ref - q) + kv (q'_ref -
 (gain 1 on ``ctrl``, affine bias ``-kp q - kv q'``): a MuJoCo user drives joint j along
 q_ref(t) by setting ``ctrl = kp q_ref + kv q'_ref`` each step. With the default
 ``implicitfast`` integrator the kv term is treated implicitly, so high gains track closely
-(kp = 1e9, kv = 1e6 follow rfemb's planar drives to ~1e-7 rad); the explicit integrators
+(kp = 1e9, kv = 1e6 follow rfemb's planar drives to 3e-7 rad at a 1.8e-4 s step); the explicit integrators
 (``Euler``, ``RK4``) need far lower gains. ``initial`` adds a keyframe "initial" (state and
 the matching ``ctrl``) to start from, e.g. rfemb's initial equilibrium.
 """
@@ -280,7 +280,8 @@ def to_mjcf(model: Model, *, name: str = "rfemb", timestep: float | None = None,
         "tiny" (every rfemb body is its own MuJoCo body, massless ones with stand-ins).
 
     Raises:
-      ModelError: `model` is not a Model, or an option is invalid.
+      ModelError: `model` is not a Model, an option is invalid, or the MuJoCo bodies would
+        nest deeper than :data:`MAX_NESTING`.
     """
     model = _check_model(model)
     opts = _options(model, name, timestep, integrator, sites, driven, kp, kv, initial, massless)
@@ -432,6 +433,7 @@ def _header(model: Model, bodies: list[_MjBody], opts: _Options) -> list[str]:
     else:
         text.append("Prescribed drives are not exported: every joint is free (add actuators to drive the robot).")
     if opts.initial is not None:
-        text.append("Keyframe 'initial': the exported start state (and the actuators' matching ctrl).")
+        text.append("Keyframe 'initial': the start state given to the exporter, with the actuators' matching ctrl "
+                    "(mj_resetDataKeyframe).")
     wrapped = [w for line in text for w in textwrap.wrap(line.replace("--", "- -"), 96, subsequent_indent="  ")]
     return ["  <!--", *(f"    {line}" for line in wrapped), "  -->"]
