@@ -37,11 +37,12 @@ def _initial_state(system: PartitionedSystem) -> tuple[np.ndarray, np.ndarray]:
 def _summary(text: str) -> str:
     """What the MJCF document holds, as counts."""
     root = ET.fromstring(text)
+    timestep = float(root.find("option").get("timestep"))
     joints = [j.get("type") for j in root.iter("joint")]
     sites = [s.get("name") for s in root.iter("site")]
     return (f"{sum(1 for _ in root.iter('body'))} bodies, {len(joints)} joints ({joints.count('hinge')} hinge, "
             f"{joints.count('slide')} slide), {len(sites)} site{'s' * (len(sites) != 1)} ({', '.join(sites)}), "
-            f"{sum(1 for _ in root.iter('general'))} actuators, timestep {float(root.find('option').get('timestep')):.3g} s")
+            f"{sum(1 for _ in root.iter('general'))} actuators, timestep {timestep:.3g} s")
 
 
 def run(args) -> int:
@@ -52,6 +53,6 @@ def run(args) -> int:
     system = PartitionedSystem(scenario.model, scenario.drives)
     text = write_mjcf(scenario.model, args.mjcf, name=scenario.name, driven=system.driven,
                       initial=_initial_state(system))
-    print(f"wrote {args.mjcf}: {scenario.name} (c = {scenario.damping:g} N·m·s/rad) in MuJoCo MJCF, {_summary(text)}, "
-          "keyframe 'initial'")
+    print(f"wrote {args.mjcf}: {scenario.name} (c = {scenario.damping:g} N·m·s/rad) in MuJoCo MJCF, "
+          f"{_summary(text)}, keyframe 'initial'")
     return 0
