@@ -263,9 +263,9 @@ def test_cli_bad_output_is_one_line_error(tmp_path, capsys, target, fragment):
     assert_one_line_error(["export", "planar", "--mjcf", str(path)], fragment, capsys)
 
 
-def test_cli_needs_mjcf_and_a_known_scenario(tmp_path, capsys):
+def test_cli_needs_mjcf_and_a_known_model(tmp_path, capsys):
     assert_one_line_error(["export", "planar"], "--mjcf", capsys)
-    assert_one_line_error(["export", "circular", "--mjcf", str(tmp_path / "x.xml")], "unknown scenario", capsys)
+    assert_one_line_error(["export", "circular", "--mjcf", str(tmp_path / "x.xml")], "unknown model", capsys)
 
 
 def _chain(n):

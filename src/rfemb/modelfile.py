@@ -19,13 +19,13 @@ from scipy.optimize import brentq
 
 from ._schema import REQUIRED, Section, apply_overrides, read_toml
 from .beams import CrossSection, add_beam, beam_from_elements, beam_from_physics
-from .drives import Braking, Locked, braking_profile
+from .drives import Locked, braking_profile
 from .errors import ModelError, ModelFileError
 from .model import TreeBuilder, axis_symmetric_inertia
 from .scenarios import SETTLE, WINDOW_DELAY, Scenario
 from .simulation import METHODS
 
-__all__ = ["load_scenario", "shipped_models", "SHIPPED_DIR", "FORMAT"]
+__all__ = ["FORMAT", "SHIPPED_DIR", "load_scenario", "shipped_models"]
 
 FORMAT = 1
 """Version of the model-file format this module reads."""
@@ -164,7 +164,7 @@ class _Reader:
         self._parts()
         beams = [self._beam(sec, i) for i, sec in enumerate(top.sections("beams", BEAM))]
         self._frames()
-        model = self._built(lambda: self.builder.compile(), top, None)
+        model = self._built(top, None, self.builder.compile)
         drives, timing = self._drives(model)
         t_end = self._t_end(timing["t_stop"])
         model = self._ratio_damping(model, beams, drives, timing["t_stop"])
@@ -178,8 +178,8 @@ class _Reader:
         from .urdf import add_urdf
 
         path = self._referenced(sec, "urdf")
-        return self._built(lambda: add_urdf(self.builder, path, origin=sec.vector("origin", (0.0, 0.0, 0.0), unit="length"),
-                                            prefix=sec.string("prefix", "")), sec, "urdf")
+        return self._built(sec, "urdf", add_urdf, self.builder, path,
+                           origin=sec.vector("origin", (0.0, 0.0, 0.0), unit="length"), prefix=sec.string("prefix", ""))
 
     def _referenced(self, sec: Section, key: str) -> Path:
         """A file named by `key`: relative to the model file, or "rfemb:..." shipped; hashed."""
@@ -192,10 +192,10 @@ class _Reader:
                                  f"model file, or \"{SHIPPED_PREFIX}robots/...\" for a shipped one") from None
         return path
 
-    def _built(self, build, sec: Section, key: str | None):
-        """`build()`, its ModelError re-raised naming the file and key path."""
+    def _built(self, sec: Section, key: str | None, build, *args, **kwargs):
+        """`build(*args, **kwargs)`, its ModelError re-raised naming the file and key path."""
         try:
-            return build()
+            return build(*args, **kwargs)
         except ModelFileError:
             raise
         except ModelError as err:
@@ -239,10 +239,9 @@ class _Reader:
         axis = self.places.direction(parent, sec.vector("axis", axis=True))
         add = self.builder.revolute if kind == "revolute" else self.builder.prismatic
         unit = "angle" if kind == "revolute" else "length"
-        joint = self._built(lambda: add(sec.string("name"), parent=None if body < 0 else body, axis=axis, origin=origin,
-                                        stiffness=sec.number("stiffness", 0.0, low=0.0),
-                                        damping=sec.number("damping", 0.0, low=0.0),
-                                        rest=sec.number("rest", 0.0, unit=unit)), sec, None)
+        joint = self._built(sec, None, add, sec.string("name"), parent=None if body < 0 else body, axis=axis, origin=origin,
+                            stiffness=sec.number("stiffness", 0.0, low=0.0), damping=sec.number("damping", 0.0, low=0.0),
+                            rest=sec.number("rest", 0.0, unit=unit))
         if "mass" in sec:
             self._part(sec, joint, sec.vector("com", (0.0, 0.0, 0.0), unit="length"), self.places.direction(parent, np.eye(3)))
         else:
@@ -254,7 +253,7 @@ class _Reader:
         """Add the part of `sec` (mass, com, inertia; `rotation` maps its axes to the base's)."""
         mass = sec.number("mass", unit="mass", low=0.0, strict=True)
         inertia = rotation @ self._inertia(sec) @ rotation.T
-        self._built(lambda: self.builder.add_mass(body, mass=mass, com=com, inertia=inertia), sec, "inertia")
+        self._built(sec, "inertia", self.builder.add_mass, body, mass=mass, com=com, inertia=inertia)
 
     def _inertia(self, sec: Section) -> np.ndarray:
         """(3, 3) kg·m² about the COM: a 3 × 3 array, [Ixx, Iyy, Izz], [Ixx, Iyy, Izz, Ixy, Ixz, Iyz],
@@ -300,7 +299,7 @@ class _Reader:
             body, where = self.places.point(sec, "body", name, sec.vector("position", (0.0, 0.0, 0.0), unit="length"))
             if body < 0:
                 raise sec.error("body", f"found {name!r}, which does not move; expected a moving body")
-            self._built(lambda: self.builder.add_frame(sec.string("name"), body, where), sec, "name")
+            self._built(sec, "name", self.builder.add_frame, sec.string("name"), body, where)
 
     # -- beams ---------------------------------------------------------------------------------
     def _beam(self, sec: Section, index: int):
@@ -311,11 +310,12 @@ class _Reader:
             raise sec.error("parent", f"found {parent!r}, which does not move; expected a moving body to clamp the beam")
         variant = RFE[sec.string("rfe", "planar", choices=tuple(RFE))]
         beam, ratio = self._beam_data(sec, variant)
-        attached = self._built(lambda: add_beam(
-            self.builder, beam, parent=body, origin=origin, axis=self.places.direction(parent, sec.vector("axis", "x", axis=True)),
+        attached = self._built(
+            sec, None, add_beam, self.builder, beam, parent=body, origin=origin,
+            axis=self.places.direction(parent, sec.vector("axis", "x", axis=True)),
             bending_axis=self.places.direction(parent, sec.vector("bending_axis", "z", axis=True)), variant=variant,
             root=sec.string("root", "merge", choices=("merge", "omit")), name=name,
-            tip_frame=sec.string("tip_frame", f"{name}.tip")), sec, None)
+            tip_frame=sec.string("tip_frame", f"{name}.tip"))
         tip_mass = sec.number("tip_mass", 0.0, unit="mass", low=0.0)
         if tip_mass > 0.0:
             tip_body, at = self.builder.frame_location(attached.tip_frame)
@@ -340,7 +340,7 @@ class _Reader:
             raise damping.error(None, f"found {given or 'no keys'}; expected exactly one of: {', '.join(DAMPING)}")
         beam, target = self._damped(sec, damping, given[0], beam)
         scale = sec.number("stiffness_scale", 1.0, low=0.0, strict=True)
-        return self._built(lambda: _scaled(beam, scale), sec, "stiffness_scale"), target
+        return self._built(sec, "stiffness_scale", _scaled, beam, scale), target
 
     def _physics(self, sec: Section, length: float, variant: str):
         sections = sec.number("sections", integer=True)
@@ -352,17 +352,16 @@ class _Reader:
         section = None
         if "section" in sec:
             s = sec.section("section", ("area", "I1", "I2", "J"), optional=False)
-            section = self._built(lambda: CrossSection(*(s.number(k, low=0.0, strict=True) for k in ("area", "I1", "I2", "J"))),
-                                  sec, "section")
+            section = CrossSection(*(s.number(k, low=0.0, strict=True) for k in ("area", "I1", "I2", "J")))
         inertia = sec.string("inertia", "solid" if variant == "classical" else "thin-rod", choices=("thin-rod", "solid"))
         options = {"G": sec.number("G", None, unit="pressure", low=0.0, strict=True),
                    "poisson": sec.number("poisson", None, low=-1.0, strict=True, high=0.5),
                    "shear_coefficient": sec.number("shear_coefficient", None, low=0.0, strict=True)}
-        return self._built(lambda: beam_from_physics(
-            length, sections, E=sec.number("E", unit="pressure", low=0.0, strict=True),
+        return self._built(
+            sec, None, beam_from_physics, length, sections, E=sec.number("E", unit="pressure", low=0.0, strict=True),
             density=sec.number("density", unit="density", low=0.0, strict=True), section=section,
             diameter=sec.number("diameter", None, unit="length", low=0.0, strict=True) if section is None else None,
-            inertia=inertia, **options), sec, None)
+            inertia=inertia, **options)
 
     def _elements(self, sec: Section, length: float, variant: str):
         el = sec.section("elements", ELEMENTS, optional=False)
@@ -382,8 +381,8 @@ class _Reader:
         stiffness = el.array("stiffness")
         if stiffness.shape not in ((), (m,), (m, 2)):
             raise el.error("stiffness", f"found shape {stiffness.shape}; expected a number, {m} values or {m} × 2")
-        return self._built(lambda: beam_from_elements(length=length, sde_positions=positions, stiffness=stiffness,
-                                                      damping=0.0, **data), sec, "elements")
+        return self._built(sec, "elements", beam_from_elements, length=length, sde_positions=positions,
+                           stiffness=stiffness, damping=0.0, **data)
 
     def _damped(self, sec: Section, damping: Section, kind: str, beam):
         """(beam with its damping set, target ratio or None) for one `damping` form."""
@@ -459,7 +458,7 @@ class _Reader:
             if kind == "braking":
                 braked.append((j, sec.number("speed", unit="speed"), sec.number("start", 0.0, unit=unit), sec))
                 continue
-            drives[j] = self._built(lambda: self._drive(sec, kind, unit), sec, None)
+            drives[j] = self._built(sec, None, self._drive, sec, kind, unit)
         timing = {"braking_time": None, "equivalent_time": None, "t_brake": 0.0}
         if braked:
             if braking is None:

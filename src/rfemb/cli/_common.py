@@ -5,20 +5,25 @@ from __future__ import annotations
 import argparse
 import contextlib
 import math
-import os
-import tempfile
 import tomllib
 from pathlib import Path
 
 from ..modelfile import load_scenario, shipped_models
-from ..scenarios import SCENARIOS, Scenario
+from ..results import atomic_path
+from ..scenarios import Scenario
 
-__all__ = ["InputError", "Parser", "finite", "positive_int", "scenario_defaults", "check_output", "atomic_write",
-           "DEFAULTS", "add_model_arguments", "model_overrides", "scenario_of", "require_braking"]
-
-DEFAULTS = {"planar": {"braking": 0.509, "damping": 1.0}, "spatial": {"braking": 2.0, "damping": 10.0}}
-"""Default braking length (s) and SDE damping (N·m·s/rad) of each scenario."""
-
+__all__ = [
+    "InputError",
+    "Parser",
+    "add_model_arguments",
+    "atomic_write",
+    "check_output",
+    "finite",
+    "model_overrides",
+    "positive_int",
+    "require_braking",
+    "scenario_of",
+]
 
 class InputError(Exception):
     """Bad command-line input; the message is printed as one line."""
@@ -65,25 +70,10 @@ def check_output(flag: str, path: Path | None) -> None:
 
 @contextlib.contextmanager
 def atomic_write(path: Path, mode: str = "w"):
-    """Open a temporary file next to `path`; it replaces `path` only if the block succeeds."""
-    fd, tmp = tempfile.mkstemp(dir=path.parent if str(path.parent) else ".", prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, mode) as fh:
-            yield fh
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-
-
-def scenario_defaults(args) -> tuple[float, float]:
-    """(braking, damping) from `args.scenario`, `args.braking`, `args.damping`, defaults filled in."""
-    if args.scenario not in SCENARIOS:
-        raise InputError(f"unknown scenario {args.scenario!r}; expected one of: {', '.join(SCENARIOS)}")
-    defaults = DEFAULTS[args.scenario]
-    braking = defaults["braking"] if getattr(args, "braking", None) is None else args.braking
-    damping = defaults["damping"] if args.damping is None else args.damping
-    return braking, damping
+    """Open a temporary file next to `path`; it replaces `path` only if the block succeeds
+    (:func:`rfemb.results.atomic_path`)."""
+    with atomic_path(path) as tmp, open(tmp, mode) as fh:
+        yield fh
 
 
 def add_model_arguments(p, *, braking: bool = True) -> None:

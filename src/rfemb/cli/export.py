@@ -9,22 +9,16 @@ import numpy as np
 
 from ..mjcf import write_mjcf
 from ..partitioned import PartitionedSystem, initial_equilibrium
-from ..scenarios import SCENARIOS
-from ._common import check_output, finite, scenario_defaults
+from ._common import add_model_arguments, check_output, scenario_of
 
 
 def register(sub) -> None:
     """Add the `export` subcommand to the subparsers `sub`."""
     p = sub.add_parser("export", help="write a scenario's model as a MuJoCo MJCF file")
-    p.add_argument("scenario", help="planar or spatial")
+    add_model_arguments(p, braking=False)
     p.add_argument("--mjcf", type=Path, required=True, metavar="FILE.xml",
                    help="MJCF file to write: bodies, hinge/slide joints with the spring-dampers, inertias, "
                         "a site per frame, a PD actuator per driven joint, keyframe 'initial'")
-    p.add_argument("--braking", type=finite("--braking"), metavar="S",
-                   help="braking length Δt_b, s: selects the scenario like the other commands; the file "
-                        "does not depend on it (its drives are exported as actuators, not as motions)")
-    p.add_argument("--damping", type=finite("--damping"), metavar="C",
-                   help="SDE damping, N·m·s/rad (default: planar 1, spatial 10)")
     p.set_defaults(run=run)
 
 
@@ -47,9 +41,8 @@ def _summary(text: str) -> str:
 
 def run(args) -> int:
     """Run `rfemb export`; returns the exit status."""
-    braking, damping = scenario_defaults(args)
     check_output("--mjcf", args.mjcf)
-    scenario = SCENARIOS[args.scenario](braking, damping)
+    scenario = scenario_of(args)
     system = PartitionedSystem(scenario.model, scenario.drives)
     text = write_mjcf(scenario.model, args.mjcf, name=scenario.name, driven=system.driven,
                       initial=_initial_state(system))
