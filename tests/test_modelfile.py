@@ -347,3 +347,49 @@ def test_random_text_raises_only_model_file_errors(tmp_path, text):
     path.write_bytes(text.encode("utf-8", "surrogatepass"))
     with pytest.raises(ModelFileError):
         load_scenario(path)
+
+
+def test_a_new_user_copies_the_example_and_changes_beam_and_robot(tmp_path, capsys):
+    """The issue's "done": copy the shipped example, change the beam length and the robot
+    (another URDF, the beam on another link), and run simulate, modes and optimize."""
+    from rfemb.cli import main
+    from rfemb.urdf import shipped_robot
+
+    assert main(["check", "gantry", "--show"]) == 0
+    text = capsys.readouterr().out
+    robot = tmp_path / "my_robot.urdf"
+    robot.write_text(shipped_robot("gantry_arm").read_text().replace('<mass value="4.5"/>', '<mass value="6.0"/>'))
+    mine = tmp_path / "my_model.toml"
+    mine.write_text(text.replace('length = "1.2 m"', 'length = "0.9 m"')
+                    .replace('urdf = "rfemb:robots/gantry_arm.urdf"', 'urdf = "my_robot.urdf"'))
+    for argv in (["simulate", str(mine), "--json"], ["modes", str(mine), "--json"], ["optimize", str(mine), "--json"],
+                 ["check", str(mine), "--json"]):
+        assert main(argv) == 0, capsys.readouterr().err
+    outputs = [line for line in capsys.readouterr().out.splitlines() if line.startswith("{")]
+    import json
+
+    simulated, modes, optimum, summary = map(json.loads, outputs)
+    shipped = load_scenario("gantry")
+    assert summary["model_sha256"] == simulated["model_sha256"] != shipped.source_sha256  # the URDF is hashed too
+    assert summary["n_coordinates"] == shipped.model.n
+    assert summary["total_mass_kg"] == pytest.approx(shipped.model.mass.sum() + 1.5 - 0.3 * 7850 * math.pi * 1e-4,
+                                                     rel=1e-12)
+    assert modes["frequencies_hz"][0] > 1.5 * natural_modes(linearize(PartitionedSystem(shipped.model, shipped.drives),
+                                                                     shipped.t_stop)).frequencies_hz[0]
+    assert optimum["residual_tip_range_mm"] <= optimum["baseline_residual_tip_range_mm"]
+
+
+def test_urdf_errors_name_the_model_file_key(tmp_path):
+    doc = tomllib.loads((SHIPPED_DIR / "gantry.toml").read_text())
+    doc["robot"]["urdf"] = "missing.urdf"
+    with pytest.raises(ModelFileError, match="robot.urdf: cannot read 'missing.urdf'"):
+        load_scenario(write(tmp_path, doc))
+    (tmp_path / "broken.urdf").write_text("<robot name='x'><link name='a'/><joint/></robot>")
+    doc["robot"]["urdf"] = "broken.urdf"
+    with pytest.raises(ModelFileError) as info:
+        load_scenario(write(tmp_path, doc))
+    assert info.value.key == "robot.urdf" and "broken.urdf" in str(info.value)
+    doc = tomllib.loads((SHIPPED_DIR / "gantry.toml").read_text())
+    doc["beams"][0]["parent"] = "tool_0"
+    with pytest.raises(ModelFileError, match="did you mean 'tool0'"):
+        load_scenario(write(tmp_path, doc))

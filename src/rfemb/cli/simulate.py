@@ -10,13 +10,19 @@ import numpy as np
 
 from ..errors import ModelError
 from ..metrics import VibrationReport, residual_vibration, vibration_report
+from ..modelfile import load_scenario
 from ..modes import linearize, natural_modes
 from ..partitioned import PartitionedSystem
 from ..results import FORMATS, result_format, save_result
-from ..modelfile import load_scenario
 from ..scenarios import Scenario
 from ..simulation import METHODS, warm_up
-from ._common import InputError, add_model_arguments, check_output, finite, model_overrides
+from ._common import (
+    InputError,
+    add_model_arguments,
+    check_output,
+    finite,
+    model_overrides,
+)
 
 MAX_SETTLE = 100.0
 """s, longest simulated time after the stop accepted by --t-end (samples are kept in memory)."""
@@ -118,6 +124,8 @@ def run(args) -> int:
     wall = time.perf_counter() - start
     summary = {
         "scenario": scenario.name,
+        "model_source": scenario.source,
+        "model_sha256": scenario.source_sha256,
         "braking_time": scenario.braking_time,
         "damping": scenario.damping,
         "t_brake_start": scenario.t_brake,

@@ -20,9 +20,9 @@ from pathlib import Path
 import numpy as np
 
 from .. import __version__
+from ..modelfile import load_scenario
 from ..modes import linearize, natural_modes
 from ..partitioned import PartitionedSystem
-from ..modelfile import load_scenario
 from ..scenarios import Scenario
 from ..sweep import SweepResult, braking_sweep
 from ._common import (InputError, add_model_arguments, atomic_write, check_output, finite, model_overrides,
