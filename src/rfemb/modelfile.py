@@ -287,27 +287,27 @@ class _Reader:
 
     def _parts(self) -> None:
         for sec in self.top.sections("masses", PART):
-            name = sec.string("body")
-            body, com = self.places.point(sec, "body", name, sec.vector("com", (0.0, 0.0, 0.0), unit="length"))
-            if body < 0:
-                raise sec.error("body", f"found {name!r}, which does not move; expected a moving body")
-            self._part(sec, body, com, self.places.direction(name, np.eye(3)))
+            body, com = self._on_moving_body(sec, "body", "com")
+            self._part(sec, body, com, self.places.direction(sec.string("body"), np.eye(3)))
 
     def _frames(self) -> None:
         for sec in self.top.sections("frames", FRAME):
-            name = sec.string("body")
-            body, where = self.places.point(sec, "body", name, sec.vector("position", (0.0, 0.0, 0.0), unit="length"))
-            if body < 0:
-                raise sec.error("body", f"found {name!r}, which does not move; expected a moving body")
+            body, where = self._on_moving_body(sec, "body", "position")
             self._built(sec, "name", self.builder.add_frame, sec.string("name"), body, where)
+
+    def _on_moving_body(self, sec: Section, body_key: str, point_key: str) -> tuple[int, np.ndarray]:
+        """(body index, point in its frame) of `sec`'s body and point, the body a moving one."""
+        name = sec.string(body_key)
+        body, point = self.places.point(sec, body_key, name, sec.vector(point_key, (0.0, 0.0, 0.0), unit="length"))
+        if body < 0:
+            raise sec.error(body_key, f"found {name!r}, which does not move; expected a moving body")
+        return body, point
 
     # -- beams ---------------------------------------------------------------------------------
     def _beam(self, sec: Section, index: int):
         name = sec.string("name", "beam" if index == 0 else f"beam{index + 1}")
         parent = sec.string("parent")
-        body, origin = self.places.point(sec, "parent", parent, sec.vector("origin", (0.0, 0.0, 0.0), unit="length"))
-        if body < 0:
-            raise sec.error("parent", f"found {parent!r}, which does not move; expected a moving body to clamp the beam")
+        body, origin = self._on_moving_body(sec, "parent", "origin")
         variant = RFE[sec.string("rfe", "planar", choices=tuple(RFE))]
         beam, ratio = self._beam_data(sec, variant)
         attached = self._built(
