@@ -1,0 +1,798 @@
+"""Parameter studies: a grid over any model parameters, run on Dask, resumable.
+
+A study is a model (a shipped name or a model file) and, for some of its parameters, the
+values to try; every parameter is a key path of the model file ("braking.time",
+"beams[0].damping.per_sde", "beams[0].stiffness_scale", ...), set through
+:func:`rfemb.modelfile.load_scenario`'s overrides, so any parameter of any model can be
+studied. The grid is the Cartesian product of the values (the last parameter varies
+fastest). Spec format and command line: docs/study.md.
+
+Execution (:func:`run_study`): the cases are cut into chunks, each chunk one Dask task.
+Cases that differ only in "braking.time" share their model, so their chunks are batched
+sweeps (:func:`rfemb.sweep.braking_sweep`: shared phase A and linear tail); otherwise
+every case is one :meth:`Scenario.simulate` and :func:`rfemb.metrics.residual_vibration`.
+The chunks depend only on the spec, never on the cluster or on what a resumed table
+already holds, so any run gives the same numbers, bit for bit. Rows are appended to the
+CSV table (flushed and fsynced) as chunks finish; at the end the table is rewritten
+sorted by case id, atomically. A case that fails is a row with status "error" and the
+error message; a resumed run computes only the cases missing from the table.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import csv
+import dataclasses
+import difflib
+import hashlib
+import io
+import itertools
+import json
+import logging
+import math
+import os
+import tempfile
+import time
+import tomllib
+import warnings
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from . import __version__
+from .errors import ModelError
+from .metrics import residual_vibration
+from .modelfile import load_scenario, shipped_models
+from .scenarios import Scenario
+from .sweep import braking_sweep
+
+__all__ = ["StudySpec", "Study", "Chunk", "Outcome", "StudySummary", "StudyTable", "StudyInterrupted",
+           "read_spec", "spec_from_mapping", "resolve_model", "parameter_values", "parse_param_option",
+           "prepare_study", "evaluate_chunk",
+           "run_study", "study_client", "read_table", "summary_path", "plot_study",
+           "BRAKING", "METRICS", "DEFAULT_CHUNK", "MAX_CASES"]
+
+BRAKING = "braking.time"
+"""The parameter whose cases share a model and run as one batched sweep."""
+
+METRICS = ("residual_tip_range_mm", "residual_joint_range_mrad")
+"""Metrics a study can record (the second: one column per residual joint)."""
+
+DEFAULT_CHUNK = 20
+"""Cases per chunk (one Dask task; at ~5 ms a batched case, ~0.1 s of work)."""
+
+MAX_CASES = 1_000_000
+"""Largest grid accepted (a typo in a range should not start a month-long study)."""
+
+RETRIES = 2
+"""Times Dask reruns a chunk whose task raised (a killed worker's task is rerun anyway)."""
+
+STATUS_OK, STATUS_ERROR = "ok", "error"
+
+_SPEC_KEYS = ("model", "parameters", "settings")
+_SETTINGS_KEYS = ("metrics", "chunk")
+_RANGE_KEYS = (("start", "stop", "num"), ("start", "stop", "step"))
+
+
+# --------------------------------------------------------------------------- the spec
+
+
+@dataclass(frozen=True)
+class StudySpec:
+    """What to compute: a model and the values of some of its parameters.
+
+    Attributes:
+      model: a shipped model's name, or a model file's path (absolute once read from a spec).
+      parameters: ((key path, (value, ...)), ...) in grid order; the grid is their
+        Cartesian product, the last parameter varying fastest.
+      metrics: the recorded metrics, a subset of :data:`METRICS` in that order.
+      chunk: cases per chunk (one Dask task), ≥ 1.
+    """
+
+    model: str
+    parameters: tuple
+    metrics: tuple = METRICS
+    chunk: int = DEFAULT_CHUNK
+
+    @property
+    def keys(self) -> tuple[str, ...]:
+        return tuple(key for key, _ in self.parameters)
+
+    @property
+    def n_cases(self) -> int:
+        return math.prod(len(values) for _, values in self.parameters)
+
+    def cases(self):
+        """(index, {key path: value}) of every case, in grid order."""
+        for index, values in enumerate(itertools.product(*(v for _, v in self.parameters))):
+            yield index, dict(zip(self.keys, values))
+
+    def case(self, index: int) -> dict:
+        """{key path: value} of the case at grid `index`."""
+        values = {}
+        for key, options in reversed(self.parameters):
+            index, at = divmod(index, len(options))
+            values[key] = options[at]
+        return dict(reversed(values.items()))
+
+    def with_parameters(self, parameters, model: str | None = None) -> StudySpec:
+        """This spec with `parameters` ((key, values), ...) added or replacing its own, and
+        maybe another model; the result is validated."""
+        merged = dict(self.parameters) | dict(parameters)
+        spec = dataclasses.replace(self, model=model or self.model, parameters=tuple(merged.items()))
+        _check_grid(spec)
+        return spec
+
+
+def read_spec(path: Path) -> StudySpec:
+    """The study spec in the TOML file `path` (a model path in it is relative to the file)."""
+    path = Path(path)
+    try:
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
+    except tomllib.TOMLDecodeError as err:
+        raise ModelError(f"{path}: invalid TOML: {err}") from None
+    except UnicodeDecodeError:
+        raise ModelError(f"{path}: not a UTF-8 text file") from None
+    return spec_from_mapping(data, base=path.parent, name=str(path))
+
+
+def spec_from_mapping(data: dict, *, base: Path = Path("."), name: str = "spec") -> StudySpec:
+    """A validated :class:`StudySpec` from the spec's TOML document `data`.
+
+    `base`: the folder a relative model path is taken from.  `name`: for error messages.
+    """
+    _check_keys(data, _SPEC_KEYS, name)
+    if "model" not in data or not isinstance(data["model"], str):
+        raise ModelError(f"{name}: model: expected a shipped model's name or a model file's path (a string)")
+    if not isinstance(data.get("parameters"), dict) or not data["parameters"]:
+        raise ModelError(f"{name}: parameters: expected a table of at least one key path = values")
+    settings = data.get("settings", {})
+    if not isinstance(settings, dict):
+        raise ModelError(f"{name}: settings: expected a table")
+    _check_keys(settings, _SETTINGS_KEYS, f"{name}: settings")
+    parameters = tuple((key, parameter_values(value, f"{name}: parameters.{key!r}"))
+                       for key, value in data["parameters"].items())
+    spec = StudySpec(model=resolve_model(data["model"], base), parameters=parameters,
+                     metrics=_metrics(settings.get("metrics", list(METRICS)), name),
+                     chunk=_chunk_size(settings.get("chunk", DEFAULT_CHUNK), name))
+    _check_grid(spec)
+    return spec
+
+
+def resolve_model(model: str, base: Path) -> str:
+    """A shipped model's name as it is; a file path made absolute, relative to `base`."""
+    if model in shipped_models():
+        return model
+    return str((Path(base) / model).resolve())
+
+
+def parameter_values(given, where: str) -> tuple:
+    """The values of one parameter: a list as it is, or a range table expanded.
+
+    Ranges: ``{start, stop, num}`` (num ≥ 2 equally spaced values, both ends included) or
+    ``{start, stop, step}`` (start, start + step, ... ≤ stop), with start < stop.
+    """
+    if isinstance(given, list):
+        if not given:
+            raise ModelError(f"{where}: empty list; expected at least one value")
+        for value in given:
+            _check_value(value, where)
+        if len(set(map(_canonical, given))) != len(given):
+            raise ModelError(f"{where}: values repeat; expected distinct values")
+        return tuple(given)
+    if isinstance(given, dict):
+        return _range(given, where)
+    raise ModelError(f"{where}: found {given!r}; expected a list of values or a range table "
+                     "{start, stop, num} / {start, stop, step}")
+
+
+def _range(given: dict, where: str) -> tuple:
+    keys = set(given)
+    if keys not in [set(k) for k in _RANGE_KEYS]:
+        raise ModelError(f"{where}: range has keys {sorted(keys)}; expected start, stop and num or step")
+    start, stop = (_finite(given[k], f"{where}.{k}") for k in ("start", "stop"))
+    if not start < stop:
+        raise ModelError(f"{where}: start must be < stop, got {start:g} and {stop:g}")
+    if "num" in given:
+        num = given["num"]
+        if not isinstance(num, int) or isinstance(num, bool) or num < 2:
+            raise ModelError(f"{where}.num: found {num!r}; expected an integer ≥ 2")
+        _check_count(num, where)
+        return tuple(float(v) for v in np.linspace(start, stop, num))
+    step = _finite(given["step"], f"{where}.step")
+    if step <= 0:
+        raise ModelError(f"{where}.step: found {step:g}; expected a number > 0")
+    count = math.floor((stop - start) / step * (1 + 1e-12)) + 1
+    _check_count(count, where)
+    return tuple(float(v) for v in start + step * np.arange(count))
+
+
+def parse_param_option(text: str) -> tuple[str, tuple]:
+    """``KEY=V1,V2,...`` or ``KEY=START:STOP:NUM`` (a ``--param`` option) -> (key, values).
+
+    Values are numbers where they parse as numbers, true/false, otherwise strings.
+    """
+    key, sep, values = text.partition("=")
+    key = key.strip()
+    if not sep or not key or not values.strip():
+        raise ModelError(f"--param {text!r}: expected KEY=V1,V2,... or KEY=START:STOP:NUM")
+    where = f"--param {key}"
+    if ":" in values:
+        parts = values.split(":")
+        if len(parts) != 3:
+            raise ModelError(f"{where}: range {values!r}; expected START:STOP:NUM")
+        start, stop, num = (_scalar(p) for p in parts)
+        return key, _range({"start": start, "stop": stop, "num": num}, where)
+    return key, parameter_values([_scalar(v) for v in values.split(",")], where)
+
+
+def _scalar(text: str):
+    text = text.strip()
+    for convert in (int, float):
+        with contextlib.suppress(ValueError):
+            return convert(text)
+    return {"true": True, "false": False}.get(text, text)
+
+
+def _check_keys(table: dict, allowed, where: str) -> None:
+    for key in table:
+        if key not in allowed:
+            raise ModelError(f"{where}: unknown key {key!r}{_did_you_mean(key, allowed)}; "
+                             f"expected {', '.join(allowed)}")
+
+
+def _did_you_mean(name: str, names) -> str:
+    close = difflib.get_close_matches(name, list(names), n=1, cutoff=0.6)
+    return f" (did you mean {close[0]!r}?)" if close else ""
+
+
+def _check_value(value, where: str) -> None:
+    if isinstance(value, bool) or isinstance(value, str):
+        return
+    if isinstance(value, (int, float)) and math.isfinite(value):
+        return
+    raise ModelError(f"{where}: found {value!r}; expected finite numbers, strings or true/false")
+
+
+def _finite(value, where: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        raise ModelError(f"{where}: found {value!r}; expected a finite number")
+    return float(value)
+
+
+def _check_count(count: int, where: str) -> None:
+    if count > MAX_CASES:
+        raise ModelError(f"{where}: {count} values; at most {MAX_CASES}")
+
+
+def _metrics(given, name: str) -> tuple:
+    if not isinstance(given, list) or not given or any(m not in METRICS for m in given):
+        raise ModelError(f"{name}: settings.metrics: found {given!r}; expected a non-empty list of "
+                         f"{', '.join(map(repr, METRICS))}")
+    return tuple(m for m in METRICS if m in given)
+
+
+def _chunk_size(given, name: str) -> int:
+    if not isinstance(given, int) or isinstance(given, bool) or given < 1:
+        raise ModelError(f"{name}: settings.chunk: found {given!r}; expected an integer ≥ 1")
+    return given
+
+
+def _check_grid(spec: StudySpec) -> None:
+    if spec.n_cases > MAX_CASES:
+        raise ModelError(f"the grid has {spec.n_cases} cases; at most {MAX_CASES}")
+
+
+def _canonical(value) -> str:
+    """Text of a parameter value in the table and in hashes (floats round-trip exactly)."""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, float):
+        return repr(value)
+    return str(value)
+
+
+# --------------------------------------------------------------------------- the study
+
+
+@dataclass(frozen=True)
+class Study:
+    """A spec checked against its model: case ids, joints and the spec's digest.
+
+    Attributes:
+      spec: the :class:`StudySpec`.  joints: 0-based residual joints of the model (the
+        table's joint columns, paper numbering = index + 1).  model_id: the model's
+        SHA-256 (of the file and every file it references), or its name.
+      digest: SHA-256 (hex) of model_id, parameters, metrics and chunk size; a table
+        made by another digest is not resumed.  case_ids: (n_cases,) str, "index-hash".
+    """
+
+    spec: StudySpec
+    joints: tuple
+    model_id: str
+    digest: str
+    case_ids: tuple
+
+    @property
+    def batched(self) -> bool:
+        """True when the cases run as batched braking sweeps (BRAKING is a parameter)."""
+        return BRAKING in self.spec.keys
+
+    def columns(self) -> list[str]:
+        """The table's header: case id, parameters, status, metrics, method, fallback, error."""
+        metrics = []
+        if "residual_tip_range_mm" in self.spec.metrics:
+            metrics.append("residual_tip_range_mm")
+        if "residual_joint_range_mrad" in self.spec.metrics:
+            metrics += [f"residual_joint_range_mrad_{j + 1}" for j in self.joints]
+        return ["case_id", *self.spec.keys, "status", *metrics, "method", "fallback", "error"]
+
+    def row(self, outcome: Outcome) -> list[str]:
+        """The table row of `outcome`: mm and mrad, floats written to round-trip exactly,
+        empty metric cells on error."""
+        metrics = []
+        if "residual_tip_range_mm" in self.spec.metrics:
+            metrics.append(outcome.tip_range * 1e3)
+        if "residual_joint_range_mrad" in self.spec.metrics:
+            metrics += [v * 1e3 for v in outcome.joint_range] or [math.nan] * len(self.joints)
+        shown = ["" if math.isnan(m) else repr(m) for m in metrics]
+        values = self.spec.case(outcome.index).values()
+        return [self.case_ids[outcome.index], *map(_canonical, values), outcome.status, *shown, outcome.method,
+                outcome.fallback, outcome.error]
+
+    def metadata(self) -> dict:
+        """The table's `#` lines (no timing, no cluster: a resumed table equals a fresh one)."""
+        spec = self.spec
+        return {"rfemb_study": __version__, "model": spec.model, "model_id": self.model_id,
+                "parameters": {k: [_canonical(v) for v in values] for k, values in spec.parameters},
+                "metrics": list(spec.metrics), "chunk": spec.chunk, "n_cases": spec.n_cases,
+                "spec_sha256": self.digest}
+
+    def chunks(self) -> list[Chunk]:
+        """The study's chunks, in a fixed order: groups of cases sharing every parameter
+        but BRAKING (in order of first appearance), cut into runs of `chunk` cases."""
+        if not self.batched:
+            cases = list(self.spec.cases())
+            runs = [cases[i:i + self.spec.chunk] for i in range(0, len(cases), self.spec.chunk)]
+        else:
+            groups: dict[tuple, list] = {}
+            for index, values in self.spec.cases():
+                shared = tuple(_canonical(v) for k, v in values.items() if k != BRAKING)
+                groups.setdefault(shared, []).append((index, values))
+            runs = [g[i:i + self.spec.chunk] for g in groups.values() for i in range(0, len(g), self.spec.chunk)]
+        return [Chunk(number, self.spec.model, tuple(run), self.batched, self.joints) for number, run in enumerate(runs)]
+
+
+def prepare_study(spec: StudySpec) -> Study:
+    """Check `spec` against its model and fix its case ids and digest.
+
+    Loads the model once with its defaults (for its SHA-256 and residual joints) and, for
+    every parameter, with its values in turn until one loads: a key path no value of which
+    gives a valid model (an unknown key, a misspelt one) is an error here, while a value
+    that fails for some cases only becomes those cases' error rows.
+    """
+    base = load_scenario(spec.model)
+    for key, values in spec.parameters:
+        _check_parameter(spec.model, key, values)
+    model_id = base.source_sha256 or spec.model
+    digest = _sha256({"model": model_id, "parameters": [[k, [_canonical(v) for v in values]]
+                                                         for k, values in spec.parameters],
+                      "metrics": list(spec.metrics), "chunk": spec.chunk})
+    width = len(str(max(spec.n_cases - 1, 0)))
+    case_ids = tuple(f"{index:0{width}d}-{_sha256([model_id, {k: _canonical(v) for k, v in values.items()}])[:10]}"
+                     for index, values in spec.cases())
+    return Study(spec, tuple(int(j) for j in base.residual_joints), model_id, digest, case_ids)
+
+
+def _check_parameter(model: str, key: str, values) -> None:
+    first = None
+    for value in values:
+        try:
+            load_scenario(model, {key: value})
+            return
+        except ModelError as err:
+            first = first or err
+    raise ModelError(f"parameter {key!r}: no value gives a valid model: {first}")
+
+
+def _sha256(data) -> str:
+    return hashlib.sha256(json.dumps(data, sort_keys=True, ensure_ascii=False).encode()).hexdigest()
+
+
+# --------------------------------------------------------------------------- evaluation
+
+
+@dataclass(frozen=True)
+class Chunk:
+    """One Dask task: a run of cases of one study.
+
+    Attributes:
+      number: position in :meth:`Study.chunks`.  model: as :attr:`StudySpec.model`.
+      cases: ((index, {key path: value}), ...).  batched: the cases differ only in BRAKING
+        (one batched sweep).  joints: the study's residual joints (0-based).
+    """
+
+    number: int
+    model: str
+    cases: tuple
+    batched: bool
+    joints: tuple
+
+    @property
+    def indices(self) -> list[int]:
+        return [index for index, _ in self.cases]
+
+
+@dataclass(frozen=True)
+class Outcome:
+    """One case's result.
+
+    Attributes:
+      index: the case's grid index.  status: "ok" or "error".  tip_range: m, residual tip
+      range (NaN on error).  joint_range: (k,) rad, the study's joints.  method: integrator
+      ("modal", "Radau", ...; "" on error).  fallback: why "modal" fell back, else "".
+      error: "Type: message" of the failure, else "".
+    """
+
+    index: int
+    status: str
+    tip_range: float = math.nan
+    joint_range: tuple = ()
+    method: str = ""
+    fallback: str = ""
+    error: str = ""
+
+    @classmethod
+    def failed(cls, index: int, err: BaseException) -> Outcome:
+        text = " ".join(str(err).split())  # one line
+        return cls(index, STATUS_ERROR, error=f"{type(err).__name__}: {text}")
+
+
+def evaluate_chunk(chunk: Chunk) -> list[Outcome]:
+    """The outcomes of every case of `chunk` (runs on a Dask worker; never raises for a
+    case: a failing case is an "error" outcome)."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # fallbacks are recorded in the outcome
+        if chunk.batched:
+            return _evaluate_batched(chunk)
+        return [_evaluate_case(index, lambda v=values: load_scenario(chunk.model, v), chunk.joints)
+                for index, values in chunk.cases]
+
+
+def _evaluate_batched(chunk: Chunk) -> list[Outcome]:
+    """One braking sweep over the chunk's braking lengths (all else shared).
+
+    The model is loaded with the first case that loads; the others are that scenario with
+    their own braking length (:meth:`Scenario.with_braking`, as the sweep does). If the
+    sweep fails, every case runs on its own, so that only the failing ones are errors.
+    """
+    outcomes, valid, base = {}, {}, None
+    for index, values in chunk.cases:
+        try:
+            if base is None:
+                scenario = load_scenario(chunk.model, values)
+                _check_joints(scenario, chunk.joints)
+                base = valid[index] = scenario
+            else:
+                valid[index] = base.with_braking(values[BRAKING])
+        except Exception as err:  # noqa: BLE001 - recorded as the case's error
+            outcomes[index] = Outcome.failed(index, err)
+    if valid:
+        try:
+            sweep = braking_sweep(base, [case.braking_time for case in valid.values()])
+            for i, index in enumerate(valid):
+                outcomes[index] = Outcome(index, STATUS_OK, float(sweep.tip_range[i]),
+                                          tuple(float(v) for v in sweep.joint_range[i]), sweep.methods[i],
+                                          sweep.fallbacks[i] or "")
+        except Exception:  # noqa: BLE001 - isolate the failing case(s)
+            for index, case in valid.items():
+                outcomes[index] = _evaluate_case(index, lambda c=case: c, chunk.joints)
+    return [outcomes[index] for index in chunk.indices]
+
+
+def _evaluate_case(index: int, scenario_of, joints: tuple) -> Outcome:
+    """One case: ``scenario_of()`` simulated, its residual vibration measured."""
+    try:
+        scenario = scenario_of()
+        _check_joints(scenario, joints)
+        result = scenario.simulate()
+        vib = residual_vibration(result, scenario.window, frame=scenario.tip_frame, vertical=scenario.vertical,
+                                 joints=scenario.residual_joints)
+    except Exception as err:  # noqa: BLE001 - recorded as the case's error
+        return Outcome.failed(index, err)
+    return Outcome(index, STATUS_OK, float(vib.tip_range), tuple(float(vib.joint_range[j]) for j in joints),
+                   result.method, result.fallback or "")
+
+
+def _check_joints(scenario: Scenario, joints: tuple) -> None:
+    if tuple(scenario.residual_joints) != tuple(joints):
+        raise ModelError(f"this case reports residual joints {[j + 1 for j in scenario.residual_joints]}, "
+                         f"the study's table {[j + 1 for j in joints]}")
+
+
+# --------------------------------------------------------------------------- the table
+
+
+@dataclass(frozen=True)
+class StudyTable:
+    """A study table read back: metadata (the `#` lines), header and rows (strings)."""
+
+    metadata: dict
+    columns: list
+    rows: list
+
+    def column(self, name: str) -> list[str]:
+        at = self.columns.index(name)
+        return [row[at] for row in self.rows]
+
+
+def read_table(path: Path) -> StudyTable:
+    """The study table at `path`; an incomplete last line (a killed run's) is left out."""
+    text = Path(path).read_text(encoding="utf-8")
+    if not text.endswith("\n"):
+        text = text[:text.rfind("\n") + 1]
+    lines = text.splitlines(keepends=True)
+    metadata = {}
+    while lines and lines[0].startswith("#"):
+        key, _, value = lines.pop(0)[1:].partition(":")
+        with contextlib.suppress(json.JSONDecodeError):
+            metadata[key.strip()] = json.loads(value)
+    records = list(csv.reader(lines))
+    if not records:
+        raise ModelError(f"{path}: not a study table (no header)")
+    return StudyTable(metadata, records[0], [r for r in records[1:] if len(r) == len(records[0])])
+
+
+def _csv_text(rows) -> str:
+    buffer = io.StringIO()
+    csv.writer(buffer, lineterminator="\n").writerows(rows)
+    return buffer.getvalue()
+
+
+def _table_text(study: Study, rows) -> str:
+    head = "".join(f"# {key}: {json.dumps(value, ensure_ascii=False)}\n" for key, value in study.metadata().items())
+    return head + _csv_text([study.columns(), *rows])
+
+
+def _replace_atomically(path: Path, text: str) -> None:
+    """Write `text` to a temporary file next to `path`, fsync it, then rename it over `path`."""
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8", newline="") as fh:
+            fh.write(text)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def _resumable_rows(study: Study, path: Path) -> dict[int, list[str]]:
+    """index -> row of the table at `path`, after checking it was made by this study."""
+    table = read_table(path)
+    made_by = table.metadata.get("spec_sha256")
+    if made_by != study.digest:
+        raise ModelError(f"{path} was made by another study ({_difference(table.metadata, study.metadata())}); "
+                         "refusing to resume it: use another --out, or --overwrite to start again")
+    if table.columns != study.columns():
+        raise ModelError(f"{path}: columns {table.columns} differ from this study's {study.columns()}; "
+                         "refusing to resume it")
+    position = {case_id: index for index, case_id in enumerate(study.case_ids)}
+    rows = {}
+    for row in table.rows:
+        if row[0] not in position:
+            raise ModelError(f"{path}: case {row[0]!r} is not a case of this study; refusing to resume it")
+        rows.setdefault(position[row[0]], row)
+    return rows
+
+
+def _difference(found: dict, wanted: dict) -> str:
+    if "spec_sha256" not in found:
+        return "no study metadata"
+    differ = [key for key in ("model_id", "parameters", "metrics", "chunk") if found.get(key) != wanted[key]]
+    return f"{', '.join(differ) or 'spec'} differ"
+
+
+# --------------------------------------------------------------------------- execution
+
+
+class StudyInterrupted(RuntimeError):
+    """The cluster went away before the study ended; the table keeps every finished case."""
+
+
+@dataclass(frozen=True)
+class StudySummary:
+    """What a run did (written as JSON next to the table; the table itself has no timing).
+
+    Attributes:
+      table: the table's path.  n_cases: grid size.  n_ok, n_errors: rows by status.
+      cases_computed: cases computed by this run.  cases_reused: rows taken from the
+      resumed table.  chunks_computed: Dask tasks run.  workers: the cluster's workers.
+      scheduler: its address.  wall_time_s: the whole run.  compute_time_s: from the
+      first task submitted to the last row written.  cases_per_s: cases_computed /
+      compute_time_s.  spec_sha256: the study's digest.
+    """
+
+    table: str
+    n_cases: int
+    n_ok: int
+    n_errors: int
+    cases_computed: int
+    cases_reused: int
+    chunks_computed: int
+    workers: int
+    scheduler: str
+    wall_time_s: float
+    compute_time_s: float
+    cases_per_s: float
+    spec_sha256: str
+    rfemb: str = __version__
+
+
+def summary_path(table: Path) -> Path:
+    """Where the summary JSON of the table `table` goes: ``NAME.summary.json`` beside it."""
+    table = Path(table)
+    return table.with_name(f"{table.stem}.summary.json")
+
+
+def run_study(study: Study, out: Path, client, *, resume: bool = False, on_progress=None) -> StudySummary:
+    """Compute every case of `study` missing from the table `out`, on the Dask `client`.
+
+    Args:
+      study: from :func:`prepare_study`.  out: the CSV table (written as cases finish,
+        sorted at the end) - ``NAME.summary.json`` goes next to it.
+      client: a connected :class:`distributed.Client` (:func:`study_client`).
+      resume: keep the rows of an existing table made by the same study (ModelError if
+        another study made it) and compute only the missing cases; else start afresh.
+      on_progress: called as ``on_progress(done, total, computed, elapsed_s)`` after every
+        chunk (done: rows in the table; computed: cases computed by this run).
+
+    Returns:
+      The :class:`StudySummary` (also written as JSON).
+    """
+    from distributed import as_completed
+
+    started = time.perf_counter()
+    out = Path(out)
+    rows = _resumable_rows(study, out) if resume and out.exists() else {}
+    reused = len(rows)
+    _replace_atomically(out, _table_text(study, rows.values()))  # drops a killed run's partial line
+    chunks = [c for c in study.chunks() if any(i not in rows for i in c.indices)]
+    computed, first_submit = 0, time.perf_counter()
+    with open(out, "a", encoding="utf-8", newline="") as fh:
+        futures = {client.submit(evaluate_chunk, chunk, key=f"rfemb-study-{study.digest[:16]}-{chunk.number}",
+                                 retries=RETRIES, pure=False): chunk for chunk in chunks}
+        for future in as_completed(futures):
+            chunk = futures.pop(future)
+            new = {o.index: study.row(o) for o in _outcomes(future, chunk)
+                   if o.index not in rows}
+            fh.write(_csv_text(new.values()))
+            fh.flush()
+            os.fsync(fh.fileno())
+            rows.update(new)
+            computed += len(new)
+            if on_progress is not None:
+                on_progress(len(rows), study.spec.n_cases, computed, time.perf_counter() - first_submit)
+    compute_time = time.perf_counter() - first_submit
+    _replace_atomically(out, _table_text(study, [rows[i] for i in sorted(rows)]))
+    status = study.columns().index("status")
+    n_ok = sum(row[status] == STATUS_OK for row in rows.values())
+    summary = StudySummary(str(out), study.spec.n_cases, n_ok, len(rows) - n_ok, computed, reused, len(chunks),
+                           len(client.scheduler_info().get("workers", {})), str(client.scheduler.address),
+                           time.perf_counter() - started, compute_time,
+                           computed / compute_time if computed and compute_time > 0 else 0.0, study.digest)
+    _replace_atomically(summary_path(out), json.dumps(dataclasses.asdict(summary), indent=2) + "\n")
+    return summary
+
+
+def _outcomes(future, chunk: Chunk) -> list[Outcome]:
+    """The chunk's outcomes; a task that failed (after its retries) gives error outcomes,
+    a lost cluster raises :class:`StudyInterrupted`."""
+    from concurrent.futures import CancelledError
+
+    try:
+        return future.result()
+    except CancelledError as err:
+        raise StudyInterrupted(f"the Dask cluster cancelled the study ({err}); rerun with --resume to complete it") \
+            from None
+    except Exception as err:  # noqa: BLE001 - the task raised: its cases are error rows
+        return [Outcome.failed(index, err) for index in chunk.indices]
+
+
+@contextlib.contextmanager
+def study_client(*, workers: int | None = None, scheduler: str | None = None):
+    """A Dask client for a study, its workers' compiled kernels loaded.
+
+    Args:
+      workers: local worker processes (default: the CPUs this process may use); only
+        without `scheduler`.  The local cluster: one thread per worker, scheduler on
+        127.0.0.1 (a free port), no dashboard, its logs silenced (failures are rows).
+      scheduler: address of an existing Dask scheduler, e.g. ``tcp://HOST:8786``.
+    """
+    from distributed import Client, LocalCluster
+
+    from .simulation import warm_up
+
+    if scheduler is not None and workers is not None:
+        raise ModelError("the workers of an existing Dask cluster are its own: give a scheduler or a worker count")
+    if workers is not None and workers < 1:
+        raise ModelError(f"the worker count must be ≥ 1, got {workers}")
+    with contextlib.ExitStack() as stack:
+        if scheduler is None:
+            n = workers or _available_cpus()
+            cluster = stack.enter_context(LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
+                                                       host="127.0.0.1", scheduler_port=0, dashboard_address=None,
+                                                       silence_logs=logging.CRITICAL))
+            client = stack.enter_context(Client(cluster))
+        else:
+            client = stack.enter_context(Client(scheduler, timeout=10))
+        client.run(warm_up)
+        yield client
+
+
+def _available_cpus() -> int:
+    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
+
+
+# --------------------------------------------------------------------------- the plot
+
+
+def plot_study(table: StudyTable, path: Path) -> None:
+    """The study's first metric against its parameters, written to `path` (format from the
+    suffix, default png). Two parameters, neither BRAKING: a heat map (log colour scale);
+    otherwise one line per combination of the other parameters against BRAKING (or the
+    first parameter), on a log axis. Error rows are left out.
+    """
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    keys = list(table.metadata["parameters"])
+    metric = table.columns[len(keys) + 2]
+    ok = [r for r in table.rows if r[table.columns.index("status")] == STATUS_OK]
+    if not ok:
+        raise ModelError("no case succeeded: nothing to plot")
+    fig = Figure(figsize=(9, 5.5), layout="constrained")
+    FigureCanvasAgg(fig)
+    ax = fig.add_subplot()
+    at = {name: table.columns.index(name) for name in [*keys, metric]}
+    if len(keys) == 2 and BRAKING not in keys:
+        _heat_map(fig, ax, ok, at, keys, metric)
+    else:
+        _lines(ax, ok, at, keys, metric)
+    ax.set_title(f"{table.metadata['model']}: {metric} over {table.metadata['n_cases']} cases "
+                 f"({len(table.rows) - len(ok)} errors)", fontsize=10)
+    with open(path, "wb") as fh:
+        fig.savefig(fh, format=Path(path).suffix[1:].lower() or "png", dpi=150)
+
+
+def _heat_map(fig, ax, rows, at, keys, metric) -> None:
+    from matplotlib.colors import LogNorm
+
+    xs = sorted({float(r[at[keys[1]]]) for r in rows})
+    ys = sorted({float(r[at[keys[0]]]) for r in rows})
+    grid = np.full((len(ys), len(xs)), np.nan)
+    for r in rows:
+        grid[ys.index(float(r[at[keys[0]]])), xs.index(float(r[at[keys[1]]]))] = float(r[at[metric]])
+    mesh = ax.pcolormesh(xs, ys, grid, shading="nearest", norm=LogNorm())
+    fig.colorbar(mesh, ax=ax, label=metric)
+    ax.set_xlabel(keys[1])
+    ax.set_ylabel(keys[0])
+
+
+def _lines(ax, rows, at, keys, metric) -> None:
+    x_key = BRAKING if BRAKING in keys else keys[0]
+    others = [k for k in keys if k != x_key]
+    lines: dict[tuple, list] = {}
+    for r in rows:
+        lines.setdefault(tuple(r[at[k]] for k in others), []).append((float(r[at[x_key]]), float(r[at[metric]])))
+    for label, points in lines.items():
+        x, y = np.array(sorted(points)).T
+        ax.plot(x, y, lw=1.0, label=", ".join(f"{k} = {v}" for k, v in zip(others, label)) or None)
+    ax.set_yscale("log")
+    ax.set_xlabel(x_key)
+    ax.set_ylabel(metric)
+    ax.grid(True, which="both", alpha=0.3)
+    if others and len(lines) <= 20:
+        ax.legend(fontsize=7, ncols=2)

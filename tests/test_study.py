@@ -1,0 +1,321 @@
+"""rfemb study: grids over model parameters on a real Dask LocalCluster (loopback), resumable.
+
+One two-worker cluster serves the module; a test that needs the default local cluster of
+`rfemb study` runs the command as a subprocess. Every test checks that it leaves no
+process behind.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+distributed = pytest.importorskip("distributed")
+psutil = pytest.importorskip("psutil")
+
+import rfemb.parameter_study as ps  # noqa: E402
+from conftest import assert_one_line_error  # noqa: E402
+from rfemb.cli import main  # noqa: E402
+from rfemb.metrics import residual_vibration  # noqa: E402
+from rfemb.modelfile import load_scenario  # noqa: E402
+
+EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "study_planar.toml"
+DAMPING, SCALE = "beams[0].damping.per_sde", "beams[0].stiffness_scale"
+
+
+@pytest.fixture(scope="module")
+def client():
+    """A two-worker LocalCluster on 127.0.0.1 (the library's own), kernels loaded."""
+    before = set(psutil.Process().children(recursive=True))
+    with ps.study_client(workers=2) as c:
+        yield c
+    _assert_no_new_processes(before)
+
+
+def _assert_no_new_processes(before: set, timeout: float = 10.0) -> None:
+    """Every child process started since `before` ends within `timeout` s (else killed, and the test fails)."""
+    new = [p for p in psutil.Process().children(recursive=True) if p not in before and not _resource_tracker(p)]
+    _, alive = psutil.wait_procs(new, timeout=timeout)
+    for p in alive:
+        p.kill()
+    assert not alive, f"processes left behind: {alive}"
+
+
+def _resource_tracker(process) -> bool:
+    """multiprocessing's resource tracker: one per interpreter, started by the first spawn, ends with it."""
+    with contextlib.suppress(psutil.Error):
+        return "multiprocessing.resource_tracker" in " ".join(process.cmdline())
+    return False
+
+
+def spec_of(*params: str, chunk: int = ps.DEFAULT_CHUNK) -> ps.StudySpec:
+    """A planar study from ``--param`` texts."""
+    spec = ps.StudySpec("planar", (), chunk=chunk)
+    return spec.with_parameters([ps.parse_param_option(p) for p in params])
+
+
+def write_spec(path: Path, parameters: str, chunk: int = ps.DEFAULT_CHUNK) -> Path:
+    path.write_text(f'model = "planar"\n[parameters]\n{parameters}\n[settings]\nchunk = {chunk}\n')
+    return path
+
+
+def serial_rows(study: ps.Study) -> list[list[str]]:
+    """The table's rows from every chunk evaluated in this process, in case order."""
+    outcomes = sorted((o for c in study.chunks() for o in ps.evaluate_chunk(c)), key=lambda o: o.index)
+    return [study.row(o) for o in outcomes]
+
+
+# --------------------------------------------------------------------------- spec and grid
+
+
+def test_grid_is_the_cartesian_product_in_spec_order(tmp_path):
+    path = write_spec(tmp_path / "s.toml", '"braking.time" = {start = 0.4, stop = 0.5, step = 0.05}\n'
+                                           f'"{DAMPING}" = [1, 2.5]\n"{SCALE}" = {{start = 0.9, stop = 1.1, num = 3}}')
+    spec = ps.read_spec(path)
+    assert spec.keys == ("braking.time", DAMPING, SCALE)
+    assert spec.parameters[0][1] == pytest.approx((0.4, 0.45, 0.5), abs=1e-15)
+    assert spec.parameters[2][1] == pytest.approx((0.9, 1.0, 1.1), abs=1e-15)
+    cases = list(spec.cases())
+    assert spec.n_cases == len(cases) == 18
+    assert cases[0] == (0, {"braking.time": 0.4, DAMPING: 1, SCALE: 0.9})
+    assert cases[1][1][SCALE] == 1.0 and cases[3][1][DAMPING] == 2.5 and cases[6][1]["braking.time"] == 0.45
+    study = ps.prepare_study(spec)
+    # batched: one group per (damping, scale), braking lengths together, chunks of 20
+    assert [c.indices for c in study.chunks()][:2] == [[0, 6, 12], [1, 7, 13]]
+    assert all(c.batched for c in study.chunks()) and len(study.chunks()) == 6
+    assert len(set(study.case_ids)) == 18 and study.case_ids[0].startswith("00-")
+
+
+def test_param_options_and_a_spec_made_of_them():
+    assert ps.parse_param_option("beams[0].damping.per_sde=1,2.5,3") == (DAMPING, (1, 2.5, 3))
+    assert ps.parse_param_option("braking.time=0.3:0.5:3") == ("braking.time", (0.3, 0.4, 0.5))
+    assert ps.parse_param_option("beams[0].rfe=planar,classical")[1] == ("planar", "classical")
+    spec = spec_of("braking.time=0.4,0.5", f"{DAMPING}=1,2", chunk=7)
+    assert spec.n_cases == 4 and spec.chunk == 7 and spec.model == "planar"
+
+
+def test_the_example_has_at_least_a_thousand_cases():
+    spec = ps.read_spec(EXAMPLE)
+    assert spec.n_cases >= 1000 and spec.model == "planar" and ps.BRAKING in spec.keys
+
+
+def test_digest_and_case_ids_follow_the_spec():
+    a, b = ps.prepare_study(spec_of("braking.time=0.4,0.5")), ps.prepare_study(spec_of("braking.time=0.4,0.5"))
+    c = ps.prepare_study(spec_of("braking.time=0.4,0.55"))
+    assert a.digest == b.digest and a.case_ids == b.case_ids
+    assert c.digest != a.digest and c.case_ids[0] == a.case_ids[0] and c.case_ids[1] != a.case_ids[1]
+
+
+# --------------------------------------------------------------------------- results
+
+
+@pytest.mark.parametrize("params", [("braking.time=0.42:0.5:5", f"{SCALE}=-1,1.0,1.2"),  # batched sweeps
+                                    (f"{DAMPING}=1,4", f"{SCALE}=-1,1.1")])  # one simulation per case
+def test_table_equals_a_serial_evaluation_and_records_errors(client, tmp_path, params):
+    study = ps.prepare_study(spec_of(*params, chunk=4))
+    out = tmp_path / "t.csv"
+    summary = ps.run_study(study, out, client)
+    table = ps.read_table(out)
+    assert table.columns == study.columns() and table.column("case_id") == list(study.case_ids)
+    # the cluster's rows are the in-process evaluation of the same chunks, bit for bit
+    assert table.rows == serial_rows(study)
+    bad = [float(s) < 0 for s in table.column(SCALE)]
+    assert table.column("status") == ["error" if b else "ok" for b in bad]
+    errors = [e for e, b in zip(table.column("error"), bad) if b]
+    assert errors and set(errors) == {"ModelFileError: planar: beams[0].stiffness_scale: found -1; expected a number > 0"}
+    assert summary.n_errors == sum(bad) and summary.n_ok == study.spec.n_cases - sum(bad)
+    assert summary.cases_computed == study.spec.n_cases and summary.cases_reused == 0
+    assert json.loads(ps.summary_path(out).read_text())["cases_computed"] == study.spec.n_cases
+
+
+def test_rows_equal_independent_simulations_of_their_parameters(client, tmp_path):
+    """Each row is its own parameters' simulation: every case loaded and simulated alone.
+    The batched sweep shares phase A with its chunk (another step partition than a lone
+    run): integration error only, measured ≤ 1e-7 relative; allow 1e-6."""
+    study = ps.prepare_study(spec_of("braking.time=0.44,0.47,0.509", f"{DAMPING}=1,3", f"{SCALE}=0.9,1.1", chunk=2))
+    out = tmp_path / "t.csv"
+    ps.run_study(study, out, client)
+    table = ps.read_table(out)
+    for (index, values), row in zip(study.spec.cases(), table.rows):
+        scenario = load_scenario("planar", values)
+        vib = residual_vibration(scenario.simulate(), scenario.window, frame=scenario.tip_frame,
+                                 vertical=scenario.vertical, joints=scenario.residual_joints)
+        got = dict(zip(table.columns, row))
+        assert got["status"] == "ok" and got["method"] == "modal"
+        assert float(got["residual_tip_range_mm"]) == pytest.approx(vib.tip_range * 1e3, rel=1e-6)
+        assert float(got["residual_joint_range_mrad_4"]) == pytest.approx(vib.joint_range[3] * 1e3, rel=1e-6)
+
+
+def test_a_killed_worker_loses_nothing(client, tmp_path):
+    """SIGKILL a worker while it runs a chunk: Dask reruns the chunk elsewhere, the table is
+    complete and equals an undisturbed run's, byte for byte."""
+    study = ps.prepare_study(spec_of("braking.time=0.35:0.75:30", f"{DAMPING}=1,2,4", chunk=3))
+    reference = tmp_path / "reference.csv"
+    ps.run_study(study, reference, client)
+    pids_before = client.run(os.getpid)
+    killed = []
+
+    def kill_a_busy_worker(done, total, computed, elapsed):
+        if killed:
+            return
+        busy = [w for w, keys in client.processing().items() if keys]
+        assert busy, "no worker is running a chunk"
+        os.kill(pids_before[busy[0]], signal.SIGKILL)
+        killed.append(busy[0])
+
+    out = tmp_path / "t.csv"
+    summary = ps.run_study(study, out, client, on_progress=kill_a_busy_worker)
+    assert summary.cases_computed == study.spec.n_cases and summary.n_errors == 0
+    assert out.read_bytes() == reference.read_bytes()
+    assert killed and pids_before[killed[0]] not in client.run(os.getpid).values()
+
+
+def test_resume_after_the_process_was_killed(client, tmp_path):
+    """SIGKILL `rfemb study` (default local cluster) once rows are written; its workers go
+    with it; `--resume` computes exactly the missing cases and the table equals an
+    uninterrupted run's, byte for byte."""
+    spec = write_spec(tmp_path / "s.toml", f'"braking.time" = {{start = 0.3, stop = 0.8, num = 60}}\n'
+                                           f'"{DAMPING}" = [1, 2, 3, 5]', chunk=6)
+    n_cases = 240
+    out = tmp_path / "t.csv"
+    argv = [sys.executable, "-m", "rfemb.cli", "study", str(spec), "--out", str(out), "--workers", "1", "--quiet"]
+    proc = subprocess.Popen(argv, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True)
+    try:
+        rows_written = _wait_for_rows(out, 60, proc)
+        family = proc_family(proc.pid)
+        os.kill(proc.pid, signal.SIGKILL)
+        proc.wait(timeout=10)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+    _, alive = psutil.wait_procs(family, timeout=15)  # the cluster's processes end with their parent
+    for p in alive:
+        p.kill()
+    assert not alive, f"the killed study left processes behind: {alive}"
+    kept = len(ps.read_table(out).rows)
+    assert rows_written <= kept < n_cases
+    address = client.scheduler.address
+    assert main(["study", str(spec), "--out", str(out), "--resume", "--scheduler", address, "--quiet"]) == 0
+    summary = json.loads(ps.summary_path(out).read_text())
+    assert summary["cases_reused"] == kept and summary["cases_computed"] == n_cases - kept
+    reference = tmp_path / "reference.csv"
+    assert main(["study", str(spec), "--out", str(reference), "--scheduler", address, "--quiet"]) == 0
+    assert out.read_bytes() == reference.read_bytes()
+    # resuming a complete table computes nothing and changes nothing
+    assert main(["study", str(spec), "--out", str(out), "--resume", "--scheduler", address, "--quiet"]) == 0
+    assert json.loads(ps.summary_path(out).read_text())["cases_computed"] == 0
+    assert out.read_bytes() == reference.read_bytes()
+
+
+def _wait_for_rows(path: Path, timeout: float, proc) -> int:
+    """Data rows in `path` once at least 3 chunks' worth are there (the subprocess is running)."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        assert proc.poll() is None, proc.stderr.read().decode()
+        if path.exists():
+            lines = [line for line in path.read_text().split("\n")[:-1] if line and not line.startswith("#")]
+            if len(lines) - 1 >= 18:
+                return len(lines) - 1
+        time.sleep(0.01)
+    raise AssertionError("no rows were written in time")
+
+
+def proc_family(pid: int) -> list:
+    return psutil.Process(pid).children(recursive=True)
+
+
+# --------------------------------------------------------------------------- resume refusals
+
+
+def test_resume_refuses_a_table_of_another_study(client, tmp_path, capsys):
+    out = tmp_path / "t.csv"
+    address = client.scheduler.address
+    assert main(["study", "--param", "braking.time=0.45,0.5", "--out", str(out), "--scheduler", address, "--quiet"]) == 0
+    capsys.readouterr()
+    assert_one_line_error(["study", "--param", "braking.time=0.45,0.55", "--out", str(out), "--resume", "--scheduler",
+                           address], "made by another study (parameters differ)", capsys)
+    assert_one_line_error(["study", "--param", "braking.time=0.45,0.5", "--out", str(out), "--scheduler", address],
+                          "exists; pass --resume", capsys)
+    lines = out.read_text().splitlines()
+    lines[-1] = "1-0123456789" + lines[-1][lines[-1].index(","):]
+    out.write_text("\n".join(lines) + "\n")
+    assert_one_line_error(["study", "--param", "braking.time=0.45,0.5", "--out", str(out), "--resume", "--scheduler",
+                           address], "is not a case of this study", capsys)
+
+
+# --------------------------------------------------------------------------- command line
+
+
+@pytest.mark.parametrize("argv, fragment", [
+    (["--out", "t.csv"], "give a study spec"),
+    (["missing.toml", "--out", "t.csv"], "does not exist"),
+    (["--param", "braking.time", "--out", "t.csv"], "expected KEY=V1,V2"),
+    (["--param", "braking.time=0.5:0.4:3", "--out", "t.csv"], "start must be < stop"),
+    (["--param", "braking.time=0.4:0.5:1", "--out", "t.csv"], "expected an integer ≥ 2"),
+    (["--param", "braking.time=0.4,0.4", "--out", "t.csv"], "values repeat"),
+    (["--param", "braking.time=0.4:0.5:2000000", "--out", "t.csv"], "at most 1000000"),
+    (["--param", "braking.tme=0.4,0.5", "--out", "t.csv"], "did you mean 'time'?"),
+    (["--param", "beams[0].stiffness_scale=-1,-2", "--out", "t.csv"], "no value gives a valid model"),
+    (["--param", "braking.time=0.4", "--out", "t.csv", "--workers", "0"], "--workers must be ≥ 1"),
+    (["--param", "braking.time=0.4", "--out", "t.csv", "--workers", "2", "--scheduler", "tcp://127.0.0.1:1"],
+     "not allowed with argument"),
+    (["--param", "braking.time=0.4", "--out", "t.csv", "--plot", "p.xyz"], "unknown image format"),
+])
+def test_bad_input_is_a_one_line_error(argv, fragment, capsys, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    assert_one_line_error(["study", *argv], fragment, capsys)
+
+
+@pytest.mark.parametrize("text, fragment", [
+    ('model = "planar"\nparamters = {}\n', "unknown key 'paramters' (did you mean 'parameters'?)"),
+    ('model = "planar"\n[parameters]\n', "expected a table of at least one key path"),
+    ('model = "planar"\n[parameters]\n"braking.time" = []\n', "empty list"),
+    ('model = "planar"\n[parameters]\n"braking.time" = {start = 0.4, stop = 0.5, step = 0}\n', "expected a number > 0"),
+    ('model = "planar"\n[parameters]\n"braking.time" = {start = 0.4, stop = 0.5}\n', "expected start, stop and num"),
+    ('model = "planar"\n[parameters]\n"braking.time" = [0.4]\n[settings]\nchunks = 3\n', "did you mean 'chunk'"),
+    ('model = "planar"\n[parameters]\n"braking.time" = [0.4]\n[settings]\nmetrics = ["tip"]\n', "settings.metrics"),
+    ('model = "planar"\n[parameters\n', "invalid TOML"),
+])
+def test_bad_spec_is_a_one_line_error(text, fragment, capsys, tmp_path):
+    spec = tmp_path / "s.toml"
+    spec.write_text(text)
+    assert_one_line_error(["study", str(spec), "--out", str(tmp_path / "t.csv")], fragment, capsys)
+
+
+def test_progress_line_plot_and_summary(client, tmp_path, capsys):
+    """Progress on stderr (last line at 100 %), a line plot over braking.time and a heat map
+    of a 2-D grid without it; --quiet silences the progress."""
+    address = client.scheduler.address
+    lines_png, heat_png = tmp_path / "lines.png", tmp_path / "heat.png"
+    assert main(["study", "--param", "braking.time=0.4:0.6:12", "--param", f"{DAMPING}=1,2", "--out",
+                 str(tmp_path / "a.csv"), "--scheduler", address, "--plot", str(lines_png)]) == 0
+    captured = capsys.readouterr()
+    assert captured.err.splitlines()[-1].startswith("study: 24/24 cases (100 %)") and "cases/s" in captured.err
+    assert "24 cases (24 ok, 0 errors)" in captured.out
+    assert main(["study", "--param", f"{DAMPING}=1,2", "--param", f"{SCALE}=0.9,1.1", "--out",
+                 str(tmp_path / "b.csv"), "--scheduler", address, "--plot", str(heat_png), "--quiet"]) == 0
+    assert capsys.readouterr().err == ""
+    for png in (lines_png, heat_png):
+        assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 10_000
+
+
+def test_progress_line_rate_and_time_left():
+    import io
+
+    from rfemb.cli.study import ProgressLine
+
+    stream = io.StringIO()
+    line = ProgressLine(quiet=False, stream=stream)
+    line(250, 1000, 200, 4.0)  # 50 cases/s, 750 left: 15 s
+    assert stream.getvalue() == "study: 250/1000 cases (25 %), 50.0 cases/s, 15 s left\n"
+    line(300, 1000, 250, 5.0)  # within LOG_EVERY of the last line: not shown
+    line(1000, 1000, 950, 19.0)  # the last one always
+    assert stream.getvalue().splitlines()[-1] == "study: 1000/1000 cases (100 %), 50.0 cases/s, 0 s left"
