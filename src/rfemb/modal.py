@@ -25,8 +25,9 @@ the exact solution of the system linearised about the final static equilibrium,
 residual deflection (relative ~1e-5 for the paper's cases).
 
 Assumptions checked (the caller falls back to the general Radau method when one fails,
-and records why): drives are `Braking` or `Locked`; A is diagonalisable with a
-well-conditioned eigenbasis; during the motion the deflections stay small
+and records why): drives are polynomial (`Braking`, `Locked`, `Piecewise`: one compiled
+piece table, :func:`drive_table`); A is diagonalisable with a well-conditioned
+eigenbasis; during the motion the deflections stay small
 (|q_f| ≤ `max_deflection`) and the mass matrix close to M0 (relative change ≤
 `max_mass_change`); after the stop the residual deflection is small enough for the
 linearisation (≤ `max_linear_deflection`).
@@ -41,7 +42,7 @@ import numpy as np
 from numba import njit
 
 from .compiled import kernel_model, make_workspace, mass_matrix_and_bias_ws
-from .drives import Braking, Locked
+from .drives import PolynomialDrive
 
 __all__ = ["ModalUnsupported", "ModalSetup", "modal_setup", "integrate_piece", "phi_coefficients",
            "LinearResponse", "ModalPiece", "linear_response", "drive_table"]
@@ -63,30 +64,47 @@ class ModalUnsupported(Exception):
 
 
 def drive_table(drives) -> np.ndarray:
-    """(k, 4) [speed, t_brake, duration, start] of Braking/Locked drives (Locked: speed 0)."""
-    rows = []
+    """(k, P, D + 2) compiled form of polynomial drives (:class:`rfemb.drives.PolynomialDrive`).
+
+    Slice j is drive j's piece table ``[start, a_0, ..., a_D]`` per row, padded to the
+    most pieces P (rows starting at +inf, never chosen) and the highest degree D (zero
+    coefficients, which leave Horner's scheme exact).
+    """
+    tables = []
     for d in drives:
-        if isinstance(d, Braking):
-            rows.append((d.speed, d.t_brake, d.duration, d.start))
-        elif isinstance(d, Locked):
-            rows.append((0.0, 0.0, 1.0, d.value))
-        else:
-            raise ModalUnsupported(f"drive {type(d).__name__} is not compiled (only Braking and Locked are)")
-    return np.array(rows, dtype=np.float64).reshape(-1, 4)
+        if not isinstance(d, PolynomialDrive):
+            raise ModalUnsupported(f"drive {type(d).__name__} is not compiled (only polynomial drives are: "
+                                   "Braking, Locked, Piecewise)")
+        tables.append(d.pieces)
+    rows = max((p.shape[0] for p in tables), default=1)
+    width = max((p.shape[1] for p in tables), default=2)
+    table = np.zeros((len(tables), rows, width))
+    table[:, :, 0] = np.inf
+    for j, p in enumerate(tables):
+        table[j, : p.shape[0], : p.shape[1]] = p
+    return table
 
 
 @njit(cache=True)
 def _driven_motion(table, t, piece, q, qd, qdd):
-    """Braking/Locked drives (one row each) at t on the smooth piece containing `piece`."""
+    """Polynomial drives (:func:`drive_table`) at t on the pieces containing `piece`.
+
+    The same operations as :func:`rfemb.drives.evaluate_pieces`, so bit-identical to it
+    (no fused multiply-adds: Numba compiles without fastmath).
+    """
+    degree = table.shape[2] - 2
     for j in range(table.shape[0]):
-        w, t0, dt, s = table[j, 0], table[j, 1], table[j, 2], table[j, 3]
-        if piece < t0:
-            q[j], qd[j], qdd[j] = s + w * t, w, 0.0
-        elif piece < t0 + dt:
-            tau = t - t0
-            q[j], qd[j], qdd[j] = s + w * t0 + w * tau - 0.5 * w * tau * tau / dt, w * (1.0 - tau / dt), -w / dt
-        else:
-            q[j], qd[j], qdd[j] = s + w * (t0 + 0.5 * dt), 0.0, 0.0
+        i = max(np.searchsorted(table[j, :, 0], piece, side="right") - 1, 0)
+        tau = t - table[j, i, 0]
+        x, v, a = 0.0, 0.0, 0.0
+        for p in range(degree, -1, -1):
+            c = table[j, i, 1 + p]
+            x = x * tau + c
+            if p >= 1:
+                v = v * tau + p * c
+            if p >= 2:
+                a = a * tau + p * (p - 1) * c
+        q[j], qd[j], qdd[j] = x, v, a
 
 
 @njit(cache=True)
@@ -302,7 +320,7 @@ class ModalSetup:
     Attributes:
       M0: (nf, nf) beam mass matrix at the initial state.  lam: (2nf,) eigenvalues of A.
       V, Vinv: (2nf, 2nf) its eigenvectors and their inverse.  A_v: (nf, 2nf) lower rows of A.
-      table: (k, 4) compiled drives.
+      table: (k, P, D + 2) compiled drives (:func:`drive_table`).
     """
 
     M0: np.ndarray
