@@ -24,6 +24,7 @@ psutil = pytest.importorskip("psutil")
 import rfemb.parameter_study as ps  # noqa: E402
 from conftest import assert_one_line_error  # noqa: E402
 from rfemb.cli import main  # noqa: E402
+from rfemb.errors import ModelError  # noqa: E402
 from rfemb.metrics import residual_vibration  # noqa: E402
 from rfemb.modelfile import load_scenario  # noqa: E402
 
@@ -88,7 +89,7 @@ def test_grid_is_the_cartesian_product_in_spec_order(tmp_path):
     assert cases[0] == (0, {"braking.time": 0.4, DAMPING: 1, SCALE: 0.9})
     assert cases[1][1][SCALE] == 1.0 and cases[3][1][DAMPING] == 2.5 and cases[6][1]["braking.time"] == 0.45
     study = ps.prepare_study(spec)
-    # batched: one group per (damping, scale), braking lengths together, chunks of 20
+    # batched: one group per (damping, scale), its braking lengths together
     assert [c.indices for c in study.chunks()][:2] == [[0, 6, 12], [1, 7, 13]]
     assert all(c.batched for c in study.chunks()) and len(study.chunks()) == 6
     assert len(set(study.case_ids)) == 18 and study.case_ids[0].startswith("00-")
@@ -230,6 +231,56 @@ def _wait_for_rows(path: Path, timeout: float, proc) -> int:
 
 def proc_family(pid: int) -> list:
     return psutil.Process(pid).children(recursive=True)
+
+
+def test_a_failed_task_gives_error_rows_for_its_cases(client):
+    """A task that raises (here after Dask's retries) is not dropped: its cases become error rows."""
+    study = ps.prepare_study(spec_of("braking.time=0.45,0.5"))
+    (chunk,) = study.chunks()
+    future = client.submit(divmod, 1, 0, retries=1)
+    outcomes = ps._outcomes(future, chunk)
+    assert [(o.index, o.status, o.error) for o in outcomes] == [(0, "error", "ZeroDivisionError: integer division or "
+                                                                 "modulo by zero"), (1, "error", "ZeroDivisionError: "
+                                                                 "integer division or modulo by zero")]
+
+
+def test_a_lost_cluster_stops_the_study_and_keeps_its_rows(client, tmp_path):
+    """Tasks cancelled under the study (as when the cluster goes away) stop it with
+    StudyInterrupted, not with error rows; the rows written stay and --resume completes them."""
+    study = ps.prepare_study(spec_of("braking.time=0.35:0.75:20", f"{DAMPING}=1,2", chunk=4))
+
+    def cancel_everything(*progress):
+        client.cancel([distributed.Future(key, client) for key in list(client.futures)])
+
+    out = tmp_path / "t.csv"
+    with pytest.raises(ps.StudyInterrupted, match="rerun with --resume"):
+        ps.run_study(study, out, client, on_progress=cancel_everything)
+    table = ps.read_table(out)
+    assert 0 < len(table.rows) < study.spec.n_cases and set(table.column("status")) == {"ok"}
+    summary = ps.run_study(study, out, client, resume=True)
+    assert summary.cases_reused == len(table.rows) and summary.n_ok == study.spec.n_cases
+
+
+def test_a_model_file_next_to_the_spec(client, tmp_path):
+    """`model` is a path relative to the spec; the workers load the file; a changed file is
+    another study (its SHA-256 is part of the digest), so --resume refuses its old table."""
+    shipped = Path(ps.__file__).parent / "models" / "planar.toml"
+    (tmp_path / "models").mkdir()
+    model = tmp_path / "models" / "mine.toml"
+    model.write_text(shipped.read_text().replace("damping = { per_sde = 1.0 }", "damping = { per_sde = 2.0 }"))
+    spec_file = tmp_path / "s.toml"
+    spec_file.write_text('model = "models/mine.toml"\n[parameters]\n"braking.time" = [0.45, 0.5]\n')
+    spec = ps.read_spec(spec_file)
+    assert spec.model == str(model.resolve())
+    out = tmp_path / "t.csv"
+    ps.run_study(ps.prepare_study(spec), out, client)
+    same = ps.prepare_study(ps.spec_from_mapping({"model": "planar", "parameters": {
+        "braking.time": [0.45, 0.5], DAMPING: [2.0]}}))
+    mine = ps.read_table(out)
+    assert mine.column("residual_tip_range_mm") == [row[4] for row in serial_rows(same)]
+    model.write_text(model.read_text().replace("per_sde = 2.0", "per_sde = 3.0"))
+    with pytest.raises(ModelError, match="made by another study \\(model_id differ\\)"):
+        ps.run_study(ps.prepare_study(ps.read_spec(spec_file)), out, client, resume=True)
 
 
 # --------------------------------------------------------------------------- resume refusals

@@ -34,6 +34,7 @@ import os
 import tempfile
 import time
 import tomllib
+import uuid
 import warnings
 from dataclasses import dataclass
 from pathlib import Path
@@ -59,8 +60,9 @@ BRAKING = "braking.time"
 METRICS = ("residual_tip_range_mm", "residual_joint_range_mrad")
 """Metrics a study can record (the second: one column per residual joint)."""
 
-DEFAULT_CHUNK = 20
-"""Cases per chunk (one Dask task; at ~5 ms a batched case, ~0.1 s of work)."""
+DEFAULT_CHUNK = 50
+"""Cases per chunk: one Dask task, ~0.25 s of batched planar cases (~5 ms each; a chunk
+of 20 costs ~5.7 ms a case, one of 50 ~4.8 ms: phase A and the linear tail are shared)."""
 
 MAX_CASES = 1_000_000
 """Largest grid accepted (a typo in a range should not start a month-long study)."""
@@ -529,7 +531,10 @@ class StudyTable:
 
 def read_table(path: Path) -> StudyTable:
     """The study table at `path`; an incomplete last line (a killed run's) is left out."""
-    text = Path(path).read_text(encoding="utf-8")
+    try:
+        text = Path(path).read_text(encoding="utf-8")
+    except UnicodeDecodeError:
+        raise ModelError(f"{path}: not a study table (not UTF-8 text)") from None
     if not text.endswith("\n"):
         text = text[:text.rfind("\n") + 1]
     lines = text.splitlines(keepends=True)
@@ -660,10 +665,10 @@ def run_study(study: Study, out: Path, client, *, resume: bool = False, on_progr
     reused = len(rows)
     _replace_atomically(out, _table_text(study, rows.values()))  # drops a killed run's partial line
     chunks = [c for c in study.chunks() if any(i not in rows for i in c.indices)]
-    computed, first_submit = 0, time.perf_counter()
+    computed, first_submit, run = 0, time.perf_counter(), uuid.uuid4().hex[:8]
     with open(out, "a", encoding="utf-8", newline="") as fh:
-        futures = {client.submit(evaluate_chunk, chunk, key=f"rfemb-study-{study.digest[:16]}-{chunk.number}",
-                                 retries=RETRIES, pure=False): chunk for chunk in chunks}
+        futures = {client.submit(evaluate_chunk, chunk, key=f"rfemb-study-{study.digest[:12]}-{run}-{chunk.number}",
+                                 retries=RETRIES): chunk for chunk in chunks}
         for future in as_completed(futures):
             chunk = futures.pop(future)
             new = {o.index: study.row(o) for o in _outcomes(future, chunk)
@@ -680,7 +685,7 @@ def run_study(study: Study, out: Path, client, *, resume: bool = False, on_progr
     status = study.columns().index("status")
     n_ok = sum(row[status] == STATUS_OK for row in rows.values())
     summary = StudySummary(str(out), study.spec.n_cases, n_ok, len(rows) - n_ok, computed, reused, len(chunks),
-                           len(client.scheduler_info().get("workers", {})), str(client.scheduler.address),
+                           len(client.nthreads()), str(client.scheduler.address),
                            time.perf_counter() - started, compute_time,
                            computed / compute_time if computed and compute_time > 0 else 0.0, study.digest)
     _replace_atomically(summary_path(out), json.dumps(dataclasses.asdict(summary), indent=2) + "\n")
@@ -741,58 +746,79 @@ def _available_cpus() -> int:
 
 def plot_study(table: StudyTable, path: Path) -> None:
     """The study's first metric against its parameters, written to `path` (format from the
-    suffix, default png). Two parameters, neither BRAKING: a heat map (log colour scale);
-    otherwise one line per combination of the other parameters against BRAKING (or the
-    first parameter), on a log axis. Error rows are left out.
+    suffix, default png); error rows are left out.
+
+    Two parameters, neither BRAKING: a heat map (log colour scale). Otherwise the metric
+    (log axis) against BRAKING (else the first parameter), one line per combination of
+    the other parameters, and one panel per value of the last of them when there are at
+    least two others and it has at most :data:`MAX_PANELS` values.
     """
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
-    keys = list(table.metadata["parameters"])
+    options = table.metadata["parameters"]  # key -> values (text), in grid order
+    keys = list(options)
     metric = table.columns[len(keys) + 2]
-    ok = [r for r in table.rows if r[table.columns.index("status")] == STATUS_OK]
+    ok = [dict(zip(table.columns, r)) for r in table.rows if r[table.columns.index("status")] == STATUS_OK]
     if not ok:
         raise ModelError("no case succeeded: nothing to plot")
-    fig = Figure(figsize=(9, 5.5), layout="constrained")
+    heat = len(keys) == 2 and BRAKING not in keys
+    x_key = keys[1] if heat else (BRAKING if BRAKING in keys else keys[0])
+    others = [k for k in keys if k != x_key]
+    panel_key = others[-1] if not heat and len(others) >= 2 and len(options[others[-1]]) <= MAX_PANELS else None
+    panels = options[panel_key] if panel_key else [None]
+    fig = Figure(figsize=(4.5 + 3.5 * len(panels), 5.5), layout="constrained")
     FigureCanvasAgg(fig)
-    ax = fig.add_subplot()
-    at = {name: table.columns.index(name) for name in [*keys, metric]}
-    if len(keys) == 2 and BRAKING not in keys:
-        _heat_map(fig, ax, ok, at, keys, metric)
-    else:
-        _lines(ax, ok, at, keys, metric)
-    ax.set_title(f"{table.metadata['model']}: {metric} over {table.metadata['n_cases']} cases "
+    axes = fig.subplots(1, len(panels), sharey=True, squeeze=False)[0]
+    for ax, value in zip(axes, panels):
+        rows = [r for r in ok if panel_key is None or r[panel_key] == value]
+        if heat:
+            _heat_map(fig, ax, rows, x_key, others[0], metric)
+        else:
+            _lines(ax, rows, x_key, [k for k in others if k != panel_key], options, metric)
+        ax.set_title(f"{panel_key} = {value}" if panel_key else "", fontsize=9)
+    if not heat and len(axes[0].get_lines()) > 1:
+        fig.legend(handles=axes[0].get_lines(), loc="outside lower center", ncols=min(5, len(axes[0].get_lines())),
+                   fontsize=7)
+    fig.suptitle(f"{table.metadata['model']}: {_label(metric)}, {table.metadata['n_cases']} cases "
                  f"({len(table.rows) - len(ok)} errors)", fontsize=10)
     with open(path, "wb") as fh:
         fig.savefig(fh, format=Path(path).suffix[1:].lower() or "png", dpi=150)
 
 
-def _heat_map(fig, ax, rows, at, keys, metric) -> None:
+MAX_PANELS = 4
+"""Most panels of a study plot (one per value of the last parameter other than x)."""
+
+
+def _label(metric: str) -> str:
+    if metric == "residual_tip_range_mm":
+        return "residual tip range (mm)"
+    return f"residual range of joint {metric.rsplit('_', 1)[1]} (mrad)"
+
+
+def _heat_map(fig, ax, rows, x_key: str, y_key: str, metric: str) -> None:
     from matplotlib.colors import LogNorm
 
-    xs = sorted({float(r[at[keys[1]]]) for r in rows})
-    ys = sorted({float(r[at[keys[0]]]) for r in rows})
+    xs = sorted({float(r[x_key]) for r in rows})
+    ys = sorted({float(r[y_key]) for r in rows})
     grid = np.full((len(ys), len(xs)), np.nan)
     for r in rows:
-        grid[ys.index(float(r[at[keys[0]]])), xs.index(float(r[at[keys[1]]]))] = float(r[at[metric]])
+        grid[ys.index(float(r[y_key])), xs.index(float(r[x_key]))] = float(r[metric])
     mesh = ax.pcolormesh(xs, ys, grid, shading="nearest", norm=LogNorm())
-    fig.colorbar(mesh, ax=ax, label=metric)
-    ax.set_xlabel(keys[1])
-    ax.set_ylabel(keys[0])
+    fig.colorbar(mesh, ax=ax, label=_label(metric))
+    ax.set_xlabel(x_key)
+    ax.set_ylabel(y_key)
 
 
-def _lines(ax, rows, at, keys, metric) -> None:
-    x_key = BRAKING if BRAKING in keys else keys[0]
-    others = [k for k in keys if k != x_key]
-    lines: dict[tuple, list] = {}
-    for r in rows:
-        lines.setdefault(tuple(r[at[k]] for k in others), []).append((float(r[at[x_key]]), float(r[at[metric]])))
-    for label, points in lines.items():
-        x, y = np.array(sorted(points)).T
-        ax.plot(x, y, lw=1.0, label=", ".join(f"{k} = {v}" for k, v in zip(others, label)) or None)
+def _lines(ax, rows, x_key: str, line_keys: list, options: dict, metric: str) -> None:
+    """One line per combination of `line_keys` (in grid order), `metric` against `x_key`."""
+    for combination in itertools.product(*(options[k] for k in line_keys)):
+        points = sorted((float(r[x_key]), float(r[metric])) for r in rows
+                        if all(r[k] == v for k, v in zip(line_keys, combination)))
+        if points:
+            x, y = np.array(points).T
+            ax.plot(x, y, lw=1.0, label=", ".join(f"{k} = {v}" for k, v in zip(line_keys, combination)) or None)
     ax.set_yscale("log")
     ax.set_xlabel(x_key)
-    ax.set_ylabel(metric)
+    ax.set_ylabel(_label(metric))
     ax.grid(True, which="both", alpha=0.3)
-    if others and len(lines) <= 20:
-        ax.legend(fontsize=7, ncols=2)

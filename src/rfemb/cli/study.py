@@ -7,6 +7,7 @@ and prints the summary.
 
 from __future__ import annotations
 
+import importlib.util
 import sys
 import time
 from pathlib import Path
@@ -58,6 +59,11 @@ def _spec(args) -> ps.StudySpec:
     return ps.StudySpec(ps.resolve_model(args.model or "planar", Path(".")), ()).with_parameters(params)
 
 
+def _require_distributed() -> None:
+    if importlib.util.find_spec("distributed") is None:
+        raise InputError("rfemb study needs dask.distributed: pip install 'rfemb[dask]'")
+
+
 def _check_outputs(args) -> None:
     check_output("--out", args.out)
     check_output("--plot", args.plot)
@@ -102,6 +108,7 @@ def _duration(seconds: float) -> str:
 
 def run(args) -> int:
     """Run `rfemb study`; returns the exit status."""
+    _require_distributed()
     spec = _spec(args)
     _check_outputs(args)
     study = ps.prepare_study(spec)
@@ -122,6 +129,7 @@ def run(args) -> int:
         ps.plot_study(ps.read_table(args.out), args.plot)
     print(f"{summary.n_cases} cases ({summary.n_ok} ok, {summary.n_errors} errors): {summary.cases_computed} "
           f"computed ({summary.cases_reused} kept from the table) in {summary.compute_time_s:.2f} s, "
-          f"{summary.cases_per_s:.1f} cases/s on {summary.workers} workers; wall time {summary.wall_time_s:.2f} s")
+          f"{summary.cases_per_s:.1f} cases/s on {summary.workers} worker{'s' * (summary.workers != 1)}; "
+          f"wall time {summary.wall_time_s:.2f} s")
     print(f"table: {summary.table}; summary: {ps.summary_path(args.out)}")
     return 0
