@@ -155,6 +155,21 @@ def test_rows_equal_independent_simulations_of_their_parameters(client, tmp_path
         assert float(got["residual_joint_range_mrad_4"]) == pytest.approx(vib.joint_range[3] * 1e3, rel=1e-6)
 
 
+def test_the_models_integrator_is_honoured(client, tmp_path):
+    """A model asking for another integrator than the sweep's "modal" gets it: its braking
+    lengths run one by one, each exactly as the case loaded and simulated on its own."""
+    study = ps.prepare_study(spec_of("braking.time=0.45,0.5", "simulation.method=modal-radau"))
+    out = tmp_path / "t.csv"
+    ps.run_study(study, out, client)
+    table = ps.read_table(out)
+    assert table.column("method") == ["modal-radau"] * 2
+    for (index, values), tip in zip(study.spec.cases(), table.column("residual_tip_range_mm")):
+        scenario = load_scenario("planar", values)
+        vib = residual_vibration(scenario.simulate(), scenario.window, frame=scenario.tip_frame,
+                                 vertical=scenario.vertical, joints=scenario.residual_joints)
+        assert float(tip) == vib.tip_range * 1e3
+
+
 def test_a_killed_worker_loses_nothing(client, tmp_path):
     """SIGKILL a worker while it runs a chunk: Dask reruns the chunk elsewhere, the table is
     complete and equals an undisturbed run's, byte for byte."""

@@ -466,8 +466,8 @@ def _evaluate_batched(chunk: Chunk) -> list[Outcome]:
     """One braking sweep over the chunk's braking lengths (all else shared).
 
     The model is loaded with the first case that loads; the others are that scenario with
-    their own braking length (:meth:`Scenario.with_braking`, as the sweep does). If the
-    sweep fails, every case runs on its own, so that only the failing ones are errors.
+    their own braking length (:meth:`Scenario.with_braking`, as the sweep does). See
+    :func:`_swept` for when the cases run one by one instead.
     """
     outcomes, valid, base = {}, {}, None
     for index, values in chunk.cases:
@@ -481,16 +481,23 @@ def _evaluate_batched(chunk: Chunk) -> list[Outcome]:
         except Exception as err:  # noqa: BLE001 - recorded as the case's error
             outcomes[index] = Outcome.failed(index, err)
     if valid:
-        try:
-            sweep = braking_sweep(base, [case.braking_time for case in valid.values()])
-            for i, index in enumerate(valid):
-                outcomes[index] = Outcome(index, STATUS_OK, float(sweep.tip_range[i]),
-                                          tuple(float(v) for v in sweep.joint_range[i]), sweep.methods[i],
-                                          sweep.fallbacks[i] or "")
-        except Exception:  # noqa: BLE001 - isolate the failing case(s)
-            for index, case in valid.items():
-                outcomes[index] = _evaluate_case(index, lambda c=case: c, chunk.joints)
+        outcomes.update(_swept(base, valid, chunk.joints))
     return [outcomes[index] for index in chunk.indices]
+
+
+def _swept(base: Scenario, cases: dict, joints: tuple) -> dict[int, Outcome]:
+    """index -> outcome of `cases` ({index: scenario}, all `base` with other braking
+    lengths): one batched sweep, or each case on its own when the sweep fails or the model
+    asks for another integrator than the sweep's "modal"."""
+    if base.solver.get("method", "modal") == "modal":
+        try:
+            sweep = braking_sweep(base, [case.braking_time for case in cases.values()])
+            return {index: Outcome(index, STATUS_OK, float(sweep.tip_range[i]),
+                                   tuple(float(v) for v in sweep.joint_range[i]), sweep.methods[i],
+                                   sweep.fallbacks[i] or "") for i, index in enumerate(cases)}
+        except Exception:  # noqa: BLE001 - isolate the failing case(s) below
+            pass
+    return {index: _evaluate_case(index, lambda c=case: c, joints) for index, case in cases.items()}
 
 
 def _evaluate_case(index: int, scenario_of, joints: tuple) -> Outcome:
