@@ -1,4 +1,10 @@
-"""`rfemb optimize SCENARIO`: the braking length that minimises the residual vibration (DESIGN §4)."""
+"""`rfemb optimize SCENARIO`: the braking length that minimises the residual vibration (DESIGN §4).
+
+With `--robust PCT` (and `--damping-range A B`) it also gives the braking length whose worst
+residual tip range over the SDE stiffness band ±PCT % (and damping band [A, B]) is least, and
+how the nominal optimum degrades in that band (:func:`rfemb.robust.robust_braking`), as the
+JSON object `robust`; the other keys are unchanged.
+"""
 
 from __future__ import annotations
 
@@ -7,6 +13,7 @@ import json
 from ..drives import Braking
 from ..optimize import BrakingOptimum, optimize_braking
 from ..partitioned import PartitionedSystem
+from ..robust import RobustResult, robust_braking
 from ..scenarios import Scenario
 from ._common import InputError, add_model_arguments, finite, require_braking, scenario_of
 
@@ -26,6 +33,11 @@ def register(sub) -> None:
                    help="largest deceleration of any driven joint, rad/s² (Δt_b ≥ max|w_i|/A)")
     p.add_argument("--max-torque", type=finite("--max-torque"), metavar="T",
                    help="largest peak driving torque of any driven joint, N·m (checked by simulation)")
+    p.add_argument("--robust", type=finite("--robust"), metavar="PCT",
+                   help="also the length minimising the worst residual when every SDE stiffness is off by up to "
+                        "±PCT %% (0 < PCT < 50); searched in --range, else one period around the optimum")
+    p.add_argument("--damping-range", type=finite("--damping-range"), nargs=2, metavar=("A", "B"),
+                   help="with --robust: the SDE damping is uncertain too, in [A, B] N·m·s/rad")
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     p.set_defaults(run=run)
 
@@ -50,6 +62,51 @@ def _check(args, longest: float) -> None:
         raise InputError(f"--near must be in (0, {longest:g}] s (0 < Δt_b ≤ 2·T_eq), got {args.near}")
     if args.range is not None and not 0 < args.range[0] < args.range[1] <= longest:
         raise InputError(f"--range A B must satisfy 0 < A < B ≤ {longest:g} s, got {args.range[0]} {args.range[1]}")
+    _check_robust(args)
+
+
+def _check_robust(args) -> None:
+    if args.robust is None:
+        if args.damping_range is not None:
+            raise InputError("--damping-range needs --robust PCT")
+        return
+    if not 0 < args.robust < 50:
+        raise InputError(f"--robust must be a percentage in (0, 50), got {args.robust:g}")
+    if args.damping_range is not None and not 0 <= args.damping_range[0] <= args.damping_range[1]:
+        raise InputError(f"--damping-range A B must satisfy 0 ≤ A ≤ B, got {args.damping_range[0]:g} "
+                         f"{args.damping_range[1]:g}")
+    for flag, value in (("--objective", args.objective != "tip"), ("--max-decel", args.max_decel),
+                        ("--max-torque", args.max_torque)):
+        if value:
+            raise InputError(f"--robust minimises the tip range without limits; it does not combine with {flag}")
+
+
+def _robust_summary(r: RobustResult) -> dict:
+    """The `robust` object of the JSON output (residuals in mm)."""
+    return {
+        "stiffness_pct": r.stiffness_pct, "damping_range": None if r.damping_range is None else list(r.damping_range),
+        "stiffness_scales": r.stiffness_scales.tolist(), "dampings": r.dampings.tolist(), "bounds_s": list(r.bounds),
+        "braking_time": r.braking_time, "worst_residual_tip_range_mm": r.worst_residual * 1e3,
+        "mean_residual_tip_range_mm": r.mean_residual * 1e3,
+        "worst_case": {"stiffness_scale": r.worst_case[0], "damping": r.worst_case[1]},
+        "nominal_braking_time": r.nominal_braking_time, "nominal_residual_tip_range_mm": r.nominal_residual * 1e3,
+        "nominal_worst_residual_tip_range_mm": r.nominal_worst_residual * 1e3,
+        "nominal_mean_residual_tip_range_mm": r.nominal_mean_residual * 1e3,
+        "degradation_factor": r.degradation, "improvement_factor": r.improvement,
+        "n_simulations": r.n_simulations, "wall_time_s": r.wall_time_s,
+    }
+
+
+def _print_robust(r: RobustResult) -> None:
+    band = f"stiffness ±{r.stiffness_pct:g} %" + ("" if r.damping_range is None else
+                                                 f", c in [{r.damping_range[0]:g}, {r.damping_range[1]:g}] N·m·s/rad")
+    print(f"robust    {band} ({r.stiffness_scales.size} × {r.dampings.size} models, searched "
+          f"[{r.bounds[0]:.4f}, {r.bounds[1]:.4f}] s): Δt_b = {r.braking_time:.6f} s, worst {r.worst_residual * 1e3:.4g} mm "
+          f"(s = {r.worst_case[0]:.4g}, c = {r.worst_case[1]:g}), mean {r.mean_residual * 1e3:.4g} mm")
+    print(f"nominal optimum in the band: worst {r.nominal_worst_residual * 1e3:.4g} mm, mean "
+          f"{r.nominal_mean_residual * 1e3:.4g} mm ({r.degradation:.3g}× its nominal {r.nominal_residual * 1e3:.4g} mm); "
+          f"the robust length's worst case is {r.improvement:.3g}× lower")
+    print(f"robust search: {r.n_simulations} simulations in {r.wall_time_s:.2f} s")
 
 
 def _summary(opt: BrakingOptimum, scenario: Scenario, args) -> dict:
@@ -88,6 +145,11 @@ def run(args) -> int:
     opt = optimize_braking(scenario, near=args.near, bounds=None if args.range is None else tuple(args.range),
                            joint=joint, max_decel=args.max_decel, max_torque=args.max_torque)
     summary = _summary(opt, scenario, args)
+    robust = None
+    if args.robust is not None:
+        robust = robust_braking(scenario, args.robust, damping_range=args.damping_range, nominal=opt,
+                                bounds=None if args.range is None else tuple(args.range))
+        summary["robust"] = _robust_summary(robust)
     if args.json:
         print(json.dumps(summary))
         return 0
@@ -102,4 +164,6 @@ def run(args) -> int:
         print(f"peak driving torque at the optimum {opt.peak_torque:.4g} N·m (limit {args.max_torque:g})")
     print(opt.explanation)
     print(f"{opt.n_simulations} simulations in {opt.wall_time_s:.2f} s")
+    if robust is not None:
+        _print_robust(robust)
     return 0

@@ -1,0 +1,546 @@
+"""Braking that stays good when the beam is not quite the model, and where tuning pays off.
+
+**Robust braking** (:func:`robust_braking`). The SDE stiffness is known only to ±p: every
+spring-damper joint (stiffness > 0) has k·s with one unknown s ∈ [1 - p, 1 + p]; with a
+damping range, their damping is an unknown c ∈ [A, B] too. The band is sampled on a tensor
+grid, ends included:
+
+* stiffness: an even number of equal intervals (≥ 4, so s = 1 is a sample), enough that the
+  first mode's phase at the longest searched length, Δt_b/T₁(s) periods with T₁ ∝ 1/√s,
+  moves by at most 1/8 period between neighbours (:func:`stiffness_samples`). The residual
+  is a smooth, |sin|-like function of that phase, so a worst case between two samples exceeds
+  the larger of them by at most 1 - cos(π/16) ≈ 2 % of the oscillation's amplitude; the tests
+  check it against a four times denser band.
+* damping: :data:`DAMPING_SAMPLES` equally spaced values. The residual changes monotonically
+  with c over such bands (more damping deepens nothing and flattens everything), so its
+  extremes sit at the ends, which are samples.
+
+Every uncertain model is swept over one common grid of braking lengths (:data:`PER_PERIOD`
+points per period of the stiffest model, batched by :func:`rfemb.sweep.braking_sweep`); the
+worst case over the models, a non-smooth maximum of smooth curves, is minimised at the grid
+and then by SciPy's bounded scalar minimiser (``minimize_scalar(method="bounded")``, Brent's
+golden-section/parabolic search, robust to the kinks) between the best grid point's
+neighbours. The nominal optimum (:func:`rfemb.optimize.optimize_braking`) is a candidate as
+well, so the robust length's worst case never exceeds the nominal one's. The mean is the
+mean over the band for uniformly distributed s (and c), by the trapezoidal rule on the samples.
+
+**Stiffness study** (:func:`stiffness_study`): the paper concludes that braking-time tuning
+works for the middle range of beam elasticity only. The planar beam's SDE stiffness is
+scaled by s (0.1 to 10) and its damping by √s, which keeps every mode's damping ratio that of
+the paper's c (the SDE damping is stiffness-proportional, C = (c/k) K, so ζ_i = (c/k) ω_i / 2
+and ω_i ∝ √s): what changes is only the beam's elasticity. Per beam: T₁ and two braking
+lengths, the lowest-residual one in [T₁/2, 2 s] and the tuned one (the local minimum with the
+largest reduction factor), every local minimum of the sampled curve refined. The reduction
+factor of a length is the worst residual within ± T₁/2 of it over its own: what an untuned
+braking of about the same duration may leave, so it measures the gain of tuning itself, not
+of braking gently. For both lengths: the residual there when the true stiffness is ±e off.
+
+Soft beams deflect more than the default modal integrator accepts (0.01 rad; the 0.1×
+beam's static deflection alone is 0.009 rad). Where it refuses, the residual is computed by
+:func:`two_stage_residual`: Radau IIA-5 in modal coordinates ("modal-radau", no deflection
+limit) up to the stop, then the exact linear solution about the final equilibrium.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+import warnings
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.optimize import minimize_scalar
+
+from .errors import ModelError
+from .metrics import residual_vibration
+from .modes import linearize, natural_modes
+from .optimize import BrakingOptimum, optimize_braking
+from .partitioned import PartitionedSystem
+from .scenarios import Scenario, planar
+from .simulation import simulate
+from .sweep import braking_sweep
+
+__all__ = ["RobustResult", "robust_braking", "perturbed_scenario", "stiffness_samples", "two_stage_residual",
+           "BrakingPick", "StiffnessCase", "StiffnessStudy", "stiffness_study", "STUDY_SCALES", "STUDY_DAMPINGS"]
+
+PER_PERIOD = 16
+"""Grid points per first-mode period (of the stiffest model) in every sweep of this module."""
+
+PHASE_STEP = 1.0 / 8.0
+"""Periods: largest first-mode phase change between neighbouring stiffness samples."""
+
+DAMPING_SAMPLES = 3
+"""Samples of a damping range (both ends and the middle)."""
+
+RADAU_STEP = 5e-3
+"""s, step of "modal-radau" in :func:`two_stage_residual`: residuals within 4e-7 (relative)
+of those with 1 ms steps on the 0.1x and 0.2x beams at Δt_b = 0.3, 0.77, 1, 2 s (measured)."""
+
+STUDY_SCALES = (0.1, 0.2, 0.5, 1.0, 2.0, 5.0, 10.0)
+"""Stiffness scales of :func:`stiffness_study` (× the planar beam's k = 1.5865e4 N·m/rad)."""
+
+STUDY_DAMPINGS = (0.5, 1.0, 5.0)
+"""The paper's c (N·m·s/rad; it uses 1 and 5) of the study's damping lines, scaled by √s."""
+
+_FALLBACK_WARNING = r".*integrator not applicable"
+"""The warning :func:`rfemb.simulation.simulate` gives before leaving the modal integrator."""
+
+
+def _is_number(value) -> bool:
+    return isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, bool) \
+        and math.isfinite(value)
+
+
+def _check_percent(name: str, value) -> float:
+    if not _is_number(value) or not 0.0 < value < 50.0:
+        raise ModelError(f"`{name}` must be a percentage in (0, 50), got {value!r}")
+    return float(value)
+
+
+def perturbed_scenario(scenario: Scenario, stiffness_scale: float = 1.0, damping: float | None = None) -> Scenario:
+    """`scenario` with every spring-damper joint's (stiffness > 0) stiffness × `stiffness_scale`
+    and, if given, its damping set to `damping` (N·m·s/rad); a new frozen model, drives kept."""
+    model = scenario.model
+    sde = model.stiffness > 0
+    if not sde.any():
+        raise ModelError(f"scenario {scenario.name!r} has no spring-damper joint (stiffness > 0) to perturb")
+    if not (_is_number(stiffness_scale) and stiffness_scale > 0):
+        raise ModelError(f"`stiffness_scale` must be a finite number > 0, got {stiffness_scale!r}")
+    stiffness = np.where(sde, model.stiffness * stiffness_scale, model.stiffness)
+    new_damping = None if damping is None else np.where(sde, damping, model.damping)
+    changed = model.with_spring_dampers(stiffness=stiffness, damping=new_damping)
+    return dataclasses.replace(scenario, model=changed, damping=scenario.damping if damping is None else float(damping))
+
+
+def stiffness_samples(fraction: float, cycles: float) -> np.ndarray:
+    """Stiffness scales (S,) sampling [1 - p, 1 + p], ends and 1 included (S odd, ≥ 5).
+
+    Args:
+      fraction: p, in (0, 0.5).  cycles: longest searched braking length / nominal T₁.
+    The intervals are equal and so many that the phase Δt_b·√s/T₁ moves by ≤ :data:`PHASE_STEP`
+    periods between neighbours (its slope in s is largest, cycles/(2√(1 - p)), at s = 1 - p).
+    """
+    spread = 2.0 * fraction * cycles / (2.0 * math.sqrt(1.0 - fraction))  # band width × largest slope
+    intervals = max(4, 2 * math.ceil(spread / PHASE_STEP / 2.0))
+    return np.linspace(1.0 - fraction, 1.0 + fraction, intervals + 1)
+
+
+def _trapezoid_weights(count: int) -> np.ndarray:
+    """(count,) weights of the trapezoidal mean over equally spaced samples, ends included."""
+    if count == 1:
+        return np.ones(1)
+    w = np.ones(count)
+    w[[0, -1]] = 0.5
+    return w / w.sum()
+
+
+def two_stage_residual(case: Scenario) -> float:
+    """Residual tip range (m) of `case` where the default modal integrator refuses the motion.
+
+    "modal-radau" (:data:`RADAU_STEP`) from t = 0 to the stop; from the stopped state the
+    default integrator, whose exact linear solution about the final equilibrium gives the
+    window's extrema exactly (:func:`rfemb.metrics.residual_vibration`), or, if the
+    vibration left is too large for that, "modal-radau" again (extrema from samples).
+    """
+    motion = simulate(case.model, case.drives, case.t_stop, method="modal-radau", max_step=RADAU_STEP)
+    nf = motion.free.size
+    z = motion.free_state([case.t_stop])[0]
+    after = dict(t_start=case.t_stop, q_free0=z[:nf], qd_free0=z[nf:])
+    with warnings.catch_warnings():
+        warnings.filterwarnings("error", message=_FALLBACK_WARNING, category=UserWarning)
+        try:
+            rest = simulate(case.model, case.drives, case.t_end, **after)
+        except UserWarning:
+            rest = simulate(case.model, case.drives, case.t_end, method="modal-radau", max_step=RADAU_STEP, **after)
+    return residual_vibration(rest, case.window, frame=case.tip_frame, vertical=case.vertical).tip_range
+
+
+def _modal_applies(case: Scenario) -> bool:
+    """Whether the default modal integrator accepts `case` (it warns before leaving it)."""
+    with warnings.catch_warnings():
+        warnings.filterwarnings("error", message=_FALLBACK_WARNING, category=UserWarning)
+        try:
+            case.simulate()
+        except UserWarning:
+            return False
+    return True
+
+
+class _Curve:
+    """Residual tip range (m) of one scenario per braking length in [lo, hi]: memoised, counted.
+
+    The modal integrator accepts long brakings before short ones (the deceleration's load falls
+    as 1/Δt_b), so the shortest accepted length is found once by bisection (8 steps); lengths
+    from there on go to one batched :func:`braking_sweep` per call (which still simulates any
+    refused case on its own), shorter ones to :func:`two_stage_residual`.
+    """
+
+    def __init__(self, scenario: Scenario, lo: float, hi: float):
+        self.scenario, self.cache = scenario, {}
+        self.modal_from, self.count = self._threshold(lo, hi)
+
+    def _threshold(self, lo: float, hi: float, steps: int = 8) -> tuple[float, int]:
+        """(shortest length taken to suit the modal integrator, inf if none; probes run)."""
+        if _modal_applies(self.scenario.with_braking(lo)):
+            return lo, 1
+        if not _modal_applies(self.scenario.with_braking(hi)):
+            return math.inf, 2
+        refused, accepted = lo, hi
+        for _ in range(steps):
+            mid = 0.5 * (refused + accepted)
+            if _modal_applies(self.scenario.with_braking(mid)):
+                accepted = mid
+            else:
+                refused = mid
+        return accepted, steps + 2
+
+    @property
+    def two_stage_cases(self) -> int:
+        """Lengths computed by :func:`two_stage_residual`."""
+        return sum(b < self.modal_from for b in self.cache)
+
+    def __call__(self, times) -> np.ndarray:
+        """Residuals, shape of `times` (elementwise, as SciPy's elementwise minimiser needs)."""
+        t = np.asarray(times, dtype=float)
+        flat = t.ravel().tolist()
+        new = sorted(set(flat) - self.cache.keys())
+        batch = [b for b in new if b >= self.modal_from]
+        if batch:
+            self.cache.update(zip(batch, braking_sweep(self.scenario, batch).tip_range.tolist()))
+        for b in new:
+            if b < self.modal_from:
+                self.cache[b] = two_stage_residual(self.scenario.with_braking(b))
+        self.count += len(new)
+        return np.array([self.cache[b] for b in flat]).reshape(t.shape)
+
+
+def _grid(lo: float, hi: float, step: float, *extra: float) -> np.ndarray:
+    """Sorted braking lengths lo, lo + step, ... < hi, hi itself and `extra`."""
+    return np.union1d(np.append(np.arange(lo, hi, step), hi), extra)
+
+
+@dataclass(frozen=True)
+class RobustResult:
+    """Result of :func:`robust_braking`; lengths in s, residual tip ranges in m.
+
+    Attributes:
+      braking_time: the length minimising the worst case over the band.
+      worst_residual, mean_residual: worst and mean residual over the band there.
+      worst_case: (stiffness scale, damping N·m·s/rad) of that worst case.
+      nominal_braking_time: :func:`rfemb.optimize.optimize_braking`'s optimum of the nominal model.
+      nominal_residual: the nominal model's residual there.
+      nominal_worst_residual, nominal_mean_residual: the band's worst and mean there.
+      stiffness_pct: p·100.  damping_range: (A, B) or None (the model's own damping kept).
+      stiffness_scales: (S,) samples of s.  dampings: (D,) samples of c (D = 1, the
+        scenario's c, without a range).
+      residuals: (S, D) the band's residuals at braking_time; nominal_residuals: (S, D) at
+        nominal_braking_time.
+      bounds: (lo, hi) searched.  n_simulations: simulated cases (probes, sweeps, refinement,
+        and the nominal optimisation unless it was given).  wall_time_s: all of it.
+    """
+
+    braking_time: float
+    worst_residual: float
+    mean_residual: float
+    worst_case: tuple[float, float]
+    nominal_braking_time: float
+    nominal_residual: float
+    nominal_worst_residual: float
+    nominal_mean_residual: float
+    stiffness_pct: float
+    damping_range: tuple[float, float] | None
+    stiffness_scales: np.ndarray
+    dampings: np.ndarray
+    residuals: np.ndarray
+    nominal_residuals: np.ndarray
+    bounds: tuple[float, float]
+    n_simulations: int
+    wall_time_s: float
+
+    @property
+    def degradation(self) -> float:
+        """How much worse the nominal optimum gets in the band: nominal worst / nominal residual."""
+        return self.nominal_worst_residual / self.nominal_residual
+
+    @property
+    def improvement(self) -> float:
+        """Nominal optimum's worst case / robust length's worst case (≥ 1 by construction)."""
+        return self.nominal_worst_residual / self.worst_residual
+
+
+def _damping_band(damping_range, samples: int) -> tuple:
+    """Damping samples: (None,) keeps the model's own; else `samples` values over [A, B]."""
+    if damping_range is None:
+        return (None,)
+    values = tuple(damping_range)
+    if len(values) != 2 or not all(_is_number(v) for v in values) or not 0.0 <= values[0] <= values[1]:
+        raise ModelError(f"`damping_range` must be two finite values (A, B), N·m·s/rad, with 0 ≤ A ≤ B, "
+                         f"got {damping_range!r}")
+    lo, hi = float(values[0]), float(values[1])
+    return (lo,) if lo == hi else tuple(np.linspace(lo, hi, samples).tolist())
+
+
+def _search_interval(nominal: BrakingOptimum, bounds) -> tuple[float, float]:
+    """`bounds`, else one period on each side of the nominal optimum (the minima n - 1, n, n + 1)."""
+    if bounds is not None:
+        return float(bounds[0]), float(bounds[1])
+    lo_limit, hi_limit = nominal.bounds
+    b, period = nominal.braking_time, nominal.period
+    return max(lo_limit, b - period, 0.5 * period), min(hi_limit, b + period)
+
+
+def robust_braking(scenario: Scenario, stiffness_pct: float, *, damping_range=None, near: float | None = None,
+                   bounds: tuple[float, float] | None = None, nominal: BrakingOptimum | None = None,
+                   damping_samples: int = DAMPING_SAMPLES, xtol: float = 1e-4) -> RobustResult:
+    """The braking length whose worst residual tip range over an uncertainty band is least.
+
+    Args:
+      scenario: the nominal model, robot and settings; only Δt_b changes.
+      stiffness_pct: p·100 in (0, 50): every SDE stiffness is k·s, s ∈ [1 - p, 1 + p].
+      damping_range: (A, B) N·m·s/rad, 0 ≤ A ≤ B: the SDE damping is c ∈ [A, B]; None: the
+        model's own damping.
+      near, bounds: as :func:`rfemb.optimize.optimize_braking`, for the nominal optimum;
+        `bounds` (s) is also the robust search interval, which otherwise spans one period
+        T₁ on each side of the nominal optimum.
+      nominal: the nominal optimum if already computed (``optimize_braking(scenario, near=,
+        bounds=)``, tip objective); then `near` is not used.
+      damping_samples: samples of the damping range (≥ 2).  xtol: s, tolerance of the search.
+    Raises:
+      ModelError: bad input (what is wrong and what was expected).
+    """
+    start = time.perf_counter()
+    fraction = _check_percent("stiffness_pct", stiffness_pct) / 100.0
+    if not isinstance(damping_samples, (int, np.integer)) or damping_samples < 2:
+        raise ModelError(f"`damping_samples` must be an integer ≥ 2, got {damping_samples!r}")
+    if not (_is_number(xtol) and xtol > 0):
+        raise ModelError(f"`xtol` must be a finite number > 0, got {xtol!r}")
+    band = _damping_band(damping_range, damping_samples)
+    own_nominal = nominal is None
+    if own_nominal:
+        nominal = optimize_braking(scenario, near=near, bounds=bounds)
+    elif nominal.objective != "tip":
+        raise ModelError(f"`nominal` must minimise the tip range, got objective {nominal.objective!r}")
+    lo, hi = _search_interval(nominal, bounds)
+    scales = stiffness_samples(fraction, hi / nominal.period)
+    curves = [_Curve(perturbed_scenario(scenario, s, c), lo, hi) for s in scales for c in band]
+
+    def worst(times) -> np.ndarray:
+        return np.max([curve(times) for curve in curves], axis=0)
+
+    grid = _grid(lo, hi, nominal.period / (PER_PERIOD * math.sqrt(1.0 + fraction)), nominal.braking_time)
+    k = int(worst(grid).argmin())
+    found = minimize_scalar(lambda b: float(worst([b])[0]), bounds=(grid[max(k - 1, 0)], grid[min(k + 1, grid.size - 1)]),
+                            method="bounded", options={"xatol": xtol})
+    best = min((float(found.x), float(grid[k]), nominal.braking_time), key=lambda b: float(worst([b])[0]))
+    shape = (scales.size, len(band))
+    at_best = np.array([curve([best])[0] for curve in curves]).reshape(shape)
+    at_nominal = np.array([curve([nominal.braking_time])[0] for curve in curves]).reshape(shape)
+    weights = np.outer(_trapezoid_weights(scales.size), _trapezoid_weights(len(band)))
+    dampings = np.array([scenario.damping if c is None else c for c in band])
+    i, j = np.unravel_index(int(at_best.argmax()), shape)
+    return RobustResult(
+        braking_time=best, worst_residual=float(at_best.max()), mean_residual=float((weights * at_best).sum()),
+        worst_case=(float(scales[i]), float(dampings[j])), nominal_braking_time=nominal.braking_time,
+        nominal_residual=nominal.tip_range, nominal_worst_residual=float(at_nominal.max()),
+        nominal_mean_residual=float((weights * at_nominal).sum()), stiffness_pct=fraction * 100.0,
+        damping_range=None if damping_range is None else (band[0], band[-1]), stiffness_scales=scales,
+        dampings=dampings, residuals=at_best, nominal_residuals=at_nominal, bounds=(lo, hi),
+        n_simulations=own_nominal * nominal.n_simulations + sum(curve.count for curve in curves),
+        wall_time_s=time.perf_counter() - start)
+
+
+STUDY_PER_PERIOD = 8
+"""Grid points per period T₁ in :func:`stiffness_study`: every local minimum of the sampled
+curve is refined, so the grid only has to bracket them (one per period)."""
+
+
+@dataclass(frozen=True)
+class BrakingPick:
+    """One braking length of a :class:`StiffnessCase`; lengths in s, residual tip ranges in m.
+
+    Attributes:
+      braking_time: a refined local minimum (or an end) of the residual.  mode_multiple:
+        braking_time / T₁.  residual: the tip range there.
+      baseline_braking_time, baseline_residual: the worst residual within ± T₁/2 of it.
+      softer_residual, stiffer_residual: the tip range at braking_time of the beam whose true
+        stiffness is (1 - e)·s, (1 + e)·s.
+    """
+
+    braking_time: float
+    mode_multiple: float
+    residual: float
+    baseline_braking_time: float
+    baseline_residual: float
+    softer_residual: float
+    stiffer_residual: float
+
+    @property
+    def reduction_factor(self) -> float:
+        """Worst residual within ± T₁/2 / this one's: the gain of tuning the length."""
+        return self.baseline_residual / self.residual
+
+    @property
+    def sensitivity(self) -> float:
+        """Factor lost to the stiffness error: max(softer, stiffer residual) / residual."""
+        return max(self.softer_residual, self.stiffer_residual) / self.residual
+
+    @property
+    def kept_reduction_factor(self) -> float:
+        """The reduction factor left with the stiffness error: baseline / max(softer, stiffer)."""
+        return self.baseline_residual / max(self.softer_residual, self.stiffer_residual)
+
+
+@dataclass(frozen=True)
+class StiffnessCase:
+    """One beam of :func:`stiffness_study`.
+
+    Attributes:
+      stiffness_scale: s, SDE stiffness / the planar beam's 1.5865e4 N·m/rad.
+      damping: the paper's c (N·m·s/rad) this beam's line stands for.  sde_damping: c·√s, the
+        SDE damping used (every mode's damping ratio stays that of c on the paper's beam).
+      period: s, T₁ at the final pose.  damping_ratio: ζ₁.
+      lowest: :class:`BrakingPick`, the lowest-residual length in [T₁/2, longest].
+        at_bound: it is `longest` itself.
+      tuned: :class:`BrakingPick`, the local minimum with the largest reduction factor (the
+        best that tuning achieves; selected with the grid's maxima as baselines, which
+        sample the broad maxima to within 1 - cos(π/8) ≈ 8 %, then its own baseline refined).
+      two_stage_cases: lengths (of this beam and the two perturbed ones) the modal integrator
+        refused, computed by :func:`two_stage_residual`.  n_simulations: simulated cases and probes.
+    """
+
+    stiffness_scale: float
+    damping: float
+    sde_damping: float
+    period: float
+    damping_ratio: float
+    lowest: BrakingPick
+    at_bound: bool
+    tuned: BrakingPick
+    two_stage_cases: int
+    n_simulations: int
+
+
+@dataclass(frozen=True)
+class StiffnessStudy:
+    """Result of :func:`stiffness_study`: cases ordered by damping, then stiffness scale.
+
+    Attributes:
+      cases: tuple of :class:`StiffnessCase`.  error_pct: e·100.  longest: s, longest braking.
+      n_simulations: all cases'.  wall_time_s: the whole study.
+    """
+
+    cases: tuple
+    error_pct: float
+    longest: float
+    n_simulations: int
+    wall_time_s: float
+
+
+def _interior_minima(values: np.ndarray) -> np.ndarray:
+    """Indices k of interior samples with v[k-1] > v[k] ≤ v[k+1]."""
+    v = np.asarray(values)
+    return np.flatnonzero((v[1:-1] < v[:-2]) & (v[1:-1] <= v[2:])) + 1
+
+
+def _refined_minima(f, grid: np.ndarray, values: np.ndarray, xtol: float):
+    """(x, f(x)) of every interior local minimum of the samples `values` = f(`grid`), refined
+    together by SciPy's elementwise bracketing minimiser (Chandrupatla's method) to `xtol`."""
+    from scipy.optimize.elementwise import find_minimum  # SciPy ≥ 1.15
+
+    k = _interior_minima(values)
+    if k.size == 0:
+        return np.empty(0), np.empty(0)
+    found = find_minimum(f, (grid[k - 1], grid[k], grid[k + 1]), tolerances={"xatol": xtol})
+    return np.asarray(found.x), np.asarray(found.f_x)
+
+
+def _worst_near(curve: _Curve, grid: np.ndarray, values: np.ndarray, b: float, half: float, xtol: float):
+    """(length, residual) of the largest residual within [b - half, b + half] ∩ the grid's span:
+    the grid's maxima there refined, the window's ends and samples as candidates."""
+    near = (grid >= b - half) & (grid <= b + half)
+    ends = np.array([max(grid[0], b - half), min(grid[-1], b + half)])
+    peaks, tops = _refined_minima(lambda x: -curve(x), grid[near], -values[near], xtol)
+    x = np.concatenate([peaks, grid[near], ends])
+    f = np.concatenate([-tops, values[near], curve(ends)])
+    k = int(f.argmax())
+    return float(x[k]), float(f[k])
+
+
+def _pick(curve, perturbed, grid, values, b: float, residual: float, period: float, xtol: float) -> BrakingPick:
+    """A :class:`BrakingPick` at the refined minimum (b, residual)."""
+    baseline_b, baseline = _worst_near(curve, grid, values, b, 0.5 * period, xtol)
+    softer, stiffer = (float(c([b])[0]) for c in perturbed)
+    return BrakingPick(braking_time=b, mode_multiple=b / period, residual=residual, baseline_braking_time=baseline_b,
+                       baseline_residual=baseline, softer_residual=softer, stiffer_residual=stiffer)
+
+
+def _study_case(stiffness_scale: float, damping: float, error: float, longest: float, xtol: float) -> StiffnessCase:
+    """One beam of the study (see :func:`stiffness_study`)."""
+    sde_damping = damping * math.sqrt(stiffness_scale)
+    beam = perturbed_scenario(planar(damping=sde_damping), stiffness_scale)
+    modes = natural_modes(linearize(PartitionedSystem(beam.model, beam.drives), beam.t_stop))
+    period = float(modes.periods_s[0])
+    lo = 0.5 * period
+    curve = _Curve(beam, lo, longest)
+    perturbed = [_Curve(perturbed_scenario(beam, 1.0 + sign * error), lo, longest) for sign in (-1.0, 1.0)]
+    grid = _grid(lo, longest, period / STUDY_PER_PERIOD)
+    values = curve(grid)
+    x, f = _refined_minima(curve, grid, values, xtol)
+    ends_x, ends_f = grid[[0, -1]], values[[0, -1]]
+    lowest = int(np.append(f, ends_f).argmin())
+    b, r = float(np.append(x, ends_x)[lowest]), float(np.append(f, ends_f)[lowest])
+    best = _pick(curve, perturbed, grid, values, b, r, period, xtol)
+    tuned = best
+    if x.size:
+        rough = np.array([values[np.abs(grid - xj) <= 0.5 * period].max() for xj in x]) / f
+        j = int(rough.argmax())
+        tuned = _pick(curve, perturbed, grid, values, float(x[j]), float(f[j]), period, xtol)
+    every = [curve, *perturbed]
+    return StiffnessCase(
+        stiffness_scale=float(stiffness_scale), damping=float(damping), sde_damping=sde_damping, period=period,
+        damping_ratio=float(modes.damping_ratios[0]), lowest=best, at_bound=b >= longest, tuned=tuned,
+        two_stage_cases=sum(c.two_stage_cases for c in every), n_simulations=sum(c.count for c in every))
+
+
+def _sequence(name: str, values, expected: str, valid) -> np.ndarray:
+    """`values` as a non-empty 1-D float array of finite values passing `valid`, else ModelError."""
+    try:
+        v = np.atleast_1d(np.asarray(values, dtype=float))
+    except (TypeError, ValueError):
+        v = None
+    if v is None or v.ndim != 1 or v.size == 0 or not np.isfinite(v).all() or not valid(v).all():
+        raise ModelError(f"`{name}` must be a non-empty 1-D sequence of finite values {expected}, got {values!r}")
+    return v
+
+
+def stiffness_study(scales=STUDY_SCALES, dampings=STUDY_DAMPINGS, *, error_pct: float = 5.0, longest: float = 2.0,
+                    xtol: float = 1e-5) -> StiffnessStudy:
+    """Best braking per beam stiffness: how much tuning gains and how much a stiffness error costs.
+
+    Over the planar scenario (DESIGN §3) with every SDE stiffness × s and damping c·√s (the
+    same damping ratios as the paper's beam with c; see the module notes), per (s, c): T₁,
+    the lowest-residual braking length in [T₁/2, `longest`] and the local minimum with the
+    largest reduction factor (a grid of :data:`STUDY_PER_PERIOD` points per period, every
+    local minimum refined); for each the worst residual within ± T₁/2 of it (the reduction
+    factor's baseline) and the residual there of the beams with stiffness (1 ± e)·s
+    (:class:`StiffnessCase`).
+
+    Args:
+      scales: (S,) stiffness scales > 0.  dampings: (D,) the paper's c, N·m·s/rad, ≥ 0.
+      error_pct: e·100 in (0, 50).  longest: s, longest braking, in (0, 2] (2·T_eq).
+      xtol: s, tolerance of the refined lengths.
+    Raises:
+      ModelError: bad input.
+    """
+    start = time.perf_counter()
+    error = _check_percent("error_pct", error_pct) / 100.0
+    scales = _sequence("scales", scales, "> 0", lambda v: v > 0)
+    dampings = _sequence("dampings", dampings, "≥ 0", lambda v: v >= 0)
+    if not (_is_number(longest) and 0.0 < longest <= 2.0):
+        raise ModelError(f"`longest` must be in (0, 2] s (0 < Δt_b ≤ 2·T_eq), got {longest!r}")
+    if not (_is_number(xtol) and xtol > 0):
+        raise ModelError(f"`xtol` must be a finite number > 0, got {xtol!r}")
+    cases = tuple(_study_case(float(s), float(c), error, float(longest), xtol) for c in dampings for s in scales)
+    return StiffnessStudy(cases=cases, error_pct=error * 100.0, longest=float(longest),
+                          n_simulations=sum(case.n_simulations for case in cases), wall_time_s=time.perf_counter() - start)
