@@ -57,7 +57,7 @@ def band(nominal):
 
 def test_robust_worst_case_not_above_nominal(band, nominal):
     assert band.nominal_braking_time == nominal.braking_time
-    assert band.bounds[0] <= band.braking_time <= band.bounds[1]
+    assert band.bounds[0] <= band.braking_time <= band.bounds[1] and not band.at_bound
     assert band.worst_residual <= band.nominal_worst_residual  # the nominal length is a candidate
     assert band.improvement >= 1.0
     assert band.worst_residual == band.residuals.max() and band.nominal_worst_residual == band.nominal_residuals.max()
@@ -179,7 +179,11 @@ def test_stiffness_study_columns_consistent(tiny_study):
         assert case.period == pytest.approx(0.0794448 / np.sqrt(case.stiffness_scale), rel=1e-3)
         for pick in (case.lowest, case.tuned):
             assert pick.mode_multiple == pytest.approx(pick.braking_time / case.period)
-            assert abs(pick.baseline_braking_time - pick.braking_time) <= 0.5 * case.period + 1e-12
+            b, half, baseline = pick.braking_time, 0.5 * case.period, pick.baseline_braking_time
+            if b + half <= tiny_study.longest:  # the half period after b, else the one before
+                assert b <= baseline <= b + half
+            else:
+                assert b - half <= baseline <= b
             assert pick.reduction_factor == pick.baseline_residual / pick.residual >= 1.0
             assert pick.sensitivity == max(pick.softer_residual, pick.stiffer_residual) / pick.residual
             assert pick.kept_reduction_factor == pytest.approx(pick.reduction_factor / pick.sensitivity)
@@ -225,7 +229,7 @@ def test_optimize_robust_json(capsys):
         assert key in out  # DESIGN §4 keys unchanged
     robust = out["robust"]
     assert set(robust) == {
-        "stiffness_pct", "damping_range", "stiffness_scales", "dampings", "bounds_s", "braking_time",
+        "stiffness_pct", "damping_range", "stiffness_scales", "dampings", "bounds_s", "at_bound", "braking_time",
         "worst_residual_tip_range_mm", "mean_residual_tip_range_mm", "worst_case", "nominal_braking_time",
         "nominal_residual_tip_range_mm", "nominal_worst_residual_tip_range_mm", "nominal_mean_residual_tip_range_mm",
         "degradation_factor", "improvement_factor", "n_simulations", "wall_time_s"}
@@ -275,3 +279,15 @@ def test_stiffness_study_cli_files(tmp_path, capsys):
     values = dict(zip(header[0].split(","), header[1].split(",")))
     assert float(values["tuned_reduction_factor"]) == pytest.approx(out["cases"][0]["tuned_reduction_factor"], rel=1e-9)
     assert (tmp_path / "out" / "stiffness_study.png").stat().st_size > 10_000
+
+
+def test_optimize_robust_text(capsys):
+    from rfemb.cli import main
+
+    assert main(["optimize", "planar", "--range", "0.47", "0.485", "--robust", "2"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[1].startswith("optimum   Δt_b = ")  # the nominal lines first, unchanged
+    robust = next(line for line in lines if line.startswith("robust    stiffness ±2 % (5 × 1 models"))
+    assert "searched [0.4700, 0.4850] s" in robust and "worst" in robust and "mean" in robust
+    assert any(line.startswith("nominal optimum in the band: worst") for line in lines)
+    assert lines[-1].startswith("robust search: ")

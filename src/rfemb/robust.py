@@ -31,9 +31,14 @@ the paper's c (the SDE damping is stiffness-proportional, C = (c/k) K, so ζ_i =
 and ω_i ∝ √s): what changes is only the beam's elasticity. Per beam: T₁ and two braking
 lengths, the lowest-residual one in [T₁/2, 2 s] and the tuned one (the local minimum with the
 largest reduction factor), every local minimum of the sampled curve refined. The reduction
-factor of a length is the worst residual within ± T₁/2 of it over its own: what an untuned
-braking of about the same duration may leave, so it measures the gain of tuning itself, not
-of braking gently. For both lengths: the residual there when the true stiffness is ±e off.
+factor of a length b is the worst residual of the brakings up to half a period longer,
+[b, b + T₁/2] (the next maximum, near (n + ½)·T₁), over b's own: like the paper's 0.509 s
+against 0.469 s, a tuned length against a slightly longer untuned one. The comparison is with
+equal or gentler decelerations, so tuning is not credited with what braking more gently gives
+anyway, nor with the larger residual of a shorter, harsher stop (a window reaching back to
+(n - ½)·T₁ would be, most at n = 1, where it reaches T₁/2). A length within T₁/2 of the
+longest allowed is compared with the half period before it instead. For both lengths: the
+residual there when the true stiffness is ±e off.
 
 Soft beams deflect more than the default modal integrator accepts (0.01 rad; the 0.1×
 beam's static deflection alone is 0.009 rad). Where it refuses, the residual is computed by
@@ -236,7 +241,7 @@ class RobustResult:
         scenario's c, without a range).
       residuals: (S, D) the band's residuals at braking_time; nominal_residuals: (S, D) at
         nominal_braking_time.
-      bounds: (lo, hi) searched.  n_simulations: simulated cases (probes, sweeps, refinement,
+      bounds: (lo, hi) searched.  xtol: s, the search's tolerance.  n_simulations: simulated cases (probes, sweeps, refinement,
         and the nominal optimisation unless it was given).  wall_time_s: all of it.
     """
 
@@ -255,8 +260,14 @@ class RobustResult:
     residuals: np.ndarray
     nominal_residuals: np.ndarray
     bounds: tuple[float, float]
+    xtol: float
     n_simulations: int
     wall_time_s: float
+
+    @property
+    def at_bound(self) -> bool:
+        """The robust length is an end of the searched interval (a wider one may do better)."""
+        return min(self.braking_time - self.bounds[0], self.bounds[1] - self.braking_time) <= self.xtol
 
     @property
     def degradation(self) -> float:
@@ -345,7 +356,7 @@ def robust_braking(scenario: Scenario, stiffness_pct: float, *, damping_range=No
         nominal_residual=nominal.tip_range, nominal_worst_residual=float(at_nominal.max()),
         nominal_mean_residual=float((weights * at_nominal).sum()), stiffness_pct=fraction * 100.0,
         damping_range=None if damping_range is None else (band[0], band[-1]), stiffness_scales=scales,
-        dampings=dampings, residuals=at_best, nominal_residuals=at_nominal, bounds=(lo, hi),
+        dampings=dampings, residuals=at_best, nominal_residuals=at_nominal, bounds=(lo, hi), xtol=float(xtol),
         n_simulations=own_nominal * nominal.n_simulations + sum(curve.count for curve in curves),
         wall_time_s=time.perf_counter() - start)
 
@@ -362,7 +373,8 @@ class BrakingPick:
     Attributes:
       braking_time: a refined local minimum (or an end) of the residual.  mode_multiple:
         braking_time / T₁.  residual: the tip range there.
-      baseline_braking_time, baseline_residual: the worst residual within ± T₁/2 of it.
+      baseline_braking_time, baseline_residual: the worst residual over [b, b + T₁/2] (over
+        [b - T₁/2, b] when b + T₁/2 exceeds the longest allowed length).
       softer_residual, stiffer_residual: the tip range at braking_time of the beam whose true
         stiffness is (1 - e)·s, (1 + e)·s.
     """
@@ -377,7 +389,7 @@ class BrakingPick:
 
     @property
     def reduction_factor(self) -> float:
-        """Worst residual within ± T₁/2 / this one's: the gain of tuning the length."""
+        """Baseline residual / this one's: the gain of tuning the length."""
         return self.baseline_residual / self.residual
 
     @property
@@ -455,11 +467,16 @@ def _refined_minima(f, grid: np.ndarray, values: np.ndarray, xtol: float):
     return np.asarray(found.x), np.asarray(found.f_x)
 
 
-def _worst_near(curve: _Curve, grid: np.ndarray, values: np.ndarray, b: float, half: float, xtol: float):
-    """(length, residual) of the largest residual within [b - half, b + half] ∩ the grid's span:
-    the grid's maxima there refined, the window's ends and samples as candidates."""
-    near = (grid >= b - half) & (grid <= b + half)
-    ends = np.array([max(grid[0], b - half), min(grid[-1], b + half)])
+def _baseline_window(b: float, half: float, lo: float, hi: float) -> tuple[float, float]:
+    """[b, b + half], or [b - half, b] when that leaves [lo, hi] (see :class:`BrakingPick`)."""
+    return (b, b + half) if b + half <= hi else (max(lo, b - half), b)
+
+
+def _worst_in(curve: _Curve, grid: np.ndarray, values: np.ndarray, window: tuple[float, float], xtol: float):
+    """(length, residual) of the largest residual in `window`: the grid's maxima there
+    refined, the window's ends and the samples in it as candidates."""
+    near = (grid >= window[0]) & (grid <= window[1])
+    ends = np.array(window)
     peaks, tops = _refined_minima(lambda x: -curve(x), grid[near], -values[near], xtol)
     x = np.concatenate([peaks, grid[near], ends])
     f = np.concatenate([-tops, values[near], curve(ends)])
@@ -469,7 +486,8 @@ def _worst_near(curve: _Curve, grid: np.ndarray, values: np.ndarray, b: float, h
 
 def _pick(curve, perturbed, grid, values, b: float, residual: float, period: float, xtol: float) -> BrakingPick:
     """A :class:`BrakingPick` at the refined minimum (b, residual)."""
-    baseline_b, baseline = _worst_near(curve, grid, values, b, 0.5 * period, xtol)
+    window = _baseline_window(b, 0.5 * period, grid[0], grid[-1])
+    baseline_b, baseline = _worst_in(curve, grid, values, window, xtol)
     softer, stiffer = (float(c([b])[0]) for c in perturbed)
     return BrakingPick(braking_time=b, mode_multiple=b / period, residual=residual, baseline_braking_time=baseline_b,
                        baseline_residual=baseline, softer_residual=softer, stiffer_residual=stiffer)
@@ -493,7 +511,8 @@ def _study_case(stiffness_scale: float, damping: float, error: float, longest: f
     best = _pick(curve, perturbed, grid, values, b, r, period, xtol)
     tuned = best
     if x.size:
-        rough = np.array([values[np.abs(grid - xj) <= 0.5 * period].max() for xj in x]) / f
+        windows = [_baseline_window(xj, 0.5 * period, grid[0], grid[-1]) for xj in x]
+        rough = np.array([values[(grid >= a) & (grid <= z)].max(initial=0.0) for a, z in windows]) / f
         j = int(rough.argmax())
         tuned = _pick(curve, perturbed, grid, values, float(x[j]), float(f[j]), period, xtol)
     every = [curve, *perturbed]
@@ -522,8 +541,8 @@ def stiffness_study(scales=STUDY_SCALES, dampings=STUDY_DAMPINGS, *, error_pct: 
     same damping ratios as the paper's beam with c; see the module notes), per (s, c): T₁,
     the lowest-residual braking length in [T₁/2, `longest`] and the local minimum with the
     largest reduction factor (a grid of :data:`STUDY_PER_PERIOD` points per period, every
-    local minimum refined); for each the worst residual within ± T₁/2 of it (the reduction
-    factor's baseline) and the residual there of the beams with stiffness (1 ± e)·s
+    local minimum refined); for each the worst residual of the brakings up to T₁/2 longer (the
+    reduction factor's baseline) and the residual there of the beams with stiffness (1 ± e)·s
     (:class:`StiffnessCase`).
 
     Args:

@@ -86,6 +86,7 @@ def _robust_summary(r: RobustResult) -> dict:
     return {
         "stiffness_pct": r.stiffness_pct, "damping_range": None if r.damping_range is None else list(r.damping_range),
         "stiffness_scales": r.stiffness_scales.tolist(), "dampings": r.dampings.tolist(), "bounds_s": list(r.bounds),
+        "at_bound": r.at_bound,
         "braking_time": r.braking_time, "worst_residual_tip_range_mm": r.worst_residual * 1e3,
         "mean_residual_tip_range_mm": r.mean_residual * 1e3,
         "worst_case": {"stiffness_scale": r.worst_case[0], "damping": r.worst_case[1]},
@@ -106,6 +107,8 @@ def _print_robust(r: RobustResult) -> None:
     print(f"nominal optimum in the band: worst {r.nominal_worst_residual * 1e3:.4g} mm, mean "
           f"{r.nominal_mean_residual * 1e3:.4g} mm ({r.degradation:.3g}× its nominal {r.nominal_residual * 1e3:.4g} mm); "
           f"the robust length's worst case is {r.improvement:.3g}× lower")
+    if r.at_bound:
+        print("the robust length is an end of the searched interval; a wider --range may do better")
     print(f"robust search: {r.n_simulations} simulations in {r.wall_time_s:.2f} s")
 
 

@@ -3,7 +3,7 @@
 Runs :func:`rfemb.robust.stiffness_study` and prints one row per beam (stiffness scale s,
 damping line c): T₁ and, for the lowest-residual braking length and for the tuned one (the
 local minimum with the largest reduction factor), the length and its multiple of T₁, the
-residual, the reduction factor against the worst residual within ± T₁/2 and the factor a ±e
+residual, the reduction factor against the worst residual up to T₁/2 longer and the factor a ±e
 stiffness error loses. `--out DIR` writes `stiffness_study.csv` (every column of
 :func:`row`, `#` metadata lines first) and `stiffness_study.png` (needs matplotlib).
 """
@@ -92,7 +92,8 @@ def write_csv(path: Path, study: StiffnessStudy) -> None:
 def plot_study(path: Path, study: StiffnessStudy) -> None:
     """Against s, one colour per damping line: the reduction factor of the tuned length (solid),
     what a ±e stiffness error leaves of it (dashed) and that of the lowest-residual length
-    (open squares); the residuals at both; the braking lengths, with n of each lowest one."""
+    (open squares); the residuals at both; both braking lengths (n labelled for the lowest)
+    with T₁ for reference."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
     from matplotlib.lines import Line2D
@@ -115,23 +116,25 @@ def plot_study(path: Path, study: StiffnessStudy) -> None:
         gain.loglog(s, [case.lowest.reduction_factor for case in cases], color=colour, **styles["lowest"])
         level.loglog(s, [case.tuned.residual * 1e3 for case in cases], color=colour, **styles["tuned"])
         level.loglog(s, [case.lowest.residual * 1e3 for case in cases], color=colour, **styles["lowest"])
+        length.loglog(s, [case.tuned.braking_time for case in cases], color=colour, **styles["tuned"])
         length.loglog(s, [case.lowest.braking_time for case in cases], color=colour, **styles["lowest"])
         for case in cases:
             length.annotate(f"{case.lowest.mode_multiple:.0f}", (case.stiffness_scale, case.lowest.braking_time),
                             textcoords="offset points", xytext=(6, -3), fontsize=7, color=colour)
     first = sorted({(case.stiffness_scale, case.period) for case in study.cases})
-    length.loglog(*zip(*first), color="0.3", **styles["tuned"])
+    length.loglog(*zip(*first), color="0.6", lw=4, alpha=0.5, zorder=0)
     gain.axhline(1.0, color="0.6", lw=0.8)
     keys = [Line2D([], [], color="0.3", label="tuned: the minimum with the largest factor", **styles["tuned"]),
             Line2D([], [], color="0.3", label=f"tuned length, true stiffness ±{study.error_pct:g} % off", **styles["kept"]),
             Line2D([], [], color="0.3", label=f"lowest residual in [T₁/2, {study.longest:g}] s (n·T₁ labelled)",
-                   **styles["lowest"])]
+                   **styles["lowest"]),
+            Line2D([], [], color="0.6", lw=4, alpha=0.5, label="T₁ (braking lengths)")]
     fig.legend(handles=colours + keys, fontsize=8, ncol=2, loc="outside lower center")
-    gain.set_ylabel("reduction factor\n(worst within ±T₁/2) / minimum")
+    gain.set_ylabel("reduction factor\n(worst up to T₁/2 longer) / minimum")
     gain.set_title("Planar beam, SDE stiffness × s: what tuning Δt_b gains, and keeps with a stiffness error",
                    fontsize=10)
     level.set_ylabel("residual tip range (mm)")
-    length.set_ylabel("braking length Δt_b (s)\n(tuned: 1·T₁)")
+    length.set_ylabel("braking length Δt_b (s)")
     length.set_xlabel("stiffness scale s (× 1.5865e4 N·m/rad)")
     for ax in (gain, level, length):
         ax.xaxis.set_major_formatter(plain)
@@ -141,7 +144,7 @@ def plot_study(path: Path, study: StiffnessStudy) -> None:
 
 
 def _print_table(study: StiffnessStudy) -> None:
-    print(f"planar beam, stiffness × s, damping c·√s; factor = worst within ±T₁/2 / minimum; "
+    print(f"planar beam, stiffness × s, damping c·√s; factor = worst up to T₁/2 longer / minimum; "
           f"lost/kept: true stiffness ±{study.error_pct:g} % off")
     print(f"{'':17}{'lowest residual in [T₁/2, ' + f'{study.longest:g}' + '] s':<37}{'tuned (largest factor)'}")
     print(f"{'s':>5} {'c':>4} {'T1 ms':>6} " + f"{'Δt_b s':>8} {'n':>5} {'mm':>8} {'factor':>6} {'lost':>5}  " * 2 + "kept")
