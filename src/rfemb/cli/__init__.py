@@ -12,12 +12,12 @@ import warnings
 
 from .. import __version__
 from ..errors import ModelError, SimulationError
-from . import export, figures, modes, optimize, robustness, simulate, study, sweep
+from . import export, figures, modes, optimize, robustness, simulate, stops, study, sweep
 from ._common import InputError, Parser
 
 __all__ = ["main"]
 
-SUBCOMMANDS = (simulate, modes, sweep, optimize, figures, export, study, robustness)
+SUBCOMMANDS = (simulate, modes, sweep, optimize, figures, export, study, robustness, stops)
 """Modules with ``register(subparsers)``; each sets ``run(args) -> int`` as default."""
 
 
