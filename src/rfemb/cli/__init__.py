@@ -12,12 +12,12 @@ import warnings
 
 from .. import __version__
 from ..errors import ModelError, SimulationError
-from . import export, figures, modes, optimize, robustness, simulate, stops, study, sweep
+from . import check, export, figures, modes, optimize, robustness, simulate, stops, study, sweep
 from ._common import InputError, Parser
 
 __all__ = ["main"]
 
-SUBCOMMANDS = (simulate, modes, sweep, optimize, figures, export, study, robustness, stops)
+SUBCOMMANDS = (simulate, modes, sweep, optimize, figures, export, check, study, robustness, stops)
 """Modules with ``register(subparsers)``; each sets ``run(args) -> int`` as default."""
 
 
@@ -43,14 +43,14 @@ def main(argv=None) -> int:
     except (InputError, ModelError) as err:
         print(f"rfemb: error: {err}", file=sys.stderr)
         return 2
+    except BrokenPipeError:  # stdout closed early (piped into `head`): stop quietly
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 1
     except OSError as err:  # an output path that cannot be written
         print(f"rfemb: error: {err.strerror or err}: {err.filename or ''}".rstrip(": "), file=sys.stderr)
         return 2
     except SimulationError as err:
         print(f"rfemb: simulation failed: {err}", file=sys.stderr)
-        return 1
-    except BrokenPipeError:  # stdout closed early (piped into `head`): stop quietly
-        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 1
 
 
