@@ -281,13 +281,9 @@ def _assert_drives_equal(drives, table, t, piece):
     return q, qd, qdd
 
 
-def test_drive_table_layout_and_unsupported_drive():
-    drives = _drives_under_test()
-    table = drive_table(drives)
-    assert table.shape == (len(drives), 4) and table.dtype == np.float64
-    np.testing.assert_array_equal(table[3], [-1.3, 0.0, 0.4, 0.1])  # [speed, t_brake, duration, start]
-    np.testing.assert_array_equal(table[5], [0.0, 0.0, 1.0, 0.7])  # Locked: speed 0 at `value`
-    assert drive_table([]).shape == (0, 4)
+def test_empty_drive_table_and_unsupported_drive():
+    """The layout itself is tested in test_drives.py (every drive a piecewise polynomial)."""
+    assert drive_table([]).shape == (0, 1, 2)
     with pytest.raises(ModalUnsupported, match="Prescribed"):
         drive_table([Locked(0.0), Prescribed(lambda t: (t, 1.0, 0.0))])
 
