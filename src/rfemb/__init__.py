@@ -22,6 +22,7 @@ from .beams import beam_from_physics as beam_from_physics
 from .drives import AbstractDrive as AbstractDrive
 from .drives import Braking as Braking
 from .drives import Locked as Locked
+from .drives import Piecewise as Piecewise
 from .drives import Prescribed as Prescribed
 from .drives import braking_profile as braking_profile
 from .dynamics import inverse_dynamics as inverse_dynamics
@@ -33,6 +34,7 @@ from .errors import SimulationError as SimulationError
 from .kinematics import frame_position as frame_position
 from .kinematics import kinematics as kinematics
 from .metrics import residual_vibration as residual_vibration
+from .modelfile import load_scenario as load_scenario
 from .model import JointKind as JointKind
 from .model import Model as Model
 from .model import TreeBuilder as TreeBuilder
