@@ -141,6 +141,11 @@ def test_robust_input_errors(kwargs, fragment):
         robust_braking(planar(), args.pop("stiffness_pct"), **args)
 
 
+def test_robust_bounds_must_hold_the_given_nominal(nominal):
+    with pytest.raises(rfemb.ModelError, match="hold the nominal optimum"):
+        robust_braking(planar(damping=1.0), 10.0, nominal=nominal, bounds=(0.5, 0.6))
+
+
 def test_perturbed_scenario_errors_and_result():
     sc = planar(damping=1.0)
     with pytest.raises(rfemb.ModelError, match="stiffness_scale"):

@@ -295,7 +295,11 @@ def _damping_band(damping_range, samples: int) -> tuple:
 def _search_interval(nominal: BrakingOptimum, bounds) -> tuple[float, float]:
     """`bounds`, else one period on each side of the nominal optimum (the minima n - 1, n, n + 1)."""
     if bounds is not None:
-        return float(bounds[0]), float(bounds[1])
+        lo, hi = float(bounds[0]), float(bounds[1])
+        if not 0.0 < lo <= nominal.braking_time <= hi:
+            raise ModelError(f"`bounds` must satisfy 0 < A ≤ B and hold the nominal optimum "
+                             f"{nominal.braking_time:.6g} s, got {lo:g} {hi:g}")
+        return lo, hi
     lo_limit, hi_limit = nominal.bounds
     b, period = nominal.braking_time, nominal.period
     return max(lo_limit, b - period, 0.5 * period), min(hi_limit, b + period)
