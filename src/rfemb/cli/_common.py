@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import math
+import os
 import tomllib
 from pathlib import Path
 
@@ -12,18 +13,9 @@ from ..modelfile import load_scenario, shipped_models
 from ..results import atomic_path
 from ..scenarios import Scenario
 
-__all__ = [
-    "InputError",
-    "Parser",
-    "add_model_arguments",
-    "atomic_write",
-    "check_output",
-    "finite",
-    "model_overrides",
-    "positive_int",
-    "require_braking",
-    "scenario_of",
-]
+__all__ = ["InputError", "Parser", "add_model_arguments", "atomic_write", "check_output", "finite", "model_overrides",
+           "output_directory", "plot_formats", "positive_int", "require_braking", "scenario_of"]
+
 
 class InputError(Exception):
     """Bad command-line input; the message is printed as one line."""
@@ -119,3 +111,26 @@ def require_braking(scenario: Scenario, command: str) -> None:
     if scenario.braking_time is None:
         raise InputError(f"{command} needs a model with a [braking] table and drives of type \"braking\"; "
                          f"{scenario.source} has none")
+
+
+def output_directory(path: Path) -> Path:
+    """`path` as an existing, writable directory (created if missing); InputError otherwise."""
+    if path.exists() and not path.is_dir():
+        raise InputError(f"--out: {str(path)!r} exists and is not a directory")
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        raise InputError(f"--out: cannot create directory {str(path)!r}: {err.strerror or err}") from None
+    if not os.access(path, os.W_OK | os.X_OK):
+        raise InputError(f"--out: directory {str(path)!r} is not writable")
+    return path
+
+
+def plot_formats() -> set:
+    """File formats the Agg canvas writes; InputError if matplotlib is missing."""
+    try:
+        from matplotlib.backends.backend_agg import FigureCanvasAgg
+        from matplotlib.figure import Figure
+    except ImportError:
+        raise InputError("--plot needs matplotlib: pip install 'rfemb[plot]'") from None
+    return set(FigureCanvasAgg(Figure()).get_supported_filetypes())

@@ -14,7 +14,7 @@ import sys
 import time
 from pathlib import Path
 
-from ._common import InputError
+from ._common import InputError, output_directory
 
 __all__ = ["register", "run"]
 
@@ -36,19 +36,6 @@ def register(sub) -> None:
     p.set_defaults(run=run)
 
 
-def _directory(path: Path) -> Path:
-    """`path` as an existing, writable directory (created if missing); InputError otherwise."""
-    if path.exists() and not path.is_dir():
-        raise InputError(f"--out: {str(path)!r} exists and is not a directory")
-    try:
-        path.mkdir(parents=True, exist_ok=True)
-    except OSError as err:
-        raise InputError(f"--out: cannot create directory {str(path)!r}: {err.strerror or err}") from None
-    if not os.access(path, os.W_OK | os.X_OK):
-        raise InputError(f"--out: directory {str(path)!r} is not writable")
-    return path
-
-
 def _report_path(path: Path | None) -> Path | None:
     if path is None:
         return None
@@ -68,7 +55,7 @@ def run(args) -> int:
     if importlib.util.find_spec("matplotlib") is None:
         raise InputError("figures needs matplotlib: pip install 'rfemb[plot]'")
     report = _report_path(args.report)
-    out = _directory(args.out)
+    out = output_directory(args.out)
     from ..figures import make_figures
 
     tty = sys.stderr.isatty()

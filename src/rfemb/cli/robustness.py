@@ -12,12 +12,11 @@ from __future__ import annotations
 
 import importlib.util
 import json
-import os
 from pathlib import Path
 
 from .. import __version__
 from ..robust import STUDY_DAMPINGS, STUDY_SCALES, BrakingPick, StiffnessCase, StiffnessStudy, stiffness_study
-from ._common import InputError, atomic_write, finite
+from ._common import InputError, atomic_write, finite, output_directory
 
 CSV_NAME, PNG_NAME = "stiffness_study.csv", "stiffness_study.png"
 
@@ -36,19 +35,6 @@ def register(sub) -> None:
     p.add_argument("--out", type=Path, metavar="DIR", help=f"write {CSV_NAME} and {PNG_NAME} there (created if missing)")
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     p.set_defaults(run=run)
-
-
-def _directory(path: Path) -> Path:
-    """`path` as an existing, writable directory (created if missing); InputError otherwise."""
-    if path.exists() and not path.is_dir():
-        raise InputError(f"--out: {str(path)!r} exists and is not a directory")
-    try:
-        path.mkdir(parents=True, exist_ok=True)
-    except OSError as err:
-        raise InputError(f"--out: cannot create directory {str(path)!r}: {err.strerror or err}") from None
-    if not os.access(path, os.W_OK | os.X_OK):
-        raise InputError(f"--out: directory {str(path)!r} is not writable")
-    return path
 
 
 def _pick_columns(prefix: str, pick: BrakingPick) -> dict:
@@ -175,7 +161,7 @@ def run(args) -> int:
     if args.out is not None:
         if importlib.util.find_spec("matplotlib") is None:
             raise InputError(f"--out writes {PNG_NAME}, which needs matplotlib: pip install 'rfemb[plot]'")
-        out = _directory(args.out)
+        out = output_directory(args.out)
     study = stiffness_study(args.scales, args.dampings, error_pct=args.error, longest=args.longest)
     files = []
     if out is not None:

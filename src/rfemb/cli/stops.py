@@ -23,8 +23,7 @@ from .. import __version__
 from ..modelfile import load_scenario, shipped_models
 from ..scenarios import Scenario
 from ..shaping import JERK_FRACTION, PROFILES, STIFFNESS_ERROR, StopComparison, compare_stops
-from ._common import InputError, atomic_write, finite, model_overrides, require_braking
-from .figures import _directory
+from ._common import InputError, atomic_write, finite, model_overrides, output_directory, require_braking
 
 CSV_NAME, CURVES_NAME, PNG_NAME = "shaping.csv", "shaping_curves.csv", "shaping.png"
 
@@ -175,7 +174,7 @@ def run(args) -> int:
     if args.out is not None:
         if importlib.util.find_spec("matplotlib") is None:
             raise InputError(f"--out writes {PNG_NAME}, which needs matplotlib: pip install 'rfemb[plot]'")
-        out = _directory(args.out)
+        out = output_directory(args.out)
     scenario = load_scenario(args.scenario, model_overrides(args))
     require_braking(scenario, "compare-stops")
     comparison = compare_stops(scenario, times, profiles=PROFILES, jerk_fraction=args.jerk_fraction,

@@ -13,8 +13,7 @@ import time
 from pathlib import Path
 
 from .. import parameter_study as ps
-from ._common import InputError, check_output, positive_int
-from .sweep import _matplotlib_formats
+from ._common import InputError, check_output, plot_formats, positive_int
 
 PROGRESS_EVERY = 0.2
 """s between updates of the progress line on a terminal."""
@@ -69,7 +68,7 @@ def _check_outputs(args) -> None:
     check_output("--plot", args.plot)
     if args.out.exists() and not (args.resume or args.overwrite):
         raise InputError(f"--out {str(args.out)!r} exists; pass --resume to complete it or --overwrite to start again")
-    if args.plot is not None and (args.plot.suffix[1:].lower() or "png") not in _matplotlib_formats():
+    if args.plot is not None and (args.plot.suffix[1:].lower() or "png") not in plot_formats():
         raise InputError(f"--plot: unknown image format {args.plot.suffix!r}; use .png, .pdf or .svg")
 
 

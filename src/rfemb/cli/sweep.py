@@ -26,7 +26,7 @@ from ..partitioned import PartitionedSystem
 from ..scenarios import Scenario
 from ..sweep import SweepResult, braking_sweep
 from ._common import (InputError, add_model_arguments, atomic_write, check_output, finite, model_overrides,
-                      positive_int, require_braking)
+                      plot_formats, positive_int, require_braking)
 
 CHUNK = 20
 """Cases per chunk: the unit of parallel work and of CSV output."""
@@ -157,16 +157,6 @@ def local_minima(values: np.ndarray) -> np.ndarray:
     return inner
 
 
-def _matplotlib_formats() -> set:
-    """File formats the Agg canvas writes; InputError if matplotlib is missing."""
-    try:
-        from matplotlib.backends.backend_agg import FigureCanvasAgg
-        from matplotlib.figure import Figure
-    except ImportError:
-        raise InputError("--plot needs matplotlib: pip install 'rfemb[plot]'") from None
-    return set(FigureCanvasAgg(Figure()).get_supported_filetypes())
-
-
 def plot_sweep(path: Path, braking_times, tip_range_mm, period: float, title: str) -> None:
     """Residual tip range (log scale) against Δt_b, n·T₁ marked, local minima labelled.
 
@@ -223,7 +213,7 @@ def run(args) -> int:
                             longest=2.0 * scenario.equivalent_time)
     check_output("--out", args.out)
     check_output("--plot", args.plot)
-    if args.plot is not None and (args.plot.suffix[1:].lower() or "png") not in _matplotlib_formats():
+    if args.plot is not None and (args.plot.suffix[1:].lower() or "png") not in plot_formats():
         raise InputError(f"--plot: unknown image format {args.plot.suffix!r}; use .png, .pdf or .svg")
     period = _first_period(scenario)
     joints = scenario.residual_joints
