@@ -29,6 +29,7 @@ from .dynamics import inverse_dynamics as inverse_dynamics
 from .dynamics import joint_loads as joint_loads
 from .dynamics import mass_matrix_and_bias as mass_matrix_and_bias
 from .dynamics import mechanical_energy as mechanical_energy
+from .errors import FallbackWarning as FallbackWarning
 from .errors import ModelError as ModelError
 from .errors import SimulationError as SimulationError
 from .kinematics import frame_position as frame_position

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["ModelError", "ModelFileError", "SimulationError"]
+__all__ = ["ModelError", "ModelFileError", "SimulationError", "FallbackWarning"]
 
 
 class ModelError(ValueError):
@@ -39,3 +39,8 @@ class SimulationError(RuntimeError):
             return np.array2string(v, precision=6, max_line_width=10**6, threshold=10**6)
 
         super().__init__(f"{message} at t = {self.t:.9g} s; q = {fmt(self.q)}, q' = {fmt(self.qd)}")
+
+
+class FallbackWarning(UserWarning):
+    """The requested integrator does not apply to this motion and SciPy's Radau runs
+    instead (the result says so in `fallback`); filter on this class to refuse or count it."""

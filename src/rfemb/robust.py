@@ -57,7 +57,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import minimize_scalar
 
-from .errors import ModelError
+from .errors import FallbackWarning, ModelError
 from .metrics import residual_vibration
 from .modes import linearize, natural_modes
 from .optimize import BrakingOptimum, optimize_braking
@@ -88,9 +88,6 @@ STUDY_SCALES = (0.1, 0.2, 0.5, 1.0, 2.0, 5.0, 10.0)
 STUDY_DAMPINGS = (0.5, 1.0, 5.0)
 """The paper's c (N·m·s/rad; it uses 1 and 5) of the study's damping lines, scaled by √s."""
 
-_FALLBACK_WARNING = r".*integrator not applicable"
-"""The warning :func:`rfemb.simulation.simulate` gives before leaving the modal integrator."""
-
 
 def _is_number(value) -> bool:
     return isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, bool) \
@@ -115,7 +112,9 @@ def perturbed_scenario(scenario: Scenario, stiffness_scale: float = 1.0, damping
     stiffness = np.where(sde, model.stiffness * stiffness_scale, model.stiffness)
     new_damping = None if damping is None else np.where(sde, damping, model.damping)
     changed = model.with_spring_dampers(stiffness=stiffness, damping=new_damping)
-    return dataclasses.replace(scenario, model=changed, damping=scenario.damping if damping is None else float(damping))
+    perturbation = {"stiffness_scale": float(stiffness_scale), "damping": None if damping is None else float(damping)}
+    return dataclasses.replace(scenario, model=changed, damping=scenario.damping if damping is None else float(damping),
+                               parameters=scenario.parameters | {"perturbation": perturbation})
 
 
 def stiffness_samples(fraction: float, cycles: float) -> np.ndarray:
@@ -153,10 +152,10 @@ def two_stage_residual(case: Scenario) -> float:
     z = motion.free_state([case.t_stop])[0]
     after = dict(t_start=case.t_stop, q_free0=z[:nf], qd_free0=z[nf:])
     with warnings.catch_warnings():
-        warnings.filterwarnings("error", message=_FALLBACK_WARNING, category=UserWarning)
+        warnings.filterwarnings("error", category=FallbackWarning)
         try:
             rest = simulate(case.model, case.drives, case.t_end, **after)
-        except UserWarning:
+        except FallbackWarning:
             rest = simulate(case.model, case.drives, case.t_end, method="modal-radau", max_step=RADAU_STEP, **after)
     return residual_vibration(rest, case.window, frame=case.tip_frame, vertical=case.vertical).tip_range
 
@@ -164,10 +163,10 @@ def two_stage_residual(case: Scenario) -> float:
 def _modal_applies(case: Scenario) -> bool:
     """Whether the default modal integrator accepts `case` (it warns before leaving it)."""
     with warnings.catch_warnings():
-        warnings.filterwarnings("error", message=_FALLBACK_WARNING, category=UserWarning)
+        warnings.filterwarnings("error", category=FallbackWarning)
         try:
             case.simulate()
-        except UserWarning:
+        except FallbackWarning:
             return False
     return True
 

@@ -42,7 +42,7 @@ from scipy.interpolate import PPoly
 from scipy.optimize import minimize_scalar
 
 from .drives import Braking, Piecewise
-from .errors import ModelError
+from .errors import FallbackWarning, ModelError
 from .metrics import residual_vibration
 from .modes import linearize, natural_modes
 from .optimize import optimize_braking
@@ -213,10 +213,10 @@ def residual(case: Scenario) -> float:
     1e-4 s), not SciPy's much slower Radau.
     """
     with warnings.catch_warnings():
-        warnings.filterwarnings("error", message=".*integrator not applicable", category=UserWarning)
+        warnings.filterwarnings("error", category=FallbackWarning)
         try:
             result = case.simulate()
-        except UserWarning:
+        except FallbackWarning:
             result = None
     if result is None:
         result = case.simulate(method="modal-radau")

@@ -28,7 +28,7 @@ import numpy as np
 from . import modal, radau
 from .compiled import kernel_model
 from .dynamics import joint_loads
-from .errors import ModelError, SimulationError
+from .errors import FallbackWarning, ModelError, SimulationError
 from .kinematics import frame_position
 from .model import Model
 from .modes import linearize
@@ -288,7 +288,7 @@ def simulate(model: Model, drives, t_end: float, *, t_start: float = 0.0, q_free
                                     method=method, rtol=None, atol=None, max_step=step, **common)
         except modal.ModalUnsupported as why:
             fallback = str(why)
-            warnings.warn(f"{method} integrator not applicable ({fallback}); using Radau", stacklevel=2)
+            warnings.warn(f"{method} integrator not applicable ({fallback}); using Radau", FallbackWarning, stacklevel=2)
             method, step = "Radau", (math.inf if max_step is None else max_step)
     dense, counts = _integrate_scipy(system, times, y0, method, rtol, atol, step)
     return SimulationResult(dense=dense, nfev=int(counts[0]), njev=int(counts[1]), nlu=int(counts[2]),
