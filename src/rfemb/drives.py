@@ -21,9 +21,11 @@ from dataclasses import dataclass, field
 from functools import cached_property
 
 import numpy as np
-from scipy.interpolate import CubicSpline, PPoly
 
 from .errors import ModelError
+
+if typing.TYPE_CHECKING:  # scipy.interpolate is imported when a Piecewise drive is made (0.4 s)
+    from scipy.interpolate import PPoly
 
 __all__ = ["AbstractDrive", "PolynomialDrive", "Locked", "Braking", "Piecewise", "Prescribed", "braking_profile",
            "evaluate_pieces", "CONTINUITY_RTOL"]
@@ -205,6 +207,8 @@ class Piecewise(PolynomialDrive):
     ppoly: PPoly
 
     def __post_init__(self):
+        from scipy.interpolate import PPoly
+
         if not isinstance(self.ppoly, PPoly):
             raise ModelError(f"Piecewise: expected a scipy.interpolate.PPoly, got {type(self.ppoly).__name__}")
         x = _finite_array("breaks", self.ppoly.x, 1)
@@ -220,6 +224,8 @@ class Piecewise(PolynomialDrive):
     @classmethod
     def polynomial(cls, breaks, coefficients) -> Piecewise:
         """From breakpoints (m + 1,) s and coefficients (order + 1, m), SciPy's convention."""
+        from scipy.interpolate import PPoly
+
         x = _finite_array("breaks", breaks, 1)
         c = _finite_array("coefficients", coefficients, 2)
         _check_pieces(x, c)
@@ -243,6 +249,8 @@ class Piecewise(PolynomialDrive):
         if speed_end != 0.0:
             raise ModelError(f"Piecewise.tabulated: `speed_end` must be 0 (the joint is held at its last sample "
                              f"from t = {t[-1]:g} s on), got {speed_end!r}")
+        from scipy.interpolate import CubicSpline
+
         return cls(CubicSpline(t, q, bc_type=((1, float(speed_start)), (1, 0.0))))
 
     @property
