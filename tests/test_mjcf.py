@@ -33,7 +33,7 @@ RTOL = 1e-10
 STATES = 20
 
 # 1e-9 kg stand-ins on bodies at ≲ 3 m from the joints change M by ≲ 1e-8 on entries of
-# order one (and a 1e-12 kg·m² inertia by less): 1e-7 bounds their effect on these trees.
+# order one (and a 1e-14 kg·m² inertia by far less): 1e-7 bounds their effect on these trees.
 STANDIN_RTOL = 1e-7
 
 
@@ -280,3 +280,47 @@ def test_nesting_limit_of_mujoco_xml():
     assert mujoco.MjModel.from_xml_string(to_mjcf(_chain(MAX_NESTING), timestep=1e-3)).nbody == MAX_NESTING + 1
     with pytest.raises(ModelError, match=f"nests {MAX_NESTING + 1} MuJoCo bodies"):
         to_mjcf(_chain(MAX_NESTING + 1), timestep=1e-3)
+
+
+THIN_ROD_MODEL = """
+format = 1
+gravity = [0.0, -9.81, 0.0]
+[[joints]]
+name = "shoulder"
+type = "revolute"
+axis = "z"
+mass = 2.0
+com = [0.05, 0.0, 0.0]
+inertia = { transverse = 0.004, axial = 0.001, axis = "x" }
+[[beams]]
+parent = "shoulder"
+origin = [0.1, 0.0, 0.0]
+length = 0.8
+sections = 8
+E = 7.0e10
+density = 2700.0
+diameter = 0.015
+damping = { per_sde = 0.1 }
+[braking]
+time = 0.3
+equivalent_time = 1.0
+[[drives]]
+joint = "shoulder"
+type = "braking"
+speed = 1.0
+"""
+
+
+@pytest.mark.parametrize("source", ["planar", "spatial", "gantry", "thin-rod"])
+def test_model_files_against_the_true_model(source, tmp_path, rng):
+    """Models from files, URDF robots and thin-rod beams (zero lengthwise inertia, so every
+    RFE gets a 1e-14 kg·m² stand-in) agree with the model itself, not only with the
+    exported one, to RTOL (measured: thin-rod M 2e-12, gantry bias 5.8e-14)."""
+    from rfemb.modelfile import load_scenario
+
+    if source == "thin-rod":
+        (tmp_path / "rod.toml").write_text(THIN_ROD_MODEL)
+        source = tmp_path / "rod.toml"
+    model = load_scenario(source).model
+    err = mujoco_errors(model, model, rng)
+    assert max(err.values()) <= RTOL, err

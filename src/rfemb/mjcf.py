@@ -24,7 +24,7 @@ MuJoCo body carries both joints, which MuJoCo applies in sequence, each about an
 turned by the previous ones -- exactly a chain through a massless connector, no
 approximation. Any other body whose mass is below :data:`TINY_MASS` gets that mass, and
 a body whose inertia is singular or on the edge of the triangle inequality (a point mass,
-a thin rod, a flat plate) gets :data:`TINY_INERTIA` (or 1e-12 of its largest principal
+a thin rod, a flat plate) gets :data:`TINY_INERTIA` (or 1e-14 of its largest principal
 moment, whichever is larger) added to every principal moment; these *stand-ins* are
 listed in the header. :func:`exported_model` returns the rfemb model the file represents
 exactly (stand-ins included), e.g. to compare MuJoCo with rfemb.
@@ -73,10 +73,10 @@ __all__ = [
 TINY_MASS = 1e-9
 """kg, the least mass of an exported body (stand-in for massless bodies MuJoCo cannot merge)."""
 
-TINY_INERTIA = 1e-12
+TINY_INERTIA = 1e-14
 """kg·m², the least inertia added to a singular or edge-case inertia tensor."""
 
-RELATIVE_INERTIA = 1e-12
+RELATIVE_INERTIA = 1e-14
 """The added inertia is at least this fraction of the body's largest principal moment, so
 that it stays above the round-off of MuJoCo's eigen-decomposition."""
 
