@@ -240,10 +240,17 @@ BAD = [
     ("unknown drive type", ["drives", 2, "type"], "brake", "drives[2].type", "did you mean 'braking'"),
     ("future format", ["format"], 2, "format", "expected 1"),
     ("unknown method", ["simulation", "method"], "euler", "simulation.method", "expected one of"),
+    ("drive on a beam SDE", ["drives", 0, "joint"], "beam.sde3", "drives[0].joint", "beam SDE"),
+    ("two drives on one joint", ["drives", 1, "joint"], "joint1", "drives[1].joint", "second drive"),
+    ("unit of another joint type", ["drives", 0, "speed"], "1 mm/s", "drives[0].speed", "angular speed"),
+    ("settle too long", ["simulation", "settle"], 1e6, "simulation.settle", "≤ 100"),
+    ("a number beyond floats", ["joints", 0, "mass"], 10**400, "joints[0].mass", "too large"),
 ]
 
 PHYSICS_BAD = [
-    ("sections < 1", "sections", 0, "beams[0].sections", "≥ 1"),
+    ("sections < 1", "sections", 0, "beams[0].sections", "from 1 to"),
+    ("sections too many", "sections", 10**7, "beams[0].sections", "from 1 to 1000"),
+    ("a huge integer", "sections", 10**400, "beams[0].sections", "magnitude"),
     ("E ≤ 0", "E", 0.0, "beams[0].E", "> 0"),
     ("density ≤ 0", "density", -7800.0, "beams[0].density", "> 0"),
     ("diameter ≤ 0", "diameter", 0.0, "beams[0].diameter", "> 0"),
@@ -393,3 +400,45 @@ def test_urdf_errors_name_the_model_file_key(tmp_path):
     doc["beams"][0]["parent"] = "tool_0"
     with pytest.raises(ModelFileError, match="did you mean 'tool0'"):
         load_scenario(write(tmp_path, doc))
+
+
+def test_masses_and_frames_on_a_urdf_link_are_in_the_link_frame(tmp_path):
+    """A payload and a frame given in tool0's frame land at tool0 + R·position (R: tool0's
+    rotation at q = 0, from the URDF)."""
+    from rfemb.kinematics import frame_position
+    from rfemb.urdf import add_urdf, shipped_robot
+    from rfemb.model import TreeBuilder
+
+    doc = tomllib.loads((SHIPPED_DIR / "gantry.toml").read_text())
+    offset = [0.0, 0.0, 0.05]
+    doc["masses"] = [{"body": "tool0", "mass": 0.5, "com": offset, "inertia": [1e-3, 2e-3, 2.5e-3]}]
+    doc["frames"] = [{"name": "payload", "body": "tool0", "position": offset}]
+    loaded, bare = load_scenario(write(tmp_path, doc)).model, load_scenario("gantry").model
+    rotation = add_urdf(TreeBuilder(), shipped_robot("gantry_arm")).placement("tool0").rotation
+    q0 = np.zeros(loaded.n)
+    expected = frame_position(bare, q0, "tool0") + rotation @ offset
+    np.testing.assert_allclose(frame_position(loaded, q0, "payload"), expected, atol=1e-15)
+    assert loaded.mass.sum() == pytest.approx(bare.mass.sum() + 0.5, rel=1e-15)
+
+
+def test_defaults_byte_order_mark_and_empty_overrides(tmp_path):
+    doc = planar_document()
+    doc["gravity"] = [0.0, 9.81, 0.0]  # gravity along +y: y is still the vertical axis
+    del doc["outputs"]["vertical"]
+    assert load_scenario(write(tmp_path, doc)).vertical == 1
+    bom = tmp_path / "bom.toml"
+    bom.write_bytes(b"\xef\xbb\xbf" + (SHIPPED_DIR / "planar.toml").read_bytes())
+    assert load_scenario(bom).model.n == 13
+    with pytest.raises(ModelFileError, match="no entries here"):
+        load_scenario("planar", {"masses[*].mass": 1.0})
+
+
+def test_first_mode_ratio_that_cannot_be_met(tmp_path):
+    """No drives and no gravity leave the robot free: its first mode is a rigid one."""
+    doc = physics_document(10, {"first_mode_ratio": 0.02})
+    for key in ("braking", "drives"):
+        del doc[key]
+    doc["gravity"] = [0.0, 0.0, 0.0]
+    with pytest.raises(ModelFileError) as info:
+        load_scenario(write(tmp_path, doc))
+    assert info.value.key == "beams[0].damping.first_mode_ratio"

@@ -23,7 +23,7 @@ import numpy as np
 
 from .errors import ModelFileError
 
-__all__ = ["Section", "UNITS", "REQUIRED", "read_toml", "parse_key_path", "apply_overrides"]
+__all__ = ["Section", "UNITS", "REQUIRED", "read_toml", "parse_key_path", "apply_overrides", "did_you_mean"]
 
 REQUIRED = object()
 """Marker default: the key must be present."""
@@ -33,13 +33,24 @@ UNITS = {
     "angle": {"rad": 1.0, "deg": math.pi / 180.0},
     "time": {"s": 1.0, "ms": 1e-3},
     "mass": {"kg": 1.0, "g": 1e-3},
-    "speed": {"rad/s": 1.0, "deg/s": math.pi / 180.0, "m/s": 1.0, "mm/s": 1e-3},
+    "angular speed": {"rad/s": 1.0, "deg/s": math.pi / 180.0},
+    "linear speed": {"m/s": 1.0, "mm/s": 1e-3},
     "pressure": {"Pa": 1.0, "kPa": 1e3, "MPa": 1e6, "GPa": 1e9},
     "density": {"kg/m3": 1.0, "kg/m^3": 1.0, "g/cm3": 1e3, "g/cm^3": 1e3},
 }
 """Accepted units of each dimension and their factor to SI; the first one is SI."""
 
 _QUANTITY = re.compile(r"\s*([-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?)\s*(\S+)\s*")
+
+
+def did_you_mean(name: str, names) -> str:
+    """`` (did you mean 'x'?)`` for the closest of `names`, or ""."""
+    close = difflib.get_close_matches(str(name), [str(n) for n in names], n=1, cutoff=0.6)
+    return f" (did you mean {close[0]!r}?)" if close else ""
+
+
+def _article(noun: str) -> str:
+    return ("an " if noun[0] in "aeiou" else "a ") + noun
 
 
 def _kind(value) -> str:
@@ -62,7 +73,7 @@ def read_toml(path: Path, name: str | None = None) -> tuple[dict, bytes]:
     except OSError as err:
         raise ModelFileError(label, "", f"cannot read the file ({err.strerror or err})") from None
     try:
-        return tomllib.loads(raw.decode("utf-8")), raw
+        return tomllib.loads(raw.decode("utf-8-sig")), raw  # a byte-order mark is allowed
     except UnicodeDecodeError:
         raise ModelFileError(label, "", "not UTF-8 text; expected a TOML file") from None
     except tomllib.TOMLDecodeError as err:
@@ -84,11 +95,8 @@ class Section:
         self.table = table
         for key in table:
             if key not in self.allowed:
-                raise self.error(key, f"unknown key{self._suggestion(key)}; expected one of: {', '.join(self.allowed)}")
+                raise self.error(key, f"unknown key{did_you_mean(key, self.allowed)}; expected one of: {', '.join(self.allowed)}")
 
-    def _suggestion(self, key: str) -> str:
-        close = difflib.get_close_matches(key, self.allowed, n=1, cutoff=0.6)
-        return f" (did you mean {close[0]!r}?)" if close else ""
 
     def key(self, key: str) -> str:
         """Key path of `key` in this table."""
@@ -120,6 +128,8 @@ class Section:
         if integer:
             if not isinstance(value, int) or isinstance(value, bool):
                 raise ModelFileError(self.file, where, f"found {_kind(value)} {_show(value)}; expected an integer")
+            if abs(value) > 2**53:
+                raise ModelFileError(self.file, where, f"found {_show(value)}; expected an integer of magnitude ≤ 2^53")
         else:
             value = self._quantity(where, value, unit)
         if not math.isfinite(value):
@@ -132,17 +142,21 @@ class Section:
 
     def _quantity(self, where: str, value, unit: str | None) -> float:
         if isinstance(value, (int, float)) and not isinstance(value, bool):
-            return float(value)
+            try:
+                return float(value)
+            except OverflowError:  # an integer beyond the float range
+                raise ModelFileError(self.file, where, f"found {_show(value)}, too large; expected a finite "
+                                                       "number") from None
         if isinstance(value, str) and unit is not None:
             units = UNITS[unit]
             match = _QUANTITY.fullmatch(value)
             if match and match.group(2) in units:
                 return float(match.group(1)) * units[match.group(2)]
             found = f"unit {match.group(2)!r}" if match else f"{value!r}"
-            raise ModelFileError(self.file, where, f"found {found}; expected a {unit} as a number in "
+            raise ModelFileError(self.file, where, f"found {found}; expected {_article(unit)} as a number in "
                                  f"{next(iter(units))} or a string like \"1.5 {list(units)[-1]}\" "
                                  f"(units: {', '.join(units)})")
-        expected = f"a number ({unit} in {next(iter(UNITS[unit]))})" if unit else "a number"
+        expected = f"a number ({_article(unit)} in {next(iter(UNITS[unit]))})" if unit else "a number"
         raise ModelFileError(self.file, where, f"found {_kind(value)} {_show(value)}; expected {expected}")
 
     def string(self, key: str, default=REQUIRED, *, choices=None) -> str:
@@ -153,9 +167,8 @@ class Section:
         if not isinstance(value, str):
             raise self.error(key, f"found {_kind(value)} {_show(value)}; expected a string")
         if choices is not None and value not in choices:
-            close = difflib.get_close_matches(value, choices, n=1, cutoff=0.6)
-            hint = f" (did you mean {close[0]!r}?)" if close else ""
-            raise self.error(key, f"found {value!r}{hint}; expected one of: {', '.join(map(repr, choices))}")
+            raise self.error(key, f"found {value!r}{did_you_mean(value, choices)}; expected one of: "
+                                  f"{', '.join(map(repr, choices))}")
         return value
 
     def array(self, key: str, default=REQUIRED, *, shape=None, unit: str | None = None) -> np.ndarray:
@@ -267,6 +280,8 @@ def _set(node, tokens, value, done, file) -> None:
             raise ModelFileError(file, where, f"override: found {_kind(node)}; expected an array here")
         if token != EVERY and token >= len(node):
             raise ModelFileError(file, where, f"override: index out of range; the file has {len(node)} entries")
+        if token == EVERY and not node:
+            raise ModelFileError(file, where, "override: the file has no entries here; expected at least one")
         indices = range(len(node)) if token == EVERY else [token]
         for i in indices:
             if rest:
@@ -285,5 +300,5 @@ def _set(node, tokens, value, done, file) -> None:
 def _join(tokens) -> str:
     text = ""
     for t in tokens:
-        text += f"[{t}]" if isinstance(t, int) else (f".{t}" if text else t)
+        text += f"[{t}]" if isinstance(t, int) or t == EVERY else (f".{t}" if text else t)
     return text

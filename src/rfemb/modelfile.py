@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 from scipy.optimize import brentq
 
-from ._schema import REQUIRED, Section, apply_overrides, read_toml
+from ._schema import REQUIRED, Section, apply_overrides, did_you_mean, read_toml
 from .beams import CrossSection, add_beam, beam_from_elements, beam_from_physics
 from .drives import Locked, braking_profile
 from .errors import ModelError, ModelFileError
@@ -54,7 +54,13 @@ DRIVE_KEYS = {"braking": ("speed", "start"), "locked": ("value",), "polynomial":
               "tabulated": ("t", "q", "speed_start", "speed_end")}
 SIMULATION = ("t_end", "settle", "method", "rtol", "atol")
 OUTPUTS = ("tip_frame", "vertical", "residual_joints", "loads_at", "gripper")
-RFE = {"planar": "planar", "spatial": "spatial", "classical": "classical"}
+RFE_VARIANTS = ("planar", "spatial", "classical")
+MAX_SECTIONS = 1000
+"""Most sections of a beam from physics (the cost of a simulation grows as sections²)."""
+RATIO_DOUBLINGS = 40
+"""Doublings of the loss time tried to bracket a first-mode damping ratio (2⁴⁰ × the estimate)."""
+MAX_SETTLE = 100.0
+"""s, the longest simulated time after the stop (samples are kept in memory)."""
 
 
 def shipped_models() -> dict[str, Path]:
@@ -71,8 +77,11 @@ def resolve_source(source) -> tuple[Path, str]:
     if path.is_file():
         return path, str(source)
     names = ", ".join(shipped)
+    if path.is_dir():
+        raise ModelError(f"model {str(source)!r} is a directory; expected a model file (.toml) or a shipped model ({names})")
     if path.suffix == "" and not path.parent.name:
-        raise ModelError(f"unknown model {str(source)!r}; expected a shipped model ({names}) or a model file path")
+        raise ModelError(f"unknown model {str(source)!r}{did_you_mean(str(source), shipped)}; expected a shipped model "
+                         f"({names}) or a model file path")
     raise ModelError(f"model file {str(source)!r} does not exist (shipped models: {names})")
 
 
@@ -117,31 +126,28 @@ class _Places:
         self._check(section, key, name)
         if name == "base":
             return -1, np.asarray(position, dtype=float)
-        if self.robot is not None and name in self.robot.links and name not in self._joint_names():
+        if self._is_link(name):
             body, where = self.robot.point(name, position)
-            return (-1 if body is None else int(body)), np.asarray(where, dtype=float)
+            return int(body), np.asarray(where, dtype=float)
         return self.builder.body_index(name), np.asarray(position, dtype=float)
 
     def direction(self, name: str, vector) -> np.ndarray:
         """A direction given in `name`'s frame, in the base frame (= body frames at q = 0)."""
-        if self.robot is not None and name in self.robot.links and name not in self._joint_names():
-            return np.asarray(self.robot.direction(name, vector), dtype=float)
-        return np.asarray(vector, dtype=float)
+        return self.rotation(name) @ np.asarray(vector, dtype=float)
 
-    def _joint_names(self):
-        return {self.builder.name_of(i) for i in range(self.builder.n)}
+    def rotation(self, name: str) -> np.ndarray:
+        """(3, 3) from `name`'s frame to the base frame at q = 0 (identity but for URDF links)."""
+        return self.robot.placement(name).rotation if self._is_link(name) else np.eye(3)
+
+    def _is_link(self, name: str) -> bool:
+        """A URDF link's name (joint names of the builder take precedence)."""
+        return self.robot is not None and name in self.robot.links and \
+            name not in {self.builder.name_of(i) for i in range(self.builder.n)}
 
     def _check(self, section: Section, key: str, name: str) -> None:
         if not self.has(name):
-            raise section.error(key, f"unknown body {name!r}{_did_you_mean(name, self.known())}; expected \"base\", "
+            raise section.error(key, f"unknown body {name!r}{did_you_mean(name, self.known())}; expected \"base\", "
                                      "a joint name or a URDF link name")
-
-
-def _did_you_mean(name: str, names) -> str:
-    import difflib
-
-    close = difflib.get_close_matches(name, list(names), n=1, cutoff=0.6)
-    return f" (did you mean {close[0]!r}?)" if close else ""
 
 
 class _Reader:
@@ -165,10 +171,10 @@ class _Reader:
         beams = [self._beam(sec, i) for i, sec in enumerate(top.sections("beams", BEAM))]
         self._frames()
         model = self._built(top, None, self.builder.compile)
-        drives, timing = self._drives(model)
-        t_end = self._t_end(timing["t_stop"])
+        drives, timing = self._drives(model, beams)
+        t_end, solver = self._simulation(timing["t_stop"])
         model = self._ratio_damping(model, beams, drives, timing["t_stop"])
-        return self._assemble(name, model, drives, timing, t_end, beams)
+        return self._assemble(name, model, drives, timing, t_end, solver, beams)
 
     # -- robot -------------------------------------------------------------------------------
     def _robot(self):
@@ -222,7 +228,7 @@ class _Reader:
         for sec in pending:
             parent = parents[sec.string("name")]
             if parent not in names:
-                return sec.error("parent", f"unknown parent {parent!r}{_did_you_mean(parent, self.places.known() + names)}; "
+                return sec.error("parent", f"unknown parent {parent!r}{did_you_mean(parent, self.places.known() + names)}; "
                                            "expected \"base\", a joint name or a URDF link name")
         start = pending[0].string("name")
         cycle, node = [start], parents[start]
@@ -243,7 +249,7 @@ class _Reader:
                             stiffness=sec.number("stiffness", 0.0, low=0.0), damping=sec.number("damping", 0.0, low=0.0),
                             rest=sec.number("rest", 0.0, unit=unit))
         if "mass" in sec:
-            self._part(sec, joint, sec.vector("com", (0.0, 0.0, 0.0), unit="length"), self.places.direction(parent, np.eye(3)))
+            self._part(sec, joint, sec.vector("com", (0.0, 0.0, 0.0), unit="length"), np.eye(3))  # its own body frame
         else:
             for key in ("com", "inertia"):
                 if key in sec:
@@ -288,7 +294,7 @@ class _Reader:
     def _parts(self) -> None:
         for sec in self.top.sections("masses", PART):
             body, com = self._on_moving_body(sec, "body", "com")
-            self._part(sec, body, com, self.places.direction(sec.string("body"), np.eye(3)))
+            self._part(sec, body, com, self.places.rotation(sec.string("body")))
 
     def _frames(self) -> None:
         for sec in self.top.sections("frames", FRAME):
@@ -308,7 +314,7 @@ class _Reader:
         name = sec.string("name", "beam" if index == 0 else f"beam{index + 1}")
         parent = sec.string("parent")
         body, origin = self._on_moving_body(sec, "parent", "origin")
-        variant = RFE[sec.string("rfe", "planar", choices=tuple(RFE))]
+        variant = sec.string("rfe", "planar", choices=RFE_VARIANTS)
         beam, ratio = self._beam_data(sec, variant)
         attached = self._built(
             sec, None, add_beam, self.builder, beam, parent=body, origin=origin,
@@ -344,8 +350,8 @@ class _Reader:
 
     def _physics(self, sec: Section, length: float, variant: str):
         sections = sec.number("sections", integer=True)
-        if sections < 1:
-            raise sec.error("sections", f"found {sections}; expected an integer ≥ 1")
+        if not 1 <= sections <= MAX_SECTIONS:
+            raise sec.error("sections", f"found {sections}; expected an integer from 1 to {MAX_SECTIONS}")
         if ("diameter" in sec) == ("section" in sec):
             raise sec.error("diameter", "expected exactly one of `diameter` (m) and `section` (a table "
                                         "{area, I1, I2, J})")
@@ -431,34 +437,51 @@ class _Reader:
         def first_ratio(tau):
             return float(natural_modes(linearize(PartitionedSystem(damped(tau), drives), t_stop)).damping_ratios[0])
 
-        omega = 2 * math.pi * natural_modes(linearize(PartitionedSystem(model, drives), t_stop)).frequencies_hz[0]
-        high = 2.0 * target / omega
-        while first_ratio(high) < target:
-            high *= 2.0
-        return damped(brentq(lambda tau: first_ratio(tau) - target, 0.0, high, xtol=1e-15, rtol=1e-12))
+        where = targets[0].section
+        key = "damping.first_mode_ratio"
+        try:
+            omega = 2 * math.pi * natural_modes(linearize(PartitionedSystem(model, drives), t_stop)).frequencies_hz[0]
+            if not (math.isfinite(omega) and omega > 0.0):
+                raise where.error(key, f"found a first mode of {omega / (2 * math.pi):g} Hz at the final pose; "
+                                       "expected a vibrating mode (f₁ > 0) to damp")
+            high = 2.0 * target / omega  # ζ ≈ τω/2 for stiffness-proportional damping
+            for _ in range(RATIO_DOUBLINGS):
+                if first_ratio(high) >= target:
+                    return damped(brentq(lambda tau: first_ratio(tau) - target, 0.0, high, xtol=1e-15, rtol=1e-12))
+                high *= 2.0
+        except ModelFileError:
+            raise
+        except (ModelError, ValueError, np.linalg.LinAlgError) as err:
+            raise where.error(key, f"cannot be met ({err}); expected a ratio the beam's damping can give") from None
+        raise where.error(key, f"found {target:g}, not reached with loss times up to {high:.3g} s; expected a smaller ratio")
 
     # -- drives and timing --------------------------------------------------------------------
-    def _drives(self, model):
+    def _drives(self, model, beams):
         sections = self.top.sections("drives", DRIVE)
         braking = self.top.section("braking", BRAKING) if "braking" in self.top else None
-        drives, braked = {}, []
+        sde = {int(j) for b in beams for j in b.attached.sde_joints.ravel()}
+        drives, braked, seen = {}, [], set()
         for sec in sections:
             name = sec.string("joint")
             if name not in model.names:
-                raise sec.error("joint", f"unknown joint {name!r}{_did_you_mean(name, model.names)}; expected one of "
+                raise sec.error("joint", f"unknown joint {name!r}{did_you_mean(name, model.names)}; expected one of "
                                          f"the model's joints ({', '.join(model.names[:8])}{', ...' if model.n > 8 else ''})")
             j = model.names.index(name)
-            if j in drives:
+            if j in sde:
+                raise sec.error("joint", f"found {name!r}, a beam SDE joint (always free); expected a robot joint")
+            if j in seen:
                 raise sec.error("joint", f"found a second drive for {name!r}; expected one drive per joint")
+            seen.add(j)
             kind = sec.string("type", choices=tuple(DRIVE_KEYS))
             stray = [k for k in DRIVE if k not in ("joint", "type") + DRIVE_KEYS[kind] and k in sec]
             if stray:
                 raise sec.error(stray[0], f"not a key of a {kind!r} drive; expected: {', '.join(DRIVE_KEYS[kind])}")
             unit = "angle" if model.is_revolute[j] else "length"
             if kind == "braking":
-                braked.append((j, sec.number("speed", unit="speed"), sec.number("start", 0.0, unit=unit), sec))
+                speed = "angular speed" if model.is_revolute[j] else "linear speed"
+                braked.append((j, sec.number("speed", unit=speed), sec.number("start", 0.0, unit=unit), sec))
                 continue
-            drives[j] = self._built(sec, None, self._drive, sec, kind, unit)
+            drives[j] = self._built(sec, None, self._drive, sec, kind, bool(model.is_revolute[j]))
         timing = {"braking_time": None, "equivalent_time": None, "t_brake": 0.0}
         if braked:
             if braking is None:
@@ -466,7 +489,8 @@ class _Reader:
                                                  "with `time` and `equivalent_time` (s)")
             drives |= self._braking(braking, braked, timing)
         elif braking is not None:
-            raise braking.error(None, "found a [braking] table but no drive of type \"braking\"; expected both or neither")
+            raise braking.error(None, "found [braking] (in the file, or from an override such as --braking) but no "
+                                      "drive of type \"braking\"; expected both or neither")
         ends = [max(d.breakpoints) for d in drives.values() if d.breakpoints]
         starts = [min(d.breakpoints) for d in drives.values() if d.breakpoints]
         timing["t_stop"] = max(ends, default=0.0)
@@ -484,41 +508,48 @@ class _Reader:
         timing.update(braking_time=dt, equivalent_time=t_eq, t_brake=profile[0].t_brake)
         return {j: d for (j, *_), d in zip(braked, profile)}
 
-    def _drive(self, sec: Section, kind: str, unit: str):
+    def _drive(self, sec: Section, kind: str, revolute: bool):
+        """A locked, polynomial or tabulated drive (units of a revolute or prismatic joint)."""
+        unit, speed = ("angle", "angular speed") if revolute else ("length", "linear speed")
         if kind == "locked":
             return Locked(sec.number("value", 0.0, unit=unit))
         from .drives import Piecewise
 
         if kind == "polynomial":
             breaks = sec.array("breaks", shape=(None,), unit="time")
+            if breaks.size < 2:
+                raise sec.error("breaks", f"found {breaks.size} breakpoint(s); expected at least 2 (one piece)")
             coefficients = sec.array("coefficients", shape=(breaks.size - 1, None))
             return Piecewise.polynomial(breaks, coefficients[:, ::-1].T)  # ascending powers per piece -> SciPy's
         return Piecewise.tabulated(sec.array("t", shape=(None,), unit="time"), sec.array("q", shape=(None,), unit=unit),
-                                   speed_start=sec.number("speed_start", 0.0), speed_end=sec.number("speed_end", 0.0))
+                                   speed_start=sec.number("speed_start", 0.0, unit=speed),
+                                   speed_end=sec.number("speed_end", 0.0, unit=speed))
 
-    def _t_end(self, t_stop: float) -> float:
+    def _simulation(self, t_stop: float) -> tuple[float, dict]:
+        """(t_end s, solver options) of [simulation]."""
         sim = self.top.section("simulation", SIMULATION)
-        settle = sim.number("settle", SETTLE, unit="time", low=WINDOW_DELAY, strict=True)
+        settle = sim.number("settle", SETTLE, unit="time", low=WINDOW_DELAY, strict=True, high=MAX_SETTLE)
         t_end = sim.number("t_end", t_stop + settle, unit="time")
-        if t_end <= t_stop + WINDOW_DELAY:
-            raise sim.error("t_end", f"found {t_end:g} s; expected more than the stop ({t_stop:g} s) + {WINDOW_DELAY} s")
-        self.solver = {"method": sim.string("method", "modal", choices=METHODS),
-                       "rtol": sim.number("rtol", 1e-6, low=0.0, strict=True),
-                       "atol": sim.number("atol", 1e-8, low=0.0, strict=True)}
-        return t_end
+        if not t_stop + WINDOW_DELAY < t_end <= t_stop + MAX_SETTLE:
+            raise sim.error("t_end", f"found {t_end:g} s; expected more than the stop ({t_stop:g} s) + {WINDOW_DELAY} s "
+                                     f"and at most the stop + {MAX_SETTLE:g} s")
+        solver = {"method": sim.string("method", "modal", choices=METHODS),
+                  "rtol": sim.number("rtol", 1e-6, low=0.0, strict=True),
+                  "atol": sim.number("atol", 1e-8, low=0.0, strict=True)}
+        return t_end, solver
 
     # -- outputs ---------------------------------------------------------------------------------
-    def _assemble(self, name, model, drives, timing, t_end, beams) -> Scenario:
+    def _assemble(self, name, model, drives, timing, t_end, solver, beams) -> Scenario:
         out = self.top.section("outputs", OUTPUTS)
         first = beams[0] if beams else None
         tip = out.string("tip_frame", first.attached.tip_frame if first else REQUIRED)
         if tip not in model.frames:
-            raise out.error("tip_frame", f"unknown frame {tip!r}{_did_you_mean(tip, model.frames)}; expected one of: "
+            raise out.error("tip_frame", f"unknown frame {tip!r}{did_you_mean(tip, model.frames)}; expected one of: "
                                          f"{', '.join(model.frames)}")
         residual = self._joint_list(out, "residual_joints", model, first.residual if first else REQUIRED)
         gripper = self._joint_list(out, "gripper", model, [model.names[first.body]] if first else REQUIRED, single=True)
         loads = self._joint_list(out, "loads_at", model, [])
-        up = "xyz"[int(np.argmax(-model.gravity))] if np.any(model.gravity) else "z"
+        up = "xyz"[int(np.argmax(np.abs(model.gravity)))] if np.any(model.gravity) else "z"
         vertical = out.string("vertical", up, choices=("x", "y", "z"))
         driven = [model.names[j] for j in residual if j in drives]
         if driven:
@@ -526,7 +557,7 @@ class _Reader:
         rfe = "classical" if first is not None and first.variant == "classical" else "modified"
         return Scenario(name, model, drives, timing["braking_time"], float(model.damping[residual[0]]), timing["t_brake"],
                         timing["t_stop"], t_end, "xyz".index(vertical), tuple(residual), tip, gripper[0],
-                        timing["equivalent_time"], rfe=rfe, beam=first.attached if first else None, solver=self.solver,
+                        timing["equivalent_time"], rfe=rfe, beam=first.attached if first else None, solver=solver,
                         loads_at=tuple(loads))
 
     def _joint_list(self, out: Section, key: str, model, default, *, single=False) -> list[int]:
@@ -542,7 +573,7 @@ class _Reader:
             raise out.error(key, "found an empty list; expected at least one joint name")
         for name in names:
             if name not in model.names:
-                raise out.error(key, f"unknown joint {name!r}{_did_you_mean(name, model.names)}; expected {expected} "
+                raise out.error(key, f"unknown joint {name!r}{did_you_mean(name, model.names)}; expected {expected} "
                                      "of the model")
         return [model.names.index(n) for n in names]
 

@@ -107,6 +107,7 @@ def natural_modes(linear: LinearModel) -> Modes:
     Damped eigenvalues λ come in complex pairs (ω = |λ|, ζ = -Re λ/|λ|) or, for
     overdamped modes, in real pairs λ1, λ2 (ω = √(λ1 λ2), ζ = -(λ1 + λ2)/(2ω)); real
     ones are paired in order of magnitude. Both lists are sorted by ω and matched by rank.
+    A rigid-body mode (a free robot joint without a spring) has ω = 0 and ζ = nan.
     """
     K = 0.5 * (linear.K + linear.K.T)
     w2, shapes = eigh(K, linear.M)
@@ -121,7 +122,8 @@ def natural_modes(linear: LinearModel) -> Modes:
     pairs = [(abs(z), -z.real / abs(z)) for z in complex_]
     for l1, l2 in zip(real[0::2], real[1::2]):
         w = np.sqrt(l1 * l2)
-        pairs.append((w, -(l1 + l2) / (2 * w)))
+        with np.errstate(divide="ignore", invalid="ignore"):  # a rigid mode (ω = 0) has no ζ: nan
+            pairs.append((w, -(l1 + l2) / (2 * w)))
     pairs.sort()
     zeta = np.array([z for _, z in pairs][:nf])
     freq = omega / (2 * np.pi)

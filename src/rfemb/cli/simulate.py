@@ -16,16 +16,7 @@ from ..partitioned import PartitionedSystem
 from ..results import FORMATS, result_format, save_result
 from ..scenarios import Scenario
 from ..simulation import METHODS, warm_up
-from ._common import (
-    InputError,
-    add_model_arguments,
-    check_output,
-    finite,
-    model_overrides,
-)
-
-MAX_SETTLE = 100.0
-"""s, longest simulated time after the stop accepted by --t-end (samples are kept in memory)."""
+from ._common import InputError, add_model_arguments, check_output, finite, model_overrides
 
 
 def register(sub) -> None:
@@ -106,15 +97,10 @@ def run(args) -> int:
     start = time.perf_counter()
     scenario = _scenario(args)
     period, modal_decay = _first_mode(scenario)
-    if args.t_end is not None:
-        if args.t_end > scenario.t_stop + MAX_SETTLE:
-            raise InputError(f"--t-end must be ≤ t_stop + {MAX_SETTLE:g} s = {scenario.t_stop + MAX_SETTLE:.4g} s, "
-                             f"got {args.t_end}")
-        need = scenario.t_stop + 0.05 + period
-        if args.t_end < need:
-            raise InputError(
-                f"--t-end must be ≥ t_stop + 0.05 s + one first-mode period ({period:.4g} s) = {need:.4g} s, got {args.t_end}"
-            )
+    need = scenario.t_stop + 0.05 + period
+    if scenario.t_end < need:
+        raise InputError(f"t_end (--t-end or the model's simulation.t_end) must be ≥ t_stop + 0.05 s + one first-mode "
+                         f"period ({period:.4g} s) = {need:.4g} s, got {scenario.t_end:.6g}")
     result = scenario.simulate()
     residual = residual_vibration(result, scenario.window, frame=scenario.tip_frame, vertical=scenario.vertical,
                                   joints=scenario.residual_joints)
