@@ -320,29 +320,48 @@ def _paths(node, prefix=()):
         yield from _paths(value, prefix + (key,))
 
 
-PLANAR_PATHS = list(_paths(planar_document()))
+DOCUMENTS = {"planar": planar_document(), "physics": physics_document(10, {"first_mode_ratio": 0.01}),
+             "gantry": tomllib.loads((SHIPPED_DIR / "gantry.toml").read_text())}
+KEY_POOL = sorted({str(k) for doc in DOCUMENTS.values() for path in _paths(doc) for k in path if isinstance(k, str)}
+                  | {"lenght", "mass_", "*", ""})
 toml_values = st.recursive(
-    st.one_of(st.floats(allow_nan=True, allow_infinity=True), st.integers(-10**6, 10**6), st.booleans(),
-              st.text(max_size=12), st.sampled_from(["1 m", "20 mm", "3 kg", "45 deg", "x", "-z", "base", "joint2"])),
-    lambda children: st.lists(children, max_size=4) | st.dictionaries(st.sampled_from(["a", "mass", "axis", "per_sde"]),
-                                                                      children, max_size=3),
+    st.one_of(st.floats(allow_nan=True, allow_infinity=True), st.integers(-10**30, 10**30), st.just(10**400),
+              st.booleans(), st.text(max_size=12),
+              st.sampled_from(["1 m", "20 mm", "3 kg", "45 deg", "1 mm/s", "x", "-z", "base", "joint2", "tool0"])),
+    lambda children: st.lists(children, max_size=4) | st.dictionaries(st.sampled_from(KEY_POOL), children, max_size=3),
     max_leaves=8)
 
 
-@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
-@given(mutations=st.lists(st.tuples(st.sampled_from(PLANAR_PATHS), st.one_of(st.none(), toml_values)),
-                          min_size=1, max_size=3))
-def test_mutated_files_raise_only_model_file_errors(tmp_path, mutations):
-    """Replace or delete random keys of the shipped planar file: loading either succeeds or
-    raises ModelFileError (never another exception type)."""
-    doc = copy.deepcopy(planar_document())
-    for path, value in mutations:
+def mutated(draw, doc):
+    """`doc` after 1-3 random edits: replace or delete an existing key, or insert a key
+    (valid names in the wrong place, misspellings) into a random table."""
+    doc = copy.deepcopy(doc)
+    paths = list(_paths(doc))
+    for _ in range(draw(st.integers(1, 3))):
+        path = list(draw(st.sampled_from(paths)))
+        op = draw(st.sampled_from(["replace", "delete", "insert"]))
         try:
-            mutate(doc, list(path), value, delete=value is None)
+            if op == "insert":
+                node = doc
+                for token in path:
+                    node = node[token]
+                target = node if isinstance(node, dict) else doc
+                target[draw(st.sampled_from(KEY_POOL))] = draw(toml_values)
+            else:
+                mutate(doc, path, None if op == "delete" else draw(toml_values), delete=op == "delete")
         except (KeyError, IndexError, TypeError):
-            continue  # the path vanished with an earlier mutation
+            continue  # the path vanished with an earlier edit
+    return doc
+
+
+@settings(max_examples=200, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(data=st.data(), name=st.sampled_from(sorted(DOCUMENTS)))
+def test_mutated_files_raise_only_model_file_errors(tmp_path, data, name):
+    """Edit random keys of a shipped or physics file (the URDF robot and the first-mode
+    ratio solve included): loading either succeeds or raises ModelFileError, one line
+    naming the file -- never another exception type."""
     try:
-        load_scenario(write(tmp_path, doc))
+        load_scenario(write(tmp_path, mutated(data.draw, DOCUMENTS[name])))
     except ModelFileError as err:
         assert str(err).startswith(str(tmp_path)) and "\n" not in str(err)
 

@@ -25,7 +25,6 @@ when it is fixed to a robot mounted on the base, is not part of the moving tree 
 
 from __future__ import annotations
 
-import difflib
 import hashlib
 import io
 import os
@@ -34,6 +33,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ._schema import did_you_mean
 from .errors import ModelError
 from .model import TreeBuilder, _vector3
 
@@ -50,7 +50,7 @@ def shipped_robot(name: str) -> Path:
     ``"gantry_arm"``."""
     available = sorted(p.stem for p in _ROBOTS_DIR.glob("*.urdf"))
     if name not in available:
-        raise ModelError(f"no shipped robot {name!r}{_did_you_mean(name, available)}; shipped: {', '.join(available)}")
+        raise ModelError(f"no shipped robot {name!r}{did_you_mean(name, available)}; shipped: {', '.join(available)}")
     return _ROBOTS_DIR / f"{name}.urdf"
 
 
@@ -90,7 +90,7 @@ class UrdfRobot:
         try:
             return self.links[link]
         except (KeyError, TypeError):
-            raise ModelError(f"{self.path}: no link {link!r}{_did_you_mean(link, self.links)}; "
+            raise ModelError(f"{self.path}: no link {link!r}{did_you_mean(link, self.links)}; "
                              f"links: {', '.join(self.links)}") from None
 
     def point(self, link: str, xyz=(0.0, 0.0, 0.0)) -> tuple[int, np.ndarray]:
@@ -263,7 +263,7 @@ def _check_joint(path: Path, joint, links: dict) -> None:
     for role in ("parent", "child"):
         name = getattr(joint, role)
         if name not in links:
-            raise ModelError(f"{where}: <{role} link={name!r}> names no link{_did_you_mean(name, links)}")
+            raise ModelError(f"{where}: <{role} link={name!r}> names no link{did_you_mean(name, links)}")
     if joint.origin is not None and not np.isfinite(joint.origin).all():
         raise ModelError(f"{where}: <origin> must be finite, got xyz {np.asarray(joint.origin)[:3, 3].tolist()}")
     if joint.type != "fixed":
@@ -388,8 +388,3 @@ def _frozen(a: np.ndarray) -> np.ndarray:
 
 def _one_line(exc: BaseException) -> str:
     return " ".join(str(exc).split())
-
-
-def _did_you_mean(name, known) -> str:
-    close = difflib.get_close_matches(str(name), list(known), n=3)
-    return f" (did you mean {', '.join(map(repr, close))}?)" if close else ""
