@@ -461,3 +461,17 @@ def test_first_mode_ratio_that_cannot_be_met(tmp_path):
     with pytest.raises(ModelFileError) as info:
         load_scenario(write(tmp_path, doc))
     assert info.value.key == "beams[0].damping.first_mode_ratio"
+
+
+def test_the_reference_page_example_loads_and_simulates(tmp_path):
+    """docs/model-format.md's example is a valid model (the page cannot rot unnoticed)."""
+    import pathlib
+    import re
+
+    page = (pathlib.Path(__file__).parents[1] / "docs" / "model-format.md").read_text()
+    example = re.findall(r"```toml\n(.*?)```", page, re.S)[-1]
+    scenario = load_scenario(write(tmp_path, example))
+    assert scenario.name == "pendulum-rod" and scenario.model.n == 9
+    assert first_ratio(scenario) == pytest.approx(0.01, rel=1e-9)
+    result = scenario.simulate()
+    assert result.success and result.fallback is None
