@@ -6,6 +6,10 @@ the library uses batched sweeps. Both run the same integrator and locate the win
 extrema exactly, but the batched sweep cuts phase A at every case's braking start, so its
 steps differ: they agree to 1e-6 relative or 1 nm (a residual near its minimum, 0.25 mm,
 differs by 3.5e-10 m).
+
+The robust optimum is checked by brute force on a ±5 % band (its whole search interval on a
+1 ms grid, a 0.2 ms grid around it with a 4x denser stiffness band) and its mean against an
+8x denser band.
 """
 
 from __future__ import annotations
@@ -20,8 +24,8 @@ from conftest import assert_one_line_error
 import rfemb
 from rfemb.metrics import residual_vibration
 from rfemb.optimize import optimize_braking
-from rfemb.robust import (PHASE_STEP, perturbed_scenario, robust_braking, stiffness_samples, stiffness_study,
-                          two_stage_residual)
+from rfemb.robust import (PHASE_STEP, finite_number, finite_values, perturbed_scenario, robust_braking,
+                          stiffness_samples, stiffness_study, two_stage_residual)
 from rfemb.scenarios import planar
 
 SAME, NM = 1e-6, 1e-9
@@ -65,6 +69,12 @@ def test_robust_worst_case_not_above_nominal(band, nominal):
     assert band.degradation > 5.0
 
 
+def worst_cases(scenario, scales, times) -> np.ndarray:
+    """(S, N) residual tip ranges (m) of the by-hand beams `scales` at braking lengths `times`,
+    one batched sweep per beam."""
+    return np.array([rfemb.sweep.braking_sweep(by_hand(scenario, s), times).tip_range for s in scales])
+
+
 def test_robust_residuals_and_mean_recomputed(band):
     """Every sampled residual and the band's mean, recomputed from single simulations."""
     s = band.stiffness_scales
@@ -78,23 +88,80 @@ def test_robust_residuals_and_mean_recomputed(band):
         assert mean == pytest.approx(uniform_mean, rel=SAME, abs=NM)
 
 
-def test_robust_worst_case_not_missed_between_samples(band):
-    """A band four times denser finds no worse case at either length than the samples (the
-    phase moves ≤ 1/8 period between samples: a missed peak is ≤ 1 - cos(π/16) ≈ 2 %)."""
-    dense = np.linspace(0.9, 1.1, 4 * (band.stiffness_scales.size - 1) + 1)
-    sc = planar(damping=1.0)
-    for braking, worst in ((band.braking_time, band.worst_residual),
-                           (band.nominal_braking_time, band.nominal_worst_residual)):
-        values = np.array([residual(by_hand(sc, scale), braking) for scale in dense])
-        assert values.max() <= worst * 1.02
+DENSER = 8
+"""The dense band's intervals per interval of the sampled one."""
 
 
-def test_robust_length_is_a_local_minimax(band):
-    """Moving the robust length by ±1 ms raises the band's worst case."""
-    sc = planar(damping=1.0)
-    for shift in (-1e-3, 1e-3):
-        worst = max(residual(by_hand(sc, scale), band.braking_time + shift) for scale in band.stiffness_scales)
-        assert worst >= band.worst_residual
+@pytest.fixture(scope="module")
+def dense_band(band):
+    """(scales (8·(S-1) + 1,), residuals (2, ·) m at the robust and the nominal length): an
+    8x denser stiffness band, the samples among it."""
+    scales = np.linspace(0.9, 1.1, DENSER * (band.stiffness_scales.size - 1) + 1)
+    values = worst_cases(planar(damping=1.0), scales, [band.braking_time, band.nominal_braking_time]).T
+    return scales, values
+
+
+def test_robust_worst_case_not_missed_between_samples(band, dense_band):
+    """The denser band finds no worse case at either length than the samples (the phase moves
+    ≤ 1/8 period between samples: a missed peak is ≤ 1 - cos(π/16) ≈ 2 %)."""
+    _, values = dense_band
+    np.testing.assert_allclose(values[:, ::DENSER], [band.residuals[:, 0], band.nominal_residuals[:, 0]],
+                               rtol=SAME, atol=NM)  # the samples themselves
+    for dense, worst in zip(values, (band.worst_residual, band.nominal_worst_residual)):
+        assert worst * (1 - SAME) - NM <= dense.max() <= worst * 1.02
+
+
+def trapezoid_error_bound(amplitude: float, intervals: int, step: float) -> float:
+    """m, bound on the trapezoidal mean's error over a band of N = `intervals` equal intervals
+    of `step` = Δθ rad of phase each, for a residual A·|sin θ| (+ smooth parts) with at most
+    one notch (kink) in the band: the curvature's share A·Δθ²/12 (|f''| ≤ A), plus the notch's
+    interval, which the trapezoid overestimates by at most A·Δθ²/4, spread over the band's
+    N·Δθ: A·Δθ/(4N)."""
+    return amplitude * (step**2 / 12 + step / (4 * intervals))
+
+
+def test_robust_mean_against_a_denser_band(band, dense_band):
+    """The reported means (7 samples) against the trapezoidal mean of 49: within the sum of the
+    two rules' error bounds, with the samples' phase step Δθ ≤ π/8 (PHASE_STEP periods), the
+    dense band's 1/8 of it, and A ≤ the band's worst case: 3.0 % of the worst case (the
+    measured difference: 1.8 % of the dense mean, 1.0 % of the worst case)."""
+    scales, values = dense_band
+    intervals, step = band.stiffness_scales.size - 1, np.pi * PHASE_STEP
+    for dense, mean, worst in zip(values, (band.mean_residual, band.nominal_mean_residual),
+                                  (band.worst_residual, band.nominal_worst_residual)):
+        dense_mean = np.trapezoid(dense, scales) / (scales[-1] - scales[0])
+        bound = (trapezoid_error_bound(worst, intervals, step)
+                 + trapezoid_error_bound(worst, DENSER * intervals, step / DENSER))
+        assert abs(mean - dense_mean) <= bound
+
+
+@pytest.fixture(scope="module")
+def small_band(nominal):
+    """Planar, c = 1, stiffness ±5 % (5 samples), searched one period around the nominal optimum."""
+    return robust_braking(planar(damping=1.0), 5.0, nominal=nominal)
+
+
+def test_no_braking_length_beats_the_robust_one(small_band):
+    """Brute force: on a 1 ms grid over the whole search interval, the band's samples find no
+    length with a lower worst case; on a 0.2 ms grid within ±5 ms of the result, nor does a
+    4x denser band (which holds the samples, so its worst case is never below theirs: no
+    sampling tolerance is needed). The search brackets the minimiser to xtol (1e-4 s), so the
+    reported value may exceed the least by the worst case's slope × xtol (slope measured on the
+    0.2 ms grid); the grids' points hold no value below that."""
+    r, sc = small_band, planar(damping=1.0)
+    lo, hi = r.bounds
+    coarse = worst_cases(sc, r.stiffness_scales, np.arange(lo, hi + 1e-9, 1e-3)).max(axis=0)
+    near = np.clip(r.braking_time + 2e-4 * np.arange(-25, 26), lo, hi)
+    dense_scales = np.linspace(0.95, 1.05, 4 * (r.stiffness_scales.size - 1) + 1)
+    fine = worst_cases(sc, dense_scales, np.unique(near))
+    slope = np.abs(np.diff(fine[::4].max(axis=0))).max() / 2e-4  # m/s, of the samples' worst case
+    tolerance = slope * r.xtol + NM
+    assert coarse.min() >= r.worst_residual - tolerance
+    assert fine.max(axis=0).min() >= r.worst_residual - tolerance
+    # the least worst case sits in the narrow basin next to the nominal optimum, not at the
+    # interval's end (where a search around the best grid point alone would stop: 2.70 mm)
+    assert not r.at_bound and abs(r.braking_time - r.nominal_braking_time) < 2e-3
+    assert r.worst_residual < 0.97 * r.nominal_worst_residual
 
 
 def test_stiffness_samples_resolve_the_phase():
@@ -133,12 +200,27 @@ def test_damping_range(nominal):
     ({"stiffness_pct": True}, "stiffness_pct"),
     ({"damping_range": (2.0, 1.0)}, "damping_range"), ({"damping_range": (-1.0, 1.0)}, "damping_range"),
     ({"damping_range": (1.0,)}, "damping_range"), ({"damping_range": (0.0, float("inf"))}, "damping_range"),
+    ({"damping_range": 5.0}, "damping_range"), ({"damping_range": "ab"}, "damping_range"),
     ({"damping_samples": 1}, "damping_samples"), ({"xtol": 0.0}, "xtol"),
 ])
 def test_robust_input_errors(kwargs, fragment):
     args = {"stiffness_pct": 10.0} | kwargs
     with pytest.raises(rfemb.ModelError, match=fragment):
         robust_braking(planar(), args.pop("stiffness_pct"), **args)
+
+
+def test_finite_number_and_values_checks():
+    """The one input check of rfemb.robust and rfemb.shaping."""
+    assert finite_number("x", np.float32(2.5)) == 2.5 and type(finite_number("x", 3)) is float
+    for bad in (True, "1", None, float("nan"), float("inf"), [1.0]):
+        with pytest.raises(rfemb.ModelError, match=r"`x` must be a finite number, got"):
+            finite_number("x", bad)
+    with pytest.raises(rfemb.ModelError, match=r"^`x` must be > 1, got 1$"):
+        finite_number("x", 1, "> 1", lambda v: v > 1)
+    np.testing.assert_array_equal(finite_values("v", 2.0, "> 0", lambda v: (v > 0).all()), [2.0])
+    for bad in ([], [[1.0]], [1.0, float("nan")], "ab", [0.0]):
+        with pytest.raises(rfemb.ModelError, match="`v` must be a non-empty 1-D sequence of finite values > 0"):
+            finite_values("v", bad, "> 0", lambda v: (v > 0).all())
 
 
 def test_robust_bounds_must_hold_the_given_nominal(nominal):
@@ -215,6 +297,9 @@ def test_stiffness_study_values_recomputed(tiny_study):
     ({"scales": ()}, "scales"), ({"scales": (0.0,)}, "scales"), ({"scales": (float("nan"),)}, "scales"),
     ({"scales": "soft"}, "scales"), ({"dampings": (-1.0,)}, "dampings"), ({"error_pct": 0.0}, "error_pct"),
     ({"longest": 2.5}, "longest"), ({"xtol": -1.0}, "xtol"),
+    ({"scales": (1.0, 0.1), "longest": 0.05}, r"must exceed T₁/2, .*: T₁/2 = 0\.1256 s at s = 0\.1$"),
+    ({"scales": (1.0, 2.0), "dampings": (1.0, 5.0), "longest": 0.02},
+     r"T₁/2 = 0\.03972 s at s = 1, T₁/2 = 0\.02809 s at s = 2$"),
 ])
 def test_stiffness_study_input_errors(kwargs, fragment):
     with pytest.raises(rfemb.ModelError, match=fragment):
@@ -259,6 +344,9 @@ def test_optimize_robust_json(capsys):
     (["stiffness-study", "--dampings", "-1"], "--dampings must all be ≥ 0"),
     (["stiffness-study", "--error", "60"], "--error must be"),
     (["stiffness-study", "--longest", "3"], "--longest must be"),
+    (["stiffness-study", "--scales", "1", "--dampings", "1", "--longest", "0.02"],
+     "`longest` (0.02 s) must exceed T₁/2, the shortest braking searched, of every beam; it does not: "
+     "T₁/2 = 0.03972 s at s = 1"),
     (["stiffness-study", "--dampings", "x"], "--dampings"),
 ])
 def test_bad_input_is_one_line_exit_2(argv, fragment, capsys):

@@ -5,10 +5,13 @@
   shaped stops built from them leave a damped linear oscillator still (its response to
   the drive's own piecewise-constant q'', in closed form) to 1e-12 of the constant stop's.
 * Every shape: unit area, mean time, q'' continuous for the S-curve; on the planar
-  scenario the same phase-A speeds, stopping distance w·τ̄ and final pose as the paper's
-  braking to 1e-12; the constant shape is the scenario's own Braking.
+  scenario, against the paper's braking of the same duration T: the same phase-A speeds and
+  final pose (to 1e-14 rad), the braking start T/2 - τ̄ later and the distance covered
+  during the stop w·(τ̄ - T/2) different (analytic: 0 for the symmetric shapes, -w·h(1-K)/
+  (2(1+K)) for ZV, twice that for ZVD); the constant shape is the scenario's own Braking.
+* Peak decelerations per joint type (rad/s² and m/s² apart, the gantry's track and yaw).
 * The comparison on a short grid: its shapes, the paper's optimum as reference, the
-  robustness ordering; the CLI's files, JSON and one-line errors.
+  robustness ordering; the CLI's files, JSON, --set and one-line errors.
 """
 
 from __future__ import annotations
@@ -28,7 +31,9 @@ from rfemb.drives import Locked
 from rfemb.errors import ModelError
 from rfemb.metrics import residual_vibration
 from rfemb.modes import linearize, natural_modes
+from rfemb.modelfile import load_scenario
 from rfemb.partitioned import PartitionedSystem
+from rfemb.robust import perturbed_scenario
 from rfemb.scenarios import planar
 from rfemb.shaping import Mode
 
@@ -130,23 +135,46 @@ def test_s_curve_has_continuous_acceleration(r):
     np.testing.assert_allclose(np.abs(jerk)[np.abs(jerk) > 1e-6], peak / (r * duration), rtol=1e-6)
 
 
+def mean_time_shift(profile: str, m: Mode) -> float:
+    """s, τ̄ - T/2 of a shape, whatever its duration T (analytic): 0 for the symmetric shapes;
+    ZV: T_b/2 + K·h/(1 + K) - T/2 with T_b = T - h, h = π/ω_d, = -h(1 - K)/(2(1 + K)); ZVD:
+    T_b/2 + 2K(1 + K)h/(1 + K)² - T/2 with T_b = T - 2h, = -h(1 - K)/(1 + K)."""
+    K = math.exp(-m.zeta * math.pi / math.sqrt(1.0 - m.zeta**2))
+    h = m.damped_half_period
+    return {"zv": -h * (1 - K) / (2 * (1 + K)), "zvd": -h * (1 - K) / (1 + K)}.get(profile, 0.0)
+
+
 @pytest.mark.parametrize("profile", shaping.PROFILES)
-@pytest.mark.parametrize("duration", [0.15, 0.509, 0.9])
-def test_stops_keep_speeds_distance_and_final_pose(scenario, mode, profile, duration):
+@pytest.mark.parametrize("duration", [0.15, 0.47669, 0.9])
+def test_stops_keep_speeds_and_final_pose_and_shift_the_braking_start(scenario, mode, profile, duration):
+    """Against the paper's braking of the same duration: phase-A speed and final pose equal,
+    braking start later by T/2 - τ̄, distance covered during the stop w·(τ̄ - T/2) apart."""
     case = shaping.shaped_scenario(scenario, profile, duration, mode=mode)
     paper = scenario.with_braking(duration)
+    shift = mean_time_shift(profile, mode)
+    assert shaping.mean_time(shaping.shape(profile, duration, mode=mode)) == pytest.approx(duration / 2 + shift,
+                                                                                          abs=1e-15)
+    assert case.t_brake - paper.t_brake == pytest.approx(-shift, abs=1e-15)
     assert case.t_stop == pytest.approx(case.t_brake + duration, abs=1e-15)
     assert case.t_end - case.t_stop == pytest.approx(scenario.t_end - scenario.t_stop, abs=1e-12)
-    tau = shaping.mean_time(shaping.shape(profile, duration, mode=mode))
     for j, braking in paper.drives.items():
         drive = case.drives[j]
         w, start = braking.speed, braking.start
         assert drive(0.0) == (pytest.approx(start, abs=1e-15), w, 0.0)  # phase A as the paper's
         assert drive(case.t_brake, case.t_brake - 1e-9)[1] == pytest.approx(w, rel=1e-14)
-        stopping = drive(case.t_stop)[0] - drive(case.t_brake)[0]
-        assert stopping == pytest.approx(w * tau, rel=0, abs=1e-12)
-        assert drive(case.t_end)[0] == pytest.approx(braking(paper.t_end)[0], rel=0, abs=1e-12)  # final pose
+        during = drive(case.t_stop)[0] - drive(case.t_brake)[0]
+        paper_during = braking(paper.t_stop)[0] - braking(paper.t_brake)[0]  # w·T/2
+        assert during - paper_during == pytest.approx(w * shift, rel=0, abs=1e-14)
+        assert drive(case.t_end)[0] == pytest.approx(braking(paper.t_end)[0], rel=0, abs=1e-14)  # final pose
         assert drive(case.t_stop)[1:] == (0.0, 0.0)
+
+
+def test_zv_and_zvd_cover_less_during_the_stop_at_the_papers_optimum(mode):
+    """docs/shaping.md's figures: joint 3 (π/2 rad/s) at T = 0.4767 s covers 1.22e-4 rad (ZV)
+    and 2.44e-4 rad (ZVD) less while stopping than the paper's braking (then more before)."""
+    w = math.pi / 2
+    assert w * mean_time_shift("zv", mode) == pytest.approx(-1.22e-4, abs=5e-7)
+    assert w * mean_time_shift("zvd", mode) == pytest.approx(-2.44e-4, abs=5e-7)
 
 
 def test_constant_shape_is_the_papers_braking(scenario):
@@ -163,12 +191,33 @@ def test_first_mode_and_stiffness_change(scenario, mode):
     modes = natural_modes(linearize(PartitionedSystem(scenario.model, scenario.drives), scenario.t_stop))
     assert mode.omega == pytest.approx(2 * math.pi * modes.frequencies_hz[0], rel=1e-15)
     assert mode.omega / (2 * math.pi) == pytest.approx(12.587, abs=1e-3) and 0 < mode.zeta < 0.01
-    soft = shaping.with_stiffness(scenario, 0.9)
+    soft = perturbed_scenario(scenario, 0.9)  # the soft beam of compare_stops
     sde = scenario.model.stiffness > 0
     np.testing.assert_array_equal(soft.model.stiffness[sde], 0.9 * scenario.model.stiffness[sde])
     np.testing.assert_array_equal(soft.model.stiffness[~sde], 0.0)
     # a beam's frequencies go as √k (gravity's share of the stiffness shifts it by < 1e-3)
     assert shaping.first_mode(soft).omega == pytest.approx(math.sqrt(0.9) * mode.omega, rel=1e-3)
+
+
+def rigid():
+    """The planar scenario with no spring-damper joint: nothing to perturb."""
+    sc = planar()
+    return dataclasses.replace(sc, model=sc.model.with_spring_dampers(stiffness=np.zeros(sc.model.n)))
+
+
+def test_peak_decelerations_per_joint_type():
+    """The gantry brakes a prismatic track (0.5 m/s) and a revolute yaw (π/4 rad/s): each type's
+    peak on its own, in its own unit, never the larger of m/s and rad/s."""
+    gantry = load_scenario("gantry")
+    m, T = MODES[0], 0.4
+    peaks = shaping.peak_decelerations(gantry, T, mode=m)
+    assert list(peaks) == ["revolute", "prismatic"] and shaping.UNITS["prismatic"] == "m/s²"
+    h = m.damped_half_period
+    per_speed = np.array([1 / T, 4 / (3 * T), 1 / (T - h), 1 / (T - 2 * h)])
+    np.testing.assert_allclose(peaks["revolute"], math.pi / 4 * per_speed, rtol=1e-12)
+    np.testing.assert_allclose(peaks["prismatic"], 0.5 * per_speed, rtol=1e-12)
+    short = shaping.peak_decelerations(planar(), 0.06, profiles=("constant", "zvd"), mode=m)
+    assert list(short) == ["revolute"] and math.isnan(short["revolute"][1])  # ZVD cannot be 0.06 s short
 
 
 @pytest.mark.parametrize("call, message", [
@@ -180,16 +229,19 @@ def test_first_mode_and_stiffness_change(scenario, mode):
     (lambda m: shaping.shape("s-curve", 0.5, jerk_fraction=0.6), "`jerk_fraction` must be in (0, 0.5]"),
     (lambda m: shaping.impulses("zvdd", m), "'zv' or 'zvd'"),
     (lambda m: shaping.stop_drive([1.0], 1.0, 0.1), "`deceleration` must be a scalar PPoly"),
-    (lambda m: shaping.stop_drive(shaping.shape("constant", 0.5), 1.0, -0.1), "`t_brake` must be ≥ 0 s"),
+    (lambda m: shaping.stop_drive(shaping.shape("constant", 0.5), 1.0, -0.1), "`t_brake` must be a finite number ≥"),
+    (lambda m: shaping.stop_drive(shaping.shape("constant", 0.5), True, 0.1), "`speed` must be a finite number"),
     (lambda m: shaping.stop_drive(shaping.shape("constant", 0.5), math.inf, 0.1), "`speed` must be a finite"),
     (lambda m: shaping.shaped_scenario(planar(), "constant", 2.5), "it would start before t = 0"),
     (lambda m: shaping.shaped_scenario(dataclasses.replace(planar(), drives={0: Locked(), 1: Locked(), 2: Locked()}),
                                        "constant", 0.5), "has no braking drive"),
-    (lambda m: shaping.compare_stops(planar(), [0.4, 0.3, 0.5]), "≥ 3 increasing finite values"),
-    (lambda m: shaping.compare_stops(planar(), [0.4, 0.5]), "≥ 3 increasing finite values"),
+    (lambda m: shaping.compare_stops(planar(), [0.4, 0.3, 0.5]), "finite values (s), at least 3, increasing"),
+    (lambda m: shaping.compare_stops(planar(), [0.4, 0.5]), "finite values (s), at least 3, increasing"),
+    (lambda m: shaping.compare_stops(planar(), "0.4 0.5 0.6"), "`durations` must be a non-empty 1-D sequence"),
     (lambda m: shaping.compare_stops(planar(), [0.0, 0.3, 0.5]), "`durations` must be > 0 s"),
     (lambda m: shaping.compare_stops(planar(), [0.03, 0.05, 0.07]), "a 'zvd' stop must last more than"),
     (lambda m: shaping.compare_stops(planar(), [0.3, 0.4, 0.5], stiffness_error=1.5), "`stiffness_error`"),
+    (lambda m: shaping.compare_stops(rigid(), [0.3, 0.4, 0.5]), "has no spring-damper joint"),
     (lambda m: shaping.compare_stops(planar(), [0.3, 0.4, 0.5], profiles=("zx",)), "stop profile must be one of"),
 ])
 def test_bad_input_is_a_model_error(mode, call, message):
@@ -228,10 +280,13 @@ def test_comparison_table(comparison):
     # the price of shaping at equal duration: harder braking (constant: w/T; S-curve 4/3 of it;
     # ZV, ZVD: w/T_b, the boxes overlapping, T_b = T - π/ω_d resp. T - 2π/ω_d)
     w, T, half = math.pi / 2, c.reference_duration, c.mode.damped_half_period
-    np.testing.assert_allclose(c.reference_peak, [w / T, 4 * w / (3 * T), w / (T - half), w / (T - 2 * half)],
-                               rtol=1e-12)
+    assert list(c.reference_peak) == ["revolute"]  # the planar robot's joints are all revolute
+    np.testing.assert_allclose(c.reference_peak["revolute"],
+                               [w / T, 4 * w / (3 * T), w / (T - half), w / (T - 2 * half)], rtol=1e-12)
     rows = c.rows()
     assert [r["profile"] for r in rows] == list(shaping.PROFILES)
+    assert rows[1]["reference_peak_deceleration_rad_s2"] == c.reference_peak["revolute"][1]
+    assert not any("m_s2" in key for key in rows[0])
     assert rows[3]["reference_k+10%_mm"] == pytest.approx(1e3 * zvd[2], rel=1e-15)
 
 
@@ -279,7 +334,35 @@ def test_cli_prints_the_table(comparison, monkeypatch, capsys):
     assert float(lines[3].split()[2]) == pytest.approx(1e3 * comparison.at_reference[0, 0], rel=1e-3)
 
 
+def test_cli_prints_peaks_per_joint_type(comparison, monkeypatch, capsys):
+    """A comparison braking revolute and prismatic joints: one peak column per unit."""
+    both = dataclasses.replace(comparison, reference_peak={"revolute": comparison.reference_peak["revolute"],
+                                                           "prismatic": np.array([0.5, 0.6, 0.7, math.nan])})
+    monkeypatch.setattr("rfemb.cli.stops.compare_stops", lambda *a, **k: both)
+    assert main(["compare-stops", "--from", "0.4", "--to", "0.5", "--step", "0.05"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[2].split()[1:3] == ["rad/s²", "m/s²"]
+    assert lines[4].split()[:3] == ["s-curve", f"{both.reference_peak['revolute'][1]:.4g}", "0.6"]
+    assert lines[6].split()[2] == "nan"
+    assert lines[7] == "peak deceleration of the fastest braked revolute joint (rad/s²) and prismatic joint (m/s²)"
+
+
+def test_cli_set_overrides_the_model(comparison, tmp_path, monkeypatch, capsys):
+    """--set KEY=VALUE as the model commands; the plot says what the stops share."""
+    seen, titles = [], []
+    monkeypatch.setattr("rfemb.cli.stops.compare_stops", lambda sc, *a, **k: seen.append(sc) or comparison)
+    monkeypatch.setattr("rfemb.cli.stops.plot", lambda path, c, title: titles.append(title))
+    assert main(["compare-stops", "planar", "--set", "braking.time=0.3", "--set", "beams[0].stiffness_scale=1.1",
+                 "--from", "0.4", "--to", "0.5", "--step", "0.05", "--out", str(tmp_path)]) == 0
+    (sc,) = seen
+    assert sc.braking_time == 0.3
+    np.testing.assert_allclose(sc.model.stiffness[3:], 1.1 * planar().model.stiffness[3:], rtol=1e-15)
+    assert titles == ["planar, c = 1 N·m·s/rad: residual vibration after stops with the same speeds and final pose"]
+
+
 @pytest.mark.parametrize("argv, fragment", [
+    (["--set", "braking.time"], "--set: expected KEY=VALUE"),
+    (["--set", "beams[0].stifness_scale=1.1"], "stifness_scale"),
     (["--from", "0.5", "--to", "0.4"], "--from A --to B must satisfy 0 < A < B"),
     (["--from", "0", "--to", "0.4"], "0 < A < B"),
     (["--step", "-0.1"], "--step must be > 0"),

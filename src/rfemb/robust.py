@@ -10,18 +10,21 @@ grid, ends included:
   moves by at most 1/8 period between neighbours (:func:`stiffness_samples`). The residual
   is a smooth, |sin|-like function of that phase, so a worst case between two samples exceeds
   the larger of them by at most 1 - cos(π/16) ≈ 2 % of the oscillation's amplitude; the tests
-  check it against a four times denser band.
+  check it against an eight times denser band.
 * damping: :data:`DAMPING_SAMPLES` equally spaced values. The residual changes monotonically
   with c over such bands (more damping deepens nothing and flattens everything), so its
   extremes sit at the ends, which are samples.
 
 Every uncertain model is swept over one common grid of braking lengths (:data:`PER_PERIOD`
-points per period of the stiffest model, batched by :func:`rfemb.sweep.braking_sweep`); the
-worst case over the models, a non-smooth maximum of smooth curves, is minimised at the grid
-and then by SciPy's bounded scalar minimiser (``minimize_scalar(method="bounded")``, Brent's
-golden-section/parabolic search, robust to the kinks) between the best grid point's
-neighbours. The nominal optimum (:func:`rfemb.optimize.optimize_braking`) is a candidate as
-well, so the robust length's worst case never exceeds the nominal one's. The mean is the
+points per period of the stiffest model, and the nominal optimum of
+:func:`rfemb.optimize.optimize_braking`; batched by :func:`rfemb.sweep.braking_sweep`). The
+worst case over the models, a non-smooth maximum of smooth curves, has narrow basins where
+the models' notches cluster (near the nominal optimum and a period either side), so its
+:data:`REFINED_MINIMA` lowest local minima on the grid are all refined between their grid
+neighbours, together, by SciPy's elementwise bracketing minimiser
+(``scipy.optimize.elementwise.find_minimum``, Chandrupatla's golden-section/parabolic method,
+which copes with the kinks); the least of those and of the grid wins. The nominal optimum is
+a grid point, so the robust length's worst case never exceeds the nominal one's. The mean is the
 mean over the band for uniformly distributed s (and c), by the trapezoidal rule on the samples.
 
 **Stiffness study** (:func:`stiffness_study`): the paper concludes that braking-time tuning
@@ -55,7 +58,6 @@ import warnings
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.optimize import minimize_scalar
 
 from .errors import FallbackWarning, ModelError
 from .metrics import residual_vibration
@@ -78,6 +80,11 @@ PHASE_STEP = 1.0 / 8.0
 DAMPING_SAMPLES = 3
 """Samples of a damping range (both ends and the middle)."""
 
+REFINED_MINIMA = 4
+"""Local minima of the band's worst case on the grid that :func:`robust_braking` refines (the
+lowest ones; the worst case's basins are narrow, so a basin's grid value can exceed another's
+and still hold the least worst case)."""
+
 RADAU_STEP = 5e-3
 """s, step of "modal-radau" in :func:`two_stage_residual`: residuals within 4e-7 (relative)
 of those with 1 ms steps on the 0.1x and 0.2x beams at Δt_b = 0.3, 0.77, 1, 2 s (measured)."""
@@ -89,15 +96,30 @@ STUDY_DAMPINGS = (0.5, 1.0, 5.0)
 """The paper's c (N·m·s/rad; it uses 1 and 5) of the study's damping lines, scaled by √s."""
 
 
-def _is_number(value) -> bool:
-    return isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, bool) \
-        and math.isfinite(value)
+def finite_number(name: str, value, expected: str = "a finite number", valid=lambda v: True) -> float:
+    """`value` as a float if it is a finite real number (not a bool) for which `valid` holds,
+    else ModelError "`name` must be `expected`, got value" (the input check of rfemb.robust
+    and rfemb.shaping)."""
+    is_number = isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, bool)
+    if not (is_number and math.isfinite(value) and valid(float(value))):
+        raise ModelError(f"`{name}` must be {expected}, got {value!r}")
+    return float(value)
+
+
+def finite_values(name: str, values, expected: str, valid) -> np.ndarray:
+    """`values` as a non-empty 1-D float array of finite values for which `valid(array)` holds,
+    else ModelError "`name` must be a non-empty 1-D sequence of finite values `expected`"."""
+    try:
+        v = np.atleast_1d(np.asarray(values, dtype=float))
+    except (TypeError, ValueError):
+        v = None
+    if v is None or v.ndim != 1 or v.size == 0 or not np.isfinite(v).all() or not valid(v):
+        raise ModelError(f"`{name}` must be a non-empty 1-D sequence of finite values {expected}, got {values!r}")
+    return v
 
 
 def _check_percent(name: str, value) -> float:
-    if not _is_number(value) or not 0.0 < value < 50.0:
-        raise ModelError(f"`{name}` must be a percentage in (0, 50), got {value!r}")
-    return float(value)
+    return finite_number(name, value, "a percentage in (0, 50)", lambda v: 0.0 < v < 50.0)
 
 
 def perturbed_scenario(scenario: Scenario, stiffness_scale: float = 1.0, damping: float | None = None) -> Scenario:
@@ -107,8 +129,7 @@ def perturbed_scenario(scenario: Scenario, stiffness_scale: float = 1.0, damping
     sde = model.stiffness > 0
     if not sde.any():
         raise ModelError(f"scenario {scenario.name!r} has no spring-damper joint (stiffness > 0) to perturb")
-    if not (_is_number(stiffness_scale) and stiffness_scale > 0):
-        raise ModelError(f"`stiffness_scale` must be a finite number > 0, got {stiffness_scale!r}")
+    finite_number("stiffness_scale", stiffness_scale, "a finite number > 0", lambda v: v > 0.0)
     stiffness = np.where(sde, model.stiffness * stiffness_scale, model.stiffness)
     new_damping = None if damping is None else np.where(sde, damping, model.damping)
     changed = model.with_spring_dampers(stiffness=stiffness, damping=new_damping)
@@ -283,11 +304,13 @@ def _damping_band(damping_range, samples: int) -> tuple:
     """Damping samples: (None,) keeps the model's own; else `samples` values over [A, B]."""
     if damping_range is None:
         return (None,)
-    values = tuple(damping_range)
-    if len(values) != 2 or not all(_is_number(v) for v in values) or not 0.0 <= values[0] <= values[1]:
+    try:
+        lo, hi = (finite_number("damping_range", v) for v in damping_range)
+    except (TypeError, ValueError):  # not two finite numbers (ModelError is a ValueError)
+        lo = hi = math.nan
+    if not 0.0 <= lo <= hi:
         raise ModelError(f"`damping_range` must be two finite values (A, B), N·m·s/rad, with 0 ≤ A ≤ B, "
                          f"got {damping_range!r}")
-    lo, hi = float(values[0]), float(values[1])
     return (lo,) if lo == hi else tuple(np.linspace(lo, hi, samples).tolist())
 
 
@@ -327,8 +350,7 @@ def robust_braking(scenario: Scenario, stiffness_pct: float, *, damping_range=No
     fraction = _check_percent("stiffness_pct", stiffness_pct) / 100.0
     if not isinstance(damping_samples, (int, np.integer)) or damping_samples < 2:
         raise ModelError(f"`damping_samples` must be an integer ≥ 2, got {damping_samples!r}")
-    if not (_is_number(xtol) and xtol > 0):
-        raise ModelError(f"`xtol` must be a finite number > 0, got {xtol!r}")
+    finite_number("xtol", xtol, "a finite number > 0", lambda v: v > 0.0)
     band = _damping_band(damping_range, damping_samples)
     own_nominal = nominal is None
     if own_nominal:
@@ -343,10 +365,9 @@ def robust_braking(scenario: Scenario, stiffness_pct: float, *, damping_range=No
         return np.max([curve(times) for curve in curves], axis=0)
 
     grid = _grid(lo, hi, nominal.period / (PER_PERIOD * math.sqrt(1.0 + fraction)), nominal.braking_time)
-    k = int(worst(grid).argmin())
-    found = minimize_scalar(lambda b: float(worst([b])[0]), bounds=(grid[max(k - 1, 0)], grid[min(k + 1, grid.size - 1)]),
-                            method="bounded", options={"xatol": xtol})
-    best = min((float(found.x), float(grid[k]), nominal.braking_time), key=lambda b: float(worst([b])[0]))
+    values = worst(grid)
+    x, f = _refined_minima(worst, grid, values, 0.5 * xtol, lowest=REFINED_MINIMA)  # minimiser within xtol
+    best = float(np.append(grid, x)[np.append(values, f).argmin()])
     shape = (scales.size, len(band))
     at_best = np.array([curve([best])[0] for curve in curves]).reshape(shape)
     at_nominal = np.array([curve([nominal.braking_time])[0] for curve in curves]).reshape(shape)
@@ -458,12 +479,15 @@ def _interior_minima(values: np.ndarray) -> np.ndarray:
     return np.flatnonzero((v[1:-1] < v[:-2]) & (v[1:-1] <= v[2:])) + 1
 
 
-def _refined_minima(f, grid: np.ndarray, values: np.ndarray, xtol: float):
-    """(x, f(x)) of every interior local minimum of the samples `values` = f(`grid`), refined
-    together by SciPy's elementwise bracketing minimiser (Chandrupatla's method) to `xtol`."""
+def _refined_minima(f, grid: np.ndarray, values: np.ndarray, xtol: float, lowest: int | None = None):
+    """(x, f(x)) of every interior local minimum of the samples `values` = f(`grid`) (only the
+    `lowest` lowest ones if given), each refined between its grid neighbours, all together, by
+    SciPy's elementwise bracketing minimiser (Chandrupatla's method) to `xtol`."""
     from scipy.optimize.elementwise import find_minimum  # SciPy ≥ 1.15
 
     k = _interior_minima(values)
+    if lowest is not None:
+        k = np.sort(k[np.argsort(values[k], kind="stable")[:lowest]])
     if k.size == 0:
         return np.empty(0), np.empty(0)
     found = find_minimum(f, (grid[k - 1], grid[k], grid[k + 1]), tolerances={"xatol": xtol})
@@ -496,12 +520,31 @@ def _pick(curve, perturbed, grid, values, b: float, residual: float, period: flo
                        baseline_residual=baseline, softer_residual=softer, stiffer_residual=stiffer)
 
 
-def _study_case(stiffness_scale: float, damping: float, error: float, longest: float, xtol: float) -> StiffnessCase:
-    """One beam of the study (see :func:`stiffness_study`)."""
-    sde_damping = damping * math.sqrt(stiffness_scale)
-    beam = perturbed_scenario(planar(damping=sde_damping), stiffness_scale)
+def _study_beam(stiffness_scale: float, damping: float) -> tuple[Scenario, float, float]:
+    """(scenario, T₁ s, ζ₁ at the final pose) of the study's beam with every SDE stiffness × s
+    and damping c·√s."""
+    beam = perturbed_scenario(planar(damping=damping * math.sqrt(stiffness_scale)), stiffness_scale)
     modes = natural_modes(linearize(PartitionedSystem(beam.model, beam.drives), beam.t_stop))
-    period = float(modes.periods_s[0])
+    return beam, float(modes.periods_s[0]), float(modes.damping_ratios[0])
+
+
+def _check_longest(longest: float, beams: list) -> None:
+    """ModelError unless `longest` exceeds T₁/2, the shortest braking searched, of every beam
+    ([((s, c), (scenario, T₁, ζ₁))]); the message names T₁/2 per scale where it does not."""
+    short: dict[float, float] = {}
+    for (s, _), (_, period, _) in beams:
+        if not longest > 0.5 * period:
+            short[s] = max(short.get(s, 0.0), 0.5 * period)
+    if short:
+        listing = ", ".join(f"T₁/2 = {half:.4g} s at s = {s:g}" for s, half in short.items())
+        raise ModelError(f"`longest` ({longest:g} s) must exceed T₁/2, the shortest braking searched, of every beam; "
+                         f"it does not: {listing}")
+
+
+def _study_case(stiffness_scale: float, damping: float, study_beam: tuple[Scenario, float, float], error: float,
+                longest: float, xtol: float) -> StiffnessCase:
+    """One beam of the study (see :func:`stiffness_study`); `study_beam` from :func:`_study_beam`."""
+    beam, period, zeta = study_beam
     lo = 0.5 * period
     curve = _Curve(beam, lo, longest)
     perturbed = [_Curve(perturbed_scenario(beam, 1.0 + sign * error), lo, longest) for sign in (-1.0, 1.0)]
@@ -520,20 +563,9 @@ def _study_case(stiffness_scale: float, damping: float, error: float, longest: f
         tuned = _pick(curve, perturbed, grid, values, float(x[j]), float(f[j]), period, xtol)
     every = [curve, *perturbed]
     return StiffnessCase(
-        stiffness_scale=float(stiffness_scale), damping=float(damping), sde_damping=sde_damping, period=period,
-        damping_ratio=float(modes.damping_ratios[0]), lowest=best, at_bound=b >= longest, tuned=tuned,
+        stiffness_scale=float(stiffness_scale), damping=float(damping), sde_damping=beam.damping, period=period,
+        damping_ratio=zeta, lowest=best, at_bound=b >= longest, tuned=tuned,
         two_stage_cases=sum(c.two_stage_cases for c in every), n_simulations=sum(c.count for c in every))
-
-
-def _sequence(name: str, values, expected: str, valid) -> np.ndarray:
-    """`values` as a non-empty 1-D float array of finite values passing `valid`, else ModelError."""
-    try:
-        v = np.atleast_1d(np.asarray(values, dtype=float))
-    except (TypeError, ValueError):
-        v = None
-    if v is None or v.ndim != 1 or v.size == 0 or not np.isfinite(v).all() or not valid(v).all():
-        raise ModelError(f"`{name}` must be a non-empty 1-D sequence of finite values {expected}, got {values!r}")
-    return v
 
 
 def stiffness_study(scales=STUDY_SCALES, dampings=STUDY_DAMPINGS, *, error_pct: float = 5.0, longest: float = 2.0,
@@ -550,19 +582,20 @@ def stiffness_study(scales=STUDY_SCALES, dampings=STUDY_DAMPINGS, *, error_pct: 
 
     Args:
       scales: (S,) stiffness scales > 0.  dampings: (D,) the paper's c, N·m·s/rad, ≥ 0.
-      error_pct: e·100 in (0, 50).  longest: s, longest braking, in (0, 2] (2·T_eq).
+      error_pct: e·100 in (0, 50).  longest: s, longest braking, in (0, 2] (2·T_eq) and
+        above every beam's T₁/2 (checked before any simulation).
       xtol: s, tolerance of the refined lengths.
     Raises:
-      ModelError: bad input.
+      ModelError: bad input (a `longest` too short names T₁/2 of each scale it misses).
     """
     start = time.perf_counter()
     error = _check_percent("error_pct", error_pct) / 100.0
-    scales = _sequence("scales", scales, "> 0", lambda v: v > 0)
-    dampings = _sequence("dampings", dampings, "≥ 0", lambda v: v >= 0)
-    if not (_is_number(longest) and 0.0 < longest <= 2.0):
-        raise ModelError(f"`longest` must be in (0, 2] s (0 < Δt_b ≤ 2·T_eq), got {longest!r}")
-    if not (_is_number(xtol) and xtol > 0):
-        raise ModelError(f"`xtol` must be a finite number > 0, got {xtol!r}")
-    cases = tuple(_study_case(float(s), float(c), error, float(longest), xtol) for c in dampings for s in scales)
+    scales = finite_values("scales", scales, "> 0", lambda v: (v > 0).all())
+    dampings = finite_values("dampings", dampings, "≥ 0", lambda v: (v >= 0).all())
+    longest = finite_number("longest", longest, "in (0, 2] s (0 < Δt_b ≤ 2·T_eq)", lambda v: 0.0 < v <= 2.0)
+    finite_number("xtol", xtol, "a finite number > 0", lambda v: v > 0.0)
+    beams = [((float(s), float(c)), _study_beam(float(s), float(c))) for c in dampings for s in scales]
+    _check_longest(longest, beams)
+    cases = tuple(_study_case(s, c, beam, error, longest, xtol) for (s, c), beam in beams)
     return StiffnessStudy(cases=cases, error_pct=error * 100.0, longest=float(longest),
                           n_simulations=sum(case.n_simulations for case in cases), wall_time_s=time.perf_counter() - start)

@@ -4,7 +4,10 @@ Every stop here is one *deceleration shape* â(τ) ≥ 0 on [0, T] (1/s, ∫â d
 stop's total duration), applied to each braked joint with its own phase-A speed w:
 q''(t) = -w·â(t - t_bo) during the stop. The joint then stops after w·τ̄, τ̄ = ∫τ â dτ the
 shape's mean time, so braking starts at t_bo = T_eq - τ̄ and every stop ends at the
-scenario's own final pose (each joint moves w·T_eq in total). The shapes (:func:`shape`):
+scenario's own final pose (each joint moves w·T_eq in total). Against the paper's braking of
+the same duration T (τ̄ = T/2) a shape keeps the speeds and the final pose, and its braking
+starts T/2 - τ̄ later: the distance covered during the stop, w·τ̄, differs by w·(τ̄ - T/2)
+(zero for the symmetric shapes, negative for ZV and ZVD). The shapes (:func:`shape`):
 
 * ``"constant"``: the paper's, â = 1/T (τ̄ = T/2): the scenario's own Braking.
 * ``"s-curve"``: jerk-limited trapezoidal deceleration. The deceleration ramps up linearly
@@ -44,14 +47,16 @@ from scipy.optimize import minimize_scalar
 from .drives import Braking, Piecewise
 from .errors import FallbackWarning, ModelError
 from .metrics import residual_vibration
+from .model import JointKind
 from .modes import linearize, natural_modes
 from .optimize import optimize_braking
 from .partitioned import PartitionedSystem
+from .robust import finite_number, finite_values, perturbed_scenario
 from .scenarios import Scenario
 
 __all__ = ["PROFILES", "JERK_FRACTION", "STIFFNESS_ERROR", "Mode", "first_mode", "impulses", "shape",
-           "minimum_duration", "peak", "mean_time", "stop_drive", "shaped_scenario", "residual", "with_stiffness",
-           "StopComparison", "compare_stops"]
+           "minimum_duration", "peak", "mean_time", "stop_drive", "shaped_scenario", "residual", "peak_decelerations",
+           "UNITS", "StopComparison", "compare_stops"]
 
 PROFILES = ("constant", "s-curve", "zv", "zvd")
 """The stop shapes, in the order of every table."""
@@ -61,6 +66,9 @@ JERK_FRACTION = 0.25
 
 STIFFNESS_ERROR = 0.1
 """Relative error of the true beam stiffness in the robustness check (±10 %)."""
+
+UNITS = {"revolute": "rad/s²", "prismatic": "m/s²"}
+"""Unit of a deceleration per joint type (:class:`rfemb.model.JointKind`, lower case)."""
 
 _BREAK_MERGE = 1e-12
 """s: shape breakpoints closer than this (ZV/ZVD boxes meeting) are one breakpoint."""
@@ -113,7 +121,7 @@ def shape(profile: str, duration: float, *, mode: Mode | None = None, jerk_fract
     triangular deceleration).
     """
     _check_profile(profile, mode)
-    T = _check_number("duration", duration)
+    T = finite_number("duration", duration)
     shortest = minimum_duration(profile, mode)
     if not T > shortest:
         why = " (its impulse sequence's length)" if shortest > 0.0 else ""
@@ -127,9 +135,7 @@ def shape(profile: str, duration: float, *, mode: Mode | None = None, jerk_fract
 
 
 def _s_curve(T: float, r: float) -> PPoly:
-    r = _check_number("jerk_fraction", r)
-    if not 0.0 < r <= 0.5:
-        raise ModelError(f"`jerk_fraction` must be in (0, 0.5], got {r!r}")
+    r = finite_number("jerk_fraction", r, "in (0, 0.5]", lambda v: 0.0 < v <= 0.5)
     peak = 1.0 / ((1.0 - r) * T)  # area: peak·(T - r·T)
     jerk = peak / (r * T)
     if r == 0.5:
@@ -166,9 +172,8 @@ def stop_drive(deceleration: PPoly, speed: float, t_brake: float, start: float =
     if not isinstance(deceleration, PPoly) or deceleration.c.ndim != 2 or deceleration.x[0] != 0.0:
         raise ModelError(f"`deceleration` must be a scalar PPoly starting at τ = 0 (rfemb.shaping.shape), "
                          f"got {deceleration!r}")
-    speed, start = _check_number("speed", speed), _check_number("start", start)
-    if not _check_number("t_brake", t_brake) >= 0.0:
-        raise ModelError(f"`t_brake` must be ≥ 0 s, got {t_brake!r}")
+    speed, start = finite_number("speed", speed), finite_number("start", start)
+    t_brake = finite_number("t_brake", t_brake, "a finite number ≥ 0 s", lambda v: v >= 0.0)
     acc_x = t_brake + deceleration.x
     acc_c = -speed * deceleration.c
     if t_brake > 0.0:  # phase A: q'' = 0
@@ -204,6 +209,27 @@ def shaped_scenario(scenario: Scenario, profile: str, duration: float, *, mode: 
                                t_end=t_stop + (scenario.t_end - scenario.t_stop))
 
 
+def peak_decelerations(scenario: Scenario, duration: float, *, profiles=PROFILES, mode: Mode | None = None,
+                       jerk_fraction: float = JERK_FRACTION) -> dict[str, np.ndarray]:
+    """Each shape's largest deceleration lasting `duration` s, per type of braked joint.
+
+    Returns {joint type: (P,)}, one entry per :class:`rfemb.model.JointKind` among the
+    scenario's braked joints, "revolute" first: the fastest joint of that type's |w|·max â,
+    in :data:`UNITS` (rad/s² revolute, m/s² prismatic; an angle's and a length's rate are
+    never compared). NaN where a shape cannot be that short. `mode`: the design mode of
+    "zv" and "zvd" (default :func:`first_mode` of `scenario`).
+    """
+    fastest: dict[JointKind, float] = {}
+    for j, drive in _braked(scenario).items():
+        kind = JointKind(int(scenario.model.kind[j]))
+        fastest[kind] = max(fastest.get(kind, 0.0), abs(drive.speed))
+    if mode is None and any(p in ("zv", "zvd") for p in profiles):
+        mode = first_mode(scenario)
+    per_unit_speed = np.array([peak(shape(p, duration, mode=mode, jerk_fraction=jerk_fraction))
+                               if duration > minimum_duration(p, mode) else math.nan for p in profiles])
+    return {kind.name.lower(): fastest[kind] * per_unit_speed for kind in JointKind if kind in fastest}
+
+
 def residual(case: Scenario) -> float:
     """m, residual tip range of `case` over its window (:func:`rfemb.metrics.residual_vibration`).
 
@@ -223,13 +249,6 @@ def residual(case: Scenario) -> float:
     return residual_vibration(result, case.window, frame=case.tip_frame, vertical=case.vertical).tip_range
 
 
-def with_stiffness(scenario: Scenario, factor: float) -> Scenario:
-    """`scenario` with every spring-damper joint's stiffness × `factor` (the beam's SDEs: the
-    joints with stiffness > 0); drives and everything else kept."""
-    model = scenario.model
-    return dataclasses.replace(scenario, model=model.with_spring_dampers(stiffness=model.stiffness * factor))
-
-
 @dataclass(frozen=True, eq=False)
 class StopComparison:
     """Residual tip range per stop shape and duration, nominal and with the stiffness off.
@@ -245,8 +264,8 @@ class StopComparison:
       reference_duration: s, the paper's constant-deceleration braking at its optimum: the
         constant stop's local minimum nearest the scenario's braking length
         (:func:`rfemb.optimize.optimize_braking`).  at_reference: (P, 3) m, every shape
-        lasting that long.  reference_peak: (P,) rad/s² (m/s²), each shape's largest
-        deceleration there, of the fastest braked joint.
+        lasting that long.  reference_peak: :func:`peak_decelerations` there, {joint type:
+        (P,)}, rad/s² for "revolute", m/s² for "prismatic".
       best_duration: (P,) s, each shape's least nominal residual over the durations (grid
         minimum refined by bounded Brent to 1e-5 s, or the reference duration if lower).
         at_best: (P, 3) m, there.
@@ -261,23 +280,32 @@ class StopComparison:
     curves: np.ndarray
     reference_duration: float
     at_reference: np.ndarray
-    reference_peak: np.ndarray
+    reference_peak: dict
     best_duration: np.ndarray
     at_best: np.ndarray
     n_simulations: int
     wall_time_s: float
 
     def rows(self) -> list[dict]:
-        """The summary table, one dict per shape (durations s, residuals mm)."""
+        """The summary table, one dict per shape (durations s, residuals mm, peak decelerations
+        per braked joint type: `reference_peak_deceleration_rad_s2` of the revolute joints,
+        `..._m_s2` of the prismatic ones)."""
         e = f"{100 * self.stiffness_error:g}"
         out = []
         for i, p in enumerate(self.profiles):
             ref, best = 1e3 * self.at_reference[i], 1e3 * self.at_best[i]
-            out.append({"profile": p, "reference_duration_s": self.reference_duration,
-                        "reference_peak_deceleration": float(self.reference_peak[i]), "reference_mm": ref[0], f"reference_k-{e}%_mm": ref[1], f"reference_k+{e}%_mm": ref[2],
+            peaks = {f"reference_peak_deceleration_{_column_unit(kind)}": float(values[i])
+                     for kind, values in self.reference_peak.items()}
+            out.append({"profile": p, "reference_duration_s": self.reference_duration, **peaks,
+                        "reference_mm": ref[0], f"reference_k-{e}%_mm": ref[1], f"reference_k+{e}%_mm": ref[2],
                         "best_duration_s": float(self.best_duration[i]),
                         "best_mm": best[0], f"best_k-{e}%_mm": best[1], f"best_k+{e}%_mm": best[2]})
         return out
+
+
+def _column_unit(kind: str) -> str:
+    """A joint type's deceleration unit as a column-name suffix: rad_s2, m_s2."""
+    return UNITS[kind].replace("/", "_").replace("²", "2")
 
 
 class _Residuals:
@@ -319,41 +347,35 @@ def compare_stops(scenario: Scenario, durations, *, profiles=PROFILES, jerk_frac
     paper's optimum and at each shape's best, for the nominal beam and the stiffness ±e off.
 
     Every stop is designed with the nominal beam's first mode (:func:`first_mode`) and ends
-    at the scenario's final pose; the soft and stiff beams are :func:`with_stiffness`.
+    at the scenario's final pose; the soft and stiff beams are
+    :func:`rfemb.robust.perturbed_scenario` (every SDE's stiffness × (1 ∓ e), recorded in
+    their ``parameters["perturbation"]``).
     """
     start = time.perf_counter()
     times = _check_durations(durations)
     profiles = tuple(profiles)
     for p in profiles:
         _check_profile(p, None, need_mode=False)
-    error = _check_number("stiffness_error", stiffness_error)
-    if not 0.0 < error < 1.0:
-        raise ModelError(f"`stiffness_error` must be in (0, 1), got {error!r}")
+    error = finite_number("stiffness_error", stiffness_error, "in (0, 1)", lambda v: 0.0 < v < 1.0)
     _braked(scenario)
+    beams = (scenario, perturbed_scenario(scenario, 1.0 - error), perturbed_scenario(scenario, 1.0 + error))
     mode = first_mode(scenario)
-    beams = (scenario, with_stiffness(scenario, 1.0 - error), with_stiffness(scenario, 1.0 + error))
     shapes = [_Residuals(beams, p, mode, jerk_fraction) for p in profiles]
     for r in shapes:  # every stop fits the scenario (the longest starts braking earliest), before any work
         shaped_scenario(scenario, r.profile, float(times[-1]), mode=mode, jerk_fraction=jerk_fraction)
     reference = optimize_braking(scenario).braking_time
     curves = np.array([[[r(b, beam) for b in times] for beam in range(3)] for r in shapes])
     best = np.array([r.best(times, curves[i, 0], reference) for i, r in enumerate(shapes)])
-    fastest = max(abs(d.speed) for d in _braked(scenario).values())
-    peaks = [fastest * peak(shape(p, reference, mode=mode, jerk_fraction=jerk_fraction))
-             if reference > minimum_duration(p, mode) else math.nan for p in profiles]
+    peaks = peak_decelerations(scenario, reference, profiles=profiles, mode=mode, jerk_fraction=jerk_fraction)
     return StopComparison(profiles, times.copy(), mode, float(jerk_fraction), error, curves, reference,
-                          np.array([r.triple(reference) for r in shapes]), np.array(peaks), best,
+                          np.array([r.triple(reference) for r in shapes]), peaks, best,
                           np.array([r.triple(b) for r, b in zip(shapes, best)]),
                           sum(len(r.memo) for r in shapes), time.perf_counter() - start)
 
 
 def _check_durations(durations) -> np.ndarray:
-    try:
-        times = np.asarray(durations, dtype=float)
-    except (TypeError, ValueError):
-        raise ModelError(f"`durations` must be an array of numbers, got {durations!r}") from None
-    if times.ndim != 1 or times.size < 3 or not np.isfinite(times).all() or (np.diff(times) <= 0).any():
-        raise ModelError(f"`durations` must be ≥ 3 increasing finite values (s), got {durations!r}")
+    times = finite_values("durations", durations, "(s), at least 3, increasing",
+                          lambda v: v.size >= 3 and (np.diff(v) > 0).all())
     if times[0] <= 0.0:
         raise ModelError(f"`durations` must be > 0 s, got {times[0]!r}")
     return times
@@ -372,9 +394,3 @@ def _check_profile(profile, mode, *, need_mode: bool = True) -> None:
     if need_mode and profile in ("zv", "zvd") and not isinstance(mode, Mode):
         raise ModelError(f"a {profile!r} stop needs the design `mode` (rfemb.shaping.Mode), got {mode!r}")
 
-
-def _check_number(name: str, value) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)) \
-            or not math.isfinite(value):
-        raise ModelError(f"`{name}` must be a finite number, got {value!r}")
-    return float(value)

@@ -1,7 +1,8 @@
 """`rfemb stiffness-study`: where braking-time tuning works, over the planar beam's stiffness.
 
-Runs :func:`rfemb.robust.stiffness_study` and prints one row per beam (stiffness scale s,
-damping line c): T₁ and, for the lowest-residual braking length and for the tuned one (the
+Planar-only by design: the study scales the paper's planar beam (DESIGN §3) and its damping
+together, so it takes no MODEL and no `--set`. Runs :func:`rfemb.robust.stiffness_study` and
+prints one row per beam (stiffness scale s, damping line c): T₁ and, for the lowest-residual braking length and for the tuned one (the
 local minimum with the largest reduction factor), the length and its multiple of T₁, the
 residual, the reduction factor against the worst residual up to T₁/2 longer and the factor a ±e
 stiffness error loses. `--out DIR` writes `stiffness_study.csv` (every column of
@@ -23,7 +24,12 @@ CSV_NAME, PNG_NAME = "stiffness_study.csv", "stiffness_study.png"
 
 def register(sub) -> None:
     """Add the `stiffness-study` subcommand to the subparsers `sub`."""
-    p = sub.add_parser("stiffness-study", help="best braking, reduction factor and its sensitivity vs beam stiffness")
+    p = sub.add_parser("stiffness-study", help="best braking, reduction factor and its sensitivity vs beam stiffness "
+                                               "(the planar beam only, by design: no MODEL or --set)",
+                       description="The planar scenario's beam (only it, by design: no MODEL or --set) with every "
+                                   "SDE stiffness × s and damping c·√s: per beam T₁, the lowest-residual braking "
+                                   "length in [T₁/2, --longest] and the tuned one, their reduction factors and the "
+                                   "factor a stiffness error loses.")
     p.add_argument("--scales", type=finite("--scales"), nargs="+", metavar="S",
                    default=list(STUDY_SCALES), help="stiffness scales of the planar beam (default: %(default)s)")
     p.add_argument("--dampings", type=finite("--dampings"), nargs="+", metavar="C", default=list(STUDY_DAMPINGS),
@@ -31,7 +37,7 @@ def register(sub) -> None:
     p.add_argument("--error", type=finite("--error"), default=5.0, metavar="PCT",
                    help="stiffness error for the sensitivity, %% (default 5)")
     p.add_argument("--longest", type=finite("--longest"), default=2.0, metavar="S",
-                   help="longest braking length searched, s, in (0, 2] (default 2)")
+                   help="longest braking length searched, s, in (0, 2] and above every beam's T₁/2 (default 2)")
     p.add_argument("--out", type=Path, metavar="DIR", help=f"write {CSV_NAME} and {PNG_NAME} there (created if missing)")
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     p.set_defaults(run=run)

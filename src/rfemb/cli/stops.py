@@ -2,8 +2,10 @@
 
 Runs :func:`rfemb.shaping.compare_stops`: the constant-deceleration braking, a jerk-limited
 S-curve and the ZV and ZVD input-shaped stops (designed from the computed first mode), all
-with the same phase-A speeds and final pose, over a range of stop durations, for the
-nominal beam and with its stiffness ±e off. Prints the summary table: every stop at the
+with the same phase-A speeds and final pose (a shape with mean time τ̄ starts braking T/2 - τ̄
+later than the paper's braking of the same duration T), over a range of stop durations, for
+the nominal beam and with its stiffness ±e off. MODEL, `--damping` and `--set KEY=VALUE` as
+the model commands (:func:`rfemb.cli._common.model_overrides`). Prints the summary table: every stop at the
 paper's optimum (the constant stop's local minimum nearest the model's braking length) and
 at its own best duration. `--out DIR` writes `shaping.csv` (that table), `shaping_curves.csv`
 (residual per duration) and `shaping.png` (residual vs duration, log scale, ±e bands; needs
@@ -22,7 +24,7 @@ import numpy as np
 from .. import __version__
 from ..modelfile import load_scenario, shipped_models
 from ..scenarios import Scenario
-from ..shaping import JERK_FRACTION, PROFILES, STIFFNESS_ERROR, StopComparison, compare_stops
+from ..shaping import JERK_FRACTION, PROFILES, STIFFNESS_ERROR, UNITS, StopComparison, compare_stops
 from ._common import InputError, atomic_write, finite, model_overrides, output_directory, require_braking
 
 CSV_NAME, CURVES_NAME, PNG_NAME = "shaping.csv", "shaping_curves.csv", "shaping.png"
@@ -41,6 +43,9 @@ def register(sub) -> None:
                    help=f"a shipped model ({', '.join(shipped_models())}) or a model file (.toml); default planar")
     p.add_argument("--damping", type=finite("--damping"), metavar="C",
                    help="damping of every beam SDE, N·m·s/rad (default: the model's)")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", dest="overrides",
+                   help="override a model-file key, e.g. --set beams[0].stiffness_scale=1.1 (VALUE in TOML syntax; "
+                        "repeatable), as the model commands")
     p.add_argument("--from", dest="start", type=finite("--from"), default=0.05, metavar="A",
                    help="shortest stop duration, s (default 0.05)")
     p.add_argument("--to", dest="stop", type=finite("--to"), default=1.0, metavar="B",
@@ -151,15 +156,16 @@ def _print_table(comparison: StopComparison) -> None:
     print(f"first mode {mode.omega / (2 * math.pi):.4f} Hz, ζ = {mode.zeta:.5f}; residual tip range (mm), "
           f"nominal and true stiffness -{e} % / +{e} %")
     head = f"{'nominal':>9} {'-' + e + '%':>8} {'+' + e + '%':>8}"
+    kinds = list(comparison.reference_peak)
     at = f"at {comparison.reference_duration:.5f} s (the paper's optimum)"
-    print(f"{'':13}{at:<37}  best in "
-          f"[{comparison.durations[0]:g}, {comparison.durations[-1]:g}] s")
-    print(f"{'stop':<12} {'peak dec':>8} {head}   {'T s':>8} {head}")
+    print(f"{'':13}{at:<{28 + 11 * len(kinds)}}  best in [{comparison.durations[0]:g}, {comparison.durations[-1]:g}] s")
+    print(f"{'stop':<12} " + "".join(f"{UNITS[k]:>10} " for k in kinds) + f"{head}   {'T s':>8} {head}")
     for i, p in enumerate(comparison.profiles):
         ref, best = 1e3 * comparison.at_reference[i], 1e3 * comparison.at_best[i]
-        print(f"{p:<12} {comparison.reference_peak[i]:8.4g} {ref[0]:9.4g} {ref[1]:8.4g} {ref[2]:8.4g}   "
+        peaks = "".join(f"{comparison.reference_peak[k][i]:10.4g} " for k in kinds)
+        print(f"{p:<12} {peaks}{ref[0]:9.4g} {ref[1]:8.4g} {ref[2]:8.4g}   "
               f"{comparison.best_duration[i]:8.5f} {best[0]:9.4g} {best[1]:8.4g} {best[2]:8.4g}")
-    print("peak dec: the fastest joint's largest deceleration, rad/s²")
+    print("peak deceleration of the fastest braked " + " and ".join(f"{k} joint ({UNITS[k]})" for k in kinds))
     print(f"{comparison.n_simulations} simulations in {comparison.wall_time_s:.1f} s")
 
 
@@ -186,7 +192,7 @@ def run(args) -> int:
         _write_csv(out / CSV_NAME, metadata, {key: [r[key] for r in rows] for key in rows[0]})
         _write_csv(out / CURVES_NAME, metadata, _curve_columns(comparison))
         plot(out / PNG_NAME, comparison, f"{scenario.name}, c = {scenario.damping:g} N·m·s/rad: residual vibration "
-             f"after stops of equal stopping distance")
+             f"after stops with the same speeds and final pose")
         files = [(out / name).as_posix() for name in (CSV_NAME, CURVES_NAME, PNG_NAME)]
     if args.json:
         print(json.dumps({**metadata, "table": rows, "curves": _curve_columns(comparison), "files": files},
