@@ -68,10 +68,13 @@ def atomic_write(path: Path, mode: str = "w"):
         yield fh
 
 
-def add_model_arguments(p, *, braking: bool = True) -> None:
-    """The MODEL argument (shipped name or model file) and the options that override it."""
-    p.add_argument("scenario", metavar="MODEL",
-                   help=f"a shipped model ({', '.join(shipped_models())}) or the path of a model file (.toml)")
+def add_model_arguments(p, *, braking: bool = True, default: str | None = None) -> None:
+    """The MODEL argument (shipped name or model file; optional when `default` names one)
+    and the options that override it."""
+    optional = {} if default is None else {"nargs": "?", "default": default}
+    p.add_argument("scenario", metavar="MODEL", **optional,
+                   help=f"a shipped model ({', '.join(shipped_models())}) or the path of a model file (.toml)"
+                        + ("" if default is None else f"; default {default}"))
     if braking:
         p.add_argument("--braking", type=finite("--braking"), metavar="S",
                        help="braking length Δt_b, s (default: the model's [braking] time)")

@@ -22,10 +22,11 @@ from pathlib import Path
 import numpy as np
 
 from .. import __version__
-from ..modelfile import load_scenario, shipped_models
+from ..modelfile import load_scenario
 from ..scenarios import Scenario
 from ..shaping import JERK_FRACTION, PROFILES, STIFFNESS_ERROR, UNITS, StopComparison, compare_stops
-from ._common import InputError, atomic_write, finite, model_overrides, output_directory, require_braking
+from ._common import (InputError, add_model_arguments, atomic_write, finite, model_overrides, output_directory,
+                      require_braking)
 
 CSV_NAME, CURVES_NAME, PNG_NAME = "shaping.csv", "shaping_curves.csv", "shaping.png"
 
@@ -39,13 +40,7 @@ LABELS = {"constant": "constant deceleration (the paper's)", "s-curve": "S-curve
 def register(sub) -> None:
     """Add the `compare-stops` subcommand to the subparsers `sub`."""
     p = sub.add_parser("compare-stops", help="constant-deceleration braking vs S-curve, ZV and ZVD stops")
-    p.add_argument("scenario", metavar="MODEL", nargs="?", default="planar",
-                   help=f"a shipped model ({', '.join(shipped_models())}) or a model file (.toml); default planar")
-    p.add_argument("--damping", type=finite("--damping"), metavar="C",
-                   help="damping of every beam SDE, N·m·s/rad (default: the model's)")
-    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", dest="overrides",
-                   help="override a model-file key, e.g. --set beams[0].stiffness_scale=1.1 (VALUE in TOML syntax; "
-                        "repeatable), as the model commands")
+    add_model_arguments(p, braking=False, default="planar")
     p.add_argument("--from", dest="start", type=finite("--from"), default=0.05, metavar="A",
                    help="shortest stop duration, s (default 0.05)")
     p.add_argument("--to", dest="stop", type=finite("--to"), default=1.0, metavar="B",
