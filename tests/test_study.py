@@ -8,14 +8,17 @@ process behind.
 from __future__ import annotations
 
 import contextlib
+import itertools
 import json
 import os
 import signal
+import socket
 import subprocess
 import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 distributed = pytest.importorskip("distributed")
@@ -99,6 +102,11 @@ def test_param_options_and_a_spec_made_of_them():
     assert ps.parse_param_option("beams[0].damping.per_sde=1,2.5,3") == (DAMPING, (1, 2.5, 3))
     assert ps.parse_param_option("braking.time=0.3:0.5:3") == ("braking.time", (0.3, 0.4, 0.5))
     assert ps.parse_param_option("beams[0].rfe=planar,classical")[1] == ("planar", "classical")
+    assert ps.parse_param_option("x=true,false, 2 ,500 ms")[1] == (True, False, 2, "500 ms")
+    # ':' makes a range only between three numbers; text may hold it
+    assert ps.parse_param_option("robot.urdf=rfemb:robots/gantry_arm.urdf")[1] == ("rfemb:robots/gantry_arm.urdf",)
+    assert ps.parse_param_option("robot.urdf=rfemb:a.urdf,b:c:d")[1] == ("rfemb:a.urdf", "b:c:d")
+    assert ps.parse_param_option("x=0.3:0.5:3,1")[1] == ("0.3:0.5:3", 1)
     spec = spec_of("braking.time=0.4,0.5", f"{DAMPING}=1,2", chunk=7)
     assert spec.n_cases == 4 and spec.chunk == 7 and spec.model == "planar"
 
@@ -168,6 +176,42 @@ def test_the_models_integrator_is_honoured(client, tmp_path):
         vib = residual_vibration(scenario.simulate(), scenario.window, frame=scenario.tip_frame,
                                  vertical=scenario.vertical, joints=scenario.residual_joints)
         assert float(tip) == vib.tip_range * 1e3
+
+
+def test_every_braking_value_meets_the_model_files_rules_wherever_it_sits():
+    """In a batched chunk each case's braking length is the model file's: an invalid one
+    is the error the model file gives for it loaded alone, a valid one in other notation
+    ("500 ms") is read as such; and each row is the same in either order of the values."""
+    values = ["0.5", "-0.1", "0", "5", "abc", "true", "500 ms"]
+
+    def rows_by_value(order):
+        study = ps.prepare_study(spec_of("braking.time=" + ",".join(order)))
+        assert [c.batched for c in study.chunks()] == [True]
+        return {row[1]: row[2:] for row in serial_rows(study)}
+
+    forward = rows_by_value(values)
+    assert rows_by_value(values[::-1]) == forward
+    for text, (status, *_, error) in forward.items():
+        try:
+            load_scenario("planar", {"braking.time": ps.parse_param_option(f"b={text}")[1][0]})
+            expected = ""
+        except ModelError as err:
+            expected = f"{type(err).__name__}: {' '.join(str(err).split())}"
+        assert (status, error) == ("error" if expected else "ok", expected), text
+    assert [text for text in values if forward[text][0] == "ok"] == ["0.5", "500 ms"]
+    assert forward["500 ms"] == forward["0.5"]
+
+
+def test_a_fixed_end_time_runs_each_case_as_loaded_alone():
+    """A model with an absolute simulation.t_end: the sweep would move the end with each
+    case's stop, so the cases run one by one, each exactly as loaded and simulated alone."""
+    study = ps.prepare_study(spec_of("braking.time=0.45,0.5", "simulation.t_end=2.2"))
+    for (index, values), row in zip(study.spec.cases(), serial_rows(study)):
+        scenario = load_scenario("planar", values)
+        assert scenario.t_end == 2.2
+        vib = residual_vibration(scenario.simulate(), scenario.window, frame=scenario.tip_frame,
+                                 vertical=scenario.vertical, joints=scenario.residual_joints)
+        assert float(dict(zip(study.columns(), row))["residual_tip_range_mm"]) == vib.tip_range * 1e3
 
 
 def test_a_killed_worker_loses_nothing(client, tmp_path):
@@ -248,15 +292,73 @@ def proc_family(pid: int) -> list:
     return psutil.Process(pid).children(recursive=True)
 
 
-def test_a_failed_task_gives_error_rows_for_its_cases(client):
-    """A task that raises (here after Dask's retries) is not dropped: its cases become error rows."""
-    study = ps.prepare_study(spec_of("braking.time=0.45,0.5"))
-    (chunk,) = study.chunks()
-    future = client.submit(divmod, 1, 0, retries=1)
-    outcomes = ps._outcomes(future, chunk)
-    assert [(o.index, o.status, o.error) for o in outcomes] == [(0, "error", "ZeroDivisionError: integer division or "
-                                                                 "modulo by zero"), (1, "error", "ZeroDivisionError: "
-                                                                 "integer division or modulo by zero")]
+BREAK_ODD_CHUNKS = """
+import rfemb.parameter_study as ps
+ps._unbroken = ps._evaluate_batched
+def _broken(chunk):
+    if chunk.number % 2:
+        raise AttributeError("module 'rfemb.sweep' has no attribute 'braking_sweep' (a worker with other code)")
+    return ps._unbroken(chunk)
+ps._evaluate_batched = _broken
+"""
+REPAIR = "import rfemb.parameter_study as ps\nps._evaluate_batched = ps._unbroken\n"
+
+
+def test_a_failed_task_is_no_error_row_and_resume_computes_it(client, tmp_path):
+    """A task that fails on the cluster, not in a case (here every odd chunk raises on the
+    workers, as on a worker with other code, also after Dask's retries), writes no rows:
+    the study ends the other chunks, keeps their rows and stops with StudyInterrupted;
+    --resume then computes the failed chunks, and the table is an undisturbed run's."""
+    study = ps.prepare_study(spec_of("braking.time=0.4:0.6:8", chunk=2))  # 4 chunks
+    out = tmp_path / "t.csv"
+    client.wait_for_workers(2)  # a worker restarted by an earlier test is there too
+    client.run(exec, BREAK_ODD_CHUNKS, {})
+    try:
+        with pytest.raises(ps.StudyInterrupted, match=r"2 of 4 tasks failed on the Dask cluster, not in a case "
+                                                      r"\(chunk 1: AttributeError: .*\); the table keeps 4 of 8 "
+                                                      r"cases: rerun with --resume"):
+            ps.run_study(study, out, client)
+    finally:
+        client.run(exec, REPAIR, {})
+    table = ps.read_table(out)
+    kept = {c.number for c in study.chunks() if set(c.indices) <= {study.case_ids.index(r[0]) for r in table.rows}}
+    assert kept == {0, 2} and len(table.rows) == 4 and set(table.column("status")) == {"ok"}
+    summary = ps.run_study(study, out, client, resume=True)
+    assert (summary.cases_reused, summary.cases_computed, summary.n_ok) == (4, 4, 8)
+    assert ps.read_table(out).rows == serial_rows(study)
+
+
+def test_retry_errors_recomputes_the_error_rows(client, tmp_path):
+    """--resume keeps error rows; with retry_errors their cases are computed again (here a
+    row turned into an error, as a failure recorded by an older rfemb would be)."""
+    study = ps.prepare_study(spec_of("braking.time=0.45,0.5,0.55", chunk=2))
+    reference, out = tmp_path / "reference.csv", tmp_path / "t.csv"
+    ps.run_study(study, reference, client)
+    lines = reference.read_text().splitlines(keepends=True)
+    at = next(i for i, line in enumerate(lines) if line.startswith(study.case_ids[1]))
+    cells = lines[at].rstrip("\n").split(",")
+    cells[2:] = ["error", "", "", "", "", "SimulationError: a failure of another version"]
+    lines[at] = ",".join(cells) + "\n"
+    out.write_text("".join(lines))
+    assert ps.run_study(study, out, client, resume=True).cases_computed == 0
+    assert ps.read_table(out).column("status") == ["ok", "error", "ok"]
+    summary = ps.run_study(study, out, client, resume=True, retry_errors=True)
+    assert (summary.cases_reused, summary.cases_computed, summary.n_errors) == (2, 1, 0)
+    assert out.read_bytes() == reference.read_bytes()
+    with pytest.raises(ModelError, match="resume=True"):
+        ps.run_study(study, out, client, retry_errors=True)
+
+
+def test_table_and_summary_follow_the_umask(client, tmp_path):
+    """Both files are written through rfemb.results.atomic_path: permissions from the umask."""
+    out = tmp_path / "t.csv"
+    old = os.umask(0o027)
+    try:
+        ps.run_study(ps.prepare_study(spec_of("braking.time=0.45")), out, client)
+    finally:
+        os.umask(old)
+    assert [p.stat().st_mode & 0o777 for p in (out, ps.summary_path(out))] == [0o640, 0o640]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["t.csv", "t.summary.json"]  # no temporary file left
 
 
 def test_a_lost_cluster_stops_the_study_and_keeps_its_rows(client, tmp_path):
@@ -334,6 +436,16 @@ def test_resume_refuses_a_table_of_another_study(client, tmp_path, capsys):
     (["--param", "braking.time=0.4", "--out", "t.csv", "--workers", "2", "--scheduler", "tcp://127.0.0.1:1"],
      "not allowed with argument"),
     (["--param", "braking.time=0.4", "--out", "t.csv", "--plot", "p.xyz"], "unknown image format"),
+    (["--param", "braking.time=0.5,", "--out", "t.csv"], "empty value in '0.5,'"),
+    (["--param", "braking.time=0.4:0.5", "--out", "t.csv"], "expected START:STOP:NUM"),
+    (["--param", "braking.time=0.4", "--param", "braking.time=0.5", "--out", "t.csv"],
+     "parameter 'braking.time' is given twice"),
+    (["--param", "braking.time=0.4", "--out", "t.parquet"], "a study table is CSV; expected a file name ending in .csv"),
+    (["--param", "braking.time=0.4", "--out", "t.csv", "--scheduler", "garbage"], "expected tcp://HOST:PORT"),
+    (["--param", "braking.time=0.4", "--out", "t.csv", "--scheduler", "tcp://host:99999"], "expected tcp://HOST:PORT"),
+    (["--param", "braking.time=0.4", "--out", "t.csv", "--scheduler", "host:8786"], "expected tcp://HOST:PORT"),
+    (["--param", "braking.time=0.4", "--out", "t.csv", "--retry-errors"], "add --resume"),
+    (["--param", "braking.time=0.4", "--out", "t.csv", "--start-timeout", "0"], "--start-timeout must be > 0"),
 ])
 def test_bad_input_is_a_one_line_error(argv, fragment, capsys, tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
@@ -349,6 +461,10 @@ def test_bad_input_is_a_one_line_error(argv, fragment, capsys, tmp_path, monkeyp
     ('model = "planar"\n[parameters]\n"braking.time" = [0.4]\n[settings]\nchunks = 3\n', "did you mean 'chunk'"),
     ('model = "planar"\n[parameters]\n"braking.time" = [0.4]\n[settings]\nmetrics = ["tip"]\n', "settings.metrics"),
     ('model = "planar"\n[parameters\n', "invalid TOML"),
+    ('model = "planar"\n[parameters]\nbraking.time = [0.4, 0.5]\n',
+     'parameters.braking: found a table, not values; key paths must be quoted: "braking.time" = [...]'),
+    ('model = "planar"\n[parameters]\nbraking.time = {start = 0.4, stop = 0.5, num = 3}\n',
+     'key paths must be quoted: "braking.time" = [...]'),
 ])
 def test_bad_spec_is_a_one_line_error(text, fragment, capsys, tmp_path):
     spec = tmp_path / "s.toml"
@@ -371,6 +487,115 @@ def test_progress_line_plot_and_summary(client, tmp_path, capsys):
     assert capsys.readouterr().err == ""
     for png in (lines_png, heat_png):
         assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 10_000
+    summary = json.loads(ps.summary_path(tmp_path / "b.csv").read_text())
+    assert summary["wall_time_s"] > summary["compute_time_s"] > 0  # the whole command, the cases
+
+
+def test_text_values_are_plotted_as_categories(client, tmp_path, capsys):
+    """A text parameter on the heat map's axis (here simulation.method against the damping):
+    one tick per value, in grid order; the command succeeds."""
+    png = tmp_path / "pm.png"
+    assert main(["study", "--param", "simulation.method=modal,modal-radau", "--param", f"{DAMPING}=1,2", "--out",
+                 str(tmp_path / "pm.csv"), "--scheduler", client.scheduler.address, "--plot", str(png), "--quiet"]) == 0
+    assert "4 cases (4 ok, 0 errors)" in capsys.readouterr().out
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def synthetic_table(options: dict) -> ps.StudyTable:
+    """A table of `options` ({key: value texts}), every case ok, its tip range 1 + its index (mm)."""
+    rows = [[f"{i}-id", *values, "ok", repr(1.0 + i), "modal", "", ""]
+            for i, values in enumerate(itertools.product(*options.values()))]
+    columns = ["case_id", *options, "status", "residual_tip_range_mm", "method", "fallback", "error"]
+    return ps.StudyTable({"parameters": options, "model": "planar", "n_cases": len(rows)}, columns, rows)
+
+
+def tick_labels(axis) -> list[str]:
+    return [t.get_text() for t in axis.get_ticklabels()]
+
+
+def test_plot_axes_of_categories_and_numbers(tmp_path):
+    """Text and true/false values: categories 0, 1, ... in grid order, labelled by value;
+    numbers stay numbers; lines are labelled by the other parameters' values."""
+    fig = ps.plot_study(synthetic_table({"simulation.method": ["modal", "modal-radau", "Radau"]}), tmp_path / "a.png")
+    (line,) = fig.axes[0].get_lines()
+    assert tick_labels(fig.axes[0].xaxis) == ["modal", "modal-radau", "Radau"]
+    assert list(line.get_xdata()) == [0, 1, 2] and list(line.get_ydata()) == [1, 2, 3]
+    fig = ps.plot_study(synthetic_table({"simulation.method": ["modal", "Radau"], "braking.time": ["0.5", "0.4"]}),
+                        tmp_path / "b.svg")
+    lines = fig.axes[0].get_lines()
+    assert [ln.get_label() for ln in lines] == ["simulation.method = modal", "simulation.method = Radau"]
+    assert [list(ln.get_xdata()) for ln in lines] == [[0.4, 0.5]] * 2 and list(lines[1].get_ydata()) == [4, 3]
+    fig = ps.plot_study(synthetic_table({"flag": ["true", "false"], DAMPING: ["1", "2.5"]}), tmp_path / "c.png")
+    ax = fig.axes[0]
+    assert tick_labels(ax.yaxis) == ["true", "false"] and ax.get_xlabel() == DAMPING
+    assert np.asarray(ax.collections[0].get_array()).reshape(2, 2).tolist() == [[1, 2], [3, 4]]
+    assert all(p.stat().st_size > 5_000 for p in tmp_path.iterdir())
+
+
+def test_a_study_without_an_ok_case_succeeds_without_its_plot(client, tmp_path, capsys):
+    """Every case an error row: the study is complete (exit 0); the plot is a warning line."""
+    png = tmp_path / "p.png"
+    assert main(["study", "--param", "braking.time=1.5", "--param", "braking.equivalent_time=0.5", "--out",
+                 str(tmp_path / "t.csv"), "--scheduler", client.scheduler.address, "--plot", str(png), "--quiet"]) == 0
+    captured = capsys.readouterr()
+    assert captured.err == f"rfemb: warning: no case succeeded: {str(png)!r} not written\n"
+    assert "1 cases (0 ok, 1 errors)" in captured.out and not png.exists()
+
+
+# --------------------------------------------------------------------------- the cluster
+
+
+def assert_cluster_error(argv, fragment: str, capsys) -> None:
+    """`rfemb argv` exits 1 with nothing on stdout and one `rfemb: error:` line naming `fragment`."""
+    assert main(argv) == 1
+    captured = capsys.readouterr()
+    lines = captured.err.strip().splitlines()
+    assert captured.out == "" and len(lines) == 1 and lines[0].startswith("rfemb: error:") and fragment in lines[0], \
+        captured.err
+
+
+def test_a_refused_resume_starts_no_cluster(client, tmp_path, capsys, monkeypatch):
+    out = tmp_path / "t.csv"
+    ps.run_study(ps.prepare_study(spec_of("braking.time=0.45,0.5")), out, client)
+    monkeypatch.setattr(ps, "study_client", lambda **options: pytest.fail("the cluster was started"))
+    assert_one_line_error(["study", "--param", "braking.time=0.45,0.55", "--out", str(out), "--resume", "--workers",
+                           "1"], "made by another study (parameters differ)", capsys)
+
+
+def test_a_silent_scheduler_is_a_one_line_error_in_time(tmp_path, capsys):
+    """A port that accepts connections but never answers (Dask's own Client would wait for
+    its handshake forever): one line, exit 1, within the timeout."""
+    with socket.create_server(("127.0.0.1", 0)) as server:
+        address = f"tcp://127.0.0.1:{server.getsockname()[1]}"
+        started = time.monotonic()
+        assert_cluster_error(["study", "--param", "braking.time=0.45", "--out", str(tmp_path / "t.csv"), "--scheduler",
+                              address, "--start-timeout", "0.5"], f"no Dask scheduler answered at {address} within 0.5 s",
+                             capsys)
+    assert time.monotonic() - started < 10 and not (tmp_path / "t.csv").exists()
+
+
+def test_a_local_cluster_that_does_not_start_in_time():
+    """Workers that cannot start within the timeout: ClusterError, and no process stays."""
+    before = set(psutil.Process().children(recursive=True))
+    with pytest.raises(ps.ClusterError, match="the local Dask cluster of 1 worker did not start"), \
+            ps.study_client(workers=1, timeout=0.01):
+        pass
+    _assert_no_new_processes(before)
+
+
+def test_workers_with_another_rfemb_are_refused(client, tmp_path, capsys, monkeypatch):
+    monkeypatch.setattr(ps, "__version__", "0.0.0+other")
+    out = tmp_path / "t.csv"
+    assert_cluster_error(["study", "--param", "braking.time=0.45", "--out", str(out), "--scheduler",
+                          client.scheduler.address], "workers run another rfemb", capsys)
+    assert not out.exists()
+
+
+def test_a_scheduler_without_workers_is_refused():
+    with distributed.LocalCluster(n_workers=0, processes=False, protocol="tcp://", host="127.0.0.1", scheduler_port=0,
+                                  dashboard_address=None) as empty, \
+            pytest.raises(ps.ClusterError, match="has no workers"), ps.study_client(scheduler=empty.scheduler_address):
+        pass
 
 
 def test_progress_line_rate_and_time_left():

@@ -14,26 +14,31 @@ every case is one :meth:`Scenario.simulate` and :func:`rfemb.metrics.residual_vi
 The chunks depend only on the spec, never on the cluster or on what a resumed table
 already holds, so any run gives the same numbers, bit for bit. Rows are appended to the
 CSV table (flushed and fsynced) as chunks finish; at the end the table is rewritten
-sorted by case id, atomically. A case that fails is a row with status "error" and the
-error message; a resumed run computes only the cases missing from the table.
+sorted by case id, atomically. A case that fails (a ModelError or SimulationError of
+that case) is a row with status "error" and the error message; a task that fails on the
+cluster (a killed worker, a lost connection, a worker with other code) is no row: the run
+stops with :class:`StudyInterrupted` once the other tasks are done, and a resumed run
+computes only the cases missing from the table.
 """
 
 from __future__ import annotations
 
+import asyncio
+import concurrent.futures
 import contextlib
 import csv
 import dataclasses
-import difflib
 import hashlib
+import importlib.metadata
 import io
 import itertools
 import json
 import logging
 import math
 import os
-import tempfile
 import time
 import tomllib
+import urllib.parse
 import uuid
 import warnings
 from dataclasses import dataclass
@@ -42,17 +47,19 @@ from pathlib import Path
 import numpy as np
 
 from . import __version__
-from .errors import ModelError
+from ._schema import did_you_mean
+from .errors import ModelError, SimulationError
 from .metrics import residual_vibration
 from .modelfile import load_scenario, shipped_models
+from .results import atomic_path
 from .scenarios import Scenario
 from .sweep import braking_sweep
 
-__all__ = ["StudySpec", "Study", "Chunk", "Outcome", "StudySummary", "StudyTable", "StudyInterrupted",
+__all__ = ["StudySpec", "Study", "Chunk", "Outcome", "StudySummary", "StudyTable", "ClusterError", "StudyInterrupted",
            "read_spec", "spec_from_mapping", "resolve_model", "parameter_values", "parse_param_option",
-           "prepare_study", "evaluate_chunk",
-           "run_study", "study_client", "read_table", "summary_path", "plot_study",
-           "BRAKING", "METRICS", "DEFAULT_CHUNK", "MAX_CASES"]
+           "prepare_study", "evaluate_chunk", "check_table_path", "resumable_rows",
+           "run_study", "study_client", "scheduler_address", "read_table", "summary_path", "write_summary",
+           "plot_study", "BRAKING", "METRICS", "DEFAULT_CHUNK", "MAX_CASES", "START_TIMEOUT"]
 
 BRAKING = "braking.time"
 """The parameter whose cases share a model and run as one batched sweep."""
@@ -70,11 +77,19 @@ MAX_CASES = 1_000_000
 RETRIES = 2
 """Times Dask reruns a chunk whose task raised (a killed worker's task is rerun anyway)."""
 
+START_TIMEOUT = 60.0
+"""s given to each local worker to start, and to a scheduler to answer (under load a
+worker starts in ~3 s)."""
+
+CASE_ERRORS = (ModelError, SimulationError)
+"""A case's own failures (its error row); anything else a task raises is a cluster failure."""
+
 STATUS_OK, STATUS_ERROR = "ok", "error"
 
 _SPEC_KEYS = ("model", "parameters", "settings")
 _SETTINGS_KEYS = ("metrics", "chunk")
 _RANGE_KEYS = (("start", "stop", "num"), ("start", "stop", "step"))
+_RANGE_FIELDS = {"start", "stop", "num", "step"}
 
 
 # --------------------------------------------------------------------------- the spec
@@ -120,7 +135,12 @@ class StudySpec:
 
     def with_parameters(self, parameters, model: str | None = None) -> StudySpec:
         """This spec with `parameters` ((key, values), ...) added or replacing its own, and
-        maybe another model; the result is validated."""
+        maybe another model; the result is validated. A key given twice in `parameters` is
+        an error (its second values would silently replace the first)."""
+        keys = [key for key, _ in parameters]
+        twice = next((key for key in keys if keys.count(key) > 1), None)
+        if twice is not None:
+            raise ModelError(f"parameter {twice!r} is given twice; expected each key path once, with all its values")
         merged = dict(self.parameters) | dict(parameters)
         spec = dataclasses.replace(self, model=model or self.model, parameters=tuple(merged.items()))
         _check_grid(spec)
@@ -153,6 +173,8 @@ def spec_from_mapping(data: dict, *, base: Path = Path("."), name: str = "spec")
     if not isinstance(settings, dict):
         raise ModelError(f"{name}: settings: expected a table")
     _check_keys(settings, _SETTINGS_KEYS, f"{name}: settings")
+    for key, value in data["parameters"].items():
+        _check_quoted(key, value, name)
     parameters = tuple((key, parameter_values(value, f"{name}: parameters.{key!r}"))
                        for key, value in data["parameters"].items())
     spec = StudySpec(model=resolve_model(data["model"], base), parameters=parameters,
@@ -160,6 +182,17 @@ def spec_from_mapping(data: dict, *, base: Path = Path("."), name: str = "spec")
                      chunk=_chunk_size(settings.get("chunk", DEFAULT_CHUNK), name))
     _check_grid(spec)
     return spec
+
+
+def _check_quoted(key: str, value, name: str) -> None:
+    """An unquoted dotted key (``braking.time = [...]``) is a nested table in TOML: say so."""
+    path = key
+    while isinstance(value, dict) and value and not set(value) <= _RANGE_FIELDS:
+        inner, value = next(iter(value.items()))
+        path = f"{path}.{inner}"
+    if path != key:
+        raise ModelError(f"{name}: parameters.{key}: found a table, not values; key paths must be quoted: "
+                         f'"{path}" = [...]')
 
 
 def resolve_model(model: str, base: Path) -> str:
@@ -213,20 +246,25 @@ def _range(given: dict, where: str) -> tuple:
 def parse_param_option(text: str) -> tuple[str, tuple]:
     """``KEY=V1,V2,...`` or ``KEY=START:STOP:NUM`` (a ``--param`` option) -> (key, values).
 
-    Values are numbers where they parse as numbers, true/false, otherwise strings.
+    Values are numbers where they parse as numbers, true/false, otherwise strings. A
+    value is a range only when it is numbers separated by ':' (so a text value may hold
+    ':', as in ``robot.urdf=rfemb:robots/gantry_arm.urdf``); empty items are refused.
     """
     key, sep, values = text.partition("=")
     key = key.strip()
     if not sep or not key or not values.strip():
         raise ModelError(f"--param {text!r}: expected KEY=V1,V2,... or KEY=START:STOP:NUM")
     where = f"--param {key}"
-    if ":" in values:
-        parts = values.split(":")
+    items = [item.strip() for item in values.split(",")]
+    if "" in items:
+        raise ModelError(f"{where}: empty value in {values!r}; expected V1,V2,... with no empty item")
+    parts = [_scalar(part) for part in items[0].split(":")]
+    if len(items) == 1 and len(parts) > 1 and all(_is_number(part) for part in parts):
         if len(parts) != 3:
             raise ModelError(f"{where}: range {values!r}; expected START:STOP:NUM")
-        start, stop, num = (_scalar(p) for p in parts)
+        start, stop, num = parts
         return key, _range({"start": start, "stop": stop, "num": num}, where)
-    return key, parameter_values([_scalar(v) for v in values.split(",")], where)
+    return key, parameter_values([_scalar(v) for v in items], where)
 
 
 def _scalar(text: str):
@@ -237,20 +275,19 @@ def _scalar(text: str):
     return {"true": True, "false": False}.get(text, text)
 
 
+def _is_number(value) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool)
+
+
 def _check_keys(table: dict, allowed, where: str) -> None:
     for key in table:
         if key not in allowed:
-            raise ModelError(f"{where}: unknown key {key!r}{_did_you_mean(key, allowed)}; "
+            raise ModelError(f"{where}: unknown key {key!r}{did_you_mean(key, allowed)}; "
                              f"expected {', '.join(allowed)}")
 
 
-def _did_you_mean(name: str, names) -> str:
-    close = difflib.get_close_matches(name, list(names), n=1, cutoff=0.6)
-    return f" (did you mean {close[0]!r}?)" if close else ""
-
-
 def _check_value(value, where: str) -> None:
-    if isinstance(value, bool) or isinstance(value, str):
+    if isinstance(value, (bool, str)):
         return
     if isinstance(value, (int, float)) and math.isfinite(value):
         return
@@ -452,8 +489,9 @@ class Outcome:
 
 
 def evaluate_chunk(chunk: Chunk) -> list[Outcome]:
-    """The outcomes of every case of `chunk` (runs on a Dask worker; never raises for a
-    case: a failing case is an "error" outcome)."""
+    """The outcomes of every case of `chunk` (runs on a Dask worker). A case's own failure
+    (:data:`CASE_ERRORS`) is its "error" outcome; any other exception is raised, as a
+    failure of the task, not of its cases."""
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # fallbacks are recorded in the outcome
         if chunk.batched:
@@ -465,38 +503,64 @@ def evaluate_chunk(chunk: Chunk) -> list[Outcome]:
 def _evaluate_batched(chunk: Chunk) -> list[Outcome]:
     """One braking sweep over the chunk's braking lengths (all else shared).
 
-    The model is loaded with the first case that loads; the others are that scenario with
-    their own braking length (:meth:`Scenario.with_braking`, as the sweep does). See
-    :func:`_swept` for when the cases run one by one instead.
+    Every case is its own :func:`load_scenario`: the first case that loads is loaded, and
+    any other case whose braking length the model file surely accepts (see
+    :func:`_rebraked`) is that scenario with its own braking length, the same scenario
+    without the cost of a load. So a case's row never depends on its place in the chunk.
+    See :func:`_swept` for when the cases run one by one instead.
     """
     outcomes, valid, base = {}, {}, None
     for index, values in chunk.cases:
         try:
-            if base is None:
-                scenario = load_scenario(chunk.model, values)
-                _check_joints(scenario, chunk.joints)
-                base = valid[index] = scenario
-            else:
-                valid[index] = base.with_braking(values[BRAKING])
-        except Exception as err:  # noqa: BLE001 - recorded as the case's error
+            valid[index] = _loaded(chunk, values) if base is None else _rebraked(base, chunk.model, values)
+        except CASE_ERRORS as err:
             outcomes[index] = Outcome.failed(index, err)
+            continue
+        if base is None:
+            base = valid[index]
     if valid:
         outcomes.update(_swept(base, valid, chunk.joints))
     return [outcomes[index] for index in chunk.indices]
 
 
+def _loaded(chunk: Chunk, values: dict) -> Scenario:
+    scenario = load_scenario(chunk.model, values)
+    _check_joints(scenario, chunk.joints)
+    return scenario
+
+
+def _rebraked(base: Scenario, model: str, values: dict) -> Scenario:
+    """The scenario of the case `values`, which differs from `base`'s only in BRAKING.
+
+    ``base.with_braking(Δt_b)`` when the sweep can run `base` and Δt_b is a plain number
+    with 0 < Δt_b ≤ 2·T_eq, which the model file accepts as it is (``[braking] time``);
+    any other value (true, a string, "500 ms", out of range) is loaded from the model file,
+    which reads it or raises its own error for it.
+    """
+    braking = values[BRAKING]
+    if _sweepable(base) and _is_number(braking) and 0.0 < braking <= 2.0 * base.equivalent_time:
+        return base.with_braking(braking)
+    return load_scenario(model, values)
+
+
+def _sweepable(base: Scenario) -> bool:
+    """True when a braking sweep of `base` gives each case's own scenario: the model runs
+    on the sweep's "modal" integrator, and its end time follows the stop (``settle``; a
+    ``simulation.t_end`` would stay put while the sweep moves it with the stop)."""
+    simulation = base.parameters.get("model", {}).get("simulation", {})
+    return base.solver.get("method", "modal") == "modal" and "t_end" not in simulation
+
+
 def _swept(base: Scenario, cases: dict, joints: tuple) -> dict[int, Outcome]:
-    """index -> outcome of `cases` ({index: scenario}, all `base` with other braking
-    lengths): one batched sweep, or each case on its own when the sweep fails or the model
-    asks for another integrator than the sweep's "modal"."""
-    if base.solver.get("method", "modal") == "modal":
-        try:
+    """index -> outcome of `cases` ({index: scenario}, `base` with other braking lengths):
+    one batched sweep, or each case on its own when the sweep fails or `base` is not
+    :func:`_sweepable`."""
+    if _sweepable(base):
+        with contextlib.suppress(Exception):  # the fast path; if it fails, each case on its own below says why
             sweep = braking_sweep(base, [case.braking_time for case in cases.values()])
             return {index: Outcome(index, STATUS_OK, float(sweep.tip_range[i]),
                                    tuple(float(v) for v in sweep.joint_range[i]), sweep.methods[i],
                                    sweep.fallbacks[i] or "") for i, index in enumerate(cases)}
-        except Exception:  # noqa: BLE001 - isolate the failing case(s) below
-            pass
     return {index: _evaluate_case(index, lambda c=case: c, joints) for index, case in cases.items()}
 
 
@@ -508,7 +572,7 @@ def _evaluate_case(index: int, scenario_of, joints: tuple) -> Outcome:
         result = scenario.simulate()
         vib = residual_vibration(result, scenario.window, frame=scenario.tip_frame, vertical=scenario.vertical,
                                  joints=scenario.residual_joints)
-    except Exception as err:  # noqa: BLE001 - recorded as the case's error
+    except CASE_ERRORS as err:
         return Outcome.failed(index, err)
     return Outcome(index, STATUS_OK, float(vib.tip_range), tuple(float(vib.joint_range[j]) for j in joints),
                    result.method, result.fallback or "")
@@ -568,21 +632,24 @@ def _table_text(study: Study, rows) -> str:
 
 
 def _replace_atomically(path: Path, text: str) -> None:
-    """Write `text` to a temporary file next to `path`, fsync it, then rename it over `path`."""
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8", newline="") as fh:
-            fh.write(text)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    """`text` written over `path` atomically (:func:`rfemb.results.atomic_path`: fsynced,
+    permissions from the umask)."""
+    with atomic_path(path) as tmp:
+        tmp.write_text(text, encoding="utf-8", newline="")
 
 
-def _resumable_rows(study: Study, path: Path) -> dict[int, list[str]]:
-    """index -> row of the table at `path`, after checking it was made by this study."""
+def check_table_path(path) -> Path:
+    """`path` as a Path if it names a CSV file (suffix .csv, any case); ModelError otherwise."""
+    path = Path(path)
+    if path.suffix.lower() != ".csv":
+        raise ModelError(f"{str(path)!r}: a study table is CSV; expected a file name ending in .csv")
+    return path
+
+
+def resumable_rows(study: Study, path: Path, *, retry_errors: bool = False) -> dict[int, list[str]]:
+    """index -> row of the table at `path` to keep when resuming it, after checking that
+    this study made it (ModelError otherwise). `retry_errors`: leave out the error rows,
+    so that their cases are computed again."""
     table = read_table(path)
     made_by = table.metadata.get("spec_sha256")
     if made_by != study.digest:
@@ -592,11 +659,12 @@ def _resumable_rows(study: Study, path: Path) -> dict[int, list[str]]:
         raise ModelError(f"{path}: columns {table.columns} differ from this study's {study.columns()}; "
                          "refusing to resume it")
     position = {case_id: index for index, case_id in enumerate(study.case_ids)}
-    rows = {}
+    rows, status = {}, table.columns.index("status")
     for row in table.rows:
         if row[0] not in position:
             raise ModelError(f"{path}: case {row[0]!r} is not a case of this study; refusing to resume it")
-        rows.setdefault(position[row[0]], row)
+        if not (retry_errors and row[status] == STATUS_ERROR):
+            rows.setdefault(position[row[0]], row)
     return rows
 
 
@@ -610,8 +678,13 @@ def _difference(found: dict, wanted: dict) -> str:
 # --------------------------------------------------------------------------- execution
 
 
-class StudyInterrupted(RuntimeError):
-    """The cluster went away before the study ended; the table keeps every finished case."""
+class ClusterError(RuntimeError):
+    """The Dask cluster could not be started or reached, or its workers cannot run this study."""
+
+
+class StudyInterrupted(ClusterError):
+    """The study stopped on a failure of the cluster, not of a case (a lost connection,
+    a task that kept failing); the table keeps every finished case, --resume completes it."""
 
 
 @dataclass(frozen=True)
@@ -622,8 +695,10 @@ class StudySummary:
       table: the table's path.  n_cases: grid size.  n_ok, n_errors: rows by status.
       cases_computed: cases computed by this run.  cases_reused: rows taken from the
       resumed table.  chunks_computed: Dask tasks run.  workers: the cluster's workers.
-      scheduler: its address.  wall_time_s: the whole run.  compute_time_s: from the
-      first task submitted to the last row written.  cases_per_s: cases_computed /
+      scheduler: its address.  compute_time_s: from the first task submitted to the last
+      row written.  wall_time_s: from `started` (see :func:`run_study`) to the summary
+      written; ``rfemb study`` counts from its start, before the cluster starts, and writes
+      the summary again once the cluster has shut down.  cases_per_s: cases_computed /
       compute_time_s.  spec_sha256: the study's digest.
     """
 
@@ -649,37 +724,58 @@ def summary_path(table: Path) -> Path:
     return table.with_name(f"{table.stem}.summary.json")
 
 
-def run_study(study: Study, out: Path, client, *, resume: bool = False, on_progress=None) -> StudySummary:
+def write_summary(summary: StudySummary) -> Path:
+    """Write `summary` as JSON to :func:`summary_path` of its table (atomically); its path."""
+    path = summary_path(summary.table)
+    _replace_atomically(path, json.dumps(dataclasses.asdict(summary), indent=2) + "\n")
+    return path
+
+
+def run_study(study: Study, out: Path, client, *, resume: bool = False, retry_errors: bool = False,
+              on_progress=None, started: float | None = None) -> StudySummary:
     """Compute every case of `study` missing from the table `out`, on the Dask `client`.
 
     Args:
-      study: from :func:`prepare_study`.  out: the CSV table (written as cases finish,
-        sorted at the end) - ``NAME.summary.json`` goes next to it.
+      study: from :func:`prepare_study`.  out: the CSV table, ``*.csv`` (written as cases
+        finish, sorted at the end) - ``NAME.summary.json`` goes next to it.
       client: a connected :class:`distributed.Client` (:func:`study_client`).
       resume: keep the rows of an existing table made by the same study (ModelError if
         another study made it) and compute only the missing cases; else start afresh.
+      retry_errors: with `resume`, compute the cases of its error rows again.
       on_progress: called as ``on_progress(done, total, computed, elapsed_s)`` after every
         chunk (done: rows in the table; computed: cases computed by this run).
+      started: ``time.perf_counter()`` when the run began, for the summary's wall time
+        (default: now).
 
     Returns:
       The :class:`StudySummary` (also written as JSON).
+
+    Raises:
+      StudyInterrupted: a task failed on the cluster, not in a case (after Dask's retries),
+        or the cluster went away; raised once every other task has ended, their rows kept.
     """
     from distributed import as_completed
 
-    started = time.perf_counter()
-    out = Path(out)
-    rows = _resumable_rows(study, out) if resume and out.exists() else {}
+    started = time.perf_counter() if started is None else started
+    out = check_table_path(out)
+    if retry_errors and not resume:
+        raise ModelError("retry_errors applies to a resumed table only (resume=True)")
+    rows = resumable_rows(study, out, retry_errors=retry_errors) if resume and out.exists() else {}
     reused = len(rows)
     _replace_atomically(out, _table_text(study, rows.values()))  # drops a killed run's partial line
     chunks = [c for c in study.chunks() if any(i not in rows for i in c.indices)]
-    computed, first_submit, run = 0, time.perf_counter(), uuid.uuid4().hex[:8]
+    computed, failed, first_submit, run = 0, [], time.perf_counter(), uuid.uuid4().hex[:8]
     with open(out, "a", encoding="utf-8", newline="") as fh:
         futures = {client.submit(evaluate_chunk, chunk, key=f"rfemb-study-{study.digest[:12]}-{run}-{chunk.number}",
                                  retries=RETRIES): chunk for chunk in chunks}
         for future in as_completed(futures):
             chunk = futures.pop(future)
-            new = {o.index: study.row(o) for o in _outcomes(future, chunk)
-                   if o.index not in rows}
+            try:
+                outcomes = future.result()
+            except (Exception, concurrent.futures.CancelledError) as err:  # noqa: BLE001 - the task's, not a case's
+                failed.append((chunk, err))
+                continue
+            new = {o.index: study.row(o) for o in outcomes if o.index not in rows}
             fh.write(_csv_text(new.values()))
             fh.flush()
             os.fsync(fh.fileno())
@@ -687,6 +783,8 @@ def run_study(study: Study, out: Path, client, *, resume: bool = False, on_progr
             computed += len(new)
             if on_progress is not None:
                 on_progress(len(rows), study.spec.n_cases, computed, time.perf_counter() - first_submit)
+    if failed:
+        raise StudyInterrupted(_failures(failed, len(chunks), len(rows), study.spec.n_cases))
     compute_time = time.perf_counter() - first_submit
     _replace_atomically(out, _table_text(study, [rows[i] for i in sorted(rows)]))
     status = study.columns().index("status")
@@ -695,53 +793,135 @@ def run_study(study: Study, out: Path, client, *, resume: bool = False, on_progr
                            len(client.nthreads()), str(client.scheduler.address),
                            time.perf_counter() - started, compute_time,
                            computed / compute_time if computed and compute_time > 0 else 0.0, study.digest)
-    _replace_atomically(summary_path(out), json.dumps(dataclasses.asdict(summary), indent=2) + "\n")
+    write_summary(summary)
     return summary
 
 
-def _outcomes(future, chunk: Chunk) -> list[Outcome]:
-    """The chunk's outcomes; a task that failed (after its retries) gives error outcomes,
-    a lost cluster raises :class:`StudyInterrupted`."""
-    from concurrent.futures import CancelledError
+def _failures(failed: list, n_chunks: int, n_rows: int, n_cases: int) -> str:
+    """One line on the tasks that failed on the cluster: how many, the first one's error."""
+    chunk, err = min(failed, key=lambda f: f[0].number)
+    return (f"{len(failed)} of {n_chunks} tasks failed on the Dask cluster, not in a case (chunk {chunk.number}: "
+            f"{_one_line(err)}); the table keeps {n_rows} of {n_cases} cases: rerun with --resume to compute the rest")
 
+
+def _one_line(err: BaseException) -> str:
+    text = " ".join(str(err).split())
+    return f"{type(err).__name__}: {text}" if text else type(err).__name__
+
+
+def scheduler_address(text: str) -> str:
+    """`text` if it is a Dask scheduler address ``tcp://HOST:PORT``; ModelError otherwise."""
+    parts = urllib.parse.urlsplit(text)
     try:
-        return future.result()
-    except CancelledError as err:
-        raise StudyInterrupted(f"the Dask cluster cancelled the study ({err}); rerun with --resume to complete it") \
-            from None
-    except Exception as err:  # noqa: BLE001 - the task raised: its cases are error rows
-        return [Outcome.failed(index, err) for index in chunk.indices]
+        port = parts.port
+    except ValueError:
+        port = None
+    if parts.scheme != "tcp" or not parts.hostname or not port or parts.path or parts.query or parts.fragment \
+            or parts.username is not None:
+        raise ModelError(f"scheduler address {text!r}: expected tcp://HOST:PORT (PORT 1-65535), "
+                         "e.g. tcp://10.0.0.5:8786")
+    return text
 
 
 @contextlib.contextmanager
-def study_client(*, workers: int | None = None, scheduler: str | None = None):
-    """A Dask client for a study, its workers' compiled kernels loaded.
+def study_client(*, workers: int | None = None, scheduler: str | None = None, timeout: float = START_TIMEOUT):
+    """A Dask client for a study: its workers run this rfemb version, their compiled kernels loaded.
 
     Args:
       workers: local worker processes (default: the CPUs this process may use); only
         without `scheduler`.  The local cluster: one thread per worker, scheduler on
         127.0.0.1 (a free port), no dashboard, its logs silenced (failures are rows).
-      scheduler: address of an existing Dask scheduler, e.g. ``tcp://HOST:8786``.
-    """
-    from distributed import Client, LocalCluster
+      scheduler: address of an existing Dask scheduler, ``tcp://HOST:PORT``.
+      timeout: s given to each local worker to start, or to the scheduler to answer.
 
+    Raises:
+      ModelError: bad arguments.  ClusterError: the cluster did not start or answer in
+        time, has no workers, or its workers run another rfemb version.
+    """
     from .simulation import warm_up
 
     if scheduler is not None and workers is not None:
         raise ModelError("the workers of an existing Dask cluster are its own: give a scheduler or a worker count")
     if workers is not None and workers < 1:
         raise ModelError(f"the worker count must be ≥ 1, got {workers}")
+    if not (_is_number(timeout) and timeout > 0 and math.isfinite(timeout)):
+        raise ModelError(f"the cluster timeout must be a number of seconds > 0, got {timeout!r}")
     with contextlib.ExitStack() as stack:
         if scheduler is None:
-            n = workers or _available_cpus()
-            cluster = stack.enter_context(LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                                                       host="127.0.0.1", scheduler_port=0, dashboard_address=None,
-                                                       silence_logs=logging.CRITICAL))
-            client = stack.enter_context(Client(cluster))
+            target = stack.enter_context(_local_cluster(workers or _available_cpus(), timeout))
         else:
-            client = stack.enter_context(Client(scheduler, timeout=10))
+            target = scheduler_address(scheduler)
+            _answers(target, timeout)
+        client = stack.enter_context(_connected(target, timeout))
+        _check_workers(client)
         client.run(warm_up)
         yield client
+
+
+@contextlib.contextmanager
+def _local_cluster(n: int, timeout: float):
+    """A LocalCluster of `n` one-thread worker processes; each must start within `timeout` s
+    (the nannies' ``death_timeout``: a worker that does not start in time fails the start)."""
+    from distributed import LocalCluster
+
+    try:
+        with warnings.catch_warnings():  # the scheduler's unused HTTP server takes another port than 8787: no news
+            warnings.filterwarnings("ignore", message="Port .* is already in use", category=UserWarning)
+            cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
+                                   scheduler_port=0, dashboard_address=None, silence_logs=logging.CRITICAL,
+                                   death_timeout=timeout)
+    except Exception as err:  # noqa: BLE001 - any start failure is one line
+        raise ClusterError(f"the local Dask cluster of {n} worker{'s' * (n != 1)} did not start (each worker may take "
+                           f"{timeout:g} s): {_one_line(err)}") from None
+    with cluster:
+        yield cluster
+
+
+def _answers(address: str, timeout: float) -> None:
+    """ClusterError unless a Dask connection to `address` completes its handshake within
+    `timeout` s (distributed's Client waits for the handshake of a silent peer forever)."""
+    from distributed.comm import connect
+
+    async def handshake():
+        comm = await asyncio.wait_for(connect(address, timeout=timeout), timeout)
+        await comm.close()
+
+    with concurrent.futures.ThreadPoolExecutor(1) as pool:  # its own event loop, whoever calls
+        try:
+            pool.submit(asyncio.run, handshake()).result()
+        except (TimeoutError, OSError) as err:
+            raise ClusterError(f"no Dask scheduler answered at {address} within {timeout:g} s ({_one_line(err)})") \
+                from None
+
+
+@contextlib.contextmanager
+def _connected(target, timeout: float):
+    """A Client of `target` (a cluster or an address), connected within `timeout` s."""
+    from distributed import Client
+
+    try:
+        client = Client(target, timeout=timeout)
+    except Exception as err:  # noqa: BLE001 - any connection failure is one line
+        raise ClusterError(f"cannot connect to the Dask scheduler {getattr(target, 'scheduler_address', target)} "
+                           f"within {timeout:g} s: {_one_line(err)}") from None
+    with client:
+        yield client
+
+
+def _check_workers(client) -> None:
+    """ClusterError unless the cluster has workers and every one runs this rfemb version."""
+    try:
+        versions = client.run(importlib.metadata.version, "rfemb")
+    except Exception as err:  # noqa: BLE001 - a worker without rfemb, or one that cannot answer
+        raise ClusterError(f"cannot read the workers' rfemb version ({_one_line(err)}); they need rfemb {__version__}") \
+            from None
+    if not versions:
+        raise ClusterError(f"the Dask scheduler {client.scheduler.address} has no workers")
+    other = {worker: v for worker, v in versions.items() if v != __version__}
+    if other:
+        worker, version = next(iter(other.items()))
+        raise ClusterError(f"{len(other)} of {len(versions)} workers run another rfemb ({worker}: rfemb {version}); "
+                           f"this study needs rfemb {__version__} on every worker")
 
 
 def _available_cpus() -> int:
@@ -751,14 +931,18 @@ def _available_cpus() -> int:
 # --------------------------------------------------------------------------- the plot
 
 
-def plot_study(table: StudyTable, path: Path) -> None:
+def plot_study(table: StudyTable, path: Path):
     """The study's first metric against its parameters, written to `path` (format from the
-    suffix, default png); error rows are left out.
+    suffix, default png); error rows are left out. Returns the matplotlib Figure.
 
     Two parameters, neither BRAKING: a heat map (log colour scale). Otherwise the metric
     (log axis) against BRAKING (else the first parameter), one line per combination of
     the other parameters, and one panel per value of the last of them when there are at
-    least two others and it has at most :data:`MAX_PANELS` values.
+    least two others and it has at most :data:`MAX_PANELS` values. A parameter with a
+    text or true/false value is an axis of categories, its values in grid order.
+
+    Raises:
+      ModelError: no case succeeded (nothing to plot).
     """
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
@@ -780,9 +964,9 @@ def plot_study(table: StudyTable, path: Path) -> None:
     for ax, value in zip(axes, panels):
         rows = [r for r in ok if panel_key is None or r[panel_key] == value]
         if heat:
-            _heat_map(fig, ax, rows, x_key, others[0], metric)
+            _heat_map(fig, ax, rows, _Axis(x_key, options[x_key]), _Axis(others[0], options[others[0]]), metric)
         else:
-            _lines(ax, rows, x_key, [k for k in others if k != panel_key], options, metric)
+            _lines(ax, rows, _Axis(x_key, options[x_key]), [k for k in others if k != panel_key], options, metric)
         ax.set_title(f"{panel_key} = {value}" if panel_key else "", fontsize=9)
     if not heat and len(axes[0].get_lines()) > 1:
         fig.legend(handles=axes[0].get_lines(), loc="outside lower center", ncols=min(5, len(axes[0].get_lines())),
@@ -791,10 +975,36 @@ def plot_study(table: StudyTable, path: Path) -> None:
                  f"({len(table.rows) - len(ok)} errors)", fontsize=10)
     with open(path, "wb") as fh:
         fig.savefig(fh, format=Path(path).suffix[1:].lower() or "png", dpi=150)
+    return fig
 
 
 MAX_PANELS = 4
 """Most panels of a study plot (one per value of the last parameter other than x)."""
+
+
+class _Axis:
+    """One parameter on a plot axis: its values' coordinates, numbers as they are, or
+    categories 0, 1, ... in grid order when any value is text or true/false."""
+
+    def __init__(self, key: str, texts: list[str]):
+        numbers = [_number(text) for text in texts]
+        self.key, self.categories = key, None if None not in numbers else list(texts)
+        self.at = dict(zip(texts, numbers)) if self.categories is None else {t: float(i) for i, t in enumerate(texts)}
+
+    def label(self, ax, which: str) -> None:
+        """Name the x or y axis of `ax` (`which`), with one tick per category."""
+        getattr(ax, f"set_{which}label")(self.key)
+        if self.categories is not None:
+            getattr(ax, f"set_{which}ticks")(range(len(self.categories)), self.categories, fontsize=8)
+
+
+def _number(text: str) -> float | None:
+    """The finite number `text` reads as, else None (text, true/false)."""
+    with contextlib.suppress(ValueError):
+        value = float(text)
+        if math.isfinite(value):
+            return value
+    return None
 
 
 def _label(metric: str) -> str:
@@ -803,29 +1013,30 @@ def _label(metric: str) -> str:
     return f"residual range of joint {metric.rsplit('_', 1)[1]} (mrad)"
 
 
-def _heat_map(fig, ax, rows, x_key: str, y_key: str, metric: str) -> None:
+def _heat_map(fig, ax, rows, x: _Axis, y: _Axis, metric: str) -> None:
     from matplotlib.colors import LogNorm
 
-    xs = sorted({float(r[x_key]) for r in rows})
-    ys = sorted({float(r[y_key]) for r in rows})
+    xs, ys = sorted(set(x.at.values())), sorted(set(y.at.values()))
     grid = np.full((len(ys), len(xs)), np.nan)
     for r in rows:
-        grid[ys.index(float(r[y_key])), xs.index(float(r[x_key]))] = float(r[metric])
+        grid[ys.index(y.at[r[y.key]]), xs.index(x.at[r[x.key]])] = float(r[metric])
     mesh = ax.pcolormesh(xs, ys, grid, shading="nearest", norm=LogNorm())
     fig.colorbar(mesh, ax=ax, label=_label(metric))
-    ax.set_xlabel(x_key)
-    ax.set_ylabel(y_key)
+    x.label(ax, "x")
+    y.label(ax, "y")
 
 
-def _lines(ax, rows, x_key: str, line_keys: list, options: dict, metric: str) -> None:
-    """One line per combination of `line_keys` (in grid order), `metric` against `x_key`."""
+def _lines(ax, rows, x: _Axis, line_keys: list, options: dict, metric: str) -> None:
+    """One line per combination of `line_keys` (in grid order), `metric` against `x`
+    (with markers when x is categories)."""
     for combination in itertools.product(*(options[k] for k in line_keys)):
-        points = sorted((float(r[x_key]), float(r[metric])) for r in rows
+        points = sorted((x.at[r[x.key]], float(r[metric])) for r in rows
                         if all(r[k] == v for k, v in zip(line_keys, combination)))
         if points:
-            x, y = np.array(points).T
-            ax.plot(x, y, lw=1.0, label=", ".join(f"{k} = {v}" for k, v in zip(line_keys, combination)) or None)
+            xs, ys = np.array(points).T
+            ax.plot(xs, ys, lw=1.0, marker="o" if x.categories else None,
+                    label=", ".join(f"{k} = {v}" for k, v in zip(line_keys, combination)) or None)
     ax.set_yscale("log")
-    ax.set_xlabel(x_key)
+    x.label(ax, "x")
     ax.set_ylabel(_label(metric))
     ax.grid(True, which="both", alpha=0.3)

@@ -2,18 +2,21 @@
 
 The library (:mod:`rfemb.parameter_study`) does the work; this module reads the options,
 starts the local cluster or connects to `--scheduler`, shows the progress line on stderr
-and prints the summary.
+and prints the summary. Exit status: 0 the study is complete (a plot that could not be
+drawn is a warning), 1 the cluster failed (the table keeps the finished cases), 2 bad
+input, 130 interrupted.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import importlib.util
 import sys
 import time
 from pathlib import Path
 
 from .. import parameter_study as ps
-from ._common import InputError, check_output, plot_formats, positive_int
+from ._common import InputError, check_output, finite, plot_formats, positive_int
 
 PROGRESS_EVERY = 0.2
 """s between updates of the progress line on a terminal."""
@@ -37,9 +40,13 @@ def register(sub) -> None:
     where.add_argument("--workers", type=positive_int("--workers"), metavar="N",
                        help="local worker processes (default: one per CPU)")
     where.add_argument("--scheduler", metavar="tcp://HOST:PORT", help="run on this existing Dask cluster")
+    p.add_argument("--start-timeout", type=finite("--start-timeout"), default=ps.START_TIMEOUT, metavar="S",
+                   help=f"s each local worker may take to start, or the scheduler to answer (default "
+                        f"{ps.START_TIMEOUT:g})")
     again = p.add_mutually_exclusive_group()
     again.add_argument("--resume", action="store_true", help="complete an existing table: compute only missing cases")
     again.add_argument("--overwrite", action="store_true", help="start again even if --out exists")
+    p.add_argument("--retry-errors", action="store_true", help="with --resume: compute the error rows' cases again")
     p.add_argument("--plot", type=Path, metavar="FILE.png", help="summary plot of the table (needs matplotlib)")
     p.add_argument("--quiet", action="store_true", help="no progress line")
     p.set_defaults(run=run)
@@ -63,9 +70,16 @@ def _require_distributed() -> None:
         raise InputError("rfemb study needs dask.distributed: pip install 'rfemb[dask]'")
 
 
-def _check_outputs(args) -> None:
+def _check_options(args) -> None:
     check_output("--out", args.out)
     check_output("--plot", args.plot)
+    ps.check_table_path(args.out)
+    if args.retry_errors and not args.resume:
+        raise InputError("--retry-errors applies to a resumed table: add --resume")
+    if not args.start_timeout > 0:
+        raise InputError(f"--start-timeout must be > 0 s, got {args.start_timeout:g}")
+    if args.scheduler is not None:
+        ps.scheduler_address(args.scheduler)
     if args.out.exists() and not (args.resume or args.overwrite):
         raise InputError(f"--out {str(args.out)!r} exists; pass --resume to complete it or --overwrite to start again")
     if args.plot is not None and (args.plot.suffix[1:].lower() or "png") not in plot_formats():
@@ -107,28 +121,47 @@ def _duration(seconds: float) -> str:
 
 def run(args) -> int:
     """Run `rfemb study`; returns the exit status."""
+    started = time.perf_counter()
     _require_distributed()
     spec = _spec(args)
-    _check_outputs(args)
+    _check_options(args)
     study = ps.prepare_study(spec)
+    if args.resume and args.out.exists():
+        ps.resumable_rows(study, args.out)  # a table of another study is refused before the cluster starts
     progress = ProgressLine(args.quiet)
     try:
-        with ps.study_client(workers=args.workers, scheduler=args.scheduler) as client:
-            summary = ps.run_study(study, args.out, client, resume=args.resume, on_progress=progress)
+        with ps.study_client(workers=args.workers, scheduler=args.scheduler, timeout=args.start_timeout) as client:
+            summary = ps.run_study(study, args.out, client, resume=args.resume, retry_errors=args.retry_errors,
+                                   on_progress=progress, started=started)
     except ps.StudyInterrupted as err:
         progress.close()
         print(f"rfemb: study interrupted: {err}", file=sys.stderr)
+        return 1
+    except ps.ClusterError as err:
+        progress.close()
+        print(f"rfemb: error: {err}", file=sys.stderr)
         return 1
     except KeyboardInterrupt:
         progress.close()
         print(f"rfemb: study interrupted; rerun with --resume to complete {str(args.out)!r}", file=sys.stderr)
         return 130
     progress.close()
-    if args.plot is not None:
-        ps.plot_study(ps.read_table(args.out), args.plot)
+    summary = dataclasses.replace(summary, wall_time_s=time.perf_counter() - started)  # with the cluster's shutdown
+    ps.write_summary(summary)
+    _plot(args, summary)
     print(f"{summary.n_cases} cases ({summary.n_ok} ok, {summary.n_errors} errors): {summary.cases_computed} "
           f"computed ({summary.cases_reused} kept from the table) in {summary.compute_time_s:.2f} s, "
           f"{summary.cases_per_s:.1f} cases/s on {summary.workers} worker{'s' * (summary.workers != 1)}; "
           f"wall time {summary.wall_time_s:.2f} s")
     print(f"table: {summary.table}; summary: {ps.summary_path(args.out)}")
     return 0
+
+
+def _plot(args, summary: ps.StudySummary) -> None:
+    """The --plot figure; a study without any ok case has nothing to plot: a warning."""
+    if args.plot is None:
+        return
+    if summary.n_ok == 0:
+        print(f"rfemb: warning: no case succeeded: {str(args.plot)!r} not written", file=sys.stderr)
+        return
+    ps.plot_study(ps.read_table(args.out), args.plot)
