@@ -591,6 +591,7 @@ def test_workers_with_another_rfemb_are_refused(client, tmp_path, capsys, monkey
     assert not out.exists()
 
 
+@pytest.mark.filterwarnings("ignore:Port .* is already in use:UserWarning")  # this scheduler's unused HTTP server
 def test_a_scheduler_without_workers_is_refused():
     with distributed.LocalCluster(n_workers=0, processes=False, protocol="tcp://", host="127.0.0.1", scheduler_port=0,
                                   dashboard_address=None) as empty, \
