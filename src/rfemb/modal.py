@@ -44,7 +44,7 @@ from numba import njit
 from .compiled import kernel_model, make_workspace, mass_matrix_and_bias_ws
 from .drives import PolynomialDrive
 
-__all__ = ["ModalUnsupported", "SetupUnsupported", "ModalSetup", "modal_setup", "integrate_piece", "phi_coefficients",
+__all__ = ["ModalUnsupported", "ModalSetup", "modal_setup", "integrate_piece", "phi_coefficients",
            "LinearResponse", "ModalPiece", "linear_response", "drive_table"]
 
 MAX_DEFLECTION = 0.01
@@ -63,11 +63,6 @@ class ModalUnsupported(Exception):
     """The modal integrator's assumptions do not hold; the message says which."""
 
 
-class SetupUnsupported(ModalUnsupported):
-    """The modal coordinates themselves do not apply (a drive that is not compiled, an
-    ill-conditioned eigenbasis), so no modal method can run."""
-
-
 def drive_table(drives) -> np.ndarray:
     """(k, P, D + 2) compiled form of polynomial drives (:class:`rfemb.drives.PolynomialDrive`).
 
@@ -78,7 +73,7 @@ def drive_table(drives) -> np.ndarray:
     tables = []
     for d in drives:
         if not isinstance(d, PolynomialDrive):
-            raise SetupUnsupported(f"drive {type(d).__name__} is not compiled (only polynomial drives are: "
+            raise ModalUnsupported(f"drive {type(d).__name__} is not compiled (only polynomial drives are: "
                                    "Braking, Locked, Piecewise)")
         tables.append(d.pieces)
     rows = max((p.shape[0] for p in tables), default=1)
@@ -352,7 +347,7 @@ def modal_setup(system, q_free0: np.ndarray, *, max_condition: float = 1e8) -> M
     lam, V = np.linalg.eig(A)
     cond = np.linalg.cond(V)
     if not np.isfinite(cond) or cond > max_condition:
-        raise SetupUnsupported(f"the linear part's eigenbasis is ill-conditioned (cond {cond:.2g} > {max_condition:.0e})")
+        raise ModalUnsupported(f"the linear part's eigenbasis is ill-conditioned (cond {cond:.2g} > {max_condition:.0e})")
     return ModalSetup(M0, lam.astype(np.complex128), V.astype(np.complex128), np.linalg.inv(V).astype(np.complex128),
                       A_v, table)
 

@@ -53,11 +53,6 @@ _MODAL_METHODS = {  # method -> (piece stepper, exact linear tail after the stop
     "modal-radau": (radau.integrate_piece, False, MODAL_RADAU_MAX_STEP),
 }
 
-MODAL_FALLBACK = {"modal": "modal-radau"}
-"""Where a modal method goes when its own assumptions fail (ETDRK4's deflection and
-mass-matrix limits): the general stiff method in the same coordinates, 35× faster than
-SciPy's Radau on a 1 ns stop and within 1e-4 of it. Any other refusal goes to Radau."""
-
 
 class Status(enum.Enum):
     """Outcome of a simulation; values are the messages.
@@ -261,12 +256,8 @@ def simulate(model: Model, drives, t_end: float, *, t_start: float = 0.0, q_free
     **Other arguments:**
       t_start: s.  q_free0, qd_free0: (nf,) initial free coordinates and rates; default
         the initial equilibrium (:func:`initial_equilibrium`) at rest.
-      method: one of :data:`METHODS`: "modal" (default), "modal-radau" or a SciPy method.
-        Where "modal" refuses the motion (deflection or mass-matrix limits) "modal-radau"
-        runs instead (:data:`MODAL_FALLBACK`); where the modal coordinates do not apply
-        (a drive that is not compiled, an ill-conditioned eigenbasis) or "modal-radau"
-        fails, SciPy's "Radau". Each fallback warns (:class:`rfemb.errors.FallbackWarning`)
-        and is recorded in `result.fallback`.
+      method: one of :data:`METHODS`: "modal" (default), "modal-radau" (both fall back to
+        SciPy's "Radau" when their assumptions fail, and say why) or a SciPy method.
       rtol, atol: error tolerances of the SciPy methods (and of a modal fallback).
       sample_dt: s, spacing of the samples (`t`, `q`, ...; the dense solution is exact).
       loads_at: joints whose full interaction loads (Eq. 5) are sampled.
@@ -288,24 +279,21 @@ def simulate(model: Model, drives, t_end: float, *, t_start: float = 0.0, q_free
     y0 = np.concatenate([q_f, qd_f])
     common = dict(system=system, segments=tuple(zip(times[:-1], times[1:])), status=Status.SUCCESS,
                   sample_dt=sample_dt, loads_at=loads_idx)
-    refusals = []
-    while method in _MODAL_METHODS:
-        stepper, linear_tail, default = _MODAL_METHODS[method]
-        step = default if max_step is None else max_step
+    fallback = None
+    if method in _MODAL_METHODS:
+        stepper, linear_tail, _ = _MODAL_METHODS[method]
         try:
             dense, evaluations, n_steps = _integrate_modal(system, times, y0, step, stepper, linear_tail)
-            return SimulationResult(dense=dense, nfev=evaluations, njev=0, nlu=0, n_steps=n_steps, method=method,
-                                    rtol=None, atol=None, max_step=step, fallback="; ".join(refusals) or None, **common)
+            return SimulationResult(dense=dense, nfev=evaluations, njev=0, nlu=0, n_steps=n_steps,
+                                    method=method, rtol=None, atol=None, max_step=step, **common)
         except modal.ModalUnsupported as why:
-            refusals.append(f"{method}: {why}")
-            after = "Radau" if isinstance(why, modal.SetupUnsupported) else MODAL_FALLBACK.get(method, "Radau")
-            warnings.warn(f"{method} integrator not applicable ({why}); using {after}", FallbackWarning, stacklevel=2)
-            method = after
-    step = math.inf if max_step is None else max_step
+            fallback = str(why)
+            warnings.warn(f"{method} integrator not applicable ({fallback}); using Radau", FallbackWarning, stacklevel=2)
+            method, step = "Radau", (math.inf if max_step is None else max_step)
     dense, counts = _integrate_scipy(system, times, y0, method, rtol, atol, step)
     return SimulationResult(dense=dense, nfev=int(counts[0]), njev=int(counts[1]), nlu=int(counts[2]),
                             n_steps=int(counts[3]), method=method, rtol=rtol, atol=atol, max_step=step,
-                            fallback="; ".join(refusals) or None, **common)
+                            fallback=fallback, **common)
 
 
 def _integrate_scipy(system, times, y, method, rtol, atol, max_step):
