@@ -600,3 +600,13 @@ def test_fast_motion_after_a_very_short_stop_falls_back():
     with pytest.warns(UserWarning):
         res = sc.simulate()
     assert res.method == "Radau" and res.fallback
+
+
+def test_uncompiled_drive_falls_back_with_one_warning():
+    """A drive the modal coordinates cannot compile: one FallbackWarning, SciPy's Radau runs."""
+    sc = planar(t_end=1.5)
+    drives = dict(sc.drives) | {0: rfemb.Prescribed(lambda t: sc.drives[0](t))}
+    with pytest.warns(rfemb.FallbackWarning) as caught:
+        res = rfemb.simulate(sc.model, drives, 0.2)
+    assert len(caught) == 1 and "using Radau" in str(caught[0].message)
+    assert res.method == "Radau" and "not compiled" in res.fallback
