@@ -21,7 +21,7 @@ from .errors import ModelError
 from .model import Model, TreeBuilder, axis_symmetric_inertia
 from .simulation import SimulationResult, simulate
 
-__all__ = ["Scenario", "planar", "spatial", "SCENARIOS", "PLANAR_BEAM"]
+__all__ = ["Scenario", "planar", "spatial", "PLANAR_BEAM"]
 
 SPEEDS = (math.pi / 4.0, math.pi / 4.0, math.pi / 2.0)
 """Phase-A speeds of joints 1, 2, 3, rad/s."""
@@ -279,7 +279,3 @@ def spatial(braking_time: float = 2.0, damping: float = 10.0, *, t_end: float | 
     sde1 = attached.sde_joints[0]
     return Scenario("spatial", model, drives, float(braking_time), c, t_brake, t_stop, end, 2,
                     (int(sde1[0]), int(sde1[1])), attached.tip_frame, j5, 2.0, beam=attached)
-
-
-SCENARIOS = {"planar": planar, "spatial": spatial}
-"""Scenario factories by name."""
