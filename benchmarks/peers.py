@@ -1,8 +1,8 @@
 """Peer libraries for the benchmarks: the same rfemb tree in MuJoCo and in Exudyn.
 
-Every rfemb :class:`~rfemb.model.Model` is mapped one to one (no scenario-specific code):
+Every rfemb :class:`~rfemb.model._tree.Model` is mapped one to one (no scenario-specific code):
 
-* **MuJoCo** (:func:`to_mujoco`): the MJCF of :func:`rfemb.mjcf.to_mjcf` (nested bodies,
+* **MuJoCo** (:func:`to_mujoco`): the MJCF of :func:`rfemb.io._mjcf.to_mjcf` (nested bodies,
   hinge/slide joints with the model's spring-dampers, full inertias, a site per frame,
   gravity; massless connectors merged into their only child, which is exact, or with
   ``massless="tiny"`` 1e-9 kg / 1e-12 kg·m² stand-ins on every massless body; see that
@@ -18,7 +18,7 @@ Every rfemb :class:`~rfemb.model.Model` is mapped one to one (no scenario-specif
   terms whose offsets are moved to the reference in a pre-step user function.
 
 Both simulations start from rfemb's initial equilibrium and report the residual tip range
-with the definition of :mod:`rfemb.metrics` (peak-to-peak of the tip's vertical coordinate
+with the definition of :mod:`rfemb.analysis._metrics` (peak-to-peak of the tip's vertical coordinate
 over ``scenario.window``), taken from the per-step samples with every extremum refined by
 a parabola through its neighbours.
 
@@ -52,17 +52,17 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from rfemb.dynamics import mass_matrix_and_bias
-from rfemb.mjcf import exported_model, to_mjcf
-from rfemb.model import JointKind, Model
-from rfemb.simulation import PartitionedSystem, initial_equilibrium
+from rfemb.dynamics._newton_euler import mass_matrix_and_bias
+from rfemb.io._mjcf import exported_model, to_mjcf
+from rfemb.model._tree import JointKind, Model
+from rfemb.integrate._simulate import PartitionedSystem, initial_equilibrium
 
 # --------------------------------------------------------------------------------------
 # shared helpers
 # --------------------------------------------------------------------------------------
 def initial_state(scenario) -> tuple[np.ndarray, np.ndarray]:
     """Full q, q' (n,) at t = 0: driven joints at their drives' values, SDEs at rfemb's
-    initial equilibrium (:func:`rfemb.simulation.initial_equilibrium`), at rest."""
+    initial equilibrium (:func:`rfemb.integrate._simulate.initial_equilibrium`), at rest."""
     system = PartitionedSystem(scenario.model, scenario.drives)
     q_f = initial_equilibrium(system)
     q, qd, _ = system.full_state(0.0, q_f, np.zeros(system.free.size), 1e-12)
@@ -108,7 +108,7 @@ def _random_states(model: Model, count: int, seed: int):
 # --------------------------------------------------------------------------------------
 def to_mujoco(model: Model, driven=(), *, kp: float = 1e9, kv: float = 1e6, timestep: float = 1.5e-4,
               integrator: str = "implicitfast", massless: str = "merge"):
-    """``mujoco.MjModel`` of `model` (:func:`rfemb.mjcf.to_mjcf` with these options; `driven`
+    """``mujoco.MjModel`` of `model` (:func:`rfemb.io._mjcf.to_mjcf` with these options; `driven`
     joints get the PD actuators) and the coordinate map.
 
     Returns:
@@ -126,7 +126,7 @@ def to_mujoco(model: Model, driven=(), *, kp: float = 1e9, kv: float = 1e6, time
 def _mujoco_errors(model: Model, reference: Model, massless: str, count: int, seed: int) -> dict:
     """Largest relative errors of MuJoCo's M, bias and frame positions against `reference`."""
     import mujoco
-    from rfemb.kinematics import frame_position
+    from rfemb.dynamics._kinematics import frame_position
 
     mj, order = to_mujoco(model, massless=massless)
     d = mujoco.MjData(mj)
@@ -155,7 +155,7 @@ def check_mujoco(model: Model, *, count: int = 20, seed: int = 1) -> dict:
     Keys: "M", "bias", "passive", "frames" for the default (merged) MJCF; if the model has
     massless bodies also "tiny_vs_model" (1e-9 kg stand-ins against the true model: the
     effect of the stand-ins) and "tiny_vs_tiny" (against rfemb given the same stand-ins,
-    :func:`rfemb.mjcf.exported_model`).
+    :func:`rfemb.io._mjcf.exported_model`).
     """
     out = _mujoco_errors(model, model, "merge", count, seed)
     if (model.mass == 0.0).any():
@@ -383,7 +383,7 @@ def check_exudyn(model: Model, *, count: int = 10, seed: int = 1) -> dict:
     Coriolis terms, "bias"), of the RHS with the model's springs and dampers as P/D terms
     (= Q - F, "rhs_with_springs") and of the named frames' positions ("frames")."""
     import dataclasses
-    from rfemb.kinematics import frame_position
+    from rfemb.dynamics._kinematics import frame_position
 
     bare = dataclasses.replace(model, stiffness=np.zeros(model.n), damping=np.zeros(model.n))
     err = {"M": 0.0, "bias": 0.0, "rhs_with_springs": 0.0, "frames": 0.0}

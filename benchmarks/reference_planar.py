@@ -4,7 +4,7 @@ Independent of rfemb's integrator: rfemb's partitioned equations
 
     M_ff q_f'' = -k (q_f - rest) - c q_f' - F_f - M_fd q_d''
 
-with M and F from the compiled kernel (:func:`rfemb.compiled.mass_matrix_and_bias_into`,
+with M and F from the compiled kernel (:func:`rfemb.dynamics._compiled.mass_matrix_and_bias_into`,
 called from a Numba loop) and the braking profile re-implemented here (checked against the
 scenario's drives), integrated by
 
@@ -17,7 +17,7 @@ scenario's drives), integrated by
 
 and compared with rfemb's own ``scenario.simulate(method=..., rtol=1e-10, atol=1e-12)`` (Radau
 and rfemb's default "modal" integrator) measured
-with :func:`rfemb.metrics.residual_vibration` (for Radau it samples every 1e-4 s: each
+with :func:`rfemb.analysis._metrics.residual_vibration` (for Radau it samples every 1e-4 s: each
 sampled extremum of the 12.6 Hz mode is low by up to (2π f 1e-4)²/8 ≈ 8e-6 of the
 amplitude) and with the refined metric below on its dense output. The residual is the peak-to-peak of the tip's
 y over (t_bf + 0.05 s, t_end), from the samples with the extrema refined by a parabola
@@ -39,12 +39,12 @@ import numpy as np
 from numba import njit
 from scipy.integrate import solve_ivp
 
-from rfemb.compiled import kernel_model, mass_matrix_and_bias_into
-from rfemb.drives import Braking
-from rfemb.kinematics import frame_position
-from rfemb.metrics import residual_vibration
-from rfemb.scenarios import planar
-from rfemb.simulation import PartitionedSystem
+from rfemb.dynamics._compiled import kernel_model, mass_matrix_and_bias_into
+from rfemb.model._drives import Braking
+from rfemb.dynamics._kinematics import frame_position
+from rfemb.analysis._metrics import residual_vibration
+from rfemb.analysis._scenario import planar
+from rfemb.integrate._simulate import PartitionedSystem
 
 sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
 from peers import initial_state, residual_range  # noqa: E402
@@ -188,13 +188,13 @@ def _timed(fn, *args):
 
 
 def _rfemb_estimate(scenario, method: str) -> dict:
-    """rfemb's own simulation (`method`, rtol 1e-10, atol 1e-12) measured by rfemb.metrics and
+    """rfemb's own simulation (`method`, rtol 1e-10, atol 1e-12) measured by rfemb.analysis._metrics and
     by the refined metric on its dense output (1e-5 s samples)."""
     result, wall = _timed(lambda: scenario.simulate(method=method, rtol=1e-10, atol=1e-12))
     rv = residual_vibration(result, scenario.window, frame=scenario.tip_frame, vertical=scenario.vertical)
     t = np.arange(scenario.window[0], scenario.window[1], 1e-5)
     refined = residual_range(t, result.frame_positions(scenario.tip_frame, t)[:, scenario.vertical], scenario.window)
-    print(f"  rfemb {method} rtol=1e-10: {rv.tip_range * 1e3:.9f} mm (rfemb.metrics), "
+    print(f"  rfemb {method} rtol=1e-10: {rv.tip_range * 1e3:.9f} mm (rfemb.analysis._metrics), "
           f"{refined * 1e3:.9f} mm (1e-5 s samples, refined extrema) ({wall:.1f} s)", flush=True)
     return {"method": method, "rtol": 1e-10, "atol": 1e-12, "tip_range_mm": rv.tip_range * 1e3,
             "tip_range_refined_mm": refined * 1e3, "wall_time_s": wall}

@@ -19,13 +19,13 @@ import numpy as np
 import pytest
 
 import rfemb
-from rfemb.drives import braking_profile
-from rfemb.metrics import peak_driving_torques, residual_vibration, vibration_report
-from rfemb.modes import linearize, natural_modes
-from rfemb.optimize import linear_residual, optimize_braking
-from rfemb.partitioned import PartitionedSystem
-from rfemb.scenarios import SPEEDS, Scenario, planar
-from rfemb.sweep import braking_sweep
+from rfemb.model._drives import braking_profile
+from rfemb.analysis._metrics import peak_driving_torques, residual_vibration, vibration_report
+from rfemb.analysis._modes import linearize, natural_modes
+from rfemb.analysis._optimize import linear_residual, optimize_braking
+from rfemb.dynamics._partitioned import PartitionedSystem
+from rfemb.analysis._scenario import SPEEDS, Scenario, planar
+from rfemb.analysis._sweep import braking_sweep
 
 DV = SPEEDS[0]  # m/s, the speed the base loses (Scenario.with_braking drives it with SPEEDS[0])
 MASS, BASE_MASS = 1.0, 2.0  # kg

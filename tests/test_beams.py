@@ -1,4 +1,4 @@
-"""RFE beams (rfemb.beams): convergence to Euler-Bernoulli, element data, bad input.
+"""RFE beams (rfemb.model._beams): convergence to Euler-Bernoulli, element data, bad input.
 
 The reference beam is the paper's planar one: L = 1 m, d = 0.02 m, E = 2.02e11 Pa,
 density 10027 kg/m³, so that k = EI/Δ = 1.5865e4 N·m/rad and a 0.1 m element weighs
@@ -37,9 +37,9 @@ import scipy.linalg
 import scipy.optimize
 
 import rfemb
-from rfemb.dynamics import mass_matrix_and_bias
-from rfemb.kinematics import frame_position, kinematics
-from rfemb.scenarios import planar, spatial
+from rfemb.dynamics._newton_euler import mass_matrix_and_bias
+from rfemb.dynamics._kinematics import frame_position, kinematics
+from rfemb.analysis._scenario import planar, spatial
 
 L = 1.0  # m
 D = 0.02  # m

@@ -1,6 +1,6 @@
-"""Classical RFE beams (six-DOF SDEs) against the modified ones (rfemb.beams, issue 4 item 7).
+"""Classical RFE beams (six-DOF SDEs) against the modified ones (rfemb.model._beams, issue 4 item 7).
 
-Reference beam: the paper's planar one from physics (rfemb.scenarios.PLANAR_BEAM):
+Reference beam: the paper's planar one from physics (rfemb.analysis._scenario.PLANAR_BEAM):
 L = 1 m, d = 0.02 m, EI = 1586.5 N·m², ρA = 3.15 kg/m, G = E/2.6 (ν = 0.3), κ = 0.886;
 slenderness L/r = 100. Beams are clamped to a locked base joint "clamp" as in
 tests/test_beams.py; the eigenproblems are those of q = 0 without gravity.
@@ -37,13 +37,13 @@ import pytest
 import scipy.linalg
 
 import rfemb
-from rfemb.beams import CLASSICAL_DOFS, timoshenko_shear_coefficient
-from rfemb.dynamics import mass_matrix_and_bias
-from rfemb.kinematics import frame_position
-from rfemb.metrics import residual_vibration
-from rfemb.model import JointKind
-from rfemb.scenarios import PLANAR_BEAM, planar
-from rfemb.studies import classical_vs_modified, discretisation_study, euler_bernoulli_frequencies, \
+from rfemb.model._beams import CLASSICAL_DOFS, timoshenko_shear_coefficient
+from rfemb.dynamics._newton_euler import mass_matrix_and_bias
+from rfemb.dynamics._kinematics import frame_position
+from rfemb.analysis._metrics import residual_vibration
+from rfemb.model._tree import JointKind
+from rfemb.analysis._scenario import PLANAR_BEAM, planar
+from rfemb.paper._comparisons import classical_vs_modified, discretisation_study, euler_bernoulli_frequencies, \
     inplane_bending_frequencies, mode_groups
 
 D = PLANAR_BEAM["diameter"]

@@ -1,10 +1,10 @@
 """The compiled (Numba) kernels agree with the NumPy reference formulation.
 
-* `fast_mass_matrix_and_bias` (compiled Eqs. 1-6) equals `rfemb.dynamics.mass_matrix_and_bias`
+* `fast_mass_matrix_and_bias` (compiled Eqs. 1-6) equals `rfemb.dynamics._newton_euler.mass_matrix_and_bias`
   (Jacobian tables and subtree sums) on random branching trees — revolute and prismatic
   joints about random axes, massless connector bodies — of 1..30 bodies, and on both
   scenarios at random states; M is symmetric.
-* The compiled partitioned solve `rfemb.modal.free_accelerations` (what the modal
+* The compiled partitioned solve `rfemb.integrate._modal.free_accelerations` (what the modal
   integrator evaluates) gives the free accelerations of `PartitionedSystem.accelerations`
   (the Python path SciPy's integrators use).
 * The compiled drive table (`modal.drive_table`, `modal._driven_motion`) reproduces
@@ -17,7 +17,7 @@ vs. table sums), so they agree to round-off only, not bitwise: measured worst 7.
 M and F over all the trees below, hence the 1e-13 tolerance (13x margin; any modelling
 difference, a wrong lever arm or a missing term, is >= 1e-3).
 
-The kernel arrays are cached per model (`rfemb.compiled.kernel_model`); the cache must
+The kernel arrays are cached per model (`rfemb.dynamics._compiled.kernel_model`); the cache must
 neither hand a new model the arrays of a dead one nor keep models alive
 (`test_kernel_cache_follows_the_model`).
 """
@@ -30,12 +30,12 @@ import numpy as np
 import pytest
 from conftest import random_tree  # tests/ is on sys.path under pytest
 
-from rfemb import modal
-from rfemb.compiled import fast_mass_matrix_and_bias, kernel_model
-from rfemb.drives import Braking, Locked, Prescribed, braking_profile
-from rfemb.dynamics import mass_matrix_and_bias
-from rfemb.modal import ModalUnsupported, _driven_motion, drive_table, free_accelerations
-from rfemb.partitioned import PartitionedSystem
+from rfemb.integrate import _modal as modal
+from rfemb.dynamics._compiled import fast_mass_matrix_and_bias, kernel_model
+from rfemb.model._drives import Braking, Locked, Prescribed, braking_profile
+from rfemb.dynamics._newton_euler import mass_matrix_and_bias
+from rfemb.integrate._modal import ModalUnsupported, _driven_motion, drive_table, free_accelerations
+from rfemb.dynamics._partitioned import PartitionedSystem
 
 # Compiled kernel vs NumPy reference: round-off only (measured worst 7.6e-15).
 KERNEL_RTOL = 1e-13

@@ -1,4 +1,4 @@
-"""Polynomial drives (`rfemb.drives`): the Piecewise drive and the compiled piece table.
+"""Polynomial drives (`rfemb.model._drives`): the Piecewise drive and the compiled piece table.
 
 * Piecewise against SciPy's own PPoly evaluation (q, q', q'' on every piece), held after
   its last breakpoint, continued before 0; its three constructors; every input error.
@@ -18,13 +18,13 @@ import pytest
 from scipy.interpolate import BPoly, CubicSpline, PPoly
 
 import rfemb
-from rfemb.beams import add_beam, beam_from_physics
-from rfemb.drives import Braking, Locked, Piecewise, Prescribed
-from rfemb.errors import ModelError
-from rfemb.metrics import residual_vibration
-from rfemb.modal import ModalUnsupported, _driven_motion, drive_table
-from rfemb.scenarios import planar
-from rfemb.simulation import simulate
+from rfemb.model._beams import add_beam, beam_from_physics
+from rfemb.model._drives import Braking, Locked, Piecewise, Prescribed
+from rfemb._errors import ModelError
+from rfemb.analysis._metrics import residual_vibration
+from rfemb.integrate._modal import ModalUnsupported, _driven_motion, drive_table
+from rfemb.analysis._scenario import planar
+from rfemb.integrate._simulate import simulate
 
 
 def hermite(breaks, derivatives) -> PPoly:

@@ -78,7 +78,7 @@ def run(argv) -> tuple[int, str, str]:
 @pytest.fixture(scope="module")
 def quick_run(tmp_path_factory):
     """One quick run into a directory the command creates; the report writer's arguments kept."""
-    import rfemb.figures as figures
+    import rfemb.paper._figures as figures
 
     directory = tmp_path_factory.mktemp("figures") / "new" / "dir"
     calls = []
@@ -149,7 +149,7 @@ def test_report_table_has_every_row(quick_run):
 
 def test_report_elsewhere_links_relative(quick_run, tmp_path):
     """A report written elsewhere (--report) links the images relative to its own directory."""
-    from rfemb.figures import write_report
+    from rfemb.paper._figures import write_report
 
     _, _, (args, kw) = quick_run
     path = tmp_path / "docs" / "report.md"

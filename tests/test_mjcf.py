@@ -1,4 +1,4 @@
-"""rfemb.mjcf: the exported MJCF loaded in MuJoCo equals rfemb's model.
+"""rfemb.io._mjcf: the exported MJCF loaded in MuJoCo equals rfemb's model.
 
 At random states MuJoCo's mass matrix (``mj_fullM``), bias forces (``qfrc_bias``: gravity
 and Coriolis/centrifugal, rfemb's F), passive forces (``qfrc_passive``: the joint
@@ -23,11 +23,11 @@ import pytest
 from conftest import assert_one_line_error, random_tree
 from rfemb import ModelError, TreeBuilder
 from rfemb.cli import main
-from rfemb.dynamics import mass_matrix_and_bias
-from rfemb.interop import depth_first_order
-from rfemb.kinematics import frame_position
-from rfemb.mjcf import MAX_NESTING, TINY_INERTIA, TINY_MASS, default_timestep, exported_model, to_mjcf, write_mjcf
-from rfemb.scenarios import planar
+from rfemb.dynamics._newton_euler import mass_matrix_and_bias
+from rfemb.io._pinocchio import depth_first_order
+from rfemb.dynamics._kinematics import frame_position
+from rfemb.io._mjcf import MAX_NESTING, TINY_INERTIA, TINY_MASS, default_timestep, exported_model, to_mjcf, write_mjcf
+from rfemb.analysis._scenario import planar
 
 RTOL = 1e-10
 STATES = 20
@@ -316,7 +316,7 @@ def test_model_files_against_the_true_model(source, tmp_path, rng):
     """Models from files, URDF robots and thin-rod beams (zero lengthwise inertia, so every
     RFE gets a 1e-14 kg·m² stand-in) agree with the model itself, not only with the
     exported one, to RTOL (measured: thin-rod M 2e-12, gantry bias 5.8e-14)."""
-    from rfemb.modelfile import load_scenario
+    from rfemb.io._modelfile import load_scenario
 
     if source == "thin-rod":
         (tmp_path / "rod.toml").write_text(THIN_ROD_MODEL)

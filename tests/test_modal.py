@@ -13,7 +13,7 @@
 
 Module-scoped fixtures compute each Radau reference once (~25-35 s per planar case, ~12 s
 spatial on this machine; a modal run takes ~20-150 ms). "Default" below means
-`simulate`'s default modal step (`rfemb.simulation.MODAL_MAX_STEP`); tests about the step
+`simulate`'s default modal step (`rfemb.integrate._simulate.MODAL_MAX_STEP`); tests about the step
 pass `max_step` explicitly.
 """
 
@@ -26,17 +26,17 @@ import pytest
 from scipy.integrate import simpson
 
 import rfemb
-from rfemb import modal
-from rfemb.beams import add_beam, beam_from_elements
-from rfemb.compiled import fast_mass_matrix_and_bias
-from rfemb.drives import Locked, Prescribed
-from rfemb.dynamics import mechanical_energy
-from rfemb.kinematics import frame_position
-from rfemb.metrics import residual_vibration
-from rfemb.modes import linearize, natural_modes
-from rfemb.partitioned import PartitionedSystem, initial_equilibrium
-from rfemb.scenarios import planar, spatial
-from rfemb.simulation import simulate
+from rfemb.integrate import _modal as modal
+from rfemb.model._beams import add_beam, beam_from_elements
+from rfemb.dynamics._compiled import fast_mass_matrix_and_bias
+from rfemb.model._drives import Locked, Prescribed
+from rfemb.dynamics._newton_euler import mechanical_energy
+from rfemb.dynamics._kinematics import frame_position
+from rfemb.analysis._metrics import residual_vibration
+from rfemb.analysis._modes import linearize, natural_modes
+from rfemb.dynamics._partitioned import PartitionedSystem, initial_equilibrium
+from rfemb.analysis._scenario import planar, spatial
+from rfemb.integrate._simulate import simulate
 
 REFERENCE = dict(method="Radau", rtol=1e-9, atol=1e-11)
 """The tight reference integration."""

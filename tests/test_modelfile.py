@@ -12,11 +12,11 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from rfemb.errors import ModelError, ModelFileError
-from rfemb.modelfile import SHIPPED_DIR, load_scenario, shipped_models
-from rfemb.modes import linearize, natural_modes
-from rfemb.partitioned import PartitionedSystem
-from rfemb.scenarios import planar, spatial
+from rfemb._errors import ModelError, ModelFileError
+from rfemb.io._modelfile import SHIPPED_DIR, load_scenario, shipped_models
+from rfemb.analysis._modes import linearize, natural_modes
+from rfemb.dynamics._partitioned import PartitionedSystem
+from rfemb.analysis._scenario import planar, spatial
 
 from conftest import assert_one_line_error
 
@@ -105,7 +105,7 @@ def planar_document() -> dict:
 
 
 def physics_document(sections=10, damping=None) -> dict:
-    """The planar robot with the beam of rfemb.scenarios.PLANAR_BEAM from physics."""
+    """The planar robot with the beam of rfemb.analysis._scenario.PLANAR_BEAM from physics."""
     doc = planar_document()
     d = 0.02
     beam = doc["beams"][0]
@@ -182,7 +182,7 @@ def test_units_stiffness_scale_and_tip_mass(tmp_path):
 
 def test_piecewise_drive_types(tmp_path):
     """polynomial and tabulated drives reproduce their data (ascending powers per piece)."""
-    pytest.importorskip("rfemb.drives").Piecewise  # noqa: B018 - the drive type must exist
+    pytest.importorskip("rfemb.model._drives").Piecewise  # noqa: B018 - the drive type must exist
     doc = planar_document()
     del doc["braking"]
     doc["drives"] = [
@@ -379,7 +379,7 @@ def test_a_new_user_copies_the_example_and_changes_beam_and_robot(tmp_path, caps
     """The issue's "done": copy the shipped example, change the beam length and the robot
     (another URDF, the beam on another link), and run simulate, modes and optimize."""
     from rfemb.cli import main
-    from rfemb.urdf import shipped_robot
+    from rfemb.io._urdf import shipped_robot
 
     assert main(["check", "gantry", "--show"]) == 0
     text = capsys.readouterr().out
@@ -424,9 +424,9 @@ def test_urdf_errors_name_the_model_file_key(tmp_path):
 def test_masses_and_frames_on_a_urdf_link_are_in_the_link_frame(tmp_path):
     """A payload and a frame given in tool0's frame land at tool0 + R·position (R: tool0's
     rotation at q = 0, from the URDF)."""
-    from rfemb.kinematics import frame_position
-    from rfemb.urdf import add_urdf, shipped_robot
-    from rfemb.model import TreeBuilder
+    from rfemb.dynamics._kinematics import frame_position
+    from rfemb.io._urdf import add_urdf, shipped_robot
+    from rfemb.model._tree import TreeBuilder
 
     doc = tomllib.loads((SHIPPED_DIR / "gantry.toml").read_text())
     offset = [0.0, 0.0, 0.05]

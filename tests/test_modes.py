@@ -1,4 +1,4 @@
-"""Modal analysis (rfemb.modes): the linearised free subsystem, its state space, and the
+"""Modal analysis (rfemb.analysis._modes): the linearised free subsystem, its state space, and the
 Euler–Bernoulli comparison, on beams clamped to a locked root and on the paper's scenarios.
 
 The reference beam is the paper's planar one built from physics (L = 1 m, d = 0.02 m,
@@ -15,12 +15,12 @@ import numpy as np
 import pytest
 
 import rfemb
-from rfemb.drives import Locked
-from rfemb.kinematics import frame_position
-from rfemb.modes import (euler_bernoulli_hz, frame_jacobian, linearize, natural_modes, state_space,
+from rfemb.model._drives import Locked
+from rfemb.dynamics._kinematics import frame_position
+from rfemb.analysis._modes import (euler_bernoulli_hz, frame_jacobian, linearize, natural_modes, state_space,
                          uniform_cantilever)
-from rfemb.partitioned import PartitionedSystem
-from rfemb.scenarios import planar, spatial
+from rfemb.dynamics._partitioned import PartitionedSystem
+from rfemb.analysis._scenario import planar, spatial
 
 L, D, E, RHO = 1.0, 0.02, 2.02e11, 10027.0
 EI = E * math.pi * D**4 / 64.0

@@ -1,4 +1,4 @@
-"""Result files (rfemb.results): round trips, the CSV contract of DESIGN §4, atomic writes,
+"""Result files (rfemb.io._results): round trips, the CSV contract of DESIGN §4, atomic writes,
 errors on foreign files, and `rfemb simulate --out`."""
 
 from __future__ import annotations
@@ -17,14 +17,14 @@ import pytest
 from conftest import assert_one_line_error
 
 import rfemb
-from rfemb import results
+from rfemb.io import _results as results
 from rfemb.cli import main
-from rfemb.drives import Locked
-from rfemb.errors import ModelError
-from rfemb.model import TreeBuilder
-from rfemb.results import atomic_path, load_result, save_result
-from rfemb.scenarios import Scenario, planar
-from rfemb.simulation import simulate
+from rfemb.model._drives import Locked
+from rfemb._errors import ModelError
+from rfemb.model._tree import TreeBuilder
+from rfemb.io._results import atomic_path, load_result, save_result
+from rfemb.analysis._scenario import Scenario, planar
+from rfemb.integrate._simulate import simulate
 
 SUFFIXES = (".csv", ".npz", ".h5", ".hdf5")
 EXTRA = {"run": "a", "values": [1, 2.5, -0.1], "nested": {"k": None, "ok": True}, "note": "ΔT_b, ü"}

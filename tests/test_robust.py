@@ -1,4 +1,4 @@
-"""Robust braking over a stiffness/damping band and the stiffness study (rfemb.robust).
+"""Robust braking over a stiffness/damping band and the stiffness study (rfemb.analysis._robust).
 
 Independent checks rebuild every uncertain beam by hand (`Model.with_spring_dampers` on the
 SDE joints) and simulate it on its own (`Scenario.simulate` + `residual_vibration`), where
@@ -22,18 +22,18 @@ import pytest
 from conftest import assert_one_line_error
 
 import rfemb
-from rfemb.metrics import residual_vibration
-from rfemb.optimize import optimize_braking
-from rfemb.robust import (PHASE_STEP, finite_number, finite_values, perturbed_scenario, robust_braking,
+from rfemb.analysis._metrics import residual_vibration
+from rfemb.analysis._optimize import optimize_braking
+from rfemb.analysis._robust import (PHASE_STEP, finite_number, finite_values, perturbed_scenario, robust_braking,
                           stiffness_samples, stiffness_study, two_stage_residual)
-from rfemb.scenarios import planar
+from rfemb.analysis._scenario import planar
 
 SAME, NM = 1e-6, 1e-9
 """Batched sweep vs a single simulation of the same case: relative, and absolute (m)."""
 
 
 def by_hand(scenario, scale: float, damping: float | None = None):
-    """`scenario` with the SDE stiffness × scale (and damping c), built without rfemb.robust."""
+    """`scenario` with the SDE stiffness × scale (and damping c), built without rfemb.analysis._robust."""
     model = scenario.model
     sde = model.stiffness > 0
     stiffness = np.where(sde, model.stiffness * scale, 0.0)
@@ -72,7 +72,7 @@ def test_robust_worst_case_not_above_nominal(band, nominal):
 def worst_cases(scenario, scales, times) -> np.ndarray:
     """(S, N) residual tip ranges (m) of the by-hand beams `scales` at braking lengths `times`,
     one batched sweep per beam."""
-    return np.array([rfemb.sweep.braking_sweep(by_hand(scenario, s), times).tip_range for s in scales])
+    return np.array([rfemb.analysis._sweep.braking_sweep(by_hand(scenario, s), times).tip_range for s in scales])
 
 
 def test_robust_residuals_and_mean_recomputed(band):
@@ -210,7 +210,7 @@ def test_robust_input_errors(kwargs, fragment):
 
 
 def test_finite_number_and_values_checks():
-    """The one input check of rfemb.robust and rfemb.shaping."""
+    """The one input check of rfemb.analysis._robust and rfemb.analysis._shaping."""
     assert finite_number("x", np.float32(2.5)) == 2.5 and type(finite_number("x", 3)) is float
     for bad in (True, "1", None, float("nan"), float("inf"), [1.0]):
         with pytest.raises(rfemb.ModelError, match=r"`x` must be a finite number, got"):
@@ -287,7 +287,7 @@ def test_stiffness_study_values_recomputed(tiny_study):
     beam = by_hand(planar(damping=np.sqrt(2.0)), 2.0)
     for pick in (case.lowest, case.tuned):
         assert residual(beam, pick.braking_time) == pytest.approx(pick.residual, rel=SAME, abs=NM)
-    sweep = rfemb.sweep.braking_sweep(beam, np.linspace(0.1, 0.5, 41))
+    sweep = rfemb.analysis._sweep.braking_sweep(beam, np.linspace(0.1, 0.5, 41))
     assert case.lowest.residual <= sweep.tip_range.min()
     for scale, reported in ((0.95, case.lowest.softer_residual), (1.05, case.lowest.stiffer_residual)):
         assert residual(by_hand(beam, scale), case.lowest.braking_time) == pytest.approx(reported, rel=SAME, abs=NM)

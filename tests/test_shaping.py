@@ -1,4 +1,4 @@
-"""Stop shapes (`rfemb.shaping`) and `rfemb compare-stops`.
+"""Stop shapes (`rfemb.analysis._shaping`) and `rfemb compare-stops`.
 
 * The ZV and ZVD impulse sequences: amplitudes summing to 1, and the damped mode they are
   designed for left exactly still (the residual-vibration sum, analytic, ~1e-16); the
@@ -25,17 +25,17 @@ import numpy as np
 import pytest
 
 from conftest import assert_one_line_error
-from rfemb import shaping
+from rfemb.analysis import _shaping as shaping
 from rfemb.cli import main
-from rfemb.drives import Locked
-from rfemb.errors import ModelError
-from rfemb.metrics import residual_vibration
-from rfemb.modes import linearize, natural_modes
-from rfemb.modelfile import load_scenario
-from rfemb.partitioned import PartitionedSystem
-from rfemb.robust import perturbed_scenario
-from rfemb.scenarios import planar
-from rfemb.shaping import Mode
+from rfemb.model._drives import Locked
+from rfemb._errors import ModelError
+from rfemb.analysis._metrics import residual_vibration
+from rfemb.analysis._modes import linearize, natural_modes
+from rfemb.io._modelfile import load_scenario
+from rfemb.dynamics._partitioned import PartitionedSystem
+from rfemb.analysis._robust import perturbed_scenario
+from rfemb.analysis._scenario import planar
+from rfemb.analysis._shaping import Mode
 
 MODES = [Mode(2 * math.pi * 12.6, 0.0025), Mode(40.0, 0.0), Mode(300.0, 0.3)]
 SHAPED = ("zv", "zvd")

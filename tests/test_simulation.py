@@ -1,4 +1,4 @@
-"""Partitioned simulation with exactly prescribed drives (rfemb.simulation, rfemb.drives).
+"""Partitioned simulation with exactly prescribed drives (rfemb.integrate._simulate, rfemb.model._drives).
 
 * Energy: a free beam oscillation on a locked robot conserves the total mechanical energy
   (tight DOP853 reference); with damping the energy falls at every sample and the loss
@@ -29,15 +29,15 @@ import pytest
 from scipy.integrate import cumulative_simpson
 
 import rfemb
-from rfemb.beams import add_beam, beam_from_physics
-from rfemb.drives import Braking, Locked, Prescribed, braking_profile
-from rfemb.dynamics import mechanical_energy
-from rfemb.errors import ModelError, SimulationError
-from rfemb.interop import to_pinocchio
-from rfemb.kinematics import kinematics
-from rfemb.metrics import residual_vibration
-from rfemb.scenarios import planar, spatial
-from rfemb.simulation import PartitionedSystem, Status, initial_equilibrium, simulate
+from rfemb.model._beams import add_beam, beam_from_physics
+from rfemb.model._drives import Braking, Locked, Prescribed, braking_profile
+from rfemb.dynamics._newton_euler import mechanical_energy
+from rfemb._errors import ModelError, SimulationError
+from rfemb.io._pinocchio import to_pinocchio
+from rfemb.dynamics._kinematics import kinematics
+from rfemb.analysis._metrics import residual_vibration
+from rfemb.analysis._scenario import planar, spatial
+from rfemb.integrate._simulate import PartitionedSystem, Status, initial_equilibrium, simulate
 
 
 def rel(got, ref) -> float:

@@ -24,12 +24,12 @@ import pytest
 distributed = pytest.importorskip("distributed")
 psutil = pytest.importorskip("psutil")
 
-import rfemb.parameter_study as ps  # noqa: E402
+import rfemb.studies._study as ps  # noqa: E402
 from conftest import assert_one_line_error  # noqa: E402
 from rfemb.cli import main  # noqa: E402
-from rfemb.errors import ModelError  # noqa: E402
-from rfemb.metrics import residual_vibration  # noqa: E402
-from rfemb.modelfile import load_scenario  # noqa: E402
+from rfemb._errors import ModelError  # noqa: E402
+from rfemb.analysis._metrics import residual_vibration  # noqa: E402
+from rfemb.io._modelfile import SHIPPED_DIR, load_scenario  # noqa: E402
 
 EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "study_planar.toml"
 DAMPING, SCALE = "beams[0].damping.per_sde", "beams[0].stiffness_scale"
@@ -293,15 +293,15 @@ def proc_family(pid: int) -> list:
 
 
 BREAK_ODD_CHUNKS = """
-import rfemb.parameter_study as ps
+import rfemb.studies._study as ps
 ps._unbroken = ps._evaluate_batched
 def _broken(chunk):
     if chunk.number % 2:
-        raise AttributeError("module 'rfemb.sweep' has no attribute 'braking_sweep' (a worker with other code)")
+        raise AttributeError("module 'rfemb.analysis._sweep' has no attribute 'braking_sweep' (a worker with other code)")
     return ps._unbroken(chunk)
 ps._evaluate_batched = _broken
 """
-REPAIR = "import rfemb.parameter_study as ps\nps._evaluate_batched = ps._unbroken\n"
+REPAIR = "import rfemb.studies._study as ps\nps._evaluate_batched = ps._unbroken\n"
 
 
 def test_a_failed_task_is_no_error_row_and_resume_computes_it(client, tmp_path):
@@ -350,7 +350,7 @@ def test_retry_errors_recomputes_the_error_rows(client, tmp_path):
 
 
 def test_table_and_summary_follow_the_umask(client, tmp_path):
-    """Both files are written through rfemb.results.atomic_path: permissions from the umask."""
+    """Both files are written through rfemb.io._results.atomic_path: permissions from the umask."""
     out = tmp_path / "t.csv"
     old = os.umask(0o027)
     try:
@@ -381,7 +381,7 @@ def test_a_lost_cluster_stops_the_study_and_keeps_its_rows(client, tmp_path):
 def test_a_model_file_next_to_the_spec(client, tmp_path):
     """`model` is a path relative to the spec; the workers load the file; a changed file is
     another study (its SHA-256 is part of the digest), so --resume refuses its old table."""
-    shipped = Path(ps.__file__).parent / "models" / "planar.toml"
+    shipped = SHIPPED_DIR / "planar.toml"
     (tmp_path / "models").mkdir()
     model = tmp_path / "models" / "mine.toml"
     model.write_text(shipped.read_text().replace("damping = { per_sde = 1.0 }", "damping = { per_sde = 2.0 }"))

@@ -1,4 +1,4 @@
-"""URDF robots (rfemb.urdf.add_urdf) checked against Pinocchio's own URDF parser.
+"""URDF robots (rfemb.io._urdf.add_urdf) checked against Pinocchio's own URDF parser.
 
 * Dynamics: M(q) and F(q, q') of the loaded rfemb model against Pinocchio's CRBA and
   nonLinearEffects on the same file (pin.buildModelFromUrdf, same gravity), joints matched
@@ -6,14 +6,14 @@
   with random rpy everywhere (joint and inertial frames), fixed joints inside chains,
   branching, prismatic and continuous joints, massless links and damping.
   F excludes the joint spring-dampers (they belong to Q, see
-  rfemb.dynamics.mass_matrix_and_bias) as nonLinearEffects excludes Pinocchio's damping;
+  rfemb.dynamics._newton_euler.mass_matrix_and_bias) as nonLinearEffects excludes Pinocchio's damping;
   the dampings are compared separately, and so is the total joint force with damping.
 * Mounting: a robot on a moving rfemb body with an offset against one URDF holding the
   carrier and the robot; Pinocchio's root joint for a robot mounted at the carrier's origin.
 * Placements: every link frame, a point on tool0 and the tip of an RFE beam clamped there
   against Pinocchio's frame placements (oMf); a body attached at tool0 against the same
   body added to Pinocchio at the tool0 frame.
-* Round trip: rfemb.interop.to_pinocchio of the loaded model against the URDF model.
+* Round trip: rfemb.io._pinocchio.to_pinocchio of the loaded model against the URDF model.
 * Every error path's message.
 
 Error measure: ``rel(got, ref) = max|got - ref| / max|ref|`` (one scale per array, as in
@@ -34,12 +34,12 @@ import pytest
 from conftest import random_inertia  # tests/ is on sys.path under pytest
 
 import rfemb
-from rfemb.beams import add_beam, beam_from_physics
-from rfemb.dynamics import mass_matrix_and_bias
-from rfemb.interop import to_pinocchio
-from rfemb.kinematics import frame_position, orientations
-from rfemb.model import rod_inertia
-from rfemb.urdf import add_urdf, shipped_robot
+from rfemb.model._beams import add_beam, beam_from_physics
+from rfemb.dynamics._newton_euler import mass_matrix_and_bias
+from rfemb.io._pinocchio import to_pinocchio
+from rfemb.dynamics._kinematics import frame_position, orientations
+from rfemb.model._tree import rod_inertia
+from rfemb.io._urdf import add_urdf, shipped_robot
 
 GANTRY = shipped_robot("gantry_arm")
 GRAVITY = np.array([1.3, -2.1, -9.81])  # off-vertical, so that every frame rotation matters

@@ -4,52 +4,47 @@ The beam is cut into rigid finite elements joined by spring-damper elements (the
 RFE method, bending only); robot and beam form one tree in joint coordinates whose
 dynamics follow the paper's Newton-Euler / kinetostatic formulation. Layers:
 
-model (:mod:`rfemb.model`, :mod:`rfemb.beams`) -> kinematics/dynamics
-(:mod:`rfemb.kinematics`, :mod:`rfemb.dynamics`) -> simulation (:mod:`rfemb.drives`,
-:mod:`rfemb.simulation`) -> analysis (:mod:`rfemb.metrics`, :mod:`rfemb.scenarios`) -> CLI.
+model (:mod:`rfemb.model._tree`, :mod:`rfemb.model._beams`) -> kinematics/dynamics
+(:mod:`rfemb.dynamics._kinematics`, :mod:`rfemb.dynamics._newton_euler`) -> simulation (:mod:`rfemb.model._drives`,
+:mod:`rfemb.integrate._simulate`) -> analysis (:mod:`rfemb.analysis._metrics`, :mod:`rfemb.analysis._scenario`) -> CLI.
 """
 
-from importlib.metadata import PackageNotFoundError, version
+from rfemb.analysis import _scenario as scenarios
+from rfemb.model._beams import AttachedBeam as AttachedBeam
+from rfemb.model._beams import CrossSection as CrossSection
+from rfemb.model._beams import RFEBeam as RFEBeam
+from rfemb.model._beams import RigidElement as RigidElement
+from rfemb.model._beams import add_beam as add_beam
+from rfemb.model._beams import beam_from_elements as beam_from_elements
+from rfemb.model._beams import beam_from_physics as beam_from_physics
+from rfemb.model._drives import AbstractDrive as AbstractDrive
+from rfemb.model._drives import Braking as Braking
+from rfemb.model._drives import Locked as Locked
+from rfemb.model._drives import Piecewise as Piecewise
+from rfemb.model._drives import Prescribed as Prescribed
+from rfemb.model._drives import braking_profile as braking_profile
+from rfemb.dynamics._newton_euler import inverse_dynamics as inverse_dynamics
+from rfemb.dynamics._newton_euler import joint_loads as joint_loads
+from rfemb.dynamics._newton_euler import mass_matrix_and_bias as mass_matrix_and_bias
+from rfemb.dynamics._newton_euler import mechanical_energy as mechanical_energy
+from rfemb._errors import FallbackWarning as FallbackWarning
+from rfemb._errors import ModelError as ModelError
+from rfemb._errors import SimulationError as SimulationError
+from rfemb.dynamics._kinematics import frame_position as frame_position
+from rfemb.dynamics._kinematics import kinematics as kinematics
+from rfemb.analysis._metrics import residual_vibration as residual_vibration
+from rfemb.io._modelfile import load_scenario as load_scenario
+from rfemb.model._tree import JointKind as JointKind
+from rfemb.model._tree import Model as Model
+from rfemb.model._tree import TreeBuilder as TreeBuilder
+from rfemb.model._tree import rod_inertia as rod_inertia
+from rfemb.io._results import load_result as load_result
+from rfemb.io._results import save_result as save_result
+from rfemb.analysis._scenario import Scenario as Scenario
+from rfemb.integrate._simulate import PartitionedSystem as PartitionedSystem
+from rfemb.integrate._simulate import SimulationResult as SimulationResult
+from rfemb.integrate._simulate import Status as Status
+from rfemb.integrate._simulate import initial_equilibrium as initial_equilibrium
+from rfemb.integrate._simulate import simulate as simulate
 
-from . import scenarios as scenarios
-from .beams import AttachedBeam as AttachedBeam
-from .beams import CrossSection as CrossSection
-from .beams import RFEBeam as RFEBeam
-from .beams import RigidElement as RigidElement
-from .beams import add_beam as add_beam
-from .beams import beam_from_elements as beam_from_elements
-from .beams import beam_from_physics as beam_from_physics
-from .drives import AbstractDrive as AbstractDrive
-from .drives import Braking as Braking
-from .drives import Locked as Locked
-from .drives import Piecewise as Piecewise
-from .drives import Prescribed as Prescribed
-from .drives import braking_profile as braking_profile
-from .dynamics import inverse_dynamics as inverse_dynamics
-from .dynamics import joint_loads as joint_loads
-from .dynamics import mass_matrix_and_bias as mass_matrix_and_bias
-from .dynamics import mechanical_energy as mechanical_energy
-from .errors import FallbackWarning as FallbackWarning
-from .errors import ModelError as ModelError
-from .errors import SimulationError as SimulationError
-from .kinematics import frame_position as frame_position
-from .kinematics import kinematics as kinematics
-from .metrics import residual_vibration as residual_vibration
-from .modelfile import load_scenario as load_scenario
-from .model import JointKind as JointKind
-from .model import Model as Model
-from .model import TreeBuilder as TreeBuilder
-from .model import rod_inertia as rod_inertia
-from .results import load_result as load_result
-from .results import save_result as save_result
-from .scenarios import Scenario as Scenario
-from .simulation import PartitionedSystem as PartitionedSystem
-from .simulation import SimulationResult as SimulationResult
-from .simulation import Status as Status
-from .simulation import initial_equilibrium as initial_equilibrium
-from .simulation import simulate as simulate
-
-try:
-    __version__ = version("rfemb")
-except PackageNotFoundError:  # running from a source tree
-    __version__ = "0.0.0"
+from rfemb._version import __version__ as __version__

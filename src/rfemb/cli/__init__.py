@@ -10,8 +10,8 @@ import os
 import sys
 import warnings
 
-from .. import __version__
-from ..errors import ModelError, SimulationError
+from rfemb._version import __version__
+from rfemb._errors import ModelError, SimulationError
 from . import check, export, figures, modes, optimize, robustness, simulate, stops, study, sweep
 from ._common import InputError, Parser
 

@@ -9,9 +9,9 @@ import os
 import tomllib
 from pathlib import Path
 
-from ..modelfile import load_scenario, shipped_models
-from ..results import atomic_path
-from ..scenarios import Scenario
+from rfemb.io._modelfile import load_scenario, shipped_models
+from rfemb.io._results import atomic_path
+from rfemb.analysis._scenario import Scenario
 
 __all__ = ["InputError", "Parser", "add_model_arguments", "atomic_write", "check_output", "finite", "model_overrides",
            "output_directory", "plot_formats", "positive_int", "require_braking", "scenario_of"]
@@ -63,7 +63,7 @@ def check_output(flag: str, path: Path | None) -> None:
 @contextlib.contextmanager
 def atomic_write(path: Path, mode: str = "w"):
     """Open a temporary file next to `path`; it replaces `path` only if the block succeeds
-    (:func:`rfemb.results.atomic_path`)."""
+    (:func:`rfemb.io._results.atomic_path`)."""
     with atomic_path(path) as tmp, open(tmp, mode) as fh:
         yield fh
 

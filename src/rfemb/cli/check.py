@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import json
 
-from ..modelfile import resolve_source, shipped_models
-from ..partitioned import PartitionedSystem
-from ..scenarios import Scenario
+from rfemb.io._modelfile import resolve_source, shipped_models
+from rfemb.dynamics._partitioned import PartitionedSystem
+from rfemb.analysis._scenario import Scenario
 from ._common import add_model_arguments, scenario_of
 
 

@@ -1,4 +1,4 @@
-"""`rfemb export SCENARIO --mjcf FILE.xml`: the scenario's model as a MuJoCo MJCF file (:mod:`rfemb.mjcf`)."""
+"""`rfemb export SCENARIO --mjcf FILE.xml`: the scenario's model as a MuJoCo MJCF file (:mod:`rfemb.io._mjcf`)."""
 
 from __future__ import annotations
 
@@ -7,8 +7,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ..mjcf import write_mjcf
-from ..partitioned import PartitionedSystem, initial_equilibrium
+from rfemb.io._mjcf import write_mjcf
+from rfemb.dynamics._partitioned import PartitionedSystem, initial_equilibrium
 from ._common import add_model_arguments, check_output, scenario_of
 
 

@@ -8,11 +8,11 @@ from pathlib import Path
 
 import numpy as np
 
-from .. import __version__
-from ..modes import (Cantilever, LinearModel, Modes, euler_bernoulli_hz, linearize, natural_modes, state_space,
+from rfemb._version import __version__
+from rfemb.analysis._modes import (Cantilever, LinearModel, Modes, euler_bernoulli_hz, linearize, natural_modes, state_space,
                      uniform_cantilever)
-from ..partitioned import PartitionedSystem
-from ..scenarios import Scenario
+from rfemb.dynamics._partitioned import PartitionedSystem
+from rfemb.analysis._scenario import Scenario
 from ._common import add_model_arguments, atomic_write, check_output, scenario_of
 
 EULER_BERNOULLI_MODES = 6

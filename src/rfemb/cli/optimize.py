@@ -2,7 +2,7 @@
 
 With `--robust PCT` (and `--damping-range A B`) it also gives the braking length whose worst
 residual tip range over the SDE stiffness band ±PCT % (and damping band [A, B]) is least, and
-how the nominal optimum degrades in that band (:func:`rfemb.robust.robust_braking`), as the
+how the nominal optimum degrades in that band (:func:`rfemb.analysis._robust.robust_braking`), as the
 JSON object `robust`; the other keys are unchanged.
 """
 
@@ -10,11 +10,11 @@ from __future__ import annotations
 
 import json
 
-from ..drives import Braking
-from ..optimize import BrakingOptimum, optimize_braking
-from ..partitioned import PartitionedSystem
-from ..robust import RobustResult, robust_braking
-from ..scenarios import Scenario
+from rfemb.model._drives import Braking
+from rfemb.analysis._optimize import BrakingOptimum, optimize_braking
+from rfemb.dynamics._partitioned import PartitionedSystem
+from rfemb.analysis._robust import RobustResult, robust_braking
+from rfemb.analysis._scenario import Scenario
 from ._common import InputError, add_model_arguments, finite, require_braking, scenario_of
 
 

@@ -1,7 +1,7 @@
 """`rfemb stiffness-study`: where braking-time tuning works, over the planar beam's stiffness.
 
 Planar-only by design: the study scales the paper's planar beam (DESIGN §3) and its damping
-together, so it takes no MODEL and no `--set`. Runs :func:`rfemb.robust.stiffness_study` and
+together, so it takes no MODEL and no `--set`. Runs :func:`rfemb.analysis._robust.stiffness_study` and
 prints one row per beam (stiffness scale s, damping line c): T₁ and, for the lowest-residual braking length and for the tuned one (the
 local minimum with the largest reduction factor), the length and its multiple of T₁, the
 residual, the reduction factor against the worst residual up to T₁/2 longer and the factor a ±e
@@ -15,8 +15,8 @@ import importlib.util
 import json
 from pathlib import Path
 
-from .. import __version__
-from ..robust import STUDY_DAMPINGS, STUDY_SCALES, BrakingPick, StiffnessCase, StiffnessStudy, stiffness_study
+from rfemb._version import __version__
+from rfemb.analysis._robust import STUDY_DAMPINGS, STUDY_SCALES, BrakingPick, StiffnessCase, StiffnessStudy, stiffness_study
 from ._common import InputError, atomic_write, finite, output_directory
 
 CSV_NAME, PNG_NAME = "stiffness_study.csv", "stiffness_study.png"

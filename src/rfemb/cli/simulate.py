@@ -8,14 +8,14 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import ModelError
-from ..metrics import VibrationReport, residual_vibration, vibration_report
-from ..modelfile import load_scenario
-from ..modes import linearize, natural_modes
-from ..partitioned import PartitionedSystem
-from ..results import FORMATS, result_format, save_result
-from ..scenarios import Scenario
-from ..simulation import METHODS, warm_up
+from rfemb._errors import ModelError
+from rfemb.analysis._metrics import VibrationReport, residual_vibration, vibration_report
+from rfemb.io._modelfile import load_scenario
+from rfemb.analysis._modes import linearize, natural_modes
+from rfemb.dynamics._partitioned import PartitionedSystem
+from rfemb.io._results import FORMATS, result_format, save_result
+from rfemb.analysis._scenario import Scenario
+from rfemb.integrate._simulate import METHODS, warm_up
 from ._common import InputError, add_model_arguments, check_output, finite, model_overrides
 
 

@@ -1,6 +1,6 @@
 """`rfemb compare-stops [MODEL]`: the paper's braking against other vibration-reducing stops.
 
-Runs :func:`rfemb.shaping.compare_stops`: the constant-deceleration braking, a jerk-limited
+Runs :func:`rfemb.analysis._shaping.compare_stops`: the constant-deceleration braking, a jerk-limited
 S-curve and the ZV and ZVD input-shaped stops (designed from the computed first mode), all
 with the same phase-A speeds and final pose (a shape with mean time τ̄ starts braking T/2 - τ̄
 later than the paper's braking of the same duration T), over a range of stop durations, for
@@ -21,10 +21,10 @@ from pathlib import Path
 
 import numpy as np
 
-from .. import __version__
-from ..modelfile import load_scenario
-from ..scenarios import Scenario
-from ..shaping import JERK_FRACTION, PROFILES, STIFFNESS_ERROR, UNITS, StopComparison, compare_stops
+from rfemb._version import __version__
+from rfemb.io._modelfile import load_scenario
+from rfemb.analysis._scenario import Scenario
+from rfemb.analysis._shaping import JERK_FRACTION, PROFILES, STIFFNESS_ERROR, UNITS, StopComparison, compare_stops
 from ._common import (InputError, add_model_arguments, atomic_write, finite, model_overrides, output_directory,
                       require_braking)
 

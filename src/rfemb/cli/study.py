@@ -1,6 +1,6 @@
 """`rfemb study [SPEC.toml]`: a parameter grid over any model parameters, on Dask (docs/study.md).
 
-The library (:mod:`rfemb.parameter_study`) does the work; this module reads the options,
+The library (:mod:`rfemb.studies._study`) does the work; this module reads the options,
 starts the local cluster or connects to `--scheduler`, shows the progress line on stderr
 and prints the summary. Exit status: 0 the study is complete (a plot that could not be
 drawn is a warning), 1 the cluster failed (the table keeps the finished cases), 2 bad
@@ -15,7 +15,7 @@ import sys
 import time
 from pathlib import Path
 
-from .. import parameter_study as ps
+from rfemb.studies import _study as ps
 from ._common import InputError, check_output, finite, plot_formats, positive_int
 
 PROGRESS_EVERY = 0.2

@@ -1,7 +1,7 @@
 """`rfemb sweep SCENARIO`: residual vibration over a range of braking lengths (DESIGN §4).
 
 The braking lengths are cut into chunks of `CHUNK` consecutive cases; each chunk is one
-batched :func:`rfemb.sweep.braking_sweep` (shared phase A and phase C), and `--jobs N`
+batched :func:`rfemb.analysis._sweep.braking_sweep` (shared phase A and phase C), and `--jobs N`
 runs N chunks at a time in worker processes. The chunks do not depend on N, so every N
 gives the same numbers, bit for bit. CSV rows are appended (and flushed) in Δt_b order as
 soon as their chunk and every earlier one have finished.
@@ -19,12 +19,12 @@ from pathlib import Path
 
 import numpy as np
 
-from .. import __version__
-from ..modelfile import load_scenario
-from ..modes import linearize, natural_modes
-from ..partitioned import PartitionedSystem
-from ..scenarios import Scenario
-from ..sweep import SweepResult, braking_sweep
+from rfemb._version import __version__
+from rfemb.io._modelfile import load_scenario
+from rfemb.analysis._modes import linearize, natural_modes
+from rfemb.dynamics._partitioned import PartitionedSystem
+from rfemb.analysis._scenario import Scenario
+from rfemb.analysis._sweep import SweepResult, braking_sweep
 from ._common import (InputError, add_model_arguments, atomic_write, check_output, finite, model_overrides,
                       plot_formats, positive_int, require_braking)
 

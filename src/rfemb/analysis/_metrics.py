@@ -1,0 +1,312 @@
+"""Residual vibration after the stop, measured on the continuous solution (DESIGN §3)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from rfemb.dynamics._newton_euler import joint_loads
+from rfemb._errors import ModelError
+from rfemb.dynamics._kinematics import frame_position, orientations, positions
+from rfemb.integrate._modal import LinearResponse
+from rfemb.analysis._modes import frame_jacobian
+from rfemb.dynamics._partitioned import initial_equilibrium
+from rfemb.integrate._simulate import SimulationResult
+
+__all__ = ["ResidualVibration", "residual_vibration", "sample_times", "observation_rows", "modal_ranges",
+           "VibrationReport", "vibration_report", "peak_driving_torques", "beam_axis", "decay_rate"]
+
+SAMPLE_DT = 1e-4
+"""s, spacing of the dense-output samples used by the metrics (DESIGN §3: 1e-4 s or finer)."""
+
+
+def sample_times(start: float, end: float, dt: float = SAMPLE_DT) -> np.ndarray:
+    """Equally spaced times covering [start, end] with spacing ≤ dt, both ends included."""
+    count = max(2, math.ceil((end - start) / dt - 1e-9) + 1)
+    return np.linspace(start, end, count)
+
+
+@dataclass(frozen=True)
+class ResidualVibration:
+    """Peak-to-peak residual vibration in a window.
+
+    Attributes:
+      window: (t0, t1) s.  tip_range: m, peak-to-peak of the tip's vertical coordinate.
+      joint_range: joint index (0-based) -> rad, peak-to-peak of that coordinate.
+      tip_final: (3,) m, tip position at the end of the window.
+    """
+
+    window: tuple[float, float]
+    tip_range: float
+    joint_range: dict
+    tip_final: np.ndarray
+
+
+def residual_vibration(result: SimulationResult, window: tuple[float, float], *, frame: str = "tip",
+                       vertical: int = 2, joints=(), dt: float = SAMPLE_DT) -> ResidualVibration:
+    """Peak-to-peak of the tip's vertical coordinate and of chosen joints over `window`.
+
+    When the window lies in an exact linear solution (the modal integrator after the
+    stop), the extrema are located exactly on the modal sum (:func:`modal_ranges`), the
+    tip through its Jacobian at the equilibrium. Otherwise the dense solution is sampled
+    every `dt` (≤ 1e-4 s), so that for the beam's first mode (~12.6 Hz in the planar case)
+    a sampled peak misses the true one by less than (2π f dt)²/8 ≈ 8e-6 of the amplitude.
+
+    Args:
+      window: (t0, t1) s inside the simulated span.  frame: the tip frame.
+      vertical: index of the vertical base axis (0, 1, 2).  joints: joint indices.
+    """
+    lo, hi = (float(w) for w in window)
+    t_lo, t_hi = result.segments[0][0], result.segments[-1][1]
+    if not (t_lo <= lo < hi <= t_hi + 1e-12):
+        raise ModelError(f"window {window} must be an interval inside the simulated span [{t_lo}, {t_hi}] s")
+    if vertical not in (0, 1, 2):
+        raise ModelError(f"`vertical` must be 0, 1 or 2, got {vertical!r}")
+    if frame not in result.model.frames:
+        raise ModelError(f"unknown frame {frame!r}; frames: {sorted(result.model.frames)}")
+    last = result.dense[-1]
+    if isinstance(last, LinearResponse) and lo >= last.t0:
+        tip_range, joint_range, tip_final = _linear_ranges(result, last, (lo, min(hi, t_hi)), frame, vertical, joints)
+    else:
+        t = sample_times(lo, min(hi, t_hi), dt)
+        q, _ = result.state(t)
+        positions = frame_position(result.model, q, frame)
+        tip_range, tip_final = float(np.ptp(positions[:, vertical])), positions[-1]
+        joint_range = {int(j): float(np.ptp(q[:, j])) for j in joints}
+    return ResidualVibration(window=(lo, hi), tip_range=tip_range, joint_range=joint_range, tip_final=tip_final)
+
+
+def observation_rows(model, q_eq: np.ndarray, free: np.ndarray, frame: str, vertical: int, joints) -> np.ndarray:
+    """Linear map (1 + k, 2nf) from a free-state deviation to (tip vertical, joint coordinates).
+
+    The tip row is the frame's vertical Jacobian at the equilibrium `q_eq` (n,)
+    (:func:`rfemb.analysis._modes.frame_jacobian`); the neglected second-order term is ~θ_eq·δθ
+    relative (~1e-5 for the paper's cases).
+    """
+    nf = free.size
+    rows = np.zeros((1 + len(joints), 2 * nf))
+    rows[0, :nf] = frame_jacobian(model, q_eq, free, frame)[vertical]
+    index = {int(j): k for k, j in enumerate(free)}
+    for r, j in enumerate(joints, start=1):
+        if int(j) not in index:
+            raise ModelError(f"joint {int(j) + 1} is driven; residual ranges are for free joints")
+        rows[r, index[int(j)]] = 1.0
+    return rows
+
+
+def modal_ranges(amplitudes: np.ndarray, lam: np.ndarray, tau0: float, tau1: float, *,
+                 coarse: float = 5e-4, candidates: int = 4) -> np.ndarray:
+    """Exact peak-to-peak of signals s_r(τ) = Re Σ_k a_rk exp(λ_k τ) over [tau0, tau1].
+
+    The signals are sampled every `coarse` s; the best `candidates` sampled maxima and
+    minima of each are refined by Newton steps on s'(τ) = 0 (s' and s'' are analytic),
+    and the window ends are candidates too, so the extrema are located exactly.
+
+    Args:
+      amplitudes: (R, m) complex modal amplitudes.  lam: (m,) complex modal rates.
+    Returns:
+      (R,) peak-to-peak values.
+    """
+    tau = sample_times(tau0, tau1, coarse)
+    size = np.abs(amplitudes).max(axis=0) * np.exp(lam.real * tau0)
+    alive = size > 1e-15 * size.max()  # modes already decayed below round-off contribute nothing
+    amplitudes, lam = amplitudes[:, alive], lam[alive]
+    samples = (amplitudes @ np.exp(np.outer(lam, tau))).real  # (R, S)
+    spans = np.empty(amplitudes.shape[0])
+    for sign, store in ((1.0, "max"), (-1.0, "min")):
+        values = sign * samples
+        best = np.argpartition(values, -candidates, axis=1)[:, -candidates:]  # (R, c) largest samples
+        t = tau[best]
+        for _ in range(6):  # Newton on the derivative, kept inside the bracketing samples
+            e = np.exp(t[..., None] * lam)  # (R, c, m)
+            d1 = (amplitudes[:, None, :] * lam * e).sum(-1).real
+            d2 = (amplitudes[:, None, :] * lam**2 * e).sum(-1).real
+            with np.errstate(divide="ignore", invalid="ignore"):
+                step = np.where(d2 != 0.0, d1 / d2, 0.0)
+            t = np.clip(t - step, np.maximum(tau[best] - coarse, tau0), np.minimum(tau[best] + coarse, tau1))
+        refined = sign * (amplitudes[:, None, :] * np.exp(t[..., None] * lam)).sum(-1).real
+        extreme = np.maximum(refined.max(axis=1), values.max(axis=1))
+        if store == "max":
+            spans[:] = extreme
+        else:
+            spans += extreme
+    return spans
+
+
+def _linear_ranges(result: SimulationResult, response: LinearResponse, window, frame, vertical, joints):
+    """Tip vertical range and joint ranges from the exact linearised solution after the stop."""
+    free = result.free
+    q_eq, _ = result.state([response.t0])
+    q_eq[0, free] = response.z_eq[: free.size]
+    rows = observation_rows(result.model, q_eq[0], free, frame, vertical, joints)
+    amplitudes = (rows @ response.V) * response.c[None, :]
+    spans = modal_ranges(amplitudes, response.lam, window[0] - response.t0, window[1] - response.t0)
+    tip_final = frame_position(result.model, result.state([window[1]])[0][0], frame)
+    return float(spans[0]), {int(j): float(spans[r]) for r, j in enumerate(joints, start=1)}, tip_final
+
+
+@dataclass(frozen=True)
+class VibrationReport:
+    """Residual vibration in a window after the stop, and peak loads over the whole motion.
+
+    Window quantities, from the continuous solution sampled every `dt` (DESIGN §3):
+      window: (t0, t1) s.  tip_equilibrium: (3,) m, the tip at the static equilibrium of
+        the pose at t1 (the final pose once the robot has stopped).
+      tip_ptp, tip_rms: (3,) m, peak-to-peak and RMS about the window mean of tip x, y, z.
+      displacement_ptp, displacement_rms, displacement_max: m, the same and the maximum for
+        the magnitude d(t) = |tip(t) - tip_equilibrium|.
+      joint_ptp, joint_rms: joint index (0-based) -> rad, for the chosen SDE coordinates.
+      decay_rate: 1/s, σ of the envelope a·exp(-σ (t - t0)) fitted to the successive peaks
+        of d(t) (:func:`decay_rate`; nan with fewer than 3 peaks).
+      decay_amplitude: m, that envelope at t0.  decay_peaks: number of peaks fitted.
+    Whole motion (the result's sample grid plus both one-sided limits at every piece end):
+      peak_torques: (k,) N·m (N if prismatic), max |Q_d| of each driven joint.
+      peak_torque_times: (k,) s.
+      peak_bending_moment: N·m, max over time of the gripper torque's component across the
+        beam axis, |a × τ| (τ about the gripper joint, world frame; a from :func:`beam_axis`);
+        nan when no gripper is given.  peak_bending_time: s.
+    """
+
+    window: tuple[float, float]
+    tip_equilibrium: np.ndarray
+    tip_ptp: np.ndarray
+    tip_rms: np.ndarray
+    displacement_ptp: float
+    displacement_rms: float
+    displacement_max: float
+    joint_ptp: dict
+    joint_rms: dict
+    decay_rate: float
+    decay_amplitude: float
+    decay_peaks: int
+    peak_torques: np.ndarray
+    peak_torque_times: np.ndarray
+    peak_bending_moment: float
+    peak_bending_time: float
+
+
+def vibration_report(result: SimulationResult, window: tuple[float, float], *, frame: str = "tip", joints=(),
+                     gripper: int | None = None, dt: float = SAMPLE_DT) -> VibrationReport:
+    """Residual vibration statistics over `window` and peak driving / gripper loads.
+
+    Args:
+      window: (t0, t1) s inside the simulated span, e.g. ``Scenario.window``.
+      frame: the tip frame.  joints: free joint indices (0-based) to report.
+      gripper: joint index holding the beam (``Scenario.gripper_joint``); its loads must
+        have been recorded (`loads_at`). None skips the bending moment.
+      dt: s, sample spacing in the window (≤ 1e-4 s keeps sampled peaks within 1e-5 of the
+        true ones for the paper's first modes).
+    """
+    lo, hi = (float(w) for w in window)
+    t_lo, t_hi = result.t_span
+    if not (t_lo <= lo < hi <= t_hi + 1e-12):
+        raise ModelError(f"window {window} must be an interval inside the simulated span [{t_lo}, {t_hi}] s")
+    free = {int(j) for j in result.free}
+    for j in joints:
+        if int(j) not in free:
+            raise ModelError(f"joint {int(j) + 1} is driven; residual statistics are for free joints")
+    if gripper is not None and gripper not in result.loads_at:
+        raise ModelError(f"the loads of joint {gripper + 1} were not recorded (simulate with loads_at)")
+    t = sample_times(lo, min(hi, t_hi), dt)
+    q, _ = result.state(t)
+    tip = frame_position(result.model, q, frame)
+    q_eq = result.state([t[-1]])[0][0]
+    q_eq[result.free] = initial_equilibrium(result.system, t[-1])
+    tip_eq = frame_position(result.model, q_eq, frame)
+    deviation = tip - tip_eq
+    d = np.linalg.norm(deviation, axis=1)
+    sigma, amplitude, count = decay_rate(t, deviation)
+    peaks, times = peak_driving_torques(result)
+    bending, when = _peak_bending(result, gripper, frame) if gripper is not None else (math.nan, math.nan)
+    return VibrationReport(
+        window=(lo, hi), tip_equilibrium=tip_eq, tip_ptp=np.ptp(tip, axis=0), tip_rms=tip.std(axis=0),
+        displacement_ptp=float(np.ptp(d)), displacement_rms=float(d.std()), displacement_max=float(d.max()),
+        joint_ptp={int(j): float(np.ptp(q[:, j])) for j in joints},
+        joint_rms={int(j): float(q[:, j].std()) for j in joints},
+        decay_rate=sigma, decay_amplitude=amplitude, decay_peaks=count,
+        peak_torques=peaks, peak_torque_times=times, peak_bending_moment=bending, peak_bending_time=when)
+
+
+def decay_rate(t: np.ndarray, deviation: np.ndarray) -> tuple[float, float, int]:
+    """Exponential decay of a vibration from the successive peaks of its magnitude.
+
+    d(t) = |deviation(t)| peaks twice per period of the dominant mode: once between each
+    pair of successive zero crossings of the principal coordinate (the projection on the
+    deviation's main direction), where the largest sample is taken (so ripples of higher
+    modes are not counted), and log d_peak = log a - σ (t - t0) is fitted by least squares.
+
+    Args:
+      t: (N,) s, equally spaced.  deviation: (N, r) a vector signal about its equilibrium.
+    Returns:
+      (σ 1/s, a, number of peaks); σ and a are nan when fewer than 3 peaks are found.
+    """
+    d = np.linalg.norm(deviation, axis=1)
+    direction = np.linalg.svd(deviation, full_matrices=False)[2][0]
+    crossings = np.flatnonzero(np.diff(np.signbit(deviation @ direction)))
+    if crossings.size < 3:
+        return math.nan, math.nan, 0
+    peaks = np.array([a + 1 + np.argmax(d[a + 1:b + 1]) for a, b in zip(crossings[:-1], crossings[1:])])
+    peaks = peaks[d[peaks] > 0]
+    if peaks.size < 3:
+        return math.nan, math.nan, int(peaks.size)
+    slope, intercept = np.polyfit(t[peaks] - t[0], np.log(d[peaks]), 1)
+    return float(-slope), float(math.exp(intercept)), int(peaks.size)
+
+
+def _piece_ends(result: SimulationResult):
+    """(time, piece) pairs for both ends of every smooth piece: the one-sided limits."""
+    return [(t, 0.5 * (a + b)) for a, b in result.segments for t in (a, b)]
+
+
+def peak_driving_torques(result: SimulationResult) -> tuple[np.ndarray, np.ndarray]:
+    """Max |Q_d| (k,) N·m (N) of each driven joint over the whole motion, and when (k,) s.
+
+    On the result's sample grid (`sample_dt`) plus both one-sided limits at every piece end
+    (q''_d jumps there, and so do the torques).
+    """
+    t, Q = [result.t], [result.driving_torques]
+    nf = result.free.size
+    for time_, piece in _piece_ends(result):
+        y = result.free_state([time_])[0]
+        Q.append(result.system.accelerations(time_, y[:nf], y[nf:], piece)[3][None, result.driven])
+        t.append([time_])
+    t, Q = np.concatenate(t), np.abs(np.concatenate(Q))
+    worst = Q.argmax(axis=0)
+    return Q[worst, np.arange(Q.shape[1])], t[worst]
+
+
+def beam_axis(model, gripper: int, frame: str) -> np.ndarray:
+    """(3,) unit beam direction in the gripper body's frame.
+
+    The beam is straight at q = 0, where every body frame is parallel to the base: the
+    direction from the first joint beyond the gripper (the first SDE) to the tip frame.
+    """
+    beyond = np.flatnonzero(model.ancestors[:, gripper])
+    beyond = beyond[beyond != gripper]
+    if beyond.size == 0:
+        raise ModelError(f"joint {gripper + 1} holds no beam: no joint beyond it")
+    zero = np.zeros(model.n)
+    T, T_parent = orientations(model, zero)
+    start = positions(model, zero, T, T_parent)[0][beyond.min()]
+    d = frame_position(model, zero, frame) - start
+    return d / np.linalg.norm(d)
+
+
+def _peak_bending(result: SimulationResult, gripper: int, frame: str) -> tuple[float, float]:
+    """Peak |a × τ| N·m at the gripper joint and its time, on the grid plus piece ends."""
+    axis = beam_axis(result.model, gripper, frame)
+    q, torque, t = [result.q], [result.loads[gripper][1]], [result.t]
+    nf = result.free.size
+    for time_, piece in _piece_ends(result):
+        y = result.free_state([time_])[0]
+        qi, qdi, qddi, _ = result.system.accelerations(time_, y[:nf], y[nf:], piece)
+        q.append(qi[None])
+        torque.append(joint_loads(result.model, qi, qdi, qddi, [gripper])[1])
+        t.append([time_])
+    q, torque, t = np.concatenate(q), np.concatenate(torque), np.concatenate(t)
+    a = orientations(result.model, q)[0][:, gripper] @ axis
+    moment = np.linalg.norm(np.cross(a, torque), axis=1)
+    k = int(moment.argmax())
+    return float(moment[k]), float(t[k])

@@ -1,0 +1,268 @@
+"""Linearised free subsystem and its natural modes (DESIGN §4, `rfemb modes`).
+
+About an equilibrium of the free joints (q'_f = 0, the driven joints at their pose and
+speed at time t, zero driven acceleration) the free dynamics linearise to
+
+    M δq'' + C δq' + K δq = 0,   K = -∂(Q_f - F_f)/∂q_f,   C = -∂(Q_f - F_f)/∂q'_f,
+
+so K holds the SDE springs plus gravity's (and, for a moving robot, centrifugal)
+stiffness, C the SDE dampers plus gyroscopic terms. With the driven accelerations q''_d as
+inputs and the tip and SDE angles as outputs this is the state-space model of
+:func:`state_space`; for a beam that is a uniform straight cantilever,
+:func:`uniform_cantilever` recovers its EI and ρA and :func:`euler_bernoulli_hz` gives the
+continuous beam's frequencies to compare with.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.linalg import eig, eigh
+from scipy.optimize import brentq
+
+from rfemb.dynamics._compiled import fast_mass_matrix_and_bias
+from rfemb.dynamics._kinematics import frame_position, orientations, positions
+from rfemb.model._tree import Model
+from rfemb.dynamics._partitioned import PartitionedSystem, initial_equilibrium, per_pose
+
+__all__ = ["LinearModel", "Modes", "StateSpace", "Cantilever", "linearize", "natural_modes", "state_space",
+           "frame_jacobian", "uniform_cantilever", "euler_bernoulli_hz"]
+
+
+@dataclass(frozen=True, eq=False)
+class LinearModel:
+    """Free subsystem linearised at time t; nf free coordinates.
+
+    Attributes:
+      t: s.  q: (n,) full equilibrium configuration.  free: (nf,) free joint indices.
+      M, C, K: (nf, nf) kg·m², N·m·s/rad, N·m/rad.
+      driven: (k,) driven joint indices.  M_fd: (nf, k) the mass matrix's coupling block,
+        through which the driven accelerations force the free joints.
+    """
+
+    t: float
+    q: np.ndarray
+    free: np.ndarray
+    M: np.ndarray
+    C: np.ndarray
+    K: np.ndarray
+    driven: np.ndarray | None = None
+    M_fd: np.ndarray | None = None
+
+
+@dataclass(frozen=True, eq=False)
+class Modes:
+    """Natural modes, ascending in frequency.
+
+    Attributes:
+      frequencies_hz: (nf,) undamped natural frequencies.  periods_s: (nf,) their inverses.
+      damping_ratios: (nf,) from the damped eigenproblem (≥ 1: overdamped).
+      shapes: (nf, nf) mass-normalised undamped mode shapes, one per column.
+    """
+
+    frequencies_hz: np.ndarray
+    periods_s: np.ndarray
+    damping_ratios: np.ndarray
+    shapes: np.ndarray
+
+
+@per_pose
+def linearize(system: PartitionedSystem, t: float, *, step: float = 1e-7) -> LinearModel:
+    """Linearise the free dynamics about their equilibrium at time t (central differences).
+
+    Cached per model and driven pose and speed (:func:`rfemb.dynamics._partitioned.per_pose`).
+
+    Args:
+      t: s, the time whose driven pose and speed are used.
+      step: rad (rad/s), finite-difference step; the force is nearly linear in q_f, so
+        central differences err by O(step²) relative.
+    """
+    nf = system.free.size
+    q_f = initial_equilibrium(system, t)
+    piece = t + 1e-12
+    f = system.free
+
+    def free_force(q_f, qd_f):
+        q, qd, _ = system.full_state(t, q_f, qd_f, piece)
+        _, F = fast_mass_matrix_and_bias(system.model, q, qd)
+        return system.model.spring_damper_forces(q, qd)[f] - F[f]
+
+    zero = np.zeros(nf)
+    K = np.empty((nf, nf))
+    C = np.empty((nf, nf))
+    for j, e in enumerate(np.eye(nf) * step):
+        K[:, j] = -(free_force(q_f + e, zero) - free_force(q_f - e, zero)) / (2 * step)
+        C[:, j] = -(free_force(q_f, e) - free_force(q_f, -e)) / (2 * step)
+    q, qd, _ = system.full_state(t, q_f, zero, piece)
+    M, _ = fast_mass_matrix_and_bias(system.model, q, qd)
+    d = system.driven
+    return LinearModel(float(t), q, f.copy(), M[np.ix_(f, f)], C, K, d.copy(), M[np.ix_(f, d)])
+
+
+def natural_modes(linear: LinearModel) -> Modes:
+    """Undamped frequencies (from K, M) and damping ratios (from the damped eigenproblem).
+
+    Damped eigenvalues λ come in complex pairs (ω = |λ|, ζ = -Re λ/|λ|) or, for
+    overdamped modes, in real pairs λ1, λ2 (ω = √(λ1 λ2), ζ = -(λ1 + λ2)/(2ω)); real
+    ones are paired in order of magnitude. Both lists are sorted by ω and matched by rank.
+    A rigid-body mode (a free robot joint without a spring) has ω = 0 and ζ = nan.
+    """
+    K = 0.5 * (linear.K + linear.K.T)
+    w2, shapes = eigh(K, linear.M)
+    omega = np.sqrt(np.clip(w2, 0.0, None))
+    nf = omega.size
+    Minv = np.linalg.inv(linear.M)
+    A = np.block([[np.zeros((nf, nf)), np.eye(nf)], [-Minv @ linear.K, -Minv @ linear.C]])
+    lam = eig(A, right=False)
+    scale = np.abs(lam).max()
+    complex_ = lam[lam.imag > 1e-9 * scale]
+    real = np.sort(lam[np.abs(lam.imag) <= 1e-9 * scale].real)[::-1]
+    pairs = [(abs(z), -z.real / abs(z)) for z in complex_]
+    for l1, l2 in zip(real[0::2], real[1::2]):
+        w = np.sqrt(l1 * l2)
+        with np.errstate(divide="ignore", invalid="ignore"):  # a rigid mode (ω = 0) has no ζ: nan
+            pairs.append((w, -(l1 + l2) / (2 * w)))
+    pairs.sort()
+    zeta = np.array([z for _, z in pairs][:nf])
+    freq = omega / (2 * np.pi)
+    with np.errstate(divide="ignore"):
+        periods = 1.0 / freq
+    return Modes(freq, periods, zeta, shapes)
+
+
+@dataclass(frozen=True, eq=False)
+class StateSpace:
+    """Linearised free subsystem as x' = A x + B u, y = C x + D u (deviations from equilibrium).
+
+    x = (δq_f, δq'_f) (2nf,) rad, rad/s;  u = q''_d (k,) driven accelerations, rad/s² (m/s²);
+    y = (δ tip x, y, z in m; δq_f in rad) (3 + nf,), the tip moved by the beam's deflection
+    alone (the driven joints held at the pose).
+
+    Attributes:
+      A: (2nf, 2nf) [[0, I], [-M⁻¹K, -M⁻¹C]].  B: (2nf, k) [[0], [-M⁻¹M_fd]].
+      C: (3 + nf, 2nf) [[J_tip, 0], [I, 0]], J_tip the tip Jacobian at the equilibrium.
+      D: (3 + nf, k) zeros.  inputs, outputs: names ("qdd1", ..., "tip_x", ..., "q4", ...).
+    """
+
+    A: np.ndarray
+    B: np.ndarray
+    C: np.ndarray
+    D: np.ndarray
+    inputs: tuple[str, ...]
+    outputs: tuple[str, ...]
+
+
+def frame_jacobian(model: Model, q: np.ndarray, joints, frame: str, *, step: float = 1e-7) -> np.ndarray:
+    """(3, len(joints)) m/rad: ∂(frame position)/∂q_j at q (n,), by central differences.
+
+    Positions are smooth in q, so the error is O(step²) relative (~1e-14 for a metre-sized
+    arm), below round-off of the differences (~1e-9 relative).
+    """
+    joints = np.asarray(joints, dtype=np.intp)
+    probes = np.repeat(np.asarray(q, dtype=float)[None, :], 2 * joints.size, axis=0)
+    probes[np.arange(joints.size), joints] += step
+    probes[joints.size + np.arange(joints.size), joints] -= step
+    p = frame_position(model, probes, frame)
+    return ((p[: joints.size] - p[joints.size:]) / (2 * step)).T
+
+
+def state_space(linear: LinearModel, model: Model, frame: str = "tip") -> StateSpace:
+    """State-space form of `linear` with the driven accelerations in, tip and SDE angles out.
+
+    Args:
+      linear: from :func:`linearize` (its `M_fd` is required).  model: the same tree.
+      frame: the tip frame whose position is an output.
+    """
+    if linear.M_fd is None:
+        raise ValueError("state_space needs a LinearModel from linearize (with its M_fd block)")
+    nf, k = linear.M_fd.shape
+    Minv = np.linalg.inv(linear.M)
+    A = np.block([[np.zeros((nf, nf)), np.eye(nf)], [-Minv @ linear.K, -Minv @ linear.C]])
+    B = np.vstack([np.zeros((nf, k)), -Minv @ linear.M_fd])
+    J = frame_jacobian(model, linear.q, linear.free, frame)
+    C = np.block([[J, np.zeros((3, nf))], [np.eye(nf), np.zeros((nf, nf))]])
+    inputs = tuple(f"qdd{j + 1}" for j in linear.driven)
+    outputs = ("tip_x", "tip_y", "tip_z") + tuple(f"q{j + 1}" for j in linear.free)
+    return StateSpace(A, B, C, np.zeros((3 + nf, k)), inputs, outputs)
+
+
+@dataclass(frozen=True)
+class Cantilever:
+    """A uniform straight cantilever, as the continuous beam an RFE chain discretises.
+
+    Attributes:
+      length: m, clamp to tip.  sections: m, number of SDEs along it.  spacing: Δ = L/m, m.
+      EI: N·m², = k·Δ (SDE bending stiffness times section length).
+      mass_per_length: ρA, kg/m, = mass beyond the first SDE / (L - Δ/2).
+      planes: 1 (planar SDEs) or 2 (Cardan SDEs: two bending planes, equal stiffness).
+    """
+
+    length: float
+    sections: int
+    spacing: float
+    EI: float
+    mass_per_length: float
+    planes: int
+
+
+def uniform_cantilever(model: Model, free, frame: str, *, rtol: float = 1e-6) -> Cantilever | None:
+    """The uniform straight cantilever the free joints form, or None if they do not.
+
+    Recognised: a chain of revolute SDEs (one, or a Cardan pair, per location) on a
+    straight line at q = 0, equally spaced by Δ with the first Δ/2 from the clamp
+    (Kruszewski's layout), all with one stiffness k, bending axes across the beam, the
+    mass beyond each SDE ρA·Δ (ρA·Δ/2 for the last, free-end piece), and `frame` at the
+    free end L = m·Δ from the clamp. Checks hold to `rtol` relative.
+    """
+    free = np.asarray(free, dtype=np.intp)
+    if free.size == 0 or not model.is_revolute[free].all() or model.frames[frame][0] != free[-1]:
+        return None
+    if np.any(model.parent[free[1:]] != free[:-1]):
+        return None
+    k = model.stiffness[free]
+    if not (k[0] > 0 and np.allclose(k, k[0], rtol=rtol, atol=0)):
+        return None
+    zero = np.zeros(model.n)
+    T, T_parent = orientations(model, zero)
+    points = positions(model, zero, T, T_parent)[0][free]
+    axes = np.einsum("kab,kb->ka", T_parent[free], model.axis[free])
+    new = np.concatenate([[True], np.linalg.norm(np.diff(points, axis=0), axis=1) > rtol])
+    m = int(new.sum())
+    planes = free.size // m
+    if planes not in (1, 2) or free.size != m * planes or not np.array_equal(np.flatnonzero(new), np.arange(m) * planes):
+        return None
+    sites = points[new]
+    tip = frame_position(model, zero, frame)
+    reach = float(np.linalg.norm(tip - sites[0]))
+    d = (tip - sites[0]) / reach
+    spacing = reach / (m - 0.5)
+    along = (sites - sites[0]) @ d
+    off_line = np.linalg.norm(sites - sites[0] - np.outer(along, d), axis=1)
+    masses = model.mass[free].reshape(m, planes).sum(axis=1)
+    rho_a = masses.sum() / (reach)
+    expected = rho_a * spacing * np.where(np.arange(m) == m - 1, 0.5, 1.0)
+    scale = rtol * reach
+    if (off_line.max() > scale or np.abs(along - spacing * np.arange(m)).max() > scale
+            or np.abs(axes @ d).max() > rtol or not np.allclose(masses, expected, rtol=rtol, atol=0)):
+        return None
+    return Cantilever(m * spacing, m, spacing, float(k[0] * spacing), float(rho_a), planes)
+
+
+def _cantilever_roots(count: int) -> np.ndarray:
+    """The first `count` roots βL of cos(βL)·cosh(βL) = -1 (clamped-free beam)."""
+    f = lambda x: math.cos(x) + 1.0 / math.cosh(x)  # same roots, no overflow
+    return np.array([brentq(f, (n - 0.5) * math.pi - 1.0, (n - 0.5) * math.pi + 1.0, xtol=1e-14)
+                     for n in range(1, count + 1)])
+
+
+def euler_bernoulli_hz(beam: Cantilever, count: int) -> np.ndarray:
+    """The first `count` Euler–Bernoulli cantilever frequencies, Hz, ascending.
+
+    f_n = (β_n L)² / (2π L²) · √(EI/ρA); with two bending planes every value appears twice
+    (one per plane), so the list lines up with the model's ascending frequencies.
+    """
+    roots = _cantilever_roots(math.ceil(count / beam.planes))
+    f = roots**2 / (2.0 * math.pi * beam.length**2) * math.sqrt(beam.EI / beam.mass_per_length)
+    return np.repeat(f, beam.planes)[:count]

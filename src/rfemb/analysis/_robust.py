@@ -1,0 +1,601 @@
+"""Braking that stays good when the beam is not quite the model, and where tuning pays off.
+
+**Robust braking** (:func:`robust_braking`). The SDE stiffness is known only to ±p: every
+spring-damper joint (stiffness > 0) has k·s with one unknown s ∈ [1 - p, 1 + p]; with a
+damping range, their damping is an unknown c ∈ [A, B] too. The band is sampled on a tensor
+grid, ends included:
+
+* stiffness: an even number of equal intervals (≥ 4, so s = 1 is a sample), enough that the
+  first mode's phase at the longest searched length, Δt_b/T₁(s) periods with T₁ ∝ 1/√s,
+  moves by at most 1/8 period between neighbours (:func:`stiffness_samples`). The residual
+  is a smooth, |sin|-like function of that phase, so a worst case between two samples exceeds
+  the larger of them by at most 1 - cos(π/16) ≈ 2 % of the oscillation's amplitude; the tests
+  check it against an eight times denser band.
+* damping: :data:`DAMPING_SAMPLES` equally spaced values. The residual changes monotonically
+  with c over such bands (more damping deepens nothing and flattens everything), so its
+  extremes sit at the ends, which are samples.
+
+Every uncertain model is swept over one common grid of braking lengths (:data:`PER_PERIOD`
+points per period of the stiffest model, and the nominal optimum of
+:func:`rfemb.analysis._optimize.optimize_braking`; batched by :func:`rfemb.analysis._sweep.braking_sweep`). The
+worst case over the models, a non-smooth maximum of smooth curves, has narrow basins where
+the models' notches cluster (near the nominal optimum and a period either side), so its
+:data:`REFINED_MINIMA` lowest local minima on the grid are all refined between their grid
+neighbours, together, by SciPy's elementwise bracketing minimiser
+(``scipy.optimize.elementwise.find_minimum``, Chandrupatla's golden-section/parabolic method,
+which copes with the kinks); the least of those and of the grid wins. The nominal optimum is
+a grid point, so the robust length's worst case never exceeds the nominal one's. The mean is the
+mean over the band for uniformly distributed s (and c), by the trapezoidal rule on the samples.
+
+**Stiffness study** (:func:`stiffness_study`): the paper concludes that braking-time tuning
+works for the middle range of beam elasticity only. The planar beam's SDE stiffness is
+scaled by s (0.1 to 10) and its damping by √s, which keeps every mode's damping ratio that of
+the paper's c (the SDE damping is stiffness-proportional, C = (c/k) K, so ζ_i = (c/k) ω_i / 2
+and ω_i ∝ √s): what changes is only the beam's elasticity. Per beam: T₁ and two braking
+lengths, the lowest-residual one in [T₁/2, 2 s] and the tuned one (the local minimum with the
+largest reduction factor), every local minimum of the sampled curve refined. The reduction
+factor of a length b is the worst residual of the brakings up to half a period longer,
+[b, b + T₁/2] (the next maximum, near (n + ½)·T₁), over b's own: like the paper's 0.509 s
+against 0.469 s, a tuned length against a slightly longer untuned one. The comparison is with
+equal or gentler decelerations, so tuning is not credited with what braking more gently gives
+anyway, nor with the larger residual of a shorter, harsher stop (a window reaching back to
+(n - ½)·T₁ would be, most at n = 1, where it reaches T₁/2). A length within T₁/2 of the
+longest allowed is compared with the half period before it instead. For both lengths: the
+residual there when the true stiffness is ±e off.
+
+Soft beams deflect more than the default modal integrator accepts (0.01 rad; the 0.1×
+beam's static deflection alone is 0.009 rad). Where it refuses, the residual is computed by
+:func:`two_stage_residual`: Radau IIA-5 in modal coordinates ("modal-radau", no deflection
+limit) up to the stop, then the exact linear solution about the final equilibrium.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+import warnings
+from dataclasses import dataclass
+
+import numpy as np
+
+from rfemb._errors import FallbackWarning, ModelError
+from rfemb.analysis._metrics import residual_vibration
+from rfemb.analysis._modes import linearize, natural_modes
+from rfemb.analysis._optimize import BrakingOptimum, optimize_braking
+from rfemb.dynamics._partitioned import PartitionedSystem
+from rfemb.analysis._scenario import Scenario, planar
+from rfemb.integrate._simulate import simulate
+from rfemb.analysis._sweep import braking_sweep
+
+__all__ = ["RobustResult", "robust_braking", "perturbed_scenario", "stiffness_samples", "two_stage_residual",
+           "BrakingPick", "StiffnessCase", "StiffnessStudy", "stiffness_study", "STUDY_SCALES", "STUDY_DAMPINGS"]
+
+PER_PERIOD = 16
+"""Grid points per first-mode period (of the stiffest model) in every sweep of this module."""
+
+PHASE_STEP = 1.0 / 8.0
+"""Periods: largest first-mode phase change between neighbouring stiffness samples."""
+
+DAMPING_SAMPLES = 3
+"""Samples of a damping range (both ends and the middle)."""
+
+REFINED_MINIMA = 4
+"""Local minima of the band's worst case on the grid that :func:`robust_braking` refines (the
+lowest ones; the worst case's basins are narrow, so a basin's grid value can exceed another's
+and still hold the least worst case)."""
+
+RADAU_STEP = 5e-3
+"""s, step of "modal-radau" in :func:`two_stage_residual`: residuals within 4e-7 (relative)
+of those with 1 ms steps on the 0.1x and 0.2x beams at Δt_b = 0.3, 0.77, 1, 2 s (measured)."""
+
+STUDY_SCALES = (0.1, 0.2, 0.5, 1.0, 2.0, 5.0, 10.0)
+"""Stiffness scales of :func:`stiffness_study` (× the planar beam's k = 1.5865e4 N·m/rad)."""
+
+STUDY_DAMPINGS = (0.5, 1.0, 5.0)
+"""The paper's c (N·m·s/rad; it uses 1 and 5) of the study's damping lines, scaled by √s."""
+
+
+def finite_number(name: str, value, expected: str = "a finite number", valid=lambda v: True) -> float:
+    """`value` as a float if it is a finite real number (not a bool) for which `valid` holds,
+    else ModelError "`name` must be `expected`, got value" (the input check of rfemb.analysis._robust
+    and rfemb.analysis._shaping)."""
+    is_number = isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, bool)
+    if not (is_number and math.isfinite(value) and valid(float(value))):
+        raise ModelError(f"`{name}` must be {expected}, got {value!r}")
+    return float(value)
+
+
+def finite_values(name: str, values, expected: str, valid) -> np.ndarray:
+    """`values` as a non-empty 1-D float array of finite values for which `valid(array)` holds,
+    else ModelError "`name` must be a non-empty 1-D sequence of finite values `expected`"."""
+    try:
+        v = np.atleast_1d(np.asarray(values, dtype=float))
+    except (TypeError, ValueError):
+        v = None
+    if v is None or v.ndim != 1 or v.size == 0 or not np.isfinite(v).all() or not valid(v):
+        raise ModelError(f"`{name}` must be a non-empty 1-D sequence of finite values {expected}, got {values!r}")
+    return v
+
+
+def _check_percent(name: str, value) -> float:
+    return finite_number(name, value, "a percentage in (0, 50)", lambda v: 0.0 < v < 50.0)
+
+
+def perturbed_scenario(scenario: Scenario, stiffness_scale: float = 1.0, damping: float | None = None) -> Scenario:
+    """`scenario` with every spring-damper joint's (stiffness > 0) stiffness × `stiffness_scale`
+    and, if given, its damping set to `damping` (N·m·s/rad); a new frozen model, drives kept."""
+    model = scenario.model
+    sde = model.stiffness > 0
+    if not sde.any():
+        raise ModelError(f"scenario {scenario.name!r} has no spring-damper joint (stiffness > 0) to perturb")
+    finite_number("stiffness_scale", stiffness_scale, "a finite number > 0", lambda v: v > 0.0)
+    stiffness = np.where(sde, model.stiffness * stiffness_scale, model.stiffness)
+    new_damping = None if damping is None else np.where(sde, damping, model.damping)
+    changed = model.with_spring_dampers(stiffness=stiffness, damping=new_damping)
+    perturbation = {"stiffness_scale": float(stiffness_scale), "damping": None if damping is None else float(damping)}
+    return dataclasses.replace(scenario, model=changed, damping=scenario.damping if damping is None else float(damping),
+                               parameters=scenario.parameters | {"perturbation": perturbation})
+
+
+def stiffness_samples(fraction: float, cycles: float) -> np.ndarray:
+    """Stiffness scales (S,) sampling [1 - p, 1 + p], ends and 1 included (S odd, ≥ 5).
+
+    Args:
+      fraction: p, in (0, 0.5).  cycles: longest searched braking length / nominal T₁.
+    The intervals are equal and so many that the phase Δt_b·√s/T₁ moves by ≤ :data:`PHASE_STEP`
+    periods between neighbours (its slope in s is largest, cycles/(2√(1 - p)), at s = 1 - p).
+    """
+    spread = 2.0 * fraction * cycles / (2.0 * math.sqrt(1.0 - fraction))  # band width × largest slope
+    intervals = max(4, 2 * math.ceil(spread / PHASE_STEP / 2.0))
+    return np.linspace(1.0 - fraction, 1.0 + fraction, intervals + 1)
+
+
+def _trapezoid_weights(count: int) -> np.ndarray:
+    """(count,) weights of the trapezoidal mean over equally spaced samples, ends included."""
+    if count == 1:
+        return np.ones(1)
+    w = np.ones(count)
+    w[[0, -1]] = 0.5
+    return w / w.sum()
+
+
+def two_stage_residual(case: Scenario) -> float:
+    """Residual tip range (m) of `case` where the default modal integrator refuses the motion.
+
+    "modal-radau" (:data:`RADAU_STEP`) from t = 0 to the stop; from the stopped state the
+    default integrator, whose exact linear solution about the final equilibrium gives the
+    window's extrema exactly (:func:`rfemb.analysis._metrics.residual_vibration`), or, if the
+    vibration left is too large for that, "modal-radau" again (extrema from samples).
+    """
+    motion = simulate(case.model, case.drives, case.t_stop, method="modal-radau", max_step=RADAU_STEP)
+    nf = motion.free.size
+    z = motion.free_state([case.t_stop])[0]
+    after = dict(t_start=case.t_stop, q_free0=z[:nf], qd_free0=z[nf:])
+    with warnings.catch_warnings():
+        warnings.filterwarnings("error", category=FallbackWarning)
+        try:
+            rest = simulate(case.model, case.drives, case.t_end, **after)
+        except FallbackWarning:
+            rest = simulate(case.model, case.drives, case.t_end, method="modal-radau", max_step=RADAU_STEP, **after)
+    return residual_vibration(rest, case.window, frame=case.tip_frame, vertical=case.vertical).tip_range
+
+
+def _modal_applies(case: Scenario) -> bool:
+    """Whether the default modal integrator accepts `case` (it warns before leaving it)."""
+    with warnings.catch_warnings():
+        warnings.filterwarnings("error", category=FallbackWarning)
+        try:
+            case.simulate()
+        except FallbackWarning:
+            return False
+    return True
+
+
+class _Curve:
+    """Residual tip range (m) of one scenario per braking length in [lo, hi]: memoised, counted.
+
+    The modal integrator accepts long brakings before short ones (the deceleration's load falls
+    as 1/Δt_b), so the shortest accepted length is found once by bisection (8 steps); lengths
+    from there on go to one batched :func:`braking_sweep` per call (which still simulates any
+    refused case on its own), shorter ones to :func:`two_stage_residual`.
+    """
+
+    def __init__(self, scenario: Scenario, lo: float, hi: float):
+        self.scenario, self.cache = scenario, {}
+        self.modal_from, self.count = self._threshold(lo, hi)
+
+    def _threshold(self, lo: float, hi: float, steps: int = 8) -> tuple[float, int]:
+        """(shortest length taken to suit the modal integrator, inf if none; probes run)."""
+        if _modal_applies(self.scenario.with_braking(lo)):
+            return lo, 1
+        if not _modal_applies(self.scenario.with_braking(hi)):
+            return math.inf, 2
+        refused, accepted = lo, hi
+        for _ in range(steps):
+            mid = 0.5 * (refused + accepted)
+            if _modal_applies(self.scenario.with_braking(mid)):
+                accepted = mid
+            else:
+                refused = mid
+        return accepted, steps + 2
+
+    @property
+    def two_stage_cases(self) -> int:
+        """Lengths computed by :func:`two_stage_residual`."""
+        return sum(b < self.modal_from for b in self.cache)
+
+    def __call__(self, times) -> np.ndarray:
+        """Residuals, shape of `times` (elementwise, as SciPy's elementwise minimiser needs)."""
+        t = np.asarray(times, dtype=float)
+        flat = t.ravel().tolist()
+        new = sorted(set(flat) - self.cache.keys())
+        batch = [b for b in new if b >= self.modal_from]
+        if batch:
+            self.cache.update(zip(batch, braking_sweep(self.scenario, batch).tip_range.tolist()))
+        for b in new:
+            if b < self.modal_from:
+                self.cache[b] = two_stage_residual(self.scenario.with_braking(b))
+        self.count += len(new)
+        return np.array([self.cache[b] for b in flat]).reshape(t.shape)
+
+
+def _grid(lo: float, hi: float, step: float, *extra: float) -> np.ndarray:
+    """Sorted braking lengths lo, lo + step, ... < hi, hi itself and `extra`."""
+    return np.union1d(np.append(np.arange(lo, hi, step), hi), extra)
+
+
+@dataclass(frozen=True)
+class RobustResult:
+    """Result of :func:`robust_braking`; lengths in s, residual tip ranges in m.
+
+    Attributes:
+      braking_time: the length minimising the worst case over the band.
+      worst_residual, mean_residual: worst and mean residual over the band there.
+      worst_case: (stiffness scale, damping N·m·s/rad) of that worst case.
+      nominal_braking_time: :func:`rfemb.analysis._optimize.optimize_braking`'s optimum of the nominal model.
+      nominal_residual: the nominal model's residual there.
+      nominal_worst_residual, nominal_mean_residual: the band's worst and mean there.
+      stiffness_pct: p·100.  damping_range: (A, B) or None (the model's own damping kept).
+      stiffness_scales: (S,) samples of s.  dampings: (D,) samples of c (D = 1, the
+        scenario's c, without a range).
+      residuals: (S, D) the band's residuals at braking_time; nominal_residuals: (S, D) at
+        nominal_braking_time.
+      bounds: (lo, hi) searched.  xtol: s, the search's tolerance.  n_simulations: simulated cases (probes, sweeps, refinement,
+        and the nominal optimisation unless it was given).  wall_time_s: all of it.
+    """
+
+    braking_time: float
+    worst_residual: float
+    mean_residual: float
+    worst_case: tuple[float, float]
+    nominal_braking_time: float
+    nominal_residual: float
+    nominal_worst_residual: float
+    nominal_mean_residual: float
+    stiffness_pct: float
+    damping_range: tuple[float, float] | None
+    stiffness_scales: np.ndarray
+    dampings: np.ndarray
+    residuals: np.ndarray
+    nominal_residuals: np.ndarray
+    bounds: tuple[float, float]
+    xtol: float
+    n_simulations: int
+    wall_time_s: float
+
+    @property
+    def at_bound(self) -> bool:
+        """The robust length is an end of the searched interval (a wider one may do better)."""
+        return min(self.braking_time - self.bounds[0], self.bounds[1] - self.braking_time) <= self.xtol
+
+    @property
+    def degradation(self) -> float:
+        """How much worse the nominal optimum gets in the band: nominal worst / nominal residual."""
+        return self.nominal_worst_residual / self.nominal_residual
+
+    @property
+    def improvement(self) -> float:
+        """Nominal optimum's worst case / robust length's worst case (≥ 1 by construction)."""
+        return self.nominal_worst_residual / self.worst_residual
+
+
+def _damping_band(damping_range, samples: int) -> tuple:
+    """Damping samples: (None,) keeps the model's own; else `samples` values over [A, B]."""
+    if damping_range is None:
+        return (None,)
+    try:
+        lo, hi = (finite_number("damping_range", v) for v in damping_range)
+    except (TypeError, ValueError):  # not two finite numbers (ModelError is a ValueError)
+        lo = hi = math.nan
+    if not 0.0 <= lo <= hi:
+        raise ModelError(f"`damping_range` must be two finite values (A, B), N·m·s/rad, with 0 ≤ A ≤ B, "
+                         f"got {damping_range!r}")
+    return (lo,) if lo == hi else tuple(np.linspace(lo, hi, samples).tolist())
+
+
+def _search_interval(nominal: BrakingOptimum, bounds) -> tuple[float, float]:
+    """`bounds`, else one period on each side of the nominal optimum (the minima n - 1, n, n + 1)."""
+    if bounds is not None:
+        lo, hi = float(bounds[0]), float(bounds[1])
+        if not 0.0 < lo <= nominal.braking_time <= hi:
+            raise ModelError(f"`bounds` must satisfy 0 < A ≤ B and hold the nominal optimum "
+                             f"{nominal.braking_time:.6g} s, got {lo:g} {hi:g}")
+        return lo, hi
+    lo_limit, hi_limit = nominal.bounds
+    b, period = nominal.braking_time, nominal.period
+    return max(lo_limit, b - period, 0.5 * period), min(hi_limit, b + period)
+
+
+def robust_braking(scenario: Scenario, stiffness_pct: float, *, damping_range=None, near: float | None = None,
+                   bounds: tuple[float, float] | None = None, nominal: BrakingOptimum | None = None,
+                   damping_samples: int = DAMPING_SAMPLES, xtol: float = 1e-4) -> RobustResult:
+    """The braking length whose worst residual tip range over an uncertainty band is least.
+
+    Args:
+      scenario: the nominal model, robot and settings; only Δt_b changes.
+      stiffness_pct: p·100 in (0, 50): every SDE stiffness is k·s, s ∈ [1 - p, 1 + p].
+      damping_range: (A, B) N·m·s/rad, 0 ≤ A ≤ B: the SDE damping is c ∈ [A, B]; None: the
+        model's own damping.
+      near, bounds: as :func:`rfemb.analysis._optimize.optimize_braking`, for the nominal optimum;
+        `bounds` (s) is also the robust search interval, which otherwise spans one period
+        T₁ on each side of the nominal optimum.
+      nominal: the nominal optimum if already computed (``optimize_braking(scenario, near=,
+        bounds=)``, tip objective); then `near` is not used.
+      damping_samples: samples of the damping range (≥ 2).  xtol: s, tolerance of the search.
+    Raises:
+      ModelError: bad input (what is wrong and what was expected).
+    """
+    start = time.perf_counter()
+    fraction = _check_percent("stiffness_pct", stiffness_pct) / 100.0
+    if not isinstance(damping_samples, (int, np.integer)) or damping_samples < 2:
+        raise ModelError(f"`damping_samples` must be an integer ≥ 2, got {damping_samples!r}")
+    finite_number("xtol", xtol, "a finite number > 0", lambda v: v > 0.0)
+    band = _damping_band(damping_range, damping_samples)
+    own_nominal = nominal is None
+    if own_nominal:
+        nominal = optimize_braking(scenario, near=near, bounds=bounds)
+    elif nominal.objective != "tip":
+        raise ModelError(f"`nominal` must minimise the tip range, got objective {nominal.objective!r}")
+    lo, hi = _search_interval(nominal, bounds)
+    scales = stiffness_samples(fraction, hi / nominal.period)
+    curves = [_Curve(perturbed_scenario(scenario, s, c), lo, hi) for s in scales for c in band]
+
+    def worst(times) -> np.ndarray:
+        return np.max([curve(times) for curve in curves], axis=0)
+
+    grid = _grid(lo, hi, nominal.period / (PER_PERIOD * math.sqrt(1.0 + fraction)), nominal.braking_time)
+    values = worst(grid)
+    x, f = _refined_minima(worst, grid, values, 0.5 * xtol, lowest=REFINED_MINIMA)  # minimiser within xtol
+    best = float(np.append(grid, x)[np.append(values, f).argmin()])
+    shape = (scales.size, len(band))
+    at_best = np.array([curve([best])[0] for curve in curves]).reshape(shape)
+    at_nominal = np.array([curve([nominal.braking_time])[0] for curve in curves]).reshape(shape)
+    weights = np.outer(_trapezoid_weights(scales.size), _trapezoid_weights(len(band)))
+    dampings = np.array([scenario.damping if c is None else c for c in band])
+    i, j = np.unravel_index(int(at_best.argmax()), shape)
+    return RobustResult(
+        braking_time=best, worst_residual=float(at_best.max()), mean_residual=float((weights * at_best).sum()),
+        worst_case=(float(scales[i]), float(dampings[j])), nominal_braking_time=nominal.braking_time,
+        nominal_residual=nominal.tip_range, nominal_worst_residual=float(at_nominal.max()),
+        nominal_mean_residual=float((weights * at_nominal).sum()), stiffness_pct=fraction * 100.0,
+        damping_range=None if damping_range is None else (band[0], band[-1]), stiffness_scales=scales,
+        dampings=dampings, residuals=at_best, nominal_residuals=at_nominal, bounds=(lo, hi), xtol=float(xtol),
+        n_simulations=own_nominal * nominal.n_simulations + sum(curve.count for curve in curves),
+        wall_time_s=time.perf_counter() - start)
+
+
+STUDY_PER_PERIOD = 8
+"""Grid points per period T₁ in :func:`stiffness_study`: every local minimum of the sampled
+curve is refined, so the grid only has to bracket them (one per period)."""
+
+
+@dataclass(frozen=True)
+class BrakingPick:
+    """One braking length of a :class:`StiffnessCase`; lengths in s, residual tip ranges in m.
+
+    Attributes:
+      braking_time: a refined local minimum (or an end) of the residual.  mode_multiple:
+        braking_time / T₁.  residual: the tip range there.
+      baseline_braking_time, baseline_residual: the worst residual over [b, b + T₁/2] (over
+        [b - T₁/2, b] when b + T₁/2 exceeds the longest allowed length).
+      softer_residual, stiffer_residual: the tip range at braking_time of the beam whose true
+        stiffness is (1 - e)·s, (1 + e)·s.
+    """
+
+    braking_time: float
+    mode_multiple: float
+    residual: float
+    baseline_braking_time: float
+    baseline_residual: float
+    softer_residual: float
+    stiffer_residual: float
+
+    @property
+    def reduction_factor(self) -> float:
+        """Baseline residual / this one's: the gain of tuning the length."""
+        return self.baseline_residual / self.residual
+
+    @property
+    def sensitivity(self) -> float:
+        """Factor lost to the stiffness error: max(softer, stiffer residual) / residual."""
+        return max(self.softer_residual, self.stiffer_residual) / self.residual
+
+    @property
+    def kept_reduction_factor(self) -> float:
+        """The reduction factor left with the stiffness error: baseline / max(softer, stiffer)."""
+        return self.baseline_residual / max(self.softer_residual, self.stiffer_residual)
+
+
+@dataclass(frozen=True)
+class StiffnessCase:
+    """One beam of :func:`stiffness_study`.
+
+    Attributes:
+      stiffness_scale: s, SDE stiffness / the planar beam's 1.5865e4 N·m/rad.
+      damping: the paper's c (N·m·s/rad) this beam's line stands for.  sde_damping: c·√s, the
+        SDE damping used (every mode's damping ratio stays that of c on the paper's beam).
+      period: s, T₁ at the final pose.  damping_ratio: ζ₁.
+      lowest: :class:`BrakingPick`, the lowest-residual length in [T₁/2, longest].
+        at_bound: it is `longest` itself.
+      tuned: :class:`BrakingPick`, the local minimum with the largest reduction factor (the
+        best that tuning achieves; selected with the grid's maxima as baselines, which
+        sample the broad maxima to within 1 - cos(π/8) ≈ 8 %, then its own baseline refined).
+      two_stage_cases: lengths (of this beam and the two perturbed ones) the modal integrator
+        refused, computed by :func:`two_stage_residual`.  n_simulations: simulated cases and probes.
+    """
+
+    stiffness_scale: float
+    damping: float
+    sde_damping: float
+    period: float
+    damping_ratio: float
+    lowest: BrakingPick
+    at_bound: bool
+    tuned: BrakingPick
+    two_stage_cases: int
+    n_simulations: int
+
+
+@dataclass(frozen=True)
+class StiffnessStudy:
+    """Result of :func:`stiffness_study`: cases ordered by damping, then stiffness scale.
+
+    Attributes:
+      cases: tuple of :class:`StiffnessCase`.  error_pct: e·100.  longest: s, longest braking.
+      n_simulations: all cases'.  wall_time_s: the whole study.
+    """
+
+    cases: tuple
+    error_pct: float
+    longest: float
+    n_simulations: int
+    wall_time_s: float
+
+
+def _interior_minima(values: np.ndarray) -> np.ndarray:
+    """Indices k of interior samples with v[k-1] > v[k] ≤ v[k+1]."""
+    v = np.asarray(values)
+    return np.flatnonzero((v[1:-1] < v[:-2]) & (v[1:-1] <= v[2:])) + 1
+
+
+def _refined_minima(f, grid: np.ndarray, values: np.ndarray, xtol: float, lowest: int | None = None):
+    """(x, f(x)) of every interior local minimum of the samples `values` = f(`grid`) (only the
+    `lowest` lowest ones if given), each refined between its grid neighbours, all together, by
+    SciPy's elementwise bracketing minimiser (Chandrupatla's method) to `xtol`."""
+    from scipy.optimize.elementwise import find_minimum  # SciPy ≥ 1.15
+
+    k = _interior_minima(values)
+    if lowest is not None:
+        k = np.sort(k[np.argsort(values[k], kind="stable")[:lowest]])
+    if k.size == 0:
+        return np.empty(0), np.empty(0)
+    found = find_minimum(f, (grid[k - 1], grid[k], grid[k + 1]), tolerances={"xatol": xtol})
+    return np.asarray(found.x), np.asarray(found.f_x)
+
+
+def _baseline_window(b: float, half: float, lo: float, hi: float) -> tuple[float, float]:
+    """[b, b + half], or [b - half, b] when that leaves [lo, hi] (see :class:`BrakingPick`)."""
+    return (b, b + half) if b + half <= hi else (max(lo, b - half), b)
+
+
+def _worst_in(curve: _Curve, grid: np.ndarray, values: np.ndarray, window: tuple[float, float], xtol: float):
+    """(length, residual) of the largest residual in `window`: the grid's maxima there
+    refined, the window's ends and the samples in it as candidates."""
+    near = (grid >= window[0]) & (grid <= window[1])
+    ends = np.array(window)
+    peaks, tops = _refined_minima(lambda x: -curve(x), grid[near], -values[near], xtol)
+    x = np.concatenate([peaks, grid[near], ends])
+    f = np.concatenate([-tops, values[near], curve(ends)])
+    k = int(f.argmax())
+    return float(x[k]), float(f[k])
+
+
+def _pick(curve, perturbed, grid, values, b: float, residual: float, period: float, xtol: float) -> BrakingPick:
+    """A :class:`BrakingPick` at the refined minimum (b, residual)."""
+    window = _baseline_window(b, 0.5 * period, grid[0], grid[-1])
+    baseline_b, baseline = _worst_in(curve, grid, values, window, xtol)
+    softer, stiffer = (float(c([b])[0]) for c in perturbed)
+    return BrakingPick(braking_time=b, mode_multiple=b / period, residual=residual, baseline_braking_time=baseline_b,
+                       baseline_residual=baseline, softer_residual=softer, stiffer_residual=stiffer)
+
+
+def _study_beam(stiffness_scale: float, damping: float) -> tuple[Scenario, float, float]:
+    """(scenario, T₁ s, ζ₁ at the final pose) of the study's beam with every SDE stiffness × s
+    and damping c·√s."""
+    beam = perturbed_scenario(planar(damping=damping * math.sqrt(stiffness_scale)), stiffness_scale)
+    modes = natural_modes(linearize(PartitionedSystem(beam.model, beam.drives), beam.t_stop))
+    return beam, float(modes.periods_s[0]), float(modes.damping_ratios[0])
+
+
+def _check_longest(longest: float, beams: list) -> None:
+    """ModelError unless `longest` exceeds T₁/2, the shortest braking searched, of every beam
+    ([((s, c), (scenario, T₁, ζ₁))]); the message names T₁/2 per scale where it does not."""
+    short: dict[float, float] = {}
+    for (s, _), (_, period, _) in beams:
+        if not longest > 0.5 * period:
+            short[s] = max(short.get(s, 0.0), 0.5 * period)
+    if short:
+        listing = ", ".join(f"T₁/2 = {half:.4g} s at s = {s:g}" for s, half in short.items())
+        raise ModelError(f"`longest` ({longest:g} s) must exceed T₁/2, the shortest braking searched, of every beam; "
+                         f"it does not: {listing}")
+
+
+def _study_case(stiffness_scale: float, damping: float, study_beam: tuple[Scenario, float, float], error: float,
+                longest: float, xtol: float) -> StiffnessCase:
+    """One beam of the study (see :func:`stiffness_study`); `study_beam` from :func:`_study_beam`."""
+    beam, period, zeta = study_beam
+    lo = 0.5 * period
+    curve = _Curve(beam, lo, longest)
+    perturbed = [_Curve(perturbed_scenario(beam, 1.0 + sign * error), lo, longest) for sign in (-1.0, 1.0)]
+    grid = _grid(lo, longest, period / STUDY_PER_PERIOD)
+    values = curve(grid)
+    x, f = _refined_minima(curve, grid, values, xtol)
+    ends_x, ends_f = grid[[0, -1]], values[[0, -1]]
+    lowest = int(np.append(f, ends_f).argmin())
+    b, r = float(np.append(x, ends_x)[lowest]), float(np.append(f, ends_f)[lowest])
+    best = _pick(curve, perturbed, grid, values, b, r, period, xtol)
+    tuned = best
+    if x.size:
+        windows = [_baseline_window(xj, 0.5 * period, grid[0], grid[-1]) for xj in x]
+        rough = np.array([values[(grid >= a) & (grid <= z)].max(initial=0.0) for a, z in windows]) / f
+        j = int(rough.argmax())
+        tuned = _pick(curve, perturbed, grid, values, float(x[j]), float(f[j]), period, xtol)
+    every = [curve, *perturbed]
+    return StiffnessCase(
+        stiffness_scale=float(stiffness_scale), damping=float(damping), sde_damping=beam.damping, period=period,
+        damping_ratio=zeta, lowest=best, at_bound=b >= longest, tuned=tuned,
+        two_stage_cases=sum(c.two_stage_cases for c in every), n_simulations=sum(c.count for c in every))
+
+
+def stiffness_study(scales=STUDY_SCALES, dampings=STUDY_DAMPINGS, *, error_pct: float = 5.0, longest: float = 2.0,
+                    xtol: float = 1e-5) -> StiffnessStudy:
+    """Best braking per beam stiffness: how much tuning gains and how much a stiffness error costs.
+
+    Over the planar scenario (DESIGN §3) with every SDE stiffness × s and damping c·√s (the
+    same damping ratios as the paper's beam with c; see the module notes), per (s, c): T₁,
+    the lowest-residual braking length in [T₁/2, `longest`] and the local minimum with the
+    largest reduction factor (a grid of :data:`STUDY_PER_PERIOD` points per period, every
+    local minimum refined); for each the worst residual of the brakings up to T₁/2 longer (the
+    reduction factor's baseline) and the residual there of the beams with stiffness (1 ± e)·s
+    (:class:`StiffnessCase`).
+
+    Args:
+      scales: (S,) stiffness scales > 0.  dampings: (D,) the paper's c, N·m·s/rad, ≥ 0.
+      error_pct: e·100 in (0, 50).  longest: s, longest braking, in (0, 2] (2·T_eq) and
+        above every beam's T₁/2 (checked before any simulation).
+      xtol: s, tolerance of the refined lengths.
+    Raises:
+      ModelError: bad input (a `longest` too short names T₁/2 of each scale it misses).
+    """
+    start = time.perf_counter()
+    error = _check_percent("error_pct", error_pct) / 100.0
+    scales = finite_values("scales", scales, "> 0", lambda v: (v > 0).all())
+    dampings = finite_values("dampings", dampings, "≥ 0", lambda v: (v >= 0).all())
+    longest = finite_number("longest", longest, "in (0, 2] s (0 < Δt_b ≤ 2·T_eq)", lambda v: 0.0 < v <= 2.0)
+    finite_number("xtol", xtol, "a finite number > 0", lambda v: v > 0.0)
+    beams = [((float(s), float(c)), _study_beam(float(s), float(c))) for c in dampings for s in scales]
+    _check_longest(longest, beams)
+    cases = tuple(_study_case(s, c, beam, error, longest, xtol) for (s, c), beam in beams)
+    return StiffnessStudy(cases=cases, error_pct=error * 100.0, longest=float(longest),
+                          n_simulations=sum(case.n_simulations for case in cases), wall_time_s=time.perf_counter() - start)

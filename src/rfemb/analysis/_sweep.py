@@ -1,0 +1,146 @@
+"""Batched braking sweeps: many braking lengths of one scenario in one call.
+
+Every case of a sweep shares most of its work, and the sweep does it once:
+
+* the initial equilibrium (the t = 0 state is the same for every Δt_b);
+* phase A: the constant-speed motion is the same trajectory for every case up to that
+  case's own t_bo, so one modal integration visits every t_bo in turn;
+* phase C: the final pose is the same for every Δt_b, so the final static equilibrium,
+  the linearisation about it and its modes are computed once, and so is the matrix of
+  modal exponentials over the residual window (the window starts 0.05 s after each
+  case's own stop).
+
+Per case only phase B (the braking itself) is integrated, and the residual metrics come
+from the modal amplitudes at the stop. A case whose modal assumptions fail is simulated
+on its own with the Radau fallback (and is marked so).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+import warnings
+from dataclasses import dataclass
+
+import numpy as np
+
+from rfemb.integrate import _modal as modal
+from rfemb._errors import ModelError
+from rfemb.analysis._metrics import modal_ranges, observation_rows, residual_vibration
+from rfemb.analysis._modes import linearize
+from rfemb.dynamics._partitioned import PartitionedSystem, initial_equilibrium
+from rfemb.analysis._scenario import WINDOW_DELAY, Scenario
+from rfemb.integrate._simulate import MODAL_MAX_STEP
+
+__all__ = ["SweepResult", "braking_sweep"]
+
+
+@dataclass(frozen=True, eq=False)
+class SweepResult:
+    """Residual vibration for every braking length of a sweep (N cases, k joints).
+
+    Attributes:
+      braking_times: (N,) s.  tip_range: (N,) m.  joint_range: (N, k) rad.
+      joints: (k,) 0-based joint indices of `joint_range`.  methods: (N,) "modal" or "Radau".
+      fallbacks: (N,) why a case fell back, else None.  wall_time_s: whole sweep.
+    """
+
+    braking_times: np.ndarray
+    tip_range: np.ndarray
+    joint_range: np.ndarray
+    joints: tuple
+    methods: tuple
+    fallbacks: tuple
+    wall_time_s: float
+
+
+def braking_sweep(scenario: Scenario, braking_times, *, max_step: float = MODAL_MAX_STEP) -> SweepResult:
+    """Residual tip and joint ranges of `scenario` for every braking length.
+
+    Args:
+      scenario: e.g. ``rfemb.analysis._scenario.planar(damping=1.0)``; its model, damping and
+        robot are kept, only Δt_b changes (:meth:`Scenario.with_braking`).
+      braking_times: (N,) s.  max_step: s, modal step.
+    """
+    start = time.perf_counter()
+    times = np.asarray(braking_times, dtype=float)
+    if times.ndim != 1 or times.size == 0 or not np.isfinite(times).all():
+        raise ModelError(f"`braking_times` must be a non-empty 1-D array of finite values, got shape {times.shape}")
+    cases = [scenario.with_braking(float(b)) for b in times]
+    k = len(scenario.residual_joints)
+    tip, joint = np.full(len(cases), np.nan), np.full((len(cases), k), np.nan)
+    methods, fallbacks = ["modal"] * len(cases), [None] * len(cases)
+    try:
+        tail = _PhaseC(scenario)
+        states = np.array(_braked_states(cases, max_step))
+        linear = tail.accepts(states)
+        spans = tail.ranges(states[linear])
+        tip[linear], joint[linear] = spans[:, 0], spans[:, 1:]
+    except modal.ModalUnsupported as why:
+        linear = np.zeros(len(cases), dtype=bool)
+        fallbacks = [str(why)] * len(cases)
+    for i in np.flatnonzero(~linear):  # each on its own, with the general fallback
+        case = cases[i]
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            res = case.simulate()
+        vib = residual_vibration(res, case.window, frame=case.tip_frame, vertical=case.vertical,
+                                 joints=case.residual_joints)
+        tip[i], joint[i] = vib.tip_range, [vib.joint_range[j] for j in case.residual_joints]
+        methods[i] = res.method
+        fallbacks[i] = res.fallback or fallbacks[i] or "post-stop state too far from equilibrium for the linear tail"
+    return SweepResult(times.copy(), tip, joint, tuple(scenario.residual_joints), tuple(methods), tuple(fallbacks),
+                       time.perf_counter() - start)
+
+
+def _braked_states(cases: list[Scenario], max_step: float) -> list[np.ndarray]:
+    """Free state (2nf,) at every case's t_stop: shared phase A, own phase B (ETDRK4)."""
+    order = np.argsort([c.t_brake for c in cases])
+    latest = cases[order[-1]]  # its drives are still in phase A at every other case's t_bo
+    system = PartitionedSystem(latest.model, latest.drives)
+    nf = system.free.size
+    q0 = initial_equilibrium(system, 0.0)
+    setup = modal.modal_setup(system, q0)
+    z, t = np.concatenate([q0, np.zeros(nf)]), 0.0
+    states = [None] * len(cases)
+    for i in order:
+        case = cases[i]
+        if case.t_brake > t:
+            _, z, _ = modal.integrate_piece(system, setup, t, case.t_brake, z, max_step)
+            t = case.t_brake
+        own = PartitionedSystem(case.model, case.drives)
+        own_setup = dataclasses.replace(setup, table=modal.drive_table(own.drives))
+        _, states[i], _ = modal.integrate_piece(own, own_setup, case.t_brake, case.t_stop, z, max_step)
+    return states
+
+
+class _PhaseC:
+    """The shared linear tail: final equilibrium, its modes and the observation rows."""
+
+    def __init__(self, scenario: Scenario):
+        system = PartitionedSystem(scenario.model, scenario.drives)
+        nf = system.free.size
+        linear = linearize(system, scenario.t_stop)
+        self.z_eq = np.concatenate([linear.q[system.free], np.zeros(nf)])
+        response = modal.linear_response(linear, self.z_eq, 0.0, self.z_eq)  # its modes only
+        self.lam = response.lam
+        self.V, self.Vinv = response.V, np.linalg.inv(response.V)
+        rows = observation_rows(scenario.model, linear.q, system.free, scenario.tip_frame, scenario.vertical,
+                                scenario.residual_joints)
+        self.modal_rows = rows @ response.V  # (1 + k, 2nf)
+        self.window = (WINDOW_DELAY, scenario.t_end - scenario.t_stop)  # relative to each stop
+
+    def accepts(self, states: np.ndarray) -> np.ndarray:
+        """(N,) bool: the motion after the stop stays close enough to the equilibrium for the
+        linear tail (the bound of :meth:`rfemb.integrate._modal.LinearResponse.deflection_bound`)."""
+        nf = self.z_eq.size // 2
+        c = (states - self.z_eq) @ self.Vinv.T
+        bound = np.abs(self.V[None, :nf, :] * c[:, None, :]).sum(axis=2).max(axis=1)
+        return bound <= modal.MAX_LINEAR_DEFLECTION
+
+    def ranges(self, states: np.ndarray) -> np.ndarray:
+        """(N, 1 + k) peak-to-peak of tip and joints over the window, for stop states (N, 2nf)."""
+        c = (states - self.z_eq) @ self.Vinv.T  # (N, 2nf) modal coordinates at the stop
+        amplitudes = (self.modal_rows[None, :, :] * c[:, None, :]).reshape(-1, self.lam.size)
+        spans = modal_ranges(amplitudes, self.lam, *self.window)
+        return spans.reshape(states.shape[0], -1)

@@ -1,0 +1,1 @@
+"""rfemb.dynamics."""

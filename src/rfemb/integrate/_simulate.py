@@ -1,0 +1,372 @@
+"""Simulation of a partitioned system: drives prescribed exactly, free joints integrated.
+
+Two integrators, selected by `method`:
+
+* ``"modal"`` (default): the structure-exploiting exponential integrator of
+  :mod:`rfemb.integrate._modal` — the stiff linear SDE part exact mode by mode, the smooth remainder
+  by ETDRK4, and the exact linearised solution after the stop. When its assumptions do
+  not hold it falls back to ``"Radau"`` and records why (`SimulationResult.fallback`).
+* ``"modal-radau"``: the general stiff method of :mod:`rfemb.integrate._radau`, Radau IIA-5 in the
+  same modal coordinates with the linear part's Jacobian, on every piece (no linearisation).
+* a SciPy ``solve_ivp`` method (``"Radau"``, L-stable, order 5, with the SDE springs'
+  Jacobian; ``"BDF"``, ``"LSODA"``, ``"DOP853"``, ``"RK45"``), adaptive error control.
+
+Either way the system is integrated piece by piece between the drives' breakpoints, so
+no step straddles a jump of q''_d, and the result keeps the continuous solution.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+import warnings
+from dataclasses import dataclass, field
+from functools import cached_property
+
+import numpy as np
+
+from rfemb.integrate import _modal as modal
+from rfemb.integrate import _radau as radau
+from rfemb.dynamics._compiled import kernel_model
+from rfemb.dynamics._newton_euler import joint_loads
+from rfemb._errors import FallbackWarning, ModelError, SimulationError
+from rfemb.dynamics._kinematics import frame_position
+from rfemb.model._tree import Model
+from rfemb.analysis._modes import linearize
+from rfemb.dynamics._partitioned import PartitionedSystem, _NonFinite, initial_equilibrium
+
+__all__ = ["PartitionedSystem", "SimulationResult", "Status", "simulate", "initial_equilibrium", "warm_up", "METHODS"]
+
+SCIPY_METHODS = ("Radau", "BDF", "LSODA", "DOP853", "RK45")
+METHODS = ("modal", "modal-radau") + SCIPY_METHODS
+"""Integration methods accepted by :func:`simulate`."""
+
+MODAL_MAX_STEP = 1e-2
+"""s, default largest step of the modal integrator during the motion (worst error 2e-5 relative
+over the 200-case planar sweep against h = 0.5 ms; 4th order in h)."""
+
+MODAL_RADAU_MAX_STEP = 2e-3
+"""s, default step of the compiled Radau IIA-5 in modal coordinates (planar case: 5e-6 relative
+error of the residual at 2 ms, 3e-4 at 5 ms)."""
+
+_MODAL_METHODS = {  # method -> (piece stepper, exact linear tail after the stop, default step)
+    "modal": (modal.integrate_piece, True, MODAL_MAX_STEP),
+    "modal-radau": (radau.integrate_piece, False, MODAL_RADAU_MAX_STEP),
+}
+
+
+class Status(enum.Enum):
+    """Outcome of a simulation; values are the messages.
+
+    A returned result always has SUCCESS: a failed integration raises
+    :class:`rfemb.SimulationError` with the time and state instead of returning a result.
+    """
+
+    SUCCESS = "The integration reached the end of the time span."
+
+
+@dataclass(frozen=True, eq=False)
+class SimulationResult:
+    """A simulation's continuous solution, with samples computed on first access.
+
+    Attributes (N samples on a grid of spacing `sample_dt` plus the piece boundaries,
+    n joints, k driven):
+      t: (N,) s.  q, qd, qdd: (N, n) rad (m), rad/s, rad/s².
+      driven, free: joint indices (0-based; paper numbering is index + 1).
+      driving_torques: (N, k) N·m (N for prismatic), Q_d that realises the prescribed motion.
+      frames: name -> (N, 3) m, positions of the model's named frames (e.g. "tip").
+      loads: joint index -> (force (N, 3) N, torque (N, 3) N·m), the full joint
+        interaction of Eq. 5 at the `loads_at` joints (base frame, torque about the joint).
+      status: :class:`Status`.  nfev, njev, nlu, n_steps: integrator counts (all pieces).
+      segments: ((t0, t1), ...) the smooth pieces integrated separately.
+      method: the integrator used.  fallback: why "modal" fell back to Radau, else None.
+      rtol, atol: SciPy tolerances (None for "modal").  max_step: s.
+    """
+
+    system: PartitionedSystem
+    segments: tuple
+    dense: tuple = field(repr=False)
+    status: Status
+    nfev: int
+    njev: int
+    nlu: int
+    n_steps: int
+    method: str
+    rtol: float | None
+    atol: float | None
+    max_step: float
+    sample_dt: float
+    loads_at: tuple
+    fallback: str | None = None
+
+    @property
+    def model(self) -> Model:
+        return self.system.model
+
+    @property
+    def driven(self) -> np.ndarray:
+        return self.system.driven
+
+    @property
+    def free(self) -> np.ndarray:
+        return self.system.free
+
+    @property
+    def success(self) -> bool:
+        return self.status is Status.SUCCESS
+
+    @property
+    def message(self) -> str:
+        return self.status.value
+
+    @property
+    def t_span(self) -> tuple[float, float]:
+        return self.segments[0][0], self.segments[-1][1]
+
+    def _piece_of(self, t: np.ndarray) -> np.ndarray:
+        """Index of the piece that holds each time (right-continuous, last piece closed)."""
+        ends = np.array([b for _, b in self.segments])
+        return np.minimum(np.searchsorted(ends, t, side="right"), len(ends) - 1)
+
+    def free_state(self, t) -> np.ndarray:
+        """(M, 2nf) free coordinates and rates (q_f, q'_f) at times t (M,), from the dense solution."""
+        t = np.atleast_1d(np.asarray(t, dtype=float))
+        lo, hi = self.t_span
+        if t.size and (t.min() < lo - 1e-12 or t.max() > hi + 1e-12):
+            raise ModelError(f"`t` must lie in the simulated span [{lo}, {hi}] s")
+        which = self._piece_of(t)
+        y = np.empty((t.size, 2 * self.free.size))
+        for s in np.unique(which):
+            sel = which == s
+            y[sel] = self.dense[s](t[sel]).T
+        return y
+
+    def state(self, t) -> tuple[np.ndarray, np.ndarray]:
+        """Full q, q' at any times (M,) in the simulated span: (M, n) each."""
+        t = np.atleast_1d(np.asarray(t, dtype=float))
+        y = self.free_state(t)
+        nf, n = self.free.size, self.model.n
+        q, qd = np.empty((t.size, n)), np.empty((t.size, n))
+        q[:, self.free], qd[:, self.free] = y[:, :nf], y[:, nf:]
+        which = self._piece_of(t)
+        for s in np.unique(which):
+            sel = np.flatnonzero(which == s)
+            piece = 0.5 * sum(self.segments[s])
+            motion = self.system.driven_motion_many(t[sel], piece)  # (m, 3, k)
+            q[np.ix_(sel, self.driven)], qd[np.ix_(sel, self.driven)] = motion[:, 0], motion[:, 1]
+        return q, qd
+
+    def frame_positions(self, frame: str, t) -> np.ndarray:
+        """Positions (M, 3) m of a named frame at times (M,), from the dense solution."""
+        if frame not in self.model.frames:
+            raise ModelError(f"unknown frame {frame!r}; frames: {sorted(self.model.frames)}")
+        q, _ = self.state(t)
+        return frame_position(self.model, q, frame)
+
+    @cached_property
+    def _samples(self) -> dict:
+        """Accelerations, driving torques, frames and loads on the sample grid."""
+        lo, hi = self.t_span
+        times = np.array([a for a, _ in self.segments] + [hi])
+        t = np.unique(np.concatenate([np.arange(lo, hi, self.sample_dt), times]))
+        y = self.free_state(t)
+        pieces = np.array([0.5 * sum(self.segments[s]) for s in self._piece_of(t)])
+        try:
+            out, loads = self._samples_compiled(t, pieces, y)
+        except modal.ModalUnsupported:  # drives without a compiled form
+            out, loads = self._samples_python(t, pieces, y)
+        frames = {name: frame_position(self.model, out["q"], name) for name in self.model.frames}
+        return {"t": t, **out, "loads": loads, "frames": frames}
+
+    def _samples_compiled(self, t, pieces, y):
+        km = kernel_model(self.model)
+        table = modal.drive_table(self.system.drives)
+        n, L = self.model.n, len(self.loads_at)
+        out = {key: np.empty((t.size, n)) for key in ("q", "qd", "qdd", "Q")}
+        force, torque = np.empty((t.size, L, 3)), np.empty((t.size, L, 3))
+        modal.sample_partitioned(km.arrays(), self.free, self.driven, table, km.stiffness, km.damping, km.rest,
+                                 t, pieces, np.ascontiguousarray(y), np.array(self.loads_at, dtype=np.int64),
+                                 out["q"], out["qd"], out["qdd"], out["Q"], force, torque)
+        return out, {j: (force[:, m], torque[:, m]) for m, j in enumerate(self.loads_at)}
+
+    def _samples_python(self, t, pieces, y):
+        nf, n = self.free.size, self.model.n
+        out = {key: np.empty((t.size, n)) for key in ("q", "qd", "qdd", "Q")}
+        loads = {j: (np.empty((t.size, 3)), np.empty((t.size, 3))) for j in self.loads_at}
+        for i in range(t.size):
+            q, qd, qdd, Q = self.system.accelerations(t[i], y[i, :nf], y[i, nf:], pieces[i])
+            out["q"][i], out["qd"][i], out["qdd"][i], out["Q"][i] = q, qd, qdd, Q
+            if self.loads_at:
+                force, torque = joint_loads(self.model, q, qd, qdd, self.loads_at)
+                for m, j in enumerate(self.loads_at):
+                    loads[j][0][i], loads[j][1][i] = force[m], torque[m]
+        return out, loads
+
+    @property
+    def t(self) -> np.ndarray:
+        return self._samples["t"]
+
+    @property
+    def q(self) -> np.ndarray:
+        return self._samples["q"]
+
+    @property
+    def qd(self) -> np.ndarray:
+        return self._samples["qd"]
+
+    @property
+    def qdd(self) -> np.ndarray:
+        return self._samples["qdd"]
+
+    @property
+    def driving_torques(self) -> np.ndarray:
+        return self._samples["Q"][:, self.driven]
+
+    @property
+    def frames(self) -> dict:
+        return self._samples["frames"]
+
+    @property
+    def loads(self) -> dict:
+        return self._samples["loads"]
+
+
+def _check_options(model, t_start, t_end, method, rtol, atol, sample_dt, max_step, loads_at):
+    for key, val in (("t_start", t_start), ("t_end", t_end)):
+        if not isinstance(val, (int, float, np.floating, np.integer)) or not math.isfinite(val):
+            raise ModelError(f"`{key}` must be a finite number of seconds, got {val!r}")
+    if not t_end > t_start:
+        raise ModelError(f"`t_end` must exceed `t_start` ({t_start} s), got {t_end}")
+    if method not in METHODS:
+        raise ModelError(f"`method` must be one of {', '.join(METHODS)}, got {method!r}")
+    for key, val in (("rtol", rtol), ("atol", atol), ("sample_dt", sample_dt), ("max_step", max_step)):
+        if not (isinstance(val, (int, float, np.floating)) and val > 0 and not math.isnan(val)):
+            raise ModelError(f"`{key}` must be a number > 0, got {val!r}")
+    return tuple(model.joint_index(j) for j in loads_at)
+
+
+def simulate(model: Model, drives, t_end: float, *, t_start: float = 0.0, q_free0=None,
+             qd_free0=None, method: str = "modal", rtol: float = 1e-6, atol: float = 1e-8,
+             sample_dt: float = 1e-3, loads_at=(), max_step: float | None = None) -> SimulationResult:
+    """Simulate `model` with the joints in `drives` prescribed and the others free.
+
+    **Main arguments:**
+      model: the tree.  drives: joint (name or index) -> :class:`rfemb.model._drives.AbstractDrive`.
+      t_end: s, end of the simulation.
+
+    **Other arguments:**
+      t_start: s.  q_free0, qd_free0: (nf,) initial free coordinates and rates; default
+        the initial equilibrium (:func:`initial_equilibrium`) at rest.
+      method: one of :data:`METHODS`: "modal" (default), "modal-radau" (both fall back to
+        SciPy's "Radau" when their assumptions fail, and say why) or a SciPy method.
+      rtol, atol: error tolerances of the SciPy methods (and of a modal fallback).
+      sample_dt: s, spacing of the samples (`t`, `q`, ...; the dense solution is exact).
+      loads_at: joints whose full interaction loads (Eq. 5) are sampled.
+      max_step: s, largest step (default: 10 ms for "modal", 2 ms for "modal-radau",
+        unbounded for SciPy).
+
+    Raises:
+      ModelError: bad input.  SimulationError: the integrator failed (time and state given).
+    """
+    default = _MODAL_METHODS[method][2] if method in _MODAL_METHODS else math.inf
+    step = default if max_step is None else max_step
+    loads_idx = _check_options(model, t_start, t_end, method, rtol, atol, sample_dt, step, loads_at)
+    system = PartitionedSystem(model, drives)
+    nf = system.free.size
+    q_f = initial_equilibrium(system, t_start) if q_free0 is None else _vector("q_free0", q_free0, nf)
+    qd_f = np.zeros(nf) if qd_free0 is None else _vector("qd_free0", qd_free0, nf)
+    cuts = system.breakpoints
+    times = np.concatenate([[t_start], cuts[(cuts > t_start) & (cuts < t_end)], [t_end]])
+    y0 = np.concatenate([q_f, qd_f])
+    common = dict(system=system, segments=tuple(zip(times[:-1], times[1:])), status=Status.SUCCESS,
+                  sample_dt=sample_dt, loads_at=loads_idx)
+    fallback = None
+    if method in _MODAL_METHODS:
+        stepper, linear_tail, _ = _MODAL_METHODS[method]
+        try:
+            dense, evaluations, n_steps = _integrate_modal(system, times, y0, step, stepper, linear_tail)
+            return SimulationResult(dense=dense, nfev=evaluations, njev=0, nlu=0, n_steps=n_steps,
+                                    method=method, rtol=None, atol=None, max_step=step, **common)
+        except modal.ModalUnsupported as why:
+            fallback = str(why)
+            warnings.warn(f"{method} integrator not applicable ({fallback}); using Radau", FallbackWarning, stacklevel=2)
+            method, step = "Radau", (math.inf if max_step is None else max_step)
+    dense, counts = _integrate_scipy(system, times, y0, method, rtol, atol, step)
+    return SimulationResult(dense=dense, nfev=int(counts[0]), njev=int(counts[1]), nlu=int(counts[2]),
+                            n_steps=int(counts[3]), method=method, rtol=rtol, atol=atol, max_step=step,
+                            fallback=fallback, **common)
+
+
+def _integrate_scipy(system, times, y, method, rtol, atol, max_step):
+    """solve_ivp piece by piece; returns (dense callables, counts (nfev, njev, nlu, steps))."""
+    from scipy.integrate import solve_ivp  # imported here: scipy.integrate costs ~0.6 s at start-up
+    nf = system.free.size
+    dense, counts = [], np.zeros(4, dtype=int)
+    for a, b in zip(times[:-1], times[1:]):
+        piece = 0.5 * (a + b)
+        implicit = {"jac": system.stiff_jacobian} if method in ("Radau", "BDF") else {}
+        try:
+            sol = solve_ivp(system.rhs, (a, b), y, method=method, rtol=rtol, atol=atol,
+                            dense_output=True, max_step=max_step, args=(piece,), **implicit)
+        except _NonFinite as err:
+            q, qd, _ = system.full_state(err.t, err.y[:nf], err.y[nf:], piece)
+            raise SimulationError("non-finite free accelerations", err.t, q, qd) from None
+        if sol.status != 0:
+            q, qd, _ = system.full_state(sol.t[-1], sol.y[:nf, -1], sol.y[nf:, -1], piece)
+            raise SimulationError(f"{method} failed ({sol.message})", sol.t[-1], q, qd)
+        counts += (sol.nfev, sol.njev, sol.nlu, sol.t.size - 1)
+        dense.append(sol.sol)
+        y = sol.y[:, -1]
+    return tuple(dense), counts
+
+
+def _integrate_modal(system, times, y, max_step, stepper, linear_tail):
+    """A modal-coordinates stepper on every piece; with `linear_tail` the exact linear
+    solution once every drive is at rest. Returns (dense pieces, evaluations, steps)."""
+    setup = modal.modal_setup(system, y[: system.free.size])
+    at_rest = max((b for d in system.drives for b in d.breakpoints), default=times[0])
+    nf = system.free.size
+    dense, evals, steps = [], 0, 0
+    for a, b in zip(times[:-1], times[1:]):
+        if linear_tail and a >= at_rest - 1e-12:
+            linear = linearize(system, a)
+            z_eq = np.concatenate([linear.q[system.free], np.zeros(nf)])
+            response = modal.linear_response(linear, z_eq, a, y)
+            if response.deflection_bound() <= modal.MAX_LINEAR_DEFLECTION:  # position and speed
+                dense.append(response)
+                y = response(b)[:, 0]
+                continue
+        piece, y, n = stepper(system, setup, a, b, y, max_step)
+        if not np.isfinite(y).all():
+            q, qd, _ = system.full_state(b, y[:nf], y[nf:], b)
+            raise SimulationError("non-finite state in the modal integrator", b, q, qd)
+        dense.append(piece)
+        evals += n
+        steps += round((b - a) / piece.h)
+    return tuple(dense), evals, steps
+
+
+def _vector(name, value, size):
+    v = np.asarray(value, dtype=float)
+    if v.shape != (size,) or not np.isfinite(v).all():
+        raise ModelError(f"`{name}` must be a finite vector of shape ({size},), got shape {v.shape}")
+    return v
+
+
+def warm_up() -> None:
+    """Load (or, on the very first run, compile) every compiled kernel of the default path.
+
+    Simulates a one-section beam on a braked revolute joint, so that timings taken after
+    this call exclude Numba's one-time work (loading its on-disk cache costs ~1 s per process).
+    """
+    from rfemb.model._beams import add_beam, beam_from_elements
+    from rfemb.model._drives import Braking
+    from rfemb.model._tree import TreeBuilder
+
+    builder = TreeBuilder(gravity=(0.0, -9.81, 0.0))
+    root = builder.revolute("root", parent=None, axis="z")
+    beam = beam_from_elements(length=0.2, sde_positions=[0.1], masses=[0.1, 0.1], perpendicular=[1e-4, 1e-4],
+                              axial=1e-6, stiffness=100.0, damping=0.1)
+    add_beam(builder, beam, parent=root, axis="x", bending_axis="z")
+    result = simulate(builder.compile(), {0: Braking(0.1, 0.05, 0.05)}, 0.2, loads_at=(0,))
+    result.driving_torques  # the compiled sampling
