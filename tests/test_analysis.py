@@ -21,7 +21,8 @@ import pytest
 import rfemb
 from rfemb.model._drives import braking_profile
 from rfemb.analysis._metrics import peak_driving_torques, residual_vibration, vibration_report
-from rfemb.analysis._modes import linearize, natural_modes
+from rfemb.analysis._modes import natural_modes
+from rfemb.dynamics._linearize import linearize
 from rfemb.analysis._optimize import linear_residual, optimize_braking
 from rfemb.dynamics._partitioned import PartitionedSystem
 from rfemb.analysis._scenario import SPEEDS, Scenario, planar

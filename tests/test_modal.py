@@ -33,7 +33,8 @@ from rfemb.model._drives import Locked, Prescribed
 from rfemb.dynamics._newton_euler import mechanical_energy
 from rfemb.dynamics._kinematics import frame_position
 from rfemb.analysis._metrics import residual_vibration
-from rfemb.analysis._modes import linearize, natural_modes
+from rfemb.analysis._modes import natural_modes
+from rfemb.dynamics._linearize import linearize
 from rfemb.dynamics._partitioned import PartitionedSystem, initial_equilibrium
 from rfemb.analysis._scenario import planar, spatial
 from rfemb.integrate._simulate import simulate

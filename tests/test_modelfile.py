@@ -14,7 +14,8 @@ from hypothesis import strategies as st
 
 from rfemb._errors import ModelError, ModelFileError
 from rfemb.io._modelfile import SHIPPED_DIR, load_scenario, shipped_models
-from rfemb.analysis._modes import linearize, natural_modes
+from rfemb.analysis._modes import natural_modes
+from rfemb.dynamics._linearize import linearize
 from rfemb.dynamics._partitioned import PartitionedSystem
 from rfemb.analysis._scenario import planar, spatial
 

@@ -17,8 +17,8 @@ import pytest
 import rfemb
 from rfemb.model._drives import Locked
 from rfemb.dynamics._kinematics import frame_position
-from rfemb.analysis._modes import (euler_bernoulli_hz, frame_jacobian, linearize, natural_modes, state_space,
-                         uniform_cantilever)
+from rfemb.analysis._modes import euler_bernoulli_hz, frame_jacobian, natural_modes, state_space, uniform_cantilever
+from rfemb.dynamics._linearize import linearize
 from rfemb.dynamics._partitioned import PartitionedSystem
 from rfemb.analysis._scenario import planar, spatial
 

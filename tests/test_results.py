@@ -22,7 +22,8 @@ from rfemb.cli import main
 from rfemb.model._drives import Locked
 from rfemb._errors import ModelError
 from rfemb.model._tree import TreeBuilder
-from rfemb.io._results import atomic_path, load_result, save_result
+from rfemb.io._results import load_result, save_result
+from rfemb.io._files import atomic_path
 from rfemb.analysis._scenario import Scenario, planar
 from rfemb.integrate._simulate import simulate
 

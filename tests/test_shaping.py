@@ -30,7 +30,8 @@ from rfemb.cli import main
 from rfemb.model._drives import Locked
 from rfemb._errors import ModelError
 from rfemb.analysis._metrics import residual_vibration
-from rfemb.analysis._modes import linearize, natural_modes
+from rfemb.analysis._modes import natural_modes
+from rfemb.dynamics._linearize import linearize
 from rfemb.io._modelfile import load_scenario
 from rfemb.dynamics._partitioned import PartitionedSystem
 from rfemb.analysis._robust import perturbed_scenario

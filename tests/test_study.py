@@ -350,7 +350,7 @@ def test_retry_errors_recomputes_the_error_rows(client, tmp_path):
 
 
 def test_table_and_summary_follow_the_umask(client, tmp_path):
-    """Both files are written through rfemb.io._results.atomic_path: permissions from the umask."""
+    """Both files are written through rfemb.io._files.atomic_path: permissions from the umask."""
     out = tmp_path / "t.csv"
     old = os.umask(0o027)
     try:

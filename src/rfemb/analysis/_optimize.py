@@ -35,7 +35,8 @@ from rfemb.model._drives import Braking, Locked
 from rfemb._errors import ModelError
 from rfemb.dynamics._kinematics import frame_position
 from rfemb.analysis._metrics import modal_ranges, peak_driving_torques
-from rfemb.analysis._modes import frame_jacobian, linearize, natural_modes, state_space
+from rfemb.analysis._modes import frame_jacobian, natural_modes, state_space
+from rfemb.dynamics._linearize import linearize
 from rfemb.dynamics._partitioned import PartitionedSystem, initial_equilibrium
 from rfemb.analysis._scenario import WINDOW_DELAY, Scenario
 from rfemb.integrate._simulate import simulate

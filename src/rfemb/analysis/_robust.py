@@ -61,7 +61,8 @@ import numpy as np
 
 from rfemb._errors import FallbackWarning, ModelError
 from rfemb.analysis._metrics import residual_vibration
-from rfemb.analysis._modes import linearize, natural_modes
+from rfemb.analysis._modes import natural_modes
+from rfemb.dynamics._linearize import linearize
 from rfemb.analysis._optimize import BrakingOptimum, optimize_braking
 from rfemb.dynamics._partitioned import PartitionedSystem
 from rfemb.analysis._scenario import Scenario, planar

@@ -48,7 +48,8 @@ from rfemb.model._drives import Braking, Piecewise
 from rfemb._errors import FallbackWarning, ModelError
 from rfemb.analysis._metrics import residual_vibration
 from rfemb.model._tree import JointKind
-from rfemb.analysis._modes import linearize, natural_modes
+from rfemb.analysis._modes import natural_modes
+from rfemb.dynamics._linearize import linearize
 from rfemb.analysis._optimize import optimize_braking
 from rfemb.dynamics._partitioned import PartitionedSystem
 from rfemb.analysis._robust import finite_number, finite_values, perturbed_scenario

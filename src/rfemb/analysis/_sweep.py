@@ -27,7 +27,7 @@ import numpy as np
 from rfemb.integrate import _modal as modal
 from rfemb._errors import ModelError
 from rfemb.analysis._metrics import modal_ranges, observation_rows, residual_vibration
-from rfemb.analysis._modes import linearize
+from rfemb.dynamics._linearize import linearize
 from rfemb.dynamics._partitioned import PartitionedSystem, initial_equilibrium
 from rfemb.analysis._scenario import WINDOW_DELAY, Scenario
 from rfemb.integrate._simulate import MODAL_MAX_STEP

@@ -3,17 +3,16 @@
 from __future__ import annotations
 
 import argparse
-import contextlib
 import math
 import os
 import tomllib
 from pathlib import Path
 
 from rfemb.io._modelfile import load_scenario, shipped_models
-from rfemb.io._results import atomic_path
+from rfemb.io._files import atomic_write
 from rfemb.analysis._scenario import Scenario
 
-__all__ = ["InputError", "Parser", "add_model_arguments", "atomic_write", "check_output", "finite", "model_overrides",
+__all__ = ["InputError", "Parser", "add_model_arguments", "check_output", "finite", "model_overrides",
            "output_directory", "plot_formats", "positive_int", "require_braking", "scenario_of"]
 
 
@@ -58,14 +57,6 @@ def check_output(flag: str, path: Path | None) -> None:
         raise InputError(f"{flag}: {str(path)!r} is a directory; expected a file name")
     if path is not None and path.parent != Path("") and not path.parent.is_dir():
         raise InputError(f"{flag}: directory {str(path.parent)!r} does not exist")
-
-
-@contextlib.contextmanager
-def atomic_write(path: Path, mode: str = "w"):
-    """Open a temporary file next to `path`; it replaces `path` only if the block succeeds
-    (:func:`rfemb.io._results.atomic_path`)."""
-    with atomic_path(path) as tmp, open(tmp, mode) as fh:
-        yield fh
 
 
 def add_model_arguments(p, *, braking: bool = True, default: str | None = None) -> None:

@@ -9,8 +9,8 @@ from pathlib import Path
 import numpy as np
 
 from rfemb._version import __version__
-from rfemb.analysis._modes import (Cantilever, LinearModel, Modes, euler_bernoulli_hz, linearize, natural_modes, state_space,
-                     uniform_cantilever)
+from rfemb.analysis._modes import Cantilever, Modes, euler_bernoulli_hz, natural_modes, state_space, uniform_cantilever
+from rfemb.dynamics._linearize import LinearModel, linearize
 from rfemb.dynamics._partitioned import PartitionedSystem
 from rfemb.analysis._scenario import Scenario
 from ._common import add_model_arguments, atomic_write, check_output, scenario_of

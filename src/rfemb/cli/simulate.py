@@ -11,7 +11,8 @@ import numpy as np
 from rfemb._errors import ModelError
 from rfemb.analysis._metrics import VibrationReport, residual_vibration, vibration_report
 from rfemb.io._modelfile import load_scenario
-from rfemb.analysis._modes import linearize, natural_modes
+from rfemb.analysis._modes import natural_modes
+from rfemb.dynamics._linearize import linearize
 from rfemb.dynamics._partitioned import PartitionedSystem
 from rfemb.io._results import FORMATS, result_format, save_result
 from rfemb.analysis._scenario import Scenario

@@ -21,7 +21,8 @@ import numpy as np
 
 from rfemb._version import __version__
 from rfemb.io._modelfile import load_scenario
-from rfemb.analysis._modes import linearize, natural_modes
+from rfemb.analysis._modes import natural_modes
+from rfemb.dynamics._linearize import linearize
 from rfemb.dynamics._partitioned import PartitionedSystem
 from rfemb.analysis._scenario import Scenario
 from rfemb.analysis._sweep import SweepResult, braking_sweep

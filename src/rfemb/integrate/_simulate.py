@@ -32,7 +32,7 @@ from rfemb.dynamics._newton_euler import joint_loads
 from rfemb._errors import FallbackWarning, ModelError, SimulationError
 from rfemb.dynamics._kinematics import frame_position
 from rfemb.model._tree import Model
-from rfemb.analysis._modes import linearize
+from rfemb.dynamics._linearize import linearize
 from rfemb.dynamics._partitioned import PartitionedSystem, _NonFinite, initial_equilibrium
 
 __all__ = ["PartitionedSystem", "SimulationResult", "Status", "simulate", "initial_equilibrium", "warm_up", "METHODS"]

@@ -57,7 +57,7 @@ from rfemb.dynamics._newton_euler import mass_matrix_and_bias
 from rfemb._errors import ModelError
 from rfemb.io._pinocchio import depth_first_order
 from rfemb.model._tree import JointKind, Model
-from rfemb.io._results import atomic_path
+from rfemb.io._files import atomic_path
 
 __all__ = [
     "INTEGRATORS",
@@ -302,7 +302,7 @@ def to_mjcf(model: Model, *, name: str = "rfemb", timestep: float | None = None,
 
 def write_mjcf(model: Model, path, **options) -> str:
     """Write :func:`to_mjcf` (`options` passed on) to `path` atomically
-    (:func:`rfemb.io._results.atomic_path`: a temporary file next to `path` replaces it only
+    (:func:`rfemb.io._files.atomic_path`: a temporary file next to `path` replaces it only
     when complete); returns the text written.
 
     Raises:

@@ -423,7 +423,8 @@ class _Reader:
         if len({b.ratio for b in targets}) > 1:
             raise targets[1].section.error("damping.first_mode_ratio", "differs between beams; expected one first-mode "
                                                                        "damping ratio for the whole system")
-        from rfemb.analysis._modes import linearize, natural_modes
+        from rfemb.analysis._modes import natural_modes
+        from rfemb.dynamics._linearize import linearize
         from rfemb.dynamics._partitioned import PartitionedSystem
 
         joints = np.concatenate([b.attached.sde_joints.ravel() for b in targets])

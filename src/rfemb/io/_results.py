@@ -25,11 +25,8 @@ the complete new one under the final name.
 
 from __future__ import annotations
 
-import contextlib
 import datetime
 import json
-import os
-import secrets
 import zipfile
 from collections.abc import Iterator
 from dataclasses import dataclass
@@ -37,11 +34,12 @@ from pathlib import Path
 
 import numpy as np
 
+from rfemb.io._files import atomic_path
 from rfemb._errors import ModelError
 from rfemb.analysis._scenario import Scenario
 from rfemb.integrate._simulate import SimulationResult
 
-__all__ = ["FORMATS", "StoredResult", "atomic_path", "load_result", "result_format", "save_result"]
+__all__ = ["FORMATS", "StoredResult", "load_result", "result_format", "save_result"]
 
 FORMATS = {".csv": "csv", ".npz": "npz", ".h5": "hdf5", ".hdf5": "hdf5"}
 """Accepted file suffix -> format."""
@@ -106,36 +104,6 @@ def result_format(path) -> str:
     if FORMATS[suffix] == "hdf5":
         _h5py()
     return FORMATS[suffix]
-
-
-@contextlib.contextmanager
-def atomic_path(path) -> Iterator[Path]:
-    """A new empty temporary file next to `path`, with the same suffix, that replaces `path`
-    only if the block succeeds.
-
-    Write the file under the yielded name (np.savez, h5py.File, open...) and close it
-    inside the block; on success it is fsynced and renamed over `path` (``os.replace``, atomic
-    on one file system); on any exception it is removed and `path` is left as it was.
-    The new file's permissions follow the umask, as for a file opened normally.
-    """
-    path = Path(path)
-    tmp = path.with_name(f".{path.name}.{secrets.token_hex(8)}.tmp{path.suffix}")
-    os.close(os.open(tmp, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o666))
-    try:
-        yield tmp
-        _fsync(tmp)
-        os.replace(tmp, path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
-
-
-def _fsync(path: Path) -> None:
-    fd = os.open(path, os.O_RDWR)
-    try:
-        os.fsync(fd)
-    finally:
-        os.close(fd)
 
 
 def save_result(path, result: SimulationResult, scenario: Scenario | None = None, *,

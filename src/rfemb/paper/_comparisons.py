@@ -39,7 +39,7 @@ from scipy.linalg import eigh
 
 from rfemb._errors import ModelError
 from rfemb.analysis._metrics import residual_vibration
-from rfemb.analysis._modes import linearize
+from rfemb.dynamics._linearize import linearize
 from rfemb.dynamics._partitioned import PartitionedSystem
 from rfemb.analysis._scenario import PLANAR_BEAM, Scenario, planar
 

@@ -35,7 +35,8 @@ from rfemb._version import __version__
 from rfemb._errors import ModelError
 from rfemb.dynamics._kinematics import frame_position, orientations, positions
 from rfemb.analysis._metrics import residual_vibration
-from rfemb.analysis._modes import linearize, natural_modes
+from rfemb.analysis._modes import natural_modes
+from rfemb.dynamics._linearize import linearize
 from rfemb.analysis._optimize import BrakingOptimum, optimize_braking
 from rfemb.dynamics._partitioned import PartitionedSystem, initial_equilibrium
 from rfemb.analysis._scenario import PLANAR_BEAM, Scenario, planar, spatial

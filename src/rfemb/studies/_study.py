@@ -51,7 +51,7 @@ from rfemb.io._schema import did_you_mean
 from rfemb._errors import ModelError, SimulationError
 from rfemb.analysis._metrics import residual_vibration
 from rfemb.io._modelfile import load_scenario, shipped_models
-from rfemb.io._results import atomic_path
+from rfemb.io._files import atomic_path
 from rfemb.analysis._scenario import Scenario
 from rfemb.analysis._sweep import braking_sweep
 
@@ -632,7 +632,7 @@ def _table_text(study: Study, rows) -> str:
 
 
 def _replace_atomically(path: Path, text: str) -> None:
-    """`text` written over `path` atomically (:func:`rfemb.io._results.atomic_path`: fsynced,
+    """`text` written over `path` atomically (:func:`rfemb.io._files.atomic_path`: fsynced,
     permissions from the umask)."""
     with atomic_path(path) as tmp:
         tmp.write_text(text, encoding="utf-8", newline="")
