@@ -12,6 +12,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -19,6 +20,10 @@ from rfemb.model._beams import AttachedBeam, add_beam, beam_from_elements, beam_
 from rfemb.model._drives import Braking, Locked, braking_profile
 from rfemb._errors import ModelError
 from rfemb.model._tree import Model, TreeBuilder, axis_symmetric_inertia
+from rfemb.analysis._metrics import ResidualVibration, residual_vibration
+from rfemb.analysis._modes import Modes, natural_modes
+from rfemb.dynamics._linearize import linearize
+from rfemb.dynamics._partitioned import PartitionedSystem
 from rfemb.integrate._simulate import SimulationResult, simulate
 
 __all__ = ["Scenario", "planar", "spatial", "PLANAR_BEAM"]
@@ -105,10 +110,25 @@ class Scenario:
         return self.t_stop + WINDOW_DELAY, self.t_end
 
     def simulate(self, **options) -> SimulationResult:
-        """:func:`rfemb.integrate._simulate.simulate` of this scenario (options passed through);
+        """:func:`rfemb.integrate.simulate` of this scenario (options passed through);
         the gripper joint's loads are always recorded."""
         loads = tuple(options.pop("loads_at", ())) + self.loads_at + (self.gripper_joint,)
         return simulate(self.model, self.drives, self.t_end, loads_at=loads, **(self.solver | options))
+
+    @cached_property
+    def system(self) -> PartitionedSystem:
+        """The model split by the drives into driven and free joints (built once)."""
+        return PartitionedSystem(self.model, self.drives)
+
+    def modes(self, t: float | None = None) -> Modes:
+        """Natural modes of the beam linearised at time `t` (s; default t_stop, the final pose)."""
+        return natural_modes(linearize(self.system, self.t_stop if t is None else t))
+
+    def residual(self, result: SimulationResult, **options) -> ResidualVibration:
+        """:func:`rfemb.analysis.residual_vibration` of `result` over this scenario's window,
+        at its tip frame, vertical axis and residual joints (`options` passed through)."""
+        options = {"frame": self.tip_frame, "vertical": self.vertical, "joints": self.residual_joints} | options
+        return residual_vibration(result, self.window, **options)
 
 
 def _check(name, value, *, low=0.0, strict=True):
