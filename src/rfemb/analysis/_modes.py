@@ -22,11 +22,9 @@ import numpy as np
 from scipy.linalg import eig, eigh
 from scipy.optimize import brentq
 
-from rfemb.dynamics._compiled import fast_mass_matrix_and_bias
 from rfemb.dynamics._linearize import LinearModel, linearize
 from rfemb.dynamics._kinematics import frame_position, orientations, positions
 from rfemb.model._tree import Model
-from rfemb.dynamics._partitioned import PartitionedSystem, initial_equilibrium, per_pose
 
 __all__ = ["LinearModel", "Modes", "StateSpace", "Cantilever", "linearize", "natural_modes", "state_space",
            "frame_jacobian", "uniform_cantilever", "euler_bernoulli_hz"]

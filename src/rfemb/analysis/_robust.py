@@ -59,6 +59,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from rfemb.analysis._minima import refined_minima
 from rfemb._errors import FallbackWarning, ModelError
 from rfemb.analysis._metrics import residual_vibration
 from rfemb.analysis._modes import natural_modes
@@ -367,7 +368,7 @@ def robust_braking(scenario: Scenario, stiffness_pct: float, *, damping_range=No
 
     grid = _grid(lo, hi, nominal.period / (PER_PERIOD * math.sqrt(1.0 + fraction)), nominal.braking_time)
     values = worst(grid)
-    x, f = _refined_minima(worst, grid, values, 0.5 * xtol, lowest=REFINED_MINIMA)  # minimiser within xtol
+    x, f = refined_minima(worst, grid, values, 0.5 * xtol, lowest=REFINED_MINIMA)  # minimiser within xtol
     best = float(np.append(grid, x)[np.append(values, f).argmin()])
     shape = (scales.size, len(band))
     at_best = np.array([curve([best])[0] for curve in curves]).reshape(shape)
@@ -474,27 +475,6 @@ class StiffnessStudy:
     wall_time_s: float
 
 
-def _interior_minima(values: np.ndarray) -> np.ndarray:
-    """Indices k of interior samples with v[k-1] > v[k] ≤ v[k+1]."""
-    v = np.asarray(values)
-    return np.flatnonzero((v[1:-1] < v[:-2]) & (v[1:-1] <= v[2:])) + 1
-
-
-def _refined_minima(f, grid: np.ndarray, values: np.ndarray, xtol: float, lowest: int | None = None):
-    """(x, f(x)) of every interior local minimum of the samples `values` = f(`grid`) (only the
-    `lowest` lowest ones if given), each refined between its grid neighbours, all together, by
-    SciPy's elementwise bracketing minimiser (Chandrupatla's method) to `xtol`."""
-    from scipy.optimize.elementwise import find_minimum  # SciPy ≥ 1.15
-
-    k = _interior_minima(values)
-    if lowest is not None:
-        k = np.sort(k[np.argsort(values[k], kind="stable")[:lowest]])
-    if k.size == 0:
-        return np.empty(0), np.empty(0)
-    found = find_minimum(f, (grid[k - 1], grid[k], grid[k + 1]), tolerances={"xatol": xtol})
-    return np.asarray(found.x), np.asarray(found.f_x)
-
-
 def _baseline_window(b: float, half: float, lo: float, hi: float) -> tuple[float, float]:
     """[b, b + half], or [b - half, b] when that leaves [lo, hi] (see :class:`BrakingPick`)."""
     return (b, b + half) if b + half <= hi else (max(lo, b - half), b)
@@ -505,7 +485,7 @@ def _worst_in(curve: _Curve, grid: np.ndarray, values: np.ndarray, window: tuple
     refined, the window's ends and the samples in it as candidates."""
     near = (grid >= window[0]) & (grid <= window[1])
     ends = np.array(window)
-    peaks, tops = _refined_minima(lambda x: -curve(x), grid[near], -values[near], xtol)
+    peaks, tops = refined_minima(lambda x: -curve(x), grid[near], -values[near], xtol)
     x = np.concatenate([peaks, grid[near], ends])
     f = np.concatenate([-tops, values[near], curve(ends)])
     k = int(f.argmax())
@@ -551,7 +531,7 @@ def _study_case(stiffness_scale: float, damping: float, study_beam: tuple[Scenar
     perturbed = [_Curve(perturbed_scenario(beam, 1.0 + sign * error), lo, longest) for sign in (-1.0, 1.0)]
     grid = _grid(lo, longest, period / STUDY_PER_PERIOD)
     values = curve(grid)
-    x, f = _refined_minima(curve, grid, values, xtol)
+    x, f = refined_minima(curve, grid, values, xtol)
     ends_x, ends_f = grid[[0, -1]], values[[0, -1]]
     lowest = int(np.append(f, ends_f).argmin())
     b, r = float(np.append(x, ends_x)[lowest]), float(np.append(f, ends_f)[lowest])

@@ -9,7 +9,6 @@ import tomllib
 from pathlib import Path
 
 from rfemb.io._modelfile import load_scenario, shipped_models
-from rfemb.io._files import atomic_write
 from rfemb.analysis._scenario import Scenario
 
 __all__ = ["InputError", "Parser", "add_model_arguments", "check_output", "finite", "model_overrides",

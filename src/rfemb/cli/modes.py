@@ -13,7 +13,8 @@ from rfemb.analysis._modes import Cantilever, Modes, euler_bernoulli_hz, natural
 from rfemb.dynamics._linearize import LinearModel, linearize
 from rfemb.dynamics._partitioned import PartitionedSystem
 from rfemb.analysis._scenario import Scenario
-from ._common import add_model_arguments, atomic_write, check_output, scenario_of
+from rfemb.io._files import atomic_write
+from ._common import add_model_arguments, check_output, scenario_of
 
 EULER_BERNOULLI_MODES = 6
 """How many of the lowest modes get an Euler–Bernoulli value side by side."""

@@ -17,7 +17,8 @@ from pathlib import Path
 
 from rfemb._version import __version__
 from rfemb.analysis._robust import STUDY_DAMPINGS, STUDY_SCALES, BrakingPick, StiffnessCase, StiffnessStudy, stiffness_study
-from ._common import InputError, atomic_write, finite, output_directory
+from rfemb.io._files import atomic_write
+from ._common import InputError, finite, output_directory
 
 CSV_NAME, PNG_NAME = "stiffness_study.csv", "stiffness_study.png"
 

@@ -25,7 +25,8 @@ from rfemb._version import __version__
 from rfemb.io._modelfile import load_scenario
 from rfemb.analysis._scenario import Scenario
 from rfemb.analysis._shaping import JERK_FRACTION, PROFILES, STIFFNESS_ERROR, UNITS, StopComparison, compare_stops
-from ._common import (InputError, add_model_arguments, atomic_write, finite, model_overrides, output_directory,
+from rfemb.io._files import atomic_write
+from ._common import (InputError, add_model_arguments, finite, model_overrides, output_directory,
                       require_braking)
 
 CSV_NAME, CURVES_NAME, PNG_NAME = "shaping.csv", "shaping_curves.csv", "shaping.png"

@@ -19,6 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
+from rfemb.analysis._minima import local_minima
 from rfemb._version import __version__
 from rfemb.io._modelfile import load_scenario
 from rfemb.analysis._modes import natural_modes
@@ -26,7 +27,8 @@ from rfemb.dynamics._linearize import linearize
 from rfemb.dynamics._partitioned import PartitionedSystem
 from rfemb.analysis._scenario import Scenario
 from rfemb.analysis._sweep import SweepResult, braking_sweep
-from ._common import (InputError, add_model_arguments, atomic_write, check_output, finite, model_overrides,
+from rfemb.io._files import atomic_write
+from ._common import (InputError, add_model_arguments, check_output, finite, model_overrides,
                       plot_formats, positive_int, require_braking)
 
 CHUNK = 20
@@ -149,13 +151,6 @@ def run_chunks(source: str, overrides: dict, times: np.ndarray, jobs: int, on_ch
             results[i] = future.result()
             on_chunk(i, results[i])
     return results
-
-
-def local_minima(values: np.ndarray) -> np.ndarray:
-    """Indices of the interior points below their left and not above their right neighbour."""
-    v = np.asarray(values)
-    inner = np.flatnonzero((v[1:-1] < v[:-2]) & (v[1:-1] <= v[2:])) + 1
-    return inner
 
 
 def plot_sweep(path: Path, braking_times, tip_range_mm, period: float, title: str) -> None:

@@ -31,6 +31,7 @@ from pathlib import Path
 
 import numpy as np
 
+from rfemb.analysis._minima import local_minima
 from rfemb._version import __version__
 from rfemb._errors import ModelError
 from rfemb.dynamics._kinematics import frame_position, orientations, positions
@@ -234,17 +235,12 @@ def _first_modes(scenario: Scenario):
     return natural_modes(linearize(system, scenario.t_stop))
 
 
-def _local_minima(values: np.ndarray) -> np.ndarray:
-    v = np.asarray(values)
-    return np.flatnonzero((v[1:-1] < v[:-2]) & (v[1:-1] <= v[2:])) + 1
-
-
 def sweep_curve(damping: float, braking_times) -> SweepCurve:
     """Batched planar sweep (:func:`rfemb.analysis._sweep.braking_sweep`) at damping c."""
     scenario = planar(float(np.mean(braking_times)), damping)
     res = braking_sweep(scenario, braking_times)
     tip = 1e3 * res.tip_range
-    minima = tuple((float(res.braking_times[i]), float(tip[i])) for i in _local_minima(tip))
+    minima = tuple((float(res.braking_times[i]), float(tip[i])) for i in local_minima(tip))
     return SweepCurve(float(damping), res.braking_times, tip, minima, float(_first_modes(scenario).periods_s[0]),
                       res.wall_time_s)
 
