@@ -54,6 +54,7 @@ from scipy.linalg import eigh
 
 from rfemb._version import __version__
 from rfemb.dynamics._newton_euler import mass_matrix_and_bias
+from rfemb._validate import number
 from rfemb._errors import ModelError
 from rfemb.io._pinocchio import depth_first_order
 from rfemb.model._tree import JointKind, Model
@@ -178,13 +179,6 @@ def _inertial(model: Model, i: int) -> tuple[float, np.ndarray, bool]:
 # --------------------------------------------------------------------------------------
 # validation
 # --------------------------------------------------------------------------------------
-def _positive(name: str, value, *, allow_zero: bool = False) -> float:
-    ok = isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, bool)
-    if not ok or not math.isfinite(value) or value < 0.0 or (value == 0.0 and not allow_zero):
-        raise ModelError(f"to_mjcf: `{name}` must be a finite number {'≥' if allow_zero else '>'} 0, got {value!r}")
-    return float(value)
-
-
 def _names(kind: str, values, known) -> tuple:
     """`values` as a tuple without repeats, each checked by `known`."""
     if isinstance(values, (str, bytes)) or not isinstance(values, Iterable):
@@ -225,9 +219,9 @@ def _options(model: Model, name, timestep, integrator, sites, driven, kp, kv, in
         if not isinstance(initial, (tuple, list)) or len(initial) != 2:
             raise ModelError(f"to_mjcf: `initial` must be a pair (q, q') of ({model.n},) vectors, got {initial!r}")
         initial = (model.state_vector("q", initial[0]), model.state_vector("qd", initial[1]))
-    return _Options(name=name, timestep=None if timestep is None else _positive("timestep", timestep),
-                    integrator=integrator, sites=sites, driven=driven, kp=_positive("kp", kp),
-                    kv=_positive("kv", kv, allow_zero=True), initial=initial, massless=massless)
+    return _Options(name=name, timestep=None if timestep is None else number("timestep", timestep, where="to_mjcf", low=0.0, strict=True),
+                    integrator=integrator, sites=sites, driven=driven, kp=number("kp", kp, where="to_mjcf", low=0.0, strict=True),
+                    kv=number("kv", kv, where="to_mjcf", low=0.0), initial=initial, massless=massless)
 
 
 # --------------------------------------------------------------------------------------

@@ -20,6 +20,7 @@ from scipy.optimize import brentq
 from rfemb.io._schema import REQUIRED, Section, apply_overrides, did_you_mean, read_toml
 from rfemb.model._beams import CrossSection, add_beam, beam_from_elements, beam_from_physics
 from rfemb.model._drives import Locked, braking_profile
+from rfemb._validate import inertia_problem
 from rfemb._errors import ModelError, ModelFileError
 from rfemb.model._tree import TreeBuilder, axis_symmetric_inertia
 from rfemb.analysis._scenario import SETTLE, WINDOW_DELAY, Scenario
@@ -258,12 +259,13 @@ class _Reader:
     def _part(self, sec: Section, body: int, com, rotation) -> None:
         """Add the part of `sec` (mass, com, inertia; `rotation` maps its axes to the base's)."""
         mass = sec.number("mass", unit="mass", low=0.0, strict=True)
-        inertia = rotation @ self._inertia(sec) @ rotation.T
+        inertia = rotation @ self._inertia(sec, mass) @ rotation.T
         self._built(sec, "inertia", self.builder.add_mass, body, mass=mass, com=com, inertia=inertia)
 
-    def _inertia(self, sec: Section) -> np.ndarray:
-        """(3, 3) kg·m² about the COM: a 3 × 3 array, [Ixx, Iyy, Izz], [Ixx, Iyy, Izz, Ixy, Ixz, Iyz],
-        or {transverse, axial, axis}; symmetric positive-definite when given."""
+    def _inertia(self, sec: Section, mass: float) -> np.ndarray:
+        """(3, 3) kg·m² about the COM of a part of `mass` kg: a 3 × 3 array, [Ixx, Iyy, Izz],
+        [Ixx, Iyy, Izz, Ixy, Ixz, Iyz], or {transverse, axial, axis}; checked by
+        :func:`rfemb._validate.inertia_problem` when given."""
         if "inertia" not in sec:
             return np.zeros((3, 3))
         value = sec.raw("inertia")
@@ -280,15 +282,12 @@ class _Reader:
                 tensor = np.array([[xx, xy, xz], [xy, yy, yz], [xz, yz, zz]])
             elif arr.shape == (3, 3):
                 tensor = arr
-                if not np.allclose(arr, arr.T, rtol=1e-12, atol=1e-15):
-                    raise sec.error("inertia", f"found a non-symmetric tensor {arr.tolist()}; expected a symmetric one")
             else:
                 raise sec.error("inertia", f"found shape {arr.shape}; expected [[3 × 3]], [Ixx, Iyy, Izz], "
                                            "[Ixx, Iyy, Izz, Ixy, Ixz, Iyz] or {transverse, axial, axis}")
-        low = np.linalg.eigvalsh(tensor).min()
-        if not low > 0.0:
-            raise sec.error("inertia", f"found principal moment {low:g} kg·m²; expected a positive-definite tensor "
-                                       "(leave `inertia` out for a point mass)")
+        problem = inertia_problem(mass, tensor)
+        if problem:
+            raise sec.error("inertia", problem)
         return tensor
 
     def _parts(self) -> None:

@@ -35,7 +35,8 @@ import numpy as np
 
 from rfemb.io._schema import did_you_mean
 from rfemb._errors import ModelError
-from rfemb.model._tree import TreeBuilder, _vector3
+from rfemb._validate import inertia_problem, vector3
+from rfemb.model._tree import TreeBuilder
 
 __all__ = ["SUPPORTED_JOINTS", "LinkPlacement", "UrdfRobot", "add_urdf", "shipped_robot"]
 
@@ -98,14 +99,14 @@ class UrdfRobot:
         m in that body's frame), ready for ``TreeBuilder.revolute(parent=body, origin=...)``
         or ``add_frame``. The body is -1 (the base) for a link fixed to the base."""
         place = self.placement(link)
-        local = _vector3("xyz", xyz, where=f"{self.path}: point on link {link!r}")
+        local = vector3("xyz", xyz, where=f"{self.path}: point on link {link!r}")
         return place.body, place.position + place.rotation @ local
 
     def direction(self, link: str, vector) -> np.ndarray:
         """A direction given in `link`'s frame (vector (3,), non-zero) as a base-frame unit
         vector (3,) at q = 0, e.g. a joint or beam axis."""
         place = self.placement(link)
-        v = place.rotation @ _vector3("vector", vector, where=f"{self.path}: direction on link {link!r}")
+        v = place.rotation @ vector3("vector", vector, where=f"{self.path}: direction on link {link!r}")
         norm = np.linalg.norm(v)
         if norm < 1e-12:
             raise ModelError(f"{self.path}: direction on link {link!r} must be a non-zero vector, got {list(vector)}")
@@ -144,7 +145,7 @@ def add_urdf(builder: TreeBuilder, path, *, parent=None, origin=(0.0, 0.0, 0.0),
     if not isinstance(prefix, str):
         raise ModelError(f"add_urdf: `prefix` must be a string, got {prefix!r}")
     mount = builder.body_index(parent)
-    root_position = _vector3("origin", origin, where="add_urdf")
+    root_position = vector3("origin", origin, where="add_urdf")
     path = Path(os.fspath(path))
     data, robot = _read(path)
     links = _checked_links(path, robot)
@@ -222,24 +223,10 @@ def _link_inertia(path: Path, link) -> tuple[float, np.ndarray, np.ndarray, np.n
         raise ModelError(f"{where}: <origin> must be finite, got xyz {pose[:3, 3].tolist()}")
     if not np.isfinite(tensor).all():
         raise ModelError(f"{where}: <inertia> must be finite, got {tensor.tolist()}")
-    _check_tensor(where, mass, tensor)
+    problem = inertia_problem(mass, tensor)
+    if problem:
+        raise ModelError(f"{where}: <inertia>: {problem}")
     return mass, pose[:3, 3], pose[:3, :3], tensor
-
-
-def _check_tensor(where: str, mass: float, tensor: np.ndarray) -> None:
-    """A massive link needs a positive-definite tensor obeying the triangle inequality;
-    a massless one a zero tensor (rfemb bodies without mass have no inertia)."""
-    if mass == 0.0:
-        if np.abs(tensor).max() > 0.0:
-            raise ModelError(f"{where}: a link of mass 0 must have a zero <inertia>, got {tensor.tolist()}")
-        return
-    principal = np.linalg.eigvalsh(tensor)
-    if principal.min() <= 0.0:
-        raise ModelError(f"{where}: <inertia> must be positive definite, principal moments {principal.tolist()} kg·m²")
-    a, b, c = principal
-    if a + b < c * (1.0 - 1e-9):
-        raise ModelError(f"{where}: principal moments {principal.tolist()} kg·m² violate the triangle "
-                         "inequality I1 + I2 ≥ I3")
 
 
 def _checked_joints(path: Path, robot, links: dict) -> dict:

@@ -30,7 +30,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from rfemb._errors import ModelError
-from rfemb.model._tree import TreeBuilder, _unit
+from rfemb._validate import number, unit_vector
+from rfemb.model._tree import TreeBuilder
 
 __all__ = [
     "CrossSection",
@@ -52,16 +53,6 @@ CLASSICAL_DOFS = ("axial", "shear1", "shear2", "torsion", "bend1", "bend2")
 """The six joints of a classical SDE, in chain order (the columns of
 :attr:`AttachedBeam.sde_joints`): prismatic along the beam, along bending axes 1 and 2;
 revolute about the beam, about bending axes 1 and 2."""
-
-
-def _positive(name: str, value, *, where: str) -> float:
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise ModelError(f"{where}: `{name}` must be a number, got {value!r}") from None
-    if not math.isfinite(v) or v <= 0.0:
-        raise ModelError(f"{where}: `{name}` must be a finite number > 0, got {value!r}")
-    return v
 
 
 def _broadcast(where: str, name: str, value, shape) -> np.ndarray:
@@ -92,12 +83,12 @@ class CrossSection:
 
     def __post_init__(self):
         for key in ("area", "I1", "I2", "J"):
-            _positive(key, getattr(self, key), where="CrossSection")
+            number(key, getattr(self, key), where="CrossSection", low=0.0, strict=True)
 
     @classmethod
     def circular(cls, diameter: float) -> CrossSection:
         """Solid circle of `diameter` m."""
-        d = _positive("diameter", diameter, where="CrossSection.circular")
+        d = number("diameter", diameter, where="CrossSection.circular", low=0.0, strict=True)
         i = math.pi * d**4 / 64.0
         return cls(area=math.pi * d**2 / 4.0, I1=i, I2=i, J=2.0 * i)
 
@@ -150,7 +141,7 @@ class RFEBeam:
 
     def __post_init__(self):
         where = "RFEBeam"
-        _positive("length", self.length, where=where)
+        number("length", self.length, where=where, low=0.0, strict=True)
         s = np.asarray(self.sde_positions, dtype=float)
         m = s.size
         if m < 1 or s.ndim != 1:
@@ -248,11 +239,11 @@ def beam_from_physics(length: float, sections: int, *, E: float, density: float,
         0.886 for ν = 0.3; give it for other sections).
     """
     where = "beam_from_physics"
-    L = _positive("length", length, where=where)
+    L = number("length", length, where=where, low=0.0, strict=True)
     if not isinstance(sections, (int, np.integer)) or isinstance(sections, bool) or sections < 1:
         raise ModelError(f"{where}: `sections` must be an integer ≥ 1, got {sections!r}")
-    E = _positive("E", E, where=where)
-    rho = _positive("density", density, where=where)
+    E = number("E", E, where=where, low=0.0, strict=True)
+    rho = number("density", density, where=where, low=0.0, strict=True)
     if (section is None) == (diameter is None):
         raise ModelError(f"{where}: give exactly one of `section` or `diameter`")
     sec = section if section is not None else CrossSection.circular(diameter)
@@ -267,7 +258,7 @@ def beam_from_physics(length: float, sections: int, *, E: float, density: float,
         nu = POISSON if nu is None else nu
         G = E / (2.0 * (1.0 + nu))
     else:
-        G = _positive("G", G, where=where)
+        G = number("G", G, where=where, low=0.0, strict=True)
         implied = E / (2.0 * G) - 1.0
         if nu is not None and abs(implied - nu) > 1e-9:
             raise ModelError(f"{where}: `G` = {G:.6g} Pa implies ν = E/(2G) - 1 = {implied:.6g}, "
@@ -276,7 +267,7 @@ def beam_from_physics(length: float, sections: int, *, E: float, density: float,
             raise ModelError(f"{where}: `G` = {G:.6g} Pa implies ν = E/(2G) - 1 = {implied:.6g} outside (-1, 0.5]")
         nu = implied
     kappa = timoshenko_shear_coefficient(nu) if shear_coefficient is None else \
-        _positive("shear_coefficient", shear_coefficient, where=where)
+        number("shear_coefficient", shear_coefficient, where=where, low=0.0, strict=True)
     dx = L / sections
     sde = (np.arange(sections) + 0.5) * dx
     bounds = np.concatenate([[0.0], sde, [L]])
@@ -409,8 +400,8 @@ def add_beam(builder: TreeBuilder, beam: RFEBeam, *, parent, origin=(0.0, 0.0, 0
         raise ModelError(f"{where}: `variant` must be one of {', '.join(map(repr, VARIANTS))}, got {variant!r}")
     if root not in ("merge", "omit"):
         raise ModelError(f"{where}: `root` must be 'merge' or 'omit', got {root!r}")
-    d = _unit("axis", axis, where=where)
-    b1 = _unit("bending_axis", bending_axis, where=where)
+    d = unit_vector("axis", axis, where=where)
+    b1 = unit_vector("bending_axis", bending_axis, where=where)
     if abs(d @ b1) > 1e-9:
         raise ModelError(f"{where}: `bending_axis` must be perpendicular to `axis`, got {b1.tolist()} vs {d.tolist()}")
     if variant == "classical":

@@ -29,6 +29,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from rfemb._errors import ModelError
+from rfemb._validate import check_inertia, unit_vector, vector3
 
 __all__ = ["JointKind", "Model", "TreeBuilder", "rod_inertia"]
 
@@ -40,58 +41,6 @@ class JointKind(enum.IntEnum):
     PRISMATIC = 1
 
 
-_AXES = {"x": (1.0, 0.0, 0.0), "y": (0.0, 1.0, 0.0), "z": (0.0, 0.0, 1.0)}
-
-
-def _vector3(name: str, value, *, where: str) -> np.ndarray:
-    """Return `value` as a finite float array of shape (3,), or raise ModelError."""
-    if isinstance(value, str):
-        key = value.strip().lstrip("+-")
-        if key not in _AXES:
-            raise ModelError(f"{where}: `{name}` must be 'x', 'y', 'z' or a 3-vector, got {value!r}")
-        sign = -1.0 if value.strip().startswith("-") else 1.0
-        return sign * np.array(_AXES[key])
-    try:
-        v = np.asarray(value, dtype=float)
-    except (TypeError, ValueError):
-        raise ModelError(f"{where}: `{name}` must be a 3-vector of numbers, got {value!r}") from None
-    if v.shape != (3,):
-        raise ModelError(f"{where}: `{name}` must have shape (3,), got shape {v.shape}")
-    if not np.isfinite(v).all():
-        raise ModelError(f"{where}: `{name}` must be finite, got {v.tolist()}")
-    return v
-
-
-def _unit(name: str, value, *, where: str) -> np.ndarray:
-    v = _vector3(name, value, where=where)
-    norm = np.linalg.norm(v)
-    if norm < 1e-12:
-        raise ModelError(f"{where}: `{name}` must be a non-zero vector, got {v.tolist()}")
-    return v / norm
-
-
-def _check_inertia(mass: float, inertia: np.ndarray, *, where: str) -> None:
-    """Mass ≥ 0; inertia symmetric, positive semi-definite, satisfying the triangle inequality."""
-    if not np.isfinite(mass) or mass < 0.0:
-        raise ModelError(f"{where}: `mass` must be a finite number ≥ 0 kg, got {mass}")
-    if inertia.shape != (3, 3) or not np.isfinite(inertia).all():
-        raise ModelError(f"{where}: `inertia` must be a finite 3x3 matrix, got shape {inertia.shape}")
-    scale = max(np.abs(inertia).max(), 1e-300)
-    if np.abs(inertia - inertia.T).max() > 1e-9 * scale:
-        raise ModelError(f"{where}: `inertia` must be symmetric, got {inertia.tolist()}")
-    principal = np.linalg.eigvalsh(0.5 * (inertia + inertia.T))
-    tol = 1e-9 * scale
-    if principal.min() < -tol:
-        raise ModelError(f"{where}: `inertia` must be positive semi-definite, principal moments {principal.tolist()}")
-    a, b, c = np.sort(principal)
-    if a + b < c - tol:
-        raise ModelError(
-            f"{where}: principal moments {principal.tolist()} violate the triangle inequality I1 + I2 ≥ I3"
-        )
-    if mass == 0.0 and scale > 1e-300 and np.abs(inertia).max() > 0.0:
-        raise ModelError(f"{where}: a massless body must have zero inertia, got {inertia.tolist()}")
-
-
 def rod_inertia(mass: float, length: float, direction, *, radius: float = 0.0, thin: bool = True) -> np.ndarray:
     """Inertia tensor (3, 3), kg·m², of a uniform rod about its centre of mass.
 
@@ -101,7 +50,7 @@ def rod_inertia(mass: float, length: float, direction, *, radius: float = 0.0, t
       thin: if True the perpendicular moments are m·l²/12 (the paper's values); otherwise
         those of a solid cylinder, m·l²/12 + m·r²/4. The lengthwise moment is m·r²/2.
     """
-    d = _unit("direction", direction, where="rod_inertia")
+    d = unit_vector("direction", direction, where="rod_inertia")
     perp = mass * length**2 / 12.0 + (0.0 if thin else mass * radius**2 / 4.0)
     axial = mass * radius**2 / 2.0
     return axis_symmetric_inertia(perp, axial, d)
@@ -110,7 +59,7 @@ def rod_inertia(mass: float, length: float, direction, *, radius: float = 0.0, t
 def axis_symmetric_inertia(perpendicular: float, lengthwise: float, direction) -> np.ndarray:
     """Inertia tensor (3, 3) with moment `lengthwise` about unit `direction` and
     `perpendicular` about every axis normal to it (kg·m²)."""
-    d = _unit("direction", direction, where="axis_symmetric_inertia")
+    d = unit_vector("direction", direction, where="axis_symmetric_inertia")
     dd = np.outer(d, d)
     return perpendicular * (np.eye(3) - dd) + lengthwise * dd
 
@@ -145,7 +94,7 @@ class TreeBuilder:
     """
 
     def __init__(self, *, gravity=(0.0, 0.0, -9.81)):
-        self.gravity = _vector3("gravity", gravity, where="TreeBuilder")
+        self.gravity = vector3("gravity", gravity, where="TreeBuilder")
         self._joints: list[_JointSpec] = []
         self._frames: dict[str, tuple[int, np.ndarray]] = {}
 
@@ -181,8 +130,8 @@ class TreeBuilder:
                 name=name,
                 parent=p,
                 kind=kind,
-                axis=_unit("axis", axis, where=where),
-                origin=_vector3("origin", origin, where=where),
+                axis=unit_vector("axis", axis, where=where),
+                origin=vector3("origin", origin, where=where),
                 stiffness=float(stiffness),
                 damping=float(damping),
                 rest=float(rest),
@@ -221,9 +170,9 @@ class TreeBuilder:
             raise ModelError("cannot add mass to the base body")
         spec = self._joints[i]
         where = f"body {spec.name!r}"
-        c = _vector3("com", com, where=where)
+        c = vector3("com", com, where=where)
         I = np.zeros((3, 3)) if inertia is None else np.asarray(inertia, dtype=float)
-        _check_inertia(float(mass), I, where=where)
+        check_inertia(mass, I, where=where)
         total = spec.mass + mass
         if total == 0.0:
             return
@@ -238,7 +187,7 @@ class TreeBuilder:
         if name in self._frames:
             raise ModelError(f"frame {name!r} already exists")
         i = self.body_index(body)
-        self._frames[name] = (i, _vector3("position", position, where=f"frame {name!r}"))
+        self._frames[name] = (i, vector3("position", position, where=f"frame {name!r}"))
 
     def name_of(self, body: int) -> str:
         """Joint (and body) name of body index `body`."""

@@ -1,0 +1,159 @@
+"""Input validators shared by every entry point: the builder, the beams, the drives, the
+model files, the URDF importer and the MJCF export check numbers, vectors and inertias
+with these functions, so that one rule holds everywhere.
+
+Each raises :class:`rfemb.ModelError` with the place (`where`), the argument's name, what
+was expected and what was found. :func:`inertia_problem` returns the problem as text
+instead, for readers that report it at a key path of their own (model files, URDF).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from rfemb._errors import ModelError
+
+__all__ = ["array", "inertia_problem", "check_inertia", "number", "unit_vector", "vector3"]
+
+_AXES = {"x": (1.0, 0.0, 0.0), "y": (0.0, 1.0, 0.0), "z": (0.0, 0.0, 1.0)}
+
+INERTIA_RTOL = 1e-9
+"""Tolerance of the inertia rule, relative to the tensor's largest entry: symmetry, the
+smallest principal moment (≥ -tol) and the triangle inequality (I1 + I2 ≥ I3 - tol)."""
+
+
+def _prefix(where: str | None, name: str) -> str:
+    return f"{where}: `{name}`" if where else f"`{name}`"
+
+
+def number(name: str, value, *, where: str | None = None, low: float | None = None, strict: bool = False,
+           high: float | None = None) -> float:
+    """`value` as a finite float within the bounds, else ModelError.
+
+    Args:
+      name: the argument's name, for the message.
+      value: an int or float (not a bool).
+      where: the caller, e.g. "add_beam" or "joint 'j1'" (None: no prefix).
+      low: lower bound (None: none).
+      strict: the lower bound is exclusive (> low) instead of inclusive (≥ low).
+      high: inclusive upper bound (None: none).
+    """
+    numeric = isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, (bool, np.bool_))
+    bound = "" if low is None else f" {'>' if strict else '≥'} {low:g}"
+    bound += "" if high is None else f"{' and' if bound else ''} ≤ {high:g}"
+    below = low is not None and (value <= low if strict else value < low) if numeric else False
+    if not numeric or not math.isfinite(value) or below or (high is not None and value > high):
+        raise ModelError(f"{_prefix(where, name)} must be a finite number{bound}, got {value!r}")
+    return float(value)
+
+
+def array(name: str, value, *, where: str | None = None, shape: tuple | None = None, low: float | None = None
+          ) -> np.ndarray:
+    """`value` as a finite float array (of `shape` if given, entries ≥ `low` if given), else ModelError.
+
+    Args:
+      name: the argument's name, for the message.
+      value: array-like of numbers.
+      where: the caller (None: no prefix).
+      shape: required shape (None: any).
+      low: inclusive lower bound of every entry (None: none).
+    """
+    try:
+        a = np.array(value, dtype=float)
+    except (TypeError, ValueError, OverflowError):
+        raise ModelError(f"{_prefix(where, name)} must be an array of numbers, got {value!r}") from None
+    if shape is not None and a.shape != tuple(shape):
+        raise ModelError(f"{_prefix(where, name)} must have shape {tuple(shape)}, got shape {a.shape}")
+    if not np.isfinite(a).all():
+        raise ModelError(f"{_prefix(where, name)} must be finite, got {a.tolist()}")
+    if low is not None and (a < low).any():
+        raise ModelError(f"{_prefix(where, name)} must be ≥ {low:g}, got {a.tolist()}")
+    return a
+
+
+def vector3(name: str, value, *, where: str) -> np.ndarray:
+    """`value` as a finite (3,) float array; "x", "y", "z" (optionally signed) name the base axes.
+
+    Args:
+      name: the argument's name, for the message.
+      value: a 3-vector or an axis name.
+      where: the caller, for the message.
+    """
+    if isinstance(value, str):
+        key = value.strip().lstrip("+-")
+        if key not in _AXES:
+            raise ModelError(f"{where}: `{name}` must be 'x', 'y', 'z' or a 3-vector, got {value!r}")
+        sign = -1.0 if value.strip().startswith("-") else 1.0
+        return sign * np.array(_AXES[key])
+    try:
+        v = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise ModelError(f"{where}: `{name}` must be a 3-vector of numbers, got {value!r}") from None
+    if v.shape != (3,):
+        raise ModelError(f"{where}: `{name}` must have shape (3,), got shape {v.shape}")
+    if not np.isfinite(v).all():
+        raise ModelError(f"{where}: `{name}` must be finite, got {v.tolist()}")
+    return v
+
+
+def unit_vector(name: str, value, *, where: str) -> np.ndarray:
+    """:func:`vector3` normalised; a zero vector is refused.
+
+    Args:
+      name: the argument's name, for the message.
+      value: a 3-vector or an axis name.
+      where: the caller, for the message.
+    """
+    v = vector3(name, value, where=where)
+    norm = np.linalg.norm(v)
+    if norm < 1e-12:
+        raise ModelError(f"{where}: `{name}` must be a non-zero vector, got {v.tolist()}")
+    return v / norm
+
+
+def inertia_problem(mass: float, tensor: np.ndarray) -> str | None:
+    """What is wrong with a body's inertia, as "found ...; expected ...", or None.
+
+    The one rule of rfemb: a body of mass m > 0 has a finite, symmetric, positive
+    semi-definite tensor about its COM whose principal moments satisfy the triangle
+    inequality I1 + I2 ≥ I3 (a thin rod's zero axial moment is allowed); a massless body
+    has a zero tensor. Tolerances: :data:`INERTIA_RTOL` of the largest entry.
+
+    Args:
+      mass: kg, finite and ≥ 0 (checked by the caller).
+      tensor: (3, 3) kg·m² about the COM.
+    """
+    tensor = np.asarray(tensor, dtype=float)
+    if tensor.shape != (3, 3) or not np.isfinite(tensor).all():
+        return f"found a tensor of shape {tensor.shape} with entries {tensor.tolist()}; expected a finite 3 × 3 tensor"
+    scale = np.abs(tensor).max()
+    if mass == 0.0:
+        return None if scale == 0.0 else (f"found {tensor.tolist()} kg·m² on a body of mass 0; expected a zero "
+                                          "tensor (a massless body has no inertia)")
+    tol = INERTIA_RTOL * scale
+    if np.abs(tensor - tensor.T).max() > tol:
+        return f"found a non-symmetric tensor {tensor.tolist()}; expected a symmetric one"
+    principal = np.linalg.eigvalsh(0.5 * (tensor + tensor.T))
+    if principal.min() < -tol:
+        return (f"found principal moments {principal.tolist()} kg·m²; expected a positive semi-definite tensor "
+                "(principal moments ≥ 0)")
+    a, b, c = principal
+    if a + b < c - tol:
+        return f"found principal moments {principal.tolist()} kg·m²; expected the triangle inequality I1 + I2 ≥ I3"
+    return None
+
+
+def check_inertia(mass: float, tensor: np.ndarray, *, where: str) -> None:
+    """ModelError unless `mass` ≥ 0 is finite and `tensor` obeys :func:`inertia_problem`'s rule.
+
+    Args:
+      mass: kg.
+      tensor: (3, 3) kg·m² about the COM.
+      where: the caller, for the message.
+    """
+    number("mass", mass, where=where, low=0.0)
+    problem = inertia_problem(mass, tensor)
+    if problem:
+        raise ModelError(f"{where}: `inertia`: {problem}")
