@@ -11,16 +11,15 @@ from __future__ import annotations
 
 import dataclasses
 import hashlib
-import math
 from pathlib import Path
 
 import numpy as np
-from scipy.optimize import brentq
 
 from rfemb.io._schema import REQUIRED, Section, apply_overrides, did_you_mean, read_toml
 from rfemb.model._beams import CrossSection, add_beam, beam_from_elements, beam_from_physics
 from rfemb.model._drives import Locked, braking_profile
 from rfemb._validate import inertia_problem
+from rfemb.analysis._damping import with_first_mode_ratio
 from rfemb._errors import ModelError, ModelFileError
 from rfemb.model._tree import TreeBuilder, axis_symmetric_inertia
 from rfemb.analysis._scenario import SETTLE, WINDOW_DELAY, Scenario
@@ -58,8 +57,6 @@ OUTPUTS = ("tip_frame", "vertical", "residual_joints", "loads_at", "gripper")
 RFE_VARIANTS = ("planar", "spatial", "classical")
 MAX_SECTIONS = 1000
 """Most sections of a beam from physics (the cost of a simulation grows as sections²)."""
-RATIO_DOUBLINGS = 40
-"""Doublings of the loss time tried to bracket a first-mode damping ratio (2⁴⁰ × the estimate)."""
 MAX_SETTLE = 100.0
 """s, the longest simulated time after the stop (samples are kept in memory)."""
 
@@ -415,45 +412,18 @@ class _Reader:
 
     def _ratio_damping(self, model, beams, drives, t_stop):
         """Set the loss time τ shared by the beams that ask for a first-mode damping ratio
-        so that the system's first mode at the final pose has that ratio (Brent's method)."""
+        (:func:`rfemb.analysis.with_first_mode_ratio`)."""
         targets = [b for b in beams if b.ratio is not None]
         if not targets:
             return model
         if len({b.ratio for b in targets}) > 1:
             raise targets[1].section.error("damping.first_mode_ratio", "differs between beams; expected one first-mode "
                                                                        "damping ratio for the whole system")
-        from rfemb.analysis._modes import natural_modes
-        from rfemb.dynamics._linearize import linearize
-        from rfemb.dynamics._partitioned import PartitionedSystem
-
         joints = np.concatenate([b.attached.sde_joints.ravel() for b in targets])
-        target = targets[0].ratio
-
-        def damped(tau):
-            c = model.damping.copy()
-            c[joints] = tau * model.stiffness[joints]
-            return model.with_spring_dampers(damping=c)
-
-        def first_ratio(tau):
-            return float(natural_modes(linearize(PartitionedSystem(damped(tau), drives), t_stop)).damping_ratios[0])
-
-        where = targets[0].section
-        key = "damping.first_mode_ratio"
         try:
-            omega = 2 * math.pi * natural_modes(linearize(PartitionedSystem(model, drives), t_stop)).frequencies_hz[0]
-            if not (math.isfinite(omega) and omega > 0.0):
-                raise where.error(key, f"found a first mode of {omega / (2 * math.pi):g} Hz at the final pose; "
-                                       "expected a vibrating mode (f₁ > 0) to damp")
-            high = 2.0 * target / omega  # ζ ≈ τω/2 for stiffness-proportional damping
-            for _ in range(RATIO_DOUBLINGS):
-                if first_ratio(high) >= target:
-                    return damped(brentq(lambda tau: first_ratio(tau) - target, 0.0, high, xtol=1e-15, rtol=1e-12))
-                high *= 2.0
-        except ModelFileError:
-            raise
-        except (ModelError, ValueError, np.linalg.LinAlgError) as err:
-            raise where.error(key, f"cannot be met ({err}); expected a ratio the beam's damping can give") from None
-        raise where.error(key, f"found {target:g}, not reached with loss times up to {high:.3g} s; expected a smaller ratio")
+            return with_first_mode_ratio(model, drives, t_stop, joints, targets[0].ratio)
+        except ModelError as err:
+            raise targets[0].section.error("damping.first_mode_ratio", str(err)) from None
 
     # -- drives and timing --------------------------------------------------------------------
     def _drives(self, model, beams):
