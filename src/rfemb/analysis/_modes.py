@@ -26,7 +26,7 @@ from rfemb.dynamics._linearize import LinearModel, linearize
 from rfemb.dynamics._kinematics import frame_position, orientations, positions
 from rfemb.model._tree import Model
 
-__all__ = ["LinearModel", "Modes", "StateSpace", "Cantilever", "linearize", "natural_modes", "state_space",
+__all__ = ["Modes", "StateSpace", "Cantilever", "natural_modes", "state_space",
            "frame_jacobian", "uniform_cantilever", "euler_bernoulli_hz"]
 
 
