@@ -30,6 +30,7 @@ from rfemb.cli import main  # noqa: E402
 from rfemb._errors import ModelError  # noqa: E402
 from rfemb.analysis._metrics import residual_vibration  # noqa: E402
 from rfemb.io._modelfile import SHIPPED_DIR, load_scenario  # noqa: E402
+from rfemb.studies._executor import DaskCluster, Processes, Serial, chunked, local, run_chunks  # noqa: E402
 
 EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "study_planar.toml"
 DAMPING, SCALE = "beams[0].damping.per_sde", "beams[0].stiffness_scale"
@@ -121,6 +122,38 @@ def test_digest_and_case_ids_follow_the_spec():
     c = ps.prepare_study(spec_of("braking.time=0.4,0.55"))
     assert a.digest == b.digest and a.case_ids == b.case_ids
     assert c.digest != a.digest and c.case_ids[0] == a.case_ids[0] and c.case_ids[1] != a.case_ids[1]
+
+
+# --------------------------------------------------------------------------- the executor
+
+
+def test_chunked_cuts_consecutive_slices():
+    assert chunked(list(range(7)), 3) == [[0, 1, 2], [3, 4, 5], [6]]
+    arrays = chunked(np.arange(5.0), 2)
+    assert [a.tolist() for a in arrays] == [[0, 1], [2, 3], [4]] and all(isinstance(a, np.ndarray) for a in arrays)
+    assert chunked([], 4) == []
+
+
+@pytest.mark.parametrize("where", ["serial", "processes", "dask"])  # processes first: forked before the cluster starts
+def test_the_executor_runs_chunks_anywhere_with_the_same_results(where, request):
+    """`sum` of each chunk on every backend: callbacks in chunk order when asked; a failed
+    chunk (sum of a number and a text: TypeError) is reported and the others run, or raised."""
+    backend = {"serial": Serial, "processes": lambda: Processes(2),
+               "dask": lambda: DaskCluster(request.getfixturevalue("client"), "rfemb-test")}[where]()
+    calls = []
+    run_chunks(sum, chunked(list(range(10)), 3), lambda i, r: calls.append((i, r)), backend=backend, ordered=True)
+    assert calls == [(0, 3), (1, 12), (2, 21), (3, 9)]
+    done, failed = [], []
+    run_chunks(sum, [[1], [2, "x"], [3]], lambda i, r: done.append((i, r)), backend=backend,
+               on_failure=lambda i, err: failed.append((i, type(err))))
+    assert sorted(done) == [(0, 1), (2, 3)] and failed == [(1, TypeError)]
+    with pytest.raises(TypeError):
+        run_chunks(sum, [[1], [2, "x"]], lambda i, r: None, backend=backend)
+    run_chunks(sum, [], lambda i, r: pytest.fail("no chunk, no call"), backend=backend)
+
+
+def test_local_is_this_process_for_one_job():
+    assert isinstance(local(1), Serial) and local(3) == Processes(3)
 
 
 # --------------------------------------------------------------------------- results

@@ -2,19 +2,19 @@
 
 The braking lengths are cut into chunks of `CHUNK` consecutive cases; each chunk is one
 batched :func:`rfemb.analysis._sweep.braking_sweep` (shared phase A and phase C), and `--jobs N`
-runs N chunks at a time in worker processes. The chunks do not depend on N, so every N
+runs N chunks at a time in worker processes (the studies' executor,
+:func:`rfemb.studies._executor.run_chunks`). The chunks do not depend on N, so every N
 gives the same numbers, bit for bit. CSV rows are appended (and flushed) in Δt_b order as
 soon as their chunk and every earlier one have finished.
 """
 
 from __future__ import annotations
 
-import concurrent.futures
 import json
 import math
-import multiprocessing
 import sys
 import time
+from functools import partial
 from pathlib import Path
 
 import numpy as np
@@ -28,6 +28,7 @@ from rfemb.dynamics._partitioned import PartitionedSystem
 from rfemb.analysis._scenario import Scenario
 from rfemb.analysis._sweep import SweepResult, braking_sweep
 from rfemb.io._files import atomic_write
+from rfemb.studies._executor import chunked, local, run_chunks
 from ._common import (InputError, add_model_arguments, check_output, finite, model_overrides,
                       plot_formats, positive_int, require_braking)
 
@@ -81,7 +82,13 @@ def braking_lengths(start: float, stop: float, *, step: float | None, num: int |
 
 
 def _chunk(source: str, overrides: dict, times: np.ndarray) -> SweepResult:
-    """One chunk, in a worker or in-process (the scenario is reloaded: cheap, nothing to pickle)."""
+    """One chunk, in a worker or in-process (the scenario is reloaded: cheap, nothing to pickle).
+
+    Args:
+      source: the model (shipped name or file).
+      overrides: the model overrides of the options.
+      times: (n,) s, the chunk's braking lengths.
+    """
     scenario = load_scenario(source, overrides | {"braking.time": float(times[0])})
     return braking_sweep(scenario, times)
 
@@ -105,11 +112,10 @@ class _Progress:
 
 
 class _Rows:
-    """CSV rows appended in case order as chunks arrive (metadata lines, header first)."""
+    """CSV rows appended as chunks arrive, in case order (metadata lines, header first)."""
 
     def __init__(self, path: Path | None, metadata: dict, joints):
         self.fh = None if path is None else open(path, "w")
-        self.pending, self.next = {}, 0
         if self.fh:
             for key, value in metadata.items():
                 self.fh.write(f"# {key}: {json.dumps(value)}\n")
@@ -117,39 +123,40 @@ class _Rows:
             self.fh.write(",".join(columns + ["method"]) + "\n")
             self.fh.flush()
 
-    def add(self, index: int, result: SweepResult) -> None:
-        self.pending[index] = result
-        while self.next in self.pending:
-            res = self.pending.pop(self.next)
-            if self.fh:
-                for b, tip, joint, method in zip(res.braking_times, res.tip_range, res.joint_range, res.methods):
-                    values = [f"{b:.12g}", f"{tip * 1e3:.12g}"] + [f"{v * 1e3:.12g}" for v in joint]
-                    self.fh.write(",".join(values + [method]) + "\n")
-                self.fh.flush()
-            self.next += 1
+    def add(self, res: SweepResult) -> None:
+        """Append the rows of the next chunk, flushed."""
+        if self.fh:
+            for b, tip, joint, method in zip(res.braking_times, res.tip_range, res.joint_range, res.methods):
+                values = [f"{b:.12g}", f"{tip * 1e3:.12g}"] + [f"{v * 1e3:.12g}" for v in joint]
+                self.fh.write(",".join(values + [method]) + "\n")
+            self.fh.flush()
 
     def close(self) -> None:
         if self.fh:
             self.fh.close()
 
 
-def run_chunks(source: str, overrides: dict, times: np.ndarray, jobs: int, on_chunk) -> list[SweepResult]:
-    """All chunks of the sweep, `jobs` at a time; `on_chunk(index, result)` as each finishes."""
-    chunks = [times[i:i + CHUNK] for i in range(0, times.size, CHUNK)]
-    results = [None] * len(chunks)
-    if jobs == 1:
-        for i, chunk in enumerate(chunks):
-            results[i] = _chunk(source, overrides, chunk)
-            on_chunk(i, results[i])
-        return results
-    methods = multiprocessing.get_all_start_methods()
-    context = multiprocessing.get_context("fork" if "fork" in methods else None)
-    with concurrent.futures.ProcessPoolExecutor(max_workers=min(jobs, len(chunks)), mp_context=context) as pool:
-        futures = {pool.submit(_chunk, source, overrides, chunk): i for i, chunk in enumerate(chunks)}
-        for future in concurrent.futures.as_completed(futures):
-            i = futures[future]
-            results[i] = future.result()
-            on_chunk(i, results[i])
+def sweep_chunks(source: str, overrides: dict, times: np.ndarray, jobs: int, on_chunk) -> list[SweepResult]:
+    """Every chunk of the sweep, `jobs` worker processes at a time (in this process for one job).
+
+    Args:
+      source: the model (shipped name or file), reloaded for each chunk.
+      overrides: the model overrides of the options.
+      times: (N,) s, the braking lengths, cut into chunks of :data:`CHUNK`.
+      jobs: worker processes (``--jobs``), ≥ 1.
+      on_chunk: called as ``on_chunk(result)`` for each chunk in Δt_b order, as soon as it
+        and every earlier chunk have finished.
+
+    Returns:
+      The chunks' results, in Δt_b order.
+    """
+    results = []
+
+    def finished(index: int, result: SweepResult) -> None:
+        results.append(result)
+        on_chunk(result)
+
+    run_chunks(partial(_chunk, source, overrides), chunked(times, CHUNK), finished, backend=local(jobs), ordered=True)
     return results
 
 
@@ -217,13 +224,13 @@ def run(args) -> int:
                 "from": args.start, "to": args.stop, "n_cases": int(times.size), "first_period_s": period}
     rows, progress, done = _Rows(args.out, metadata, joints), _Progress(times.size), [0]
 
-    def on_chunk(index, result):
-        rows.add(index, result)
+    def on_chunk(result):
+        rows.add(result)
         done[0] += result.braking_times.size
         progress.update(done[0])
 
     try:
-        results = run_chunks(args.scenario, overrides, times, args.jobs, on_chunk)
+        results = sweep_chunks(args.scenario, overrides, times, args.jobs, on_chunk)
     finally:
         rows.close()
         progress.close()
