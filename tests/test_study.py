@@ -24,12 +24,13 @@ import pytest
 distributed = pytest.importorskip("distributed")
 psutil = pytest.importorskip("psutil")
 
-import rfemb.studies._study as ps  # noqa: E402
 from conftest import assert_one_line_error  # noqa: E402
-from rfemb.cli import main  # noqa: E402
+from rfemb import studies  # noqa: E402
 from rfemb._errors import ModelError  # noqa: E402
 from rfemb.analysis._metrics import residual_vibration  # noqa: E402
+from rfemb.cli import main  # noqa: E402
 from rfemb.io._modelfile import SHIPPED_DIR, load_scenario  # noqa: E402
+from rfemb.studies import _cluster  # noqa: E402
 from rfemb.studies._executor import DaskCluster, Processes, Serial, chunked, local, run_chunks  # noqa: E402
 
 EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "study_planar.toml"
@@ -40,7 +41,7 @@ DAMPING, SCALE = "beams[0].damping.per_sde", "beams[0].stiffness_scale"
 def client():
     """A two-worker LocalCluster on 127.0.0.1 (the library's own), kernels loaded."""
     before = set(psutil.Process().children(recursive=True))
-    with ps.study_client(workers=2) as c:
+    with studies.study_client(workers=2) as c:
         yield c
     _assert_no_new_processes(before)
 
@@ -61,20 +62,20 @@ def _resource_tracker(process) -> bool:
     return False
 
 
-def spec_of(*params: str, chunk: int = ps.DEFAULT_CHUNK) -> ps.StudySpec:
+def spec_of(*params: str, chunk: int = studies.DEFAULT_CHUNK) -> studies.StudySpec:
     """A planar study from ``--param`` texts."""
-    spec = ps.StudySpec("planar", (), chunk=chunk)
-    return spec.with_parameters([ps.parse_param_option(p) for p in params])
+    spec = studies.StudySpec("planar", (), chunk=chunk)
+    return spec.with_parameters([studies.parse_param_option(p) for p in params])
 
 
-def write_spec(path: Path, parameters: str, chunk: int = ps.DEFAULT_CHUNK) -> Path:
+def write_spec(path: Path, parameters: str, chunk: int = studies.DEFAULT_CHUNK) -> Path:
     path.write_text(f'model = "planar"\n[parameters]\n{parameters}\n[settings]\nchunk = {chunk}\n')
     return path
 
 
-def serial_rows(study: ps.Study) -> list[list[str]]:
+def serial_rows(study: studies.Study) -> list[list[str]]:
     """The table's rows from every chunk evaluated in this process, in case order."""
-    outcomes = sorted((o for c in study.chunks() for o in ps.evaluate_chunk(c)), key=lambda o: o.index)
+    outcomes = sorted((o for c in study.chunks() for o in studies.evaluate_chunk(c)), key=lambda o: o.index)
     return [study.row(o) for o in outcomes]
 
 
@@ -84,7 +85,7 @@ def serial_rows(study: ps.Study) -> list[list[str]]:
 def test_grid_is_the_cartesian_product_in_spec_order(tmp_path):
     path = write_spec(tmp_path / "s.toml", '"braking.time" = {start = 0.4, stop = 0.5, step = 0.05}\n'
                                            f'"{DAMPING}" = [1, 2.5]\n"{SCALE}" = {{start = 0.9, stop = 1.1, num = 3}}')
-    spec = ps.read_spec(path)
+    spec = studies.read_spec(path)
     assert spec.keys == ("braking.time", DAMPING, SCALE)
     assert spec.parameters[0][1] == pytest.approx((0.4, 0.45, 0.5), abs=1e-15)
     assert spec.parameters[2][1] == pytest.approx((0.9, 1.0, 1.1), abs=1e-15)
@@ -92,7 +93,7 @@ def test_grid_is_the_cartesian_product_in_spec_order(tmp_path):
     assert spec.n_cases == len(cases) == 18
     assert cases[0] == (0, {"braking.time": 0.4, DAMPING: 1, SCALE: 0.9})
     assert cases[1][1][SCALE] == 1.0 and cases[3][1][DAMPING] == 2.5 and cases[6][1]["braking.time"] == 0.45
-    study = ps.prepare_study(spec)
+    study = studies.prepare_study(spec)
     # batched: one group per (damping, scale), its braking lengths together
     assert [c.indices for c in study.chunks()][:2] == [[0, 6, 12], [1, 7, 13]]
     assert all(c.batched for c in study.chunks()) and len(study.chunks()) == 6
@@ -100,26 +101,26 @@ def test_grid_is_the_cartesian_product_in_spec_order(tmp_path):
 
 
 def test_param_options_and_a_spec_made_of_them():
-    assert ps.parse_param_option("beams[0].damping.per_sde=1,2.5,3") == (DAMPING, (1, 2.5, 3))
-    assert ps.parse_param_option("braking.time=0.3:0.5:3") == ("braking.time", (0.3, 0.4, 0.5))
-    assert ps.parse_param_option("beams[0].rfe=planar,classical")[1] == ("planar", "classical")
-    assert ps.parse_param_option("x=true,false, 2 ,500 ms")[1] == (True, False, 2, "500 ms")
+    assert studies.parse_param_option("beams[0].damping.per_sde=1,2.5,3") == (DAMPING, (1, 2.5, 3))
+    assert studies.parse_param_option("braking.time=0.3:0.5:3") == ("braking.time", (0.3, 0.4, 0.5))
+    assert studies.parse_param_option("beams[0].rfe=planar,classical")[1] == ("planar", "classical")
+    assert studies.parse_param_option("x=true,false, 2 ,500 ms")[1] == (True, False, 2, "500 ms")
     # ':' makes a range only between three numbers; text may hold it
-    assert ps.parse_param_option("robot.urdf=rfemb:robots/gantry_arm.urdf")[1] == ("rfemb:robots/gantry_arm.urdf",)
-    assert ps.parse_param_option("robot.urdf=rfemb:a.urdf,b:c:d")[1] == ("rfemb:a.urdf", "b:c:d")
-    assert ps.parse_param_option("x=0.3:0.5:3,1")[1] == ("0.3:0.5:3", 1)
+    assert studies.parse_param_option("robot.urdf=rfemb:robots/gantry_arm.urdf")[1] == ("rfemb:robots/gantry_arm.urdf",)
+    assert studies.parse_param_option("robot.urdf=rfemb:a.urdf,b:c:d")[1] == ("rfemb:a.urdf", "b:c:d")
+    assert studies.parse_param_option("x=0.3:0.5:3,1")[1] == ("0.3:0.5:3", 1)
     spec = spec_of("braking.time=0.4,0.5", f"{DAMPING}=1,2", chunk=7)
     assert spec.n_cases == 4 and spec.chunk == 7 and spec.model == "planar"
 
 
 def test_the_example_has_at_least_a_thousand_cases():
-    spec = ps.read_spec(EXAMPLE)
-    assert spec.n_cases >= 1000 and spec.model == "planar" and ps.BRAKING in spec.keys
+    spec = studies.read_spec(EXAMPLE)
+    assert spec.n_cases >= 1000 and spec.model == "planar" and studies.BRAKING in spec.keys
 
 
 def test_digest_and_case_ids_follow_the_spec():
-    a, b = ps.prepare_study(spec_of("braking.time=0.4,0.5")), ps.prepare_study(spec_of("braking.time=0.4,0.5"))
-    c = ps.prepare_study(spec_of("braking.time=0.4,0.55"))
+    a, b = (studies.prepare_study(spec_of("braking.time=0.4,0.5")) for _ in range(2))
+    c = studies.prepare_study(spec_of("braking.time=0.4,0.55"))
     assert a.digest == b.digest and a.case_ids == b.case_ids
     assert c.digest != a.digest and c.case_ids[0] == a.case_ids[0] and c.case_ids[1] != a.case_ids[1]
 
@@ -162,31 +163,33 @@ def test_local_is_this_process_for_one_job():
 @pytest.mark.parametrize("params", [("braking.time=0.42:0.5:5", f"{SCALE}=-1,1.0,1.2"),  # batched sweeps
                                     (f"{DAMPING}=1,4", f"{SCALE}=-1,1.1")])  # one simulation per case
 def test_table_equals_a_serial_evaluation_and_records_errors(client, tmp_path, params):
-    study = ps.prepare_study(spec_of(*params, chunk=4))
+    study = studies.prepare_study(spec_of(*params, chunk=4))
     out = tmp_path / "t.csv"
-    summary = ps.run_study(study, out, client)
-    table = ps.read_table(out)
+    summary = studies.run_study(study, out, client)
+    table = studies.read_table(out)
     assert table.columns == study.columns() and table.column("case_id") == list(study.case_ids)
     # the cluster's rows are the in-process evaluation of the same chunks, bit for bit
     assert table.rows == serial_rows(study)
     bad = [float(s) < 0 for s in table.column(SCALE)]
     assert table.column("status") == ["error" if b else "ok" for b in bad]
     errors = [e for e, b in zip(table.column("error"), bad) if b]
-    assert errors and set(errors) == {"ModelFileError: planar: beams[0].stiffness_scale: found -1; expected a number > 0"}
+    assert errors and set(errors) == {"ModelFileError: planar: beams[0].stiffness_scale: found -1; "
+                                      "expected a number > 0"}
     assert summary.n_errors == sum(bad) and summary.n_ok == study.spec.n_cases - sum(bad)
     assert summary.cases_computed == study.spec.n_cases and summary.cases_reused == 0
-    assert json.loads(ps.summary_path(out).read_text())["cases_computed"] == study.spec.n_cases
+    assert json.loads(studies.summary_path(out).read_text())["cases_computed"] == study.spec.n_cases
 
 
 def test_rows_equal_independent_simulations_of_their_parameters(client, tmp_path):
     """Each row is its own parameters' simulation: every case loaded and simulated alone.
     The batched sweep shares phase A with its chunk (another step partition than a lone
     run): integration error only, measured ≤ 1e-7 relative; allow 1e-6."""
-    study = ps.prepare_study(spec_of("braking.time=0.44,0.47,0.509", f"{DAMPING}=1,3", f"{SCALE}=0.9,1.1", chunk=2))
+    study = studies.prepare_study(spec_of("braking.time=0.44,0.47,0.509", f"{DAMPING}=1,3", f"{SCALE}=0.9,1.1",
+                                          chunk=2))
     out = tmp_path / "t.csv"
-    ps.run_study(study, out, client)
-    table = ps.read_table(out)
-    for (index, values), row in zip(study.spec.cases(), table.rows):
+    studies.run_study(study, out, client)
+    table = studies.read_table(out)
+    for (_, values), row in zip(study.spec.cases(), table.rows):
         scenario = load_scenario("planar", values)
         vib = residual_vibration(scenario.simulate(), scenario.window, frame=scenario.tip_frame,
                                  vertical=scenario.vertical, joints=scenario.residual_joints)
@@ -199,12 +202,12 @@ def test_rows_equal_independent_simulations_of_their_parameters(client, tmp_path
 def test_the_models_integrator_is_honoured(client, tmp_path):
     """A model asking for another integrator than the sweep's "modal" gets it: its braking
     lengths run one by one, each exactly as the case loaded and simulated on its own."""
-    study = ps.prepare_study(spec_of("braking.time=0.45,0.5", "simulation.method=modal-radau"))
+    study = studies.prepare_study(spec_of("braking.time=0.45,0.5", "simulation.method=modal-radau"))
     out = tmp_path / "t.csv"
-    ps.run_study(study, out, client)
-    table = ps.read_table(out)
+    studies.run_study(study, out, client)
+    table = studies.read_table(out)
     assert table.column("method") == ["modal-radau"] * 2
-    for (index, values), tip in zip(study.spec.cases(), table.column("residual_tip_range_mm")):
+    for (_, values), tip in zip(study.spec.cases(), table.column("residual_tip_range_mm")):
         scenario = load_scenario("planar", values)
         vib = residual_vibration(scenario.simulate(), scenario.window, frame=scenario.tip_frame,
                                  vertical=scenario.vertical, joints=scenario.residual_joints)
@@ -218,7 +221,7 @@ def test_every_braking_value_meets_the_model_files_rules_wherever_it_sits():
     values = ["0.5", "-0.1", "0", "5", "abc", "true", "500 ms"]
 
     def rows_by_value(order):
-        study = ps.prepare_study(spec_of("braking.time=" + ",".join(order)))
+        study = studies.prepare_study(spec_of("braking.time=" + ",".join(order)))
         assert [c.batched for c in study.chunks()] == [True]
         return {row[1]: row[2:] for row in serial_rows(study)}
 
@@ -226,7 +229,7 @@ def test_every_braking_value_meets_the_model_files_rules_wherever_it_sits():
     assert rows_by_value(values[::-1]) == forward
     for text, (status, *_, error) in forward.items():
         try:
-            load_scenario("planar", {"braking.time": ps.parse_param_option(f"b={text}")[1][0]})
+            load_scenario("planar", {"braking.time": studies.parse_param_option(f"b={text}")[1][0]})
             expected = ""
         except ModelError as err:
             expected = f"{type(err).__name__}: {' '.join(str(err).split())}"
@@ -238,8 +241,8 @@ def test_every_braking_value_meets_the_model_files_rules_wherever_it_sits():
 def test_a_fixed_end_time_runs_each_case_as_loaded_alone():
     """A model with an absolute simulation.t_end: the sweep would move the end with each
     case's stop, so the cases run one by one, each exactly as loaded and simulated alone."""
-    study = ps.prepare_study(spec_of("braking.time=0.45,0.5", "simulation.t_end=2.2"))
-    for (index, values), row in zip(study.spec.cases(), serial_rows(study)):
+    study = studies.prepare_study(spec_of("braking.time=0.45,0.5", "simulation.t_end=2.2"))
+    for (_, values), row in zip(study.spec.cases(), serial_rows(study)):
         scenario = load_scenario("planar", values)
         assert scenario.t_end == 2.2
         vib = residual_vibration(scenario.simulate(), scenario.window, frame=scenario.tip_frame,
@@ -250,9 +253,9 @@ def test_a_fixed_end_time_runs_each_case_as_loaded_alone():
 def test_a_killed_worker_loses_nothing(client, tmp_path):
     """SIGKILL a worker while it runs a chunk: Dask reruns the chunk elsewhere, the table is
     complete and equals an undisturbed run's, byte for byte."""
-    study = ps.prepare_study(spec_of("braking.time=0.35:0.75:30", f"{DAMPING}=1,2,4", chunk=3))
+    study = studies.prepare_study(spec_of("braking.time=0.35:0.75:30", f"{DAMPING}=1,2,4", chunk=3))
     reference = tmp_path / "reference.csv"
-    ps.run_study(study, reference, client)
+    studies.run_study(study, reference, client)
     pids_before = client.run(os.getpid)
     killed = []
 
@@ -265,7 +268,7 @@ def test_a_killed_worker_loses_nothing(client, tmp_path):
         killed.append(busy[0])
 
     out = tmp_path / "t.csv"
-    summary = ps.run_study(study, out, client, on_progress=kill_a_busy_worker)
+    summary = studies.run_study(study, out, client, on_progress=kill_a_busy_worker)
     assert summary.cases_computed == study.spec.n_cases and summary.n_errors == 0
     assert out.read_bytes() == reference.read_bytes()
     assert killed and pids_before[killed[0]] not in client.run(os.getpid).values()
@@ -293,18 +296,18 @@ def test_resume_after_the_process_was_killed(client, tmp_path):
     for p in alive:
         p.kill()
     assert not alive, f"the killed study left processes behind: {alive}"
-    kept = len(ps.read_table(out).rows)
+    kept = len(studies.read_table(out).rows)
     assert rows_written <= kept < n_cases
     address = client.scheduler.address
     assert main(["study", str(spec), "--out", str(out), "--resume", "--scheduler", address, "--quiet"]) == 0
-    summary = json.loads(ps.summary_path(out).read_text())
+    summary = json.loads(studies.summary_path(out).read_text())
     assert summary["cases_reused"] == kept and summary["cases_computed"] == n_cases - kept
     reference = tmp_path / "reference.csv"
     assert main(["study", str(spec), "--out", str(reference), "--scheduler", address, "--quiet"]) == 0
     assert out.read_bytes() == reference.read_bytes()
     # resuming a complete table computes nothing and changes nothing
     assert main(["study", str(spec), "--out", str(out), "--resume", "--scheduler", address, "--quiet"]) == 0
-    assert json.loads(ps.summary_path(out).read_text())["cases_computed"] == 0
+    assert json.loads(studies.summary_path(out).read_text())["cases_computed"] == 0
     assert out.read_bytes() == reference.read_bytes()
 
 
@@ -326,15 +329,16 @@ def proc_family(pid: int) -> list:
 
 
 BREAK_ODD_CHUNKS = """
-import rfemb.studies._study as ps
-ps._unbroken = ps._evaluate_batched
+import rfemb.studies._evaluate as evaluate
+evaluate._unbroken = evaluate._evaluate_batched
 def _broken(chunk):
     if chunk.number % 2:
-        raise AttributeError("module 'rfemb.analysis._sweep' has no attribute 'braking_sweep' (a worker with other code)")
-    return ps._unbroken(chunk)
-ps._evaluate_batched = _broken
+        raise AttributeError("module 'rfemb.analysis._sweep' has no attribute 'braking_sweep' "
+                             "(a worker with other code)")
+    return evaluate._unbroken(chunk)
+evaluate._evaluate_batched = _broken
 """
-REPAIR = "import rfemb.studies._study as ps\nps._evaluate_batched = ps._unbroken\n"
+REPAIR = "import rfemb.studies._evaluate as evaluate\nevaluate._evaluate_batched = evaluate._unbroken\n"
 
 
 def test_a_failed_task_is_no_error_row_and_resume_computes_it(client, tmp_path):
@@ -342,44 +346,44 @@ def test_a_failed_task_is_no_error_row_and_resume_computes_it(client, tmp_path):
     workers, as on a worker with other code, also after Dask's retries), writes no rows:
     the study ends the other chunks, keeps their rows and stops with StudyInterrupted;
     --resume then computes the failed chunks, and the table is an undisturbed run's."""
-    study = ps.prepare_study(spec_of("braking.time=0.4:0.6:8", chunk=2))  # 4 chunks
+    study = studies.prepare_study(spec_of("braking.time=0.4:0.6:8", chunk=2))  # 4 chunks
     out = tmp_path / "t.csv"
     client.wait_for_workers(2)  # a worker restarted by an earlier test is there too
     client.run(exec, BREAK_ODD_CHUNKS, {})
     try:
-        with pytest.raises(ps.StudyInterrupted, match=r"2 of 4 tasks failed on the Dask cluster, not in a case "
+        with pytest.raises(studies.StudyInterrupted, match=r"2 of 4 tasks failed on the Dask cluster, not in a case "
                                                       r"\(chunk 1: AttributeError: .*\); the table keeps 4 of 8 "
                                                       r"cases: rerun with --resume"):
-            ps.run_study(study, out, client)
+            studies.run_study(study, out, client)
     finally:
         client.run(exec, REPAIR, {})
-    table = ps.read_table(out)
+    table = studies.read_table(out)
     kept = {c.number for c in study.chunks() if set(c.indices) <= {study.case_ids.index(r[0]) for r in table.rows}}
     assert kept == {0, 2} and len(table.rows) == 4 and set(table.column("status")) == {"ok"}
-    summary = ps.run_study(study, out, client, resume=True)
+    summary = studies.run_study(study, out, client, resume=True)
     assert (summary.cases_reused, summary.cases_computed, summary.n_ok) == (4, 4, 8)
-    assert ps.read_table(out).rows == serial_rows(study)
+    assert studies.read_table(out).rows == serial_rows(study)
 
 
 def test_retry_errors_recomputes_the_error_rows(client, tmp_path):
     """--resume keeps error rows; with retry_errors their cases are computed again (here a
     row turned into an error, as a failure recorded by an older rfemb would be)."""
-    study = ps.prepare_study(spec_of("braking.time=0.45,0.5,0.55", chunk=2))
+    study = studies.prepare_study(spec_of("braking.time=0.45,0.5,0.55", chunk=2))
     reference, out = tmp_path / "reference.csv", tmp_path / "t.csv"
-    ps.run_study(study, reference, client)
+    studies.run_study(study, reference, client)
     lines = reference.read_text().splitlines(keepends=True)
     at = next(i for i, line in enumerate(lines) if line.startswith(study.case_ids[1]))
     cells = lines[at].rstrip("\n").split(",")
     cells[2:] = ["error", "", "", "", "", "SimulationError: a failure of another version"]
     lines[at] = ",".join(cells) + "\n"
     out.write_text("".join(lines))
-    assert ps.run_study(study, out, client, resume=True).cases_computed == 0
-    assert ps.read_table(out).column("status") == ["ok", "error", "ok"]
-    summary = ps.run_study(study, out, client, resume=True, retry_errors=True)
+    assert studies.run_study(study, out, client, resume=True).cases_computed == 0
+    assert studies.read_table(out).column("status") == ["ok", "error", "ok"]
+    summary = studies.run_study(study, out, client, resume=True, retry_errors=True)
     assert (summary.cases_reused, summary.cases_computed, summary.n_errors) == (2, 1, 0)
     assert out.read_bytes() == reference.read_bytes()
     with pytest.raises(ModelError, match="resume=True"):
-        ps.run_study(study, out, client, retry_errors=True)
+        studies.run_study(study, out, client, retry_errors=True)
 
 
 def test_table_and_summary_follow_the_umask(client, tmp_path):
@@ -387,27 +391,27 @@ def test_table_and_summary_follow_the_umask(client, tmp_path):
     out = tmp_path / "t.csv"
     old = os.umask(0o027)
     try:
-        ps.run_study(ps.prepare_study(spec_of("braking.time=0.45")), out, client)
+        studies.run_study(studies.prepare_study(spec_of("braking.time=0.45")), out, client)
     finally:
         os.umask(old)
-    assert [p.stat().st_mode & 0o777 for p in (out, ps.summary_path(out))] == [0o640, 0o640]
+    assert [p.stat().st_mode & 0o777 for p in (out, studies.summary_path(out))] == [0o640, 0o640]
     assert sorted(p.name for p in tmp_path.iterdir()) == ["t.csv", "t.summary.json"]  # no temporary file left
 
 
 def test_a_lost_cluster_stops_the_study_and_keeps_its_rows(client, tmp_path):
     """Tasks cancelled under the study (as when the cluster goes away) stop it with
     StudyInterrupted, not with error rows; the rows written stay and --resume completes them."""
-    study = ps.prepare_study(spec_of("braking.time=0.35:0.75:20", f"{DAMPING}=1,2", chunk=4))
+    study = studies.prepare_study(spec_of("braking.time=0.35:0.75:20", f"{DAMPING}=1,2", chunk=4))
 
     def cancel_everything(*progress):
         client.cancel([distributed.Future(key, client) for key in list(client.futures)])
 
     out = tmp_path / "t.csv"
-    with pytest.raises(ps.StudyInterrupted, match="rerun with --resume"):
-        ps.run_study(study, out, client, on_progress=cancel_everything)
-    table = ps.read_table(out)
+    with pytest.raises(studies.StudyInterrupted, match="rerun with --resume"):
+        studies.run_study(study, out, client, on_progress=cancel_everything)
+    table = studies.read_table(out)
     assert 0 < len(table.rows) < study.spec.n_cases and set(table.column("status")) == {"ok"}
-    summary = ps.run_study(study, out, client, resume=True)
+    summary = studies.run_study(study, out, client, resume=True)
     assert summary.cases_reused == len(table.rows) and summary.n_ok == study.spec.n_cases
 
 
@@ -420,17 +424,17 @@ def test_a_model_file_next_to_the_spec(client, tmp_path):
     model.write_text(shipped.read_text().replace("damping = { per_sde = 1.0 }", "damping = { per_sde = 2.0 }"))
     spec_file = tmp_path / "s.toml"
     spec_file.write_text('model = "models/mine.toml"\n[parameters]\n"braking.time" = [0.45, 0.5]\n')
-    spec = ps.read_spec(spec_file)
+    spec = studies.read_spec(spec_file)
     assert spec.model == str(model.resolve())
     out = tmp_path / "t.csv"
-    ps.run_study(ps.prepare_study(spec), out, client)
-    same = ps.prepare_study(ps.spec_from_mapping({"model": "planar", "parameters": {
+    studies.run_study(studies.prepare_study(spec), out, client)
+    same = studies.prepare_study(studies.spec_from_mapping({"model": "planar", "parameters": {
         "braking.time": [0.45, 0.5], DAMPING: [2.0]}}))
-    mine = ps.read_table(out)
+    mine = studies.read_table(out)
     assert mine.column("residual_tip_range_mm") == [row[4] for row in serial_rows(same)]
     model.write_text(model.read_text().replace("per_sde = 2.0", "per_sde = 3.0"))
     with pytest.raises(ModelError, match="made by another study \\(model_id differ\\)"):
-        ps.run_study(ps.prepare_study(ps.read_spec(spec_file)), out, client, resume=True)
+        studies.run_study(studies.prepare_study(studies.read_spec(spec_file)), out, client, resume=True)
 
 
 # --------------------------------------------------------------------------- resume refusals
@@ -439,7 +443,8 @@ def test_a_model_file_next_to_the_spec(client, tmp_path):
 def test_resume_refuses_a_table_of_another_study(client, tmp_path, capsys):
     out = tmp_path / "t.csv"
     address = client.scheduler.address
-    assert main(["study", "--param", "braking.time=0.45,0.5", "--out", str(out), "--scheduler", address, "--quiet"]) == 0
+    assert main(["study", "--param", "braking.time=0.45,0.5", "--out", str(out), "--scheduler", address,
+                 "--quiet"]) == 0
     capsys.readouterr()
     assert_one_line_error(["study", "--param", "braking.time=0.45,0.55", "--out", str(out), "--resume", "--scheduler",
                            address], "made by another study (parameters differ)", capsys)
@@ -473,7 +478,8 @@ def test_resume_refuses_a_table_of_another_study(client, tmp_path, capsys):
     (["--param", "braking.time=0.4:0.5", "--out", "t.csv"], "expected START:STOP:NUM"),
     (["--param", "braking.time=0.4", "--param", "braking.time=0.5", "--out", "t.csv"],
      "parameter 'braking.time' is given twice"),
-    (["--param", "braking.time=0.4", "--out", "t.parquet"], "a study table is CSV; expected a file name ending in .csv"),
+    (["--param", "braking.time=0.4", "--out", "t.parquet"],
+     "a study table is CSV; expected a file name ending in .csv"),
     (["--param", "braking.time=0.4", "--out", "t.csv", "--scheduler", "garbage"], "expected tcp://HOST:PORT"),
     (["--param", "braking.time=0.4", "--out", "t.csv", "--scheduler", "tcp://host:99999"], "expected tcp://HOST:PORT"),
     (["--param", "braking.time=0.4", "--out", "t.csv", "--scheduler", "host:8786"], "expected tcp://HOST:PORT"),
@@ -520,7 +526,7 @@ def test_progress_line_plot_and_summary(client, tmp_path, capsys):
     assert capsys.readouterr().err == ""
     for png in (lines_png, heat_png):
         assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 10_000
-    summary = json.loads(ps.summary_path(tmp_path / "b.csv").read_text())
+    summary = json.loads(studies.summary_path(tmp_path / "b.csv").read_text())
     assert summary["wall_time_s"] > summary["compute_time_s"] > 0  # the whole command, the cases
 
 
@@ -534,12 +540,12 @@ def test_text_values_are_plotted_as_categories(client, tmp_path, capsys):
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
-def synthetic_table(options: dict) -> ps.StudyTable:
+def synthetic_table(options: dict) -> studies.StudyTable:
     """A table of `options` ({key: value texts}), every case ok, its tip range 1 + its index (mm)."""
     rows = [[f"{i}-id", *values, "ok", repr(1.0 + i), "modal", "", ""]
             for i, values in enumerate(itertools.product(*options.values()))]
     columns = ["case_id", *options, "status", "residual_tip_range_mm", "method", "fallback", "error"]
-    return ps.StudyTable({"parameters": options, "model": "planar", "n_cases": len(rows)}, columns, rows)
+    return studies.StudyTable({"parameters": options, "model": "planar", "n_cases": len(rows)}, columns, rows)
 
 
 def tick_labels(axis) -> list[str]:
@@ -549,16 +555,17 @@ def tick_labels(axis) -> list[str]:
 def test_plot_axes_of_categories_and_numbers(tmp_path):
     """Text and true/false values: categories 0, 1, ... in grid order, labelled by value;
     numbers stay numbers; lines are labelled by the other parameters' values."""
-    fig = ps.plot_study(synthetic_table({"simulation.method": ["modal", "modal-radau", "Radau"]}), tmp_path / "a.png")
+    fig = studies.plot_study(synthetic_table({"simulation.method": ["modal", "modal-radau", "Radau"]}),
+                             tmp_path / "a.png")
     (line,) = fig.axes[0].get_lines()
     assert tick_labels(fig.axes[0].xaxis) == ["modal", "modal-radau", "Radau"]
     assert list(line.get_xdata()) == [0, 1, 2] and list(line.get_ydata()) == [1, 2, 3]
-    fig = ps.plot_study(synthetic_table({"simulation.method": ["modal", "Radau"], "braking.time": ["0.5", "0.4"]}),
+    fig = studies.plot_study(synthetic_table({"simulation.method": ["modal", "Radau"], "braking.time": ["0.5", "0.4"]}),
                         tmp_path / "b.svg")
     lines = fig.axes[0].get_lines()
     assert [ln.get_label() for ln in lines] == ["simulation.method = modal", "simulation.method = Radau"]
     assert [list(ln.get_xdata()) for ln in lines] == [[0.4, 0.5]] * 2 and list(lines[1].get_ydata()) == [4, 3]
-    fig = ps.plot_study(synthetic_table({"flag": ["true", "false"], DAMPING: ["1", "2.5"]}), tmp_path / "c.png")
+    fig = studies.plot_study(synthetic_table({"flag": ["true", "false"], DAMPING: ["1", "2.5"]}), tmp_path / "c.png")
     ax = fig.axes[0]
     assert tick_labels(ax.yaxis) == ["true", "false"] and ax.get_xlabel() == DAMPING
     assert np.asarray(ax.collections[0].get_array()).reshape(2, 2).tolist() == [[1, 2], [3, 4]]
@@ -589,8 +596,8 @@ def assert_cluster_error(argv, fragment: str, capsys) -> None:
 
 def test_a_refused_resume_starts_no_cluster(client, tmp_path, capsys, monkeypatch):
     out = tmp_path / "t.csv"
-    ps.run_study(ps.prepare_study(spec_of("braking.time=0.45,0.5")), out, client)
-    monkeypatch.setattr(ps, "study_client", lambda **options: pytest.fail("the cluster was started"))
+    studies.run_study(studies.prepare_study(spec_of("braking.time=0.45,0.5")), out, client)
+    monkeypatch.setattr(studies, "study_client", lambda **options: pytest.fail("the cluster was started"))
     assert_one_line_error(["study", "--param", "braking.time=0.45,0.55", "--out", str(out), "--resume", "--workers",
                            "1"], "made by another study (parameters differ)", capsys)
 
@@ -602,22 +609,22 @@ def test_a_silent_scheduler_is_a_one_line_error_in_time(tmp_path, capsys):
         address = f"tcp://127.0.0.1:{server.getsockname()[1]}"
         started = time.monotonic()
         assert_cluster_error(["study", "--param", "braking.time=0.45", "--out", str(tmp_path / "t.csv"), "--scheduler",
-                              address, "--start-timeout", "0.5"], f"no Dask scheduler answered at {address} within 0.5 s",
-                             capsys)
+                              address, "--start-timeout", "0.5"],
+                             f"no Dask scheduler answered at {address} within 0.5 s", capsys)
     assert time.monotonic() - started < 10 and not (tmp_path / "t.csv").exists()
 
 
 def test_a_local_cluster_that_does_not_start_in_time():
     """Workers that cannot start within the timeout: ClusterError, and no process stays."""
     before = set(psutil.Process().children(recursive=True))
-    with pytest.raises(ps.ClusterError, match="the local Dask cluster of 1 worker did not start"), \
-            ps.study_client(workers=1, timeout=0.01):
+    with pytest.raises(studies.ClusterError, match="the local Dask cluster of 1 worker did not start"), \
+            studies.study_client(workers=1, timeout=0.01):
         pass
     _assert_no_new_processes(before)
 
 
 def test_workers_with_another_rfemb_are_refused(client, tmp_path, capsys, monkeypatch):
-    monkeypatch.setattr(ps, "__version__", "0.0.0+other")
+    monkeypatch.setattr(_cluster, "__version__", "0.0.0+other")
     out = tmp_path / "t.csv"
     assert_cluster_error(["study", "--param", "braking.time=0.45", "--out", str(out), "--scheduler",
                           client.scheduler.address], "workers run another rfemb", capsys)
@@ -628,7 +635,8 @@ def test_workers_with_another_rfemb_are_refused(client, tmp_path, capsys, monkey
 def test_a_scheduler_without_workers_is_refused():
     with distributed.LocalCluster(n_workers=0, processes=False, protocol="tcp://", host="127.0.0.1", scheduler_port=0,
                                   dashboard_address=None) as empty, \
-            pytest.raises(ps.ClusterError, match="has no workers"), ps.study_client(scheduler=empty.scheduler_address):
+            pytest.raises(studies.ClusterError, match="has no workers"), \
+            studies.study_client(scheduler=empty.scheduler_address):
         pass
 
 

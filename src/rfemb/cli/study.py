@@ -1,6 +1,6 @@
 """`rfemb study [SPEC.toml]`: a parameter grid over any model parameters, on Dask (docs/study.md).
 
-The library (:mod:`rfemb.studies._study`) does the work; this module reads the options,
+The library (:mod:`rfemb.studies`) does the work; this module reads the options,
 starts the local cluster or connects to `--scheduler`, shows the progress line on stderr
 and prints the summary. Exit status: 0 the study is complete (a plot that could not be
 drawn is a warning), 1 the cluster failed (the table keeps the finished cases), 2 bad
@@ -15,7 +15,8 @@ import sys
 import time
 from pathlib import Path
 
-from rfemb.studies import _study as ps
+from rfemb import studies
+
 from ._common import InputError, check_output, finite, plot_formats, positive_int
 
 PROGRESS_EVERY = 0.2
@@ -40,9 +41,9 @@ def register(sub) -> None:
     where.add_argument("--workers", type=positive_int("--workers"), metavar="N",
                        help="local worker processes (default: one per CPU)")
     where.add_argument("--scheduler", metavar="tcp://HOST:PORT", help="run on this existing Dask cluster")
-    p.add_argument("--start-timeout", type=finite("--start-timeout"), default=ps.START_TIMEOUT, metavar="S",
+    p.add_argument("--start-timeout", type=finite("--start-timeout"), default=studies.START_TIMEOUT, metavar="S",
                    help=f"s each local worker may take to start, or the scheduler to answer (default "
-                        f"{ps.START_TIMEOUT:g})")
+                        f"{studies.START_TIMEOUT:g})")
     again = p.add_mutually_exclusive_group()
     again.add_argument("--resume", action="store_true", help="complete an existing table: compute only missing cases")
     again.add_argument("--overwrite", action="store_true", help="start again even if --out exists")
@@ -52,17 +53,17 @@ def register(sub) -> None:
     p.set_defaults(run=run)
 
 
-def _spec(args) -> ps.StudySpec:
-    params = [ps.parse_param_option(text) for text in args.param]
+def _spec(args) -> studies.StudySpec:
+    params = [studies.parse_param_option(text) for text in args.param]
     if args.spec is not None:
         if not args.spec.is_file():
             raise InputError(f"spec file {str(args.spec)!r} does not exist")
-        spec = ps.read_spec(args.spec)
-        model = None if args.model is None else ps.resolve_model(args.model, Path("."))
+        spec = studies.read_spec(args.spec)
+        model = None if args.model is None else studies.resolve_model(args.model, Path("."))
         return spec.with_parameters(params, model) if params or model else spec
     if not params:
         raise InputError("give a study spec (SPEC.toml) or at least one --param KEY=VALUES")
-    return ps.StudySpec(ps.resolve_model(args.model or "planar", Path(".")), ()).with_parameters(params)
+    return studies.StudySpec(studies.resolve_model(args.model or "planar", Path(".")), ()).with_parameters(params)
 
 
 def _require_distributed() -> None:
@@ -73,13 +74,13 @@ def _require_distributed() -> None:
 def _check_options(args) -> None:
     check_output("--out", args.out)
     check_output("--plot", args.plot)
-    ps.check_table_path(args.out)
+    studies.check_table_path(args.out)
     if args.retry_errors and not args.resume:
         raise InputError("--retry-errors applies to a resumed table: add --resume")
     if not args.start_timeout > 0:
         raise InputError(f"--start-timeout must be > 0 s, got {args.start_timeout:g}")
     if args.scheduler is not None:
-        ps.scheduler_address(args.scheduler)
+        studies.scheduler_address(args.scheduler)
     if args.out.exists() and not (args.resume or args.overwrite):
         raise InputError(f"--out {str(args.out)!r} exists; pass --resume to complete it or --overwrite to start again")
     if args.plot is not None and (args.plot.suffix[1:].lower() or "png") not in plot_formats():
@@ -125,43 +126,54 @@ def run(args) -> int:
     _require_distributed()
     spec = _spec(args)
     _check_options(args)
-    study = ps.prepare_study(spec)
+    study = studies.prepare_study(spec)
     if args.resume and args.out.exists():
-        ps.resumable_rows(study, args.out)  # a table of another study is refused before the cluster starts
-    progress = ProgressLine(args.quiet)
+        studies.resumable_rows(study, args.out)  # a table of another study is refused before the cluster starts
     try:
-        with ps.study_client(workers=args.workers, scheduler=args.scheduler, timeout=args.start_timeout) as client:
-            summary = ps.run_study(study, args.out, client, resume=args.resume, retry_errors=args.retry_errors,
-                                   on_progress=progress, started=started)
-    except ps.StudyInterrupted as err:
-        progress.close()
+        summary = _on_cluster(args, study, started)
+    except studies.StudyInterrupted as err:
         print(f"rfemb: study interrupted: {err}", file=sys.stderr)
         return 1
-    except ps.ClusterError as err:
-        progress.close()
+    except studies.ClusterError as err:
         print(f"rfemb: error: {err}", file=sys.stderr)
         return 1
     except KeyboardInterrupt:
-        progress.close()
         print(f"rfemb: study interrupted; rerun with --resume to complete {str(args.out)!r}", file=sys.stderr)
         return 130
-    progress.close()
     summary = dataclasses.replace(summary, wall_time_s=time.perf_counter() - started)  # with the cluster's shutdown
-    ps.write_summary(summary)
+    studies.write_summary(summary)
     _plot(args, summary)
     print(f"{summary.n_cases} cases ({summary.n_ok} ok, {summary.n_errors} errors): {summary.cases_computed} "
           f"computed ({summary.cases_reused} kept from the table) in {summary.compute_time_s:.2f} s, "
           f"{summary.cases_per_s:.1f} cases/s on {summary.workers} worker{'s' * (summary.workers != 1)}; "
           f"wall time {summary.wall_time_s:.2f} s")
-    print(f"table: {summary.table}; summary: {ps.summary_path(args.out)}")
+    print(f"table: {summary.table}; summary: {studies.summary_path(args.out)}")
     return 0
 
 
-def _plot(args, summary: ps.StudySummary) -> None:
+def _on_cluster(args, study: studies.Study, started: float) -> studies.StudySummary:
+    """The study run on the cluster of the options (started here, or reached), with its
+    progress line, ended before the caller reports how the run went.
+
+    Args:
+      args: the parsed options.
+      study: from :func:`rfemb.studies.prepare_study`.
+      started: ``time.perf_counter()`` when the command began.
+    """
+    progress = ProgressLine(args.quiet)
+    try:
+        with studies.study_client(workers=args.workers, scheduler=args.scheduler, timeout=args.start_timeout) as client:
+            return studies.run_study(study, args.out, client, resume=args.resume, retry_errors=args.retry_errors,
+                                     on_progress=progress, started=started)
+    finally:
+        progress.close()
+
+
+def _plot(args, summary: studies.StudySummary) -> None:
     """The --plot figure; a study without any ok case has nothing to plot: a warning."""
     if args.plot is None:
         return
     if summary.n_ok == 0:
         print(f"rfemb: warning: no case succeeded: {str(args.plot)!r} not written", file=sys.stderr)
         return
-    ps.plot_study(ps.read_table(args.out), args.plot)
+    studies.plot_study(studies.read_table(args.out), args.plot)
