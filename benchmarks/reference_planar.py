@@ -43,7 +43,7 @@ from rfemb.dynamics._compiled import kernel_model, mass_matrix_and_bias_into
 from rfemb.model._drives import Braking
 from rfemb.dynamics._kinematics import frame_position
 from rfemb.analysis._metrics import residual_vibration
-from rfemb.analysis._scenario import planar
+from rfemb.paper._scenarios import planar
 from rfemb.integrate._simulate import PartitionedSystem
 
 sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))

@@ -37,7 +37,7 @@ import rfemb  # noqa: E402
 from rfemb.dynamics._compiled import fast_mass_matrix_and_bias, kernel_model, make_workspace, mass_matrix_and_bias_ws  # noqa: E402
 from rfemb.io._pinocchio import to_pinocchio  # noqa: E402
 from rfemb.analysis._metrics import residual_vibration  # noqa: E402
-from rfemb.analysis._scenario import planar, spatial  # noqa: E402
+from rfemb.paper._scenarios import planar, spatial  # noqa: E402
 from rfemb.analysis._sweep import braking_sweep  # noqa: E402
 
 DATA = HERE / "data"

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 import rfemb
-from rfemb.analysis._scenario import planar, spatial
+from rfemb.paper._scenarios import planar, spatial
 
 
 def random_inertia(rng: np.random.Generator, scale: float = 0.1) -> np.ndarray:

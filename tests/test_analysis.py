@@ -25,7 +25,8 @@ from rfemb.analysis._modes import natural_modes
 from rfemb.dynamics._linearize import linearize
 from rfemb.analysis._optimize import linear_residual, optimize_braking
 from rfemb.dynamics._partitioned import PartitionedSystem
-from rfemb.analysis._scenario import SPEEDS, Scenario, planar
+from rfemb.analysis._scenario import Scenario
+from rfemb.paper._scenarios import SPEEDS, planar
 from rfemb.analysis._sweep import braking_sweep
 
 DV = SPEEDS[0]  # m/s, the speed the base loses (Scenario.with_braking drives it with SPEEDS[0])

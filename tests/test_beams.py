@@ -39,7 +39,7 @@ import scipy.optimize
 import rfemb
 from rfemb.dynamics._newton_euler import mass_matrix_and_bias
 from rfemb.dynamics._kinematics import frame_position, kinematics
-from rfemb.analysis._scenario import planar, spatial
+from rfemb.paper._scenarios import planar, spatial
 
 L = 1.0  # m
 D = 0.02  # m

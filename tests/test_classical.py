@@ -1,6 +1,6 @@
 """Classical RFE beams (six-DOF SDEs) against the modified ones (rfemb.model._beams, issue 4 item 7).
 
-Reference beam: the paper's planar one from physics (rfemb.analysis._scenario.PLANAR_BEAM):
+Reference beam: the paper's planar one from physics (rfemb.paper._scenarios.PLANAR_BEAM):
 L = 1 m, d = 0.02 m, EI = 1586.5 N·m², ρA = 3.15 kg/m, G = E/2.6 (ν = 0.3), κ = 0.886;
 slenderness L/r = 100. Beams are clamped to a locked base joint "clamp" as in
 tests/test_beams.py; the eigenproblems are those of q = 0 without gravity.
@@ -37,14 +37,18 @@ import pytest
 import scipy.linalg
 
 import rfemb
-from rfemb.model._beams import CLASSICAL_DOFS, timoshenko_shear_coefficient
-from rfemb.dynamics._newton_euler import mass_matrix_and_bias
 from rfemb.dynamics._kinematics import frame_position
-from rfemb.analysis._metrics import residual_vibration
+from rfemb.dynamics._newton_euler import mass_matrix_and_bias
+from rfemb.model._beams import CLASSICAL_DOFS, timoshenko_shear_coefficient
 from rfemb.model._tree import JointKind
-from rfemb.analysis._scenario import PLANAR_BEAM, planar
-from rfemb.paper._comparisons import classical_vs_modified, discretisation_study, euler_bernoulli_frequencies, \
-    inplane_bending_frequencies, mode_groups
+from rfemb.paper._comparisons import (
+    classical_vs_modified,
+    discretisation_study,
+    euler_bernoulli_frequencies,
+    inplane_bending_frequencies,
+    mode_groups,
+)
+from rfemb.paper._scenarios import PLANAR_BEAM, planar
 
 D = PLANAR_BEAM["diameter"]
 AREA = math.pi * D**2 / 4.0
@@ -338,7 +342,7 @@ def test_classical_planar_scenario_simulates_like_the_modified_one():
             warnings.simplefilter("error")  # a modal fallback would warn
             res = sc.simulate()
         assert res.method == "modal" and res.fallback is None
-        vib = residual_vibration(res, sc.window, frame=sc.tip_frame, vertical=sc.vertical, joints=sc.residual_joints)
+        vib = sc.residual(res)
         residuals[sc.rfe] = (vib.tip_range, vib.joint_range[sc.residual_joints[0]])
         if sc.rfe == "classical":  # the planar motion leaves the out-of-plane DOFs at rest
             out = np.concatenate([sc.beam.joints_of(d) for d in ("shear1", "torsion", "bend2")])

@@ -23,7 +23,7 @@ from rfemb.model._drives import Braking, Locked, Piecewise, Prescribed
 from rfemb._errors import ModelError
 from rfemb.analysis._metrics import residual_vibration
 from rfemb.integrate._modal import ModalUnsupported, _driven_motion, drive_table
-from rfemb.analysis._scenario import planar
+from rfemb.paper._scenarios import planar
 from rfemb.integrate._simulate import simulate
 
 

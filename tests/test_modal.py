@@ -36,7 +36,7 @@ from rfemb.analysis._metrics import residual_vibration
 from rfemb.analysis._modes import natural_modes
 from rfemb.dynamics._linearize import linearize
 from rfemb.dynamics._partitioned import PartitionedSystem, initial_equilibrium
-from rfemb.analysis._scenario import planar, spatial
+from rfemb.paper._scenarios import planar, spatial
 from rfemb.integrate._simulate import simulate
 
 REFERENCE = dict(method="Radau", rtol=1e-9, atol=1e-11)

@@ -17,7 +17,7 @@ from rfemb.io._modelfile import SHIPPED_DIR, load_scenario, shipped_models
 from rfemb.analysis._modes import natural_modes
 from rfemb.dynamics._linearize import linearize
 from rfemb.dynamics._partitioned import PartitionedSystem
-from rfemb.analysis._scenario import planar, spatial
+from rfemb.paper._scenarios import planar, spatial
 
 from conftest import assert_one_line_error
 

@@ -24,7 +24,8 @@ from rfemb._errors import ModelError
 from rfemb.model._tree import TreeBuilder
 from rfemb.io._results import load_result, save_result
 from rfemb.io._files import atomic_path
-from rfemb.analysis._scenario import Scenario, planar
+from rfemb.analysis._scenario import Scenario
+from rfemb.paper._scenarios import planar
 from rfemb.integrate._simulate import simulate
 
 SUFFIXES = (".csv", ".npz", ".h5", ".hdf5")

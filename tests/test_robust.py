@@ -1,7 +1,8 @@
-"""Robust braking over a stiffness/damping band and the stiffness study (rfemb.analysis._robust).
+"""Robust braking over a stiffness/damping band (rfemb.analysis._robust) and the stiffness study
+(rfemb.paper._stiffness_study).
 
 Independent checks rebuild every uncertain beam by hand (`Model.with_spring_dampers` on the
-SDE joints) and simulate it on its own (`Scenario.simulate` + `residual_vibration`), where
+SDE joints) and simulate it on its own (`Scenario.simulate` + `Scenario.residual`), where
 the library uses batched sweeps. Both run the same integrator and locate the window's
 extrema exactly, but the batched sweep cuts phase A at every case's braking start, so its
 steps differ: they agree to 1e-6 relative or 1 nm (a residual near its minimum, 0.25 mm,
@@ -19,14 +20,21 @@ import json
 
 import numpy as np
 import pytest
-from conftest import assert_one_line_error
 
 import rfemb
-from rfemb.analysis._metrics import residual_vibration
+from conftest import assert_one_line_error
 from rfemb.analysis._optimize import optimize_braking
-from rfemb.analysis._robust import (PHASE_STEP, finite_number, finite_values, perturbed_scenario, robust_braking,
-                          stiffness_samples, stiffness_study, two_stage_residual)
-from rfemb.analysis._scenario import planar
+from rfemb.analysis._robust import (
+    PHASE_STEP,
+    finite_number,
+    finite_values,
+    perturbed_scenario,
+    robust_braking,
+    stiffness_samples,
+    two_stage_residual,
+)
+from rfemb.paper._scenarios import planar
+from rfemb.paper._stiffness_study import stiffness_study
 
 SAME, NM = 1e-6, 1e-9
 """Batched sweep vs a single simulation of the same case: relative, and absolute (m)."""
@@ -45,7 +53,7 @@ def by_hand(scenario, scale: float, damping: float | None = None):
 def residual(scenario, braking: float) -> float:
     """Residual tip range (m) of one simulation."""
     case = scenario.with_braking(braking)
-    return residual_vibration(case.simulate(), case.window, frame=case.tip_frame, vertical=case.vertical).tip_range
+    return case.residual(case.simulate()).tip_range
 
 
 @pytest.fixture(scope="module")
@@ -248,7 +256,7 @@ def test_two_stage_residual_on_a_soft_beam():
     2e-5: the exact linear tail vs the nonlinear solution after the stop, at ~4 mm residual."""
     case = by_hand(planar(damping=1.0), 0.1).with_braking(1.0)
     full = case.simulate(method="modal-radau")
-    reference = residual_vibration(full, case.window, frame=case.tip_frame, vertical=case.vertical).tip_range
+    reference = case.residual(full).tip_range
     assert two_stage_residual(case) == pytest.approx(reference, rel=2e-5)
 
 
@@ -323,7 +331,8 @@ def test_optimize_robust_json(capsys):
         "worst_residual_tip_range_mm", "mean_residual_tip_range_mm", "worst_case", "nominal_braking_time",
         "nominal_residual_tip_range_mm", "nominal_worst_residual_tip_range_mm", "nominal_mean_residual_tip_range_mm",
         "degradation_factor", "improvement_factor", "n_simulations", "wall_time_s"}
-    assert robust["stiffness_pct"] == 2.0 and robust["damping_range"] == [1.0, 2.0] and robust["bounds_s"] == [0.47, 0.485]
+    assert robust["stiffness_pct"] == 2.0 and robust["damping_range"] == [1.0, 2.0]
+    assert robust["bounds_s"] == [0.47, 0.485]
     assert robust["nominal_braking_time"] == out["braking_time"]
     assert robust["nominal_residual_tip_range_mm"] == pytest.approx(out["residual_tip_range_mm"])
     assert robust["worst_residual_tip_range_mm"] <= robust["nominal_worst_residual_tip_range_mm"]

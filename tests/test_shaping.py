@@ -25,18 +25,14 @@ import numpy as np
 import pytest
 
 from conftest import assert_one_line_error
-from rfemb.analysis import _shaping as shaping
-from rfemb.cli import main
-from rfemb.model._drives import Locked
 from rfemb._errors import ModelError
-from rfemb.analysis._metrics import residual_vibration
-from rfemb.analysis._modes import natural_modes
-from rfemb.dynamics._linearize import linearize
-from rfemb.io._modelfile import load_scenario
-from rfemb.dynamics._partitioned import PartitionedSystem
+from rfemb.analysis import _shaping as shaping
 from rfemb.analysis._robust import perturbed_scenario
-from rfemb.analysis._scenario import planar
 from rfemb.analysis._shaping import Mode
+from rfemb.cli import main
+from rfemb.io._modelfile import load_scenario
+from rfemb.model._drives import Locked
+from rfemb.paper._scenarios import planar
 
 MODES = [Mode(2 * math.pi * 12.6, 0.0025), Mode(40.0, 0.0), Mode(300.0, 0.3)]
 SHAPED = ("zv", "zvd")
@@ -184,12 +180,12 @@ def test_constant_shape_is_the_papers_braking(scenario):
         np.testing.assert_allclose(case.drives[j].pieces[:2], braking.pieces[:2], rtol=1e-15, atol=1e-16)
     assert case.t_brake == scenario.t_brake and case.t_stop == pytest.approx(scenario.t_stop, abs=1e-15)
     # the same motion to round-off: the same residual (5.049 mm) to 1e-10
-    vib = residual_vibration(scenario.simulate(), scenario.window, frame=scenario.tip_frame, vertical=1)
+    vib = scenario.residual(scenario.simulate())
     assert shaping.residual(case) == pytest.approx(vib.tip_range, rel=1e-10)
 
 
 def test_first_mode_and_stiffness_change(scenario, mode):
-    modes = natural_modes(linearize(PartitionedSystem(scenario.model, scenario.drives), scenario.t_stop))
+    modes = scenario.modes()
     assert mode.omega == pytest.approx(2 * math.pi * modes.frequencies_hz[0], rel=1e-15)
     assert mode.omega / (2 * math.pi) == pytest.approx(12.587, abs=1e-3) and 0 < mode.zeta < 0.01
     soft = perturbed_scenario(scenario, 0.9)  # the soft beam of compare_stops

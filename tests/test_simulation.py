@@ -36,7 +36,7 @@ from rfemb._errors import ModelError, SimulationError
 from rfemb.io._pinocchio import to_pinocchio
 from rfemb.dynamics._kinematics import kinematics
 from rfemb.analysis._metrics import residual_vibration
-from rfemb.analysis._scenario import planar, spatial
+from rfemb.paper._scenarios import planar, spatial
 from rfemb.integrate._simulate import PartitionedSystem, Status, initial_equilibrium, simulate
 
 

@@ -9,7 +9,7 @@ model (:mod:`rfemb.model._tree`, :mod:`rfemb.model._beams`) -> kinematics/dynami
 :mod:`rfemb.integrate._simulate`) -> analysis (:mod:`rfemb.analysis._metrics`, :mod:`rfemb.analysis._scenario`) -> CLI.
 """
 
-from rfemb.analysis import _scenario as scenarios
+from rfemb.paper import _scenarios as scenarios
 from rfemb.model._beams import AttachedBeam as AttachedBeam
 from rfemb.model._beams import CrossSection as CrossSection
 from rfemb.model._beams import RFEBeam as RFEBeam

@@ -1,4 +1,4 @@
-"""Braking that stays good when the beam is not quite the model, and where tuning pays off.
+"""Braking that stays good when the beam is not quite the model.
 
 **Robust braking** (:func:`robust_braking`). The SDE stiffness is known only to ±p: every
 spring-damper joint (stiffness > 0) has k·s with one unknown s ∈ [1 - p, 1 + p]; with a
@@ -27,26 +27,12 @@ which copes with the kinks); the least of those and of the grid wins. The nomina
 a grid point, so the robust length's worst case never exceeds the nominal one's. The mean is the
 mean over the band for uniformly distributed s (and c), by the trapezoidal rule on the samples.
 
-**Stiffness study** (:func:`stiffness_study`): the paper concludes that braking-time tuning
-works for the middle range of beam elasticity only. The planar beam's SDE stiffness is
-scaled by s (0.1 to 10) and its damping by √s, which keeps every mode's damping ratio that of
-the paper's c (the SDE damping is stiffness-proportional, C = (c/k) K, so ζ_i = (c/k) ω_i / 2
-and ω_i ∝ √s): what changes is only the beam's elasticity. Per beam: T₁ and two braking
-lengths, the lowest-residual one in [T₁/2, 2 s] and the tuned one (the local minimum with the
-largest reduction factor), every local minimum of the sampled curve refined. The reduction
-factor of a length b is the worst residual of the brakings up to half a period longer,
-[b, b + T₁/2] (the next maximum, near (n + ½)·T₁), over b's own: like the paper's 0.509 s
-against 0.469 s, a tuned length against a slightly longer untuned one. The comparison is with
-equal or gentler decelerations, so tuning is not credited with what braking more gently gives
-anyway, nor with the larger residual of a shorter, harsher stop (a window reaching back to
-(n - ½)·T₁ would be, most at n = 1, where it reaches T₁/2). A length within T₁/2 of the
-longest allowed is compared with the half period before it instead. For both lengths: the
-residual there when the true stiffness is ±e off.
-
-Soft beams deflect more than the default modal integrator accepts (0.01 rad; the 0.1×
-beam's static deflection alone is 0.009 rad). Where it refuses, the residual is computed by
-:func:`two_stage_residual`: Radau IIA-5 in modal coordinates ("modal-radau", no deflection
-limit) up to the stop, then the exact linear solution about the final equilibrium.
+**Residual curves** (:class:`ResidualCurve`, also used by the paper's stiffness study,
+:mod:`rfemb.paper._stiffness_study`). Soft beams deflect more than the default modal
+integrator accepts (0.01 rad; a 0.1× planar beam's static deflection alone is 0.009 rad).
+Where it refuses, the residual is computed by :func:`two_stage_residual`: Radau IIA-5 in modal
+coordinates ("modal-radau", no deflection limit) up to the stop, then the exact linear
+solution about the final equilibrium.
 """
 
 from __future__ import annotations
@@ -59,19 +45,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from rfemb.analysis._minima import refined_minima
 from rfemb._errors import FallbackWarning, ModelError
-from rfemb.analysis._metrics import residual_vibration
-from rfemb.analysis._modes import natural_modes
-from rfemb.dynamics._linearize import linearize
+from rfemb.analysis._minima import refined_minima
 from rfemb.analysis._optimize import BrakingOptimum, optimize_braking
-from rfemb.dynamics._partitioned import PartitionedSystem
-from rfemb.analysis._scenario import Scenario, planar
-from rfemb.integrate._simulate import simulate
+from rfemb.analysis._scenario import Scenario
 from rfemb.analysis._sweep import braking_sweep
+from rfemb.integrate._simulate import simulate
 
-__all__ = ["RobustResult", "robust_braking", "perturbed_scenario", "stiffness_samples", "two_stage_residual",
-           "BrakingPick", "StiffnessCase", "StiffnessStudy", "stiffness_study", "STUDY_SCALES", "STUDY_DAMPINGS"]
+__all__ = ["RobustResult", "ResidualCurve", "robust_braking", "perturbed_scenario", "stiffness_samples",
+           "two_stage_residual", "braking_grid", "check_percent", "finite_number", "finite_values"]
 
 PER_PERIOD = 16
 """Grid points per first-mode period (of the stiffest model) in every sweep of this module."""
@@ -90,13 +72,6 @@ and still hold the least worst case)."""
 RADAU_STEP = 5e-3
 """s, step of "modal-radau" in :func:`two_stage_residual`: residuals within 4e-7 (relative)
 of those with 1 ms steps on the 0.1x and 0.2x beams at Δt_b = 0.3, 0.77, 1, 2 s (measured)."""
-
-STUDY_SCALES = (0.1, 0.2, 0.5, 1.0, 2.0, 5.0, 10.0)
-"""Stiffness scales of :func:`stiffness_study` (× the planar beam's k = 1.5865e4 N·m/rad)."""
-
-STUDY_DAMPINGS = (0.5, 1.0, 5.0)
-"""The paper's c (N·m·s/rad; it uses 1 and 5) of the study's damping lines, scaled by √s."""
-
 
 def finite_number(name: str, value, expected: str = "a finite number", valid=lambda v: True) -> float:
     """`value` as a float if it is a finite real number (not a bool) for which `valid` holds,
@@ -120,7 +95,8 @@ def finite_values(name: str, values, expected: str, valid) -> np.ndarray:
     return v
 
 
-def _check_percent(name: str, value) -> float:
+def check_percent(name: str, value) -> float:
+    """`value` (a percentage) as a float if it lies in (0, 50), else ModelError."""
     return finite_number(name, value, "a percentage in (0, 50)", lambda v: 0.0 < v < 50.0)
 
 
@@ -167,7 +143,7 @@ def two_stage_residual(case: Scenario) -> float:
 
     "modal-radau" (:data:`RADAU_STEP`) from t = 0 to the stop; from the stopped state the
     default integrator, whose exact linear solution about the final equilibrium gives the
-    window's extrema exactly (:func:`rfemb.analysis._metrics.residual_vibration`), or, if the
+    window's extrema exactly (:meth:`rfemb.analysis._scenario.Scenario.residual`), or, if the
     vibration left is too large for that, "modal-radau" again (extrema from samples).
     """
     motion = simulate(case.model, case.drives, case.t_stop, method="modal-radau", max_step=RADAU_STEP)
@@ -180,7 +156,7 @@ def two_stage_residual(case: Scenario) -> float:
             rest = simulate(case.model, case.drives, case.t_end, **after)
         except FallbackWarning:
             rest = simulate(case.model, case.drives, case.t_end, method="modal-radau", max_step=RADAU_STEP, **after)
-    return residual_vibration(rest, case.window, frame=case.tip_frame, vertical=case.vertical).tip_range
+    return case.residual(rest).tip_range
 
 
 def _modal_applies(case: Scenario) -> bool:
@@ -194,7 +170,7 @@ def _modal_applies(case: Scenario) -> bool:
     return True
 
 
-class _Curve:
+class ResidualCurve:
     """Residual tip range (m) of one scenario per braking length in [lo, hi]: memoised, counted.
 
     The modal integrator accepts long brakings before short ones (the deceleration's load falls
@@ -242,7 +218,7 @@ class _Curve:
         return np.array([self.cache[b] for b in flat]).reshape(t.shape)
 
 
-def _grid(lo: float, hi: float, step: float, *extra: float) -> np.ndarray:
+def braking_grid(lo: float, hi: float, step: float, *extra: float) -> np.ndarray:
     """Sorted braking lengths lo, lo + step, ... < hi, hi itself and `extra`."""
     return np.union1d(np.append(np.arange(lo, hi, step), hi), extra)
 
@@ -263,8 +239,9 @@ class RobustResult:
         scenario's c, without a range).
       residuals: (S, D) the band's residuals at braking_time; nominal_residuals: (S, D) at
         nominal_braking_time.
-      bounds: (lo, hi) searched.  xtol: s, the search's tolerance.  n_simulations: simulated cases (probes, sweeps, refinement,
-        and the nominal optimisation unless it was given).  wall_time_s: all of it.
+      bounds: (lo, hi) searched.  xtol: s, the search's tolerance.
+      n_simulations: simulated cases (probes, sweeps, refinement, and the nominal
+        optimisation unless it was given).  wall_time_s: all of it.
     """
 
     braking_time: float
@@ -329,6 +306,14 @@ def _search_interval(nominal: BrakingOptimum, bounds) -> tuple[float, float]:
     return max(lo_limit, b - period, 0.5 * period), min(hi_limit, b + period)
 
 
+def _least_worst(worst, grid: np.ndarray, xtol: float) -> float:
+    """The length (s) of the least worst case: the grid's, or one of its :data:`REFINED_MINIMA`
+    lowest local minima refined to `xtol`."""
+    values = worst(grid)
+    x, f = refined_minima(worst, grid, values, 0.5 * xtol, lowest=REFINED_MINIMA)  # minimiser within xtol
+    return float(np.append(grid, x)[np.append(values, f).argmin()])
+
+
 def robust_braking(scenario: Scenario, stiffness_pct: float, *, damping_range=None, near: float | None = None,
                    bounds: tuple[float, float] | None = None, nominal: BrakingOptimum | None = None,
                    damping_samples: int = DAMPING_SAMPLES, xtol: float = 1e-4) -> RobustResult:
@@ -349,7 +334,7 @@ def robust_braking(scenario: Scenario, stiffness_pct: float, *, damping_range=No
       ModelError: bad input (what is wrong and what was expected).
     """
     start = time.perf_counter()
-    fraction = _check_percent("stiffness_pct", stiffness_pct) / 100.0
+    fraction = check_percent("stiffness_pct", stiffness_pct) / 100.0
     if not isinstance(damping_samples, (int, np.integer)) or damping_samples < 2:
         raise ModelError(f"`damping_samples` must be an integer ≥ 2, got {damping_samples!r}")
     finite_number("xtol", xtol, "a finite number > 0", lambda v: v > 0.0)
@@ -361,15 +346,13 @@ def robust_braking(scenario: Scenario, stiffness_pct: float, *, damping_range=No
         raise ModelError(f"`nominal` must minimise the tip range, got objective {nominal.objective!r}")
     lo, hi = _search_interval(nominal, bounds)
     scales = stiffness_samples(fraction, hi / nominal.period)
-    curves = [_Curve(perturbed_scenario(scenario, s, c), lo, hi) for s in scales for c in band]
+    curves = [ResidualCurve(perturbed_scenario(scenario, s, c), lo, hi) for s in scales for c in band]
 
     def worst(times) -> np.ndarray:
         return np.max([curve(times) for curve in curves], axis=0)
 
-    grid = _grid(lo, hi, nominal.period / (PER_PERIOD * math.sqrt(1.0 + fraction)), nominal.braking_time)
-    values = worst(grid)
-    x, f = refined_minima(worst, grid, values, 0.5 * xtol, lowest=REFINED_MINIMA)  # minimiser within xtol
-    best = float(np.append(grid, x)[np.append(values, f).argmin()])
+    grid = braking_grid(lo, hi, nominal.period / (PER_PERIOD * math.sqrt(1.0 + fraction)), nominal.braking_time)
+    best = _least_worst(worst, grid, xtol)
     shape = (scales.size, len(band))
     at_best = np.array([curve([best])[0] for curve in curves]).reshape(shape)
     at_nominal = np.array([curve([nominal.braking_time])[0] for curve in curves]).reshape(shape)
@@ -385,198 +368,3 @@ def robust_braking(scenario: Scenario, stiffness_pct: float, *, damping_range=No
         dampings=dampings, residuals=at_best, nominal_residuals=at_nominal, bounds=(lo, hi), xtol=float(xtol),
         n_simulations=own_nominal * nominal.n_simulations + sum(curve.count for curve in curves),
         wall_time_s=time.perf_counter() - start)
-
-
-STUDY_PER_PERIOD = 8
-"""Grid points per period T₁ in :func:`stiffness_study`: every local minimum of the sampled
-curve is refined, so the grid only has to bracket them (one per period)."""
-
-
-@dataclass(frozen=True)
-class BrakingPick:
-    """One braking length of a :class:`StiffnessCase`; lengths in s, residual tip ranges in m.
-
-    Attributes:
-      braking_time: a refined local minimum (or an end) of the residual.  mode_multiple:
-        braking_time / T₁.  residual: the tip range there.
-      baseline_braking_time, baseline_residual: the worst residual over [b, b + T₁/2] (over
-        [b - T₁/2, b] when b + T₁/2 exceeds the longest allowed length).
-      softer_residual, stiffer_residual: the tip range at braking_time of the beam whose true
-        stiffness is (1 - e)·s, (1 + e)·s.
-    """
-
-    braking_time: float
-    mode_multiple: float
-    residual: float
-    baseline_braking_time: float
-    baseline_residual: float
-    softer_residual: float
-    stiffer_residual: float
-
-    @property
-    def reduction_factor(self) -> float:
-        """Baseline residual / this one's: the gain of tuning the length."""
-        return self.baseline_residual / self.residual
-
-    @property
-    def sensitivity(self) -> float:
-        """Factor lost to the stiffness error: max(softer, stiffer residual) / residual."""
-        return max(self.softer_residual, self.stiffer_residual) / self.residual
-
-    @property
-    def kept_reduction_factor(self) -> float:
-        """The reduction factor left with the stiffness error: baseline / max(softer, stiffer)."""
-        return self.baseline_residual / max(self.softer_residual, self.stiffer_residual)
-
-
-@dataclass(frozen=True)
-class StiffnessCase:
-    """One beam of :func:`stiffness_study`.
-
-    Attributes:
-      stiffness_scale: s, SDE stiffness / the planar beam's 1.5865e4 N·m/rad.
-      damping: the paper's c (N·m·s/rad) this beam's line stands for.  sde_damping: c·√s, the
-        SDE damping used (every mode's damping ratio stays that of c on the paper's beam).
-      period: s, T₁ at the final pose.  damping_ratio: ζ₁.
-      lowest: :class:`BrakingPick`, the lowest-residual length in [T₁/2, longest].
-        at_bound: it is `longest` itself.
-      tuned: :class:`BrakingPick`, the local minimum with the largest reduction factor (the
-        best that tuning achieves; selected with the grid's maxima as baselines, which
-        sample the broad maxima to within 1 - cos(π/8) ≈ 8 %, then its own baseline refined).
-      two_stage_cases: lengths (of this beam and the two perturbed ones) the modal integrator
-        refused, computed by :func:`two_stage_residual`.  n_simulations: simulated cases and probes.
-    """
-
-    stiffness_scale: float
-    damping: float
-    sde_damping: float
-    period: float
-    damping_ratio: float
-    lowest: BrakingPick
-    at_bound: bool
-    tuned: BrakingPick
-    two_stage_cases: int
-    n_simulations: int
-
-
-@dataclass(frozen=True)
-class StiffnessStudy:
-    """Result of :func:`stiffness_study`: cases ordered by damping, then stiffness scale.
-
-    Attributes:
-      cases: tuple of :class:`StiffnessCase`.  error_pct: e·100.  longest: s, longest braking.
-      n_simulations: all cases'.  wall_time_s: the whole study.
-    """
-
-    cases: tuple
-    error_pct: float
-    longest: float
-    n_simulations: int
-    wall_time_s: float
-
-
-def _baseline_window(b: float, half: float, lo: float, hi: float) -> tuple[float, float]:
-    """[b, b + half], or [b - half, b] when that leaves [lo, hi] (see :class:`BrakingPick`)."""
-    return (b, b + half) if b + half <= hi else (max(lo, b - half), b)
-
-
-def _worst_in(curve: _Curve, grid: np.ndarray, values: np.ndarray, window: tuple[float, float], xtol: float):
-    """(length, residual) of the largest residual in `window`: the grid's maxima there
-    refined, the window's ends and the samples in it as candidates."""
-    near = (grid >= window[0]) & (grid <= window[1])
-    ends = np.array(window)
-    peaks, tops = refined_minima(lambda x: -curve(x), grid[near], -values[near], xtol)
-    x = np.concatenate([peaks, grid[near], ends])
-    f = np.concatenate([-tops, values[near], curve(ends)])
-    k = int(f.argmax())
-    return float(x[k]), float(f[k])
-
-
-def _pick(curve, perturbed, grid, values, b: float, residual: float, period: float, xtol: float) -> BrakingPick:
-    """A :class:`BrakingPick` at the refined minimum (b, residual)."""
-    window = _baseline_window(b, 0.5 * period, grid[0], grid[-1])
-    baseline_b, baseline = _worst_in(curve, grid, values, window, xtol)
-    softer, stiffer = (float(c([b])[0]) for c in perturbed)
-    return BrakingPick(braking_time=b, mode_multiple=b / period, residual=residual, baseline_braking_time=baseline_b,
-                       baseline_residual=baseline, softer_residual=softer, stiffer_residual=stiffer)
-
-
-def _study_beam(stiffness_scale: float, damping: float) -> tuple[Scenario, float, float]:
-    """(scenario, T₁ s, ζ₁ at the final pose) of the study's beam with every SDE stiffness × s
-    and damping c·√s."""
-    beam = perturbed_scenario(planar(damping=damping * math.sqrt(stiffness_scale)), stiffness_scale)
-    modes = natural_modes(linearize(PartitionedSystem(beam.model, beam.drives), beam.t_stop))
-    return beam, float(modes.periods_s[0]), float(modes.damping_ratios[0])
-
-
-def _check_longest(longest: float, beams: list) -> None:
-    """ModelError unless `longest` exceeds T₁/2, the shortest braking searched, of every beam
-    ([((s, c), (scenario, T₁, ζ₁))]); the message names T₁/2 per scale where it does not."""
-    short: dict[float, float] = {}
-    for (s, _), (_, period, _) in beams:
-        if not longest > 0.5 * period:
-            short[s] = max(short.get(s, 0.0), 0.5 * period)
-    if short:
-        listing = ", ".join(f"T₁/2 = {half:.4g} s at s = {s:g}" for s, half in short.items())
-        raise ModelError(f"`longest` ({longest:g} s) must exceed T₁/2, the shortest braking searched, of every beam; "
-                         f"it does not: {listing}")
-
-
-def _study_case(stiffness_scale: float, damping: float, study_beam: tuple[Scenario, float, float], error: float,
-                longest: float, xtol: float) -> StiffnessCase:
-    """One beam of the study (see :func:`stiffness_study`); `study_beam` from :func:`_study_beam`."""
-    beam, period, zeta = study_beam
-    lo = 0.5 * period
-    curve = _Curve(beam, lo, longest)
-    perturbed = [_Curve(perturbed_scenario(beam, 1.0 + sign * error), lo, longest) for sign in (-1.0, 1.0)]
-    grid = _grid(lo, longest, period / STUDY_PER_PERIOD)
-    values = curve(grid)
-    x, f = refined_minima(curve, grid, values, xtol)
-    ends_x, ends_f = grid[[0, -1]], values[[0, -1]]
-    lowest = int(np.append(f, ends_f).argmin())
-    b, r = float(np.append(x, ends_x)[lowest]), float(np.append(f, ends_f)[lowest])
-    best = _pick(curve, perturbed, grid, values, b, r, period, xtol)
-    tuned = best
-    if x.size:
-        windows = [_baseline_window(xj, 0.5 * period, grid[0], grid[-1]) for xj in x]
-        rough = np.array([values[(grid >= a) & (grid <= z)].max(initial=0.0) for a, z in windows]) / f
-        j = int(rough.argmax())
-        tuned = _pick(curve, perturbed, grid, values, float(x[j]), float(f[j]), period, xtol)
-    every = [curve, *perturbed]
-    return StiffnessCase(
-        stiffness_scale=float(stiffness_scale), damping=float(damping), sde_damping=beam.damping, period=period,
-        damping_ratio=zeta, lowest=best, at_bound=b >= longest, tuned=tuned,
-        two_stage_cases=sum(c.two_stage_cases for c in every), n_simulations=sum(c.count for c in every))
-
-
-def stiffness_study(scales=STUDY_SCALES, dampings=STUDY_DAMPINGS, *, error_pct: float = 5.0, longest: float = 2.0,
-                    xtol: float = 1e-5) -> StiffnessStudy:
-    """Best braking per beam stiffness: how much tuning gains and how much a stiffness error costs.
-
-    Over the planar scenario (DESIGN §3) with every SDE stiffness × s and damping c·√s (the
-    same damping ratios as the paper's beam with c; see the module notes), per (s, c): T₁,
-    the lowest-residual braking length in [T₁/2, `longest`] and the local minimum with the
-    largest reduction factor (a grid of :data:`STUDY_PER_PERIOD` points per period, every
-    local minimum refined); for each the worst residual of the brakings up to T₁/2 longer (the
-    reduction factor's baseline) and the residual there of the beams with stiffness (1 ± e)·s
-    (:class:`StiffnessCase`).
-
-    Args:
-      scales: (S,) stiffness scales > 0.  dampings: (D,) the paper's c, N·m·s/rad, ≥ 0.
-      error_pct: e·100 in (0, 50).  longest: s, longest braking, in (0, 2] (2·T_eq) and
-        above every beam's T₁/2 (checked before any simulation).
-      xtol: s, tolerance of the refined lengths.
-    Raises:
-      ModelError: bad input (a `longest` too short names T₁/2 of each scale it misses).
-    """
-    start = time.perf_counter()
-    error = _check_percent("error_pct", error_pct) / 100.0
-    scales = finite_values("scales", scales, "> 0", lambda v: (v > 0).all())
-    dampings = finite_values("dampings", dampings, "≥ 0", lambda v: (v >= 0).all())
-    longest = finite_number("longest", longest, "in (0, 2] s (0 < Δt_b ≤ 2·T_eq)", lambda v: 0.0 < v <= 2.0)
-    finite_number("xtol", xtol, "a finite number > 0", lambda v: v > 0.0)
-    beams = [((float(s), float(c)), _study_beam(float(s), float(c))) for c in dampings for s in scales]
-    _check_longest(longest, beams)
-    cases = tuple(_study_case(s, c, beam, error, longest, xtol) for (s, c), beam in beams)
-    return StiffnessStudy(cases=cases, error_pct=error * 100.0, longest=float(longest),
-                          n_simulations=sum(case.n_simulations for case in cases), wall_time_s=time.perf_counter() - start)

@@ -1,11 +1,12 @@
 """`rfemb stiffness-study`: where braking-time tuning works, over the planar beam's stiffness.
 
 Planar-only by design: the study scales the paper's planar beam (DESIGN §3) and its damping
-together, so it takes no MODEL and no `--set`. Runs :func:`rfemb.analysis._robust.stiffness_study` and
-prints one row per beam (stiffness scale s, damping line c): T₁ and, for the lowest-residual braking length and for the tuned one (the
-local minimum with the largest reduction factor), the length and its multiple of T₁, the
-residual, the reduction factor against the worst residual up to T₁/2 longer and the factor a ±e
-stiffness error loses. `--out DIR` writes `stiffness_study.csv` (every column of
+together, so it takes no MODEL and no `--set`. Runs
+:func:`rfemb.paper._stiffness_study.stiffness_study` and prints one row per beam (stiffness
+scale s, damping line c): T₁ and, for the lowest-residual braking length and for the tuned
+one (the local minimum with the largest reduction factor), the length and its multiple of
+T₁, the residual, the reduction factor against the worst residual up to T₁/2 longer and the
+factor a ±e stiffness error loses. `--out DIR` writes `stiffness_study.csv` (every column of
 :func:`row`, `#` metadata lines first) and `stiffness_study.png` (needs matplotlib).
 """
 
@@ -16,7 +17,8 @@ import json
 from pathlib import Path
 
 from rfemb._version import __version__
-from rfemb.analysis._robust import STUDY_DAMPINGS, STUDY_SCALES, BrakingPick, StiffnessCase, StiffnessStudy, stiffness_study
+from rfemb.paper._stiffness_study import (STUDY_DAMPINGS, STUDY_SCALES, BrakingPick, StiffnessCase, StiffnessStudy,
+                                         stiffness_study)
 from rfemb.io._files import atomic_write
 from ._common import InputError, finite, output_directory
 

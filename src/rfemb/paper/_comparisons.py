@@ -41,7 +41,8 @@ from rfemb._errors import ModelError
 from rfemb.analysis._metrics import residual_vibration
 from rfemb.dynamics._linearize import linearize
 from rfemb.dynamics._partitioned import PartitionedSystem
-from rfemb.analysis._scenario import PLANAR_BEAM, Scenario, planar
+from rfemb.analysis._scenario import Scenario
+from rfemb.paper._scenarios import PLANAR_BEAM, planar
 
 __all__ = ["VariantResult", "ComparisonResult", "DiscretisationCase", "classical_vs_modified",
            "discretisation_study", "euler_bernoulli_frequencies", "inplane_bending_frequencies",

@@ -40,7 +40,8 @@ from rfemb.analysis._modes import natural_modes
 from rfemb.dynamics._linearize import linearize
 from rfemb.analysis._optimize import BrakingOptimum, optimize_braking
 from rfemb.dynamics._partitioned import PartitionedSystem, initial_equilibrium
-from rfemb.analysis._scenario import PLANAR_BEAM, Scenario, planar, spatial
+from rfemb.analysis._scenario import Scenario
+from rfemb.paper._scenarios import PLANAR_BEAM, planar, spatial
 from rfemb.integrate._simulate import SimulationResult
 from rfemb.analysis._sweep import braking_sweep
 
