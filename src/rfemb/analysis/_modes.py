@@ -195,7 +195,7 @@ def uniform_cantilever(model: Model, free, frame: str, *, rtol: float = 1e-6) ->
     return Cantilever(m * spacing, m, spacing, float(k[0] * spacing), float(rho_a), planes)
 
 
-def _cantilever_roots(count: int) -> np.ndarray:
+def cantilever_roots(count: int) -> np.ndarray:
     """The first `count` roots βL of cos(βL)·cosh(βL) = -1 (clamped-free beam)."""
     f = lambda x: math.cos(x) + 1.0 / math.cosh(x)  # same roots, no overflow
     return np.array([brentq(f, (n - 0.5) * math.pi - 1.0, (n - 0.5) * math.pi + 1.0, xtol=1e-14)
@@ -208,6 +208,6 @@ def euler_bernoulli_hz(beam: Cantilever, count: int) -> np.ndarray:
     f_n = (β_n L)² / (2π L²) · √(EI/ρA); with two bending planes every value appears twice
     (one per plane), so the list lines up with the model's ascending frequencies.
     """
-    roots = _cantilever_roots(math.ceil(count / beam.planes))
+    roots = cantilever_roots(math.ceil(count / beam.planes))
     f = roots**2 / (2.0 * math.pi * beam.length**2) * math.sqrt(beam.EI / beam.mass_per_length)
     return np.repeat(f, beam.planes)[:count]

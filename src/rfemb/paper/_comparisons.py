@@ -14,7 +14,8 @@ Definitions used by both:
 * Frequencies are those of ``rfemb modes`` (DESIGN §4): undamped natural frequencies of
   the free subsystem linearised about its static equilibrium at the final pose (robot
   stopped, gravity included). Euler-Bernoulli: clamped-free cantilever,
-  f_n = (β_n L)²/(2π L²)·√(EI/ρA), with the beam of :data:`rfemb.analysis._scenario.PLANAR_BEAM`.
+  f_n = (β_n L)²/(2π L²)·√(EI/ρA) (roots β_n L from :func:`rfemb.analysis._modes.cantilever_roots`),
+  with the beam of :data:`rfemb.paper._scenarios.PLANAR_BEAM`.
 * In-plane bending modes of a classical beam: the linearised problem splits exactly (by
   the mirror symmetry about the plane of motion) into in-plane coordinates (axial,
   in-plane shear, in-plane bending) and out-of-plane ones (shear across the plane, torsion,
@@ -23,8 +24,8 @@ Definitions used by both:
   energy sits mostly (> 50 %) in the in-plane bending springs, the others being axial and
   shear modes. Every mode of the full problem is also labelled by the SDE group holding
   most of its strain energy (bending, torsion, axial, shear).
-* Residual tip range: :func:`rfemb.analysis._metrics.residual_vibration` over ``Scenario.window``
-  (DESIGN §3), in mm here.
+* Residual tip range: ``Scenario.residual`` (:func:`rfemb.analysis._metrics.residual_vibration`
+  over ``Scenario.window``, DESIGN §3), in mm here.
 """
 
 from __future__ import annotations
@@ -38,18 +39,16 @@ import numpy as np
 from scipy.linalg import eigh
 
 from rfemb._errors import ModelError
-from rfemb.analysis._metrics import residual_vibration
-from rfemb.dynamics._linearize import linearize
-from rfemb.dynamics._partitioned import PartitionedSystem
+from rfemb.analysis._modes import cantilever_roots
+from rfemb.analysis._optimize import optimize_braking
 from rfemb.analysis._scenario import Scenario
+from rfemb.analysis._sweep import braking_sweep
+from rfemb.dynamics._linearize import linearize
 from rfemb.paper._scenarios import PLANAR_BEAM, planar
 
 __all__ = ["VariantResult", "ComparisonResult", "DiscretisationCase", "classical_vs_modified",
            "discretisation_study", "euler_bernoulli_frequencies", "inplane_bending_frequencies",
            "mode_groups", "discretisation_table"]
-
-BETA_L = np.array([1.8751040687, 4.6940911330, 7.8547574382, 10.9955407349])
-"""Roots β_n L of cos·cosh = -1 (clamped-free cantilever)."""
 
 _GROUPS = {"axial": "axial", "shear1": "shear", "shear2": "shear", "torsion": "torsion",
            "bend1": "bending", "bend2": "bending"}
@@ -58,17 +57,16 @@ _GROUPS = {"axial": "axial", "shear1": "shear", "shear2": "shear", "torsion": "t
 def euler_bernoulli_frequencies(count: int = 3, *, EI: float = PLANAR_BEAM["EI"],
                                 mass_per_length: float = PLANAR_BEAM["mass_per_length"],
                                 length: float = PLANAR_BEAM["length"]) -> np.ndarray:
-    """(count,) Hz, the first cantilever bending frequencies (count ≤ 4)."""
-    if not 1 <= count <= BETA_L.size:
-        raise ModelError(f"`count` must lie in 1..{BETA_L.size}, got {count!r}")
-    return BETA_L[:count] ** 2 / (2.0 * math.pi * length**2) * math.sqrt(EI / mass_per_length)
+    """(count,) Hz, the first cantilever bending frequencies (EI N·m², ρA kg/m, L m)."""
+    if not isinstance(count, (int, np.integer)) or isinstance(count, bool) or count < 1:
+        raise ModelError(f"`count` must be an integer ≥ 1, got {count!r}")
+    return cantilever_roots(count) ** 2 / (2.0 * math.pi * length**2) * math.sqrt(EI / mass_per_length)
 
 
 def _linear_problem(scenario: Scenario):
     """(K, M, free) of the free subsystem linearised at the final pose (t_end, robot stopped)."""
-    system = PartitionedSystem(scenario.model, scenario.drives)
-    linear = linearize(system, scenario.t_end)
-    return 0.5 * (linear.K + linear.K.T), 0.5 * (linear.M + linear.M.T), system.free, linear
+    linear = linearize(scenario.system, scenario.t_end)
+    return 0.5 * (linear.K + linear.K.T), 0.5 * (linear.M + linear.M.T), scenario.system.free, linear
 
 
 def _strain_shares(model, free, shapes, groups):
@@ -231,8 +229,7 @@ def _variant(braking_time, damping, repeat, **kw) -> tuple[VariantResult, Scenar
             warnings.simplefilter("ignore")
             result = sc.simulate()
         t2 = time.perf_counter()
-        vib = residual_vibration(result, sc.window, frame=sc.tip_frame, vertical=sc.vertical,
-                                 joints=sc.residual_joints)
+        vib = sc.residual(result)
         t3 = time.perf_counter()
         builds.append(t1 - t0)
         sims.append(t2 - t1)
@@ -318,7 +315,7 @@ def discretisation_study(sections=(10, 20, 40), braking_time: float = 0.509, dam
     physics (EI = 1586.5 N·m², ρA = 3.15 kg/m) cut into each number of `sections`.
 
     The SDE damping keeps the paper's loss time c/k: c_SDE = damping·sections/10 (see
-    :func:`rfemb.analysis._scenario.planar`). The best braking length is the local minimum of the
+    :func:`rfemb.paper._scenarios.planar`). The best braking length is the local minimum of the
     residual tip range nearest the first-mode multiple n·T₁ closest to `braking_time`:
 
     * ``optimizer="optimize"``: :func:`rfemb.analysis._optimize.optimize_braking` (near =
@@ -326,55 +323,63 @@ def discretisation_study(sections=(10, 20, 40), braking_time: float = 0.509, dam
     * ``optimizer="sweep"``: two batched sweeps (:func:`rfemb.analysis._sweep.braking_sweep`),
       `coarse` points over n·T₁ ± T₁/4, then `fine` points over ±1 coarse step around its
       argmin (resolution ~0.03 ms with the defaults);
-    * ``"auto"`` (default): "optimize" when :mod:`rfemb.analysis._optimize` is importable, else "sweep".
+    * ``"auto"`` (default): "optimize".
 
     (Measured at 10, 20, 40 sections: both agree to 0.02 ms in Δt_b and 0.05 % in the
     residual there.)
     """
     if optimizer not in ("auto", "optimize", "sweep"):
         raise ModelError(f"`optimizer` must be 'auto', 'optimize' or 'sweep', got {optimizer!r}")
-    optimize_braking = None
-    if optimizer != "sweep":
-        try:
-            from rfemb.analysis._optimize import optimize_braking
-        except ImportError:
-            if optimizer == "optimize":
-                raise
-    from rfemb.analysis._sweep import braking_sweep
-
     out = []
     for m in sections:
         scenario = planar(braking_time, damping, sections=int(m))
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            result = scenario.simulate()
-        vib = residual_vibration(result, scenario.window, frame=scenario.tip_frame, vertical=scenario.vertical)
-        K, M, _, _ = _linear_problem(scenario)
-        freqs = np.sqrt(np.clip(eigh(K, M, eigvals_only=True)[:3], 0.0, None)) / (2.0 * math.pi)
-        period = 1.0 / freqs[0]
-        estimate = max(1, round(braking_time / period)) * period
-        common = dict(sections=int(m), sde_damping=float(scenario.model.damping[scenario.residual_joints[0]]),
-                      frequencies_hz=freqs, period_s=float(period), residual_tip_range_mm=1e3 * vib.tip_range,
-                      estimate_s=float(estimate))
-        if optimize_braking is not None:
-            opt = optimize_braking(scenario, near=float(braking_time))
-            out.append(DiscretisationCase(**common, optimal_braking_s=float(opt.braking_time),
-                                          optimal_residual_mm=1e3 * float(opt.tip_range), method="optimize",
-                                          resolution_s=1e-5, n_simulations=int(opt.n_simulations) + 1))
-            continue
-        half = 0.25 * period
-        grid = np.linspace(estimate - half, estimate + half, coarse)
-        first = braking_sweep(scenario, grid)
-        best = grid[np.nanargmin(first.tip_range)]
-        step = grid[1] - grid[0]
-        fine_grid = np.linspace(best - step, best + step, fine)
-        second = braking_sweep(scenario, fine_grid)
-        i = int(np.nanargmin(second.tip_range))
-        out.append(DiscretisationCase(
-            **common, optimal_braking_s=float(fine_grid[i]), optimal_residual_mm=1e3 * float(second.tip_range[i]),
-            method="sweep", resolution_s=float(fine_grid[1] - fine_grid[0]), n_simulations=coarse + fine + 1,
-            sweep_fallbacks=sum(f is not None for f in first.fallbacks + second.fallbacks)))
+        common = _fixed_length(scenario, int(m), braking_time)
+        if optimizer == "sweep":
+            out.append(_best_by_sweeps(scenario, common, coarse, fine))
+        else:
+            out.append(_best_by_optimizer(scenario, common, braking_time))
     return out
+
+
+def _fixed_length(scenario: Scenario, sections: int, braking_time: float) -> dict:
+    """The :class:`DiscretisationCase` fields of `scenario` (a beam of `sections` sections) at
+    its own braking length, `braking_time` s."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        result = scenario.simulate()
+    vib = scenario.residual(result)
+    K, M, _, _ = _linear_problem(scenario)
+    freqs = np.sqrt(np.clip(eigh(K, M, eigvals_only=True)[:3], 0.0, None)) / (2.0 * math.pi)
+    period = 1.0 / freqs[0]
+    estimate = max(1, round(braking_time / period)) * period
+    return dict(sections=sections, sde_damping=float(scenario.model.damping[scenario.residual_joints[0]]),
+                frequencies_hz=freqs, period_s=float(period), residual_tip_range_mm=1e3 * vib.tip_range,
+                estimate_s=float(estimate))
+
+
+def _best_by_optimizer(scenario: Scenario, common: dict, braking_time: float) -> DiscretisationCase:
+    """The best length by :func:`rfemb.analysis._optimize.optimize_braking` near `braking_time`."""
+    opt = optimize_braking(scenario, near=float(braking_time))
+    return DiscretisationCase(**common, optimal_braking_s=float(opt.braking_time),
+                              optimal_residual_mm=1e3 * float(opt.tip_range), method="optimize",
+                              resolution_s=1e-5, n_simulations=int(opt.n_simulations) + 1)
+
+
+def _best_by_sweeps(scenario: Scenario, common: dict, coarse: int, fine: int) -> DiscretisationCase:
+    """The best length by two batched sweeps: `coarse` points over n·T₁ ± T₁/4, then `fine`
+    points over ±1 coarse step around its argmin."""
+    estimate, half = common["estimate_s"], 0.25 * common["period_s"]
+    grid = np.linspace(estimate - half, estimate + half, coarse)
+    first = braking_sweep(scenario, grid)
+    best = grid[np.nanargmin(first.tip_range)]
+    step = grid[1] - grid[0]
+    fine_grid = np.linspace(best - step, best + step, fine)
+    second = braking_sweep(scenario, fine_grid)
+    i = int(np.nanargmin(second.tip_range))
+    return DiscretisationCase(
+        **common, optimal_braking_s=float(fine_grid[i]), optimal_residual_mm=1e3 * float(second.tip_range[i]),
+        method="sweep", resolution_s=float(fine_grid[1] - fine_grid[0]), n_simulations=coarse + fine + 1,
+        sweep_fallbacks=sum(f is not None for f in first.fallbacks + second.fallbacks))
 
 
 def discretisation_table(cases: list[DiscretisationCase], braking_time: float = 0.509) -> str:
