@@ -19,15 +19,13 @@ import numpy as np
 import pytest
 
 import rfemb
-from rfemb.model._drives import braking_profile
 from rfemb.analysis._metrics import peak_driving_torques, residual_vibration, vibration_report
-from rfemb.analysis._modes import natural_modes
-from rfemb.dynamics._linearize import linearize
 from rfemb.analysis._optimize import linear_residual, optimize_braking
-from rfemb.dynamics._partitioned import PartitionedSystem
 from rfemb.analysis._scenario import Scenario
-from rfemb.paper._scenarios import SPEEDS, planar
 from rfemb.analysis._sweep import braking_sweep
+from rfemb.model._drives import braking_profile
+from rfemb.paper._explain import explain
+from rfemb.paper._scenarios import SPEEDS, planar
 
 DV = SPEEDS[0]  # m/s, the speed the base loses (Scenario.with_braking drives it with SPEEDS[0])
 MASS, BASE_MASS = 1.0, 2.0  # kg
@@ -101,7 +99,7 @@ def test_decay_rate_of_a_damped_oscillator():
     # fitted rate to ~1e-5 (allow 1e-4)
     assert report.decay_rate == pytest.approx(c / (2 * MASS), rel=1e-4)
     assert report.decay_peaks >= 27
-    modes = natural_modes(linearize(PartitionedSystem(sc.model, sc.drives), sc.t_stop))
+    modes = sc.modes()
     assert report.decay_rate == pytest.approx(modes.damping_ratios[0] * 2 * math.pi * modes.frequencies_hz[0], rel=1e-4)
 
 
@@ -167,13 +165,13 @@ def test_planar_optimum_is_a_local_minimum(planar_optimum):
     assert opt.mode_number == 6 and abs(opt.braking_time - opt.estimate) < 1e-3
     # baseline 0.509 s leaves 5.05 mm; the optimum ~0.25 mm (floor set by damping, see explain)
     assert opt.baseline == 0.509 and opt.reduction_factor > 10
-    assert "6·T₁" in opt.explanation
+    assert "6·T₁" in explain(opt, sc.name)
 
 
 def test_vibration_report_on_the_planar_scenario():
     sc = planar()
     res = sc.simulate()
-    exact = residual_vibration(res, sc.window, frame=sc.tip_frame, vertical=sc.vertical, joints=sc.residual_joints)
+    exact = sc.residual(res)
     rep = vibration_report(res, sc.window, frame=sc.tip_frame, joints=sc.residual_joints, gripper=sc.gripper_joint)
     # sampled vs exact extrema: the 12.6 Hz peaks are missed by ≤ 8e-6 relative (measured 9e-6
     # together with the 79 Hz mode's share)
@@ -183,7 +181,7 @@ def test_vibration_report_on_the_planar_scenario():
     # the magnitude of the deviation from the final equilibrium: half the vertical range at most
     assert rep.displacement_max == pytest.approx(exact.tip_range / 2, rel=0.02)
     # envelope of the first mode: σ = ζ₁ω₁ = 0.1971 1/s (measured 0.1973 from 36 peaks)
-    modes = natural_modes(linearize(PartitionedSystem(sc.model, sc.drives), sc.t_stop))
+    modes = sc.modes()
     assert rep.decay_rate == pytest.approx(modes.damping_ratios[0] * 2 * math.pi * modes.frequencies_hz[0], rel=5e-3)
     # planar: the gripper's torque is along z, across the beam, and equals joint 3's drive
     assert rep.peak_bending_moment == pytest.approx(rep.peak_torques[2], rel=1e-9)

@@ -31,16 +31,16 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import brentq, minimize_scalar
 
-from rfemb.model._drives import Braking, Locked
 from rfemb._errors import ModelError
-from rfemb.dynamics._kinematics import frame_position
 from rfemb.analysis._metrics import modal_ranges, peak_driving_torques
-from rfemb.analysis._modes import frame_jacobian, natural_modes, state_space
+from rfemb.analysis._modes import frame_jacobian, state_space
+from rfemb.analysis._scenario import WINDOW_DELAY, Scenario
+from rfemb.analysis._sweep import braking_sweep
+from rfemb.dynamics._kinematics import frame_position
 from rfemb.dynamics._linearize import linearize
 from rfemb.dynamics._partitioned import PartitionedSystem, initial_equilibrium
-from rfemb.analysis._scenario import WINDOW_DELAY, Scenario
 from rfemb.integrate._simulate import simulate
-from rfemb.analysis._sweep import braking_sweep
+from rfemb.model._drives import Braking, Locked
 
 __all__ = ["BrakingOptimum", "Diagnosis", "optimize_braking", "linear_residual", "peak_torque"]
 
@@ -91,7 +91,7 @@ class BrakingOptimum:
       bounds: (lo, hi) the allowed interval.  at_bound: the optimum sits on a limit.
       peak_torque: N·m, peak driving torque at the optimum (only with `max_torque`, else None).
       n_simulations: simulated braking lengths (batched cases count one each).
-      diagnosis: :class:`Diagnosis`.  explanation: the same in words.  wall_time_s.
+      diagnosis: :class:`Diagnosis` (in words: :func:`rfemb.paper._explain.explain`).  wall_time_s.
     """
 
     braking_time: float
@@ -111,7 +111,6 @@ class BrakingOptimum:
     peak_torque: float | None
     n_simulations: int
     diagnosis: Diagnosis
-    explanation: str
     wall_time_s: float
 
     @property
@@ -168,7 +167,7 @@ def linear_residual(scenario: Scenario, braking_times, *, joint: int | None = No
     (:func:`rfemb.analysis._metrics.modal_ranges`). The estimate's assumptions, but with damping and
     every mode.
     """
-    system = PartitionedSystem(scenario.model, scenario.drives)
+    system = scenario.system
     linear = linearize(system, scenario.t_stop)
     ss = state_space(linear, scenario.model, scenario.tip_frame)
     row = ss.C[scenario.vertical] if joint is None else ss.C[3 + list(system.free).index(joint)]
@@ -182,7 +181,7 @@ def linear_residual(scenario: Scenario, braking_times, *, joint: int | None = No
 
 def _quasi_static(case: Scenario) -> tuple[float, float]:
     """(speed, deceleration) tip deflections, m, at the braking start of `case` (see :class:`Diagnosis`)."""
-    system = PartitionedSystem(case.model, case.drives)
+    system = case.system
     t, before = case.t_brake, case.t_brake - 1e-9 * max(1.0, case.t_brake)
     nf = system.free.size
     moving = initial_equilibrium(system, t)
@@ -201,9 +200,8 @@ def _limits(scenario: Scenario, bounds, max_decel, max_torque, period):
     """(lo, hi, torque simulations) of the allowed braking lengths."""
     longest = 2.0 * scenario.equivalent_time
     lo, hi = (0.0, longest) if bounds is None else bounds
-    system = PartitionedSystem(scenario.model, scenario.drives)
     if max_decel is not None:
-        lo = max(lo, float(np.abs(_speeds(system)).max()) / max_decel)
+        lo = max(lo, float(np.abs(_speeds(scenario.system)).max()) / max_decel)
     runs = 0
     if max_torque is not None:
         low = max(lo, 0.5 * period)
@@ -250,6 +248,41 @@ def _polish(objective: _Objective, b: float, lo: float, hi: float, xtol: float) 
     return b
 
 
+def _checked_request(scenario: Scenario, near, bounds, joint, max_decel, max_torque,
+                     xtol) -> tuple[float, tuple | None]:
+    """(baseline s, bounds s or None) of :func:`optimize_braking`'s arguments, validated (ModelError)."""
+    longest = 2.0 * scenario.equivalent_time
+    if near is not None and bounds is not None:
+        raise ModelError("give either `near` or `bounds`, not both")
+    baseline = scenario.braking_time if near is None else float(near)
+    if not 0 < baseline <= longest:
+        raise ModelError(f"the braking length must be in (0, {longest:g}] s, got {baseline}")
+    if bounds is not None:
+        bounds = (float(bounds[0]), float(bounds[1]))
+        if not 0 < bounds[0] < bounds[1] <= longest:
+            raise ModelError(f"the range must satisfy 0 < A < B ≤ {longest:g} s, got {bounds[0]}..{bounds[1]}")
+    for name, value in (("max_decel", max_decel), ("max_torque", max_torque), ("xtol", xtol)):
+        if value is not None and not (math.isfinite(value) and value > 0):
+            raise ModelError(f"`{name}` must be a finite number > 0, got {value}")
+    free = scenario.system.free
+    if joint is not None and joint not in set(free.tolist()):
+        raise ModelError(f"joint {joint + 1} is not a free (SDE) joint; free joints are {free[0] + 1}..{free[-1] + 1}")
+    return baseline, bounds
+
+
+def _minimum(objective: _Objective, estimate: float, baseline: float, period: float, lo: float, hi: float,
+             xtol: float) -> float:
+    """The objective's local minimum near `estimate` (s): a batched sweep over estimate ± T₁/2
+    (`baseline` simulated with it), bounded Brent around the best sample, then :func:`_polish`."""
+    a, b = max(lo, estimate - 0.5 * period), min(hi, estimate + 0.5 * period)
+    grid = np.linspace(a, b, GRID)
+    values = objective.many(list(grid) + [estimate, baseline])[:GRID]
+    k = int(values.argmin())
+    left, right = grid[max(k - 1, 0)], grid[min(k + 1, GRID - 1)]
+    found = minimize_scalar(objective, bounds=(left, right), method="bounded", options={"xatol": xtol})
+    return _polish(objective, float(found.x) if found.fun <= values[k] else float(grid[k]), lo, hi, xtol)
+
+
 def optimize_braking(scenario: Scenario, *, near: float | None = None, bounds: tuple[float, float] | None = None,
                      joint: int | None = None, max_decel: float | None = None, max_torque: float | None = None,
                      xtol: float = 1e-5) -> BrakingOptimum:
@@ -265,48 +298,24 @@ def optimize_braking(scenario: Scenario, *, near: float | None = None, bounds: t
       xtol: s, tolerance on Δt_b (1e-5 s: well inside the 1 ms asked for).
     """
     start = time.perf_counter()
-    longest = 2.0 * scenario.equivalent_time
-    if near is not None and bounds is not None:
-        raise ModelError("give either `near` or `bounds`, not both")
-    baseline = scenario.braking_time if near is None else float(near)
-    if not 0 < baseline <= longest:
-        raise ModelError(f"the braking length must be in (0, {longest:g}] s, got {baseline}")
-    if bounds is not None:
-        bounds = (float(bounds[0]), float(bounds[1]))
-        if not 0 < bounds[0] < bounds[1] <= longest:
-            raise ModelError(f"the range must satisfy 0 < A < B ≤ {longest:g} s, got {bounds[0]}..{bounds[1]}")
-    for name, value in (("max_decel", max_decel), ("max_torque", max_torque), ("xtol", xtol)):
-        if value is not None and not (math.isfinite(value) and value > 0):
-            raise ModelError(f"`{name}` must be a finite number > 0, got {value}")
-    system = PartitionedSystem(scenario.model, scenario.drives)
-    if joint is not None and joint not in set(system.free.tolist()):
-        raise ModelError(f"joint {joint + 1} is not a free (SDE) joint; free joints are "
-                         f"{system.free[0] + 1}..{system.free[-1] + 1}")
-    modes = natural_modes(linearize(system, scenario.t_stop))
+    baseline, bounds = _checked_request(scenario, near, bounds, joint, max_decel, max_torque, xtol)
+    modes = scenario.modes()
     period = float(modes.periods_s[0])
     objective = _Objective(scenario, joint)
     lo, hi, torque_runs = _limits(scenario, bounds, max_decel, max_torque, period)
     target = float(np.clip(baseline, lo, hi))
     estimate, n = _estimate(target, period, lo, hi)
-
-    a, b = max(lo, estimate - 0.5 * period), min(hi, estimate + 0.5 * period)
-    grid = np.linspace(a, b, GRID)
-    values = objective.many(list(grid) + [estimate, baseline])[:GRID]
-    k = int(values.argmin())
-    left, right = grid[max(k - 1, 0)], grid[min(k + 1, GRID - 1)]
-    found = minimize_scalar(objective, bounds=(left, right), method="bounded", options={"xatol": xtol})
-    best = _polish(objective, float(found.x) if found.fun <= values[k] else float(grid[k]), lo, hi, xtol)
+    best = _minimum(objective, estimate, baseline, period, lo, hi, xtol)
     diagnosis = _diagnose(scenario.with_braking(best), joint, estimate, best, modes, period)
-    optimum = BrakingOptimum(
+    return BrakingOptimum(
         braking_time=best, value=objective(best), tip_range=objective.tip(best),
         objective="tip" if joint is None else f"joint:{joint + 1}", estimate=estimate, mode_number=n, period=period,
-        estimate_value=objective(estimate), estimate_tip_range=objective.tip(estimate), baseline=baseline, baseline_value=objective(baseline),
-        baseline_tip_range=objective.tip(baseline), bounds=(lo, hi), at_bound=min(best - lo, hi - best) <= xtol,
+        estimate_value=objective(estimate), estimate_tip_range=objective.tip(estimate), baseline=baseline,
+        baseline_value=objective(baseline), baseline_tip_range=objective.tip(baseline), bounds=(lo, hi),
+        at_bound=min(best - lo, hi - best) <= xtol,
         peak_torque=None if max_torque is None else peak_torque(scenario.with_braking(best)),
         n_simulations=objective.count + torque_runs + (max_torque is not None), diagnosis=diagnosis,
-        explanation="", wall_time_s=0.0)
-    return dataclasses.replace(optimum, explanation=explain(optimum, scenario.name),
-                               wall_time_s=time.perf_counter() - start)
+        wall_time_s=time.perf_counter() - start)
 
 
 def _diagnose(case: Scenario, joint, estimate, best, modes, period) -> Diagnosis:
@@ -318,39 +327,9 @@ def _diagnose(case: Scenario, joint, estimate, best, modes, period) -> Diagnosis
     found = minimize_scalar(lambda x: float(linear_residual(case, [x], joint=joint)[0]), method="bounded",
                             bounds=(grid[max(k - 1, 0)], grid[min(k + 1, grid.size - 1)]), options={"xatol": 1e-7})
     zeta, omega = float(modes.damping_ratios[0]), 2 * math.pi * float(modes.frequencies_hz[0])
-    system = PartitionedSystem(case.model, case.drives)
-    moving = natural_modes(linearize(system, case.t_brake)).frequencies_hz[0]
+    moving = case.modes(case.t_brake).frequencies_hz[0]
     speed, decel = _quasi_static(case)
     return Diagnosis(linear_optimum=float(found.x), linear_value=float(found.fun), damping_ratio=zeta,
                      decay_during_braking=math.exp(-zeta * omega * best), frequency_start_hz=float(moving),
                      frequency_stop_hz=float(modes.frequencies_hz[0]), speed_deflection=speed,
                      decel_deflection=decel)
-
-
-def explain(opt: BrakingOptimum, name: str = "") -> str:
-    """Why the optimum differs from n·T₁ and why its residual is not zero, from the computed numbers."""
-    d = opt.diagnosis
-    unit = "mm" if opt.objective == "tip" else "mrad"
-    shift, linear_shift = opt.braking_time - opt.estimate, d.linear_optimum - opt.estimate
-    clipped = abs(opt.estimate - opt.mode_number * opt.period) > 1e-9
-    where = "the smallest residual in the allowed interval" if opt.at_bound else "the residual's local minimum"
-    estimate = (f"the estimate {opt.estimate:.5f} s (no multiple of T₁ lies in the interval; "
-                f"{opt.mode_number}·T₁ = {opt.mode_number * opt.period:.5f} s, clipped)") if clipped else \
-        f"{opt.mode_number}·T₁ = {opt.estimate:.5f} s"
-    text = (f"{name + ': ' if name else ''}{where} is at {opt.braking_time:.5f} s, "
-            f"{shift * 1e3:+.2f} ms from {estimate} (T₁ = {opt.period * 1e3:.3f} ms at the final pose). The robot linearised at the final pose and driven only by the constant "
-            f"deceleration (the estimate's assumptions, plus damping ζ₁ = {d.damping_ratio:.4f} and every mode) has "
-            f"its minimum at {d.linear_optimum:.5f} s ({linear_shift * 1e3:+.2f} ms). The other "
-            f"{(opt.braking_time - d.linear_optimum) * 1e3:+.2f} ms come from what that model leaves out. Mainly the "
-            f"load of the speed itself: at the braking start the centrifugal and gyroscopic loads deflect the tip by "
-            f"{d.speed_deflection * 1e3:.3g} mm, against {d.decel_deflection * 1e3:.3g} mm under the deceleration, and "
-            f"that load fades with the speed² during braking instead of stepping on and off with the deceleration. "
-            f"The modes also shift with the pose and speed (f₁ = {d.frequency_start_hz:.4f} Hz at the braking start, "
-            f"{d.frequency_stop_hz:.4f} Hz after the stop), and gravity turns with the arm. The residual is not zero "
-            f"at the optimum ({opt.value * 1e3:.4g} {unit}; the linear model leaves {d.linear_value * 1e3:.4g} {unit} at "
-            f"its own optimum): by the time braking stops, the first-mode vibration excited when it started has decayed "
-            f"to {d.decay_during_braking:.3f} of its size, so the stop's excitation cannot cancel it exactly, and the "
-            f"higher modes do not cancel at the same length.")
-    if opt.at_bound:
-        text += f" The optimum lies on a limit of the allowed interval [{opt.bounds[0]:.5f}, {opt.bounds[1]:.5f}] s."
-    return text

@@ -3,18 +3,20 @@
 With `--robust PCT` (and `--damping-range A B`) it also gives the braking length whose worst
 residual tip range over the SDE stiffness band ±PCT % (and damping band [A, B]) is least, and
 how the nominal optimum degrades in that band (:func:`rfemb.analysis._robust.robust_braking`), as the
-JSON object `robust`; the other keys are unchanged.
+JSON object `robust`; the other keys are unchanged. The explanation of the optimum's offset
+from n·T₁ is :func:`rfemb.paper._explain.explain`.
 """
 
 from __future__ import annotations
 
 import json
 
-from rfemb.model._drives import Braking
 from rfemb.analysis._optimize import BrakingOptimum, optimize_braking
-from rfemb.dynamics._partitioned import PartitionedSystem
 from rfemb.analysis._robust import RobustResult, robust_braking
 from rfemb.analysis._scenario import Scenario
+from rfemb.model._drives import Braking
+from rfemb.paper._explain import explain
+
 from ._common import InputError, add_model_arguments, finite, require_braking, scenario_of
 
 
@@ -46,7 +48,7 @@ def _joint(text: str, scenario: Scenario) -> int | None:
     """0-based joint of `--objective joint:N` (None for tip), validated as a free SDE joint."""
     if text == "tip":
         return None
-    free = PartitionedSystem(scenario.model, scenario.drives).free
+    free = scenario.system.free
     name, _, number = text.partition(":")
     if name != "joint" or not number.isdigit() or int(number) - 1 not in set(free.tolist()):
         raise InputError(f"--objective must be 'tip' or 'joint:N' with N a free SDE joint "
@@ -102,10 +104,12 @@ def _print_robust(r: RobustResult) -> None:
     band = f"stiffness ±{r.stiffness_pct:g} %" + ("" if r.damping_range is None else
                                                  f", c in [{r.damping_range[0]:g}, {r.damping_range[1]:g}] N·m·s/rad")
     print(f"robust    {band} ({r.stiffness_scales.size} × {r.dampings.size} models, searched "
-          f"[{r.bounds[0]:.4f}, {r.bounds[1]:.4f}] s): Δt_b = {r.braking_time:.6f} s, worst {r.worst_residual * 1e3:.4g} mm "
+          f"[{r.bounds[0]:.4f}, {r.bounds[1]:.4f}] s): Δt_b = {r.braking_time:.6f} s, "
+          f"worst {r.worst_residual * 1e3:.4g} mm "
           f"(s = {r.worst_case[0]:.4g}, c = {r.worst_case[1]:g}), mean {r.mean_residual * 1e3:.4g} mm")
     print(f"nominal optimum in the band: worst {r.nominal_worst_residual * 1e3:.4g} mm, mean "
-          f"{r.nominal_mean_residual * 1e3:.4g} mm ({r.degradation:.3g}× its nominal {r.nominal_residual * 1e3:.4g} mm); "
+          f"{r.nominal_mean_residual * 1e3:.4g} mm ({r.degradation:.3g}× its nominal "
+          f"{r.nominal_residual * 1e3:.4g} mm); "
           f"the robust length's worst case is {r.improvement:.3g}× lower")
     if r.at_bound:
         print("the robust length is an end of the searched interval; a wider --range may do better")
@@ -113,6 +117,7 @@ def _print_robust(r: RobustResult) -> None:
 
 
 def _summary(opt: BrakingOptimum, scenario: Scenario, args) -> dict:
+    """The JSON object of `rfemb optimize` (lengths s, residuals mm or mrad), the explanation included."""
     d = opt.diagnosis
     speeds = [abs(dr.speed) for dr in scenario.drives.values() if isinstance(dr, Braking)]
     unit = "mm" if opt.objective == "tip" else "mrad"
@@ -121,7 +126,8 @@ def _summary(opt: BrakingOptimum, scenario: Scenario, args) -> dict:
         "braking_time": opt.braking_time, "residual_tip_range_mm": opt.tip_range * 1e3,
         "objective_value": opt.value * 1e3,
         "estimate_s": opt.estimate, "mode_number": opt.mode_number, "period_s": opt.period,
-        "estimate_residual_tip_range_mm": opt.estimate_tip_range * 1e3, "estimate_objective_value": opt.estimate_value * 1e3,
+        "estimate_residual_tip_range_mm": opt.estimate_tip_range * 1e3,
+        "estimate_objective_value": opt.estimate_value * 1e3,
         "offset_from_estimate_ms": (opt.braking_time - opt.estimate) * 1e3,
         "baseline_braking_time": opt.baseline, "baseline_residual_tip_range_mm": opt.baseline_tip_range * 1e3,
         "baseline_objective_value": opt.baseline_value * 1e3,
@@ -134,7 +140,7 @@ def _summary(opt: BrakingOptimum, scenario: Scenario, args) -> dict:
         "damping_ratio": d.damping_ratio, "decay_during_braking": d.decay_during_braking,
         "frequency_start_hz": d.frequency_start_hz, "frequency_stop_hz": d.frequency_stop_hz,
         "speed_deflection_mm": d.speed_deflection * 1e3, "decel_deflection_mm": d.decel_deflection * 1e3,
-        "explanation": opt.explanation,
+        "explanation": explain(opt, scenario.name),
         "n_simulations": opt.n_simulations, "wall_time_s": opt.wall_time_s,
     }
 
@@ -165,7 +171,7 @@ def run(args) -> int:
           f"reduction factor {opt.reduction_factor:.3g}")
     if opt.peak_torque is not None:
         print(f"peak driving torque at the optimum {opt.peak_torque:.4g} N·m (limit {args.max_torque:g})")
-    print(opt.explanation)
+    print(summary["explanation"])
     print(f"{opt.n_simulations} simulations in {opt.wall_time_s:.2f} s")
     if robust is not None:
         _print_robust(robust)

@@ -39,6 +39,7 @@ from rfemb.analysis._metrics import residual_vibration
 from rfemb.analysis._modes import natural_modes
 from rfemb.dynamics._linearize import linearize
 from rfemb.analysis._optimize import BrakingOptimum, optimize_braking
+from rfemb.paper._explain import explain
 from rfemb.dynamics._partitioned import PartitionedSystem, initial_equilibrium
 from rfemb.analysis._scenario import Scenario
 from rfemb.paper._scenarios import PLANAR_BEAM, planar, spatial
@@ -143,12 +144,13 @@ class Optimum:
     wall_time_s: float
 
     @classmethod
-    def of(cls, label: str, opt: BrakingOptimum) -> Optimum:
+    def of(cls, label: str, opt: BrakingOptimum, name: str) -> Optimum:
+        """The summary of `opt`, an optimum of the scenario called `name`."""
         unit = "mm" if opt.objective == "tip" else "mrad"
         return cls(label, opt.objective, unit, opt.baseline, opt.braking_time, 1e3 * opt.value,
                    1e3 * opt.baseline_value, opt.reduction_factor, 1e3 * opt.tip_range, opt.estimate,
                    opt.mode_number, opt.period, opt.diagnosis.damping_ratio, opt.diagnosis.linear_optimum,
-                   opt.explanation, opt.n_simulations, opt.wall_time_s)
+                   explain(opt, name), opt.n_simulations, opt.wall_time_s)
 
 
 @dataclass(frozen=True)
@@ -299,13 +301,16 @@ def compute_numbers(cases: dict, *, quick: bool = False, progress=None) -> Study
     n_sweep = 41 if quick else 201
     sweeps = {c: timed(f"sweep c = {c:g}", sweep_curve, c, np.linspace(0.40, 0.60, n_sweep)) for c in (1.0, 5.0)}
     optima = {
-        "planar_c1": Optimum.of("planar c = 1", timed("optimum planar c = 1", optimize_braking, planar(0.509, 1.0))),
-        "planar_c5": Optimum.of("planar c = 5", timed("optimum planar c = 5", optimize_braking, planar(0.507, 5.0))),
-        "spatial_tip": Optimum.of("spatial c = 10, tip", timed("optimum spatial (tip)", optimize_braking, spatial(2.0))),
+        "planar_c1": Optimum.of("planar c = 1", timed("optimum planar c = 1", optimize_braking, planar(0.509, 1.0)),
+                                "planar"),
+        "planar_c5": Optimum.of("planar c = 5", timed("optimum planar c = 5", optimize_braking, planar(0.507, 5.0)),
+                                "planar"),
+        "spatial_tip": Optimum.of("spatial c = 10, tip", timed("optimum spatial (tip)", optimize_braking, spatial(2.0)),
+                                  "spatial"),
         "spatial_j6": Optimum.of("spatial c = 10, joint 6",
-                                 timed("optimum spatial (joint 6)", optimize_braking, spatial(2.0), joint=5)),
+                                 timed("optimum spatial (joint 6)", optimize_braking, spatial(2.0), joint=5), "spatial"),
         "spatial_j7": Optimum.of("spatial c = 10, joint 7",
-                                 timed("optimum spatial (joint 7)", optimize_braking, spatial(2.0), joint=6)),
+                                 timed("optimum spatial (joint 7)", optimize_braking, spatial(2.0), joint=6), "spatial"),
     }
     fit = {"iterations": 1, "mass_check": False} if quick else {}
     implied = {c: timed(f"implied beam c = {c:g}", implied_beam, c, PAPER[key], optima[opt].braking_time, **fit)
