@@ -17,9 +17,17 @@ import json
 from pathlib import Path
 
 from rfemb._version import __version__
-from rfemb.paper._stiffness_study import (STUDY_DAMPINGS, STUDY_SCALES, BrakingPick, StiffnessCase, StiffnessStudy,
-                                         stiffness_study)
 from rfemb.io._files import atomic_write
+from rfemb.paper._plots import new_figure, save_figure
+from rfemb.paper._stiffness_study import (
+    STUDY_DAMPINGS,
+    STUDY_SCALES,
+    BrakingPick,
+    StiffnessCase,
+    StiffnessStudy,
+    stiffness_study,
+)
+
 from ._common import InputError, finite, output_directory
 
 CSV_NAME, PNG_NAME = "stiffness_study.csv", "stiffness_study.png"
@@ -41,7 +49,8 @@ def register(sub) -> None:
                    help="stiffness error for the sensitivity, %% (default 5)")
     p.add_argument("--longest", type=finite("--longest"), default=2.0, metavar="S",
                    help="longest braking length searched, s, in (0, 2] and above every beam's T₁/2 (default 2)")
-    p.add_argument("--out", type=Path, metavar="DIR", help=f"write {CSV_NAME} and {PNG_NAME} there (created if missing)")
+    p.add_argument("--out", type=Path, metavar="DIR",
+                   help=f"write {CSV_NAME} and {PNG_NAME} there (created if missing)")
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     p.set_defaults(run=run)
 
@@ -84,65 +93,86 @@ def write_csv(path: Path, study: StiffnessStudy) -> None:
             fh.write(",".join(f"{v:.10g}" if isinstance(v, float) else str(v) for v in r.values()) + "\n")
 
 
-def plot_study(path: Path, study: StiffnessStudy) -> None:
-    """Against s, one colour per damping line: the reduction factor of the tuned length (solid),
-    what a ±e stiffness error leaves of it (dashed) and that of the lowest-residual length
-    (open squares); the residuals at both; both braking lengths (n labelled for the lowest)
-    with T₁ for reference."""
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
-    from matplotlib.lines import Line2D
-    from matplotlib.ticker import FuncFormatter
+STYLES = {"tuned": dict(ls="-", marker="o"), "kept": dict(ls="--", marker="v"),
+          "lowest": dict(ls=":", marker="s", mfc="none", ms=8)}
+"""Line styles of :func:`plot_study`: the tuned length, it with the stiffness error, the lowest-residual length."""
 
-    plain = FuncFormatter(lambda v, _: f"{v:g}")
-    fig = Figure(figsize=(8, 11), layout="constrained")
-    FigureCanvasAgg(fig)
-    gain, level, length = fig.subplots(3, 1, sharex=True)
-    styles = {"tuned": dict(ls="-", marker="o"), "kept": dict(ls="--", marker="v"),
-              "lowest": dict(ls=":", marker="s", mfc="none", ms=8)}
-    colours = []
-    for i, c in enumerate(sorted({case.damping for case in study.cases})):
-        cases = sorted((case for case in study.cases if case.damping == c), key=lambda case: case.stiffness_scale)
-        s = [case.stiffness_scale for case in cases]
-        colour = f"C{i}"
-        colours.append(Line2D([], [], color=colour, lw=3, label=f"c = {c:g}·√s (ζ₁ = {cases[0].damping_ratio:.4f})"))
-        gain.loglog(s, [case.tuned.reduction_factor for case in cases], color=colour, **styles["tuned"])
-        gain.loglog(s, [case.tuned.kept_reduction_factor for case in cases], color=colour, **styles["kept"])
-        gain.loglog(s, [case.lowest.reduction_factor for case in cases], color=colour, **styles["lowest"])
-        level.loglog(s, [case.tuned.residual * 1e3 for case in cases], color=colour, **styles["tuned"])
-        level.loglog(s, [case.lowest.residual * 1e3 for case in cases], color=colour, **styles["lowest"])
-        length.loglog(s, [case.tuned.braking_time for case in cases], color=colour, **styles["tuned"])
-        length.loglog(s, [case.lowest.braking_time for case in cases], color=colour, **styles["lowest"])
-        for case in cases:
-            length.annotate(f"{case.lowest.mode_multiple:.0f}", (case.stiffness_scale, case.lowest.braking_time),
-                            textcoords="offset points", xytext=(6, -3), fontsize=7, color=colour)
-    first = sorted({(case.stiffness_scale, case.period) for case in study.cases})
-    length.loglog(*zip(*first), color="0.6", lw=4, alpha=0.5, zorder=0)
-    gain.axhline(1.0, color="0.6", lw=0.8)
-    keys = [Line2D([], [], color="0.3", label="tuned: the minimum with the largest factor", **styles["tuned"]),
-            Line2D([], [], color="0.3", label=f"tuned length, true stiffness ±{study.error_pct:g} % off", **styles["kept"]),
+
+def _damping_line(axes, cases: list, colour: str) -> None:
+    """One damping line's cases (ascending s) on the (gain, level, length) axes."""
+    gain, level, length = axes
+    s = [case.stiffness_scale for case in cases]
+    gain.loglog(s, [case.tuned.reduction_factor for case in cases], color=colour, **STYLES["tuned"])
+    gain.loglog(s, [case.tuned.kept_reduction_factor for case in cases], color=colour, **STYLES["kept"])
+    gain.loglog(s, [case.lowest.reduction_factor for case in cases], color=colour, **STYLES["lowest"])
+    level.loglog(s, [case.tuned.residual * 1e3 for case in cases], color=colour, **STYLES["tuned"])
+    level.loglog(s, [case.lowest.residual * 1e3 for case in cases], color=colour, **STYLES["lowest"])
+    length.loglog(s, [case.tuned.braking_time for case in cases], color=colour, **STYLES["tuned"])
+    length.loglog(s, [case.lowest.braking_time for case in cases], color=colour, **STYLES["lowest"])
+    for case in cases:
+        length.annotate(f"{case.lowest.mode_multiple:.0f}", (case.stiffness_scale, case.lowest.braking_time),
+                        textcoords="offset points", xytext=(6, -3), fontsize=7, color=colour)
+
+
+def _legend(fig, study: StiffnessStudy, colours: list) -> None:
+    """The damping lines' colours and the line styles' meaning, under the axes."""
+    from matplotlib.lines import Line2D
+
+    keys = [Line2D([], [], color="0.3", label="tuned: the minimum with the largest factor", **STYLES["tuned"]),
+            Line2D([], [], color="0.3", label=f"tuned length, true stiffness ±{study.error_pct:g} % off",
+                   **STYLES["kept"]),
             Line2D([], [], color="0.3", label=f"lowest residual in [T₁/2, {study.longest:g}] s (n·T₁ labelled)",
-                   **styles["lowest"]),
+                   **STYLES["lowest"]),
             Line2D([], [], color="0.6", lw=4, alpha=0.5, label="T₁ (braking lengths)")]
     fig.legend(handles=colours + keys, fontsize=8, ncol=2, loc="outside lower center")
+
+
+def _label_axes(axes) -> None:
+    """Titles, axis labels, plain-number ticks and grids of the (gain, level, length) axes."""
+    from matplotlib.ticker import FuncFormatter
+
+    gain, level, length = axes
     gain.set_ylabel("reduction factor\n(worst up to T₁/2 longer) / minimum")
     gain.set_title("Planar beam, SDE stiffness × s: what tuning Δt_b gains, and keeps with a stiffness error",
                    fontsize=10)
     level.set_ylabel("residual tip range (mm)")
     length.set_ylabel("braking length Δt_b (s)")
     length.set_xlabel("stiffness scale s (× 1.5865e4 N·m/rad)")
-    for ax in (gain, level, length):
+    plain = FuncFormatter(lambda v, _: f"{v:g}")
+    for ax in axes:
         ax.xaxis.set_major_formatter(plain)
         ax.yaxis.set_major_formatter(plain)
         ax.grid(True, which="both", alpha=0.3)
-    fig.savefig(path, dpi=120)
+
+
+def plot_study(path: Path, study: StiffnessStudy) -> None:
+    """Against s, one colour per damping line: the reduction factor of the tuned length (solid),
+    what a ±e stiffness error leaves of it (dashed) and that of the lowest-residual length
+    (open squares); the residuals at both; both braking lengths (n labelled for the lowest)
+    with T₁ for reference. Written atomically (format from the suffix)."""
+    from matplotlib.lines import Line2D
+
+    fig = new_figure(8, 11)
+    axes = fig.subplots(3, 1, sharex=True)
+    colours = []
+    for i, c in enumerate(sorted({case.damping for case in study.cases})):
+        cases = sorted((case for case in study.cases if case.damping == c), key=lambda case: case.stiffness_scale)
+        colours.append(Line2D([], [], color=f"C{i}", lw=3, label=f"c = {c:g}·√s (ζ₁ = {cases[0].damping_ratio:.4f})"))
+        _damping_line(axes, cases, f"C{i}")
+    first = sorted({(case.stiffness_scale, case.period) for case in study.cases})
+    axes[2].loglog(*zip(*first), color="0.6", lw=4, alpha=0.5, zorder=0)
+    axes[0].axhline(1.0, color="0.6", lw=0.8)
+    _legend(fig, study, colours)
+    _label_axes(axes)
+    save_figure(fig, path, dpi=120)
 
 
 def _print_table(study: StiffnessStudy) -> None:
     print(f"planar beam, stiffness × s, damping c·√s; factor = worst up to T₁/2 longer / minimum; "
           f"lost/kept: true stiffness ±{study.error_pct:g} % off")
     print(f"{'':17}{'lowest residual in [T₁/2, ' + f'{study.longest:g}' + '] s':<37}{'tuned (largest factor)'}")
-    print(f"{'s':>5} {'c':>4} {'T1 ms':>6} " + f"{'Δt_b s':>8} {'n':>5} {'mm':>8} {'factor':>6} {'lost':>5}  " * 2 + "kept")
+    pick = f"{'Δt_b s':>8} {'n':>5} {'mm':>8} {'factor':>6} {'lost':>5}  "
+    print(f"{'s':>5} {'c':>4} {'T1 ms':>6} " + pick * 2 + "kept")
     for case in study.cases:
         cells = [f"{case.stiffness_scale:5g} {case.damping:4g} {case.period * 1e3:6.2f}"]
         for pick in (case.lowest, case.tuned):

@@ -22,12 +22,13 @@ from pathlib import Path
 import numpy as np
 
 from rfemb._version import __version__
-from rfemb.io._modelfile import load_scenario
 from rfemb.analysis._scenario import Scenario
 from rfemb.analysis._shaping import JERK_FRACTION, PROFILES, STIFFNESS_ERROR, UNITS, StopComparison, compare_stops
 from rfemb.io._files import atomic_write
-from ._common import (InputError, add_model_arguments, finite, model_overrides, output_directory,
-                      require_braking)
+from rfemb.io._modelfile import load_scenario
+from rfemb.paper._plots import new_figure, save_figure
+
+from ._common import InputError, add_model_arguments, finite, model_overrides, output_directory, require_braking
 
 CSV_NAME, CURVES_NAME, PNG_NAME = "shaping.csv", "shaping_curves.csv", "shaping.png"
 
@@ -115,12 +116,8 @@ def _write_csv(path: Path, metadata: dict, columns: dict) -> None:
 def plot(path: Path, comparison: StopComparison, title: str) -> None:
     """Residual tip range vs stop duration, log scale, one line per shape. Top: the nominal
     beam, a marker at each best duration. Bottom: the true stiffness ±e off (the band
-    between the two, the worse of them as the line): the robustness."""
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
-
-    fig = Figure(figsize=(9, 8), layout="constrained")
-    FigureCanvasAgg(fig)
+    between the two, the worse of them as the line): the robustness. Written atomically."""
+    fig = new_figure(9, 8)
     nominal_ax, robust_ax = fig.subplots(2, 1, sharex=True, sharey=True)
     t = comparison.durations
     e = f"{100 * comparison.stiffness_error:g}"
@@ -143,7 +140,7 @@ def plot(path: Path, comparison: StopComparison, title: str) -> None:
     robust_ax.set_xlabel("total stop duration (s)")
     nominal_ax.legend(fontsize=8, loc="upper right")
     robust_ax.legend(fontsize=8, loc="upper right")
-    fig.savefig(path, dpi=110)
+    save_figure(fig, path, dpi=110)
 
 
 def _print_table(comparison: StopComparison) -> None:

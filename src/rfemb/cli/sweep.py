@@ -27,7 +27,7 @@ from rfemb.dynamics._linearize import linearize
 from rfemb.dynamics._partitioned import PartitionedSystem
 from rfemb.analysis._scenario import Scenario
 from rfemb.analysis._sweep import SweepResult, braking_sweep
-from rfemb.io._files import atomic_write
+from rfemb.paper._plots import plot_sweep
 from rfemb.studies._executor import chunked, local, run_chunks
 from ._common import (InputError, add_model_arguments, check_output, finite, model_overrides,
                       plot_formats, positive_int, require_braking)
@@ -37,9 +37,6 @@ CHUNK = 20
 
 MAX_CASES = 100_000
 """Largest sweep accepted (a typo in --step should not start a week-long run)."""
-
-MAX_LABELS = 12
-"""Most local minima labelled on the plot (the deepest ones)."""
 
 
 def register(sub) -> None:
@@ -158,47 +155,6 @@ def sweep_chunks(source: str, overrides: dict, times: np.ndarray, jobs: int, on_
 
     run_chunks(partial(_chunk, source, overrides), chunked(times, CHUNK), finished, backend=local(jobs), ordered=True)
     return results
-
-
-def plot_sweep(path: Path, braking_times, tip_range_mm, period: float, title: str) -> None:
-    """Residual tip range (log scale) against Δt_b, n·T₁ marked, local minima labelled.
-
-    Args:
-      path: image file (format from the suffix, default png), written atomically.
-      braking_times: (N,) s.  tip_range_mm: (N,) mm.  period: T₁, s.  title: plot title.
-    """
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
-    from matplotlib.ticker import FuncFormatter
-
-    b, r = np.asarray(braking_times), np.asarray(tip_range_mm)
-    fig = Figure(figsize=(9, 5), layout="constrained")
-    FigureCanvasAgg(fig)
-    ax = fig.add_subplot()
-    ax.semilogy(b, r, "-", color="C0", lw=1.2, label="residual tip range")
-    for n in range(math.ceil(b[0] / period), math.floor(b[-1] / period) + 1):
-        ax.axvline(n * period, color="C3", ls="--", lw=0.8, label="n·T₁ (modal estimate)" if n == math.ceil(b[0] / period) else None)
-        ax.annotate(f"{n}T₁", (n * period, 1.0), xycoords=("data", "axes fraction"), ha="center", va="bottom",
-                    fontsize=8, color="C3")
-    minima = local_minima(r)
-    deepest = minima[np.argsort(r[minima])[:MAX_LABELS]]
-    ax.plot(b[minima], r[minima], "o", color="C1", ms=4, label="local minima")
-    for i in deepest:
-        ax.annotate(f"{b[i]:.4f} s\n{r[i]:.3g} mm", (b[i], r[i]), textcoords="offset points", xytext=(0, -26),
-                    ha="center", fontsize=7, color="C1")
-    ax.set_ylim(r.min() / 4, r.max() * 1.5)  # room for the labels under the minima
-    plain = FuncFormatter(lambda v, _: f"{v:g}")
-    ax.yaxis.set_major_formatter(plain)
-    ax.yaxis.set_minor_formatter(plain)
-    ax.tick_params(axis="y", which="minor", labelsize=7)
-    ax.set_xlabel("braking length Δt_b (s)")
-    ax.set_ylabel("residual tip range (mm)")
-    ax.set_title(title, pad=14)
-    ax.grid(True, which="both", alpha=0.3)
-    ax.legend(loc="upper right", fontsize=8)
-    fmt = path.suffix[1:].lower() or "png"
-    with atomic_write(path, "wb") as fh:
-        fig.savefig(fh, format=fmt, dpi=150)
 
 
 def _first_period(scenario: Scenario) -> float:
