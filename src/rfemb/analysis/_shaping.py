@@ -46,12 +46,8 @@ from scipy.optimize import minimize_scalar
 
 from rfemb.model._drives import Braking, Piecewise
 from rfemb._errors import FallbackWarning, ModelError
-from rfemb.analysis._metrics import residual_vibration
 from rfemb.model._tree import JointKind
-from rfemb.analysis._modes import natural_modes
-from rfemb.dynamics._linearize import linearize
 from rfemb.analysis._optimize import optimize_braking
-from rfemb.dynamics._partitioned import PartitionedSystem
 from rfemb.analysis._robust import finite_number, finite_values, perturbed_scenario
 from rfemb.analysis._scenario import Scenario
 
@@ -90,8 +86,7 @@ class Mode:
 
 def first_mode(scenario: Scenario) -> Mode:
     """The beam's first mode at the scenario's final pose (robot stopped)."""
-    system = PartitionedSystem(scenario.model, scenario.drives)
-    modes = natural_modes(linearize(system, scenario.t_stop))
+    modes = scenario.modes()
     zeta = float(modes.damping_ratios[0])
     if not zeta < 1.0:
         raise ModelError(f"the first mode is overdamped (ζ = {zeta:.3g}): there is no vibration to shape")
@@ -247,7 +242,7 @@ def residual(case: Scenario) -> float:
             result = None
     if result is None:
         result = case.simulate(method="modal-radau")
-    return residual_vibration(result, case.window, frame=case.tip_frame, vertical=case.vertical).tip_range
+    return case.residual(result, joints=()).tip_range
 
 
 @dataclass(frozen=True, eq=False)

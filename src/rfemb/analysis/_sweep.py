@@ -26,9 +26,9 @@ import numpy as np
 
 from rfemb.integrate import _modal as modal
 from rfemb._errors import ModelError
-from rfemb.analysis._metrics import modal_ranges, observation_rows, residual_vibration
+from rfemb.analysis._metrics import modal_ranges, observation_rows
 from rfemb.dynamics._linearize import linearize
-from rfemb.dynamics._partitioned import PartitionedSystem, initial_equilibrium
+from rfemb.dynamics._partitioned import initial_equilibrium
 from rfemb.analysis._scenario import WINDOW_DELAY, Scenario
 from rfemb.integrate._simulate import MODAL_MAX_STEP
 
@@ -84,8 +84,7 @@ def braking_sweep(scenario: Scenario, braking_times, *, max_step: float = MODAL_
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             res = case.simulate()
-        vib = residual_vibration(res, case.window, frame=case.tip_frame, vertical=case.vertical,
-                                 joints=case.residual_joints)
+        vib = case.residual(res)
         tip[i], joint[i] = vib.tip_range, [vib.joint_range[j] for j in case.residual_joints]
         methods[i] = res.method
         fallbacks[i] = res.fallback or fallbacks[i] or "post-stop state too far from equilibrium for the linear tail"
@@ -97,7 +96,7 @@ def _braked_states(cases: list[Scenario], max_step: float) -> list[np.ndarray]:
     """Free state (2nf,) at every case's t_stop: shared phase A, own phase B (ETDRK4)."""
     order = np.argsort([c.t_brake for c in cases])
     latest = cases[order[-1]]  # its drives are still in phase A at every other case's t_bo
-    system = PartitionedSystem(latest.model, latest.drives)
+    system = latest.system
     nf = system.free.size
     q0 = initial_equilibrium(system, 0.0)
     setup = modal.modal_setup(system, q0)
@@ -108,7 +107,7 @@ def _braked_states(cases: list[Scenario], max_step: float) -> list[np.ndarray]:
         if case.t_brake > t:
             _, z, _ = modal.integrate_piece(system, setup, t, case.t_brake, z, max_step)
             t = case.t_brake
-        own = PartitionedSystem(case.model, case.drives)
+        own = case.system
         own_setup = dataclasses.replace(setup, table=modal.drive_table(own.drives))
         _, states[i], _ = modal.integrate_piece(own, own_setup, case.t_brake, case.t_stop, z, max_step)
     return states
@@ -118,7 +117,7 @@ class _PhaseC:
     """The shared linear tail: final equilibrium, its modes and the observation rows."""
 
     def __init__(self, scenario: Scenario):
-        system = PartitionedSystem(scenario.model, scenario.drives)
+        system = scenario.system
         nf = system.free.size
         linear = linearize(system, scenario.t_stop)
         self.z_eq = np.concatenate([linear.q[system.free], np.zeros(nf)])

@@ -5,7 +5,6 @@ from __future__ import annotations
 import json
 
 from rfemb.io._modelfile import resolve_source, shipped_models
-from rfemb.dynamics._partitioned import PartitionedSystem
 from rfemb.analysis._scenario import Scenario
 from ._common import add_model_arguments, scenario_of
 
@@ -22,7 +21,7 @@ def register(sub) -> None:
 def summary(scenario: Scenario) -> dict:
     """What the scenario holds: counts, joints by role, drives, timing, provenance."""
     model = scenario.model
-    system = PartitionedSystem(model, scenario.drives)
+    system = scenario.system
     return {
         "name": scenario.name, "source": scenario.source, "model_sha256": scenario.source_sha256,
         "n_coordinates": model.n, "total_mass_kg": float(model.mass.sum()),

@@ -43,7 +43,7 @@ def run(args) -> int:
     """Run `rfemb export`; returns the exit status."""
     check_output("--mjcf", args.mjcf)
     scenario = scenario_of(args)
-    system = PartitionedSystem(scenario.model, scenario.drives)
+    system = scenario.system
     text = write_mjcf(scenario.model, args.mjcf, name=scenario.name, driven=system.driven,
                       initial=_initial_state(system))
     print(f"wrote {args.mjcf}: {scenario.name} (c = {scenario.damping:g} N·m·s/rad) in MuJoCo MJCF, "

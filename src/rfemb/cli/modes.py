@@ -33,7 +33,7 @@ def register(sub) -> None:
 
 
 def _linear_model(scenario: Scenario, pose: str) -> tuple[PartitionedSystem, LinearModel]:
-    system = PartitionedSystem(scenario.model, scenario.drives)
+    system = scenario.system
     return system, linearize(system, 0.0 if pose == "initial" else scenario.t_stop)
 
 

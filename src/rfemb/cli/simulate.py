@@ -9,11 +9,8 @@ from pathlib import Path
 import numpy as np
 
 from rfemb._errors import ModelError
-from rfemb.analysis._metrics import VibrationReport, residual_vibration, vibration_report
+from rfemb.analysis._metrics import VibrationReport, vibration_report
 from rfemb.io._modelfile import load_scenario
-from rfemb.analysis._modes import natural_modes
-from rfemb.dynamics._linearize import linearize
-from rfemb.dynamics._partitioned import PartitionedSystem
 from rfemb.io._results import FORMATS, result_format, save_result
 from rfemb.analysis._scenario import Scenario
 from rfemb.integrate._simulate import METHODS, warm_up
@@ -53,8 +50,7 @@ def _scenario(args) -> Scenario:
 
 def _first_mode(scenario: Scenario) -> tuple[float, float]:
     """(period s, decay rate ζω 1/s) of the lowest beam mode at the final (stopped) pose."""
-    system = PartitionedSystem(scenario.model, scenario.drives)
-    modes = natural_modes(linearize(system, scenario.t_stop))
+    modes = scenario.modes()
     return float(modes.periods_s[0]), float(modes.damping_ratios[0] * 2 * np.pi * modes.frequencies_hz[0])
 
 
@@ -103,8 +99,7 @@ def run(args) -> int:
         raise InputError(f"t_end (--t-end or the model's simulation.t_end) must be ≥ t_stop + 0.05 s + one first-mode "
                          f"period ({period:.4g} s) = {need:.4g} s, got {scenario.t_end:.6g}")
     result = scenario.simulate()
-    residual = residual_vibration(result, scenario.window, frame=scenario.tip_frame, vertical=scenario.vertical,
-                                  joints=scenario.residual_joints)
+    residual = scenario.residual(result)
     report = vibration_report(result, scenario.window, frame=scenario.tip_frame, joints=scenario.residual_joints,
                               gripper=scenario.gripper_joint)
     grip_force, grip_torque = result.loads[scenario.gripper_joint]

@@ -22,10 +22,6 @@ import numpy as np
 from rfemb.analysis._minima import local_minima
 from rfemb._version import __version__
 from rfemb.io._modelfile import load_scenario
-from rfemb.analysis._modes import natural_modes
-from rfemb.dynamics._linearize import linearize
-from rfemb.dynamics._partitioned import PartitionedSystem
-from rfemb.analysis._scenario import Scenario
 from rfemb.analysis._sweep import SweepResult, braking_sweep
 from rfemb.paper._plots import plot_sweep
 from rfemb.studies._executor import chunked, local, run_chunks
@@ -157,11 +153,6 @@ def sweep_chunks(source: str, overrides: dict, times: np.ndarray, jobs: int, on_
     return results
 
 
-def _first_period(scenario: Scenario) -> float:
-    system = PartitionedSystem(scenario.model, scenario.drives)
-    return float(natural_modes(linearize(system, scenario.t_stop)).periods_s[0])
-
-
 def run(args) -> int:
     """Run `rfemb sweep`; returns the exit status."""
     start = time.perf_counter()
@@ -174,7 +165,7 @@ def run(args) -> int:
     check_output("--plot", args.plot)
     if args.plot is not None and (args.plot.suffix[1:].lower() or "png") not in plot_formats():
         raise InputError(f"--plot: unknown image format {args.plot.suffix!r}; use .png, .pdf or .svg")
-    period = _first_period(scenario)
+    period = float(scenario.modes().periods_s[0])
     joints = scenario.residual_joints
     metadata = {"rfemb": __version__, "scenario": scenario.name, "damping": scenario.damping,
                 "from": args.start, "to": args.stop, "n_cases": int(times.size), "first_period_s": period}
