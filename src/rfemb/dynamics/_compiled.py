@@ -1,6 +1,6 @@
 """Compiled (Numba) kernels of the paper's formulation, for the hot loops.
 
-`mass_matrix_and_bias_into` evaluates exactly the quantities of :mod:`rfemb.dynamics._newton_euler`
+`fill_mass_matrix_and_bias` evaluates exactly the quantities of :mod:`rfemb.dynamics._newton_euler`
 (Eqs. 1-6) in recursive form: a forward pass along the chains (Eqs. 1-2: orientations,
 origins, angular velocities, acceleration remainders), the Jacobian tables A¹, A² built
 column by column (Eq. 3), and a backward pass that accumulates each body's Newton-Euler
@@ -8,46 +8,95 @@ terms into its predecessor (Eq. 5, the kinetostatic principle, with the moment s
 to each joint's location), followed by the projection on the joint axes (Eq. 6). It
 agrees with the NumPy reference to round-off (tests/test_compiled.py).
 
+The kernels take the tree as one :class:`KernelArrays` and their scratch arrays as one
+:class:`KernelWorkspace` (NamedTuples of arrays, which Numba passes as typed structs).
 Compiled functions are cached on disk (``cache=True``): only the first run ever compiles.
 """
 
 from __future__ import annotations
 
 import weakref
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
 
 from rfemb.model._tree import Model
 
-__all__ = ["KernelModel", "kernel_model", "make_workspace", "mass_matrix_and_bias_into", "mass_matrix_and_bias_ws",
+__all__ = ["KernelArrays", "KernelWorkspace", "KernelModel", "kernel_model", "make_workspace",
+           "fill_mass_matrix_and_bias", "mass_matrix_and_bias_into", "mass_matrix_and_bias_ws",
            "fast_mass_matrix_and_bias"]
 
 
-class KernelModel:
-    """The model's arrays in the layout the kernels take (contiguous float64/int64).
+class KernelArrays(NamedTuple):
+    """A tree of n bodies in the layout the kernels take (contiguous int64/bool/float64).
 
-    Attributes: parent (n,), revolute (n,) bool, axis, origin, com (n, 3), mass (n,),
-    inertia (n, 3, 3), gravity (3,), stiffness, damping, rest (n,).
+    Attributes:
+      parent: (n,) int64, index of the direct predecessor, -1 for the base.
+      revolute: (n,) bool, True for a revolute joint, False for a prismatic one.
+      axis: (n, 3) unit joint axes in the parent frame.
+      origin: (n, 3) m, joint locations in the parent frame.
+      com: (n, 3) m, mass centres in the body frame.
+      mass: (n,) kg.
+      inertia: (n, 3, 3) kg·m² about the mass centre, body frame.
+      gravity: (3,) m/s², base frame.
     """
 
-    __slots__ = ("parent", "revolute", "axis", "origin", "com", "mass", "inertia", "gravity",
-                 "stiffness", "damping", "rest", "n")
+    parent: np.ndarray
+    revolute: np.ndarray
+    axis: np.ndarray
+    origin: np.ndarray
+    com: np.ndarray
+    mass: np.ndarray
+    inertia: np.ndarray
+    gravity: np.ndarray
+
+
+class KernelWorkspace(NamedTuple):
+    """Scratch arrays of :func:`fill_mass_matrix_and_bias` for n bodies (:func:`make_workspace`).
+
+    Attributes:
+      rotation: (n, 3, 3) body orientations in the base frame (Eq. 1a).
+      vectors: (8, n, 3) per body: origin (m), mass centre (m), rotation axis, slide axis,
+        angular velocity (rad/s), and the angular (rad/s²), origin and mass-centre (m/s²)
+        acceleration remainders (Eqs. 1b-2d).
+      tables: (2, n, 3, n + 1) the subtree's force (N) and its moment about the joint's location
+        (N·m) per unit q''_j in column j, the bias in column n (Eq. 5).
+      mat3: (3, 3, 3) 3x3 scratch.
+      vec3: (6, 3) 3-vector scratch.
+    """
+
+    rotation: np.ndarray
+    vectors: np.ndarray
+    tables: np.ndarray
+    mat3: np.ndarray
+    vec3: np.ndarray
+
+
+class KernelModel:
+    """A model's arrays in the layout the kernels take, built once per model (:func:`kernel_model`).
+
+    Attributes:
+      stiffness: (n,) float64, joint spring stiffnesses (N·m/rad; N/m for prismatic joints).
+      damping: (n,) float64, joint damping (N·m·s/rad; N·s/m).
+      rest: (n,) float64, spring rest positions (rad; m).
+      n: number of bodies.
+    """
+
+    __slots__ = ("_tree", "stiffness", "damping", "rest", "n")
 
     def __init__(self, model: Model):
         f = np.ascontiguousarray
-        self.parent = f(model.parent, dtype=np.int64)
-        self.revolute = f(model.is_revolute, dtype=np.bool_)
-        self.axis, self.origin, self.com = (f(a, dtype=np.float64) for a in (model.axis, model.origin, model.com))
-        self.mass, self.inertia = f(model.mass, dtype=np.float64), f(model.inertia, dtype=np.float64)
-        self.gravity = f(model.gravity, dtype=np.float64)
+        floats = (model.axis, model.origin, model.com, model.mass, model.inertia, model.gravity)
+        self._tree = KernelArrays(f(model.parent, dtype=np.int64), f(model.is_revolute, dtype=np.bool_),
+                                  *(f(a, dtype=np.float64) for a in floats))
         self.stiffness, self.damping, self.rest = (f(a, dtype=np.float64) for a in
                                                    (model.stiffness, model.damping, model.rest))
         self.n = model.n
 
-    def arrays(self):
-        """The tuple of arrays passed to the kernels."""
-        return (self.parent, self.revolute, self.axis, self.origin, self.com, self.mass, self.inertia, self.gravity)
+    def arrays(self) -> KernelArrays:
+        """The tree's :class:`KernelArrays`."""
+        return self._tree
 
 
 _CACHE: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
@@ -107,21 +156,44 @@ def _accumulate_cross(out, a, b, scale):
 
 
 @njit(cache=True)
-def make_workspace(n: int):
-    """Scratch arrays for :func:`mass_matrix_and_bias_ws` (allocated once, reused per call)."""
-    return (np.empty((n, 3, 3)), np.empty((8, n, 3)), np.empty((2, n, 3, n + 1)), np.empty((3, 3, 3)),
-            np.empty((6, 3)))
+def make_workspace(n: int) -> KernelWorkspace:
+    """The :class:`KernelWorkspace` of n bodies (allocate once, reuse per call)."""
+    return KernelWorkspace(np.empty((n, 3, 3)), np.empty((8, n, 3)), np.empty((2, n, 3, n + 1)),
+                           np.empty((3, 3, 3)), np.empty((6, 3)))
 
 
 @njit(cache=True)
 def mass_matrix_and_bias_into(parent, revolute, axis, origin, com, mass, inertia, gravity, q, qd, M, F):
-    """Fill M (n, n) and F (n,) of Eq. 6 (gravity included, no spring-dampers) at (q, q')."""
-    mass_matrix_and_bias_ws(parent, revolute, axis, origin, com, mass, inertia, gravity, q, qd, M, F, make_workspace(q.size))
+    """:func:`fill_mass_matrix_and_bias` with the tree's arrays one by one (``*tree``) and its own scratch arrays.
+
+    The flat form is the cheapest call from Python (each array is typed directly; a workspace
+    returned to Python costs as much as the evaluation) and suits compiled code that holds the
+    arrays separately.
+    """
+    tree = KernelArrays(parent, revolute, axis, origin, com, mass, inertia, gravity)
+    fill_mass_matrix_and_bias(tree, q, qd, M, F, make_workspace(q.size))
 
 
 @njit(cache=True)
 def mass_matrix_and_bias_ws(parent, revolute, axis, origin, com, mass, inertia, gravity, q, qd, M, F, ws):
-    """:func:`mass_matrix_and_bias_into` with the scratch arrays `ws` of :func:`make_workspace`."""
+    """:func:`fill_mass_matrix_and_bias` with the tree's arrays one by one (e.g. ``*km.arrays()``)."""
+    tree = KernelArrays(parent, revolute, axis, origin, com, mass, inertia, gravity)
+    fill_mass_matrix_and_bias(tree, q, qd, M, F, ws)
+
+
+@njit(cache=True)
+def fill_mass_matrix_and_bias(tree, q, qd, M, F, ws):
+    """Fill M (n, n) and F (n,) of Eq. 6 (gravity included, no spring-dampers) at (q, q').
+
+    Args:
+      tree: the model's :class:`KernelArrays`.
+      q: (n,) joint coordinates, rad or m.
+      qd: (n,) joint rates, rad/s or m/s.
+      M: (n, n) output, the mass matrix (kg·m², kg, kg·m).
+      F: (n,) output, the bias forces (N·m or N).
+      ws: :class:`KernelWorkspace` of n bodies (:func:`make_workspace`).
+    """
+    parent, revolute, axis, origin, com, mass, inertia, gravity = tree
     n = q.size
     T, vec, C, mat3, v3 = ws
     R, TI, Iw = mat3[0], mat3[1], mat3[2]
@@ -256,3 +328,4 @@ def fast_mass_matrix_and_bias(model: Model, q, qd) -> tuple[np.ndarray, np.ndarr
     F = np.empty(km.n)
     mass_matrix_and_bias_into(*km.arrays(), np.asarray(q, dtype=np.float64), np.asarray(qd, dtype=np.float64), M, F)
     return M, F
+
