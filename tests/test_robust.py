@@ -23,16 +23,9 @@ import pytest
 
 import rfemb
 from conftest import assert_one_line_error
+from rfemb._validate import finite_number, finite_values
 from rfemb.analysis._optimize import optimize_braking
-from rfemb.analysis._robust import (
-    PHASE_STEP,
-    finite_number,
-    finite_values,
-    perturbed_scenario,
-    robust_braking,
-    stiffness_samples,
-    two_stage_residual,
-)
+from rfemb.analysis._robust import PHASE_STEP, perturbed_scenario, robust_braking, stiffness_samples, two_stage_residual
 from rfemb.paper._scenarios import planar
 from rfemb.paper._stiffness_study import stiffness_study
 
@@ -218,7 +211,7 @@ def test_robust_input_errors(kwargs, fragment):
 
 
 def test_finite_number_and_values_checks():
-    """The one input check of rfemb.analysis._robust and rfemb.analysis._shaping."""
+    """The one number check (rfemb._validate) as the analyses use it."""
     assert finite_number("x", np.float32(2.5)) == 2.5 and type(finite_number("x", 3)) is float
     for bad in (True, "1", None, float("nan"), float("inf"), [1.0]):
         with pytest.raises(rfemb.ModelError, match=r"`x` must be a finite number, got"):

@@ -15,7 +15,8 @@ import numpy as np
 
 from rfemb._errors import ModelError
 
-__all__ = ["array", "inertia_problem", "check_inertia", "number", "unit_vector", "vector3"]
+__all__ = ["array", "check_inertia", "finite_number", "finite_values", "inertia_problem", "number", "unit_vector",
+           "vector3"]
 
 _AXES = {"x": (1.0, 0.0, 0.0), "y": (0.0, 1.0, 0.0), "z": (0.0, 0.0, 1.0)}
 
@@ -28,9 +29,46 @@ def _prefix(where: str | None, name: str) -> str:
     return f"{where}: `{name}`" if where else f"`{name}`"
 
 
+def finite_number(name: str, value, expected: str = "a finite number", valid=lambda v: True, *,
+                  where: str | None = None) -> float:
+    """`value` as a float if it is a finite real number (not a bool) for which `valid` holds,
+    else ModelError "`name` must be `expected`, got `value`".
+
+    Args:
+      name: the argument's name, for the message.
+      value: an int or float.
+      expected: what a valid value is, for the message ("in (0, 0.5]").
+      valid: predicate on the float value.
+      where: the caller, e.g. "add_beam" (None: no prefix).
+    """
+    numeric = isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, (bool, np.bool_))
+    if not (numeric and math.isfinite(value) and valid(float(value))):
+        raise ModelError(f"{_prefix(where, name)} must be {expected}, got {value!r}")
+    return float(value)
+
+
+def finite_values(name: str, values, expected: str, valid) -> np.ndarray:
+    """`values` as a non-empty 1-D float array of finite values for which `valid(array)` holds,
+    else ModelError "`name` must be a non-empty 1-D sequence of finite values `expected`".
+
+    Args:
+      name: the argument's name, for the message.
+      values: a number or a 1-D sequence of numbers.
+      expected: what valid values are, for the message ("> 0").
+      valid: predicate on the (N,) array.
+    """
+    try:
+        v = np.atleast_1d(np.asarray(values, dtype=float))
+    except (TypeError, ValueError):
+        v = None
+    if v is None or v.ndim != 1 or v.size == 0 or not np.isfinite(v).all() or not valid(v):
+        raise ModelError(f"`{name}` must be a non-empty 1-D sequence of finite values {expected}, got {values!r}")
+    return v
+
+
 def number(name: str, value, *, where: str | None = None, low: float | None = None, strict: bool = False,
            high: float | None = None) -> float:
-    """`value` as a finite float within the bounds, else ModelError.
+    """:func:`finite_number` within bounds: ≥ `low` (> with `strict`) and ≤ `high`.
 
     Args:
       name: the argument's name, for the message.
@@ -40,13 +78,15 @@ def number(name: str, value, *, where: str | None = None, low: float | None = No
       strict: the lower bound is exclusive (> low) instead of inclusive (≥ low).
       high: inclusive upper bound (None: none).
     """
-    numeric = isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, (bool, np.bool_))
-    bound = "" if low is None else f" {'>' if strict else '≥'} {low:g}"
-    bound += "" if high is None else f"{' and' if bound else ''} ≤ {high:g}"
-    below = low is not None and (value <= low if strict else value < low) if numeric else False
-    if not numeric or not math.isfinite(value) or below or (high is not None and value > high):
-        raise ModelError(f"{_prefix(where, name)} must be a finite number{bound}, got {value!r}")
-    return float(value)
+    bounds = [] if low is None else [f"{'>' if strict else '≥'} {low:g}"]
+    bounds += [] if high is None else [f"≤ {high:g}"]
+
+    def valid(v: float) -> bool:
+        above = low is None or (v > low if strict else v >= low)
+        return above and (high is None or v <= high)
+
+    expected = "a finite number" + "".join(f" {b}" if i == 0 else f" and {b}" for i, b in enumerate(bounds))
+    return finite_number(name, value, expected, valid, where=where)
 
 
 def array(name: str, value, *, where: str | None = None, shape: tuple | None = None, low: float | None = None

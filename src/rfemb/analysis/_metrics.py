@@ -7,12 +7,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from rfemb.dynamics._newton_euler import joint_loads
 from rfemb._errors import ModelError
-from rfemb.dynamics._kinematics import frame_position, orientations, positions
-from rfemb.integrate._modal import LinearResponse
 from rfemb.analysis._modes import frame_jacobian
+from rfemb.dynamics._kinematics import frame_position, orientations, positions
+from rfemb.dynamics._newton_euler import joint_loads
 from rfemb.dynamics._partitioned import initial_equilibrium
+from rfemb.integrate._modal import LinearResponse
 from rfemb.integrate._simulate import SimulationResult
 
 __all__ = ["ResidualVibration", "residual_vibration", "sample_times", "observation_rows", "modal_ranges",

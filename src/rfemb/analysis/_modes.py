@@ -22,8 +22,8 @@ import numpy as np
 from scipy.linalg import eig, eigh
 from scipy.optimize import brentq
 
-from rfemb.dynamics._linearize import LinearModel, linearize
 from rfemb.dynamics._kinematics import frame_position, orientations, positions
+from rfemb.dynamics._linearize import LinearModel
 from rfemb.model._tree import Model
 
 __all__ = ["Modes", "StateSpace", "Cantilever", "natural_modes", "state_space",

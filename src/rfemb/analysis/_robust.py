@@ -46,6 +46,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from rfemb._errors import FallbackWarning, ModelError
+from rfemb._validate import finite_number
 from rfemb.analysis._minima import refined_minima
 from rfemb.analysis._optimize import BrakingOptimum, optimize_braking
 from rfemb.analysis._scenario import Scenario
@@ -53,7 +54,7 @@ from rfemb.analysis._sweep import braking_sweep
 from rfemb.integrate._simulate import simulate
 
 __all__ = ["RobustResult", "ResidualCurve", "robust_braking", "perturbed_scenario", "stiffness_samples",
-           "two_stage_residual", "braking_grid", "check_percent", "finite_number", "finite_values"]
+           "two_stage_residual", "braking_grid", "check_percent"]
 
 PER_PERIOD = 16
 """Grid points per first-mode period (of the stiffest model) in every sweep of this module."""
@@ -72,28 +73,6 @@ and still hold the least worst case)."""
 RADAU_STEP = 5e-3
 """s, step of "modal-radau" in :func:`two_stage_residual`: residuals within 4e-7 (relative)
 of those with 1 ms steps on the 0.1x and 0.2x beams at Δt_b = 0.3, 0.77, 1, 2 s (measured)."""
-
-def finite_number(name: str, value, expected: str = "a finite number", valid=lambda v: True) -> float:
-    """`value` as a float if it is a finite real number (not a bool) for which `valid` holds,
-    else ModelError "`name` must be `expected`, got value" (the input check of rfemb.analysis._robust
-    and rfemb.analysis._shaping)."""
-    is_number = isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, bool)
-    if not (is_number and math.isfinite(value) and valid(float(value))):
-        raise ModelError(f"`{name}` must be {expected}, got {value!r}")
-    return float(value)
-
-
-def finite_values(name: str, values, expected: str, valid) -> np.ndarray:
-    """`values` as a non-empty 1-D float array of finite values for which `valid(array)` holds,
-    else ModelError "`name` must be a non-empty 1-D sequence of finite values `expected`"."""
-    try:
-        v = np.atleast_1d(np.asarray(values, dtype=float))
-    except (TypeError, ValueError):
-        v = None
-    if v is None or v.ndim != 1 or v.size == 0 or not np.isfinite(v).all() or not valid(v):
-        raise ModelError(f"`{name}` must be a non-empty 1-D sequence of finite values {expected}, got {values!r}")
-    return v
-
 
 def check_percent(name: str, value) -> float:
     """`value` (a percentage) as a float if it lies in (0, 50), else ModelError."""

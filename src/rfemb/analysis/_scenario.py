@@ -10,13 +10,11 @@ files (:mod:`rfemb.io._modelfile`).
 from __future__ import annotations
 
 import dataclasses
-import math
 from dataclasses import dataclass
 from functools import cached_property
 
-import numpy as np
-
 from rfemb._errors import ModelError
+from rfemb._validate import number
 from rfemb.analysis._metrics import ResidualVibration, residual_vibration
 from rfemb.analysis._modes import Modes, natural_modes
 from rfemb.dynamics._linearize import linearize
@@ -26,7 +24,7 @@ from rfemb.model._beams import AttachedBeam
 from rfemb.model._drives import Braking, braking_profile
 from rfemb.model._tree import Model
 
-__all__ = ["Scenario", "SETTLE", "WINDOW_DELAY", "braking_timing", "check_number"]
+__all__ = ["Scenario", "SETTLE", "WINDOW_DELAY", "braking_timing"]
 
 SETTLE = 1.5
 """s simulated after the stop."""
@@ -122,14 +120,6 @@ class Scenario:
         return residual_vibration(result, self.window, **options)
 
 
-def check_number(name: str, value, *, low: float = 0.0, strict: bool = True) -> float:
-    """`value` as a float if it is a finite number > `low` (≥ with `strict` False), else ModelError."""
-    if not isinstance(value, (int, float, np.floating, np.integer)) or not math.isfinite(value) or \
-            (value <= low if strict else value < low):
-        raise ModelError(f"`{name}` must be a finite number {'>' if strict else '≥'} {low}, got {value!r}")
-    return float(value)
-
-
 def braking_timing(braking_time: float, t_eq: float, t_end: float | None, speeds, starts=None,
                    settle: float = SETTLE) -> tuple[list, float, float, float]:
     """The braked drives' profile and the test's times (validated).
@@ -147,7 +137,7 @@ def braking_timing(braking_time: float, t_eq: float, t_end: float | None, speeds
     """
     profile = braking_profile(speeds, braking_time, equivalent_time=t_eq, starts=starts)
     t_stop = profile[0].t_stop
-    end = t_stop + settle if t_end is None else check_number("t_end", t_end)
+    end = t_stop + settle if t_end is None else number("t_end", t_end, low=0.0, strict=True)
     if end <= t_stop + WINDOW_DELAY:
         raise ModelError(f"`t_end` must exceed t_stop + {WINDOW_DELAY} s = {t_stop + WINDOW_DELAY:.4g} s, got {end}")
     return profile, profile[0].t_brake, t_stop, end

@@ -44,12 +44,13 @@ import numpy as np
 from scipy.interpolate import PPoly
 from scipy.optimize import minimize_scalar
 
-from rfemb.model._drives import Braking, Piecewise
 from rfemb._errors import FallbackWarning, ModelError
-from rfemb.model._tree import JointKind
+from rfemb._validate import finite_number, finite_values
 from rfemb.analysis._optimize import optimize_braking
-from rfemb.analysis._robust import finite_number, finite_values, perturbed_scenario
+from rfemb.analysis._robust import perturbed_scenario
 from rfemb.analysis._scenario import Scenario
+from rfemb.model._drives import Braking, Piecewise
+from rfemb.model._tree import JointKind
 
 __all__ = ["PROFILES", "JERK_FRACTION", "STIFFNESS_ERROR", "Mode", "first_mode", "impulses", "shape",
            "minimum_duration", "peak", "mean_time", "stop_drive", "shaped_scenario", "residual", "peak_decelerations",

@@ -24,12 +24,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from rfemb.integrate import _modal as modal
 from rfemb._errors import ModelError
 from rfemb.analysis._metrics import modal_ranges, observation_rows
+from rfemb.analysis._scenario import WINDOW_DELAY, Scenario
 from rfemb.dynamics._linearize import linearize
 from rfemb.dynamics._partitioned import initial_equilibrium
-from rfemb.analysis._scenario import WINDOW_DELAY, Scenario
+from rfemb.integrate import _modal as modal
 from rfemb.integrate._simulate import MODAL_MAX_STEP
 
 __all__ = ["SweepResult", "braking_sweep"]

@@ -14,7 +14,8 @@ import math
 import numpy as np
 
 from rfemb._errors import ModelError
-from rfemb.analysis._scenario import Scenario, braking_timing, check_number
+from rfemb._validate import number
+from rfemb.analysis._scenario import Scenario, braking_timing
 from rfemb.model._beams import add_beam, beam_from_elements, beam_from_physics
 from rfemb.model._drives import Locked
 from rfemb.model._tree import TreeBuilder, axis_symmetric_inertia
@@ -98,7 +99,7 @@ def planar(braking_time: float = 0.509, damping: float = 1.0, *, t_end: float | 
       inertia: RFE inertia of a beam from physics, "thin-rod" or "solid"; default
         "thin-rod" (modified), "solid" (classical, which refuses "thin-rod").
     """
-    c = check_number("damping", damping, strict=False)
+    c = number("damping", damping, low=0.0)
     if rfe not in ("modified", "classical"):
         raise ModelError(f"`rfe` must be 'modified' or 'classical', got {rfe!r}")
     if sections is not None and (not isinstance(sections, (int, np.integer)) or isinstance(sections, bool)
@@ -179,7 +180,7 @@ def spatial(braking_time: float = 2.0, damping: float = 10.0, *, t_end: float | 
       braking_time: Δt_b, s, 0 < Δt_b ≤ 4 s.  damping: c of every SDE, N·m·s/rad, ≥ 0.
       t_end: s, default t_bf + 1.5 s.
     """
-    c = check_number("damping", damping, strict=False)
+    c = number("damping", damping, low=0.0)
     profile, t_brake, t_stop, end = braking_timing(braking_time, 2.0, t_end, SPEEDS)
     b = TreeBuilder(gravity=(0.0, 0.0, -9.81))
     j1, j2, j3, j4, j5 = _spatial_arms(b)

@@ -30,15 +30,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from rfemb._errors import ModelError
+from rfemb._validate import finite_number, finite_values
 from rfemb.analysis._minima import refined_minima
-from rfemb.analysis._robust import (
-    ResidualCurve,
-    braking_grid,
-    check_percent,
-    finite_number,
-    finite_values,
-    perturbed_scenario,
-)
+from rfemb.analysis._robust import ResidualCurve, braking_grid, check_percent, perturbed_scenario
 from rfemb.analysis._scenario import Scenario
 from rfemb.paper._scenarios import planar
 
