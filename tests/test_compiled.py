@@ -4,10 +4,10 @@
   (Jacobian tables and subtree sums) on random branching trees — revolute and prismatic
   joints about random axes, massless connector bodies — of 1..30 bodies, and on both
   scenarios at random states; M is symmetric.
-* The compiled partitioned solve `rfemb.integrate._modal.free_accelerations` (what the modal
-  integrator evaluates) gives the free accelerations of `PartitionedSystem.accelerations`
+* The compiled partitioned solve `rfemb.integrate._free_dynamics.free_accelerations` (what the
+  modal integrators evaluate) gives the free accelerations of `PartitionedSystem.accelerations`
   (the Python path SciPy's integrators use).
-* The compiled drive table (`modal.drive_table`, `modal._driven_motion`) reproduces
+* The compiled drive table (`drive_table`, `driven_motion` of the same module) reproduces
   `Braking` and `Locked` bit for bit in every phase, and exactly at the breakpoints on
   the side `piece` selects.
 
@@ -28,14 +28,20 @@ import weakref
 
 import numpy as np
 import pytest
-from conftest import random_tree  # tests/ is on sys.path under pytest
 
-from rfemb.integrate import _modal as modal
-from rfemb.dynamics._compiled import fast_mass_matrix_and_bias, kernel_model
-from rfemb.model._drives import Braking, Locked, Prescribed, braking_profile
+from conftest import random_tree  # tests/ is on sys.path under pytest
+from rfemb.dynamics._compiled import KernelArrays, fast_mass_matrix_and_bias, kernel_model
 from rfemb.dynamics._newton_euler import mass_matrix_and_bias
-from rfemb.integrate._modal import ModalUnsupported, _driven_motion, drive_table, free_accelerations
 from rfemb.dynamics._partitioned import PartitionedSystem
+from rfemb.integrate._errors import ModalUnsupported
+from rfemb.integrate._free_dynamics import (
+    drive_table,
+    driven_motion,
+    free_accelerations,
+    free_problem,
+    make_stage_workspace,
+)
+from rfemb.model._drives import Braking, Locked, Prescribed, braking_profile
 
 # Compiled kernel vs NumPy reference: round-off only (measured worst 7.6e-15).
 KERNEL_RTOL = 1e-13
@@ -168,6 +174,7 @@ def test_kernel_model_arrays_are_the_models():
     # the kernel layout: contiguous float64/int64/bool copies of the model's arrays
     model = random_tree(np.random.default_rng(5), 7)
     km = kernel_model(model)
+    assert isinstance(km.arrays(), KernelArrays)
     parent, revolute, axis, origin, com, mass, inertia, gravity = km.arrays()
     assert parent.dtype == np.int64 and revolute.dtype == np.bool_
     assert all(a.dtype == np.float64 and a.flags.c_contiguous for a in (axis, origin, com, mass, inertia, gravity))
@@ -186,16 +193,12 @@ def test_kernel_model_arrays_are_the_models():
 
 
 def _compiled_free_accelerations(system, t, piece, q_f, qd_f):
-    """modal.free_accelerations at (t, piece, q_f, q'_f): (q''_f, copy of M_ff)."""
-    km = kernel_model(system.model)
-    table = drive_table(system.drives)
+    """free_accelerations at (t, piece, q_f, q'_f): (q''_f, copy of M_ff)."""
+    problem = free_problem(system)
     out = np.empty(system.free.size)
-    args = (km.arrays(), system.free, system.driven, table, km.stiffness, km.damping, km.rest,
-            float(t), float(piece), np.ascontiguousarray(q_f, dtype=float), np.ascontiguousarray(qd_f, dtype=float), out)
-    if hasattr(modal, "make_stage_workspace"):  # scratch-array variant: (..., out_acc, ws)
-        args += (modal.make_stage_workspace(system.model.n, system.free.size, system.driven.size),)
-    Mff = free_accelerations(*args)
-    return out, np.array(Mff)  # M_ff may be a view into the scratch arrays
+    Mff = free_accelerations(problem, float(t), float(piece), np.ascontiguousarray(q_f, dtype=float),
+                             np.ascontiguousarray(qd_f, dtype=float), out, make_stage_workspace(problem))
+    return out, np.array(Mff)  # M_ff is an array of the scratch workspace
 
 
 def _backward_error(system, t, piece, q_f, qd_f, acc, Mff):
@@ -262,7 +265,7 @@ def _drives_under_test():
 def _compiled(table, t, piece):
     k = table.shape[0]
     q, qd, qdd = np.empty(k), np.empty(k), np.empty(k)
-    _driven_motion(table, float(t), float(piece), q, qd, qdd)
+    driven_motion(table, float(t), float(piece), q, qd, qdd)
     return q, qd, qdd
 
 

@@ -1,6 +1,6 @@
 """General stiff method: Radau IIA (order 5, L-stable) in the modal coordinates of the linear part.
 
-The same exact split as :mod:`rfemb.integrate._modal`, w' = Λ w + g(t, w) with Λ the eigenvalues of
+The exact split of :mod:`rfemb.integrate._remainder`, w' = Λ w + g(t, w) with Λ the eigenvalues of
 the constant linear SDE part and g its remainder in modal coordinates, is integrated with
 the three-stage Radau IIA collocation method. The Newton matrix is taken from the linear
 part alone, I - hλA per mode, so it is diagonal in the modes and factorised once per step
@@ -23,14 +23,17 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
 
-from rfemb.integrate import _modal as modal
-from rfemb.dynamics._compiled import kernel_model
+from rfemb.integrate._errors import ModalUnsupported
+from rfemb.integrate._etd import phi_functions, step_of, uniform_grid
+from rfemb.integrate._remainder import ModalSetup, make_remainder_workspace, remainder
+from rfemb.integrate._stepper import PieceCounts
 
-__all__ = ["RADAU_A", "RADAU_C", "RadauPiece", "integrate_piece"]
+__all__ = ["RADAU_A", "RADAU_C", "RadauStep", "RadauPiece", "integrate_piece"]
 
 _S6 = math.sqrt(6.0)
 RADAU_C = np.array([(4.0 - _S6) / 10.0, (4.0 + _S6) / 10.0, 1.0])
@@ -43,28 +46,55 @@ RADAU_A = np.array([
 """Butcher matrix of Radau IIA-5 (stiffly accurate: the last row is the weights)."""
 
 
+class RadauStep(NamedTuple):
+    """One step size's stage matrices and the stage iteration's settings.
+
+    Attributes:
+      P: (m, 3, 3) complex, (I - hλA)⁻¹ per mode.
+      PA: (m, 3, 3) complex, P·hA per mode, s.
+      nodes: (3,) collocation nodes, fractions of the step.
+      tol: relative tolerance of the stage iteration.
+      max_iter: most iterations per step.
+    """
+
+    P: np.ndarray
+    PA: np.ndarray
+    nodes: np.ndarray
+    tol: float
+    max_iter: int
+
+
 @njit(cache=True)
-def _radau_piece(kern, free, driven, table, stiffness, damping, rest, A_v, V, Vinv_v, t0, h, steps, w0,
-                 P, PA, nodes, tol, max_iter, W, G):
-    """Radau IIA-5 over `steps` equal steps; W (steps+1, m) states, G (steps, 3, m) stage remainders.
+def _radau_piece(split, grid, w0, step, W, G):
+    """Radau IIA-5 over a :class:`rfemb.integrate._etd.UniformGrid`.
+
+    Args:
+      split: the :class:`rfemb.integrate._remainder.ModalSplit`.
+      grid: the steps.
+      w0: (m,) complex modal state at grid.t0.
+      step: :class:`RadauStep` of grid.h.
+      W: (steps + 1, m) complex output, the modal states.
+      G: (steps, 3, m) complex output, the stage remainders.
 
     Returns (status, steps done, remainder evaluations); status 1: the stage iteration did not converge.
     """
+    t0, h, steps = grid
+    P, PA = step.P, step.PA
     piece = t0 + 0.5 * h * steps
     m = w0.size
-    ws = modal.make_stage_workspace(modal.parent_count(kern), free.size, driven.size)
+    ws = make_remainder_workspace(split)
     stages = np.empty((3, m), dtype=np.complex128)
     g = np.empty((3, m), dtype=np.complex128)
     W[0] = w0
     w = w0.copy()
-    modal._remainder(kern, free, driven, table, stiffness, damping, rest, A_v, V, Vinv_v, t0, piece, w, g[2], ws)
+    remainder(split, t0, piece, w, g[2], ws)
     evaluations = 1
     for s in range(steps):
         t = t0 + s * h
         g[0] = g[2]  # first guess: the remainder at the step start, on every stage
         g[1] = g[2]
         converged = False
-        for it in range(max_iter):
+        for it in range(step.max_iter):
             change, size = 0.0, 0.0
             for k in range(m):
                 for i in range(3):
@@ -75,12 +105,11 @@ def _radau_piece(kern, free, driven, table, stiffness, damping, rest, A_v, V, Vi
                         change = max(change, abs(v - stages[i, k]))
                     size = max(size, abs(v))
                     stages[i, k] = v
-            if it > 0 and change <= tol * (1.0 + size):
+            if it > 0 and change <= step.tol * (1.0 + size):
                 converged = True
                 break
             for j in range(3):
-                modal._remainder(kern, free, driven, table, stiffness, damping, rest, A_v, V, Vinv_v,
-                                 t + nodes[j] * h, piece, stages[j], g[j], ws)
+                remainder(split, t + step.nodes[j] * h, piece, stages[j], g[j], ws)
             evaluations += 3
         if not converged:
             return 1, s, evaluations
@@ -90,22 +119,30 @@ def _radau_piece(kern, free, driven, table, stiffness, damping, rest, A_v, V, Vi
     return 0, steps, evaluations
 
 
-def _step_matrices(lam: np.ndarray, h: float) -> tuple[np.ndarray, np.ndarray]:
-    """P = (I - hλA)⁻¹ and P·hA per mode, each (m, 3, 3) complex."""
-    eye = np.eye(3)
-    P = np.linalg.inv(eye[None] - h * lam[:, None, None] * RADAU_A[None])
-    return P, P @ (h * RADAU_A)
+def _radau_step(lam: np.ndarray, h: float, tol: float, max_iter: int) -> RadauStep:
+    """The :class:`RadauStep` of modal rates `lam` (m,) 1/s and step h (s)."""
+    P = np.linalg.inv(np.eye(3)[None] - h * lam[:, None, None] * RADAU_A[None])
+    return RadauStep(P, P @ (h * RADAU_A), RADAU_C, tol, max_iter)
 
 
 @dataclass(frozen=True, eq=False)
 class RadauPiece:
-    """Dense solution over one piece: callable t (M,) -> y (2nf, M).
+    """Dense solution over one piece [t0, t1], t1 = t0 + steps·h: callable t (M,) -> y (2nf, M).
 
     Within step k: w(t_k + τ) = e^{λτ} w_k + b0 τ φ1 + b1 τ² φ2 + 2 b2 τ³ φ3 (φ at λτ), with
     g(s) = b0 + b1 s + b2 s² the quadratic through the stage remainders.
+
+    Attributes:
+      t0, t1: s, the piece.
+      h: s, the step.
+      lam: (m,) complex modal rates, 1/s.
+      V: (m, m) complex eigenvectors.
+      W: (steps + 1, m) complex modal states at the steps.
+      G: (steps, 3, m) complex stage remainders.
     """
 
     t0: float
+    t1: float
     h: float
     lam: np.ndarray
     V: np.ndarray
@@ -114,35 +151,45 @@ class RadauPiece:
 
     def __call__(self, t) -> np.ndarray:
         t = np.atleast_1d(np.asarray(t, dtype=float))
-        k, tau = modal.step_of(t, self.t0, self.h, self.G.shape[0])
+        k, tau = step_of(t, self.t0, self.h, self.G.shape[0])
         nodes = RADAU_C * self.h
         vander = np.vander(nodes, 3, increasing=True)  # g(node_i) = Σ_p b_p node_i^p
         b = np.einsum("pi,kim->kpm", np.linalg.inv(vander), self.G)  # (steps, 3, m)
         z = self.lam[None, :] * tau
-        phi1, phi2, phi3 = modal.phi_functions(z, 3)
+        phi1, phi2, phi3 = phi_functions(z, 3)
         bk = b[k]
         w = np.exp(z) * self.W[k] + bk[:, 0] * tau * phi1 + bk[:, 1] * tau**2 * phi2 + 2 * bk[:, 2] * tau**3 * phi3
         return (self.V @ w.T).real
 
 
-def integrate_piece(system, setup: modal.ModalSetup, t0: float, t1: float, z0: np.ndarray, max_step: float, *,
+def integrate_piece(system, setup: ModalSetup, t0: float, t1: float, z0: np.ndarray, max_step: float, *,
                     tol: float = 1e-12, max_iter: int = 12):
-    """Radau IIA-5 over one smooth piece; returns (RadauPiece, z(t1) (2nf,), evaluations)."""
-    steps = max(1, math.ceil((t1 - t0) / max_step - 1e-9))
-    h = (t1 - t0) / steps
-    P, PA = _step_matrices(setup.lam, h)
-    km = kernel_model(system.model)
+    """Radau IIA-5 over one smooth piece (a :class:`rfemb.integrate._stepper.PieceIntegrator`).
+
+    Args:
+      system: the :class:`rfemb.dynamics._partitioned.PartitionedSystem`.
+      setup: its :class:`rfemb.integrate._remainder.ModalSetup`.
+      t0, t1: s, the piece (no drive breakpoint inside).
+      z0: (2nf,) free state (q_f, q'_f) at t0.
+      max_step: s, largest step (:func:`rfemb.integrate._etd.uniform_grid`).
+      tol: relative tolerance of the stage iteration.
+      max_iter: most stage iterations per step.
+
+    Returns:
+      (RadauPiece, z(t1) (2nf,), PieceCounts).
+
+    Raises:
+      ModalUnsupported: the stage iteration did not converge (its time and state attached).
+    """
+    grid = uniform_grid(t0, t1, max_step)
     m = setup.lam.size
-    nf = m // 2
-    W = np.empty((steps + 1, m), dtype=np.complex128)
-    G = np.empty((steps, 3, m), dtype=np.complex128)
-    status, done, evaluations = _radau_piece(km.arrays(), system.free, system.driven, setup.table, km.stiffness, km.damping,
-                                km.rest, setup.A_v, setup.V, np.ascontiguousarray(setup.Vinv[:, nf:]), float(t0),
-                                float(h), steps, setup.Vinv @ z0.astype(np.complex128), P, PA, RADAU_C, tol,
-                                max_iter, W, G)
+    W = np.empty((grid.steps + 1, m), dtype=np.complex128)
+    G = np.empty((grid.steps, 3, m), dtype=np.complex128)
+    status, done, evaluations = _radau_piece(setup.split(system), grid, setup.Vinv @ z0.astype(np.complex128),
+                                             _radau_step(setup.lam, grid.h, tol, max_iter), W, G)
     if status != 0:
-        raise modal.ModalUnsupported(
-            f"Radau stage iteration did not converge at t = {t0 + done * h:.6g} s (nonlinearity too strong "
-            "for the linear part's Jacobian)"
-        )
-    return RadauPiece(float(t0), float(h), setup.lam, setup.V, W, G), (setup.V @ W[-1]).real, evaluations
+        t_fail = grid.t0 + done * grid.h
+        raise ModalUnsupported(f"Radau stage iteration did not converge at t = {t_fail:.6g} s (nonlinearity too "
+                               "strong for the linear part's Jacobian)", t_fail, (setup.V @ W[done]).real)
+    piece = RadauPiece(grid.t0, float(t1), grid.h, setup.lam, setup.V, W, G)
+    return piece, (setup.V @ W[-1]).real, PieceCounts(evaluations, grid.steps)

@@ -12,7 +12,9 @@ Two integrators, selected by `method`:
   Jacobian; ``"BDF"``, ``"LSODA"``, ``"DOP853"``, ``"RK45"``), adaptive error control.
 
 Either way the system is integrated piece by piece between the drives' breakpoints, so
-no step straddles a jump of q''_d, and the result keeps the continuous solution.
+no step straddles a jump of q''_d, and the result keeps the continuous solution. The modal
+methods are registered in :data:`MODAL_METHODS` by their piece integrator
+(:class:`rfemb.integrate._stepper.PieceIntegrator`).
 """
 
 from __future__ import annotations
@@ -25,17 +27,21 @@ from functools import cached_property
 
 import numpy as np
 
-from rfemb.integrate import _modal as modal
-from rfemb.integrate import _radau as radau
-from rfemb.dynamics._compiled import kernel_model
-from rfemb.dynamics._newton_euler import joint_loads
 from rfemb._errors import FallbackWarning, ModelError, SimulationError
 from rfemb.dynamics._kinematics import frame_position
-from rfemb.model._tree import Model
 from rfemb.dynamics._linearize import linearize
+from rfemb.dynamics._newton_euler import joint_loads
 from rfemb.dynamics._partitioned import PartitionedSystem, _NonFinite, initial_equilibrium
+from rfemb.integrate import _modal as modal
+from rfemb.integrate import _radau as radau
+from rfemb.integrate._errors import ModalUnsupported
+from rfemb.integrate._free_dynamics import empty_samples, free_problem, sample_partitioned
+from rfemb.integrate._remainder import modal_setup
+from rfemb.integrate._stepper import PieceCounts, PieceIntegrator
+from rfemb.model._tree import Model
 
-__all__ = ["PartitionedSystem", "SimulationResult", "Status", "simulate", "initial_equilibrium", "warm_up", "METHODS"]
+__all__ = ["PartitionedSystem", "SimulationResult", "Status", "simulate", "initial_equilibrium", "warm_up", "METHODS",
+           "ModalMethod", "MODAL_METHODS"]
 
 SCIPY_METHODS = ("Radau", "BDF", "LSODA", "DOP853", "RK45")
 METHODS = ("modal", "modal-radau") + SCIPY_METHODS
@@ -49,10 +55,28 @@ MODAL_RADAU_MAX_STEP = 2e-3
 """s, default step of the compiled Radau IIA-5 in modal coordinates (planar case: 5e-6 relative
 error of the residual at 2 ms, 3e-4 at 5 ms)."""
 
-_MODAL_METHODS = {  # method -> (piece stepper, exact linear tail after the stop, default step)
-    "modal": (modal.integrate_piece, True, MODAL_MAX_STEP),
-    "modal-radau": (radau.integrate_piece, False, MODAL_RADAU_MAX_STEP),
+
+
+@dataclass(frozen=True)
+class ModalMethod:
+    """A method in modal coordinates.
+
+    Attributes:
+      stepper: its piece integrator.
+      linear_tail: whether the exact linear solution replaces the stepper once every drive is at rest.
+      max_step: s, its default largest step.
+    """
+
+    stepper: PieceIntegrator
+    linear_tail: bool
+    max_step: float
+
+
+MODAL_METHODS: dict[str, ModalMethod] = {
+    "modal": ModalMethod(modal.integrate_piece, True, MODAL_MAX_STEP),
+    "modal-radau": ModalMethod(radau.integrate_piece, False, MODAL_RADAU_MAX_STEP),
 }
+"""The methods of :data:`METHODS` in modal coordinates."""
 
 
 class Status(enum.Enum):
@@ -173,23 +197,22 @@ class SimulationResult:
         pieces = np.array([0.5 * sum(self.segments[s]) for s in self._piece_of(t)])
         try:
             out, loads = self._samples_compiled(t, pieces, y)
-        except modal.ModalUnsupported:  # drives without a compiled form
+        except ModalUnsupported:  # drives without a compiled form
             out, loads = self._samples_python(t, pieces, y)
         frames = {name: frame_position(self.model, out["q"], name) for name in self.model.frames}
         return {"t": t, **out, "loads": loads, "frames": frames}
 
     def _samples_compiled(self, t, pieces, y):
-        km = kernel_model(self.model)
-        table = modal.drive_table(self.system.drives)
-        n, L = self.model.n, len(self.loads_at)
-        out = {key: np.empty((t.size, n)) for key in ("q", "qd", "qdd", "Q")}
-        force, torque = np.empty((t.size, L, 3)), np.empty((t.size, L, 3))
-        modal.sample_partitioned(km.arrays(), self.free, self.driven, table, km.stiffness, km.damping, km.rest,
-                                 t, pieces, np.ascontiguousarray(y), np.array(self.loads_at, dtype=np.int64),
-                                 out["q"], out["qd"], out["qdd"], out["Q"], force, torque)
-        return out, {j: (force[:, m], torque[:, m]) for m, j in enumerate(self.loads_at)}
+        """:meth:`_samples` by :func:`rfemb.integrate._free_dynamics.sample_partitioned`; raises
+        ModalUnsupported for drives without a compiled form."""
+        problem = free_problem(self.system)
+        out = empty_samples(t.size, self.model.n, len(self.loads_at))
+        sample_partitioned(problem, t, pieces, np.ascontiguousarray(y), np.array(self.loads_at, dtype=np.int64), out)
+        joints = {key: getattr(out, key) for key in ("q", "qd", "qdd", "Q")}
+        return joints, {j: (out.force[:, m], out.torque[:, m]) for m, j in enumerate(self.loads_at)}
 
     def _samples_python(self, t, pieces, y):
+        """:meth:`_samples` by :meth:`PartitionedSystem.accelerations` and :func:`joint_loads` (any drive)."""
         nf, n = self.free.size, self.model.n
         out = {key: np.empty((t.size, n)) for key in ("q", "qd", "qdd", "Q")}
         loads = {j: (np.empty((t.size, 3)), np.empty((t.size, 3))) for j in self.loads_at}
@@ -268,7 +291,7 @@ def simulate(model: Model, drives, t_end: float, *, t_start: float = 0.0, q_free
     Raises:
       ModelError: bad input.  SimulationError: the integrator failed (time and state given).
     """
-    default = _MODAL_METHODS[method][2] if method in _MODAL_METHODS else math.inf
+    default = MODAL_METHODS[method].max_step if method in MODAL_METHODS else math.inf
     step = default if max_step is None else max_step
     loads_idx = _check_options(model, t_start, t_end, method, rtol, atol, sample_dt, step, loads_at)
     system = PartitionedSystem(model, drives)
@@ -280,21 +303,20 @@ def simulate(model: Model, drives, t_end: float, *, t_start: float = 0.0, q_free
     y0 = np.concatenate([q_f, qd_f])
     common = dict(system=system, segments=tuple(zip(times[:-1], times[1:])), status=Status.SUCCESS,
                   sample_dt=sample_dt, loads_at=loads_idx)
-    fallback = None
-    if method in _MODAL_METHODS:
-        stepper, linear_tail, _ = _MODAL_METHODS[method]
+    reason = None
+    if method in MODAL_METHODS:
         try:
-            dense, evaluations, n_steps = _integrate_modal(system, times, y0, step, stepper, linear_tail)
-            return SimulationResult(dense=dense, nfev=evaluations, njev=0, nlu=0, n_steps=n_steps,
+            dense, counts = _integrate_modal(system, times, y0, step, MODAL_METHODS[method])
+            return SimulationResult(dense=dense, nfev=counts.evaluations, njev=0, nlu=0, n_steps=counts.steps,
                                     method=method, rtol=None, atol=None, max_step=step, **common)
-        except modal.ModalUnsupported as why:
-            fallback = str(why)
-            warnings.warn(f"{method} integrator not applicable ({fallback}); using Radau", FallbackWarning, stacklevel=2)
+        except ModalUnsupported as why:
+            reason = str(why)
+            warnings.warn(f"{method} integrator not applicable ({reason}); using Radau", FallbackWarning, stacklevel=2)
             method, step = "Radau", (math.inf if max_step is None else max_step)
     dense, counts = _integrate_scipy(system, times, y0, method, rtol, atol, step)
     return SimulationResult(dense=dense, nfev=int(counts[0]), njev=int(counts[1]), nlu=int(counts[2]),
                             n_steps=int(counts[3]), method=method, rtol=rtol, atol=atol, max_step=step,
-                            fallback=fallback, **common)
+                            fallback=reason, **common)
 
 
 def _integrate_scipy(system, times, y, method, rtol, atol, max_step):
@@ -320,15 +342,15 @@ def _integrate_scipy(system, times, y, method, rtol, atol, max_step):
     return tuple(dense), counts
 
 
-def _integrate_modal(system, times, y, max_step, stepper, linear_tail):
-    """A modal-coordinates stepper on every piece; with `linear_tail` the exact linear
-    solution once every drive is at rest. Returns (dense pieces, evaluations, steps)."""
-    setup = modal.modal_setup(system, y[: system.free.size])
+def _integrate_modal(system, times, y, max_step, method: ModalMethod):
+    """`method`'s stepper on every piece; with its linear tail the exact linear solution once
+    every drive is at rest. Returns (dense pieces, PieceCounts of all pieces)."""
+    setup = modal_setup(system, y[: system.free.size])
     at_rest = max((b for d in system.drives for b in d.breakpoints), default=times[0])
     nf = system.free.size
     dense, evals, steps = [], 0, 0
     for a, b in zip(times[:-1], times[1:]):
-        if linear_tail and a >= at_rest - 1e-12:
+        if method.linear_tail and a >= at_rest - 1e-12:
             linear = linearize(system, a)
             z_eq = np.concatenate([linear.q[system.free], np.zeros(nf)])
             response = modal.linear_response(linear, z_eq, a, y)
@@ -336,14 +358,14 @@ def _integrate_modal(system, times, y, max_step, stepper, linear_tail):
                 dense.append(response)
                 y = response(b)[:, 0]
                 continue
-        piece, y, n = stepper(system, setup, a, b, y, max_step)
+        piece, y, counts = method.stepper(system, setup, a, b, y, max_step)
         if not np.isfinite(y).all():
             q, qd, _ = system.full_state(b, y[:nf], y[nf:], b)
             raise SimulationError("non-finite state in the modal integrator", b, q, qd)
         dense.append(piece)
-        evals += n
-        steps += round((b - a) / piece.h)
-    return tuple(dense), evals, steps
+        evals += counts.evaluations
+        steps += counts.steps
+    return tuple(dense), PieceCounts(evals, steps)
 
 
 def _vector(name, value, size):
@@ -369,4 +391,4 @@ def warm_up() -> None:
                               axial=1e-6, stiffness=100.0, damping=0.1)
     add_beam(builder, beam, parent=root, axis="x", bending_axis="z")
     result = simulate(builder.compile(), {0: Braking(0.1, 0.05, 0.05)}, 0.2, loads_at=(0,))
-    result.driving_torques  # the compiled sampling
+    _ = result.driving_torques  # the compiled sampling

@@ -1,0 +1,50 @@
+"""Exponential integration on a uniform grid: the step rule, step lookup and φ-functions."""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import numpy as np
+
+__all__ = ["UniformGrid", "uniform_grid", "step_of", "phi_functions"]
+
+
+class UniformGrid(NamedTuple):
+    """Equal steps over one smooth piece (passed to the compiled steppers as one argument).
+
+    Attributes:
+      t0: s, start of the piece.
+      h: s, step.
+      steps: number of steps; the piece ends at t0 + steps·h.
+    """
+
+    t0: float
+    h: float
+    steps: int
+
+
+def uniform_grid(t0: float, t1: float, max_step: float) -> UniformGrid:
+    """The step rule: the largest h ≤ `max_step` (s) that divides [t0, t1] (s) evenly."""
+    steps = max(1, math.ceil((t1 - t0) / max_step - 1e-9))
+    return UniformGrid(float(t0), float((t1 - t0) / steps), steps)
+
+
+def step_of(t: np.ndarray, t0: float, h: float, steps: int) -> tuple[np.ndarray, np.ndarray]:
+    """(step index k (M,), time into the step τ (M, 1), s) of times t (M,) s on a uniform grid."""
+    k = np.clip(np.floor((t - t0) / h).astype(int), 0, steps - 1)
+    return k, (t - (t0 + k * h))[:, None]
+
+
+def phi_functions(z: np.ndarray, count: int) -> list[np.ndarray]:
+    """φ1..φ_count of z (any shape), φ_p(z) = Σ_k z^k/(k + p)!: closed forms, and the series
+    where |z| < 0.2 (the closed forms cancel there)."""
+    small = np.abs(z) < 0.2
+    zs = np.where(small, 1.0, z)
+    out, closed, term = [], np.exp(zs), np.ones_like(zs)
+    for p in range(1, count + 1):
+        closed = (closed - term) / zs  # φ_p = (φ_{p-1} - 1/(p-1)!)/z, φ_0 = e^z
+        term = np.full_like(zs, 1.0 / math.factorial(p))
+        series = sum(z**k / math.factorial(k + p) for k in range(8))
+        out.append(np.where(small, series, closed))
+    return out

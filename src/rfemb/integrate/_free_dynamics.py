@@ -1,0 +1,274 @@
+"""The partitioned system in compiled form: drive tables, free accelerations and samples.
+
+:func:`free_accelerations` solves M_ff q''_f = -K (q_f - rest) - C q'_f - F_f - M_fd q''_d
+(the equations of :meth:`rfemb.dynamics._partitioned.PartitionedSystem.accelerations`) with
+M and F from the compiled kernel and the drives from their compiled piece table; the
+integrators in modal coordinates evaluate it at every stage. :func:`sample_partitioned`
+adds the driving forces and the Eq. 5 joint loads on a grid of samples.
+
+The kernels take their data as NamedTuples of arrays: :class:`FreeProblem` (the system),
+:class:`StageWorkspace` (scratch) and :class:`Samples` (outputs).
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+from numba import njit
+
+from rfemb.dynamics._compiled import (
+    KernelArrays,
+    KernelWorkspace,
+    fill_mass_matrix_and_bias,
+    kernel_model,
+    make_workspace,
+)
+from rfemb.integrate._errors import ModalUnsupported
+from rfemb.model._drives import PolynomialDrive
+
+__all__ = ["FreeProblem", "StageWorkspace", "Samples", "drive_table", "driven_motion", "free_problem",
+           "make_stage_workspace", "free_accelerations", "empty_samples", "sample_partitioned"]
+
+
+class FreeProblem(NamedTuple):
+    """A partitioned system of n joints, nf free and nd driven, as the kernels take it.
+
+    Attributes:
+      tree: the model's :class:`rfemb.dynamics._compiled.KernelArrays`.
+      free: (nf,) int64, free joint indices.
+      driven: (nd,) int64, driven joint indices.
+      table: (nd, P, D + 2) the drives' piece table (:func:`drive_table`).
+      stiffness: (n,) N·m/rad (N/m), joint springs.
+      damping: (n,) N·m·s/rad (N·s/m), joint dampers.
+      rest: (n,) rad (m), spring rest positions.
+    """
+
+    tree: KernelArrays
+    free: np.ndarray
+    driven: np.ndarray
+    table: np.ndarray
+    stiffness: np.ndarray
+    damping: np.ndarray
+    rest: np.ndarray
+
+
+class StageWorkspace(NamedTuple):
+    """Scratch arrays of :func:`free_accelerations` (:func:`make_stage_workspace`, once per integration).
+
+    Attributes:
+      kernel: :class:`rfemb.dynamics._compiled.KernelWorkspace` of the M, F kernel.
+      state: (2, n) full joint coordinates q, rad (m), and rates q', rad/s (m/s), of the last evaluation.
+      motion: (3, nd) q_d, q'_d, q''_d of the drives.
+      M: (n, n) mass matrix.
+      F: (n,) bias forces, N·m (N).
+      blocks: (2, nf, nf) the free block M_ff of M and its Cholesky factor.
+      rhs: (nf,) right-hand side of the free equations, N·m (N).
+    """
+
+    kernel: KernelWorkspace
+    state: np.ndarray
+    motion: np.ndarray
+    M: np.ndarray
+    F: np.ndarray
+    blocks: np.ndarray
+    rhs: np.ndarray
+
+
+class Samples(NamedTuple):
+    """Outputs of :func:`sample_partitioned` for N samples, n joints and L load joints.
+
+    Attributes:
+      q, qd, qdd: (N, n) joint coordinates, rates and accelerations, rad (m), rad/s, rad/s².
+      Q: (N, n) joint forces M q'' + F, N·m (N).
+      force: (N, L, 3) N, the Eq. 5 joint forces, base frame.
+      torque: (N, L, 3) N·m, the Eq. 5 joint torques about the joint's location, base frame.
+    """
+
+    q: np.ndarray
+    qd: np.ndarray
+    qdd: np.ndarray
+    Q: np.ndarray
+    force: np.ndarray
+    torque: np.ndarray
+
+
+def drive_table(drives) -> np.ndarray:
+    """(k, P, D + 2) compiled form of polynomial drives (:class:`rfemb.model._drives.PolynomialDrive`).
+
+    Slice j is drive j's piece table ``[start, a_0, ..., a_D]`` per row, padded to the
+    most pieces P (rows starting at +inf, never chosen) and the highest degree D (zero
+    coefficients, which leave Horner's scheme exact).
+
+    Raises:
+      ModalUnsupported: a drive is not polynomial.
+    """
+    tables = []
+    for d in drives:
+        if not isinstance(d, PolynomialDrive):
+            raise ModalUnsupported(f"drive {type(d).__name__} is not compiled (only polynomial drives are: "
+                                   "Braking, Locked, Piecewise)")
+        tables.append(d.pieces)
+    rows = max((p.shape[0] for p in tables), default=1)
+    width = max((p.shape[1] for p in tables), default=2)
+    table = np.zeros((len(tables), rows, width))
+    table[:, :, 0] = np.inf
+    for j, p in enumerate(tables):
+        table[j, : p.shape[0], : p.shape[1]] = p
+    return table
+
+
+@njit(cache=True)
+def driven_motion(table, t, piece, q, qd, qdd):
+    """Polynomial drives (:func:`drive_table`) at t (s) on the pieces containing `piece` (s).
+
+    Fills q, qd, qdd (k,) with the drives' q, q', q''. The same operations as
+    :func:`rfemb.model._drives.evaluate_pieces`, so bit-identical to it (no fused
+    multiply-adds: Numba compiles without fastmath).
+    """
+    degree = table.shape[2] - 2
+    for j in range(table.shape[0]):
+        i = max(np.searchsorted(table[j, :, 0], piece, side="right") - 1, 0)
+        tau = t - table[j, i, 0]
+        x, v, a = 0.0, 0.0, 0.0
+        for p in range(degree, -1, -1):
+            c = table[j, i, 1 + p]
+            x = x * tau + c
+            if p >= 1:
+                v = v * tau + p * c
+            if p >= 2:
+                a = a * tau + p * (p - 1) * c
+        q[j], qd[j], qdd[j] = x, v, a
+
+
+def free_problem(system, table: np.ndarray | None = None) -> FreeProblem:
+    """The :class:`FreeProblem` of a :class:`rfemb.dynamics._partitioned.PartitionedSystem`.
+
+    Args:
+      system: the partitioned system.
+      table: its drives' piece table; default :func:`drive_table` of its drives.
+
+    Raises:
+      ModalUnsupported: a drive is not polynomial.
+    """
+    km = kernel_model(system.model)
+    table = drive_table(system.drives) if table is None else table
+    return FreeProblem(km.arrays(), system.free, system.driven, table, km.stiffness, km.damping, km.rest)
+
+
+@njit(cache=True)
+def make_stage_workspace(problem):
+    """The :class:`StageWorkspace` of a :class:`FreeProblem`."""
+    n, nf, nd = problem.tree.parent.size, problem.free.size, problem.driven.size
+    return StageWorkspace(make_workspace(n), np.empty((2, n)), np.empty((3, nd)), np.empty((n, n)), np.empty(n),
+                          np.empty((2, nf, nf)), np.empty(nf))
+
+
+@njit(cache=True)
+def _cholesky_solve(A, b, L, out):
+    """Solve A out = b for symmetric positive-definite A (nf, nf); L is scratch (nf, nf)."""
+    m = b.size
+    for i in range(m):
+        for j in range(i + 1):
+            s = A[i, j]
+            for k in range(j):
+                s -= L[i, k] * L[j, k]
+            L[i, j] = np.sqrt(s) if i == j else s / L[j, j]
+    for i in range(m):  # forward: L y = b
+        s = b[i]
+        for k in range(i):
+            s -= L[i, k] * out[k]
+        out[i] = s / L[i, i]
+    for i in range(m - 1, -1, -1):  # backward: Lᵀ x = y
+        s = out[i]
+        for k in range(i + 1, m):
+            s -= L[k, i] * out[k]
+        out[i] = s / L[i, i]
+
+
+@njit(cache=True)
+def free_accelerations(problem, t, piece, qf, vf, out_acc, ws):
+    """Fill out_acc with q''_f (nf,) rad/s² of the partitioned dynamics at t; returns M_ff (nf, nf).
+
+    Args:
+      problem: the :class:`FreeProblem`.
+      t: s, time.
+      piece: s, a time inside the drives' smooth piece to evaluate.
+      qf: (nf,) free coordinates, rad (m).
+      vf: (nf,) free rates, rad/s (m/s).
+      out_acc: (nf,) output.
+      ws: :class:`StageWorkspace`; the returned M_ff is its array, and it keeps the full
+        state, M and F of this evaluation.
+    """
+    tree, free, driven, table, stiffness, damping, rest = problem
+    kernel_ws, state, motion, M, F, blocks, rhs = ws
+    q, qd = state[0], state[1]
+    nf, nd = free.size, driven.size
+    driven_motion(table, t, piece, motion[0], motion[1], motion[2])
+    for j in range(nd):
+        q[driven[j]] = motion[0, j]
+        qd[driven[j]] = motion[1, j]
+    for j in range(nf):
+        q[free[j]] = qf[j]
+        qd[free[j]] = vf[j]
+    fill_mass_matrix_and_bias(tree, q, qd, M, F, kernel_ws)
+    Mff, factor = blocks[0], blocks[1]
+    for a in range(nf):
+        i = free[a]
+        s = -stiffness[i] * (q[i] - rest[i]) - damping[i] * qd[i] - F[i]
+        for b in range(nd):
+            s -= M[i, driven[b]] * motion[2, b]
+        rhs[a] = s
+        for b in range(nf):
+            Mff[a, b] = M[i, free[b]]
+    _cholesky_solve(Mff, rhs, factor, out_acc)
+    return Mff
+
+
+def empty_samples(size: int, n: int, loads: int) -> Samples:
+    """Uninitialised :class:`Samples` of `size` samples, n joints and `loads` load joints."""
+    joints = [np.empty((size, n)) for _ in range(4)]
+    return Samples(*joints, np.empty((size, loads, 3)), np.empty((size, loads, 3)))
+
+
+@njit(cache=True)
+def sample_partitioned(problem, t, piece, y, loads, out):
+    """Full q, q', q'', Q = M q'' + F and the Eq. 5 loads at `loads` joints, for samples t (N,) s.
+
+    Args:
+      problem: the :class:`FreeProblem`.
+      t: (N,) s, sample times.
+      piece: (N,) s, a time inside each sample's smooth piece.
+      y: (N, 2nf) free states (q_f, q'_f).
+      loads: (L,) int64, joints whose loads are sampled.
+      out: :class:`Samples` of N samples, filled.
+    """
+    free, driven = problem.free, problem.driven
+    n = problem.tree.parent.size
+    nf = free.size
+    ws = make_stage_workspace(problem)
+    q, qd, motion, M, F = ws.state[0], ws.state[1], ws.motion, ws.M, ws.F
+    force, moment = ws.kernel.tables[0], ws.kernel.tables[1]
+    q_out, qd_out, qdd_out, Q_out, force_out, torque_out = out
+    acc = np.empty(nf)
+    qdd = np.empty(n)
+    for s in range(t.size):
+        free_accelerations(problem, t[s], piece[s], y[s, :nf], y[s, nf:], acc, ws)
+        for j in range(driven.size):
+            qdd[driven[j]] = motion[2, j]
+        for j in range(nf):
+            qdd[free[j]] = acc[j]
+        for i in range(n):
+            v = F[i]
+            for j in range(n):
+                v += M[i, j] * qdd[j]
+            Q_out[s, i] = v
+            q_out[s, i], qd_out[s, i], qdd_out[s, i] = q[i], qd[i], qdd[i]
+        for m in range(loads.size):
+            i = loads[m]
+            for c in range(3):
+                f, tq = force[i, c, n], moment[i, c, n]
+                for j in range(n):
+                    f += force[i, c, j] * qdd[j]
+                    tq += moment[i, c, j] * qdd[j]
+                force_out[s, m, c], torque_out[s, m, c] = f, tq
