@@ -5,7 +5,8 @@ Two integrators, selected by `method`:
 * ``"modal"`` (default): the structure-exploiting exponential integrator of
   :mod:`rfemb.integrate._modal` — the stiff linear SDE part exact mode by mode, the smooth remainder
   by ETDRK4, and the exact linearised solution after the stop. When its assumptions do
-  not hold it falls back to ``"Radau"`` and records why (`SimulationResult.fallback`).
+  not hold it falls back to ``"Radau"`` and records why (`SimulationResult.fallback`), or
+  with ``fallback="raise"`` raises :class:`ModalNotApplicable`.
 * ``"modal-radau"``: the general stiff method of :mod:`rfemb.integrate._radau`, Radau IIA-5 in the
   same modal coordinates with the linear part's Jacobian, on every piece (no linearisation).
 * a SciPy ``solve_ivp`` method (``"Radau"``, L-stable, order 5, with the SDE springs'
@@ -34,18 +35,21 @@ from rfemb.dynamics._newton_euler import joint_loads
 from rfemb.dynamics._partitioned import PartitionedSystem, _NonFinite, initial_equilibrium
 from rfemb.integrate import _modal as modal
 from rfemb.integrate import _radau as radau
-from rfemb.integrate._errors import ModalUnsupported
+from rfemb.integrate._errors import ModalNotApplicable, ModalUnsupported
 from rfemb.integrate._free_dynamics import empty_samples, free_problem, sample_partitioned
 from rfemb.integrate._remainder import modal_setup
 from rfemb.integrate._stepper import PieceCounts, PieceIntegrator
 from rfemb.model._tree import Model
 
 __all__ = ["PartitionedSystem", "SimulationResult", "Status", "simulate", "initial_equilibrium", "warm_up", "METHODS",
-           "ModalMethod", "MODAL_METHODS"]
+           "FALLBACKS", "ModalMethod", "MODAL_METHODS", "ModalNotApplicable"]
 
 SCIPY_METHODS = ("Radau", "BDF", "LSODA", "DOP853", "RK45")
 METHODS = ("modal", "modal-radau") + SCIPY_METHODS
 """Integration methods accepted by :func:`simulate`."""
+
+FALLBACKS = ("radau", "raise")
+"""What :func:`simulate` does when a modal method does not apply: run SciPy's Radau, or raise."""
 
 MODAL_MAX_STEP = 1e-2
 """s, default largest step of the modal integrator during the motion (worst error 2e-5 relative
@@ -254,7 +258,9 @@ class SimulationResult:
         return self._samples["loads"]
 
 
-def _check_options(model, t_start, t_end, method, rtol, atol, sample_dt, max_step, loads_at):
+def _check_options(model, t_start, t_end, method, rtol, atol, sample_dt, max_step, loads_at, fallback):
+    if fallback not in FALLBACKS:
+        raise ModelError(f"`fallback` must be one of {', '.join(map(repr, FALLBACKS))}, got {fallback!r}")
     for key, val in (("t_start", t_start), ("t_end", t_end)):
         if not isinstance(val, (int, float, np.floating, np.integer)) or not math.isfinite(val):
             raise ModelError(f"`{key}` must be a finite number of seconds, got {val!r}")
@@ -270,7 +276,8 @@ def _check_options(model, t_start, t_end, method, rtol, atol, sample_dt, max_ste
 
 def simulate(model: Model, drives, t_end: float, *, t_start: float = 0.0, q_free0=None,
              qd_free0=None, method: str = "modal", rtol: float = 1e-6, atol: float = 1e-8,
-             sample_dt: float = 1e-3, loads_at=(), max_step: float | None = None) -> SimulationResult:
+             sample_dt: float = 1e-3, loads_at=(), max_step: float | None = None,
+             fallback: str = "radau") -> SimulationResult:
     """Simulate `model` with the joints in `drives` prescribed and the others free.
 
     **Main arguments:**
@@ -280,20 +287,24 @@ def simulate(model: Model, drives, t_end: float, *, t_start: float = 0.0, q_free
     **Other arguments:**
       t_start: s.  q_free0, qd_free0: (nf,) initial free coordinates and rates; default
         the initial equilibrium (:func:`initial_equilibrium`) at rest.
-      method: one of :data:`METHODS`: "modal" (default), "modal-radau" (both fall back to
-        SciPy's "Radau" when their assumptions fail, and say why) or a SciPy method.
+      method: one of :data:`METHODS`: "modal" (default), "modal-radau" (both in modal
+        coordinates, see `fallback`) or a SciPy method.
       rtol, atol: error tolerances of the SciPy methods (and of a modal fallback).
       sample_dt: s, spacing of the samples (`t`, `q`, ...; the dense solution is exact).
       loads_at: joints whose full interaction loads (Eq. 5) are sampled.
       max_step: s, largest step (default: 10 ms for "modal", 2 ms for "modal-radau",
         unbounded for SciPy).
+      fallback: one of :data:`FALLBACKS`, when a modal method's assumptions fail: "radau"
+        (default) runs SciPy's "Radau" instead, warns (:class:`rfemb.FallbackWarning`) and
+        records why (`SimulationResult.fallback`); "raise" raises :class:`ModalNotApplicable`.
 
     Raises:
       ModelError: bad input.  SimulationError: the integrator failed (time and state given).
+      ModalNotApplicable: with ``fallback="raise"``, the modal method does not apply (why, time and state given).
     """
     default = MODAL_METHODS[method].max_step if method in MODAL_METHODS else math.inf
     step = default if max_step is None else max_step
-    loads_idx = _check_options(model, t_start, t_end, method, rtol, atol, sample_dt, step, loads_at)
+    loads_idx = _check_options(model, t_start, t_end, method, rtol, atol, sample_dt, step, loads_at, fallback)
     system = PartitionedSystem(model, drives)
     nf = system.free.size
     q_f = initial_equilibrium(system, t_start) if q_free0 is None else _vector("q_free0", q_free0, nf)
@@ -310,6 +321,8 @@ def simulate(model: Model, drives, t_end: float, *, t_start: float = 0.0, q_free
             return SimulationResult(dense=dense, nfev=counts.evaluations, njev=0, nlu=0, n_steps=counts.steps,
                                     method=method, rtol=None, atol=None, max_step=step, **common)
         except ModalUnsupported as why:
+            if fallback == "raise":
+                raise _not_applicable(system, method, why, t_start, y0) from why
             reason = str(why)
             warnings.warn(f"{method} integrator not applicable ({reason}); using Radau", FallbackWarning, stacklevel=2)
             method, step = "Radau", (math.inf if max_step is None else max_step)
@@ -317,6 +330,14 @@ def simulate(model: Model, drives, t_end: float, *, t_start: float = 0.0, q_free
     return SimulationResult(dense=dense, nfev=int(counts[0]), njev=int(counts[1]), nlu=int(counts[2]),
                             n_steps=int(counts[3]), method=method, rtol=rtol, atol=atol, max_step=step,
                             fallback=reason, **common)
+
+
+def _not_applicable(system, method, why: ModalUnsupported, t_start, y0) -> ModalNotApplicable:
+    """The public error for `why`, at its time and state (the start when it has none)."""
+    t, z = (t_start, y0) if why.t is None else (why.t, why.z)
+    nf = system.free.size
+    q, qd, _ = system.full_state(t, z[:nf], z[nf:])
+    return ModalNotApplicable(method, str(why), t, q, qd)
 
 
 def _integrate_scipy(system, times, y, method, rtol, atol, max_step):
