@@ -44,10 +44,8 @@ from numba import njit
 
 from rfemb.integrate._errors import ModalUnsupported
 from rfemb.integrate._etd import phi_functions, step_of, uniform_grid
-
-# Imported by callers of this module's former contents (rfemb.analysis._sweep, tests/test_drives.py).
-from rfemb.integrate._free_dynamics import drive_table
-from rfemb.integrate._free_dynamics import driven_motion as _driven_motion  # noqa: F401
+from rfemb.integrate._free_dynamics import drive_table  # re-exported: analysis._sweep and tests import it from here
+from rfemb.integrate._free_dynamics import driven_motion as _driven_motion  # noqa: F401 - tests/test_drives.py's name
 from rfemb.integrate._remainder import ModalSetup, make_remainder_workspace, modal_setup, remainder
 from rfemb.integrate._stepper import PieceCounts
 
