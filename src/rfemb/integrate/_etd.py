@@ -25,20 +25,40 @@ class UniformGrid(NamedTuple):
 
 
 def uniform_grid(t0: float, t1: float, max_step: float) -> UniformGrid:
-    """The step rule: the largest h ≤ `max_step` (s) that divides [t0, t1] (s) evenly."""
+    """The step rule: the largest h ≤ `max_step` that divides [t0, t1] evenly.
+
+    Args:
+      t0: s, start of the piece.
+      t1: s, its end.
+      max_step: s, largest step.
+    """
     steps = max(1, math.ceil((t1 - t0) / max_step - 1e-9))
     return UniformGrid(float(t0), float((t1 - t0) / steps), steps)
 
 
 def step_of(t: np.ndarray, t0: float, h: float, steps: int) -> tuple[np.ndarray, np.ndarray]:
-    """(step index k (M,), time into the step τ (M, 1), s) of times t (M,) s on a uniform grid."""
+    """(step index k (M,), time into the step τ (M, 1), s) of times on a uniform grid.
+
+    Args:
+      t: (M,) s, times.
+      t0: s, start of the grid.
+      h: s, step.
+      steps: number of steps (times beyond the grid fall in its first or last step).
+    """
     k = np.clip(np.floor((t - t0) / h).astype(int), 0, steps - 1)
     return k, (t - (t0 + k * h))[:, None]
 
 
 def phi_functions(z: np.ndarray, count: int) -> list[np.ndarray]:
-    """φ1..φ_count of z (any shape), φ_p(z) = Σ_k z^k/(k + p)!: closed forms, and the series
-    where |z| < 0.2 (the closed forms cancel there)."""
+    """φ1..φ_count, φ_p(z) = Σ_k z^k/(k + p)!: closed forms, and the series where |z| < 0.2
+    (the closed forms cancel there).
+
+    Args:
+      z: complex arguments, any shape (e.g. λτ).
+      count: the highest order.
+
+    Returns: [φ1(z), ..., φ_count(z)], each of z's shape.
+    """
     small = np.abs(z) < 0.2
     zs = np.where(small, 1.0, z)
     out, closed, term = [], np.exp(zs), np.ones_like(zs)

@@ -120,11 +120,18 @@ def drive_table(drives) -> np.ndarray:
 
 @njit(cache=True)
 def driven_motion(table, t, piece, q, qd, qdd):
-    """Polynomial drives (:func:`drive_table`) at t (s) on the pieces containing `piece` (s).
+    """Polynomial drives at t on the pieces containing `piece`.
 
-    Fills q, qd, qdd (k,) with the drives' q, q', q''. The same operations as
-    :func:`rfemb.model._drives.evaluate_pieces`, so bit-identical to it (no fused
-    multiply-adds: Numba compiles without fastmath).
+    The same operations as :func:`rfemb.model._drives.evaluate_pieces`, so bit-identical to
+    it (no fused multiply-adds: Numba compiles without fastmath).
+
+    Args:
+      table: (k, P, D + 2) the drives' piece table (:func:`drive_table`).
+      t: s, time.
+      piece: s, a time inside the smooth piece to evaluate (its polynomial is extrapolated to t).
+      q: (k,) output, rad (m).
+      qd: (k,) output, rad/s (m/s).
+      qdd: (k,) output, rad/s² (m/s²).
     """
     degree = table.shape[2] - 2
     for j in range(table.shape[0]):
@@ -226,7 +233,13 @@ def free_accelerations(problem, t, piece, qf, vf, out_acc, ws):
 
 
 def empty_samples(size: int, n: int, loads: int) -> Samples:
-    """Uninitialised :class:`Samples` of `size` samples, n joints and `loads` load joints."""
+    """Uninitialised :class:`Samples`.
+
+    Args:
+      size: number of samples N.
+      n: number of joints.
+      loads: number of load joints L.
+    """
     joints = [np.empty((size, n)) for _ in range(4)]
     return Samples(*joints, np.empty((size, loads, 3)), np.empty((size, loads, 3)))
 

@@ -143,10 +143,15 @@ def _etdrk4_piece(split, grid, w0, coeffs, checks, W, N):
 
 
 def phi_coefficients(lam: np.ndarray, h: float, points: int = 32) -> Etdrk4Coefficients:
-    """ETDRK4 coefficients for modal rates `lam` (m,) 1/s and step h (s).
+    """ETDRK4 coefficients of one step.
 
     Contour integrals over a circle of radius 1 around each h·λ avoid the cancellation of
     the φ-functions for small |h·λ| (Kassam & Trefethen 2005).
+
+    Args:
+      lam: (m,) complex modal rates, 1/s.
+      h: s, step.
+      points: quadrature points on each circle.
     """
     z = h * lam[:, None] + np.exp(2j * np.pi * (np.arange(points) + 0.5) / points)[None, :]
     ez, ez2 = np.exp(z), np.exp(z / 2)
@@ -263,9 +268,13 @@ def integrate_piece(system, setup: ModalSetup, t0: float, t1: float, z0: np.ndar
 
 
 def linear_response(linear, z_eq: np.ndarray, t0: float, z0: np.ndarray) -> LinearResponse:
-    """Exact linear solution from state z0 at t0 (s) about equilibrium z_eq (both (2nf,)).
+    """Exact linear solution about an equilibrium.
 
-    `linear` is the linearisation (:func:`rfemb.dynamics._linearize.linearize`): M, K, C (nf, nf).
+    Args:
+      linear: the linearisation (:func:`rfemb.dynamics._linearize.linearize`): M, K, C (nf, nf).
+      z_eq: (2nf,) the equilibrium (q_f, 0).
+      t0: s, start.
+      z0: (2nf,) free state at t0.
     """
     nf = linear.M.shape[0]
     Minv = np.linalg.inv(linear.M)

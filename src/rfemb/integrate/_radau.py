@@ -120,7 +120,14 @@ def _radau_piece(split, grid, w0, step, W, G):
 
 
 def _radau_step(lam: np.ndarray, h: float, tol: float, max_iter: int) -> RadauStep:
-    """The :class:`RadauStep` of modal rates `lam` (m,) 1/s and step h (s)."""
+    """The :class:`RadauStep` of one step size.
+
+    Args:
+      lam: (m,) complex modal rates, 1/s.
+      h: s, step.
+      tol: relative tolerance of the stage iteration.
+      max_iter: most iterations per step.
+    """
     P = np.linalg.inv(np.eye(3)[None] - h * lam[:, None, None] * RADAU_A[None])
     return RadauStep(P, P @ (h * RADAU_A), RADAU_C, tol, max_iter)
 
