@@ -37,8 +37,8 @@ import scipy.linalg
 import scipy.optimize
 
 import rfemb
-from rfemb.dynamics._newton_euler import mass_matrix_and_bias
 from rfemb.dynamics._kinematics import frame_position, kinematics
+from rfemb.dynamics._newton_euler import mass_matrix_and_bias
 from rfemb.paper._scenarios import planar, spatial
 
 L = 1.0  # m

@@ -3,7 +3,7 @@
 * Piecewise against SciPy's own PPoly evaluation (q, q', q'' on every piece), held after
   its last breakpoint, continued before 0; its three constructors; every input error.
 * Braking and Locked as piece tables: their exact pieces; the compiled table
-  (`modal.drive_table`, `modal._driven_motion`) against the Python drives, bit for bit.
+  (`drive_table`, `driven_motion`) against the Python drives, bit for bit.
 * Simulation: Piecewise drives run on the modal integrators with no fallback, equal to
   the equivalent Braking to round-off, and to SciPy's Radau within its tolerance.
 """
@@ -18,13 +18,14 @@ import pytest
 from scipy.interpolate import BPoly, CubicSpline, PPoly
 
 import rfemb
-from rfemb.model._beams import add_beam, beam_from_physics
-from rfemb.model._drives import Braking, Locked, Piecewise, Prescribed
 from rfemb._errors import ModelError
 from rfemb.analysis._metrics import residual_vibration
-from rfemb.integrate._modal import ModalUnsupported, _driven_motion, drive_table
-from rfemb.paper._scenarios import planar
+from rfemb.integrate._errors import ModalUnsupported
+from rfemb.integrate._free_dynamics import drive_table, driven_motion
 from rfemb.integrate._simulate import simulate
+from rfemb.model._beams import add_beam, beam_from_physics
+from rfemb.model._drives import Braking, Locked, Piecewise, Prescribed
+from rfemb.paper._scenarios import planar
 
 
 def hermite(breaks, derivatives) -> PPoly:
@@ -215,7 +216,7 @@ def test_compiled_table_equals_python_drives_bit_for_bit():
     q, qd, qdd = (np.empty(len(drives)) for _ in range(3))
     for t in times:
         for piece in (t, t - 1e-9, rng.uniform(-0.5, 2.0)):
-            _driven_motion(table, float(t), float(piece), q, qd, qdd)
+            driven_motion(table, float(t), float(piece), q, qd, qdd)
             want = np.array([d(float(t), float(piece)) for d in drives]).T
             np.testing.assert_array_equal(np.stack([q, qd, qdd]), want, err_msg=f"t={t!r} piece={piece!r}")
 

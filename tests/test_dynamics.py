@@ -23,12 +23,18 @@ import dataclasses
 import numpy as np
 import pinocchio as pin  # a declared test dependency (PyPI `pin`): fail loudly, never skip
 import pytest
-from conftest import random_tree  # tests/ is on sys.path under pytest
 
 import rfemb
-from rfemb.dynamics._newton_euler import interaction_tables, inverse_dynamics, joint_loads, mass_matrix_and_bias, mechanical_energy
-from rfemb.io._pinocchio import to_pinocchio
+from conftest import random_tree  # tests/ is on sys.path under pytest
 from rfemb.dynamics._kinematics import kinematics
+from rfemb.dynamics._newton_euler import (
+    interaction_tables,
+    inverse_dynamics,
+    joint_loads,
+    mass_matrix_and_bias,
+    mechanical_energy,
+)
+from rfemb.io._pinocchio import to_pinocchio
 
 SIZES = (1, 2, 5, 12, 25)
 SEEDS = (0, 1, 2, 3, 4)

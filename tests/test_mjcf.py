@@ -23,10 +23,10 @@ import pytest
 from conftest import assert_one_line_error, random_tree
 from rfemb import ModelError, TreeBuilder
 from rfemb.cli import main
-from rfemb.dynamics._newton_euler import mass_matrix_and_bias
-from rfemb.io._pinocchio import depth_first_order
 from rfemb.dynamics._kinematics import frame_position
+from rfemb.dynamics._newton_euler import mass_matrix_and_bias
 from rfemb.io._mjcf import MAX_NESTING, TINY_INERTIA, TINY_MASS, default_timestep, exported_model, to_mjcf, write_mjcf
+from rfemb.io._pinocchio import depth_first_order
 from rfemb.paper._scenarios import planar
 
 RTOL = 1e-10

@@ -26,18 +26,19 @@ import pytest
 from scipy.integrate import simpson
 
 import rfemb
-from rfemb.integrate import _modal as modal
-from rfemb.model._beams import add_beam, beam_from_elements
-from rfemb.dynamics._compiled import fast_mass_matrix_and_bias
-from rfemb.model._drives import Locked, Prescribed
-from rfemb.dynamics._newton_euler import mechanical_energy
-from rfemb.dynamics._kinematics import frame_position
 from rfemb.analysis._metrics import residual_vibration
 from rfemb.analysis._modes import natural_modes
+from rfemb.dynamics._compiled import fast_mass_matrix_and_bias
+from rfemb.dynamics._kinematics import frame_position
 from rfemb.dynamics._linearize import linearize
+from rfemb.dynamics._newton_euler import mechanical_energy
 from rfemb.dynamics._partitioned import PartitionedSystem, initial_equilibrium
-from rfemb.paper._scenarios import planar, spatial
+from rfemb.integrate import _modal as modal
+from rfemb.integrate._remainder import modal_setup
 from rfemb.integrate._simulate import simulate
+from rfemb.model._beams import add_beam, beam_from_elements
+from rfemb.model._drives import Locked, Prescribed
+from rfemb.paper._scenarios import planar, spatial
 
 REFERENCE = dict(method="Radau", rtol=1e-9, atol=1e-11)
 """The tight reference integration."""
@@ -411,7 +412,7 @@ def test_etdrk4_converges_above_the_linear_limit():
     model = small_beam(gravity=(0.0, 0.0, 0.0), damping=0.0)
     system = PartitionedSystem(model, {0: Locked(0.0)})
     z0 = np.concatenate([0.02 * SHAPE, np.zeros(SHAPE.size)])
-    setup = modal.modal_setup(system, z0[: SHAPE.size])
+    setup = modal_setup(system, z0[: SHAPE.size])
     t = np.linspace(0.0, 1.0, 1001)
     drift = {}
     for h in (5e-3, 1e-3):

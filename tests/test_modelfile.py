@@ -12,14 +12,13 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from conftest import assert_one_line_error
 from rfemb._errors import ModelError, ModelFileError
-from rfemb.io._modelfile import SHIPPED_DIR, load_scenario, shipped_models
 from rfemb.analysis._modes import natural_modes
 from rfemb.dynamics._linearize import linearize
 from rfemb.dynamics._partitioned import PartitionedSystem
+from rfemb.io._modelfile import SHIPPED_DIR, load_scenario, shipped_models
 from rfemb.paper._scenarios import planar, spatial
-
-from conftest import assert_one_line_error
 
 ARRAYS = ("parent", "kind", "axis", "origin", "mass", "com", "inertia", "stiffness", "damping", "rest", "gravity")
 TIMING = ("braking_time", "damping", "t_brake", "t_stop", "t_end", "vertical", "residual_joints", "tip_frame",

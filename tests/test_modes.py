@@ -15,11 +15,11 @@ import numpy as np
 import pytest
 
 import rfemb
-from rfemb.model._drives import Locked
-from rfemb.dynamics._kinematics import frame_position
 from rfemb.analysis._modes import euler_bernoulli_hz, frame_jacobian, natural_modes, state_space, uniform_cantilever
+from rfemb.dynamics._kinematics import frame_position
 from rfemb.dynamics._linearize import linearize
 from rfemb.dynamics._partitioned import PartitionedSystem
+from rfemb.model._drives import Locked
 from rfemb.paper._scenarios import planar, spatial
 
 L, D, E, RHO = 1.0, 0.02, 2.02e11, 10027.0

@@ -29,15 +29,15 @@ import pytest
 from scipy.integrate import cumulative_simpson
 
 import rfemb
+from rfemb._errors import ModelError, SimulationError
+from rfemb.analysis._metrics import residual_vibration
+from rfemb.dynamics._kinematics import kinematics
+from rfemb.dynamics._newton_euler import mechanical_energy
+from rfemb.integrate._simulate import PartitionedSystem, Status, initial_equilibrium, simulate
+from rfemb.io._pinocchio import to_pinocchio
 from rfemb.model._beams import add_beam, beam_from_physics
 from rfemb.model._drives import Braking, Locked, Prescribed, braking_profile
-from rfemb.dynamics._newton_euler import mechanical_energy
-from rfemb._errors import ModelError, SimulationError
-from rfemb.io._pinocchio import to_pinocchio
-from rfemb.dynamics._kinematics import kinematics
-from rfemb.analysis._metrics import residual_vibration
 from rfemb.paper._scenarios import planar, spatial
-from rfemb.integrate._simulate import PartitionedSystem, Status, initial_equilibrium, simulate
 
 
 def rel(got, ref) -> float:

@@ -31,15 +31,15 @@ import hashlib
 import numpy as np
 import pinocchio as pin  # a declared test dependency (PyPI `pin`): fail loudly, never skip
 import pytest
-from conftest import random_inertia  # tests/ is on sys.path under pytest
 
 import rfemb
-from rfemb.model._beams import add_beam, beam_from_physics
+from conftest import random_inertia  # tests/ is on sys.path under pytest
+from rfemb.dynamics._kinematics import frame_position, orientations
 from rfemb.dynamics._newton_euler import mass_matrix_and_bias
 from rfemb.io._pinocchio import to_pinocchio
-from rfemb.dynamics._kinematics import frame_position, orientations
-from rfemb.model._tree import rod_inertia
 from rfemb.io._urdf import add_urdf, shipped_robot
+from rfemb.model._beams import add_beam, beam_from_physics
+from rfemb.model._tree import rod_inertia
 
 GANTRY = shipped_robot("gantry_arm")
 GRAVITY = np.array([1.3, -2.1, -9.81])  # off-vertical, so that every frame rotation matters

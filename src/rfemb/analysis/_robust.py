@@ -40,17 +40,17 @@ from __future__ import annotations
 import dataclasses
 import math
 import time
-import warnings
 from dataclasses import dataclass
 
 import numpy as np
 
-from rfemb._errors import FallbackWarning, ModelError
+from rfemb._errors import ModelError
 from rfemb._validate import finite_number
 from rfemb.analysis._minima import refined_minima
 from rfemb.analysis._optimize import BrakingOptimum, optimize_braking
 from rfemb.analysis._scenario import Scenario
 from rfemb.analysis._sweep import braking_sweep
+from rfemb.integrate._errors import ModalNotApplicable
 from rfemb.integrate._simulate import simulate
 
 __all__ = ["RobustResult", "ResidualCurve", "robust_braking", "perturbed_scenario", "stiffness_samples",
@@ -129,23 +129,20 @@ def two_stage_residual(case: Scenario) -> float:
     nf = motion.free.size
     z = motion.free_state([case.t_stop])[0]
     after = dict(t_start=case.t_stop, q_free0=z[:nf], qd_free0=z[nf:])
-    with warnings.catch_warnings():
-        warnings.filterwarnings("error", category=FallbackWarning)
-        try:
-            rest = simulate(case.model, case.drives, case.t_end, **after)
-        except FallbackWarning:
-            rest = simulate(case.model, case.drives, case.t_end, method="modal-radau", max_step=RADAU_STEP, **after)
+    try:
+        rest = simulate(case.model, case.drives, case.t_end, fallback="raise", **after)
+    except ModalNotApplicable:
+        rest = simulate(case.model, case.drives, case.t_end, method="modal-radau", max_step=RADAU_STEP,
+                        fallback="raise", **after)
     return case.residual(rest).tip_range
 
 
 def _modal_applies(case: Scenario) -> bool:
-    """Whether the default modal integrator accepts `case` (it warns before leaving it)."""
-    with warnings.catch_warnings():
-        warnings.filterwarnings("error", category=FallbackWarning)
-        try:
-            case.simulate()
-        except FallbackWarning:
-            return False
+    """Whether the default modal integrator accepts `case`."""
+    try:
+        case.simulate(fallback="raise")
+    except ModalNotApplicable:
+        return False
     return True
 
 

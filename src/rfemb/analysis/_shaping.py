@@ -37,18 +37,18 @@ from __future__ import annotations
 import dataclasses
 import math
 import time
-import warnings
 from dataclasses import dataclass
 
 import numpy as np
 from scipy.interpolate import PPoly
 from scipy.optimize import minimize_scalar
 
-from rfemb._errors import FallbackWarning, ModelError
+from rfemb._errors import ModelError
 from rfemb._validate import finite_number, finite_values
 from rfemb.analysis._optimize import optimize_braking
 from rfemb.analysis._robust import perturbed_scenario
 from rfemb.analysis._scenario import Scenario
+from rfemb.integrate._errors import ModalNotApplicable
 from rfemb.model._drives import Braking, Piecewise
 from rfemb.model._tree import JointKind
 
@@ -235,13 +235,9 @@ def residual(case: Scenario) -> float:
     beyond its limit) the general "modal-radau" instead (extrema from samples every
     1e-4 s), not SciPy's much slower Radau.
     """
-    with warnings.catch_warnings():
-        warnings.filterwarnings("error", category=FallbackWarning)
-        try:
-            result = case.simulate()
-        except FallbackWarning:
-            result = None
-    if result is None:
+    try:
+        result = case.simulate(fallback="raise")
+    except ModalNotApplicable:
         result = case.simulate(method="modal-radau")
     return case.residual(result, joints=()).tip_range
 

@@ -30,6 +30,9 @@ from rfemb.analysis._scenario import WINDOW_DELAY, Scenario
 from rfemb.dynamics._linearize import linearize
 from rfemb.dynamics._partitioned import initial_equilibrium
 from rfemb.integrate import _modal as modal
+from rfemb.integrate._errors import ModalUnsupported
+from rfemb.integrate._free_dynamics import drive_table
+from rfemb.integrate._remainder import modal_setup
 from rfemb.integrate._simulate import MODAL_MAX_STEP
 
 __all__ = ["SweepResult", "braking_sweep"]
@@ -76,7 +79,7 @@ def braking_sweep(scenario: Scenario, braking_times, *, max_step: float = MODAL_
         linear = tail.accepts(states)
         spans = tail.ranges(states[linear])
         tip[linear], joint[linear] = spans[:, 0], spans[:, 1:]
-    except modal.ModalUnsupported as why:
+    except ModalUnsupported as why:
         linear = np.zeros(len(cases), dtype=bool)
         fallbacks = [str(why)] * len(cases)
     for i in np.flatnonzero(~linear):  # each on its own, with the general fallback
@@ -99,7 +102,7 @@ def _braked_states(cases: list[Scenario], max_step: float) -> list[np.ndarray]:
     system = latest.system
     nf = system.free.size
     q0 = initial_equilibrium(system, 0.0)
-    setup = modal.modal_setup(system, q0)
+    setup = modal_setup(system, q0)
     z, t = np.concatenate([q0, np.zeros(nf)]), 0.0
     states = [None] * len(cases)
     for i in order:
@@ -108,7 +111,7 @@ def _braked_states(cases: list[Scenario], max_step: float) -> list[np.ndarray]:
             _, z, _ = modal.integrate_piece(system, setup, t, case.t_brake, z, max_step)
             t = case.t_brake
         own = case.system
-        own_setup = dataclasses.replace(setup, table=modal.drive_table(own.drives))
+        own_setup = dataclasses.replace(setup, table=drive_table(own.drives))
         _, states[i], _ = modal.integrate_piece(own, own_setup, case.t_brake, case.t_stop, z, max_step)
     return states
 

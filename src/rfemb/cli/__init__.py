@@ -10,8 +10,9 @@ import os
 import sys
 import warnings
 
-from rfemb._version import __version__
 from rfemb._errors import ModelError, SimulationError
+from rfemb._version import __version__
+
 from . import check, export, figures, modes, optimize, robustness, simulate, stops, study, sweep
 from ._common import InputError, Parser
 

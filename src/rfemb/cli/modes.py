@@ -10,10 +10,11 @@ import numpy as np
 
 from rfemb._version import __version__
 from rfemb.analysis._modes import Cantilever, Modes, euler_bernoulli_hz, natural_modes, state_space, uniform_cantilever
+from rfemb.analysis._scenario import Scenario
 from rfemb.dynamics._linearize import LinearModel, linearize
 from rfemb.dynamics._partitioned import PartitionedSystem
-from rfemb.analysis._scenario import Scenario
 from rfemb.io._files import atomic_write
+
 from ._common import add_model_arguments, check_output, scenario_of
 
 EULER_BERNOULLI_MODES = 6

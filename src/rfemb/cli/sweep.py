@@ -19,14 +19,23 @@ from pathlib import Path
 
 import numpy as np
 
-from rfemb.analysis._minima import local_minima
 from rfemb._version import __version__
-from rfemb.io._modelfile import load_scenario
+from rfemb.analysis._minima import local_minima
 from rfemb.analysis._sweep import SweepResult, braking_sweep
+from rfemb.io._modelfile import load_scenario
 from rfemb.paper._plots import plot_sweep
 from rfemb.studies._executor import chunked, local, run_chunks
-from ._common import (InputError, add_model_arguments, check_output, finite, model_overrides,
-                      plot_formats, positive_int, require_braking)
+
+from ._common import (
+    InputError,
+    add_model_arguments,
+    check_output,
+    finite,
+    model_overrides,
+    plot_formats,
+    positive_int,
+    require_braking,
+)
 
 CHUNK = 20
 """Cases per chunk: the unit of parallel work and of CSV output."""

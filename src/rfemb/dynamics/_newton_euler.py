@@ -25,8 +25,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from rfemb.dynamics._kinematics import Kinematics, _cross, _skew, kinematics
 from rfemb._errors import ModelError
+from rfemb.dynamics._kinematics import Kinematics, _cross, _skew, kinematics
 from rfemb.model._tree import Model
 
 __all__ = [

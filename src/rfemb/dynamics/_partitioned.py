@@ -23,9 +23,9 @@ import numpy as np
 from scipy.linalg import eigh
 from scipy.optimize import root
 
+from rfemb._errors import ModelError, SimulationError
 from rfemb.dynamics._compiled import fast_mass_matrix_and_bias
 from rfemb.model._drives import AbstractDrive
-from rfemb._errors import ModelError, SimulationError
 from rfemb.model._tree import Model
 
 __all__ = ["PartitionedSystem", "initial_equilibrium", "per_pose"]

@@ -44,13 +44,10 @@ from numba import njit
 
 from rfemb.integrate._errors import ModalUnsupported
 from rfemb.integrate._etd import phi_functions, step_of, uniform_grid
-from rfemb.integrate._free_dynamics import drive_table  # re-exported: analysis._sweep and tests import it from here
-from rfemb.integrate._free_dynamics import driven_motion as _driven_motion  # noqa: F401 - tests/test_drives.py's name
-from rfemb.integrate._remainder import ModalSetup, make_remainder_workspace, modal_setup, remainder
+from rfemb.integrate._remainder import ModalSetup, make_remainder_workspace, remainder
 from rfemb.integrate._stepper import PieceCounts
 
-__all__ = ["ModalUnsupported", "ModalSetup", "modal_setup", "integrate_piece", "phi_coefficients",
-           "Etdrk4Coefficients", "LinearResponse", "ModalPiece", "linear_response", "drive_table"]
+__all__ = ["integrate_piece", "phi_coefficients", "Etdrk4Coefficients", "LinearResponse", "ModalPiece", "linear_response"]
 
 MAX_DEFLECTION = 0.01
 """rad, largest SDE angle for which the modal split is trusted (the same bound as the linear

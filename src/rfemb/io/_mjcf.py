@@ -52,13 +52,13 @@ from xml.sax.saxutils import quoteattr
 import numpy as np
 from scipy.linalg import eigh
 
+from rfemb._errors import ModelError
+from rfemb._validate import number
 from rfemb._version import __version__
 from rfemb.dynamics._newton_euler import mass_matrix_and_bias
-from rfemb._validate import number
-from rfemb._errors import ModelError
+from rfemb.io._files import atomic_path
 from rfemb.io._pinocchio import depth_first_order
 from rfemb.model._tree import JointKind, Model
-from rfemb.io._files import atomic_path
 
 __all__ = [
     "INTEGRATORS",

@@ -15,15 +15,15 @@ from pathlib import Path
 
 import numpy as np
 
+from rfemb._errors import ModelError, ModelFileError
+from rfemb._validate import inertia_problem
+from rfemb.analysis._damping import with_first_mode_ratio
+from rfemb.analysis._scenario import SETTLE, WINDOW_DELAY, Scenario
+from rfemb.integrate._simulate import METHODS
 from rfemb.io._schema import REQUIRED, Section, apply_overrides, did_you_mean, read_toml
 from rfemb.model._beams import CrossSection, add_beam, beam_from_elements, beam_from_physics
 from rfemb.model._drives import Locked, braking_profile
-from rfemb._validate import inertia_problem
-from rfemb.analysis._damping import with_first_mode_ratio
-from rfemb._errors import ModelError, ModelFileError
 from rfemb.model._tree import TreeBuilder, axis_symmetric_inertia
-from rfemb.analysis._scenario import SETTLE, WINDOW_DELAY, Scenario
-from rfemb.integrate._simulate import METHODS
 
 __all__ = ["FORMAT", "SHIPPED_DIR", "load_scenario", "shipped_models"]
 

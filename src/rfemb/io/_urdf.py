@@ -33,9 +33,9 @@ from pathlib import Path
 
 import numpy as np
 
-from rfemb.io._schema import did_you_mean
 from rfemb._errors import ModelError
 from rfemb._validate import inertia_problem, vector3
+from rfemb.io._schema import did_you_mean
 from rfemb.model._tree import TreeBuilder
 
 __all__ = ["SUPPORTED_JOINTS", "LinkPlacement", "UrdfRobot", "add_urdf", "shipped_robot"]

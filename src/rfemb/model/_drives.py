@@ -7,7 +7,7 @@ piece that starts at t).
 
 Polynomial drives (:class:`PolynomialDrive`: :class:`Locked`, :class:`Braking`,
 :class:`Piecewise`) are tables of polynomial pieces, which the compiled integrators
-evaluate directly (:func:`rfemb.integrate._modal.drive_table`); :class:`Prescribed` takes any
+evaluate directly (:func:`rfemb.integrate._free_dynamics.drive_table`); :class:`Prescribed` takes any
 Python motion and runs on SciPy's integrators.
 """
 
@@ -55,7 +55,7 @@ class PolynomialDrive(AbstractDrive):
     start is the last s_i ≤ `piece` (the time that chooses the piece, default t); the
     first piece also applies before s_0, the last (a constant: the joint at rest) for
     ever. Starts are non-decreasing. Python (:meth:`__call__`, :func:`evaluate_pieces`)
-    and the compiled kernel (:func:`rfemb.integrate._modal.drive_table`) evaluate the table with the
+    and the compiled kernel (:func:`rfemb.integrate._free_dynamics.drive_table`) evaluate the table with the
     same operations in the same order, so they agree bit for bit.
     """
 
@@ -103,7 +103,7 @@ def _derivative_coefficients(a):
 
 def _polyval(coefficients, tau):
     """Σ_r coefficients[r] τ^(R - 1 - r) by Horner's scheme from 0.0, highest power first
-    (numbers, or arrays broadcasting with τ); :func:`rfemb.integrate._modal._driven_motion` does the
+    (numbers, or arrays broadcasting with τ); :func:`rfemb.integrate._free_dynamics.driven_motion` does the
     same operations in the same order."""
     value = 0.0
     for c in coefficients:

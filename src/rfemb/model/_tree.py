@@ -21,10 +21,9 @@ The editable :class:`TreeBuilder` compiles into a frozen, validated array
 from __future__ import annotations
 
 import dataclasses
-
 import enum
-from functools import cached_property
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 
