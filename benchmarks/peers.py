@@ -1,8 +1,8 @@
 """Peer libraries for the benchmarks: the same rfemb tree in MuJoCo and in Exudyn.
 
-Every rfemb :class:`~rfemb.model._tree.Model` is mapped one to one (no scenario-specific code):
+Every rfemb :class:`~rfemb.model.Model` is mapped one to one (no scenario-specific code):
 
-* **MuJoCo** (:func:`to_mujoco`): the MJCF of :func:`rfemb.io._mjcf.to_mjcf` (nested bodies,
+* **MuJoCo** (:func:`to_mujoco`): the MJCF of :func:`rfemb.io.to_mjcf` (nested bodies,
   hinge/slide joints with the model's spring-dampers, full inertias, a site per frame,
   gravity; massless connectors merged into their only child, which is exact, or with
   ``massless="tiny"`` 1e-9 kg / 1e-12 kg·m² stand-ins on every massless body; see that
@@ -52,10 +52,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from rfemb.dynamics._newton_euler import mass_matrix_and_bias
-from rfemb.io._mjcf import exported_model, to_mjcf
-from rfemb.model._tree import JointKind, Model
+from rfemb.dynamics import mass_matrix_and_bias
 from rfemb.integrate._simulate import PartitionedSystem, initial_equilibrium
+from rfemb.io import exported_model, to_mjcf
+from rfemb.model import JointKind, Model
+
 
 # --------------------------------------------------------------------------------------
 # shared helpers
@@ -108,7 +109,7 @@ def _random_states(model: Model, count: int, seed: int):
 # --------------------------------------------------------------------------------------
 def to_mujoco(model: Model, driven=(), *, kp: float = 1e9, kv: float = 1e6, timestep: float = 1.5e-4,
               integrator: str = "implicitfast", massless: str = "merge"):
-    """``mujoco.MjModel`` of `model` (:func:`rfemb.io._mjcf.to_mjcf` with these options; `driven`
+    """``mujoco.MjModel`` of `model` (:func:`rfemb.io.to_mjcf` with these options; `driven`
     joints get the PD actuators) and the coordinate map.
 
     Returns:
@@ -126,7 +127,8 @@ def to_mujoco(model: Model, driven=(), *, kp: float = 1e9, kv: float = 1e6, time
 def _mujoco_errors(model: Model, reference: Model, massless: str, count: int, seed: int) -> dict:
     """Largest relative errors of MuJoCo's M, bias and frame positions against `reference`."""
     import mujoco
-    from rfemb.dynamics._kinematics import frame_position
+
+    from rfemb.dynamics import frame_position
 
     mj, order = to_mujoco(model, massless=massless)
     d = mujoco.MjData(mj)
@@ -155,7 +157,7 @@ def check_mujoco(model: Model, *, count: int = 20, seed: int = 1) -> dict:
     Keys: "M", "bias", "passive", "frames" for the default (merged) MJCF; if the model has
     massless bodies also "tiny_vs_model" (1e-9 kg stand-ins against the true model: the
     effect of the stand-ins) and "tiny_vs_tiny" (against rfemb given the same stand-ins,
-    :func:`rfemb.io._mjcf.exported_model`).
+    :func:`rfemb.io.exported_model`).
     """
     out = _mujoco_errors(model, model, "merge", count, seed)
     if (model.mass == 0.0).any():
@@ -299,8 +301,13 @@ def to_exudyn(model: Model, driven=(), *, q0=None, qd0=None, drive: str = "const
         calls it with the step's end time t, where the implicit solver evaluates the forces).
     """
     import exudyn as exu
-    from exudyn.itemInterface import (MarkerNodeCoordinate, NodeGenericODE2, NodePointGround,
-                                      ObjectConnectorCoordinate, ObjectKinematicTree)
+    from exudyn.itemInterface import (
+        MarkerNodeCoordinate,
+        NodeGenericODE2,
+        NodePointGround,
+        ObjectConnectorCoordinate,
+        ObjectKinematicTree,
+    )
 
     if drive not in ("constraint", "pd"):
         raise ValueError(f"drive must be 'constraint' or 'pd', got {drive!r}")
@@ -383,7 +390,8 @@ def check_exudyn(model: Model, *, count: int = 10, seed: int = 1) -> dict:
     Coriolis terms, "bias"), of the RHS with the model's springs and dampers as P/D terms
     (= Q - F, "rhs_with_springs") and of the named frames' positions ("frames")."""
     import dataclasses
-    from rfemb.dynamics._kinematics import frame_position
+
+    from rfemb.dynamics import frame_position
 
     bare = dataclasses.replace(model, stiffness=np.zeros(model.n), damping=np.zeros(model.n))
     err = {"M": 0.0, "bias": 0.0, "rhs_with_springs": 0.0, "frames": 0.0}

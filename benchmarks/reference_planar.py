@@ -17,7 +17,7 @@ scenario's drives), integrated by
 
 and compared with rfemb's own ``scenario.simulate(method=..., rtol=1e-10, atol=1e-12)`` (Radau
 and rfemb's default "modal" integrator) measured
-with :func:`rfemb.analysis._metrics.residual_vibration` (for Radau it samples every 1e-4 s: each
+with :func:`rfemb.analysis.residual_vibration` (for Radau it samples every 1e-4 s: each
 sampled extremum of the 12.6 Hz mode is low by up to (2π f 1e-4)²/8 ≈ 8e-6 of the
 amplitude) and with the refined metric below on its dense output. The residual is the peak-to-peak of the tip's
 y over (t_bf + 0.05 s, t_end), from the samples with the extrema refined by a parabola
@@ -39,12 +39,12 @@ import numpy as np
 from numba import njit
 from scipy.integrate import solve_ivp
 
+from rfemb.analysis import residual_vibration
+from rfemb.dynamics import frame_position
 from rfemb.dynamics._compiled import kernel_model, mass_matrix_and_bias_into
-from rfemb.model._drives import Braking
-from rfemb.dynamics._kinematics import frame_position
-from rfemb.analysis._metrics import residual_vibration
-from rfemb.paper._scenarios import planar
 from rfemb.integrate._simulate import PartitionedSystem
+from rfemb.model import Braking
+from rfemb.paper import planar
 
 sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
 from peers import initial_state, residual_range  # noqa: E402

@@ -19,7 +19,7 @@ import numpy as np
 
 sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
 from reference_planar import Problem  # noqa: E402
-from rfemb.paper._scenarios import planar  # noqa: E402
+from rfemb.paper import planar  # noqa: E402
 
 OUT = pathlib.Path(__file__).resolve().parent / "data" / "reference_sweep_planar.json"
 BRAKING = np.linspace(0.40, 0.60, 200)

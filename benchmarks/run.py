@@ -32,13 +32,15 @@ import numpy as np
 HERE = pathlib.Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 import peers  # noqa: E402
-
 import rfemb  # noqa: E402
-from rfemb.dynamics._compiled import fast_mass_matrix_and_bias, kernel_model, make_workspace, mass_matrix_and_bias_ws  # noqa: E402
-from rfemb.io._pinocchio import to_pinocchio  # noqa: E402
-from rfemb.analysis._metrics import residual_vibration  # noqa: E402
-from rfemb.paper._scenarios import planar, spatial  # noqa: E402
-from rfemb.analysis._sweep import braking_sweep  # noqa: E402
+from rfemb.analysis import (
+    braking_sweep,  # noqa: E402
+    residual_vibration,  # noqa: E402
+)
+from rfemb.dynamics import fast_mass_matrix_and_bias  # noqa: E402
+from rfemb.dynamics._compiled import kernel_model, make_workspace, mass_matrix_and_bias_ws
+from rfemb.io import to_pinocchio  # noqa: E402
+from rfemb.paper import planar, spatial  # noqa: E402
 
 DATA = HERE / "data"
 QUICK = "--quick" in sys.argv[1:]
@@ -94,7 +96,7 @@ def bench_mass_matrix() -> None:
         fast_mass_matrix_and_bias(model, q, qd)
         t_public = median_time(lambda: fast_mass_matrix_and_bias(model, q, qd), inner=2000)
         t_kernel = median_time(lambda: mass_matrix_and_bias_ws(*arrays, q, qd, M, F, ws), inner=2000)
-        t_numpy = median_time(lambda: rfemb.mass_matrix_and_bias(model, q, qd), inner=200)
+        t_numpy = median_time(lambda: rfemb.dynamics.mass_matrix_and_bias(model, q, qd), inner=200)
         n = model.n
         print(row(f"Pinocchio crba + rnea, n = {n}", t_pin))
         print(row(f"rfemb fast_mass_matrix_and_bias, n = {n}", t_public, None))

@@ -18,7 +18,7 @@ import sys
 
 sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
 import peers  # noqa: E402
-from rfemb.paper._scenarios import planar, spatial  # noqa: E402
+from rfemb.paper import planar, spatial  # noqa: E402
 
 DATA = pathlib.Path(__file__).resolve().parent / "data"
 MUJOCO_STEPS = (5e-4, 3e-4, 2e-4, 1.8e-4, 1.5e-4, 1.25e-4, 1e-4, 5e-5)

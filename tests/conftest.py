@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 import rfemb
-from rfemb.paper._scenarios import planar, spatial
+from rfemb.paper import planar, spatial
 
 
 def random_inertia(rng: np.random.Generator, scale: float = 0.1) -> np.ndarray:
@@ -19,11 +19,11 @@ def random_inertia(rng: np.random.Generator, scale: float = 0.1) -> np.ndarray:
 
 
 def random_tree(rng: np.random.Generator, n: int = 8, *, prismatic: float = 0.3, massless: float = 0.15,
-                gravity=None) -> rfemb.Model:
+                gravity=None) -> rfemb.model.Model:
     """A random branching tree: random parents (predecessors first, not depth-first),
     revolute and prismatic joints about random axes, random placements, masses, COMs and
     inertias, with some massless connector bodies (never leaves)."""
-    b = rfemb.TreeBuilder(gravity=rng.normal(size=3) * 5 if gravity is None else gravity)
+    b = rfemb.model.TreeBuilder(gravity=rng.normal(size=3) * 5 if gravity is None else gravity)
     parents = [int(rng.integers(-1, i)) if i else -1 for i in range(n)]
     for i, parent in enumerate(parents):
         kind = b.prismatic if rng.random() < prismatic else b.revolute

@@ -19,13 +19,18 @@ import numpy as np
 import pytest
 
 import rfemb
-from rfemb.analysis._metrics import peak_driving_torques, residual_vibration, vibration_report
-from rfemb.analysis._optimize import linear_residual, optimize_braking
-from rfemb.analysis._scenario import Scenario
-from rfemb.analysis._sweep import braking_sweep
-from rfemb.model._drives import braking_profile
-from rfemb.paper._explain import explain
-from rfemb.paper._scenarios import SPEEDS, planar
+from rfemb.analysis import (
+    Scenario,
+    braking_sweep,
+    linear_residual,
+    optimize_braking,
+    peak_driving_torques,
+    residual_vibration,
+    vibration_report,
+)
+from rfemb.model import braking_profile
+from rfemb.paper import explain, planar
+from rfemb.paper._scenarios import SPEEDS
 
 DV = SPEEDS[0]  # m/s, the speed the base loses (Scenario.with_braking drives it with SPEEDS[0])
 MASS, BASE_MASS = 1.0, 2.0  # kg
@@ -37,7 +42,7 @@ CASES = (0.125, 0.375, 0.615, 0.855, 1.265, 1.735)  # s, away from the zeros at 
 
 def oscillator(braking_time: float = 0.37, damping: float = 0.0) -> Scenario:
     """The 1-DOF analytic case as a Scenario (vertical axis y, no gravity)."""
-    b = rfemb.TreeBuilder(gravity=(0.0, 0.0, 0.0))
+    b = rfemb.model.TreeBuilder(gravity=(0.0, 0.0, 0.0))
     base = b.prismatic("base", parent=None, axis="y")
     b.add_mass(base, mass=BASE_MASS)
     spring = b.prismatic("spring", parent=base, axis="y", stiffness=MASS * OMEGA**2, damping=damping)

@@ -37,9 +37,8 @@ import scipy.linalg
 import scipy.optimize
 
 import rfemb
-from rfemb.dynamics._kinematics import frame_position, kinematics
-from rfemb.dynamics._newton_euler import mass_matrix_and_bias
-from rfemb.paper._scenarios import planar, spatial
+from rfemb.dynamics import frame_position, kinematics, mass_matrix_and_bias
+from rfemb.paper import planar, spatial
 
 L = 1.0  # m
 D = 0.02  # m
@@ -53,23 +52,23 @@ SECTIONS = (5, 10, 20, 40)
 
 
 # -- helpers ------------------------------------------------------------------------------
-def paper_beam(sections: int, **kw) -> rfemb.RFEBeam:
-    return rfemb.beam_from_physics(L, sections, E=E, density=RHO, diameter=D, **kw)
+def paper_beam(sections: int, **kw) -> rfemb.model.RFEBeam:
+    return rfemb.model.beam_from_physics(L, sections, E=E, density=RHO, diameter=D, **kw)
 
 
-def clamped(beam: rfemb.RFEBeam, *, variant="planar", axis="x", bending_axis="z", gravity=(0.0, 0.0, 0.0),
+def clamped(beam: rfemb.model.RFEBeam, *, variant="planar", axis="x", bending_axis="z", gravity=(0.0, 0.0, 0.0),
             clamp_mass=0.0):
     """Model with the beam merged into a base body "clamp" (joint 0, to be held locked)."""
-    b = rfemb.TreeBuilder(gravity=gravity)
+    b = rfemb.model.TreeBuilder(gravity=gravity)
     clamp = b.revolute("clamp", parent=None, axis="z")
     if clamp_mass:
         b.add_mass(clamp, mass=clamp_mass)
-    attached = rfemb.add_beam(b, beam, parent=clamp, axis=axis, bending_axis=bending_axis, variant=variant,
+    attached = rfemb.model.add_beam(b, beam, parent=clamp, axis=axis, bending_axis=bending_axis, variant=variant,
                               root="merge")
     return b.compile(), attached
 
 
-def bending_problem(model: rfemb.Model, attached: rfemb.AttachedBeam):
+def bending_problem(model: rfemb.model.Model, attached: rfemb.model.AttachedBeam):
     """M_ff, K_ff at q = 0 restricted to the SDE joints (the clamp joint is locked)."""
     free = attached.sde_joints.ravel()
     zero = np.zeros(model.n)
@@ -87,7 +86,7 @@ def frequencies(model, attached, count=3) -> np.ndarray:
     return np.sqrt(eigenvalues(model, attached)[:count]) / (2.0 * math.pi)
 
 
-def tip_jacobian(model: rfemb.Model, q: np.ndarray, frame: str = "tip") -> np.ndarray:
+def tip_jacobian(model: rfemb.model.Model, q: np.ndarray, frame: str = "tip") -> np.ndarray:
     """(3, n) translational Jacobian of a frame from the kinematics tables:
     v_tip = A1[b] q' + (A2[b] q') x (tip - x_b) for the frame's body b."""
     kin = kinematics(model, q, np.zeros(model.n))
@@ -313,7 +312,7 @@ def test_spatial_scenario_model():
 @pytest.mark.parametrize("sections", [0, 1.5, -3, True, "10"])
 def test_bad_sections(sections):
     with pytest.raises(rfemb.ModelError, match="`sections`"):
-        rfemb.beam_from_physics(L, sections, E=E, density=RHO, diameter=D)
+        rfemb.model.beam_from_physics(L, sections, E=E, density=RHO, diameter=D)
 
 
 @pytest.mark.parametrize("arg", ["length", "E", "density", "diameter"])
@@ -323,22 +322,22 @@ def test_bad_physical_parameters(arg, value):
     kw[arg] = value
     length = kw.pop("length")
     with pytest.raises(rfemb.ModelError, match=f"`{arg}`"):
-        rfemb.beam_from_physics(length, 10, **kw)
+        rfemb.model.beam_from_physics(length, 10, **kw)
 
 
 def test_bending_axis_must_be_perpendicular():
-    b = rfemb.TreeBuilder(gravity=(0.0, 0.0, 0.0))
+    b = rfemb.model.TreeBuilder(gravity=(0.0, 0.0, 0.0))
     clamp = b.revolute("clamp", parent=None, axis="z")
     for bad in ("x", (1.0, 1.0, 0.0), (0.0, 0.0, 0.0)):
         with pytest.raises(rfemb.ModelError, match="`bending_axis`"):
-            rfemb.add_beam(b, paper_beam(3), parent=clamp, axis="x", bending_axis=bad)
+            rfemb.model.add_beam(b, paper_beam(3), parent=clamp, axis="x", bending_axis=bad)
     assert b.n == 1  # nothing was added by the failed calls
 
 
 @pytest.mark.parametrize("variant", ["cardan", "Planar", "", None])
 def test_unknown_variant(variant):
-    b = rfemb.TreeBuilder(gravity=(0.0, 0.0, 0.0))
+    b = rfemb.model.TreeBuilder(gravity=(0.0, 0.0, 0.0))
     clamp = b.revolute("clamp", parent=None, axis="z")
     with pytest.raises(rfemb.ModelError, match="`variant`"):
-        rfemb.add_beam(b, paper_beam(3), parent=clamp, variant=variant)
+        rfemb.model.add_beam(b, paper_beam(3), parent=clamp, variant=variant)
     assert b.n == 1

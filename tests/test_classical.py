@@ -1,6 +1,6 @@
 """Classical RFE beams (six-DOF SDEs) against the modified ones (rfemb.model._beams, issue 4 item 7).
 
-Reference beam: the paper's planar one from physics (rfemb.paper._scenarios.PLANAR_BEAM):
+Reference beam: the paper's planar one from physics (rfemb.paper.PLANAR_BEAM):
 L = 1 m, d = 0.02 m, EI = 1586.5 N·m², ρA = 3.15 kg/m, G = E/2.6 (ν = 0.3), κ = 0.886;
 slenderness L/r = 100. Beams are clamped to a locked base joint "clamp" as in
 tests/test_beams.py; the eigenproblems are those of q = 0 without gravity.
@@ -37,18 +37,11 @@ import pytest
 import scipy.linalg
 
 import rfemb
-from rfemb.dynamics._kinematics import frame_position
-from rfemb.dynamics._newton_euler import mass_matrix_and_bias
-from rfemb.model._beams import CLASSICAL_DOFS, timoshenko_shear_coefficient
-from rfemb.model._tree import JointKind
-from rfemb.paper._comparisons import (
-    classical_vs_modified,
-    discretisation_study,
-    euler_bernoulli_frequencies,
-    inplane_bending_frequencies,
-    mode_groups,
-)
-from rfemb.paper._scenarios import PLANAR_BEAM, planar
+from rfemb.dynamics import frame_position, mass_matrix_and_bias
+from rfemb.model import JointKind, timoshenko_shear_coefficient
+from rfemb.model._beams import CLASSICAL_DOFS
+from rfemb.paper import PLANAR_BEAM, classical_vs_modified, discretisation_study, euler_bernoulli_frequencies, planar
+from rfemb.paper._comparisons import inplane_bending_frequencies, mode_groups
 
 D = PLANAR_BEAM["diameter"]
 AREA = math.pi * D**2 / 4.0
@@ -60,15 +53,15 @@ RHO = PLANAR_BEAM["mass_per_length"] / AREA  # ≈ 10,027 kg/m³
 KAPPA = 6 * 1.3 / (7 + 6 * 0.3)  # 0.886
 
 
-def beam(sections=10, **kw) -> rfemb.RFEBeam:
+def beam(sections=10, **kw) -> rfemb.model.RFEBeam:
     kw.setdefault("inertia", "solid")
-    return rfemb.beam_from_physics(1.0, sections, E=E, density=RHO, diameter=D, G=G, **kw)
+    return rfemb.model.beam_from_physics(1.0, sections, E=E, density=RHO, diameter=D, G=G, **kw)
 
 
-def clamped(b: rfemb.RFEBeam, variant: str, *, axis="x", bending_axis="z"):
-    builder = rfemb.TreeBuilder(gravity=(0.0, 0.0, 0.0))
+def clamped(b: rfemb.model.RFEBeam, variant: str, *, axis="x", bending_axis="z"):
+    builder = rfemb.model.TreeBuilder(gravity=(0.0, 0.0, 0.0))
     clamp = builder.revolute("clamp", parent=None, axis="z")
-    attached = rfemb.add_beam(builder, b, parent=clamp, axis=axis, bending_axis=bending_axis, variant=variant)
+    attached = rfemb.model.add_beam(builder, b, parent=clamp, axis=axis, bending_axis=bending_axis, variant=variant)
     return builder.compile(), attached
 
 
@@ -147,13 +140,13 @@ def test_out_of_plane_bending_equals_in_plane_for_a_circle():
 # -- the chain -------------------------------------------------------------------------------
 def test_classical_chain_joints_axes_kinds_stiffnesses():
     # an unequal section and a beam along +y bending first about x, so that every axis differs
-    sec = rfemb.CrossSection(area=3e-4, I1=2e-9, I2=5e-9, J=4e-9)
+    sec = rfemb.model.CrossSection(area=3e-4, I1=2e-9, I2=5e-9, J=4e-9)
     m, L, E_, G_, c = 4, 0.8, 2e11, 8e10, 3.0
-    b = rfemb.beam_from_physics(L, m, E=E_, G=G_, density=7800.0, section=sec, damping=c, inertia="solid",
+    b = rfemb.model.beam_from_physics(L, m, E=E_, G=G_, density=7800.0, section=sec, damping=c, inertia="solid",
                                 shear_coefficient=0.8)
-    builder = rfemb.TreeBuilder(gravity=(0.0, 0.0, 0.0))
+    builder = rfemb.model.TreeBuilder(gravity=(0.0, 0.0, 0.0))
     clamp = builder.revolute("clamp", parent=None, axis="z")
-    att = rfemb.add_beam(builder, b, parent=clamp, origin=(0.1, 0.2, 0.3), axis="y", bending_axis="x",
+    att = rfemb.model.add_beam(builder, b, parent=clamp, origin=(0.1, 0.2, 0.3), axis="y", bending_axis="x",
                          variant="classical", name="rod")
     model = builder.compile()
     assert model.n == 1 + 6 * m
@@ -208,16 +201,16 @@ def test_beam_from_physics_classical_data():
     assert b.classical and b.shear_stiffness.shape == (10, 2)
     assert timoshenko_shear_coefficient(0.3) == pytest.approx(0.88636, abs=1e-5)
     # default G = E/(2(1 + 0.3)) = E/2.6, the same beam
-    default = rfemb.beam_from_physics(1.0, 10, E=E, density=RHO, diameter=D, inertia="solid")
+    default = rfemb.model.beam_from_physics(1.0, 10, E=E, density=RHO, diameter=D, inertia="solid")
     np.testing.assert_allclose(default.torsion_stiffness, b.torsion_stiffness, rtol=1e-12)
     np.testing.assert_allclose(default.shear_stiffness, b.shear_stiffness, rtol=1e-12)
     # ν = 0.25 sets G and κ; an explicit κ wins
-    other = rfemb.beam_from_physics(1.0, 10, E=E, density=RHO, diameter=D, poisson=0.25, shear_coefficient=0.9)
+    other = rfemb.model.beam_from_physics(1.0, 10, E=E, density=RHO, diameter=D, poisson=0.25, shear_coefficient=0.9)
     np.testing.assert_allclose(other.shear_stiffness, 0.9 * E / 2.5 * AREA / delta, rtol=1e-12)
 
 
 def test_beam_from_elements_classical_data():
-    b = rfemb.beam_from_elements(length=1.0, sde_positions=[0.25, 0.75], masses=1.0, perpendicular=0.01,
+    b = rfemb.model.beam_from_elements(length=1.0, sde_positions=[0.25, 0.75], masses=1.0, perpendicular=0.01,
                                  axial=1e-4, stiffness=100.0, damping=0.1, axial_stiffness=1e6,
                                  shear_stiffness=[[1e5, 2e5], [3e5, 4e5]], torsion_stiffness=50.0,
                                  torsion_damping=0.01)
@@ -238,14 +231,14 @@ def test_beam_from_elements_classical_data():
 
 # -- bad input -------------------------------------------------------------------------------
 def _builder():
-    b = rfemb.TreeBuilder(gravity=(0.0, 0.0, 0.0))
+    b = rfemb.model.TreeBuilder(gravity=(0.0, 0.0, 0.0))
     return b, b.revolute("clamp", parent=None, axis="z")
 
 
 def test_classical_refuses_thin_rod_elements():
     b, clamp = _builder()
     with pytest.raises(rfemb.ModelError, match=r"lengthwise moment.*RFE_1.*inertia='solid'"):
-        rfemb.add_beam(b, beam(5, inertia="thin-rod"), parent=clamp, variant="classical")
+        rfemb.model.add_beam(b, beam(5, inertia="thin-rod"), parent=clamp, variant="classical")
     assert b.n == 1  # nothing added
     with pytest.raises(rfemb.ModelError, match="inertia='solid'"):
         planar(rfe="classical", inertia="thin-rod")
@@ -253,10 +246,10 @@ def test_classical_refuses_thin_rod_elements():
 
 def test_classical_refuses_a_bending_only_beam():
     b, clamp = _builder()
-    plain = rfemb.beam_from_elements(length=1.0, sde_positions=[0.5], masses=1.0, perpendicular=0.01, axial=1e-4,
+    plain = rfemb.model.beam_from_elements(length=1.0, sde_positions=[0.5], masses=1.0, perpendicular=0.01, axial=1e-4,
                                      stiffness=100.0, damping=0.0)
     with pytest.raises(rfemb.ModelError, match="axial, shear and torsion stiffnesses"):
-        rfemb.add_beam(b, plain, parent=clamp, variant="classical")
+        rfemb.model.add_beam(b, plain, parent=clamp, variant="classical")
     assert b.n == 1
 
 
@@ -273,7 +266,7 @@ def test_bad_classical_beam_data(change, match):
 
 
 def test_damping_without_classical_stiffness():
-    plain = rfemb.beam_from_elements(length=1.0, sde_positions=[0.5], masses=1.0, perpendicular=0.01, axial=1e-4,
+    plain = rfemb.model.beam_from_elements(length=1.0, sde_positions=[0.5], masses=1.0, perpendicular=0.01, axial=1e-4,
                                      stiffness=100.0, damping=0.0)
     with pytest.raises(rfemb.ModelError, match="`axial_damping` given without"):
         dataclasses.replace(plain, axial_damping=1.0)
@@ -290,14 +283,14 @@ def test_damping_without_classical_stiffness():
 ])
 def test_bad_elastic_parameters(kw, match):
     with pytest.raises(rfemb.ModelError, match=match):
-        rfemb.beam_from_physics(1.0, 5, E=E, density=RHO, diameter=D, **kw)
+        rfemb.model.beam_from_physics(1.0, 5, E=E, density=RHO, diameter=D, **kw)
 
 
 def test_explicit_G_sets_poisson_for_kappa():
     # G = E/2.6 is ν = 0.3 given both ways; G = E (ν = -0.5, auxetic) is admissible
-    both = rfemb.beam_from_physics(1.0, 5, E=E, density=RHO, diameter=D, G=E / 2.6, poisson=0.3)
+    both = rfemb.model.beam_from_physics(1.0, 5, E=E, density=RHO, diameter=D, G=E / 2.6, poisson=0.3)
     np.testing.assert_allclose(both.shear_stiffness, KAPPA * G * AREA / 0.2, rtol=1e-12)
-    aux = rfemb.beam_from_physics(1.0, 5, E=E, density=RHO, diameter=D, G=E)
+    aux = rfemb.model.beam_from_physics(1.0, 5, E=E, density=RHO, diameter=D, G=E)
     np.testing.assert_allclose(aux.shear_stiffness, timoshenko_shear_coefficient(-0.5) * E * AREA / 0.2, rtol=1e-12)
 
 

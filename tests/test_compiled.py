@@ -1,6 +1,6 @@
 """The compiled (Numba) kernels agree with the NumPy reference formulation.
 
-* `fast_mass_matrix_and_bias` (compiled Eqs. 1-6) equals `rfemb.dynamics._newton_euler.mass_matrix_and_bias`
+* `fast_mass_matrix_and_bias` (compiled Eqs. 1-6) equals `rfemb.dynamics.mass_matrix_and_bias`
   (Jacobian tables and subtree sums) on random branching trees — revolute and prismatic
   joints about random axes, massless connector bodies — of 1..30 bodies, and on both
   scenarios at random states; M is symmetric.
@@ -30,9 +30,8 @@ import numpy as np
 import pytest
 
 from conftest import random_tree  # tests/ is on sys.path under pytest
-from rfemb.dynamics._compiled import KernelArrays, fast_mass_matrix_and_bias, kernel_model
-from rfemb.dynamics._newton_euler import mass_matrix_and_bias
-from rfemb.dynamics._partitioned import PartitionedSystem
+from rfemb.dynamics import PartitionedSystem, fast_mass_matrix_and_bias, mass_matrix_and_bias
+from rfemb.dynamics._compiled import KernelArrays, kernel_model
 from rfemb.integrate._errors import ModalUnsupported
 from rfemb.integrate._free_dynamics import (
     drive_table,
@@ -41,7 +40,7 @@ from rfemb.integrate._free_dynamics import (
     free_problem,
     make_stage_workspace,
 )
-from rfemb.model._drives import Braking, Locked, Prescribed, braking_profile
+from rfemb.model import Braking, Locked, Prescribed, braking_profile
 
 # Compiled kernel vs NumPy reference: round-off only (measured worst 7.6e-15).
 KERNEL_RTOL = 1e-13

@@ -19,13 +19,12 @@ from scipy.interpolate import BPoly, CubicSpline, PPoly
 
 import rfemb
 from rfemb._errors import ModelError
-from rfemb.analysis._metrics import residual_vibration
+from rfemb.analysis import residual_vibration
+from rfemb.integrate import simulate
 from rfemb.integrate._errors import ModalUnsupported
 from rfemb.integrate._free_dynamics import drive_table, driven_motion
-from rfemb.integrate._simulate import simulate
-from rfemb.model._beams import add_beam, beam_from_physics
-from rfemb.model._drives import Braking, Locked, Piecewise, Prescribed
-from rfemb.paper._scenarios import planar
+from rfemb.model import Braking, Locked, Piecewise, Prescribed, add_beam, beam_from_physics
+from rfemb.paper import planar
 
 
 def hermite(breaks, derivatives) -> PPoly:
@@ -228,9 +227,9 @@ def test_compiled_table_equals_python_drives_bit_for_bit():
 def small_beam():
     """(model, root): a driven revolute root, a 0.1 m arm, a 0.5 m two-section steel beam
     (modes 30 Hz, ζ 0.12 and 249 Hz, ζ 1.0 at the final pose)."""
-    b = rfemb.TreeBuilder(gravity=(0.0, -9.81, 0.0))
+    b = rfemb.model.TreeBuilder(gravity=(0.0, -9.81, 0.0))
     root = b.revolute("root", parent=None, axis="z")
-    b.add_mass(root, mass=1.0, com=(0.05, 0.0, 0.0), inertia=rfemb.rod_inertia(1.0, 0.1, "x"))
+    b.add_mass(root, mass=1.0, com=(0.05, 0.0, 0.0), inertia=rfemb.model.rod_inertia(1.0, 0.1, "x"))
     beam = beam_from_physics(0.5, 2, E=2e11, density=7850.0, diameter=0.01, damping=0.5)
     add_beam(b, beam, parent=root, origin=(0.1, 0.0, 0.0), axis="x", bending_axis="z")
     return b.compile(), root

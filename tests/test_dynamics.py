@@ -26,15 +26,15 @@ import pytest
 
 import rfemb
 from conftest import random_tree  # tests/ is on sys.path under pytest
-from rfemb.dynamics._kinematics import kinematics
-from rfemb.dynamics._newton_euler import (
+from rfemb.dynamics import (
     interaction_tables,
     inverse_dynamics,
     joint_loads,
+    kinematics,
     mass_matrix_and_bias,
     mechanical_energy,
 )
-from rfemb.io._pinocchio import to_pinocchio
+from rfemb.io import to_pinocchio
 
 SIZES = (1, 2, 5, 12, 25)
 SEEDS = (0, 1, 2, 3, 4)
@@ -342,7 +342,7 @@ def test_assembling_configuration(seed, n):
 
 
 def test_assembling_configuration_matches_builder():
-    b = rfemb.TreeBuilder(gravity=(0, 0, -9.81))
+    b = rfemb.model.TreeBuilder(gravity=(0, 0, -9.81))
     j0 = b.revolute("a", parent=None, axis="z", origin=(0.1, 0.0, 0.0))
     j1 = b.prismatic("b", parent=j0, axis="x", origin=(0.0, 0.2, 0.0))
     j2 = b.revolute("c", parent=j1, axis="y", origin=(0.0, 0.0, 0.3))
@@ -422,7 +422,7 @@ def test_pendulum_joint_load_by_hand(q, w, alpha):
     t = (0, 0, (Izz + m r^2) alpha + m g r cos q).
     """
     m, r, g, Izz = 1.7, 0.35, 9.81, 0.02
-    b = rfemb.TreeBuilder(gravity=(0.0, -g, 0.0))
+    b = rfemb.model.TreeBuilder(gravity=(0.0, -g, 0.0))
     j = b.revolute("pivot", parent=None, axis="z", origin=(0.3, -0.2, 0.1))
     b.add_mass(j, mass=m, com=(r, 0.0, 0.0), inertia=np.diag([0.01, Izz - 0.005, Izz]))
     model = b.compile()
@@ -445,7 +445,7 @@ def test_pendulum_gyroscopic_torque_by_hand():
     gravity along the axis gives f = (0, 0, m g) and no moment about the joint."""
     P, Izz, w, alpha = 0.003, 0.05, 1.5, 0.4
     I = np.array([[0.04, 0.0, -P], [0.0, 0.03, 0.0], [-P, 0.0, Izz]])
-    b = rfemb.TreeBuilder(gravity=(0.0, 0.0, -9.81))
+    b = rfemb.model.TreeBuilder(gravity=(0.0, 0.0, -9.81))
     j = b.revolute("spin", parent=None, axis="z")
     b.add_mass(j, mass=2.0, com=(0.0, 0.0, 0.5), inertia=I)
     model = b.compile()
@@ -462,7 +462,7 @@ def test_slider_joint_load_by_hand(p, v, acc):
     a_c = (p'', 0, 0); f = m (p'', g, 0); torque about the joint origin (0, d, 0) x f =
     (0, 0, -m d p''); the drive force is f_x = m p''."""
     m, d, g = 3.0, 0.2, 9.81
-    b = rfemb.TreeBuilder(gravity=(0.0, -g, 0.0))
+    b = rfemb.model.TreeBuilder(gravity=(0.0, -g, 0.0))
     j = b.prismatic("slide", parent=None, axis="x")
     b.add_mass(j, mass=m, com=(0.0, d, 0.0), inertia=np.diag([0.01, 0.02, 0.03]))
     model = b.compile()

@@ -148,7 +148,7 @@ def test_report_table_has_every_row(quick_run):
 
 def test_report_elsewhere_links_relative(quick_run, tmp_path):
     """A report written elsewhere (--report) links the images relative to its own directory."""
-    from rfemb.paper._report import write_report
+    from rfemb.paper import write_report
 
     _, _, (args, kw) = quick_run
     path = tmp_path / "docs" / "report.md"

@@ -21,12 +21,12 @@ import math
 import numpy as np
 import pytest
 
-from rfemb.dynamics._partitioned import PartitionedSystem, initial_equilibrium
+from rfemb.dynamics import PartitionedSystem, initial_equilibrium
+from rfemb.integrate import DensePiece, PieceCounts, PieceIntegrator
 from rfemb.integrate import _modal as modal
 from rfemb.integrate import _radau as radau
 from rfemb.integrate._remainder import modal_setup
 from rfemb.integrate._simulate import METHODS, MODAL_METHODS
-from rfemb.integrate._stepper import DensePiece, PieceCounts, PieceIntegrator
 
 STEPPERS = {"modal": (modal.integrate_piece, modal.ModalPiece, 1e-2, 1e-12),
             "modal-radau": (radau.integrate_piece, radau.RadauPiece, 2e-3, 1e-6)}

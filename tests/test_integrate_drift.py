@@ -28,7 +28,8 @@ import numpy as np
 import pytest
 
 from conftest import random_tree  # tests/ is on sys.path under pytest
-from rfemb.dynamics._partitioned import PartitionedSystem
+from rfemb.dynamics import PartitionedSystem
+from rfemb.integrate import SimulationResult, Status
 from rfemb.integrate._free_dynamics import (
     empty_samples,
     free_accelerations,
@@ -36,8 +37,7 @@ from rfemb.integrate._free_dynamics import (
     make_stage_workspace,
     sample_partitioned,
 )
-from rfemb.integrate._simulate import SimulationResult, Status
-from rfemb.model._drives import Braking, Locked
+from rfemb.model import Braking, Locked
 
 SCENARIO_RTOL = 5e-12
 TREE_RTOL = 1e-13

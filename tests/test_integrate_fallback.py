@@ -20,19 +20,19 @@ import pytest
 
 import rfemb
 from rfemb._errors import FallbackWarning, ModelError, SimulationError
+from rfemb.integrate import ModalNotApplicable, simulate
 from rfemb.integrate._modal import MAX_DEFLECTION
-from rfemb.integrate._simulate import FALLBACKS, ModalNotApplicable, initial_equilibrium, simulate
-from rfemb.model._beams import add_beam, beam_from_elements
-from rfemb.model._drives import Locked, Prescribed
-from rfemb.paper._scenarios import planar
+from rfemb.integrate._simulate import FALLBACKS, initial_equilibrium
+from rfemb.model import Locked, Prescribed, add_beam, beam_from_elements
+from rfemb.paper import planar
 
 SHAPE = np.array([1.0, -0.6, 0.4])
 """Deflection pattern of the small beam's three SDEs (times an amplitude, rad)."""
 
 
-def small_beam() -> rfemb.Model:
+def small_beam() -> rfemb.model.Model:
     """A 3-section planar beam (k = 200 N·m/rad) on a revolute root; 4 joints, root first."""
-    b = rfemb.TreeBuilder(gravity=(0.0, -9.81, 0.0))
+    b = rfemb.model.TreeBuilder(gravity=(0.0, -9.81, 0.0))
     root = b.revolute("root", parent=None, axis="z")
     b.add_mass(root, mass=1.0, com=(0.0, 0.1, 0.0), inertia=np.eye(3) * 0.01)
     beam = beam_from_elements(length=0.6, sde_positions=[0.1, 0.3, 0.5], masses=[0.1, 0.2, 0.2, 0.1],
@@ -64,7 +64,7 @@ def test_uncompiled_drive_raises_at_the_start(method):
     assert err.t == 0.05 and "at t = 0.05 s" in str(err)
     free = np.arange(1, model.n)
     np.testing.assert_array_equal(err.q[0], 0.5 * 0.05)  # the drive at t_start
-    system = rfemb.PartitionedSystem(model, _prescribed())
+    system = rfemb.dynamics.PartitionedSystem(model, _prescribed())
     np.testing.assert_array_equal(err.q[free], initial_equilibrium(system, 0.05))
     np.testing.assert_array_equal(err.qd[free], 0.0)
 

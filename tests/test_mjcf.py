@@ -21,13 +21,14 @@ import numpy as np
 import pytest
 
 from conftest import assert_one_line_error, random_tree
-from rfemb import ModelError, TreeBuilder
+from rfemb import ModelError
 from rfemb.cli import main
-from rfemb.dynamics._kinematics import frame_position
-from rfemb.dynamics._newton_euler import mass_matrix_and_bias
-from rfemb.io._mjcf import MAX_NESTING, TINY_INERTIA, TINY_MASS, default_timestep, exported_model, to_mjcf, write_mjcf
+from rfemb.dynamics import frame_position, mass_matrix_and_bias
+from rfemb.io import exported_model, to_mjcf, write_mjcf
+from rfemb.io._mjcf import MAX_NESTING, TINY_INERTIA, TINY_MASS, default_timestep
 from rfemb.io._pinocchio import depth_first_order
-from rfemb.paper._scenarios import planar
+from rfemb.model import TreeBuilder
+from rfemb.paper import planar
 
 RTOL = 1e-10
 STATES = 20
@@ -316,7 +317,7 @@ def test_model_files_against_the_true_model(source, tmp_path, rng):
     """Models from files, URDF robots and thin-rod beams (zero lengthwise inertia, so every
     RFE gets a 1e-14 kg·m² stand-in) agree with the model itself, not only with the
     exported one, to RTOL (measured: thin-rod M 2e-12, gantry bias 5.8e-14)."""
-    from rfemb.io._modelfile import load_scenario
+    from rfemb.io import load_scenario
 
     if source == "thin-rod":
         (tmp_path / "rod.toml").write_text(THIN_ROD_MODEL)

@@ -26,19 +26,20 @@ import pytest
 from scipy.integrate import simpson
 
 import rfemb
-from rfemb.analysis._metrics import residual_vibration
-from rfemb.analysis._modes import natural_modes
-from rfemb.dynamics._compiled import fast_mass_matrix_and_bias
-from rfemb.dynamics._kinematics import frame_position
-from rfemb.dynamics._linearize import linearize
-from rfemb.dynamics._newton_euler import mechanical_energy
-from rfemb.dynamics._partitioned import PartitionedSystem, initial_equilibrium
+from rfemb.analysis import natural_modes, residual_vibration
+from rfemb.dynamics import (
+    PartitionedSystem,
+    fast_mass_matrix_and_bias,
+    frame_position,
+    initial_equilibrium,
+    linearize,
+    mechanical_energy,
+)
 from rfemb.integrate import _modal as modal
+from rfemb.integrate import simulate
 from rfemb.integrate._remainder import modal_setup
-from rfemb.integrate._simulate import simulate
-from rfemb.model._beams import add_beam, beam_from_elements
-from rfemb.model._drives import Locked, Prescribed
-from rfemb.paper._scenarios import planar, spatial
+from rfemb.model import Locked, Prescribed, add_beam, beam_from_elements
+from rfemb.paper import planar, spatial
 
 REFERENCE = dict(method="Radau", rtol=1e-9, atol=1e-11)
 """The tight reference integration."""
@@ -317,7 +318,7 @@ def small_beam(*, gravity=(0.0, -9.81, 0.0), damping=0.05, stiffness=200.0):
 
     Lowest and highest free frequencies 10.1 Hz and 212 Hz (63 and 1331 rad/s).
     """
-    b = rfemb.TreeBuilder(gravity=gravity)
+    b = rfemb.model.TreeBuilder(gravity=gravity)
     root = b.revolute("root", parent=None, axis="z")
     b.add_mass(root, mass=1.0, com=(0.0, 0.1, 0.0), inertia=np.eye(3) * 0.01)
     beam = beam_from_elements(length=0.6, sde_positions=[0.1, 0.3, 0.5], masses=[0.1, 0.2, 0.2, 0.1],
@@ -497,7 +498,7 @@ def test_initial_state_given_explicitly():
     # (weightless: this soft beam's own sag, ~0.009 rad, would leave the modal bounds)
     model = small_beam(gravity=(0.0, 0.0, 0.0))
     q0, v0 = 0.004 * SHAPE, np.array([0.3, -0.1, 0.2])
-    for drives in ({0: Locked(0.0)}, {0: rfemb.Braking(0.8, 0.1, 0.2)}):
+    for drives in ({0: Locked(0.0)}, {0: rfemb.model.Braking(0.8, 0.1, 0.2)}):
         res = simulate(model, drives, 0.5, q_free0=q0, qd_free0=v0)
         assert res.method == "modal"
         y = res.free_state([0.0])[0]

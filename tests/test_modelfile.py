@@ -14,11 +14,11 @@ from hypothesis import strategies as st
 
 from conftest import assert_one_line_error
 from rfemb._errors import ModelError, ModelFileError
-from rfemb.analysis._modes import natural_modes
-from rfemb.dynamics._linearize import linearize
-from rfemb.dynamics._partitioned import PartitionedSystem
-from rfemb.io._modelfile import SHIPPED_DIR, load_scenario, shipped_models
-from rfemb.paper._scenarios import planar, spatial
+from rfemb.analysis import natural_modes
+from rfemb.dynamics import PartitionedSystem, linearize
+from rfemb.io import load_scenario, shipped_models
+from rfemb.io._modelfile import SHIPPED_DIR
+from rfemb.paper import planar, spatial
 
 ARRAYS = ("parent", "kind", "axis", "origin", "mass", "com", "inertia", "stiffness", "damping", "rest", "gravity")
 TIMING = ("braking_time", "damping", "t_brake", "t_stop", "t_end", "vertical", "residual_joints", "tip_frame",
@@ -379,7 +379,7 @@ def test_a_new_user_copies_the_example_and_changes_beam_and_robot(tmp_path, caps
     """The issue's "done": copy the shipped example, change the beam length and the robot
     (another URDF, the beam on another link), and run simulate, modes and optimize."""
     from rfemb.cli import main
-    from rfemb.io._urdf import shipped_robot
+    from rfemb.io import shipped_robot
 
     assert main(["check", "gantry", "--show"]) == 0
     text = capsys.readouterr().out
@@ -424,9 +424,9 @@ def test_urdf_errors_name_the_model_file_key(tmp_path):
 def test_masses_and_frames_on_a_urdf_link_are_in_the_link_frame(tmp_path):
     """A payload and a frame given in tool0's frame land at tool0 + R·position (R: tool0's
     rotation at q = 0, from the URDF)."""
-    from rfemb.dynamics._kinematics import frame_position
-    from rfemb.io._urdf import add_urdf, shipped_robot
-    from rfemb.model._tree import TreeBuilder
+    from rfemb.dynamics import frame_position
+    from rfemb.io import add_urdf, shipped_robot
+    from rfemb.model import TreeBuilder
 
     doc = tomllib.loads((SHIPPED_DIR / "gantry.toml").read_text())
     offset = [0.0, 0.0, 0.05]

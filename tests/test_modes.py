@@ -15,12 +15,10 @@ import numpy as np
 import pytest
 
 import rfemb
-from rfemb.analysis._modes import euler_bernoulli_hz, frame_jacobian, natural_modes, state_space, uniform_cantilever
-from rfemb.dynamics._kinematics import frame_position
-from rfemb.dynamics._linearize import linearize
-from rfemb.dynamics._partitioned import PartitionedSystem
-from rfemb.model._drives import Locked
-from rfemb.paper._scenarios import planar, spatial
+from rfemb.analysis import euler_bernoulli_hz, frame_jacobian, natural_modes, state_space, uniform_cantilever
+from rfemb.dynamics import PartitionedSystem, frame_position, linearize
+from rfemb.model import Locked
+from rfemb.paper import planar, spatial
 
 L, D, E, RHO = 1.0, 0.02, 2.02e11, 10027.0
 EI = E * math.pi * D**4 / 64.0
@@ -29,11 +27,11 @@ RHO_A = RHO * math.pi * D**2 / 4.0
 
 def clamped_system(sections: int, variant: str = "planar", gravity=(0.0, 0.0, 0.0)):
     """A beam on a locked root joint: (system, tip frame)."""
-    b = rfemb.TreeBuilder(gravity=gravity)
+    b = rfemb.model.TreeBuilder(gravity=gravity)
     root = b.revolute("root", parent=None, axis="z")
     b.add_mass(root, mass=0.1)
-    beam = rfemb.beam_from_physics(L, sections, E=E, density=RHO, diameter=D)
-    attached = rfemb.add_beam(b, beam, parent=root, axis="x", bending_axis="z", variant=variant, root="merge")
+    beam = rfemb.model.beam_from_physics(L, sections, E=E, density=RHO, diameter=D)
+    attached = rfemb.model.add_beam(b, beam, parent=root, axis="x", bending_axis="z", variant=variant, root="merge")
     model = b.compile()
     return PartitionedSystem(model, {root: Locked(0.0)}), attached.tip_frame
 

@@ -18,15 +18,13 @@ import pytest
 import rfemb
 from conftest import assert_one_line_error
 from rfemb._errors import ModelError
-from rfemb.analysis._scenario import Scenario
+from rfemb.analysis import Scenario
 from rfemb.cli import main
-from rfemb.integrate._simulate import simulate
+from rfemb.integrate import simulate
 from rfemb.io import _results as results
-from rfemb.io._files import atomic_path
-from rfemb.io._results import load_result, save_result
-from rfemb.model._drives import Locked
-from rfemb.model._tree import TreeBuilder
-from rfemb.paper._scenarios import planar
+from rfemb.io import atomic_path, load_result, save_result
+from rfemb.model import Locked, TreeBuilder
+from rfemb.paper import planar
 
 SUFFIXES = (".csv", ".npz", ".h5", ".hdf5")
 EXTRA = {"run": "a", "values": [1, 2.5, -0.1], "nested": {"k": None, "ok": True}, "note": "ΔT_b, ü"}

@@ -24,10 +24,9 @@ import pytest
 import rfemb
 from conftest import assert_one_line_error
 from rfemb._validate import finite_number, finite_values
-from rfemb.analysis._optimize import optimize_braking
-from rfemb.analysis._robust import PHASE_STEP, perturbed_scenario, robust_braking, stiffness_samples, two_stage_residual
-from rfemb.paper._scenarios import planar
-from rfemb.paper._stiffness_study import stiffness_study
+from rfemb.analysis import optimize_braking, perturbed_scenario, robust_braking
+from rfemb.analysis._robust import PHASE_STEP, stiffness_samples, two_stage_residual
+from rfemb.paper import planar, stiffness_study
 
 SAME, NM = 1e-6, 1e-9
 """Batched sweep vs a single simulation of the same case: relative, and absolute (m)."""
@@ -73,7 +72,7 @@ def test_robust_worst_case_not_above_nominal(band, nominal):
 def worst_cases(scenario, scales, times) -> np.ndarray:
     """(S, N) residual tip ranges (m) of the by-hand beams `scales` at braking lengths `times`,
     one batched sweep per beam."""
-    return np.array([rfemb.analysis._sweep.braking_sweep(by_hand(scenario, s), times).tip_range for s in scales])
+    return np.array([rfemb.analysis.braking_sweep(by_hand(scenario, s), times).tip_range for s in scales])
 
 
 def test_robust_residuals_and_mean_recomputed(band):
@@ -288,7 +287,7 @@ def test_stiffness_study_values_recomputed(tiny_study):
     beam = by_hand(planar(damping=np.sqrt(2.0)), 2.0)
     for pick in (case.lowest, case.tuned):
         assert residual(beam, pick.braking_time) == pytest.approx(pick.residual, rel=SAME, abs=NM)
-    sweep = rfemb.analysis._sweep.braking_sweep(beam, np.linspace(0.1, 0.5, 41))
+    sweep = rfemb.analysis.braking_sweep(beam, np.linspace(0.1, 0.5, 41))
     assert case.lowest.residual <= sweep.tip_range.min()
     for scale, reported in ((0.95, case.lowest.softer_residual), (1.05, case.lowest.stiffer_residual)):
         assert residual(by_hand(beam, scale), case.lowest.braking_time) == pytest.approx(reported, rel=SAME, abs=NM)

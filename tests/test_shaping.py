@@ -27,12 +27,12 @@ import pytest
 from conftest import assert_one_line_error
 from rfemb._errors import ModelError
 from rfemb.analysis import _shaping as shaping
-from rfemb.analysis._robust import perturbed_scenario
+from rfemb.analysis import perturbed_scenario
 from rfemb.analysis._shaping import Mode
 from rfemb.cli import main
-from rfemb.io._modelfile import load_scenario
-from rfemb.model._drives import Locked
-from rfemb.paper._scenarios import planar
+from rfemb.io import load_scenario
+from rfemb.model import Locked
+from rfemb.paper import planar
 
 MODES = [Mode(2 * math.pi * 12.6, 0.0025), Mode(40.0, 0.0), Mode(300.0, 0.3)]
 SHAPED = ("zv", "zvd")

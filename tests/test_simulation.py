@@ -30,14 +30,13 @@ from scipy.integrate import cumulative_simpson
 
 import rfemb
 from rfemb._errors import ModelError, SimulationError
-from rfemb.analysis._metrics import residual_vibration
-from rfemb.dynamics._kinematics import kinematics
-from rfemb.dynamics._newton_euler import mechanical_energy
-from rfemb.integrate._simulate import PartitionedSystem, Status, initial_equilibrium, simulate
-from rfemb.io._pinocchio import to_pinocchio
-from rfemb.model._beams import add_beam, beam_from_physics
-from rfemb.model._drives import Braking, Locked, Prescribed, braking_profile
-from rfemb.paper._scenarios import planar, spatial
+from rfemb.analysis import residual_vibration
+from rfemb.dynamics import kinematics, mechanical_energy
+from rfemb.integrate import Status, simulate
+from rfemb.integrate._simulate import PartitionedSystem, initial_equilibrium
+from rfemb.io import to_pinocchio
+from rfemb.model import Braking, Locked, Prescribed, add_beam, beam_from_physics, braking_profile
+from rfemb.paper import planar, spatial
 
 
 def rel(got, ref) -> float:
@@ -58,9 +57,9 @@ SMALL_QD0 = np.array([0.0, 0.01, 0.0, -0.02])  # rad/s, to excite every mode
 
 def small_beam(damping: float = 0.0, gravity=(0.0, 0.0, 0.0)):
     """(model, root joint index): root revolute about z with a 1 kg arm, beam 0.5 m along +x."""
-    b = rfemb.TreeBuilder(gravity=gravity)
+    b = rfemb.model.TreeBuilder(gravity=gravity)
     root = b.revolute("root", parent=None, axis="z")
-    b.add_mass(root, mass=1.0, com=(0.05, 0.0, 0.0), inertia=rfemb.rod_inertia(1.0, 0.1, "x"))
+    b.add_mass(root, mass=1.0, com=(0.05, 0.0, 0.0), inertia=rfemb.model.rod_inertia(1.0, 0.1, "x"))
     beam = beam_from_physics(0.5, 4, E=2e7, density=7850.0, diameter=0.01, damping=damping)
     add_beam(b, beam, parent=root, origin=(0.1, 0.0, 0.0), axis="x", bending_axis="z")
     return b.compile(), root
@@ -496,7 +495,7 @@ def test_step_size_collapse_raises_simulation_error(method):
 
 def test_initial_equilibrium_failure_is_a_simulation_error():
     """No equilibrium: a free vertical slider without a spring falls at g whatever q."""
-    b = rfemb.TreeBuilder(gravity=(0.0, -9.81, 0.0))
+    b = rfemb.model.TreeBuilder(gravity=(0.0, -9.81, 0.0))
     arm = b.revolute("arm", parent=None, axis="z")
     b.add_mass(arm, mass=1.0, com=(0.5, 0.0, 0.0))
     b.add_mass(b.prismatic("slider", parent=arm, axis="y", origin=(1.0, 0.0, 0.0)), mass=1.0)
@@ -605,8 +604,8 @@ def test_fast_motion_after_a_very_short_stop_falls_back():
 def test_uncompiled_drive_falls_back_with_one_warning():
     """A drive the modal coordinates cannot compile: one FallbackWarning, SciPy's Radau runs."""
     sc = planar(t_end=1.5)
-    drives = dict(sc.drives) | {0: rfemb.Prescribed(lambda t: sc.drives[0](t))}
+    drives = dict(sc.drives) | {0: rfemb.model.Prescribed(lambda t: sc.drives[0](t))}
     with pytest.warns(rfemb.FallbackWarning) as caught:
-        res = rfemb.simulate(sc.model, drives, 0.2)
+        res = rfemb.integrate.simulate(sc.model, drives, 0.2)
     assert len(caught) == 1 and "using Radau" in str(caught[0].message)
     assert res.method == "Radau" and "not compiled" in res.fallback

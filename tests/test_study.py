@@ -27,9 +27,10 @@ psutil = pytest.importorskip("psutil")
 from conftest import assert_one_line_error  # noqa: E402
 from rfemb import studies  # noqa: E402
 from rfemb._errors import ModelError  # noqa: E402
-from rfemb.analysis._metrics import residual_vibration  # noqa: E402
+from rfemb.analysis import residual_vibration  # noqa: E402
 from rfemb.cli import main  # noqa: E402
-from rfemb.io._modelfile import SHIPPED_DIR, load_scenario  # noqa: E402
+from rfemb.io import load_scenario  # noqa: E402
+from rfemb.io._modelfile import SHIPPED_DIR
 from rfemb.studies import _cluster  # noqa: E402
 from rfemb.studies._executor import DaskCluster, Processes, Serial, chunked, local, run_chunks  # noqa: E402
 
@@ -387,7 +388,7 @@ def test_retry_errors_recomputes_the_error_rows(client, tmp_path):
 
 
 def test_table_and_summary_follow_the_umask(client, tmp_path):
-    """Both files are written through rfemb.io._files.atomic_path: permissions from the umask."""
+    """Both files are written through rfemb.io.atomic_path: permissions from the umask."""
     out = tmp_path / "t.csv"
     old = os.umask(0o027)
     try:

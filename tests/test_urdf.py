@@ -1,4 +1,4 @@
-"""URDF robots (rfemb.io._urdf.add_urdf) checked against Pinocchio's own URDF parser.
+"""URDF robots (rfemb.io.add_urdf) checked against Pinocchio's own URDF parser.
 
 * Dynamics: M(q) and F(q, q') of the loaded rfemb model against Pinocchio's CRBA and
   nonLinearEffects on the same file (pin.buildModelFromUrdf, same gravity), joints matched
@@ -6,14 +6,14 @@
   with random rpy everywhere (joint and inertial frames), fixed joints inside chains,
   branching, prismatic and continuous joints, massless links and damping.
   F excludes the joint spring-dampers (they belong to Q, see
-  rfemb.dynamics._newton_euler.mass_matrix_and_bias) as nonLinearEffects excludes Pinocchio's damping;
+  rfemb.dynamics.mass_matrix_and_bias) as nonLinearEffects excludes Pinocchio's damping;
   the dampings are compared separately, and so is the total joint force with damping.
 * Mounting: a robot on a moving rfemb body with an offset against one URDF holding the
   carrier and the robot; Pinocchio's root joint for a robot mounted at the carrier's origin.
 * Placements: every link frame, a point on tool0 and the tip of an RFE beam clamped there
   against Pinocchio's frame placements (oMf); a body attached at tool0 against the same
   body added to Pinocchio at the tool0 frame.
-* Round trip: rfemb.io._pinocchio.to_pinocchio of the loaded model against the URDF model.
+* Round trip: rfemb.io.to_pinocchio of the loaded model against the URDF model.
 * Every error path's message.
 
 Error measure: ``rel(got, ref) = max|got - ref| / max|ref|`` (one scale per array, as in
@@ -34,12 +34,9 @@ import pytest
 
 import rfemb
 from conftest import random_inertia  # tests/ is on sys.path under pytest
-from rfemb.dynamics._kinematics import frame_position, orientations
-from rfemb.dynamics._newton_euler import mass_matrix_and_bias
-from rfemb.io._pinocchio import to_pinocchio
-from rfemb.io._urdf import add_urdf, shipped_robot
-from rfemb.model._beams import add_beam, beam_from_physics
-from rfemb.model._tree import rod_inertia
+from rfemb.dynamics import frame_position, mass_matrix_and_bias, orientations
+from rfemb.io import add_urdf, shipped_robot, to_pinocchio
+from rfemb.model import add_beam, beam_from_physics, rod_inertia
 
 GANTRY = shipped_robot("gantry_arm")
 GRAVITY = np.array([1.3, -2.1, -9.81])  # off-vertical, so that every frame rotation matters
@@ -111,7 +108,7 @@ def assert_close(errors: dict[str, float], what: str) -> None:
 
 
 def load(path, **kw):
-    builder = rfemb.TreeBuilder(gravity=GRAVITY)
+    builder = rfemb.model.TreeBuilder(gravity=GRAVITY)
     robot = add_urdf(builder, path, **kw)
     return builder, robot
 
@@ -211,7 +208,7 @@ def test_mounted_on_a_moving_body_with_offset_matches_one_urdf(tmp_path, rng):
     write_urdf(tmp_path / "robot.urdf", robot_elements)
     write_urdf(tmp_path / "carried.urdf", [carrier, *robot_elements])
 
-    builder = rfemb.TreeBuilder(gravity=GRAVITY)
+    builder = rfemb.model.TreeBuilder(gravity=GRAVITY)
     mount = builder.revolute("mount", parent=None, axis=mount_axis, origin=mount_at)
     builder.add_mass(mount, mass=2.0, inertia=np.diag([0.02, 0.03, 0.04]))
     robot = add_urdf(builder, tmp_path / "robot.urdf", parent="mount", origin=offset, prefix="arm/")
@@ -226,7 +223,7 @@ def test_mounted_at_a_body_origin_matches_pinocchio_root_joint(rng):
     """parent=<a prismatic body>: the root link's mass merges into it, as in Pinocchio's
     buildModelFromUrdf(path, root_joint)."""
     axis = np.array([0.0, 0.6, 0.8])
-    builder = rfemb.TreeBuilder(gravity=GRAVITY)
+    builder = rfemb.model.TreeBuilder(gravity=GRAVITY)
     rail = builder.prismatic("rail", parent=None, axis=axis, damping=0.0)
     robot = add_urdf(builder, GANTRY, parent=rail)
     model = builder.compile()

@@ -8,8 +8,7 @@ import pytest
 
 import rfemb
 from rfemb._validate import inertia_problem, number
-from rfemb.io._modelfile import load_scenario
-from rfemb.io._urdf import add_urdf
+from rfemb.io import add_urdf, load_scenario
 
 ROD = np.diag([1e-3, 1e-3, 0.0])  # a thin rod about z: its axial moment is zero
 TENSORS = {
@@ -45,14 +44,14 @@ def test_builder_model_file_and_urdf_share_the_rule(name, tmp_path):
     assert (inertia_problem(1.0, tensor) is None) == valid
 
     def builder():
-        b = rfemb.TreeBuilder()
+        b = rfemb.model.TreeBuilder()
         b.add_mass(b.revolute("j", parent=None, axis="z"), mass=1.0, inertia=tensor)
 
     path = tmp_path / "r.urdf"
     path.write_text(URDF.format(tensor.tolist()))
     readers = {"builder": builder}
     if np.allclose(tensor, tensor.T):  # URDF and [Ixx, Iyy, Izz, Ixy, Ixz, Iyz] only write symmetric tensors
-        readers["urdf"] = lambda: add_urdf(rfemb.TreeBuilder(), path)
+        readers["urdf"] = lambda: add_urdf(rfemb.model.TreeBuilder(), path)
         six = [tensor[0, 0], tensor[1, 1], tensor[2, 2], tensor[0, 1], tensor[0, 2], tensor[1, 2]]
         readers["model file"] = lambda: load_scenario("planar", {"joints[0].inertia": six})
     readers["model file 3x3"] = lambda: load_scenario("planar", {"joints[0].inertia": tensor.tolist()})
@@ -62,7 +61,7 @@ def test_builder_model_file_and_urdf_share_the_rule(name, tmp_path):
 def test_massless_body_has_no_inertia():
     assert inertia_problem(0.0, np.zeros((3, 3))) is None
     assert "mass 0" in inertia_problem(0.0, ROD)
-    b = rfemb.TreeBuilder()
+    b = rfemb.model.TreeBuilder()
     with pytest.raises(rfemb.ModelError, match="expected a zero tensor"):
         b.add_mass(b.revolute("j", parent=None, axis="z"), mass=0.0, inertia=ROD)
 

@@ -1,1 +1,72 @@
-"""rfemb.analysis."""
+"""The analysis layer: what rfemb computes from models and simulations.
+
+Natural modes and state space, residual vibration and the vibration report, batched
+braking sweeps, the braking-length optimum, robust braking, shaped stops, damping from a
+first-mode ratio, and :class:`Scenario`, a model with its drives and the settings of a test.
+"""
+
+from rfemb.analysis._damping import with_first_mode_ratio as with_first_mode_ratio
+from rfemb.analysis._metrics import ResidualVibration as ResidualVibration
+from rfemb.analysis._metrics import VibrationReport as VibrationReport
+from rfemb.analysis._metrics import decay_rate as decay_rate
+from rfemb.analysis._metrics import peak_driving_torques as peak_driving_torques
+from rfemb.analysis._metrics import residual_vibration as residual_vibration
+from rfemb.analysis._metrics import vibration_report as vibration_report
+from rfemb.analysis._minima import local_minima as local_minima
+from rfemb.analysis._minima import refined_minima as refined_minima
+from rfemb.analysis._modes import Cantilever as Cantilever
+from rfemb.analysis._modes import Modes as Modes
+from rfemb.analysis._modes import StateSpace as StateSpace
+from rfemb.analysis._modes import euler_bernoulli_hz as euler_bernoulli_hz
+from rfemb.analysis._modes import frame_jacobian as frame_jacobian
+from rfemb.analysis._modes import natural_modes as natural_modes
+from rfemb.analysis._modes import state_space as state_space
+from rfemb.analysis._modes import uniform_cantilever as uniform_cantilever
+from rfemb.analysis._optimize import BrakingOptimum as BrakingOptimum
+from rfemb.analysis._optimize import Diagnosis as Diagnosis
+from rfemb.analysis._optimize import linear_residual as linear_residual
+from rfemb.analysis._optimize import optimize_braking as optimize_braking
+from rfemb.analysis._robust import RobustResult as RobustResult
+from rfemb.analysis._robust import perturbed_scenario as perturbed_scenario
+from rfemb.analysis._robust import robust_braking as robust_braking
+from rfemb.analysis._scenario import Scenario as Scenario
+from rfemb.analysis._shaping import StopComparison as StopComparison
+from rfemb.analysis._shaping import compare_stops as compare_stops
+from rfemb.analysis._shaping import shaped_scenario as shaped_scenario
+from rfemb.analysis._shaping import stop_drive as stop_drive
+from rfemb.analysis._sweep import SweepResult as SweepResult
+from rfemb.analysis._sweep import braking_sweep as braking_sweep
+
+__all__ = [
+    "Scenario",
+    "Modes",
+    "natural_modes",
+    "StateSpace",
+    "state_space",
+    "frame_jacobian",
+    "Cantilever",
+    "uniform_cantilever",
+    "euler_bernoulli_hz",
+    "ResidualVibration",
+    "residual_vibration",
+    "VibrationReport",
+    "vibration_report",
+    "decay_rate",
+    "peak_driving_torques",
+    "local_minima",
+    "refined_minima",
+    "with_first_mode_ratio",
+    "SweepResult",
+    "braking_sweep",
+    "BrakingOptimum",
+    "Diagnosis",
+    "optimize_braking",
+    "linear_residual",
+    "RobustResult",
+    "robust_braking",
+    "perturbed_scenario",
+    "StopComparison",
+    "compare_stops",
+    "stop_drive",
+    "shaped_scenario",
+]

@@ -11,9 +11,8 @@ from scipy.optimize import brentq
 
 from rfemb._errors import ModelError
 from rfemb.analysis._modes import natural_modes
-from rfemb.dynamics._linearize import linearize
-from rfemb.dynamics._partitioned import PartitionedSystem
-from rfemb.model._tree import Model
+from rfemb.dynamics import PartitionedSystem, linearize
+from rfemb.model import Model
 
 __all__ = ["with_first_mode_ratio"]
 

@@ -9,11 +9,9 @@ import numpy as np
 
 from rfemb._errors import ModelError
 from rfemb.analysis._modes import frame_jacobian
-from rfemb.dynamics._kinematics import frame_position, orientations, positions
-from rfemb.dynamics._newton_euler import joint_loads
-from rfemb.dynamics._partitioned import initial_equilibrium
+from rfemb.dynamics import frame_position, initial_equilibrium, joint_loads, orientations, positions
+from rfemb.integrate import SimulationResult
 from rfemb.integrate._modal import LinearResponse
-from rfemb.integrate._simulate import SimulationResult
 
 __all__ = ["ResidualVibration", "residual_vibration", "sample_times", "observation_rows", "modal_ranges",
            "VibrationReport", "vibration_report", "peak_driving_torques", "beam_axis", "decay_rate"]

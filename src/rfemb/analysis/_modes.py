@@ -22,9 +22,8 @@ import numpy as np
 from scipy.linalg import eig, eigh
 from scipy.optimize import brentq
 
-from rfemb.dynamics._kinematics import frame_position, orientations, positions
-from rfemb.dynamics._linearize import LinearModel
-from rfemb.model._tree import Model
+from rfemb.dynamics import LinearModel, frame_position, orientations, positions
+from rfemb.model import Model
 
 __all__ = ["Modes", "StateSpace", "Cantilever", "natural_modes", "state_space",
            "frame_jacobian", "uniform_cantilever", "euler_bernoulli_hz"]

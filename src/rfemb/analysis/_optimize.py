@@ -36,11 +36,9 @@ from rfemb.analysis._metrics import modal_ranges, peak_driving_torques
 from rfemb.analysis._modes import frame_jacobian, state_space
 from rfemb.analysis._scenario import WINDOW_DELAY, Scenario
 from rfemb.analysis._sweep import braking_sweep
-from rfemb.dynamics._kinematics import frame_position
-from rfemb.dynamics._linearize import linearize
-from rfemb.dynamics._partitioned import PartitionedSystem, initial_equilibrium
-from rfemb.integrate._simulate import simulate
-from rfemb.model._drives import Braking, Locked
+from rfemb.dynamics import PartitionedSystem, frame_position, initial_equilibrium, linearize
+from rfemb.integrate import simulate
+from rfemb.model import Braking, Locked
 
 __all__ = ["BrakingOptimum", "Diagnosis", "optimize_braking", "linear_residual", "peak_torque"]
 
@@ -91,7 +89,7 @@ class BrakingOptimum:
       bounds: (lo, hi) the allowed interval.  at_bound: the optimum sits on a limit.
       peak_torque: N·m, peak driving torque at the optimum (only with `max_torque`, else None).
       n_simulations: simulated braking lengths (batched cases count one each).
-      diagnosis: :class:`Diagnosis` (in words: :func:`rfemb.paper._explain.explain`).  wall_time_s.
+      diagnosis: :class:`Diagnosis` (in words: :func:`rfemb.paper.explain`).  wall_time_s.
     """
 
     braking_time: float

@@ -50,8 +50,7 @@ from rfemb.analysis._minima import refined_minima
 from rfemb.analysis._optimize import BrakingOptimum, optimize_braking
 from rfemb.analysis._scenario import Scenario
 from rfemb.analysis._sweep import braking_sweep
-from rfemb.integrate._errors import ModalNotApplicable
-from rfemb.integrate._simulate import simulate
+from rfemb.integrate import ModalNotApplicable, simulate
 
 __all__ = ["RobustResult", "ResidualCurve", "robust_braking", "perturbed_scenario", "stiffness_samples",
            "two_stage_residual", "braking_grid", "check_percent"]

@@ -17,12 +17,9 @@ from rfemb._errors import ModelError
 from rfemb._validate import number
 from rfemb.analysis._metrics import ResidualVibration, residual_vibration
 from rfemb.analysis._modes import Modes, natural_modes
-from rfemb.dynamics._linearize import linearize
-from rfemb.dynamics._partitioned import PartitionedSystem
-from rfemb.integrate._simulate import SimulationResult, simulate
-from rfemb.model._beams import AttachedBeam
-from rfemb.model._drives import Braking, braking_profile
-from rfemb.model._tree import Model
+from rfemb.dynamics import PartitionedSystem, linearize
+from rfemb.integrate import SimulationResult, simulate
+from rfemb.model import AttachedBeam, Braking, Model, braking_profile
 
 __all__ = ["Scenario", "SETTLE", "WINDOW_DELAY", "braking_timing"]
 
@@ -46,7 +43,7 @@ class Scenario:
       tip_frame: name of the beam-tip frame.  gripper_joint: 0-based joint holding the beam.
       equivalent_time: T_eq, s (each braked joint moves w·T_eq in total).
       rfe: "modified" or "classical" (the beam's RFE method).  beam: where the beam's SDE
-        joints are (:class:`rfemb.model._beams.AttachedBeam`).
+        joints are (:class:`rfemb.model.AttachedBeam`).
       source: where the scenario came from: a model file's path, a shipped model's name, or
         "python" (built in Python, e.g. by :mod:`rfemb.paper._scenarios`).  source_sha256:
         SHA-256 (hex) of the model file's bytes and of every file it references, None for "python".
@@ -133,7 +130,7 @@ def braking_timing(braking_time: float, t_eq: float, t_end: float | None, speeds
       settle: s simulated after the stop when `t_end` is None.
 
     Returns:
-      (k :class:`rfemb.model._drives.Braking` drives, t_bo s, t_bf s, t_end s).
+      (k :class:`rfemb.model.Braking` drives, t_bo s, t_bf s, t_end s).
     """
     profile = braking_profile(speeds, braking_time, equivalent_time=t_eq, starts=starts)
     t_stop = profile[0].t_stop

@@ -22,7 +22,7 @@ starts T/2 - τ̄ later: the distance covered during the stop, w·τ̄, differs 
   needs T > π/ω_d and ZVD T > 2π/ω_d. A linear oscillator with that mode is left exactly
   still by them, whatever T_b; ZVD also has zero derivative in ω (robust to a wrong mode).
 
-:func:`stop_drive` turns a shape into a :class:`rfemb.model._drives.Piecewise` (SciPy's PPoly
+:func:`stop_drive` turns a shape into a :class:`rfemb.model.Piecewise` (SciPy's PPoly
 antiderivatives of the acceleration: exact polynomials), :func:`shaped_scenario` puts one
 on every braked joint, and :func:`compare_stops` measures the residual tip range
 (:func:`rfemb.analysis._metrics.residual_vibration` over the scenario's window) of each shape over
@@ -48,9 +48,8 @@ from rfemb._validate import finite_number, finite_values
 from rfemb.analysis._optimize import optimize_braking
 from rfemb.analysis._robust import perturbed_scenario
 from rfemb.analysis._scenario import Scenario
-from rfemb.integrate._errors import ModalNotApplicable
-from rfemb.model._drives import Braking, Piecewise
-from rfemb.model._tree import JointKind
+from rfemb.integrate import ModalNotApplicable
+from rfemb.model import Braking, JointKind, Piecewise
 
 __all__ = ["PROFILES", "JERK_FRACTION", "STIFFNESS_ERROR", "Mode", "first_mode", "impulses", "shape",
            "minimum_duration", "peak", "mean_time", "stop_drive", "shaped_scenario", "residual", "peak_decelerations",
@@ -66,7 +65,7 @@ STIFFNESS_ERROR = 0.1
 """Relative error of the true beam stiffness in the robustness check (±10 %)."""
 
 UNITS = {"revolute": "rad/s²", "prismatic": "m/s²"}
-"""Unit of a deceleration per joint type (:class:`rfemb.model._tree.JointKind`, lower case)."""
+"""Unit of a deceleration per joint type (:class:`rfemb.model.JointKind`, lower case)."""
 
 _BREAK_MERGE = 1e-12
 """s: shape breakpoints closer than this (ZV/ZVD boxes meeting) are one breakpoint."""
@@ -187,7 +186,7 @@ def shaped_scenario(scenario: Scenario, profile: str, duration: float, *, mode: 
                     jerk_fraction: float = JERK_FRACTION) -> Scenario:
     """`scenario` with every braked joint stopping by `profile` in `duration` s, at the same pose.
 
-    The braked joints are those with a :class:`rfemb.model._drives.Braking` drive; they keep their
+    The braked joints are those with a :class:`rfemb.model.Braking` drive; they keep their
     phase-A speeds and total displacements. t_bo = T_eq - τ̄, t_bf = t_bo + duration, and
     the time simulated after the stop is the scenario's. `mode`: the design mode of "zv"
     and "zvd" (default :func:`first_mode` of `scenario`). `braking_time` becomes `duration`.
@@ -210,7 +209,7 @@ def peak_decelerations(scenario: Scenario, duration: float, *, profiles=PROFILES
                        jerk_fraction: float = JERK_FRACTION) -> dict[str, np.ndarray]:
     """Each shape's largest deceleration lasting `duration` s, per type of braked joint.
 
-    Returns {joint type: (P,)}, one entry per :class:`rfemb.model._tree.JointKind` among the
+    Returns {joint type: (P,)}, one entry per :class:`rfemb.model.JointKind` among the
     scenario's braked joints, "revolute" first: the fastest joint of that type's |w|·max â,
     in :data:`UNITS` (rad/s² revolute, m/s² prismatic; an angle's and a length's rate are
     never compared). NaN where a shape cannot be that short. `mode`: the design mode of

@@ -27,8 +27,7 @@ import numpy as np
 from rfemb._errors import ModelError
 from rfemb.analysis._metrics import modal_ranges, observation_rows
 from rfemb.analysis._scenario import WINDOW_DELAY, Scenario
-from rfemb.dynamics._linearize import linearize
-from rfemb.dynamics._partitioned import initial_equilibrium
+from rfemb.dynamics import initial_equilibrium, linearize
 from rfemb.integrate import _modal as modal
 from rfemb.integrate._errors import ModalUnsupported
 from rfemb.integrate._free_dynamics import drive_table

@@ -8,8 +8,8 @@ import os
 import tomllib
 from pathlib import Path
 
-from rfemb.analysis._scenario import Scenario
-from rfemb.io._modelfile import load_scenario, shipped_models
+from rfemb.analysis import Scenario
+from rfemb.io import load_scenario, shipped_models
 
 __all__ = ["InputError", "Parser", "add_model_arguments", "check_output", "finite", "model_overrides",
            "output_directory", "plot_formats", "positive_int", "require_braking", "scenario_of"]

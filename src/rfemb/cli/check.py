@@ -4,8 +4,9 @@ from __future__ import annotations
 
 import json
 
-from rfemb.analysis._scenario import Scenario
-from rfemb.io._modelfile import resolve_source, shipped_models
+from rfemb.analysis import Scenario
+from rfemb.io import shipped_models
+from rfemb.io._modelfile import resolve_source
 
 from ._common import add_model_arguments, scenario_of
 

@@ -7,8 +7,8 @@ from pathlib import Path
 
 import numpy as np
 
-from rfemb.dynamics._partitioned import PartitionedSystem, initial_equilibrium
-from rfemb.io._mjcf import write_mjcf
+from rfemb.dynamics import PartitionedSystem, initial_equilibrium
+from rfemb.io import write_mjcf
 
 from ._common import add_model_arguments, check_output, scenario_of
 

@@ -56,7 +56,7 @@ def run(args) -> int:
         raise InputError("figures needs matplotlib: pip install 'rfemb[plot]'")
     report = _report_path(args.report)
     out = output_directory(args.out)
-    from rfemb.paper._figures import make_figures
+    from rfemb.paper import make_figures
 
     tty = sys.stderr.isatty()
 

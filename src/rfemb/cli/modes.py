@@ -9,11 +9,17 @@ from pathlib import Path
 import numpy as np
 
 from rfemb._version import __version__
-from rfemb.analysis._modes import Cantilever, Modes, euler_bernoulli_hz, natural_modes, state_space, uniform_cantilever
-from rfemb.analysis._scenario import Scenario
-from rfemb.dynamics._linearize import LinearModel, linearize
-from rfemb.dynamics._partitioned import PartitionedSystem
-from rfemb.io._files import atomic_write
+from rfemb.analysis import (
+    Cantilever,
+    Modes,
+    Scenario,
+    euler_bernoulli_hz,
+    natural_modes,
+    state_space,
+    uniform_cantilever,
+)
+from rfemb.dynamics import LinearModel, PartitionedSystem, linearize
+from rfemb.io import atomic_write
 
 from ._common import add_model_arguments, check_output, scenario_of
 

@@ -2,20 +2,18 @@
 
 With `--robust PCT` (and `--damping-range A B`) it also gives the braking length whose worst
 residual tip range over the SDE stiffness band ±PCT % (and damping band [A, B]) is least, and
-how the nominal optimum degrades in that band (:func:`rfemb.analysis._robust.robust_braking`), as the
+how the nominal optimum degrades in that band (:func:`rfemb.analysis.robust_braking`), as the
 JSON object `robust`; the other keys are unchanged. The explanation of the optimum's offset
-from n·T₁ is :func:`rfemb.paper._explain.explain`.
+from n·T₁ is :func:`rfemb.paper.explain`.
 """
 
 from __future__ import annotations
 
 import json
 
-from rfemb.analysis._optimize import BrakingOptimum, optimize_braking
-from rfemb.analysis._robust import RobustResult, robust_braking
-from rfemb.analysis._scenario import Scenario
-from rfemb.model._drives import Braking
-from rfemb.paper._explain import explain
+from rfemb.analysis import BrakingOptimum, RobustResult, Scenario, optimize_braking, robust_braking
+from rfemb.model import Braking
+from rfemb.paper import explain
 
 from ._common import InputError, add_model_arguments, finite, require_braking, scenario_of
 

@@ -2,7 +2,7 @@
 
 Planar-only by design: the study scales the paper's planar beam (DESIGN §3) and its damping
 together, so it takes no MODEL and no `--set`. Runs
-:func:`rfemb.paper._stiffness_study.stiffness_study` and prints one row per beam (stiffness
+:func:`rfemb.paper.stiffness_study` and prints one row per beam (stiffness
 scale s, damping line c): T₁ and, for the lowest-residual braking length and for the tuned
 one (the local minimum with the largest reduction factor), the length and its multiple of
 T₁, the residual, the reduction factor against the worst residual up to T₁/2 longer and the
@@ -17,16 +17,10 @@ import json
 from pathlib import Path
 
 from rfemb._version import __version__
-from rfemb.io._files import atomic_write
+from rfemb.io import atomic_write
+from rfemb.paper import BrakingPick, StiffnessCase, StiffnessStudy, stiffness_study
 from rfemb.paper._plots import new_figure, save_figure
-from rfemb.paper._stiffness_study import (
-    STUDY_DAMPINGS,
-    STUDY_SCALES,
-    BrakingPick,
-    StiffnessCase,
-    StiffnessStudy,
-    stiffness_study,
-)
+from rfemb.paper._stiffness_study import STUDY_DAMPINGS, STUDY_SCALES
 
 from ._common import InputError, finite, output_directory
 

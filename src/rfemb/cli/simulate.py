@@ -9,11 +9,11 @@ from pathlib import Path
 import numpy as np
 
 from rfemb._errors import ModelError
-from rfemb.analysis._metrics import VibrationReport, vibration_report
-from rfemb.analysis._scenario import Scenario
-from rfemb.integrate._simulate import METHODS, warm_up
-from rfemb.io._modelfile import load_scenario
-from rfemb.io._results import FORMATS, result_format, save_result
+from rfemb.analysis import Scenario, VibrationReport, vibration_report
+from rfemb.integrate import warm_up
+from rfemb.integrate._simulate import METHODS
+from rfemb.io import load_scenario, save_result
+from rfemb.io._results import FORMATS, result_format
 
 from ._common import InputError, add_model_arguments, check_output, finite, model_overrides
 

@@ -1,6 +1,6 @@
 """`rfemb compare-stops [MODEL]`: the paper's braking against other vibration-reducing stops.
 
-Runs :func:`rfemb.analysis._shaping.compare_stops`: the constant-deceleration braking, a jerk-limited
+Runs :func:`rfemb.analysis.compare_stops`: the constant-deceleration braking, a jerk-limited
 S-curve and the ZV and ZVD input-shaped stops (designed from the computed first mode), all
 with the same phase-A speeds and final pose (a shape with mean time τ̄ starts braking T/2 - τ̄
 later than the paper's braking of the same duration T), over a range of stop durations, for
@@ -22,10 +22,9 @@ from pathlib import Path
 import numpy as np
 
 from rfemb._version import __version__
-from rfemb.analysis._scenario import Scenario
-from rfemb.analysis._shaping import JERK_FRACTION, PROFILES, STIFFNESS_ERROR, UNITS, StopComparison, compare_stops
-from rfemb.io._files import atomic_write
-from rfemb.io._modelfile import load_scenario
+from rfemb.analysis import Scenario, StopComparison, compare_stops
+from rfemb.analysis._shaping import JERK_FRACTION, PROFILES, STIFFNESS_ERROR, UNITS
+from rfemb.io import atomic_write, load_scenario
 from rfemb.paper._plots import new_figure, save_figure
 
 from ._common import InputError, add_model_arguments, finite, model_overrides, output_directory, require_braking

@@ -1,7 +1,7 @@
 """`rfemb sweep SCENARIO`: residual vibration over a range of braking lengths (DESIGN §4).
 
 The braking lengths are cut into chunks of `CHUNK` consecutive cases; each chunk is one
-batched :func:`rfemb.analysis._sweep.braking_sweep` (shared phase A and phase C), and `--jobs N`
+batched :func:`rfemb.analysis.braking_sweep` (shared phase A and phase C), and `--jobs N`
 runs N chunks at a time in worker processes (the studies' executor,
 :func:`rfemb.studies._executor.run_chunks`). The chunks do not depend on N, so every N
 gives the same numbers, bit for bit. CSV rows are appended (and flushed) in Δt_b order as
@@ -20,10 +20,9 @@ from pathlib import Path
 import numpy as np
 
 from rfemb._version import __version__
-from rfemb.analysis._minima import local_minima
-from rfemb.analysis._sweep import SweepResult, braking_sweep
-from rfemb.io._modelfile import load_scenario
-from rfemb.paper._plots import plot_sweep
+from rfemb.analysis import SweepResult, braking_sweep, local_minima
+from rfemb.io import load_scenario
+from rfemb.paper import plot_sweep
 from rfemb.studies._executor import chunked, local, run_chunks
 
 from ._common import (

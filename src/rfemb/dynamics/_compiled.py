@@ -21,7 +21,7 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
-from rfemb.model._tree import Model
+from rfemb.model import Model
 
 __all__ = ["KernelArrays", "KernelWorkspace", "KernelModel", "kernel_model", "make_workspace",
            "fill_mass_matrix_and_bias", "mass_matrix_and_bias_into", "mass_matrix_and_bias_ws",

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from rfemb.model._tree import Model
+from rfemb.model import Model
 
 __all__ = ["Kinematics", "kinematics", "relative_rotations", "orientations", "positions", "frame_position"]
 

@@ -27,7 +27,7 @@ import numpy as np
 
 from rfemb._errors import ModelError
 from rfemb.dynamics._kinematics import Kinematics, _cross, _skew, kinematics
-from rfemb.model._tree import Model
+from rfemb.model import Model
 
 __all__ = [
     "InteractionTables",
@@ -119,7 +119,7 @@ def mass_matrix_and_bias(model: Model, q, qd, *, f_ext=None, t_ext=None) -> tupl
     """M(q) (n, n) and F(q, q', f_e, t_e) (n,) of Eq. 6, so that M q'' + F = Q.
 
     F holds Coriolis/centrifugal effects, gravity and the external loads; the joint
-    spring-dampers belong to Q (see :meth:`rfemb.model._tree.Model.spring_damper_forces`).
+    spring-dampers belong to Q (see :meth:`rfemb.model.Model.spring_damper_forces`).
 
     Args:
       q: (n,) rad or m.  qd: (n,) rad/s or m/s.

@@ -25,8 +25,7 @@ from scipy.optimize import root
 
 from rfemb._errors import ModelError, SimulationError
 from rfemb.dynamics._compiled import fast_mass_matrix_and_bias
-from rfemb.model._drives import AbstractDrive
-from rfemb.model._tree import Model
+from rfemb.model import AbstractDrive, Model
 
 __all__ = ["PartitionedSystem", "initial_equilibrium", "per_pose"]
 

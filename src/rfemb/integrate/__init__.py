@@ -1,1 +1,26 @@
-"""rfemb.integrate."""
+"""The integration layer: :func:`simulate` integrates the free joints piece by piece
+between the drives' breakpoints, with the modal/ETD method (default), Radau IIA in modal
+coordinates, or SciPy's solvers, and the exact linear tail after the stop.
+
+A piece integrator follows :class:`PieceIntegrator` and returns a :class:`DensePiece`.
+"""
+
+from rfemb.integrate._errors import ModalNotApplicable as ModalNotApplicable
+from rfemb.integrate._simulate import SimulationResult as SimulationResult
+from rfemb.integrate._simulate import Status as Status
+from rfemb.integrate._simulate import simulate as simulate
+from rfemb.integrate._simulate import warm_up as warm_up
+from rfemb.integrate._stepper import DensePiece as DensePiece
+from rfemb.integrate._stepper import PieceCounts as PieceCounts
+from rfemb.integrate._stepper import PieceIntegrator as PieceIntegrator
+
+__all__ = [
+    "simulate",
+    "SimulationResult",
+    "Status",
+    "warm_up",
+    "ModalNotApplicable",
+    "PieceIntegrator",
+    "DensePiece",
+    "PieceCounts",
+]

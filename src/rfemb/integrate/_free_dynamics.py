@@ -1,7 +1,7 @@
 """The partitioned system in compiled form: drive tables, free accelerations and samples.
 
 :func:`free_accelerations` solves M_ff q''_f = -K (q_f - rest) - C q'_f - F_f - M_fd q''_d
-(the equations of :meth:`rfemb.dynamics._partitioned.PartitionedSystem.accelerations`) with
+(the equations of :meth:`rfemb.dynamics.PartitionedSystem.accelerations`) with
 M and F from the compiled kernel and the drives from their compiled piece table; the
 integrators in modal coordinates evaluate it at every stage. :func:`sample_partitioned`
 adds the driving forces and the Eq. 5 joint loads on a grid of samples.
@@ -25,7 +25,7 @@ from rfemb.dynamics._compiled import (
     make_workspace,
 )
 from rfemb.integrate._errors import ModalUnsupported
-from rfemb.model._drives import PolynomialDrive
+from rfemb.model import PolynomialDrive
 
 __all__ = ["FreeProblem", "StageWorkspace", "Samples", "drive_table", "driven_motion", "free_problem",
            "make_stage_workspace", "free_accelerations", "empty_samples", "sample_partitioned"]
@@ -94,7 +94,7 @@ class Samples(NamedTuple):
 
 
 def drive_table(drives) -> np.ndarray:
-    """(k, P, D + 2) compiled form of polynomial drives (:class:`rfemb.model._drives.PolynomialDrive`).
+    """(k, P, D + 2) compiled form of polynomial drives (:class:`rfemb.model.PolynomialDrive`).
 
     Slice j is drive j's piece table ``[start, a_0, ..., a_D]`` per row, padded to the
     most pieces P (rows starting at +inf, never chosen) and the highest degree D (zero
@@ -149,7 +149,7 @@ def driven_motion(table, t, piece, q, qd, qdd):
 
 
 def free_problem(system, table: np.ndarray | None = None) -> FreeProblem:
-    """The :class:`FreeProblem` of a :class:`rfemb.dynamics._partitioned.PartitionedSystem`.
+    """The :class:`FreeProblem` of a :class:`rfemb.dynamics.PartitionedSystem`.
 
     Args:
       system: the partitioned system.

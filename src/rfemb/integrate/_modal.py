@@ -236,7 +236,7 @@ def integrate_piece(system, setup: ModalSetup, t0: float, t1: float, z0: np.ndar
     """ETDRK4 over one smooth piece (a :class:`rfemb.integrate._stepper.PieceIntegrator`).
 
     Args:
-      system: the :class:`rfemb.dynamics._partitioned.PartitionedSystem`.
+      system: the :class:`rfemb.dynamics.PartitionedSystem`.
       setup: its :class:`rfemb.integrate._remainder.ModalSetup`.
       t0, t1: s, the piece (no drive breakpoint inside).
       z0: (2nf,) free state (q_f, q'_f) at t0.
@@ -268,7 +268,7 @@ def linear_response(linear, z_eq: np.ndarray, t0: float, z0: np.ndarray) -> Line
     """Exact linear solution about an equilibrium.
 
     Args:
-      linear: the linearisation (:func:`rfemb.dynamics._linearize.linearize`): M, K, C (nf, nf).
+      linear: the linearisation (:func:`rfemb.dynamics.linearize`): M, K, C (nf, nf).
       z_eq: (2nf,) the equilibrium (q_f, 0).
       t0: s, start.
       z0: (2nf,) free state at t0.

@@ -174,7 +174,7 @@ def integrate_piece(system, setup: ModalSetup, t0: float, t1: float, z0: np.ndar
     """Radau IIA-5 over one smooth piece (a :class:`rfemb.integrate._stepper.PieceIntegrator`).
 
     Args:
-      system: the :class:`rfemb.dynamics._partitioned.PartitionedSystem`.
+      system: the :class:`rfemb.dynamics.PartitionedSystem`.
       setup: its :class:`rfemb.integrate._remainder.ModalSetup`.
       t0, t1: s, the piece (no drive breakpoint inside).
       z0: (2nf,) free state (q_f, q'_f) at t0.

@@ -91,7 +91,7 @@ def modal_setup(system, q_free0: np.ndarray, *, max_condition: float = 1e8) -> M
     """Modal split of `system` about its initial free state.
 
     Args:
-      system: a :class:`rfemb.dynamics._partitioned.PartitionedSystem`.
+      system: a :class:`rfemb.dynamics.PartitionedSystem`.
       q_free0: (nf,) initial free coordinates, rad (m); the mass matrix M0 is taken there at t = 0.
       max_condition: largest accepted condition number of the eigenbasis V.
 

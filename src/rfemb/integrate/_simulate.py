@@ -29,17 +29,15 @@ from functools import cached_property
 import numpy as np
 
 from rfemb._errors import FallbackWarning, ModelError, SimulationError
-from rfemb.dynamics._kinematics import frame_position
-from rfemb.dynamics._linearize import linearize
-from rfemb.dynamics._newton_euler import joint_loads
-from rfemb.dynamics._partitioned import PartitionedSystem, _NonFinite, initial_equilibrium
+from rfemb.dynamics import PartitionedSystem, frame_position, initial_equilibrium, joint_loads, linearize
+from rfemb.dynamics._partitioned import _NonFinite
 from rfemb.integrate import _modal as modal
 from rfemb.integrate import _radau as radau
 from rfemb.integrate._errors import ModalNotApplicable, ModalUnsupported
 from rfemb.integrate._free_dynamics import empty_samples, free_problem, sample_partitioned
 from rfemb.integrate._remainder import modal_setup
 from rfemb.integrate._stepper import PieceCounts, PieceIntegrator
-from rfemb.model._tree import Model
+from rfemb.model import Model
 
 __all__ = ["PartitionedSystem", "SimulationResult", "Status", "simulate", "initial_equilibrium", "warm_up", "METHODS",
            "FALLBACKS", "ModalMethod", "MODAL_METHODS", "ModalNotApplicable"]
@@ -281,7 +279,7 @@ def simulate(model: Model, drives, t_end: float, *, t_start: float = 0.0, q_free
     """Simulate `model` with the joints in `drives` prescribed and the others free.
 
     **Main arguments:**
-      model: the tree.  drives: joint (name or index) -> :class:`rfemb.model._drives.AbstractDrive`.
+      model: the tree.  drives: joint (name or index) -> :class:`rfemb.model.AbstractDrive`.
       t_end: s, end of the simulation.
 
     **Other arguments:**
@@ -402,9 +400,7 @@ def warm_up() -> None:
     Simulates a one-section beam on a braked revolute joint, so that timings taken after
     this call exclude Numba's one-time work (loading its on-disk cache costs ~1 s per process).
     """
-    from rfemb.model._beams import add_beam, beam_from_elements
-    from rfemb.model._drives import Braking
-    from rfemb.model._tree import TreeBuilder
+    from rfemb.model import Braking, TreeBuilder, add_beam, beam_from_elements
 
     builder = TreeBuilder(gravity=(0.0, -9.81, 0.0))
     root = builder.revolute("root", parent=None, axis="z")

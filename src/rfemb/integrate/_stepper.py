@@ -16,7 +16,7 @@ from typing import TYPE_CHECKING, NamedTuple, Protocol, runtime_checkable
 import numpy as np
 
 if TYPE_CHECKING:
-    from rfemb.dynamics._partitioned import PartitionedSystem
+    from rfemb.dynamics import PartitionedSystem
     from rfemb.integrate._remainder import ModalSetup
 
 __all__ = ["DensePiece", "PieceCounts", "PieceIntegrator"]

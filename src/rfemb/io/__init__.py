@@ -1,1 +1,37 @@
-"""rfemb.io."""
+"""The file layer: model files (TOML) and their schema, URDF robots, MuJoCo MJCF export,
+Pinocchio models, result files (CSV, NPZ, HDF5) and atomic writes.
+"""
+
+from rfemb.io._files import atomic_path as atomic_path
+from rfemb.io._files import atomic_write as atomic_write
+from rfemb.io._mjcf import exported_model as exported_model
+from rfemb.io._mjcf import to_mjcf as to_mjcf
+from rfemb.io._mjcf import write_mjcf as write_mjcf
+from rfemb.io._modelfile import load_scenario as load_scenario
+from rfemb.io._modelfile import shipped_models as shipped_models
+from rfemb.io._pinocchio import to_pinocchio as to_pinocchio
+from rfemb.io._results import StoredResult as StoredResult
+from rfemb.io._results import load_result as load_result
+from rfemb.io._results import save_result as save_result
+from rfemb.io._urdf import LinkPlacement as LinkPlacement
+from rfemb.io._urdf import UrdfRobot as UrdfRobot
+from rfemb.io._urdf import add_urdf as add_urdf
+from rfemb.io._urdf import shipped_robot as shipped_robot
+
+__all__ = [
+    "load_scenario",
+    "shipped_models",
+    "UrdfRobot",
+    "LinkPlacement",
+    "add_urdf",
+    "shipped_robot",
+    "to_mjcf",
+    "write_mjcf",
+    "exported_model",
+    "to_pinocchio",
+    "StoredResult",
+    "save_result",
+    "load_result",
+    "atomic_path",
+    "atomic_write",
+]

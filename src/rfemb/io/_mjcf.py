@@ -1,4 +1,4 @@
-"""MJCF (MuJoCo XML) export of any rfemb :class:`~rfemb.model._tree.Model`.
+"""MJCF (MuJoCo XML) export of any rfemb :class:`~rfemb.model.Model`.
 
 The tree is mapped one to one, with no scenario-specific code:
 
@@ -55,10 +55,10 @@ from scipy.linalg import eigh
 from rfemb._errors import ModelError
 from rfemb._validate import number
 from rfemb._version import __version__
-from rfemb.dynamics._newton_euler import mass_matrix_and_bias
+from rfemb.dynamics import mass_matrix_and_bias
 from rfemb.io._files import atomic_path
 from rfemb.io._pinocchio import depth_first_order
-from rfemb.model._tree import JointKind, Model
+from rfemb.model import JointKind, Model
 
 __all__ = [
     "INTEGRATORS",

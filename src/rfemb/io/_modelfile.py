@@ -2,7 +2,7 @@
 
 The format is described key by key in docs/model-format.md. :func:`load_scenario` reads a
 file (or a shipped model by name), applies key-path overrides, validates everything and
-returns a :class:`rfemb.analysis._scenario.Scenario` that every command (simulate, modes, sweep,
+returns a :class:`rfemb.analysis.Scenario` that every command (simulate, modes, sweep,
 optimize, study) runs. Every problem raises :class:`rfemb._errors.ModelFileError`, one
 line naming the file, the key path, what was found and what was expected.
 """
@@ -17,13 +17,20 @@ import numpy as np
 
 from rfemb._errors import ModelError, ModelFileError
 from rfemb._validate import inertia_problem
-from rfemb.analysis._damping import with_first_mode_ratio
-from rfemb.analysis._scenario import SETTLE, WINDOW_DELAY, Scenario
+from rfemb.analysis import Scenario, with_first_mode_ratio
+from rfemb.analysis._scenario import SETTLE, WINDOW_DELAY
 from rfemb.integrate._simulate import METHODS
 from rfemb.io._schema import REQUIRED, Section, apply_overrides, did_you_mean, read_toml
-from rfemb.model._beams import CrossSection, add_beam, beam_from_elements, beam_from_physics
-from rfemb.model._drives import Locked, braking_profile
-from rfemb.model._tree import TreeBuilder, axis_symmetric_inertia
+from rfemb.model import (
+    CrossSection,
+    Locked,
+    TreeBuilder,
+    add_beam,
+    axis_symmetric_inertia,
+    beam_from_elements,
+    beam_from_physics,
+    braking_profile,
+)
 
 __all__ = ["FORMAT", "SHIPPED_DIR", "load_scenario", "shipped_models"]
 
@@ -483,7 +490,7 @@ class _Reader:
         unit, speed = ("angle", "angular speed") if revolute else ("length", "linear speed")
         if kind == "locked":
             return Locked(sec.number("value", 0.0, unit=unit))
-        from rfemb.model._drives import Piecewise
+        from rfemb.model import Piecewise
 
         if kind == "polynomial":
             breaks = sec.array("breaks", shape=(None,), unit="time")

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from rfemb.model._tree import JointKind, Model
+from rfemb.model import JointKind, Model
 
 __all__ = ["depth_first_order", "to_pinocchio"]
 

@@ -35,8 +35,8 @@ from pathlib import Path
 import numpy as np
 
 from rfemb._errors import ModelError
-from rfemb.analysis._scenario import Scenario
-from rfemb.integrate._simulate import SimulationResult
+from rfemb.analysis import Scenario
+from rfemb.integrate import SimulationResult
 from rfemb.io._files import atomic_path
 
 __all__ = ["FORMATS", "StoredResult", "load_result", "result_format", "save_result"]

@@ -1,4 +1,4 @@
-"""Robots from URDF files, added to a :class:`~rfemb.model._tree.TreeBuilder`.
+"""Robots from URDF files, added to a :class:`~rfemb.model.TreeBuilder`.
 
 The file is read with the PyPI parser ``yourdfpy`` (the ``urdf`` extra; meshes and scene
 graphs are not loaded). What is used of it:
@@ -36,7 +36,7 @@ import numpy as np
 from rfemb._errors import ModelError
 from rfemb._validate import inertia_problem, vector3
 from rfemb.io._schema import did_you_mean
-from rfemb.model._tree import TreeBuilder
+from rfemb.model import TreeBuilder
 
 __all__ = ["SUPPORTED_JOINTS", "LinkPlacement", "UrdfRobot", "add_urdf", "shipped_robot"]
 

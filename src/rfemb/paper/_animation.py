@@ -1,7 +1,7 @@
 """An animated GIF of the planar motion, the beam's deflection magnified.
 
 matplotlib and Pillow (the ``plot`` extra) are imported only inside :func:`animate_planar`;
-the GIF is written through :func:`rfemb.io._files.atomic_path`.
+the GIF is written through :func:`rfemb.io.atomic_path`.
 """
 
 from __future__ import annotations
@@ -10,8 +10,8 @@ from pathlib import Path
 
 import numpy as np
 
-from rfemb.dynamics._kinematics import frame_position, orientations, positions
-from rfemb.io._files import atomic_path
+from rfemb.dynamics import frame_position, orientations, positions
+from rfemb.io import atomic_path
 from rfemb.paper._cases import Case
 from rfemb.paper._plots import PHASE_COLOURS, new_figure
 

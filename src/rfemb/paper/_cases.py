@@ -17,13 +17,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from rfemb.analysis._minima import local_minima
-from rfemb.analysis._optimize import BrakingOptimum, optimize_braking
-from rfemb.analysis._scenario import Scenario
-from rfemb.analysis._sweep import braking_sweep
-from rfemb.dynamics._kinematics import frame_position, orientations, positions
-from rfemb.dynamics._linearize import linearize
-from rfemb.integrate._simulate import SimulationResult
+from rfemb.analysis import BrakingOptimum, Scenario, braking_sweep, local_minima, optimize_braking
+from rfemb.dynamics import frame_position, linearize, orientations, positions
+from rfemb.integrate import SimulationResult
 from rfemb.paper._comparisons import classical_vs_modified, discretisation_study, euler_bernoulli_frequencies
 from rfemb.paper._explain import explain
 from rfemb.paper._scenarios import PAPER, PLANAR_BEAM, planar, spatial
@@ -96,7 +92,7 @@ def scaled_beam(scenario: Scenario, *, stiffness: float = 1.0, mass: float = 1.0
 
 @dataclass(frozen=True)
 class Optimum:
-    """Summary of a :class:`rfemb.analysis._optimize.BrakingOptimum` (lengths s, residuals mm or mrad).
+    """Summary of a :class:`rfemb.analysis.BrakingOptimum` (lengths s, residuals mm or mrad).
 
     Attributes:
       label: e.g. "planar c = 1".  objective: "tip" or "joint:N".  unit: "mm" or "mrad".
@@ -219,7 +215,7 @@ class StudyNumbers:
 
 
 def sweep_curve(damping: float, braking_times) -> SweepCurve:
-    """Batched planar sweep (:func:`rfemb.analysis._sweep.braking_sweep`) at damping c over (N,) lengths, s."""
+    """Batched planar sweep (:func:`rfemb.analysis.braking_sweep`) at damping c over (N,) lengths, s."""
     scenario = planar(float(np.mean(braking_times)), damping)
     res = braking_sweep(scenario, braking_times)
     tip = 1e3 * res.tip_range

@@ -7,7 +7,7 @@
   and the residual tip range.
 * :func:`discretisation_study` — the modified planar beam from physics cut into 10, 20,
   40 sections: residual at a fixed braking length and the best braking length near it
-  (by :func:`rfemb.analysis._optimize.optimize_braking`, or by batched sweeps).
+  (by :func:`rfemb.analysis.optimize_braking`, or by batched sweeps).
 
 Definitions used by both:
 
@@ -24,7 +24,7 @@ Definitions used by both:
   energy sits mostly (> 50 %) in the in-plane bending springs, the others being axial and
   shear modes. Every mode of the full problem is also labelled by the SDE group holding
   most of its strain energy (bending, torsion, axial, shear).
-* Residual tip range: ``Scenario.residual`` (:func:`rfemb.analysis._metrics.residual_vibration`
+* Residual tip range: ``Scenario.residual`` (:func:`rfemb.analysis.residual_vibration`
   over ``Scenario.window``, DESIGN §3), in mm here.
 """
 
@@ -39,11 +39,9 @@ import numpy as np
 from scipy.linalg import eigh
 
 from rfemb._errors import ModelError
+from rfemb.analysis import Scenario, braking_sweep, optimize_braking
 from rfemb.analysis._modes import cantilever_roots
-from rfemb.analysis._optimize import optimize_braking
-from rfemb.analysis._scenario import Scenario
-from rfemb.analysis._sweep import braking_sweep
-from rfemb.dynamics._linearize import linearize
+from rfemb.dynamics import linearize
 from rfemb.paper._scenarios import PLANAR_BEAM, planar
 
 __all__ = ["VariantResult", "ComparisonResult", "DiscretisationCase", "classical_vs_modified",
@@ -289,7 +287,7 @@ class DiscretisationCase:
       estimate_s: n·T₁ nearest the fixed braking length.
       optimal_braking_s: the residual's local minimum nearest the estimate.
       optimal_residual_mm: the residual there.  method: "optimize"
-        (:func:`rfemb.analysis._optimize.optimize_braking`) or "sweep" (two batched sweeps, see
+        (:func:`rfemb.analysis.optimize_braking`) or "sweep" (two batched sweeps, see
         :func:`discretisation_study`).  resolution_s: s, tolerance (optimize) or grid
         spacing (sweep) in Δt_b.  n_simulations: cases run, the fixed-Δt_b one included.
       sweep_fallbacks: sweep cases that left the batched modal path (0 expected).
@@ -318,9 +316,9 @@ def discretisation_study(sections=(10, 20, 40), braking_time: float = 0.509, dam
     :func:`rfemb.paper._scenarios.planar`). The best braking length is the local minimum of the
     residual tip range nearest the first-mode multiple n·T₁ closest to `braking_time`:
 
-    * ``optimizer="optimize"``: :func:`rfemb.analysis._optimize.optimize_braking` (near =
+    * ``optimizer="optimize"``: :func:`rfemb.analysis.optimize_braking` (near =
       `braking_time`; a batched sweep over n·T₁ ± T₁/2, then bounded Brent to 1e-5 s);
-    * ``optimizer="sweep"``: two batched sweeps (:func:`rfemb.analysis._sweep.braking_sweep`),
+    * ``optimizer="sweep"``: two batched sweeps (:func:`rfemb.analysis.braking_sweep`),
       `coarse` points over n·T₁ ± T₁/4, then `fine` points over ±1 coarse step around its
       argmin (resolution ~0.03 ms with the defaults);
     * ``"auto"`` (default): "optimize".
@@ -358,7 +356,7 @@ def _fixed_length(scenario: Scenario, sections: int, braking_time: float) -> dic
 
 
 def _best_by_optimizer(scenario: Scenario, common: dict, braking_time: float) -> DiscretisationCase:
-    """The best length by :func:`rfemb.analysis._optimize.optimize_braking` near `braking_time`."""
+    """The best length by :func:`rfemb.analysis.optimize_braking` near `braking_time`."""
     opt = optimize_braking(scenario, near=float(braking_time))
     return DiscretisationCase(**common, optimal_braking_s=float(opt.braking_time),
                               optimal_residual_mm=1e3 * float(opt.tip_range), method="optimize",

@@ -1,7 +1,7 @@
 """Why the optimum braking length is not n·T₁, in words (`rfemb optimize`, the report).
 
-:func:`explain` fills :data:`EXPLANATION` from a :class:`rfemb.analysis._optimize.BrakingOptimum`
-and its :class:`rfemb.analysis._optimize.Diagnosis`; :class:`Offset` holds the few numbers the
+:func:`explain` fills :data:`EXPLANATION` from a :class:`rfemb.analysis.BrakingOptimum`
+and its :class:`rfemb.analysis.Diagnosis`; :class:`Offset` holds the few numbers the
 text prints that are not fields of those (unit conversions and differences).
 """
 
@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from rfemb.analysis._optimize import BrakingOptimum
+from rfemb.analysis import BrakingOptimum
 
 __all__ = ["EXPLANATION", "Offset", "explain"]
 
@@ -89,7 +89,7 @@ def explain(opt: BrakingOptimum, name: str = "") -> str:
     """Why the optimum differs from n·T₁ and why its residual is not zero, from the computed numbers.
 
     Args:
-      opt: the result of :func:`rfemb.analysis._optimize.optimize_braking`.
+      opt: the result of :func:`rfemb.analysis.optimize_braking`.
       name: the scenario's name, printed first ("" for none).
     """
     fields = {"opt": opt, "d": opt.diagnosis, "v": Offset.of(opt)}

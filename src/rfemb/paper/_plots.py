@@ -2,7 +2,7 @@
 
 matplotlib (the ``plot`` extra) is imported only inside the functions, lazily, and used
 through its Agg canvas (no pyplot, no global backend switch). Every file is written through
-:func:`rfemb.io._files.atomic_path`.
+:func:`rfemb.io.atomic_path`.
 """
 
 from __future__ import annotations
@@ -14,11 +14,10 @@ from pathlib import Path
 
 import numpy as np
 
-from rfemb.analysis._minima import local_minima
-from rfemb.analysis._scenario import WINDOW_DELAY, Scenario
-from rfemb.dynamics._kinematics import frame_position
-from rfemb.dynamics._partitioned import initial_equilibrium
-from rfemb.io._files import atomic_path
+from rfemb.analysis import Scenario, local_minima
+from rfemb.analysis._scenario import WINDOW_DELAY
+from rfemb.dynamics import frame_position, initial_equilibrium
+from rfemb.io import atomic_path
 from rfemb.paper._cases import Case
 from rfemb.paper._format import braking_label
 

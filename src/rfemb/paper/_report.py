@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from rfemb._version import __version__
-from rfemb.io._files import atomic_path
+from rfemb.io import atomic_path
 from rfemb.paper._animation import MAGNIFY
 from rfemb.paper._cases import STEEL_DENSITY, StudyNumbers
 from rfemb.paper._comparisons import discretisation_table

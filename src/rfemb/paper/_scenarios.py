@@ -15,10 +15,9 @@ import numpy as np
 
 from rfemb._errors import ModelError
 from rfemb._validate import number
-from rfemb.analysis._scenario import Scenario, braking_timing
-from rfemb.model._beams import add_beam, beam_from_elements, beam_from_physics
-from rfemb.model._drives import Locked
-from rfemb.model._tree import TreeBuilder, axis_symmetric_inertia
+from rfemb.analysis import Scenario
+from rfemb.analysis._scenario import braking_timing
+from rfemb.model import Locked, TreeBuilder, add_beam, axis_symmetric_inertia, beam_from_elements, beam_from_physics
 
 __all__ = ["PAPER", "PLANAR_BEAM", "SDE_STIFFNESS", "SPEEDS", "planar", "spatial"]
 
@@ -74,7 +73,7 @@ def planar(braking_time: float = 0.509, damping: float = 1.0, *, t_end: float | 
     Beam from physics (`sections` or `inertia` given, or ``rfe="classical"``): the beam of
     :data:`PLANAR_BEAM` (EI = 1586.5 N·m², ρA = 3.15 kg/m, d = 0.02 m, so E = EI/I ≈
     2.02e11 Pa and ρ ≈ 10,027 kg/m³; G = E/2.6, κ = 0.886) cut into `sections` sections
-    (default 10) by :func:`rfemb.model._beams.beam_from_physics`. The SDE damping is scaled with
+    (default 10) by :func:`rfemb.model.beam_from_physics`. The SDE damping is scaled with
     the section count, c_SDE = `damping`·sections/10: Kelvin-Voigt material damping gives
     c_SDE = η·I/Δ, proportional to 1/Δ like k = EI/Δ, so c/k (the loss time) stays the
     paper's, and `damping` keeps meaning the paper's c of a 0.1 m section.

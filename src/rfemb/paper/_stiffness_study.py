@@ -31,9 +31,8 @@ import numpy as np
 
 from rfemb._errors import ModelError
 from rfemb._validate import finite_number, finite_values
-from rfemb.analysis._minima import refined_minima
-from rfemb.analysis._robust import ResidualCurve, braking_grid, check_percent, perturbed_scenario
-from rfemb.analysis._scenario import Scenario
+from rfemb.analysis import Scenario, perturbed_scenario, refined_minima
+from rfemb.analysis._robust import ResidualCurve, braking_grid, check_percent
 from rfemb.paper._scenarios import planar
 
 __all__ = ["BrakingPick", "StiffnessCase", "StiffnessStudy", "stiffness_study", "STUDY_SCALES", "STUDY_DAMPINGS"]

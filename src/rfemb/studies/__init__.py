@@ -44,3 +44,34 @@ from rfemb.studies._table import StudyTable as StudyTable
 from rfemb.studies._table import check_table_path as check_table_path
 from rfemb.studies._table import read_table as read_table
 from rfemb.studies._table import resumable_rows as resumable_rows
+
+__all__ = [
+    "START_TIMEOUT",
+    "ClusterError",
+    "scheduler_address",
+    "study_client",
+    "Chunk",
+    "Outcome",
+    "evaluate_chunk",
+    "plot_study",
+    "StudyInterrupted",
+    "StudySummary",
+    "run_study",
+    "summary_path",
+    "write_summary",
+    "BRAKING",
+    "DEFAULT_CHUNK",
+    "MAX_CASES",
+    "METRICS",
+    "StudySpec",
+    "parse_param_option",
+    "read_spec",
+    "resolve_model",
+    "spec_from_mapping",
+    "Study",
+    "prepare_study",
+    "StudyTable",
+    "check_table_path",
+    "read_table",
+    "resumable_rows",
+]

@@ -66,7 +66,7 @@ def study_client(*, workers: int | None = None, scheduler: str | None = None, ti
       ClusterError: the cluster did not start or answer in time, has no workers, or its
         workers run another rfemb version.
     """
-    from rfemb.integrate._simulate import warm_up
+    from rfemb.integrate import warm_up
 
     _check_options(workers, scheduler, timeout)
     with contextlib.ExitStack() as stack:

@@ -1,7 +1,7 @@
 """Computing a study's cases: a chunk of cases in, one outcome per case out (on a worker).
 
 Cases that differ only in "braking.time" share their model, so their chunks are batched
-sweeps (:func:`rfemb.analysis._sweep.braking_sweep`: shared phase A and linear tail);
+sweeps (:func:`rfemb.analysis.braking_sweep`: shared phase A and linear tail);
 otherwise every case is one :meth:`Scenario.simulate` and :meth:`Scenario.residual`. A
 case that fails (a ModelError or SimulationError of that case) is an "error" outcome with
 its message; any other exception fails the chunk, not its cases.
@@ -15,9 +15,8 @@ import warnings
 from dataclasses import dataclass
 
 from rfemb._errors import ModelError, SimulationError
-from rfemb.analysis._scenario import Scenario
-from rfemb.analysis._sweep import braking_sweep
-from rfemb.io._modelfile import load_scenario
+from rfemb.analysis import Scenario, braking_sweep
+from rfemb.io import load_scenario
 from rfemb.studies._spec import BRAKING, is_number
 
 __all__ = ["Chunk", "Outcome", "evaluate_chunk", "one_line", "CASE_ERRORS", "STATUS_OK", "STATUS_ERROR"]

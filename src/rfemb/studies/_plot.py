@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 
 from rfemb._errors import ModelError
-from rfemb.io._files import atomic_write
+from rfemb.io import atomic_write
 from rfemb.studies._evaluate import STATUS_OK
 from rfemb.studies._spec import BRAKING
 from rfemb.studies._table import StudyTable

@@ -20,7 +20,7 @@ from pathlib import Path
 
 from rfemb._errors import ModelError
 from rfemb._version import __version__
-from rfemb.io._files import atomic_write
+from rfemb.io import atomic_write
 from rfemb.studies._cluster import ClusterError
 from rfemb.studies._evaluate import STATUS_OK, Chunk, Outcome, evaluate_chunk, one_line
 from rfemb.studies._executor import DaskCluster, run_chunks

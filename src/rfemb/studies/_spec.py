@@ -1,7 +1,7 @@
 """The study spec: a model and the values of some of its parameters (docs/study.md).
 
 Every parameter is a key path of the model file ("braking.time", "beams[0].damping.per_sde",
-"beams[0].stiffness_scale", ...), set through :func:`rfemb.io._modelfile.load_scenario`'s
+"beams[0].stiffness_scale", ...), set through :func:`rfemb.io.load_scenario`'s
 overrides, so any parameter of any model can be studied. The grid is the Cartesian product
 of the values (the last parameter varies fastest). A spec comes from a TOML file
 (:func:`read_spec`), a mapping (:func:`spec_from_mapping`) or ``--param`` options
@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from rfemb._errors import ModelError
-from rfemb.io._modelfile import shipped_models
+from rfemb.io import shipped_models
 from rfemb.io._schema import did_you_mean
 
 __all__ = ["StudySpec", "read_spec", "spec_from_mapping", "resolve_model", "parameter_values", "parse_param_option",

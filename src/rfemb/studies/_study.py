@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 from rfemb._errors import ModelError
 from rfemb._version import __version__
-from rfemb.io._modelfile import load_scenario
+from rfemb.io import load_scenario
 from rfemb.studies._evaluate import Chunk, Outcome
 from rfemb.studies._executor import chunked
 from rfemb.studies._spec import BRAKING, StudySpec, canonical

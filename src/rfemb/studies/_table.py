@@ -2,7 +2,7 @@
 
 While a study runs, rows are appended as chunks finish (:func:`appending`: flushed and
 fsynced); before and after, the whole table is written atomically (:func:`write_table`,
-through :func:`rfemb.io._files.atomic_path`: fsynced, permissions from the umask), at the end
+through :func:`rfemb.io.atomic_path`: fsynced, permissions from the umask), at the end
 sorted by case id. Reading it back (:func:`read_table`) leaves out an incomplete last line,
 so a killed run's table resumes (:func:`resumable_rows`).
 """
@@ -19,7 +19,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from rfemb._errors import ModelError
-from rfemb.io._files import atomic_path
+from rfemb.io import atomic_path
 from rfemb.studies._evaluate import STATUS_ERROR
 from rfemb.studies._study import Study
 
