@@ -1,6 +1,6 @@
 """The public API is deliberate: docs/api.md lists exactly what each package exports
 (`__all__`), every listed name imports, no name has two public homes, and every module
-below the packages is private (`_name.py`) unless it is a package or the command line."""
+below the packages is private (`_name.py`): the packages are the only public paths."""
 
 from __future__ import annotations
 
@@ -59,6 +59,6 @@ def test_modules_are_private():
     public = []
     for info in pkgutil.walk_packages(rfemb.__path__, "rfemb."):
         last = info.name.rsplit(".", 1)[1]
-        if not info.ispkg and not last.startswith("_") and not info.name.startswith("rfemb.cli."):
+        if not info.ispkg and not last.startswith("_"):
             public.append(info.name)
     assert public == []

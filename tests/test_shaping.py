@@ -301,7 +301,7 @@ def test_cli_writes_table_curves_and_plot(comparison, scenario, tmp_path, monkey
         calls.append((sc, times, options))
         return comparison
 
-    monkeypatch.setattr("rfemb.cli.stops.compare_stops", fake)
+    monkeypatch.setattr("rfemb.cli._stops.compare_stops", fake)
     out = tmp_path / "shapes"
     assert main(["compare-stops", "--from", "0.4", "--to", "0.5", "--step", "0.05", "--jerk-fraction", "0.3",
                  "--stiffness-error", "5", "--out", str(out), "--json"]) == 0
@@ -323,7 +323,7 @@ def test_cli_writes_table_curves_and_plot(comparison, scenario, tmp_path, monkey
 
 
 def test_cli_prints_the_table(comparison, monkeypatch, capsys):
-    monkeypatch.setattr("rfemb.cli.stops.compare_stops", lambda *a, **k: comparison)
+    monkeypatch.setattr("rfemb.cli._stops.compare_stops", lambda *a, **k: comparison)
     assert main(["compare-stops", "planar", "--from", "0.4", "--to", "0.5", "--step", "0.05"]) == 0
     lines = capsys.readouterr().out.splitlines()
     assert lines[0].startswith("first mode 12.587") and "0.47669 s" in lines[1]
@@ -335,7 +335,7 @@ def test_cli_prints_peaks_per_joint_type(comparison, monkeypatch, capsys):
     """A comparison braking revolute and prismatic joints: one peak column per unit."""
     both = dataclasses.replace(comparison, reference_peak={"revolute": comparison.reference_peak["revolute"],
                                                            "prismatic": np.array([0.5, 0.6, 0.7, math.nan])})
-    monkeypatch.setattr("rfemb.cli.stops.compare_stops", lambda *a, **k: both)
+    monkeypatch.setattr("rfemb.cli._stops.compare_stops", lambda *a, **k: both)
     assert main(["compare-stops", "--from", "0.4", "--to", "0.5", "--step", "0.05"]) == 0
     lines = capsys.readouterr().out.splitlines()
     assert lines[2].split()[1:3] == ["rad/s²", "m/s²"]
@@ -347,8 +347,8 @@ def test_cli_prints_peaks_per_joint_type(comparison, monkeypatch, capsys):
 def test_cli_set_overrides_the_model(comparison, tmp_path, monkeypatch, capsys):
     """--set KEY=VALUE as the model commands; the plot says what the stops share."""
     seen, titles = [], []
-    monkeypatch.setattr("rfemb.cli.stops.compare_stops", lambda sc, *a, **k: seen.append(sc) or comparison)
-    monkeypatch.setattr("rfemb.cli.stops.plot", lambda path, c, title: titles.append(title))
+    monkeypatch.setattr("rfemb.cli._stops.compare_stops", lambda sc, *a, **k: seen.append(sc) or comparison)
+    monkeypatch.setattr("rfemb.cli._stops.plot", lambda path, c, title: titles.append(title))
     assert main(["compare-stops", "planar", "--set", "braking.time=0.3", "--set", "beams[0].stiffness_scale=1.1",
                  "--from", "0.4", "--to", "0.5", "--step", "0.05", "--out", str(tmp_path)]) == 0
     (sc,) = seen

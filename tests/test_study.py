@@ -644,7 +644,7 @@ def test_a_scheduler_without_workers_is_refused():
 def test_progress_line_rate_and_time_left():
     import io
 
-    from rfemb.cli.study import ProgressLine
+    from rfemb.cli._study import ProgressLine
 
     stream = io.StringIO()
     line = ProgressLine(quiet=False, stream=stream)

@@ -1,4 +1,4 @@
-"""The ``rfemb`` command line (DESIGN §4): one module per subcommand.
+"""The ``rfemb`` command line (DESIGN §4): one private module per subcommand.
 
 Bad input prints one line on stderr and exits with status 2; a numerical failure prints
 one line naming the time and exits with status 1.
@@ -13,12 +13,12 @@ import warnings
 from rfemb._errors import ModelError, SimulationError
 from rfemb._version import __version__
 
-from . import check, export, figures, modes, optimize, robustness, simulate, stops, study, sweep
+from . import _check, _export, _figures, _modes, _optimize, _robustness, _simulate, _stops, _study, _sweep
 from ._common import InputError, Parser
 
 __all__ = ["main"]
 
-SUBCOMMANDS = (simulate, modes, sweep, optimize, figures, export, check, study, robustness, stops)
+SUBCOMMANDS = (_simulate, _modes, _sweep, _optimize, _figures, _export, _check, _study, _robustness, _stops)
 """Modules with ``register(subparsers)``; each sets ``run(args) -> int`` as default."""
 
 
