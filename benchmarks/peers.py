@@ -77,10 +77,10 @@ def _refined_extremum(t: np.ndarray, y: np.ndarray, k: int) -> float:
     h0, h1 = t[k] - t[k - 1], t[k + 1] - t[k]
     y0, y1, y2 = y[k - 1], y[k], y[k + 1]
     d0, d1 = (y1 - y0) / h0, (y2 - y1) / h1
-    curv = (d1 - d0) / (h0 + h1)          # half the second derivative
+    curv = (d1 - d0) / (h0 + h1)  # half the second derivative
     if curv == 0.0:
         return float(y1)
-    slope = d0 + curv * h0                # first derivative at t[k]
+    slope = d0 + curv * h0  # first derivative at t[k]
     return float(y1 - slope**2 / (4.0 * curv))
 
 
@@ -107,8 +107,16 @@ def _random_states(model: Model, count: int, seed: int):
 # --------------------------------------------------------------------------------------
 # MuJoCo
 # --------------------------------------------------------------------------------------
-def to_mujoco(model: Model, driven=(), *, kp: float = 1e9, kv: float = 1e6, timestep: float = 1.5e-4,
-              integrator: str = "implicitfast", massless: str = "merge"):
+def to_mujoco(
+    model: Model,
+    driven=(),
+    *,
+    kp: float = 1e9,
+    kv: float = 1e6,
+    timestep: float = 1.5e-4,
+    integrator: str = "implicitfast",
+    massless: str = "merge",
+):
     """``mujoco.MjModel`` of `model` (:func:`rfemb.io.to_mjcf` with these options; `driven`
     joints get the PD actuators) and the coordinate map.
 
@@ -118,8 +126,9 @@ def to_mujoco(model: Model, driven=(), *, kp: float = 1e9, kv: float = 1e6, time
     """
     import mujoco
 
-    mj = mujoco.MjModel.from_xml_string(to_mjcf(model, driven=driven, kp=kp, kv=kv, timestep=timestep,
-                                                integrator=integrator, massless=massless))
+    mj = mujoco.MjModel.from_xml_string(
+        to_mjcf(model, driven=driven, kp=kp, kv=kv, timestep=timestep, integrator=integrator, massless=massless)
+    )
     order = np.array([model.names.index(mj.joint(k).name) for k in range(mj.njnt)], dtype=np.intp)
     return mj, order
 
@@ -175,8 +184,9 @@ def _drive_table(scenario, times: np.ndarray) -> np.ndarray:
     return out
 
 
-def simulate_mujoco(scenario, dt: float, *, kp: float = 1e9, kv: float = 1e6,
-                    integrator: str = "implicitfast", ref_shift: float = 0.0) -> dict:
+def simulate_mujoco(
+    scenario, dt: float, *, kp: float = 1e9, kv: float = 1e6, integrator: str = "implicitfast", ref_shift: float = 0.0
+) -> dict:
     """Run `scenario` in MuJoCo with fixed step `dt` (s); the drives are realised by the
     high-gain actuators tracking the scenario's drives (reference taken at t + ref_shift·dt
     for a step starting at t).
@@ -197,7 +207,7 @@ def simulate_mujoco(scenario, dt: float, *, kp: float = 1e9, kv: float = 1e6,
     d = mujoco.MjData(mj)
     q0, qd0 = initial_state(scenario)
     d.qpos[:], d.qvel[:] = q0[order], qd0[order]
-    steps = math.ceil(scenario.t_end / dt - 1e-9) + 1   # samples reach t_end
+    steps = math.ceil(scenario.t_end / dt - 1e-9) + 1  # samples reach t_end
     site = mj.site(scenario.tip_frame).id
     dof = np.array([list(order).index(j) for j in driven])
     gains = np.array([kp, kv])
@@ -211,7 +221,7 @@ def simulate_mujoco(scenario, dt: float, *, kp: float = 1e9, kv: float = 1e6,
         start, cpu = time.perf_counter(), time.process_time()
         for m in range(steps):
             d.ctrl[:] = ctrl[m]
-            mujoco.mj_step(mj, d)          # kinematics (site_xpos) are those of the step's start
+            mujoco.mj_step(mj, d)  # kinematics (site_xpos) are those of the step's start
             tip[m] = d.site_xpos[site, scenario.vertical]
             q_act[m] = d.qpos[dof]
         wall, cpu = time.perf_counter() - start, time.process_time() - cpu
@@ -222,9 +232,15 @@ def simulate_mujoco(scenario, dt: float, *, kp: float = 1e9, kv: float = 1e6,
     stable = all(d.warning[w].number == 0 for w in bad)
     tracking = np.abs(q_act[:-1] - _drive_table(scenario, times[1:])[:, 0]).max()
     tip_range = residual_range(times, tip, scenario.window) if stable else math.nan
-    return {"tip_range": tip_range, "wall_time": wall, "cpu_time": cpu, "steps": steps, "dt": dt,
-            "stable": bool(stable),
-            "tracking": float(tracking) if stable else math.nan}
+    return {
+        "tip_range": tip_range,
+        "wall_time": wall,
+        "cpu_time": cpu,
+        "steps": steps,
+        "dt": dt,
+        "stable": bool(stable),
+        "tracking": float(tracking) if stable else math.nan,
+    }
 
 
 # --------------------------------------------------------------------------------------
@@ -268,9 +284,14 @@ def _tree_parameters(model: Model) -> tuple[dict, dict]:
     link coordinates."""
     import exudyn as exu
 
-    types = {(JointKind.REVOLUTE, 0): exu.JointType.RevoluteX, (JointKind.REVOLUTE, 1): exu.JointType.RevoluteY,
-             (JointKind.REVOLUTE, 2): exu.JointType.RevoluteZ, (JointKind.PRISMATIC, 0): exu.JointType.PrismaticX,
-             (JointKind.PRISMATIC, 1): exu.JointType.PrismaticY, (JointKind.PRISMATIC, 2): exu.JointType.PrismaticZ}
+    types = {
+        (JointKind.REVOLUTE, 0): exu.JointType.RevoluteX,
+        (JointKind.REVOLUTE, 1): exu.JointType.RevoluteY,
+        (JointKind.REVOLUTE, 2): exu.JointType.RevoluteZ,
+        (JointKind.PRISMATIC, 0): exu.JointType.PrismaticX,
+        (JointKind.PRISMATIC, 1): exu.JointType.PrismaticY,
+        (JointKind.PRISMATIC, 2): exu.JointType.PrismaticZ,
+    }
     A, kinds = [], []
     for i in range(model.n):
         Ai, k = _link_frame(np.asarray(model.axis[i], float))
@@ -278,18 +299,31 @@ def _tree_parameters(model: Model) -> tuple[dict, dict]:
         kinds.append(types[(JointKind(int(model.kind[i])), k)])
     parent_A = [np.eye(3) if p < 0 else A[p] for p in model.parent]
     kwargs = dict(
-        jointTypes=kinds, linkParents=[int(p) for p in model.parent],
+        jointTypes=kinds,
+        linkParents=[int(p) for p in model.parent],
         jointTransformations=exu.Matrix3DList([Ap.T @ Ai for Ap, Ai in zip(parent_A, A)]),
         jointOffsets=exu.Vector3DList([Ap.T @ o for Ap, o in zip(parent_A, model.origin)]),
         linkCOMs=exu.Vector3DList([Ai.T @ c for Ai, c in zip(A, model.com)]),
         linkInertiasCOM=exu.Matrix3DList([Ai.T @ I @ Ai for Ai, I in zip(A, model.inertia)]),
-        linkMasses=[float(m) for m in model.mass], gravity=[float(g) for g in model.gravity])
+        linkMasses=[float(m) for m in model.mass],
+        gravity=[float(g) for g in model.gravity],
+    )
     frames = {name: (int(b), A[b].T @ p) for name, (b, p) in model.frames.items()}
     return kwargs, frames
 
 
-def to_exudyn(model: Model, driven=(), *, q0=None, qd0=None, drive: str = "constraint",
-              kp: float = 1e9, kv: float = 1e6, reference=None, lead: float = 0.0) -> ExudynModel:
+def to_exudyn(
+    model: Model,
+    driven=(),
+    *,
+    q0=None,
+    qd0=None,
+    drive: str = "constraint",
+    kp: float = 1e9,
+    kv: float = 1e6,
+    reference=None,
+    lead: float = 0.0,
+) -> ExudynModel:
     """Exudyn model of `model` (see the module docstring), assembled.
 
     Args:
@@ -322,12 +356,25 @@ def to_exudyn(model: Model, driven=(), *, q0=None, qd0=None, drive: str = "const
     velocity_offsets[driven] = qd0[driven]
     SC = exu.SystemContainer()
     mbs = SC.AddSystem()
-    node = mbs.AddNode(NodeGenericODE2(referenceCoordinates=[0.0] * n, initialCoordinates=list(q0),
-                                       initialCoordinates_t=list(qd0), numberOfODE2Coordinates=n))
+    node = mbs.AddNode(
+        NodeGenericODE2(
+            referenceCoordinates=[0.0] * n,
+            initialCoordinates=list(q0),
+            initialCoordinates_t=list(qd0),
+            numberOfODE2Coordinates=n,
+        )
+    )
     kwargs, frames = _tree_parameters(model)
-    tree = mbs.AddObject(ObjectKinematicTree(nodeNumber=node, jointPControlVector=list(P), jointDControlVector=list(D),
-                                             jointPositionOffsetVector=list(offsets),
-                                             jointVelocityOffsetVector=list(velocity_offsets), **kwargs))
+    tree = mbs.AddObject(
+        ObjectKinematicTree(
+            nodeNumber=node,
+            jointPControlVector=list(P),
+            jointDControlVector=list(D),
+            jointPositionOffsetVector=list(offsets),
+            jointVelocityOffsetVector=list(velocity_offsets),
+            **kwargs,
+        )
+    )
     constraints = {}
     if driven.size and drive == "constraint":
         ground = mbs.AddNode(NodePointGround())
@@ -335,15 +382,20 @@ def to_exudyn(model: Model, driven=(), *, q0=None, qd0=None, drive: str = "const
         for k, j in enumerate(driven):
             m_joint = mbs.AddMarker(MarkerNodeCoordinate(nodeNumber=node, coordinate=int(j)))
             offset = (lambda mbs_, t, item, l_off, k=k: float(reference(t)[0][k])) if reference else 0
-            constraints[int(j)] = mbs.AddObject(ObjectConnectorCoordinate(
-                markerNumbers=[m_ground, m_joint], offset=float(q0[j]), offsetUserFunction=offset))
+            constraints[int(j)] = mbs.AddObject(
+                ObjectConnectorCoordinate(
+                    markerNumbers=[m_ground, m_joint], offset=float(q0[j]), offsetUserFunction=offset
+                )
+            )
     elif driven.size and reference is not None:
+
         def pre_step(mbs_, t):
             q_ref, qd_ref = reference(t + lead)
             offsets[driven], velocity_offsets[driven] = q_ref, qd_ref
             mbs_.SetObjectParameter(tree, "jointPositionOffsetVector", offsets)
             mbs_.SetObjectParameter(tree, "jointVelocityOffsetVector", velocity_offsets)
             return True
+
         mbs.SetPreStepUserFunction(pre_step)
     mbs.Assemble()
     return ExudynModel(SC, mbs, tree, node, frames, driven, drive, constraints)
@@ -377,9 +429,15 @@ def _exudyn_frame(em: ExudynModel, name: str) -> np.ndarray:
     from exudyn.itemInterface import SensorKinematicTree
 
     link, local = em.frames[name]
-    sensor = em.mbs.AddSensor(SensorKinematicTree(objectNumber=em.tree, linkNumber=link, localPosition=list(local),
-                                                  outputVariableType=exu.OutputVariableType.Position,
-                                                  writeToFile=False))
+    sensor = em.mbs.AddSensor(
+        SensorKinematicTree(
+            objectNumber=em.tree,
+            linkNumber=link,
+            localPosition=list(local),
+            outputVariableType=exu.OutputVariableType.Position,
+            writeToFile=False,
+        )
+    )
     em.mbs.Assemble()
     return np.asarray(em.mbs.GetSensorValues(sensor))
 
@@ -402,15 +460,23 @@ def check_exudyn(model: Model, *, count: int = 10, seed: int = 1) -> dict:
         err["bias"] = max(err["bias"], _relative(-rhs, F))
         em = to_exudyn(model, q0=q, qd0=qd)
         rhs = _exudyn_mass_and_rhs(em, q, qd)[1]
-        err["rhs_with_springs"] = max(err["rhs_with_springs"],
-                                      _relative(rhs, model.spring_damper_forces(q, qd) - F))
+        err["rhs_with_springs"] = max(err["rhs_with_springs"], _relative(rhs, model.spring_damper_forces(q, qd) - F))
         for name in model.frames:
             err["frames"] = max(err["frames"], _relative(_exudyn_frame(em, name), frame_position(model, q, name)))
     return err
 
 
-def simulate_exudyn(scenario, h: float, *, spectral_radius: float = 0.8, drive: str = "constraint",
-                    kp: float = 1e9, kv: float = 1e6, newton_tol: float = 1e-10, lead: float = 0.0) -> dict:
+def simulate_exudyn(
+    scenario,
+    h: float,
+    *,
+    spectral_radius: float = 0.8,
+    drive: str = "constraint",
+    kp: float = 1e9,
+    kv: float = 1e6,
+    newton_tol: float = 1e-10,
+    lead: float = 0.0,
+) -> dict:
     """Run `scenario` in Exudyn with generalized-α (implicit, `spectral_radius`) at fixed
     step `h` (s); driven joints per `drive` (see :func:`to_exudyn`; with "pd" the reference
     is taken `lead`·h after the step's end).
@@ -428,12 +494,20 @@ def simulate_exudyn(scenario, h: float, *, spectral_radius: float = 0.8, drive: 
         return motion[0], motion[1]
 
     q0, qd0 = initial_state(scenario)
-    em = to_exudyn(scenario.model, system.driven, q0=q0, qd0=qd0, drive=drive, kp=kp, kv=kv,
-                   reference=reference, lead=lead * h)
+    em = to_exudyn(
+        scenario.model, system.driven, q0=q0, qd0=qd0, drive=drive, kp=kp, kv=kv, reference=reference, lead=lead * h
+    )
     link, local = em.frames[scenario.tip_frame]
-    sensor = em.mbs.AddSensor(SensorKinematicTree(objectNumber=em.tree, linkNumber=link, localPosition=list(local),
-                                                  outputVariableType=exu.OutputVariableType.Position,
-                                                  storeInternal=True, writeToFile=False))
+    sensor = em.mbs.AddSensor(
+        SensorKinematicTree(
+            objectNumber=em.tree,
+            linkNumber=link,
+            localPosition=list(local),
+            outputVariableType=exu.OutputVariableType.Position,
+            storeInternal=True,
+            writeToFile=False,
+        )
+    )
     em.mbs.Assemble()
     steps = math.ceil(scenario.t_end / h - 1e-9)
     ss = exu.SimulationSettings()
@@ -449,15 +523,22 @@ def simulate_exudyn(scenario, h: float, *, spectral_radius: float = 0.8, drive: 
     ok = em.mbs.SolveDynamic(ss, solverType=exu.DynamicSolverType.GeneralizedAlpha)
     wall, cpu = time.perf_counter() - start, time.process_time() - cpu
     data = em.mbs.GetSensorStoredData(sensor)
-    return {"tip_range": residual_range(data[:, 0], data[:, 1 + scenario.vertical], scenario.window),
-            "wall_time": wall, "cpu_time": cpu, "steps": steps, "h": h, "success": bool(ok)}
+    return {
+        "tip_range": residual_range(data[:, 0], data[:, 1 + scenario.vertical], scenario.window),
+        "wall_time": wall,
+        "cpu_time": cpu,
+        "steps": steps,
+        "h": h,
+        "success": bool(ok),
+    }
 
 
 # --------------------------------------------------------------------------------------
 # step search
 # --------------------------------------------------------------------------------------
-def largest_step_within(fn, reference: float, tol: float = 0.01, steps=(2e-3, 1e-3, 5e-4, 2.5e-4, 1e-4),
-                        *, confirm: bool = True) -> dict:
+def largest_step_within(
+    fn, reference: float, tol: float = 0.01, steps=(2e-3, 1e-3, 5e-4, 2.5e-4, 1e-4), *, confirm: bool = True
+) -> dict:
     """Largest step of `steps` (tried from large to small) whose residual is within `tol`
     (relative) of `reference`.
 
@@ -480,8 +561,9 @@ def largest_step_within(fn, reference: float, tol: float = 0.01, steps=(2e-3, 1e
             value, wall = math.nan, math.nan
             print(f"  step {step:g}: failed ({type(err).__name__}: {err})")
         rel = value / reference - 1.0
-        tried.append({"step": step, "tip_range": value, "rel_error": rel, "wall_time": wall,
-                      "ok": bool(abs(rel) <= tol)})
+        tried.append(
+            {"step": step, "tip_range": value, "rel_error": rel, "wall_time": wall, "ok": bool(abs(rel) <= tol)}
+        )
         ok = [t["ok"] for t in tried]
         if confirm and len(ok) >= 2 and ok[-1] and ok[-2]:
             return {**_found(tried[-2]), "tried": tried}
@@ -493,5 +575,9 @@ def largest_step_within(fn, reference: float, tol: float = 0.01, steps=(2e-3, 1e
 
 def _found(run: dict) -> dict:
     """The summary fields of one run of :func:`largest_step_within`."""
-    return {"step": run["step"], "tip_range": run["tip_range"], "rel_error": run["rel_error"],
-            "wall_time": run["wall_time"]}
+    return {
+        "step": run["step"],
+        "tip_range": run["tip_range"],
+        "rel_error": run["rel_error"],
+        "wall_time": run["wall_time"],
+    }

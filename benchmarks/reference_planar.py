@@ -47,7 +47,7 @@ from rfemb.model import Braking
 from rfemb.paper import planar
 
 sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
-from peers import initial_state, residual_range  # noqa: E402
+from peers import initial_state, residual_range
 
 CASES = (0.509, 0.469)
 RK4_STEPS = (8e-5, 4e-5, 2e-5)
@@ -141,8 +141,22 @@ class Problem:
     def rhs(self, t, y, piece):
         """d/dt y for SciPy (fresh work arrays)."""
         n = self.scenario.model.n
-        return _rhs(t, y, piece, self.arrays, self.free, self.driven, self.profile, self.k, self.c, self.rest,
-                    np.zeros(n), np.zeros(n), np.empty((n, n)), np.empty(n))
+        return _rhs(
+            t,
+            y,
+            piece,
+            self.arrays,
+            self.free,
+            self.driven,
+            self.profile,
+            self.k,
+            self.c,
+            self.rest,
+            np.zeros(n),
+            np.zeros(n),
+            np.empty((n, n)),
+            np.empty(n),
+        )
 
     def tip_y(self, y: np.ndarray) -> np.ndarray:
         """Tip y (m) for free states y (N, 2nf) in phase C (driven joints at their final pose)."""
@@ -153,8 +167,20 @@ class Problem:
 
     def warm_up(self) -> None:
         """Compile the Numba loop (one tiny step; not timed)."""
-        _rk4(0.0, 1e-6, 1, self.y0, self.arrays, self.free, self.driven, self.profile, self.k, self.c, self.rest,
-             self.scenario.model.n)
+        _rk4(
+            0.0,
+            1e-6,
+            1,
+            self.y0,
+            self.arrays,
+            self.free,
+            self.driven,
+            self.profile,
+            self.k,
+            self.c,
+            self.rest,
+            self.scenario.model.n,
+        )
         self.rhs(0.0, self.y0, 0.1)
 
     def rk4(self, h: float) -> float:
@@ -163,8 +189,7 @@ class Problem:
         n = self.scenario.model.n
         for a, b in zip(self.cuts[:-1], self.cuts[1:]):
             steps = max(1, math.ceil((b - a) / h - 1e-9))
-            traj = _rk4(a, b, steps, y, self.arrays, self.free, self.driven, self.profile, self.k, self.c,
-                        self.rest, n)
+            traj = _rk4(a, b, steps, y, self.arrays, self.free, self.driven, self.profile, self.k, self.c, self.rest, n)
             y = traj[-1]
         t = np.linspace(self.cuts[-2], self.cuts[-1], traj.shape[0])
         return residual_range(t, self.tip_y(traj), self.scenario.window)
@@ -173,8 +198,9 @@ class Problem:
         """Residual tip range (m) by SciPy DOP853 (adaptive), dense output every `sample` s."""
         y = self.y0
         for a, b in zip(self.cuts[:-1], self.cuts[1:]):
-            sol = solve_ivp(self.rhs, (a, b), y, method="DOP853", rtol=rtol, atol=atol, dense_output=True,
-                            args=(0.5 * (a + b),))
+            sol = solve_ivp(
+                self.rhs, (a, b), y, method="DOP853", rtol=rtol, atol=atol, dense_output=True, args=(0.5 * (a + b),)
+            )
             y = sol.y[:, -1]
         t = np.linspace(self.cuts[-2], self.cuts[-1], math.ceil((self.cuts[-1] - self.cuts[-2]) / sample) + 1)
         return residual_range(t, self.tip_y(sol.sol(t).T), self.scenario.window)
@@ -194,10 +220,19 @@ def _rfemb_estimate(scenario, method: str) -> dict:
     rv = residual_vibration(result, scenario.window, frame=scenario.tip_frame, vertical=scenario.vertical)
     t = np.arange(scenario.window[0], scenario.window[1], 1e-5)
     refined = residual_range(t, result.frame_positions(scenario.tip_frame, t)[:, scenario.vertical], scenario.window)
-    print(f"  rfemb {method} rtol=1e-10: {rv.tip_range * 1e3:.9f} mm (rfemb.analysis._metrics), "
-          f"{refined * 1e3:.9f} mm (1e-5 s samples, refined extrema) ({wall:.1f} s)", flush=True)
-    return {"method": method, "rtol": 1e-10, "atol": 1e-12, "tip_range_mm": rv.tip_range * 1e3,
-            "tip_range_refined_mm": refined * 1e3, "wall_time_s": wall}
+    print(
+        f"  rfemb {method} rtol=1e-10: {rv.tip_range * 1e3:.9f} mm (rfemb.analysis._metrics), "
+        f"{refined * 1e3:.9f} mm (1e-5 s samples, refined extrema) ({wall:.1f} s)",
+        flush=True,
+    )
+    return {
+        "method": method,
+        "rtol": 1e-10,
+        "atol": 1e-12,
+        "tip_range_mm": rv.tip_range * 1e3,
+        "tip_range_refined_mm": refined * 1e3,
+        "wall_time_s": wall,
+    }
 
 
 def reference_case(braking_time: float, *, with_rfemb: bool = True) -> dict:
@@ -205,8 +240,15 @@ def reference_case(braking_time: float, *, with_rfemb: bool = True) -> dict:
     scenario = planar(braking_time, 1.0)
     problem = Problem(scenario)
     problem.warm_up()
-    row = {"braking_time": braking_time, "damping": 1.0, "t_brake": scenario.t_brake, "t_stop": scenario.t_stop,
-           "t_end": scenario.t_end, "window": list(scenario.window), "rk4": []}
+    row = {
+        "braking_time": braking_time,
+        "damping": 1.0,
+        "t_brake": scenario.t_brake,
+        "t_stop": scenario.t_stop,
+        "t_end": scenario.t_end,
+        "window": list(scenario.window),
+        "rk4": [],
+    }
     for h in RK4_STEPS:
         value, wall = _timed(problem.rk4, h)
         row["rk4"].append({"h": h, "tip_range_mm": value * 1e3, "wall_time_s": wall})
@@ -231,13 +273,19 @@ def main() -> None:
     for dtb in CASES:
         print(f"planar, c = 1, Δt_b = {dtb} s", flush=True)
         rows.append(reference_case(dtb, with_rfemb=not quick))
-    data = {"scenario": "planar", "method": __doc__.split("\n\n")[0], "reference": "RK4 at the finest step",
-            "cases": rows}
+    data = {
+        "scenario": "planar",
+        "method": __doc__.split("\n\n")[0],
+        "reference": "RK4 at the finest step",
+        "cases": rows,
+    }
     OUT.parent.mkdir(exist_ok=True)
     OUT.write_text(json.dumps(data, indent=1) + "\n")
     for r in rows:
-        print(f"Δt_b = {r['braking_time']}: reference {r['reference_mm']:.6f} mm "
-              f"(RK4 spread {r['rk4_spread_mm']:.1e} mm, DOP853 - ref {r['dop853_minus_reference_mm']:.1e} mm)")
+        print(
+            f"Δt_b = {r['braking_time']}: reference {r['reference_mm']:.6f} mm "
+            f"(RK4 spread {r['rk4_spread_mm']:.1e} mm, DOP853 - ref {r['dop853_minus_reference_mm']:.1e} mm)"
+        )
     print(f"wrote {OUT}")
 
 

@@ -18,8 +18,8 @@ import sys
 import numpy as np
 
 sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
-from reference_planar import Problem  # noqa: E402
-from rfemb.paper import planar  # noqa: E402
+from reference_planar import Problem
+from rfemb.paper import planar
 
 OUT = pathlib.Path(__file__).resolve().parent / "data" / "reference_sweep_planar.json"
 BRAKING = np.linspace(0.40, 0.60, 200)
@@ -35,8 +35,13 @@ def main() -> None:
             problem.warm_up()
         values.append(problem.rk4(STEP) * 1e3)
         print(f"{i + 1:3d}/{BRAKING.size}  Δt_b = {dtb:.6f} s: {values[-1]:.9f} mm", flush=True)
-    data = {"scenario": "planar", "damping": 1.0, "method": f"RK4, h = {STEP} s, refined extrema",
-            "braking_time": BRAKING.tolist(), "residual_tip_range_mm": values}
+    data = {
+        "scenario": "planar",
+        "damping": 1.0,
+        "method": f"RK4, h = {STEP} s, refined extrema",
+        "braking_time": BRAKING.tolist(),
+        "residual_tip_range_mm": values,
+    }
     OUT.write_text(json.dumps(data, indent=1) + "\n")
     print(f"wrote {OUT}")
 

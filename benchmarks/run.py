@@ -31,16 +31,16 @@ import numpy as np
 
 HERE = pathlib.Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
-import peers  # noqa: E402
-import rfemb  # noqa: E402
+import peers
+import rfemb
 from rfemb.analysis import (
-    braking_sweep,  # noqa: E402
-    residual_vibration,  # noqa: E402
+    braking_sweep,
+    residual_vibration,
 )
-from rfemb.dynamics import fast_mass_matrix_and_bias  # noqa: E402
+from rfemb.dynamics import fast_mass_matrix_and_bias
 from rfemb.dynamics._compiled import kernel_model, make_workspace, mass_matrix_and_bias_ws
-from rfemb.io import to_pinocchio  # noqa: E402
-from rfemb.paper import planar, spatial  # noqa: E402
+from rfemb.io import to_pinocchio
+from rfemb.paper import planar, spatial
 
 DATA = HERE / "data"
 QUICK = "--quick" in sys.argv[1:]
@@ -113,20 +113,37 @@ def bench_planar_case(peer_steps: dict, references: dict) -> None:
         runs = {}
         for method in ("modal", "modal-radau"):
             tip_range(sc, method=method)
-            runs[method] = (median_time(lambda m=method: tip_range(sc, method=m), repeats=5),
-                            tip_range(sc, method=method) / ref - 1)
+            runs[method] = (
+                median_time(lambda m=method: tip_range(sc, method=m), repeats=5),
+                tip_range(sc, method=method) / ref - 1,
+            )
         base = runs["modal"][0]
         print(row(f"Δt_b = {dtb}: rfemb default (modal)", base, None, runs["modal"][1]))
-        print(row(f"Δt_b = {dtb}: rfemb general stiff (modal-radau)", runs["modal-radau"][0], base,
-                  runs["modal-radau"][1]))
+        print(
+            row(
+                f"Δt_b = {dtb}: rfemb general stiff (modal-radau)", runs["modal-radau"][0], base, runs["modal-radau"][1]
+            )
+        )
         dt = peer_steps[dtb]["mujoco"]
         mj = [peers.simulate_mujoco(sc, dt) for _ in range(3)]
-        print(row(f"Δt_b = {dtb}: MuJoCo implicitfast dt = {dt:g} s", statistics.median(r["wall_time"] for r in mj),
-                  base, mj[0]["tip_range"] / ref - 1))
+        print(
+            row(
+                f"Δt_b = {dtb}: MuJoCo implicitfast dt = {dt:g} s",
+                statistics.median(r["wall_time"] for r in mj),
+                base,
+                mj[0]["tip_range"] / ref - 1,
+            )
+        )
         h = peer_steps[dtb]["exudyn"]
         ex = [peers.simulate_exudyn(sc, h) for _ in range(3)]
-        print(row(f"Δt_b = {dtb}: Exudyn generalized-α h = {h:g} s", statistics.median(r["wall_time"] for r in ex),
-                  base, ex[0]["tip_range"] / ref - 1))
+        print(
+            row(
+                f"Δt_b = {dtb}: Exudyn generalized-α h = {h:g} s",
+                statistics.median(r["wall_time"] for r in ex),
+                base,
+                ex[0]["tip_range"] / ref - 1,
+            )
+        )
 
 
 # -- (c) ------------------------------------------------------------------------------------
@@ -188,8 +205,10 @@ def bench_scaling() -> None:
         print(row(f"{m} sections (n = {n}): one M + F", mf[-1]))
         print(row(f"{m} sections (n = {n}): one simulation (modal)", sim[-1]))
     x = np.log(np.array(sections, dtype=float))
-    print(f"| fitted growth: M + F ∝ m^{np.polyfit(x, np.log(mf), 1)[0]:.2f}, "
-          f"simulation ∝ m^{np.polyfit(x, np.log(sim), 1)[0]:.2f} |")
+    print(
+        f"| fitted growth: M + F ∝ m^{np.polyfit(x, np.log(mf), 1)[0]:.2f}, "
+        f"simulation ∝ m^{np.polyfit(x, np.log(sim), 1)[0]:.2f} |"
+    )
 
 
 # -- (f) ------------------------------------------------------------------------------------
@@ -215,8 +234,9 @@ def _timed_run(cmd, env) -> float:
 
 def main() -> None:
     peer_data = json.loads((DATA / "peers_planar.json").read_text())
-    steps = {c["braking_time"]: {"mujoco": c["mujoco"]["step"], "exudyn": c["exudyn"]["step"]}
-             for c in peer_data["cases"]}
+    steps = {
+        c["braking_time"]: {"mujoco": c["mujoco"]["step"], "exudyn": c["exudyn"]["step"]} for c in peer_data["cases"]
+    }
     references = {c["braking_time"]: c["reference_mm"] * 1e-3 for c in peer_data["cases"]}
     print(f"rfemb {rfemb.__version__}; load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs")
     bench_mass_matrix()

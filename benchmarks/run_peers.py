@@ -17,8 +17,8 @@ import pathlib
 import sys
 
 sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
-import peers  # noqa: E402
-from rfemb.paper import planar, spatial  # noqa: E402
+import peers
+from rfemb.paper import planar, spatial
 
 DATA = pathlib.Path(__file__).resolve().parent / "data"
 MUJOCO_STEPS = (5e-4, 3e-4, 2e-4, 1.8e-4, 1.5e-4, 1.25e-4, 1e-4, 5e-5)
@@ -36,12 +36,16 @@ def _search(name: str, fn, reference: float, steps) -> dict:
     """largest_step_within plus a best-of-REPEATS timing of the step found."""
     found = peers.largest_step_within(fn, reference, 0.01, steps)
     for run in found["tried"]:
-        print(f"  {name} step {run['step']:.3g} s: {run['tip_range'] * 1e3:.6f} mm "
-              f"({run['rel_error'] * 100:+.3f} %), {run['wall_time']:.3f} s")
+        print(
+            f"  {name} step {run['step']:.3g} s: {run['tip_range'] * 1e3:.6f} mm "
+            f"({run['rel_error'] * 100:+.3f} %), {run['wall_time']:.3f} s"
+        )
     if found["step"] is not None:
         found["wall_time_best"], found["cpu_time_best"] = _best_time(fn, found["step"])
-        print(f"  {name}: largest step within 1 %: {found['step']:.3g} s, {found['rel_error'] * 100:+.3f} %, "
-              f"best wall time {found['wall_time_best']:.3f} s, best CPU time {found['cpu_time_best']:.3f} s")
+        print(
+            f"  {name}: largest step within 1 %: {found['step']:.3g} s, {found['rel_error'] * 100:+.3f} %, "
+            f"best wall time {found['wall_time_best']:.3f} s, best CPU time {found['cpu_time_best']:.3f} s"
+        )
     return found
 
 
@@ -61,8 +65,10 @@ def main() -> None:
     reference = json.loads((DATA / "reference_planar.json").read_text())
     out = {"checks": {}, "cases": []}
     for label, scenario in (("planar", planar()), ("spatial", spatial())):
-        out["checks"][label] = {"mujoco": peers.check_mujoco(scenario.model),
-                                "exudyn": peers.check_exudyn(scenario.model, count=5)}
+        out["checks"][label] = {
+            "mujoco": peers.check_mujoco(scenario.model),
+            "exudyn": peers.check_exudyn(scenario.model, count=5),
+        }
         print(label, json.dumps(out["checks"][label]))
     for case in reference["cases"]:
         scenario = planar(case["braking_time"], case["damping"])
@@ -72,10 +78,13 @@ def main() -> None:
         row["mujoco"] = _search("MuJoCo", lambda dt: peers.simulate_mujoco(scenario, dt), ref, MUJOCO_STEPS)
         row["exudyn"] = _search("Exudyn", lambda h: peers.simulate_exudyn(scenario, h), ref, EXUDYN_STEPS)
         out["cases"].append(row)
-    out["settings"] = {"mujoco": "implicitfast, kp = 1e9, kv = 1e6, reference at the step's start",
-                       "exudyn": "ObjectKinematicTree, generalized-alpha rho_inf = 0.8, driven joints by "
-                                 "CoordinateConstraint (index 3), Newton rtol 1e-10, EXUdense",
-                       "tolerance": 0.01, "timing": f"best of {REPEATS} runs (wall and process CPU time)"}
+    out["settings"] = {
+        "mujoco": "implicitfast, kp = 1e9, kv = 1e6, reference at the step's start",
+        "exudyn": "ObjectKinematicTree, generalized-alpha rho_inf = 0.8, driven joints by "
+        "CoordinateConstraint (index 3), Newton rtol 1e-10, EXUdense",
+        "tolerance": 0.01,
+        "timing": f"best of {REPEATS} runs (wall and process CPU time)",
+    }
     (DATA / "peers_planar.json").write_text(json.dumps(_clean(out), indent=1) + "\n")
     print(f"wrote {DATA / 'peers_planar.json'}")
 

@@ -18,8 +18,9 @@ def random_inertia(rng: np.random.Generator, scale: float = 0.1) -> np.ndarray:
     return Q @ principal @ Q.T
 
 
-def random_tree(rng: np.random.Generator, n: int = 8, *, prismatic: float = 0.3, massless: float = 0.15,
-                gravity=None) -> rfemb.model.Model:
+def random_tree(
+    rng: np.random.Generator, n: int = 8, *, prismatic: float = 0.3, massless: float = 0.15, gravity=None
+) -> rfemb.model.Model:
     """A random branching tree: random parents (predecessors first, not depth-first),
     revolute and prismatic joints about random axes, random placements, masses, COMs and
     inertias, with some massless connector bodies (never leaves)."""
@@ -27,8 +28,14 @@ def random_tree(rng: np.random.Generator, n: int = 8, *, prismatic: float = 0.3,
     parents = [int(rng.integers(-1, i)) if i else -1 for i in range(n)]
     for i, parent in enumerate(parents):
         kind = b.prismatic if rng.random() < prismatic else b.revolute
-        kind(f"j{i}", parent=None if parent < 0 else parent, axis=rng.normal(size=3),
-             origin=rng.normal(size=3) * 0.5, stiffness=rng.uniform(0, 10), damping=rng.uniform(0, 1))
+        kind(
+            f"j{i}",
+            parent=None if parent < 0 else parent,
+            axis=rng.normal(size=3),
+            origin=rng.normal(size=3) * 0.5,
+            stiffness=rng.uniform(0, 10),
+            damping=rng.uniform(0, 1),
+        )
         leaf = i not in parents
         if leaf or rng.random() >= massless:  # a massless body never ends a branch
             b.add_mass(i, mass=rng.uniform(0.1, 2.0), com=rng.normal(size=3) * 0.3, inertia=random_inertia(rng))

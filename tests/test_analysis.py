@@ -50,10 +50,21 @@ def oscillator(braking_time: float = 0.37, damping: float = 0.0) -> Scenario:
     b.add_frame("tip", spring)
     model = b.compile()
     (drive,) = braking_profile([DV], braking_time, equivalent_time=T_EQ)
-    return Scenario(name="oscillator", model=model, drives={base: drive}, braking_time=braking_time,
-                    damping=damping, t_brake=drive.t_brake, t_stop=drive.t_stop, t_end=drive.t_stop + 1.5,
-                    vertical=1, residual_joints=(spring,), tip_frame="tip", gripper_joint=base,
-                    equivalent_time=T_EQ)
+    return Scenario(
+        name="oscillator",
+        model=model,
+        drives={base: drive},
+        braking_time=braking_time,
+        damping=damping,
+        t_brake=drive.t_brake,
+        t_stop=drive.t_stop,
+        t_end=drive.t_stop + 1.5,
+        vertical=1,
+        residual_joints=(spring,),
+        tip_frame="tip",
+        gripper_joint=base,
+        equivalent_time=T_EQ,
+    )
 
 
 def analytic_range(dt) -> np.ndarray:

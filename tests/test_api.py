@@ -14,8 +14,16 @@ import pytest
 import rfemb
 
 PAGE = Path(__file__).resolve().parents[1] / "docs" / "api.md"
-PACKAGES = ("rfemb", "rfemb.model", "rfemb.dynamics", "rfemb.integrate", "rfemb.analysis", "rfemb.io",
-            "rfemb.studies", "rfemb.paper")
+PACKAGES = (
+    "rfemb",
+    "rfemb.model",
+    "rfemb.dynamics",
+    "rfemb.integrate",
+    "rfemb.analysis",
+    "rfemb.io",
+    "rfemb.studies",
+    "rfemb.paper",
+)
 LAYERS = PACKAGES[1:]
 
 

@@ -56,15 +56,17 @@ def paper_beam(sections: int, **kw) -> rfemb.model.RFEBeam:
     return rfemb.model.beam_from_physics(L, sections, E=E, density=RHO, diameter=D, **kw)
 
 
-def clamped(beam: rfemb.model.RFEBeam, *, variant="planar", axis="x", bending_axis="z", gravity=(0.0, 0.0, 0.0),
-            clamp_mass=0.0):
+def clamped(
+    beam: rfemb.model.RFEBeam, *, variant="planar", axis="x", bending_axis="z", gravity=(0.0, 0.0, 0.0), clamp_mass=0.0
+):
     """Model with the beam merged into a base body "clamp" (joint 0, to be held locked)."""
     b = rfemb.model.TreeBuilder(gravity=gravity)
     clamp = b.revolute("clamp", parent=None, axis="z")
     if clamp_mass:
         b.add_mass(clamp, mass=clamp_mass)
-    attached = rfemb.model.add_beam(b, beam, parent=clamp, axis=axis, bending_axis=bending_axis, variant=variant,
-                              root="merge")
+    attached = rfemb.model.add_beam(
+        b, beam, parent=clamp, axis=axis, bending_axis=bending_axis, variant=variant, root="merge"
+    )
     return b.compile(), attached
 
 
@@ -128,8 +130,12 @@ def test_axial_moment_does_not_enter_bending_modes():
     at q = 0: thin-rod (none) and solid-style lengthwise moments give identical modes."""
     for m in (10, 20):
         beam = paper_beam(m)
-        with_axial = dataclasses.replace(beam, elements=tuple(
-            dataclasses.replace(el, moments=(el.mass * (D / 2) ** 2 / 2,) + el.moments[1:]) for el in beam.elements))
+        with_axial = dataclasses.replace(
+            beam,
+            elements=tuple(
+                dataclasses.replace(el, moments=(el.mass * (D / 2) ** 2 / 2,) + el.moments[1:]) for el in beam.elements
+            ),
+        )
         # identical problems up to round-off of the parallel-axis sums (~1e-15 relative)
         np.testing.assert_allclose(eigenvalues(*clamped(with_axial)), eigenvalues(*clamped(beam)), rtol=1e-12)
 
@@ -147,8 +153,12 @@ def test_tip_jacobian_tables_match_finite_differences():
     q0 = np.zeros(model.n)
     J = tip_jacobian(model, q0)
     h = 1e-6
-    J_fd = np.column_stack([(frame_position(model, q0 + h * e, "tip") - frame_position(model, q0 - h * e, "tip"))
-                            / (2 * h) for e in np.eye(model.n)])
+    J_fd = np.column_stack(
+        [
+            (frame_position(model, q0 + h * e, "tip") - frame_position(model, q0 - h * e, "tip")) / (2 * h)
+            for e in np.eye(model.n)
+        ]
+    )
     # central differences: truncation O(h²) ~ 1e-12, round-off ~ eps/h ~ 2e-10 (entries ~ 1 m)
     np.testing.assert_allclose(J, J_fd, rtol=0, atol=1e-8)
     # at q = 0 an SDE at s_j moves the tip by (L - s_j) along y per rad

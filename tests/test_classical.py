@@ -110,9 +110,12 @@ def test_stiff_axial_shear_torsion_recover_the_modified_beam():
     gaps = []
     for factor in (1.0, 1e1, 1e2, 1e3):
         b = beam(10)
-        stiff = dataclasses.replace(b, axial_stiffness=b.axial_stiffness * factor,
-                                    shear_stiffness=b.shear_stiffness * factor,
-                                    torsion_stiffness=b.torsion_stiffness * factor)
+        stiff = dataclasses.replace(
+            b,
+            axial_stiffness=b.axial_stiffness * factor,
+            shear_stiffness=b.shear_stiffness * factor,
+            torsion_stiffness=b.torsion_stiffness * factor,
+        )
         gaps.append(np.abs(bending_frequencies(*clamped(stiff, "classical")) / reference - 1.0))
     gaps = np.array(gaps)  # (factor, mode); measured mode 3: 2.9e-3, 2.9e-4, 2.9e-5, 2.9e-6
     assert np.all(np.diff(gaps, axis=0) < 0), gaps
@@ -142,12 +145,14 @@ def test_classical_chain_joints_axes_kinds_stiffnesses():
     # an unequal section and a beam along +y bending first about x, so that every axis differs
     sec = rfemb.model.CrossSection(area=3e-4, I1=2e-9, I2=5e-9, J=4e-9)
     m, L, E_, G_, c = 4, 0.8, 2e11, 8e10, 3.0
-    b = rfemb.model.beam_from_physics(L, m, E=E_, G=G_, density=7800.0, section=sec, damping=c, inertia="solid",
-                                shear_coefficient=0.8)
+    b = rfemb.model.beam_from_physics(
+        L, m, E=E_, G=G_, density=7800.0, section=sec, damping=c, inertia="solid", shear_coefficient=0.8
+    )
     builder = rfemb.model.TreeBuilder(gravity=(0.0, 0.0, 0.0))
     clamp = builder.revolute("clamp", parent=None, axis="z")
-    att = rfemb.model.add_beam(builder, b, parent=clamp, origin=(0.1, 0.2, 0.3), axis="y", bending_axis="x",
-                         variant="classical", name="rod")
+    att = rfemb.model.add_beam(
+        builder, b, parent=clamp, origin=(0.1, 0.2, 0.3), axis="y", bending_axis="x", variant="classical", name="rod"
+    )
     model = builder.compile()
     assert model.n == 1 + 6 * m
     assert att.dofs == CLASSICAL_DOFS == ("axial", "shear1", "shear2", "torsion", "bend1", "bend2")
@@ -158,8 +163,14 @@ def test_classical_chain_joints_axes_kinds_stiffnesses():
     axes = [d, b1, b2, d, b1, b2]
     kinds = [JointKind.PRISMATIC] * 3 + [JointKind.REVOLUTE] * 3
     delta = L / m
-    k_expected = [E_ * sec.area / delta, 0.8 * G_ * sec.area / delta, 0.8 * G_ * sec.area / delta,
-                  G_ * sec.J / delta, E_ * sec.I1 / delta, E_ * sec.I2 / delta]
+    k_expected = [
+        E_ * sec.area / delta,
+        0.8 * G_ * sec.area / delta,
+        0.8 * G_ * sec.area / delta,
+        G_ * sec.J / delta,
+        E_ * sec.I1 / delta,
+        E_ * sec.I2 / delta,
+    ]
     tau = c / (E_ * sec.I1 / delta)  # one loss time for every DOF (Kelvin-Voigt)
     c_expected = [tau * k for k in k_expected[:4]] + [c, c]
     for j, row in enumerate(att.sde_joints):
@@ -210,10 +221,19 @@ def test_beam_from_physics_classical_data():
 
 
 def test_beam_from_elements_classical_data():
-    b = rfemb.model.beam_from_elements(length=1.0, sde_positions=[0.25, 0.75], masses=1.0, perpendicular=0.01,
-                                 axial=1e-4, stiffness=100.0, damping=0.1, axial_stiffness=1e6,
-                                 shear_stiffness=[[1e5, 2e5], [3e5, 4e5]], torsion_stiffness=50.0,
-                                 torsion_damping=0.01)
+    b = rfemb.model.beam_from_elements(
+        length=1.0,
+        sde_positions=[0.25, 0.75],
+        masses=1.0,
+        perpendicular=0.01,
+        axial=1e-4,
+        stiffness=100.0,
+        damping=0.1,
+        axial_stiffness=1e6,
+        shear_stiffness=[[1e5, 2e5], [3e5, 4e5]],
+        torsion_stiffness=50.0,
+        torsion_damping=0.01,
+    )
     assert b.classical
     np.testing.assert_array_equal(b.axial_stiffness, [1e6, 1e6])
     np.testing.assert_array_equal(b.shear_stiffness, [[1e5, 2e5], [3e5, 4e5]])
@@ -223,8 +243,15 @@ def test_beam_from_elements_classical_data():
     assert model.n == 13
     np.testing.assert_array_equal(model.stiffness[att.joints_of("shear2")], [2e5, 4e5])
     # a bending-only beam keeps working with the modified variants and has no classical data
-    plain = dataclasses.replace(b, axial_stiffness=None, shear_stiffness=None, torsion_stiffness=None,
-                                axial_damping=None, shear_damping=None, torsion_damping=None)
+    plain = dataclasses.replace(
+        b,
+        axial_stiffness=None,
+        shear_stiffness=None,
+        torsion_stiffness=None,
+        axial_damping=None,
+        shear_damping=None,
+        torsion_damping=None,
+    )
     assert not plain.classical
     assert clamped(plain, "spatial")[0].n == 5
 
@@ -246,41 +273,49 @@ def test_classical_refuses_thin_rod_elements():
 
 def test_classical_refuses_a_bending_only_beam():
     b, clamp = _builder()
-    plain = rfemb.model.beam_from_elements(length=1.0, sde_positions=[0.5], masses=1.0, perpendicular=0.01, axial=1e-4,
-                                     stiffness=100.0, damping=0.0)
+    plain = rfemb.model.beam_from_elements(
+        length=1.0, sde_positions=[0.5], masses=1.0, perpendicular=0.01, axial=1e-4, stiffness=100.0, damping=0.0
+    )
     with pytest.raises(rfemb.ModelError, match="axial, shear and torsion stiffnesses"):
         rfemb.model.add_beam(b, plain, parent=clamp, variant="classical")
     assert b.n == 1
 
 
-@pytest.mark.parametrize("change, match", [
-    (dict(torsion_stiffness=None), "missing `torsion_stiffness`"),
-    (dict(axial_stiffness=0.0), "`axial_stiffness` must be > 0"),
-    (dict(shear_stiffness=-1.0), "`shear_stiffness` must be finite and ≥ 0"),
-    (dict(shear_damping=float("nan")), "`shear_damping` must be finite"),
-    (dict(axial_stiffness=np.ones(3)), "`axial_stiffness` must broadcast to shape"),
-])
+@pytest.mark.parametrize(
+    "change, match",
+    [
+        (dict(torsion_stiffness=None), "missing `torsion_stiffness`"),
+        (dict(axial_stiffness=0.0), "`axial_stiffness` must be > 0"),
+        (dict(shear_stiffness=-1.0), "`shear_stiffness` must be finite and ≥ 0"),
+        (dict(shear_damping=float("nan")), "`shear_damping` must be finite"),
+        (dict(axial_stiffness=np.ones(3)), "`axial_stiffness` must broadcast to shape"),
+    ],
+)
 def test_bad_classical_beam_data(change, match):
     with pytest.raises(rfemb.ModelError, match=match):
         dataclasses.replace(beam(5), **change)
 
 
 def test_damping_without_classical_stiffness():
-    plain = rfemb.model.beam_from_elements(length=1.0, sde_positions=[0.5], masses=1.0, perpendicular=0.01, axial=1e-4,
-                                     stiffness=100.0, damping=0.0)
+    plain = rfemb.model.beam_from_elements(
+        length=1.0, sde_positions=[0.5], masses=1.0, perpendicular=0.01, axial=1e-4, stiffness=100.0, damping=0.0
+    )
     with pytest.raises(rfemb.ModelError, match="`axial_damping` given without"):
         dataclasses.replace(plain, axial_damping=1.0)
 
 
-@pytest.mark.parametrize("kw, match", [
-    (dict(G=0.0), "`G`"),
-    (dict(G=E / 4.0), r"implies ν = E/\(2G\) - 1 = 1 outside"),  # G < E/3: ν > 0.5
-    (dict(G=E / 2.6, poisson=0.25), "inconsistent"),
-    (dict(poisson=0.6), "`poisson`"),
-    (dict(poisson=-1.0), "`poisson`"),
-    (dict(shear_coefficient=0.0), "`shear_coefficient`"),
-    (dict(damping="1"), "`damping`"),
-])
+@pytest.mark.parametrize(
+    "kw, match",
+    [
+        (dict(G=0.0), "`G`"),
+        (dict(G=E / 4.0), r"implies ν = E/\(2G\) - 1 = 1 outside"),  # G < E/3: ν > 0.5
+        (dict(G=E / 2.6, poisson=0.25), "inconsistent"),
+        (dict(poisson=0.6), "`poisson`"),
+        (dict(poisson=-1.0), "`poisson`"),
+        (dict(shear_coefficient=0.0), "`shear_coefficient`"),
+        (dict(damping="1"), "`damping`"),
+    ],
+)
 def test_bad_elastic_parameters(kw, match):
     with pytest.raises(rfemb.ModelError, match=match):
         rfemb.model.beam_from_physics(1.0, 5, E=E, density=RHO, diameter=D, **kw)
@@ -374,8 +409,9 @@ def test_classical_vs_modified_study():
     np.testing.assert_allclose(r.euler_bernoulli_hz, [12.558, 78.702, 220.369], rtol=1e-4)
     assert np.all(np.abs(r.classical.eb_error) < 1e-2) and np.all(np.abs(r.modified.eb_error) < 1.5e-2)
     assert abs(r.residual_difference_rel) < 1e-2
-    assert r.residual_difference_mm == pytest.approx(r.classical.residual_tip_range_mm
-                                                     - r.modified.residual_tip_range_mm)
+    assert r.residual_difference_mm == pytest.approx(
+        r.classical.residual_tip_range_mm - r.modified.residual_tip_range_mm
+    )
     # the classical model costs more (measured ~40x the simulate time; timing: loose bound)
     assert r.time_ratio > 2.0
     table = r.table()

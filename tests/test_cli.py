@@ -16,8 +16,16 @@ import pytest
 from conftest import assert_one_line_error
 from rfemb.cli import main
 
-CONTRACT_KEYS = {"scenario", "braking_time", "damping", "t_brake_start", "t_stop", "residual_tip_range_mm",
-                 "residual_joint_range_mrad", "wall_time_s"}
+CONTRACT_KEYS = {
+    "scenario",
+    "braking_time",
+    "damping",
+    "t_brake_start",
+    "t_stop",
+    "residual_tip_range_mm",
+    "residual_joint_range_mrad",
+    "wall_time_s",
+}
 
 
 @pytest.fixture(scope="module")
@@ -33,7 +41,7 @@ def planar_run(tmp_path_factory):
 def test_planar_json_contract(planar_run):
     status, data, _ = planar_run
     assert status == 0
-    assert CONTRACT_KEYS <= data.keys()
+    assert data.keys() >= CONTRACT_KEYS
     assert data["scenario"] == "planar" and data["braking_time"] == 0.509 and data["damping"] == 1.0
     # DESIGN §3: t_bo = T_eq - Δt_b/2, t_bf = T_eq + Δt_b/2 with T_eq = 1 s
     assert data["t_brake_start"] == pytest.approx(1.0 - 0.509 / 2, abs=1e-12)

@@ -62,8 +62,9 @@ def test_modes_export(tmp_path):
     assert list(z["outputs"][:3]) == ["tip_x", "tip_y", "tip_z"] and list(z["free_joints"]) == list(range(4, 14))
     # the SDE dampers: c = 5 on the diagonal of C (gyroscopic terms vanish at rest)
     np.testing.assert_allclose(np.diag(C), 5.0, rtol=1e-6)
-    np.testing.assert_allclose(np.sqrt(np.linalg.eigvals(-A[nf:, :nf]).real.min()) / (2 * np.pi),
-                               data["frequencies_hz"][0], rtol=1e-8)
+    np.testing.assert_allclose(
+        np.sqrt(np.linalg.eigvals(-A[nf:, :nf]).real.min()) / (2 * np.pi), data["frequencies_hz"][0], rtol=1e-8
+    )
     assert not list(tmp_path.glob(".*.tmp"))  # atomic: no temporary left behind
 
 
@@ -72,8 +73,9 @@ def test_modes_export(tmp_path):
 def planar_sweep(tmp_path_factory):
     folder = tmp_path_factory.mktemp("sweep")
     csv, png = folder / "sweep.csv", folder / "sweep.png"
-    data = run_json(["sweep", "planar", "--from", "0.44", "--to", "0.52", "--num", "41", "--out", str(csv),
-                     "--plot", str(png)])
+    data = run_json(
+        ["sweep", "planar", "--from", "0.44", "--to", "0.52", "--num", "41", "--out", str(csv), "--plot", str(png)]
+    )
     return data, csv, png
 
 
@@ -100,7 +102,7 @@ def test_sweep_csv_and_plot(planar_sweep):
     assert any("n_cases" in line for line in comments)
     header = lines[len(comments)].split(",")
     assert header == ["braking_time", "residual_tip_range_mm", "residual_joint_range_mrad_4", "method"]
-    rows = lines[len(comments) + 1:]
+    rows = lines[len(comments) + 1 :]
     assert len(rows) == 41
     table = np.loadtxt(csv, delimiter=",", comments="#", skiprows=len(comments) + 1, usecols=(0, 1, 2))
     np.testing.assert_allclose(table[:, 1], [c["residual_tip_range_mm"] for c in data["cases"]], rtol=1e-11)
@@ -121,17 +123,26 @@ def test_sweep_spatial_small():
 
 
 # -- optimize -----------------------------------------------------------------------------
-OPTIMIZE_KEYS = {"braking_time", "residual_tip_range_mm", "estimate_s", "baseline_braking_time",
-                 "baseline_residual_tip_range_mm", "reduction_factor", "n_simulations", "wall_time_s"}
+OPTIMIZE_KEYS = {
+    "braking_time",
+    "residual_tip_range_mm",
+    "estimate_s",
+    "baseline_braking_time",
+    "baseline_residual_tip_range_mm",
+    "reduction_factor",
+    "n_simulations",
+    "wall_time_s",
+}
 
 
 def test_optimize_planar_json():
     data = run_json(["optimize", "planar"])
-    assert OPTIMIZE_KEYS <= data.keys()
+    assert data.keys() >= OPTIMIZE_KEYS
     assert data["baseline_braking_time"] == 0.509 and data["mode_number"] == 6
     assert abs(data["braking_time"] - data["estimate_s"]) < 1e-3  # planar: within 1 ms of 6·T₁
     assert data["reduction_factor"] == pytest.approx(
-        data["baseline_residual_tip_range_mm"] / data["residual_tip_range_mm"], rel=1e-12)
+        data["baseline_residual_tip_range_mm"] / data["residual_tip_range_mm"], rel=1e-12
+    )
     assert data["reduction_factor"] > 10 and "6·T₁" in data["explanation"]
 
 
@@ -144,7 +155,7 @@ def test_optimize_joint_objective_with_range():
 
 def test_optimize_spatial_json():
     data = run_json(["optimize", "spatial"])
-    assert OPTIMIZE_KEYS <= data.keys() and data["baseline_braking_time"] == 2.0
+    assert data.keys() >= OPTIMIZE_KEYS and data["baseline_braking_time"] == 2.0
     # the minimum nearest 2 s lies ~49 ms above 11·T₁ = 1.9718 s: the speed's own load
     # (centrifugal, ~1 g on the beam) fades during braking; see the explanation
     assert data["mode_number"] == 11 and 1.99 < data["braking_time"] < 2.06
@@ -154,9 +165,17 @@ def test_optimize_spatial_json():
 # -- simulate: the vibration report keys --------------------------------------------------
 def test_simulate_report_keys():
     data = run_json(["simulate", "planar", "--braking", "0.4767"])
-    for key in ("residual_tip_ptp_mm", "residual_tip_rms_mm", "residual_tip_displacement_ptp_mm",
-                "residual_tip_displacement_rms_mm", "residual_joint_rms_mrad", "decay_rate_per_s",
-                "peak_driving_torque_Nm", "peak_bending_moment_Nm", "tip_equilibrium_m"):
+    for key in (
+        "residual_tip_ptp_mm",
+        "residual_tip_rms_mm",
+        "residual_tip_displacement_ptp_mm",
+        "residual_tip_displacement_rms_mm",
+        "residual_joint_rms_mrad",
+        "decay_rate_per_s",
+        "peak_driving_torque_Nm",
+        "peak_bending_moment_Nm",
+        "tip_equilibrium_m",
+    ):
         assert key in data, key
     # sampled (1e-4 s) vs exact extrema of the vertical coordinate
     assert data["residual_tip_ptp_mm"]["y"] == pytest.approx(data["residual_tip_range_mm"], rel=1e-4)
@@ -183,7 +202,10 @@ def test_simulate_report_keys():
         (["sweep", "planar", "--from", "0.4", "--to", "0.5", "--step", "1e-9"], "at most"),
         (["sweep", "planar", "--from", "0.4", "--to", "0.5", "--num", "3", "--jobs", "0"], "--jobs"),
         (["sweep", "planar", "--from", "0.4", "--to", "0.5", "--num", "3", "--out", "/nonexistent-dir/s.csv"], "--out"),
-        (["sweep", "planar", "--from", "0.4", "--to", "0.5", "--num", "3", "--plot", "/nonexistent-dir/s.png"], "--plot"),
+        (
+            ["sweep", "planar", "--from", "0.4", "--to", "0.5", "--num", "3", "--plot", "/nonexistent-dir/s.png"],
+            "--plot",
+        ),
         (["sweep", "planar", "--from", "0.4", "--to", "0.5", "--num", "3", "--plot", "s.xyz"], "image format"),
         (["sweep", "planar", "--from", "abc", "--to", "0.5", "--num", "3"], "--from"),
         (["optimize", "planar", "--near", "0"], "--near"),

@@ -107,8 +107,11 @@ def test_kernel_matches_reference_random_trees(seed, n):
     rng = np.random.default_rng(7919 * seed + n)
     # default mix (30 % prismatic, 15 % massless connectors), a prismatic-heavy tree and
     # a connector-heavy one; all kept alive for the whole test (distinct ids in the cache)
-    models = [random_tree(rng, n), random_tree(rng, n, prismatic=0.8, massless=0.1),
-              random_tree(rng, n, prismatic=0.2, massless=0.6)]
+    models = [
+        random_tree(rng, n),
+        random_tree(rng, n, prismatic=0.8, massless=0.1),
+        random_tree(rng, n, prismatic=0.2, massless=0.6),
+    ]
     for k, model in enumerate(models):
         for _ in range(3):
             # O(1) rad and m: large rotations, long slides, fast velocities
@@ -179,9 +182,17 @@ def test_kernel_model_arrays_are_the_models():
     assert all(a.dtype == np.float64 and a.flags.c_contiguous for a in (axis, origin, com, mass, inertia, gravity))
     np.testing.assert_array_equal(parent, model.parent)
     np.testing.assert_array_equal(revolute, model.is_revolute)
-    for got, ref in ((axis, model.axis), (origin, model.origin), (com, model.com), (mass, model.mass),
-                     (inertia, model.inertia), (gravity, model.gravity), (km.stiffness, model.stiffness),
-                     (km.damping, model.damping), (km.rest, model.rest)):
+    for got, ref in (
+        (axis, model.axis),
+        (origin, model.origin),
+        (com, model.com),
+        (mass, model.mass),
+        (inertia, model.inertia),
+        (gravity, model.gravity),
+        (km.stiffness, model.stiffness),
+        (km.damping, model.damping),
+        (km.rest, model.rest),
+    ):
         np.testing.assert_array_equal(got, ref)
     assert kernel_model(model) is km  # cached while the model lives
 
@@ -195,8 +206,15 @@ def _compiled_free_accelerations(system, t, piece, q_f, qd_f):
     """free_accelerations at (t, piece, q_f, q'_f): (q''_f, copy of M_ff)."""
     problem = free_problem(system)
     out = np.empty(system.free.size)
-    Mff = free_accelerations(problem, float(t), float(piece), np.ascontiguousarray(q_f, dtype=float),
-                             np.ascontiguousarray(qd_f, dtype=float), out, make_stage_workspace(problem))
+    Mff = free_accelerations(
+        problem,
+        float(t),
+        float(piece),
+        np.ascontiguousarray(q_f, dtype=float),
+        np.ascontiguousarray(qd_f, dtype=float),
+        out,
+        make_stage_workspace(problem),
+    )
     return out, np.array(Mff)  # M_ff is an array of the scratch workspace
 
 
@@ -352,8 +370,11 @@ def test_partitioned_system_uses_the_same_drive_motion(planar_scenario):
     # times the integrators evaluate (piece midpoints), for the scenario's own drives
     system = PartitionedSystem(planar_scenario.model, planar_scenario.drives)
     table = drive_table(system.drives)
-    for (a, b) in ((0.0, planar_scenario.t_brake), (planar_scenario.t_brake, planar_scenario.t_stop),
-                   (planar_scenario.t_stop, planar_scenario.t_end)):
+    for a, b in (
+        (0.0, planar_scenario.t_brake),
+        (planar_scenario.t_brake, planar_scenario.t_stop),
+        (planar_scenario.t_stop, planar_scenario.t_end),
+    ):
         piece = 0.5 * (a + b)
         for t in np.linspace(a, b, 41):
             q, qd, qdd = _compiled(table, t, piece)

@@ -119,12 +119,18 @@ BAD_PIECEWISE = [
     (([0.0, 1.0], np.zeros(2)), "`coefficients` must be a 2-D array, got shape (2,)"),
     (([0.0, 1.0], np.zeros((2, 2))), "`coefficients` must have shape (order + 1, 1) for 1 pieces, got (2, 2)"),
     (([0.0, 1.0], [[0.0], [math.inf]]), "`coefficients` must be finite, got coefficients[1, 0] = inf"),
-    (([0.0, 1.0, 2.0], [[0.0, 0.0], [1.0, 1.5]]),
-     "q must be continuous, but at breaks[1] = 1 s it jumps from 1.0 to 1.5"),
-    (([0.0, 1.0, 2.0], [[0.0, -0.25], [1.0, 0.5], [0.0, 1.0]]),  # q' 1 -> 0.5 at 1 s, then 0 at the end
-     "q' must be continuous, but at breaks[1] = 1 s it jumps from 1.0 to 0.5"),
-    (([0.0, 1.0], [[1.0], [0.0]]),
-     "the speed at the last breakpoint (1 s) must be 0, since the joint is held there, got q' = 1.0"),
+    (
+        ([0.0, 1.0, 2.0], [[0.0, 0.0], [1.0, 1.5]]),
+        "q must be continuous, but at breaks[1] = 1 s it jumps from 1.0 to 1.5",
+    ),
+    (
+        ([0.0, 1.0, 2.0], [[0.0, -0.25], [1.0, 0.5], [0.0, 1.0]]),  # q' 1 -> 0.5 at 1 s, then 0 at the end
+        "q' must be continuous, but at breaks[1] = 1 s it jumps from 1.0 to 0.5",
+    ),
+    (
+        ([0.0, 1.0], [[1.0], [0.0]]),
+        "the speed at the last breakpoint (1 s) must be 0, since the joint is held there, got q' = 1.0",
+    ),
 ]
 
 
@@ -135,25 +141,34 @@ def test_polynomial_rejects_bad_input(args, message):
     assert message in str(info.value)
 
 
-@pytest.mark.parametrize("pp, message", [
-    (np.zeros(3), "expected a scipy.interpolate.PPoly, got ndarray"),
-    (PPoly(np.zeros((2, 1, 3)), [0.0, 1.0]), "`coefficients` must be a 2-D array, got shape (2, 1, 3)"),
-    (PPoly(np.zeros((2, 1)), [1.0, 0.0]), "`breaks` must start at 0 s"),  # decreasing breakpoints
-])
+@pytest.mark.parametrize(
+    "pp, message",
+    [
+        (np.zeros(3), "expected a scipy.interpolate.PPoly, got ndarray"),
+        (PPoly(np.zeros((2, 1, 3)), [0.0, 1.0]), "`coefficients` must be a 2-D array, got shape (2, 1, 3)"),
+        (PPoly(np.zeros((2, 1)), [1.0, 0.0]), "`breaks` must start at 0 s"),  # decreasing breakpoints
+    ],
+)
 def test_from_ppoly_rejects_bad_input(pp, message):
     with pytest.raises(ModelError) as info:
         Piecewise.from_ppoly(pp)
     assert message in str(info.value)
 
 
-@pytest.mark.parametrize("kwargs, message", [
-    ({"t": [0.0, 1.0, 2.0], "q": [0.0, 1.0]}, "`q` must have one sample per time (3), got 2"),
-    ({"t": [0.5, 1.0], "q": [0.0, 1.0]}, "`t` must start at 0 s"),
-    ({"t": [0.0, 2.0, 1.0], "q": [0.0, 1.0, 2.0]}, "`t` must be strictly increasing, got t[2] = 1.0 after t[1] = 2.0"),
-    ({"t": [0.0, 1.0], "q": [0.0, math.nan]}, "`q` must be finite, got q[1] = nan"),
-    ({"t": [0.0, 1.0], "q": [0.0, 1.0], "speed_start": math.nan}, "`speed_start` must be a finite number"),
-    ({"t": [0.0, 1.0], "q": [0.0, 1.0], "speed_end": 0.2}, "`speed_end` must be 0 (the joint is held at its last"),
-])
+@pytest.mark.parametrize(
+    "kwargs, message",
+    [
+        ({"t": [0.0, 1.0, 2.0], "q": [0.0, 1.0]}, "`q` must have one sample per time (3), got 2"),
+        ({"t": [0.5, 1.0], "q": [0.0, 1.0]}, "`t` must start at 0 s"),
+        (
+            {"t": [0.0, 2.0, 1.0], "q": [0.0, 1.0, 2.0]},
+            "`t` must be strictly increasing, got t[2] = 1.0 after t[1] = 2.0",
+        ),
+        ({"t": [0.0, 1.0], "q": [0.0, math.nan]}, "`q` must be finite, got q[1] = nan"),
+        ({"t": [0.0, 1.0], "q": [0.0, 1.0], "speed_start": math.nan}, "`speed_start` must be a finite number"),
+        ({"t": [0.0, 1.0], "q": [0.0, 1.0], "speed_end": 0.2}, "`speed_end` must be 0 (the joint is held at its last"),
+    ],
+)
 def test_tabulated_rejects_bad_input(kwargs, message):
     with pytest.raises(ModelError) as info:
         Piecewise.tabulated(**kwargs)
@@ -171,9 +186,10 @@ def as_piecewise(braking: Braking) -> Piecewise:
 
 def test_braking_and_locked_pieces_are_exact():
     w, t0, dt, s = 0.7, 0.6, 0.5, -0.2
-    np.testing.assert_array_equal(Braking(w, t0, dt, s).pieces, [[0.0, s, w, 0.0],
-                                                                  [t0, s + w * t0, w, -0.5 * w / dt],
-                                                                  [t0 + dt, s + w * (t0 + 0.5 * dt), 0.0, 0.0]])
+    np.testing.assert_array_equal(
+        Braking(w, t0, dt, s).pieces,
+        [[0.0, s, w, 0.0], [t0, s + w * t0, w, -0.5 * w / dt], [t0 + dt, s + w * (t0 + 0.5 * dt), 0.0, 0.0]],
+    )
     np.testing.assert_array_equal(Locked(0.7).pieces, [[0.0, 0.7]])
     # Braking's phases as a Piecewise: the same pieces, the hold value equal to round-off
     braking = Braking(w, t0, dt, s)
@@ -185,9 +201,14 @@ def test_braking_and_locked_pieces_are_exact():
 
 def _mixed_drives():
     """Braking (from t = 0 too), Locked and Piecewise of degrees 3 and 5: the table pads them."""
-    return [Braking(0.8, 0.4, 0.3, 0.1), Braking(-1.3, 0.0, 0.4), Locked(0.7),
-            Piecewise.from_ppoly(QUINTIC), Piecewise.from_ppoly(CUBIC),
-            Piecewise.tabulated([0.0, 0.5], [1.0, 1.2], speed_start=0.6)]
+    return [
+        Braking(0.8, 0.4, 0.3, 0.1),
+        Braking(-1.3, 0.0, 0.4),
+        Locked(0.7),
+        Piecewise.from_ppoly(QUINTIC),
+        Piecewise.from_ppoly(CUBIC),
+        Piecewise.tabulated([0.0, 0.5], [1.0, 1.2], speed_start=0.6),
+    ]
 
 
 def test_drive_table_layout_and_padding():

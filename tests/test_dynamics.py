@@ -301,18 +301,26 @@ def test_accelerations_are_derivatives_of_velocities(seed, n, prismatic):
         return kinematics(model, q + t * qd + 0.5 * t**2 * qdd, qd + t * qdd)
 
     # Eq. 3d: x''^i = A1 q'' + x^{i,R}
-    assert_rel(d_dt(lambda t: kin(t).com_velocity), k0.A1 @ qdd + k0.com_accel_R, FD_RTOL,
-               "com acceleration vs FD of com_velocity")
+    assert_rel(
+        d_dt(lambda t: kin(t).com_velocity),
+        k0.A1 @ qdd + k0.com_accel_R,
+        FD_RTOL,
+        "com acceleration vs FD of com_velocity",
+    )
     # Eq. 3c: omega'^i = A2 q'' + omega^{i,R}
-    assert_rel(d_dt(lambda t: kin(t).omega), k0.A2 @ qdd + k0.omega_R, FD_RTOL,
-               "angular acceleration vs FD of omega")
+    assert_rel(d_dt(lambda t: kin(t).omega), k0.A2 @ qdd + k0.omega_R, FD_RTOL, "angular acceleration vs FD of omega")
     # the remainders are the q''-free parts: with q'' = 0 the FD gives them alone
     k_free = lambda t: kinematics(model, q + t * qd, qd)  # noqa: E731
     assert_rel(d_dt(lambda t: k_free(t).com_velocity), k0.com_accel_R, FD_RTOL, "x^R vs FD at q'' = 0")
     # omega^R = sum q'_k omega^k x e^k vanishes for chains of parallel axes (then only
     # round-off remains), so it is judged on its natural scale max|q'| max|omega|
-    assert_rel(d_dt(lambda t: k_free(t).omega), k0.omega_R, FD_RTOL, "omega^R vs FD at q'' = 0",
-               scale=max(np.abs(k0.omega_R).max(), np.abs(qd).max() * np.abs(k0.omega).max()))
+    assert_rel(
+        d_dt(lambda t: k_free(t).omega),
+        k0.omega_R,
+        FD_RTOL,
+        "omega^R vs FD at q'' = 0",
+        scale=max(np.abs(k0.omega_R).max(), np.abs(qd).max() * np.abs(k0.omega).max()),
+    )
 
 
 @pytest.mark.parametrize("seed,n", TREE_CASES)
@@ -356,8 +364,9 @@ def test_assembling_configuration_matches_builder():
     np.testing.assert_allclose(kin.origin[2], [0.1, 0.2, 0.3], rtol=0, atol=1e-15)
     # a slide p of joint b moves b, c along x (its axis) and leaves a, d in place
     kin = kinematics(model, np.array([0.0, 0.25, 0.0, 0.0]), np.zeros(4))
-    np.testing.assert_allclose(kin.origin - expected, [[0, 0, 0], [0.25, 0, 0], [0.25, 0, 0], [0, 0, 0]],
-                               rtol=0, atol=1e-15)
+    np.testing.assert_allclose(
+        kin.origin - expected, [[0, 0, 0], [0.25, 0, 0], [0.25, 0, 0], [0, 0, 0]], rtol=0, atol=1e-15
+    )
     np.testing.assert_allclose(kin.joint_point[1], expected[1], rtol=0, atol=1e-15)
 
 
@@ -376,8 +385,12 @@ def test_joint_load_projection_is_inverse_dynamics(seed, n):
         force, torque = joint_loads(model, q, qd, qdd, f_ext=fe, t_ext=te)
         projected = np.einsum("ia,ia->i", kin.a, force) + np.einsum("ia,ia->i", kin.e, torque)
         # the same sums, projected before or after adding q'' terms: round-off only
-        assert_rel(projected, inverse_dynamics(model, q, qd, qdd, f_ext=fe, t_ext=te), SELF_RTOL,
-                   "a.f + e.t vs inverse dynamics")
+        assert_rel(
+            projected,
+            inverse_dynamics(model, q, qd, qdd, f_ext=fe, t_ext=te),
+            SELF_RTOL,
+            "a.f + e.t vs inverse dynamics",
+        )
         # a subset of joints reports the same rows
         idx = rng.permutation(n)[: max(1, n // 2)]
         fs, ts = joint_loads(model, q, qd, qdd, idx, f_ext=fe, t_ext=te)
@@ -434,7 +447,9 @@ def test_pendulum_joint_load_by_hand(q, w, alpha):
     # a handful of flops on O(10) quantities: 1e-13 absolute is a few hundred ulps
     np.testing.assert_allclose(force[0], f_expected, rtol=0, atol=1e-13)
     np.testing.assert_allclose(torque[0], t_expected, rtol=0, atol=1e-13)
-    np.testing.assert_allclose(inverse_dynamics(model, np.array([q]), np.array([w]), np.array([alpha])), t_expected[2:], rtol=0, atol=1e-13)
+    np.testing.assert_allclose(
+        inverse_dynamics(model, np.array([q]), np.array([w]), np.array([alpha])), t_expected[2:], rtol=0, atol=1e-13
+    )
 
 
 def test_pendulum_gyroscopic_torque_by_hand():
@@ -469,7 +484,9 @@ def test_slider_joint_load_by_hand(p, v, acc):
     force, torque = joint_loads(model, np.array([p]), np.array([v]), np.array([acc]))
     np.testing.assert_allclose(force[0], [m * acc, m * g, 0.0], rtol=0, atol=1e-13)
     np.testing.assert_allclose(torque[0], [0.0, 0.0, -m * d * acc], rtol=0, atol=1e-13)
-    np.testing.assert_allclose(inverse_dynamics(model, np.array([p]), np.array([v]), np.array([acc])), [m * acc], rtol=0, atol=1e-13)
+    np.testing.assert_allclose(
+        inverse_dynamics(model, np.array([p]), np.array([v]), np.array([acc])), [m * acc], rtol=0, atol=1e-13
+    )
 
 
 # --------------------------------------------------------------------------------------
@@ -497,8 +514,12 @@ def test_kinetic_energy_is_quadratic_form_of_mass_matrix(seed, n):
     np.testing.assert_allclose(mechanical_energy(free, q, qd), 0.5 * qd @ M @ qd, rtol=SELF_RTOL, atol=0)
     # with potentials: they do not depend on q', so E(q, q') - E(q, 0) is still kinetic;
     # the cancellation of O(10 J) potentials costs ~1e-15 * 10 relative
-    np.testing.assert_allclose(mechanical_energy(model, q, qd) - mechanical_energy(model, q, np.zeros(n)),
-                               0.5 * qd @ M @ qd, rtol=1e-11, atol=0)
+    np.testing.assert_allclose(
+        mechanical_energy(model, q, qd) - mechanical_energy(model, q, np.zeros(n)),
+        0.5 * qd @ M @ qd,
+        rtol=1e-11,
+        atol=0,
+    )
 
 
 # Energies are differentiated with the same fourth-order stencil d_dt and step H as the

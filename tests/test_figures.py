@@ -13,8 +13,15 @@ pytest.importorskip("matplotlib")
 
 from rfemb.cli import main  # noqa: E402
 
-STEMS = ("fig08_planar_c5_joint4", "fig09_planar_c1_joint4", "fig10_planar_c1_tip", "fig12_spatial_joint6",
-         "fig13_spatial_joint7", "sweep_planar_c1", "sweep_planar_c5")
+STEMS = (
+    "fig08_planar_c5_joint4",
+    "fig09_planar_c1_joint4",
+    "fig10_planar_c1_tip",
+    "fig12_spatial_joint6",
+    "fig13_spatial_joint7",
+    "sweep_planar_c1",
+    "sweep_planar_c5",
+)
 
 ROWS = (
     "planar c = 1, Δt_b = 0.509 s: residual tip range (mm)",
@@ -159,10 +166,13 @@ def test_report_elsewhere_links_relative(quick_run, tmp_path):
     assert all(link.startswith("../") for link in links)
 
 
-@pytest.mark.parametrize("make_bad", [
-    lambda tmp: tmp / "a_file",           # exists and is a file
-    lambda tmp: tmp / "a_file" / "sub",   # cannot be created: its parent is a file
-])
+@pytest.mark.parametrize(
+    "make_bad",
+    [
+        lambda tmp: tmp / "a_file",  # exists and is a file
+        lambda tmp: tmp / "a_file" / "sub",  # cannot be created: its parent is a file
+    ],
+)
 def test_bad_out_is_one_line_error(tmp_path, make_bad):
     (tmp_path / "a_file").write_text("x")
     status, out, err = run(["figures", "--out", str(make_bad(tmp_path)), "--quick"])

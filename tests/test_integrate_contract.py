@@ -28,8 +28,10 @@ from rfemb.integrate import _radau as radau
 from rfemb.integrate._remainder import modal_setup
 from rfemb.integrate._simulate import METHODS, MODAL_METHODS
 
-STEPPERS = {"modal": (modal.integrate_piece, modal.ModalPiece, 1e-2, 1e-12),
-            "modal-radau": (radau.integrate_piece, radau.RadauPiece, 2e-3, 1e-6)}
+STEPPERS = {
+    "modal": (modal.integrate_piece, modal.ModalPiece, 1e-2, 1e-12),
+    "modal-radau": (radau.integrate_piece, radau.RadauPiece, 2e-3, 1e-6),
+}
 """method -> (stepper, its piece class, step s, tolerance of the piece's end against z(t1))."""
 
 
@@ -37,11 +39,13 @@ def _follows_signature(fn, protocol) -> bool:
     """fn takes the Protocol's __call__ parameters in order, and only keyword-only options with defaults after."""
     wanted = list(inspect.signature(protocol.__call__).parameters.values())[1:]  # without self
     got = list(inspect.signature(fn).parameters.values())
-    head, rest = got[: len(wanted)], got[len(wanted):]
+    head, rest = got[: len(wanted)], got[len(wanted) :]
     same = [p.name for p in head] == [p.name for p in wanted] and all(
-        p.kind is inspect.Parameter.POSITIONAL_OR_KEYWORD and p.default is inspect.Parameter.empty for p in head)
-    return same and all(p.kind is inspect.Parameter.KEYWORD_ONLY and p.default is not inspect.Parameter.empty
-                        for p in rest)
+        p.kind is inspect.Parameter.POSITIONAL_OR_KEYWORD and p.default is inspect.Parameter.empty for p in head
+    )
+    return same and all(
+        p.kind is inspect.Parameter.KEYWORD_ONLY and p.default is not inspect.Parameter.empty for p in rest
+    )
 
 
 def test_registry_holds_the_modal_methods_and_their_steppers():

@@ -82,9 +82,22 @@ def _random_states(system, t_end: float, seed: int = 3):
 
 def _result(system, loads_at) -> SimulationResult:
     """A result around `system` for its sampling methods (no dense solution is needed)."""
-    return SimulationResult(system=system, segments=((0.0, 1.0),), dense=(), status=Status.SUCCESS, nfev=0, njev=0,
-                            nlu=0, n_steps=0, method="modal", rtol=None, atol=None, max_step=1.0, sample_dt=1.0,
-                            loads_at=tuple(loads_at))
+    return SimulationResult(
+        system=system,
+        segments=((0.0, 1.0),),
+        dense=(),
+        status=Status.SUCCESS,
+        nfev=0,
+        njev=0,
+        nlu=0,
+        n_steps=0,
+        method="modal",
+        rtol=None,
+        atol=None,
+        max_step=1.0,
+        sample_dt=1.0,
+        loads_at=tuple(loads_at),
+    )
 
 
 def test_accelerations_equal_compiled_free_accelerations(case):

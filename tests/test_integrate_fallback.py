@@ -35,8 +35,15 @@ def small_beam() -> rfemb.model.Model:
     b = rfemb.model.TreeBuilder(gravity=(0.0, -9.81, 0.0))
     root = b.revolute("root", parent=None, axis="z")
     b.add_mass(root, mass=1.0, com=(0.0, 0.1, 0.0), inertia=np.eye(3) * 0.01)
-    beam = beam_from_elements(length=0.6, sde_positions=[0.1, 0.3, 0.5], masses=[0.1, 0.2, 0.2, 0.1],
-                              perpendicular=[1e-4, 6e-4, 6e-4, 1e-4], axial=1e-6, stiffness=200.0, damping=0.05)
+    beam = beam_from_elements(
+        length=0.6,
+        sde_positions=[0.1, 0.3, 0.5],
+        masses=[0.1, 0.2, 0.2, 0.1],
+        perpendicular=[1e-4, 6e-4, 6e-4, 1e-4],
+        axial=1e-6,
+        stiffness=200.0,
+        damping=0.05,
+    )
     add_beam(b, beam, parent=root, axis="x", bending_axis="z", variant="planar", root="merge")
     return b.compile()
 

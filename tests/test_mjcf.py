@@ -83,8 +83,11 @@ def assert_equal_dynamics(model, reference, rng, what, **options):
 def with_frames_and_rest(model, rng, frames=3):
     """`model` with random spring rest positions and `frames` frames on random bodies."""
     bodies = rng.integers(0, model.n, frames)
-    return dataclasses.replace(model, rest=rng.normal(size=model.n),
-                               frames={f"f{k}": (int(b), rng.normal(size=3) * 0.3) for k, b in enumerate(bodies)})
+    return dataclasses.replace(
+        model,
+        rest=rng.normal(size=model.n),
+        frames={f"f{k}": (int(b), rng.normal(size=3) * 0.3) for k, b in enumerate(bodies)},
+    )
 
 
 def n_bodies(text: str) -> int:
@@ -96,8 +99,7 @@ def n_bodies(text: str) -> int:
 # --------------------------------------------------------------------------------------
 @pytest.mark.parametrize("label", ["planar", "spatial", "classical"])
 def test_scenarios_equal_rfemb(label, planar_scenario, spatial_scenario, rng):
-    scenario = {"planar": planar_scenario, "spatial": spatial_scenario,
-                "classical": planar(rfe="classical")}[label]
+    scenario = {"planar": planar_scenario, "spatial": spatial_scenario, "classical": planar(rfe="classical")}[label]
     model = scenario.model
     assert exported_model(model).mass.tolist() == model.mass.tolist()  # connectors merged: no stand-in
     assert_equal_dynamics(model, model, rng, label)
@@ -141,14 +143,15 @@ def test_one_mujoco_body_per_rfemb_body_with_tiny(spatial_scenario, rng):
 def test_point_mass_and_thin_rod_get_standin_inertia(rng):
     b = TreeBuilder(gravity=(0.0, -9.81, 0.0))
     b.revolute("a", parent=None, axis="z", stiffness=5.0)
-    b.add_mass("a", mass=1.0, com=(0.3, 0.0, 0.0))                      # point mass: zero inertia
+    b.add_mass("a", mass=1.0, com=(0.3, 0.0, 0.0))  # point mass: zero inertia
     b.prismatic("s", parent="a", axis="x", origin=(0.5, 0.0, 0.0), stiffness=50.0, damping=0.1)
-    b.add_mass("s", mass=0.5, inertia=np.diag([0.0, 1e-3, 1e-3]))      # thin rod: no lengthwise moment
+    b.add_mass("s", mass=0.5, inertia=np.diag([0.0, 1e-3, 1e-3]))  # thin rod: no lengthwise moment
     model = b.compile()
     exported = exported_model(model)
     # TINY_INERTIA added to both (the rod's 1e-3 moments lose eps·1e-3 ≈ 2e-19 to rounding)
-    np.testing.assert_allclose(exported.inertia - model.inertia, np.broadcast_to(TINY_INERTIA * np.eye(3), (2, 3, 3)),
-                               rtol=0, atol=1e-18)
+    np.testing.assert_allclose(
+        exported.inertia - model.inertia, np.broadcast_to(TINY_INERTIA * np.eye(3), (2, 3, 3)), rtol=0, atol=1e-18
+    )
     assert_equal_dynamics(model, exported, rng, "point mass + rod")
 
 
@@ -156,7 +159,7 @@ def test_sites_option_and_joint_order(spatial_scenario):
     model = spatial_scenario.model
     mj, _, order = load(model, sites=())
     assert mj.nsite == 0
-    assert order.tolist() == depth_first_order(model).tolist()   # MuJoCo's dofs in depth-first order
+    assert order.tolist() == depth_first_order(model).tolist()  # MuJoCo's dofs in depth-first order
     assert load(model)[0].nsite == 1 and load(model, sites=["tip"])[0].site("tip").id == 0
 
 
@@ -216,13 +219,25 @@ def test_names_are_escaped(rng):
 # --------------------------------------------------------------------------------------
 # validation and writing
 # --------------------------------------------------------------------------------------
-@pytest.mark.parametrize("options,fragment", [
-    ({"timestep": -1e-4}, "timestep"), ({"timestep": float("nan")}, "timestep"), ({"timestep": True}, "timestep"),
-    ({"integrator": "RK5"}, "integrator"), ({"sites": "tip"}, "sites"), ({"sites": ["nope"]}, "unknown frame"),
-    ({"driven": ["nope"]}, "unknown joint"), ({"driven": [0, "joint1"]}, "twice"), ({"kp": 0.0}, "kp"),
-    ({"kv": -1.0}, "kv"), ({"initial": (np.zeros(3), np.zeros(3))}, "shape"), ({"initial": np.zeros(21)}, "initial"),
-    ({"massless": "drop"}, "massless"), ({"name": ""}, "name"),
-])
+@pytest.mark.parametrize(
+    "options,fragment",
+    [
+        ({"timestep": -1e-4}, "timestep"),
+        ({"timestep": float("nan")}, "timestep"),
+        ({"timestep": True}, "timestep"),
+        ({"integrator": "RK5"}, "integrator"),
+        ({"sites": "tip"}, "sites"),
+        ({"sites": ["nope"]}, "unknown frame"),
+        ({"driven": ["nope"]}, "unknown joint"),
+        ({"driven": [0, "joint1"]}, "twice"),
+        ({"kp": 0.0}, "kp"),
+        ({"kv": -1.0}, "kv"),
+        ({"initial": (np.zeros(3), np.zeros(3))}, "shape"),
+        ({"initial": np.zeros(21)}, "initial"),
+        ({"massless": "drop"}, "massless"),
+        ({"name": ""}, "name"),
+    ],
+)
 def test_bad_options_raise_model_error(spatial_scenario, options, fragment):
     with pytest.raises(ModelError, match=fragment):
         to_mjcf(spatial_scenario.model, **options)

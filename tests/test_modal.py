@@ -96,6 +96,7 @@ def near_minimum():
     periods (the braking impulse's spectrum has a zero at 1/Δt_b); coarse scan 0.4625 ..
     0.4900 s every 2.5 ms, then every 0.5 ms around the best.
     """
+
     def tip(dt):
         sc = planar(float(dt), 1.0)
         return residual(sc.simulate(), sc).tip_range
@@ -202,8 +203,10 @@ def test_dense_state_during_motion_matches_reference(planar_509):
         # the driven joints are prescribed exactly in both (same Python drives): identical
         np.testing.assert_array_equal(q[:, res.driven], q_ref[:, res.driven])
         np.testing.assert_array_equal(qd[:, res.driven], qd_ref[:, res.driven])
-        errors[h] = (np.abs(q[:, res.free] - q_ref[:, res.free]).max() / scale_q,
-                     np.abs(qd[:, res.free] - qd_ref[:, res.free]).max() / scale_v)
+        errors[h] = (
+            np.abs(q[:, res.free] - q_ref[:, res.free]).max() / scale_q,
+            np.abs(qd[:, res.free] - qd_ref[:, res.free]).max() / scale_v,
+        )
     # at 5 ms: q_f within 2e-6, q'_f within 1e-4 of their magnitudes (measured 4.5e-7
     # and 2.8e-5: >= 3.6x margin); at 10 ms within 2e-5 and 5e-4 (6.7e-6, 1.7e-4)
     assert errors[5e-3][0] <= 2e-6 and errors[5e-3][1] <= 1e-4, errors
@@ -238,8 +241,9 @@ def test_step_values_and_dense_output_agree(planar_509):
         worst[h] = err / scale
         # continuous across the breakpoint t_bo between the two pieces
         t_bo = planar_509.sc.t_brake
-        np.testing.assert_allclose(res.dense[0](np.array([t_bo]))[:, 0], res.dense[1](np.array([t_bo]))[:, 0],
-                                   rtol=0, atol=1e-12 * scale)
+        np.testing.assert_allclose(
+            res.dense[0](np.array([t_bo]))[:, 0], res.dense[1](np.array([t_bo]))[:, 0], rtol=0, atol=1e-12 * scale
+        )
     assert worst[5e-3] <= 1e-6, worst  # measured 1.05e-7
     assert worst[5e-3] >= 6 * worst[2.5e-3], worst  # measured ratio 14
 
@@ -321,8 +325,15 @@ def small_beam(*, gravity=(0.0, -9.81, 0.0), damping=0.05, stiffness=200.0):
     b = rfemb.model.TreeBuilder(gravity=gravity)
     root = b.revolute("root", parent=None, axis="z")
     b.add_mass(root, mass=1.0, com=(0.0, 0.1, 0.0), inertia=np.eye(3) * 0.01)
-    beam = beam_from_elements(length=0.6, sde_positions=[0.1, 0.3, 0.5], masses=[0.1, 0.2, 0.2, 0.1],
-                              perpendicular=[1e-4, 6e-4, 6e-4, 1e-4], axial=1e-6, stiffness=stiffness, damping=damping)
+    beam = beam_from_elements(
+        length=0.6,
+        sde_positions=[0.1, 0.3, 0.5],
+        masses=[0.1, 0.2, 0.2, 0.1],
+        perpendicular=[1e-4, 6e-4, 6e-4, 1e-4],
+        axial=1e-6,
+        stiffness=stiffness,
+        damping=damping,
+    )
     add_beam(b, beam, parent=root, axis="x", bending_axis="z", variant="planar", root="merge")
     return b.compile()
 
@@ -396,8 +407,9 @@ def test_energy_conserved_by_the_linear_solution_when_everything_is_locked():
     assert E[0] == pytest.approx(0.5 * model.stiffness[1:] @ (0.005 * SHAPE) ** 2, rel=1e-12)  # all in the springs
     assert np.ptp(E) <= 1e-4 * E[0]
     M0, _ = fast_mass_matrix_and_bias(model, np.zeros(4), np.zeros(4))
-    quadratic = 0.5 * np.einsum("ti,ij,tj->t", qd[:, 1:], M0[1:, 1:], qd[:, 1:]) + \
-        0.5 * np.einsum("ti,i,ti->t", q[:, 1:], model.stiffness[1:], q[:, 1:])
+    quadratic = 0.5 * np.einsum("ti,ij,tj->t", qd[:, 1:], M0[1:, 1:], qd[:, 1:]) + 0.5 * np.einsum(
+        "ti,i,ti->t", q[:, 1:], model.stiffness[1:], q[:, 1:]
+    )
     assert np.ptp(quadratic) <= 1e-11 * quadratic[0]
     # and it really oscillates: most of the energy is kinetic at some time
     kinetic = 0.5 * np.einsum("ti,ij,tj->t", qd[:, 1:], M0[1:, 1:], qd[:, 1:])
@@ -419,8 +431,12 @@ def test_etdrk4_converges_above_the_linear_limit():
     for h in (5e-3, 1e-3):
         piece, _, _ = modal.integrate_piece(system, setup, 0.0, 1.0, z0, h, max_deflection=0.05)
         y = piece(t).T
-        E = [mechanical_energy(model, np.concatenate([[0.0], yi[:SHAPE.size]]),
-                               np.concatenate([[0.0], yi[SHAPE.size:]])) for yi in y]
+        E = [
+            mechanical_energy(
+                model, np.concatenate([[0.0], yi[: SHAPE.size]]), np.concatenate([[0.0], yi[SHAPE.size :]])
+            )
+            for yi in y
+        ]
         drift[h] = np.ptp(E) / E[0]
     assert drift[1e-3] <= 1e-4, drift
     assert drift[5e-3] >= 50 * drift[1e-3], drift  # it is the step's error (measured ratio 143)

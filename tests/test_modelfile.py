@@ -21,15 +21,28 @@ from rfemb.io._modelfile import SHIPPED_DIR
 from rfemb.paper import planar, spatial
 
 ARRAYS = ("parent", "kind", "axis", "origin", "mass", "com", "inertia", "stiffness", "damping", "rest", "gravity")
-TIMING = ("braking_time", "damping", "t_brake", "t_stop", "t_end", "vertical", "residual_joints", "tip_frame",
-          "gripper_joint", "equivalent_time", "rfe")
+TIMING = (
+    "braking_time",
+    "damping",
+    "t_brake",
+    "t_stop",
+    "t_end",
+    "vertical",
+    "residual_joints",
+    "tip_frame",
+    "gripper_joint",
+    "equivalent_time",
+    "rfe",
+)
 
 
 def assert_same_model(a, b, rtol=0.0):
     assert a.names == b.names
     for key in ARRAYS:
         np.testing.assert_allclose(getattr(a, key), getattr(b, key), rtol=rtol, atol=0.0, err_msg=key)
-    assert {k: (i, p.tolist()) for k, (i, p) in a.frames.items()} == {k: (i, p.tolist()) for k, (i, p) in b.frames.items()}
+    assert {k: (i, p.tolist()) for k, (i, p) in a.frames.items()} == {
+        k: (i, p.tolist()) for k, (i, p) in b.frames.items()
+    }
 
 
 @pytest.mark.parametrize("name, factory", [("planar", planar), ("spatial", spatial)])
@@ -74,7 +87,7 @@ def to_toml(value, prefix="") -> str:
     out = "\n".join(lines) + "\n"
     for key, v, many in tables:
         full = f"{prefix}{_key(key)}"
-        for item in (v if many else [v]):
+        for item in v if many else [v]:
             out += f"\n[[{full}]]\n" if many else f"\n[{full}]\n"
             out += to_toml(item, full + ".")
     return out
@@ -110,9 +123,14 @@ def physics_document(sections=10, damping=None) -> dict:
     d = 0.02
     beam = doc["beams"][0]
     del beam["elements"]
-    beam.update(sections=sections, E=1586.5 / (math.pi * d**4 / 64.0), density=3.15 / (math.pi * d**2 / 4.0),
-                diameter=d, G=1586.5 / (math.pi * d**4 / 64.0) / 2.6,
-                damping=damping or {"per_sde": sections / 10.0})
+    beam.update(
+        sections=sections,
+        E=1586.5 / (math.pi * d**4 / 64.0),
+        density=3.15 / (math.pi * d**2 / 4.0),
+        diameter=d,
+        G=1586.5 / (math.pi * d**4 / 64.0) / 2.6,
+        damping=damping or {"per_sde": sections / 10.0},
+    )
     return doc
 
 
@@ -140,8 +158,9 @@ def test_classical_rfe_from_a_file(tmp_path):
 
 
 def first_ratio(scenario) -> float:
-    return float(natural_modes(linearize(PartitionedSystem(scenario.model, scenario.drives),
-                                         scenario.t_stop)).damping_ratios[0])
+    return float(
+        natural_modes(linearize(PartitionedSystem(scenario.model, scenario.drives), scenario.t_stop)).damping_ratios[0]
+    )
 
 
 def test_material_damping_does_not_change_with_the_mesh(tmp_path):
@@ -149,11 +168,15 @@ def test_material_damping_does_not_change_with_the_mesh(tmp_path):
     < 0.3 % from 10 to 40 sections, the frequency's own discretisation change), whereas a
     fixed c per SDE makes ζ₁ four times smaller."""
     eta = 2.0e7  # Pa·s: τ = η/E ≈ 1e-4 s
-    ratios = [first_ratio(load_scenario(write(tmp_path, physics_document(m, {"material": eta}), f"m{m}.toml")))
-              for m in (10, 40)]
+    ratios = [
+        first_ratio(load_scenario(write(tmp_path, physics_document(m, {"material": eta}), f"m{m}.toml")))
+        for m in (10, 40)
+    ]
     assert ratios[1] == pytest.approx(ratios[0], rel=3e-3)
-    fixed = [first_ratio(load_scenario(write(tmp_path, physics_document(m, {"per_sde": 1.0}), f"c{m}.toml")))
-             for m in (10, 40)]
+    fixed = [
+        first_ratio(load_scenario(write(tmp_path, physics_document(m, {"per_sde": 1.0}), f"c{m}.toml")))
+        for m in (10, 40)
+    ]
     assert fixed[0] / fixed[1] > 3.5  # SDEs in series: four times as many, each rotates a quarter
 
 
@@ -186,8 +209,12 @@ def test_piecewise_drive_types(tmp_path):
     doc = planar_document()
     del doc["braking"]
     doc["drives"] = [
-        {"joint": "joint1", "type": "polynomial", "breaks": [0.0, 1.0, 2.0],
-         "coefficients": [[0.0, 0.0, 0.5], [0.5, 1.0, -0.5]]},  # q = t²/2, then 0.5 + (t-1) - (t-1)²/2
+        {
+            "joint": "joint1",
+            "type": "polynomial",
+            "breaks": [0.0, 1.0, 2.0],
+            "coefficients": [[0.0, 0.0, 0.5], [0.5, 1.0, -0.5]],
+        },  # q = t²/2, then 0.5 + (t-1) - (t-1)²/2
         {"joint": "joint2", "type": "tabulated", "t": [0.0, 0.5, 1.0, 1.5], "q": [0.0, 0.1, 0.3, 0.4]},
         {"joint": "joint3", "type": "locked", "value": "10 deg"},
     ]
@@ -221,10 +248,20 @@ BAD = [
     ("not finite", ["joints", 1, "mass"], math.nan, "joints[1].mass", "finite"),
     ("zero mass", ["joints", 0, "mass"], 0.0, "joints[0].mass", "> 0"),
     ("negative mass", ["joints", 1, "mass"], -1.0, "joints[1].mass", "> 0"),
-    ("inertia not symmetric", ["joints", 0, "inertia"], [[1e-3, 1e-4, 0.0], [0.0, 1e-3, 0.0], [0.0, 0.0, 1e-3]],
-     "joints[0].inertia", "symmetric"),
-    ("inertia not positive semi-definite", ["joints", 0, "inertia"], [1e-3, 1e-3, -1e-4], "joints[0].inertia",
-     "positive semi-definite"),
+    (
+        "inertia not symmetric",
+        ["joints", 0, "inertia"],
+        [[1e-3, 1e-4, 0.0], [0.0, 1e-3, 0.0], [0.0, 0.0, 1e-3]],
+        "joints[0].inertia",
+        "symmetric",
+    ),
+    (
+        "inertia not positive semi-definite",
+        ["joints", 0, "inertia"],
+        [1e-3, 1e-3, -1e-4],
+        "joints[0].inertia",
+        "positive semi-definite",
+    ),
     ("triangle inequality", ["joints", 0, "inertia"], [1e-3, 1e-3, 3e-3], "joints[0].inertia", "triangle"),
     ("zero-length axis", ["joints", 1, "axis"], [0.0, 0.0, 0.0], "joints[1].axis", "zero-length"),
     ("unknown parent", ["joints", 1, "parent"], "joint_1", "joints[1].parent", "did you mean 'joint1'"),
@@ -234,8 +271,13 @@ BAD = [
     ("drive on an unknown joint", ["drives", 0, "joint"], "joint7", "drives[0].joint", "unknown joint"),
     ("braking length ≤ 0", ["braking", "time"], -0.1, "braking.time", "> 0"),
     ("braking too long", ["braking", "time"], 2.5, "braking.time", "longer than the motion allows"),
-    ("output on an unknown body", ["outputs", "residual_joints"], ["beam.sde11"], "outputs.residual_joints",
-     "unknown joint"),
+    (
+        "output on an unknown body",
+        ["outputs", "residual_joints"],
+        ["beam.sde11"],
+        "outputs.residual_joints",
+        "unknown joint",
+    ),
     ("unknown tip frame", ["outputs", "tip_frame"], "tips", "outputs.tip_frame", "did you mean 'tip'"),
     ("unknown drive type", ["drives", 2, "type"], "brake", "drives[2].type", "did you mean 'braking'"),
     ("future format", ["format"], 2, "format", "expected 1"),
@@ -260,8 +302,11 @@ PHYSICS_BAD = [
 
 @pytest.mark.parametrize("what, path, value, key, text", BAD, ids=[b[0] for b in BAD])
 def test_bad_input_names_file_and_key(tmp_path, what, path, value, key, text):
-    doc = mutate(planar_document(), path, delete=value == "DELETE") if value == "DELETE" else \
-        mutate(planar_document(), path, value)
+    doc = (
+        mutate(planar_document(), path, delete=value == "DELETE")
+        if value == "DELETE"
+        else mutate(planar_document(), path, value)
+    )
     file = write(tmp_path, doc)
     with pytest.raises(ModelFileError) as info:
         load_scenario(file)
@@ -299,9 +344,12 @@ def test_cli_accepts_model_files(tmp_path, capsys):
     from rfemb.cli import main
 
     file = write(tmp_path, physics_document())
-    for argv in (["simulate", str(file), "--json"], ["modes", str(file), "--json"],
-                 ["sweep", str(file), "--from", "0.46", "--to", "0.48", "--num", "3", "--json"],
-                 ["optimize", str(file), "--range", "0.46", "0.49", "--json"]):
+    for argv in (
+        ["simulate", str(file), "--json"],
+        ["modes", str(file), "--json"],
+        ["sweep", str(file), "--from", "0.46", "--to", "0.48", "--num", "3", "--json"],
+        ["optimize", str(file), "--range", "0.46", "0.49", "--json"],
+    ):
         assert main(argv) == 0, (argv, capsys.readouterr().err)
         capsys.readouterr()
     bad = write(tmp_path, mutate(planar_document(), ["joints", 0, "mass"], -1.0), "bad.toml")
@@ -312,6 +360,7 @@ def test_cli_accepts_model_files(tmp_path, capsys):
 
 # -- property-based: random and mutated files raise only the documented error ------------------
 
+
 def _paths(node, prefix=()):
     """Every key path of a document (tables and array entries included)."""
     items = node.items() if isinstance(node, dict) else enumerate(node) if isinstance(node, list) else ()
@@ -320,16 +369,27 @@ def _paths(node, prefix=()):
         yield from _paths(value, prefix + (key,))
 
 
-DOCUMENTS = {"planar": planar_document(), "physics": physics_document(10, {"first_mode_ratio": 0.01}),
-             "gantry": tomllib.loads((SHIPPED_DIR / "gantry.toml").read_text())}
-KEY_POOL = sorted({str(k) for doc in DOCUMENTS.values() for path in _paths(doc) for k in path if isinstance(k, str)}
-                  | {"lenght", "mass_", "*", ""})
+DOCUMENTS = {
+    "planar": planar_document(),
+    "physics": physics_document(10, {"first_mode_ratio": 0.01}),
+    "gantry": tomllib.loads((SHIPPED_DIR / "gantry.toml").read_text()),
+}
+KEY_POOL = sorted(
+    {str(k) for doc in DOCUMENTS.values() for path in _paths(doc) for k in path if isinstance(k, str)}
+    | {"lenght", "mass_", "*", ""}
+)
 toml_values = st.recursive(
-    st.one_of(st.floats(allow_nan=True, allow_infinity=True), st.integers(-10**30, 10**30), st.just(10**400),
-              st.booleans(), st.text(max_size=12),
-              st.sampled_from(["1 m", "20 mm", "3 kg", "45 deg", "1 mm/s", "x", "-z", "base", "joint2", "tool0"])),
+    st.one_of(
+        st.floats(allow_nan=True, allow_infinity=True),
+        st.integers(-(10**30), 10**30),
+        st.just(10**400),
+        st.booleans(),
+        st.text(max_size=12),
+        st.sampled_from(["1 m", "20 mm", "3 kg", "45 deg", "1 mm/s", "x", "-z", "base", "joint2", "tool0"]),
+    ),
     lambda children: st.lists(children, max_size=4) | st.dictionaries(st.sampled_from(KEY_POOL), children, max_size=3),
-    max_leaves=8)
+    max_leaves=8,
+)
 
 
 def mutated(draw, doc):
@@ -386,10 +446,17 @@ def test_a_new_user_copies_the_example_and_changes_beam_and_robot(tmp_path, caps
     robot = tmp_path / "my_robot.urdf"
     robot.write_text(shipped_robot("gantry_arm").read_text().replace('<mass value="4.5"/>', '<mass value="6.0"/>'))
     mine = tmp_path / "my_model.toml"
-    mine.write_text(text.replace('length = "1.2 m"', 'length = "0.9 m"')
-                    .replace('urdf = "rfemb:robots/gantry_arm.urdf"', 'urdf = "my_robot.urdf"'))
-    for argv in (["simulate", str(mine), "--json"], ["modes", str(mine), "--json"], ["optimize", str(mine), "--json"],
-                 ["check", str(mine), "--json"]):
+    mine.write_text(
+        text.replace('length = "1.2 m"', 'length = "0.9 m"').replace(
+            'urdf = "rfemb:robots/gantry_arm.urdf"', 'urdf = "my_robot.urdf"'
+        )
+    )
+    for argv in (
+        ["simulate", str(mine), "--json"],
+        ["modes", str(mine), "--json"],
+        ["optimize", str(mine), "--json"],
+        ["check", str(mine), "--json"],
+    ):
         assert main(argv) == 0, capsys.readouterr().err
     outputs = [line for line in capsys.readouterr().out.splitlines() if line.startswith("{")]
     import json
@@ -398,10 +465,14 @@ def test_a_new_user_copies_the_example_and_changes_beam_and_robot(tmp_path, caps
     shipped = load_scenario("gantry")
     assert summary["model_sha256"] == simulated["model_sha256"] != shipped.source_sha256  # the URDF is hashed too
     assert summary["n_coordinates"] == shipped.model.n
-    assert summary["total_mass_kg"] == pytest.approx(shipped.model.mass.sum() + 1.5 - 0.3 * 7850 * math.pi * 1e-4,
-                                                     rel=1e-12)
-    assert modes["frequencies_hz"][0] > 1.5 * natural_modes(linearize(PartitionedSystem(shipped.model, shipped.drives),
-                                                                     shipped.t_stop)).frequencies_hz[0]
+    assert summary["total_mass_kg"] == pytest.approx(
+        shipped.model.mass.sum() + 1.5 - 0.3 * 7850 * math.pi * 1e-4, rel=1e-12
+    )
+    assert (
+        modes["frequencies_hz"][0]
+        > 1.5
+        * natural_modes(linearize(PartitionedSystem(shipped.model, shipped.drives), shipped.t_stop)).frequencies_hz[0]
+    )
     assert optimum["residual_tip_range_mm"] <= optimum["baseline_residual_tip_range_mm"]
 
 

@@ -51,7 +51,7 @@ def test_cantilever_properties_are_recovered():
         beam = uniform_cantilever(system.model, system.free, tip)
         assert beam is not None and beam.planes == planes and beam.sections == 10
         # sums and products of the builder's numbers: round-off only
-        assert beam.EI == pytest.approx(EI, rel=1e-12)
+        assert pytest.approx(EI, rel=1e-12) == beam.EI
         assert beam.mass_per_length == pytest.approx(RHO_A, rel=1e-12)
         assert beam.length == pytest.approx(L, rel=1e-12)
 
@@ -127,7 +127,9 @@ def test_tip_output_is_the_tip_jacobian():
     h = 1e-5
     dq = np.zeros(sc.model.n)
     dq[system.free] = np.linspace(-1, 1, nf) * h
-    moved = frame_position(sc.model, linear.q + dq, sc.tip_frame) - frame_position(sc.model, linear.q - dq, sc.tip_frame)
+    moved = frame_position(sc.model, linear.q + dq, sc.tip_frame) - frame_position(
+        sc.model, linear.q - dq, sc.tip_frame
+    )
     # central difference of a smooth map: O(h²)·|curvature| ~ 1e-10 m/rad
     np.testing.assert_allclose(moved / 2, ss.C[:3, :nf] @ dq[system.free], atol=1e-10)
     np.testing.assert_array_equal(ss.C[3:, :nf], np.eye(nf))
@@ -142,7 +144,7 @@ def test_scenario_beams_are_cantilevers():
         sc = factory()
         system = PartitionedSystem(sc.model, sc.drives)
         beam = uniform_cantilever(sc.model, system.free, sc.tip_frame)
-        assert beam.EI == pytest.approx(1586.5, rel=1e-5) and beam.mass_per_length == pytest.approx(rho_a, rel=1e-12)
+        assert pytest.approx(1586.5, rel=1e-5) == beam.EI and beam.mass_per_length == pytest.approx(rho_a, rel=1e-12)
         assert beam.length == pytest.approx(length, rel=1e-12)
         f = natural_modes(linearize(system, sc.t_stop)).frequencies_hz[0]
         # gravity and the scenario's mass layout shift it by < 0.03 % from the bare beam

@@ -35,8 +35,9 @@ SHA = "0123456789abcdef" * 4
 def planar_run():
     """A short planar run: braking 0.1 s (stop at 1.05 s), simulated to 1.2 s (~1200 samples)."""
     scenario = planar(0.1, t_end=1.2)
-    scenario = dataclasses.replace(scenario, source="models/planar.yaml", source_sha256=SHA,
-                                   parameters={"sections": 10, "rfe": "modified"})
+    scenario = dataclasses.replace(
+        scenario, source="models/planar.yaml", source_sha256=SHA, parameters={"sections": 10, "rfe": "modified"}
+    )
     return scenario, scenario.simulate()
 
 
@@ -84,11 +85,25 @@ def test_round_trip_with_scenario(planar_run, tmp_path, suffix):
         "scenario": "planar",
         "model_source": "models/planar.yaml",
         "model_sha256": SHA,
-        "parameters": {"sections": 10, "rfe": "modified", "braking_time": 0.1, "damping": 1.0,
-                       "t_brake": scenario.t_brake, "t_stop": scenario.t_stop, "t_end": 1.2},
-        "solver": {"method": result.method, "fallback": result.fallback, "rtol": result.rtol, "atol": result.atol,
-                   "max_step": result.max_step, "sample_dt": result.sample_dt, "n_steps": result.n_steps,
-                   "nfev": result.nfev},
+        "parameters": {
+            "sections": 10,
+            "rfe": "modified",
+            "braking_time": 0.1,
+            "damping": 1.0,
+            "t_brake": scenario.t_brake,
+            "t_stop": scenario.t_stop,
+            "t_end": 1.2,
+        },
+        "solver": {
+            "method": result.method,
+            "fallback": result.fallback,
+            "rtol": result.rtol,
+            "atol": result.atol,
+            "max_step": result.max_step,
+            "sample_dt": result.sample_dt,
+            "n_steps": result.n_steps,
+            "nfev": result.nfev,
+        },
         "status": "success",
         **EXTRA,
     }
@@ -97,7 +112,9 @@ def test_round_trip_with_scenario(planar_run, tmp_path, suffix):
 @pytest.mark.parametrize("suffix", [".npz", ".h5"])
 def test_round_trip_without_scenario(slider_run, tmp_path, suffix):
     """No scenario: no source, no parameters, no tip frame; prismatic units; NumPy metadata as plain JSON."""
-    path = save_result(tmp_path / f"slider{suffix}", slider_run, metadata={"gain": np.float64(2.5), "ids": np.arange(3)})
+    path = save_result(
+        tmp_path / f"slider{suffix}", slider_run, metadata={"gain": np.float64(2.5), "ids": np.arange(3)}
+    )
     stored = load_result(path)
     assert_same_samples(stored, slider_run)
     meta = stored.metadata
@@ -117,7 +134,9 @@ def test_csv_header_contract(planar_run, tmp_path):
     path = save_result(tmp_path / "run.csv", result, scenario)
     lines = path.read_text(encoding="utf-8").splitlines()
     n_comments = next(i for i, line in enumerate(lines) if not line.startswith("#"))
-    assert lines[0].startswith("# rfemb_result: ") and any(line.startswith("# parameters: ") for line in lines[:n_comments])
+    assert lines[0].startswith("# rfemb_result: ") and any(
+        line.startswith("# parameters: ") for line in lines[:n_comments]
+    )
     header = lines[n_comments].split(",")
     contract = ["t"] + [f"q{i}" for i in range(1, 14)] + ["tip_x", "tip_y", "tip_z"]
     extra = [f"qd{i}" for i in range(1, 14)] + [f"qdd{i}" for i in range(1, 14)] + ["tau1", "tau2", "tau3"]
@@ -147,12 +166,15 @@ def test_csv_other_frames_and_bad_names(slider_run, tmp_path):
 
 # ------------------------------------------------------------------ atomic writes
 
+
 def crashing(writer):
     """`writer`, followed by a crash before the file is complete."""
+
     def write(tmp, *args):
         writer(tmp, *args)
         assert tmp.stat().st_size > 0  # the temporary file holds the data when the crash comes
         raise RuntimeError("crash while writing")
+
     return write
 
 
@@ -207,6 +229,7 @@ def test_atomic_path(tmp_path):
 
 
 # ------------------------------------------------------------------ input errors
+
 
 @pytest.mark.parametrize("name", ["run.txt", "run", "run.h5.bak"])
 def test_unsupported_suffix(planar_run, tmp_path, name):
@@ -283,8 +306,16 @@ def write_npy(path):
     [
         (".csv", lambda p: write(p, b"a,b\n1,2\n"), "no '# rfemb_result"),
         (".csv", lambda p: write(p, b"\xff\xfe\x00binary"), "not a UTF-8 text file"),
-        (".csv", lambda p: csv_edit(p, "# rfemb_version: ", "# rfemb_version "), "line 2: expected '# key: JSON value'"),
-        (".csv", lambda p: csv_edit(p, '# status: "success"', "# status: success"), r"line \d+ \(status\) is not valid JSON"),
+        (
+            ".csv",
+            lambda p: csv_edit(p, "# rfemb_version: ", "# rfemb_version "),
+            "line 2: expected '# key: JSON value'",
+        ),
+        (
+            ".csv",
+            lambda p: csv_edit(p, '# status: "success"', "# status: success"),
+            r"line \d+ \(status\) is not valid JSON",
+        ),
         (".csv", lambda p: csv_edit(p, "tip_x,", "x,"), "header .* does not match its layout"),
         (".csv", lambda p: csv_edit(p, '"format_version": 1', '"format_version": 9'), "format version 9"),
         (".csv", lambda p: csv_edit(p, '"tip_frame": "tip"', '"tip_frame": "hand"'), "inconsistent rfemb_result"),
@@ -340,8 +371,9 @@ def test_cli_out(tmp_path, suffix):
     assert list(tmp_path.iterdir()) == [path]
 
 
-@pytest.mark.parametrize("name, fragment", [("run.txt", "--out: unsupported result file suffix '.txt'"),
-                                            ("run", "suffix '(none)'")])
+@pytest.mark.parametrize(
+    "name, fragment", [("run.txt", "--out: unsupported result file suffix '.txt'"), ("run", "suffix '(none)'")]
+)
 def test_cli_bad_suffix_fails_before_simulating(tmp_path, monkeypatch, capsys, name, fragment):
     monkeypatch.setattr(Scenario, "simulate", lambda *a, **k: pytest.fail("simulated despite a bad --out"))
     assert_one_line_error([*SHORT_RUN, "--out", str(tmp_path / name)], fragment, capsys)

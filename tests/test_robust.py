@@ -37,8 +37,9 @@ def by_hand(scenario, scale: float, damping: float | None = None):
     model = scenario.model
     sde = model.stiffness > 0
     stiffness = np.where(sde, model.stiffness * scale, 0.0)
-    new = model.with_spring_dampers(stiffness=stiffness,
-                                    damping=None if damping is None else np.where(sde, damping, model.damping))
+    new = model.with_spring_dampers(
+        stiffness=stiffness, damping=None if damping is None else np.where(sde, damping, model.damping)
+    )
     return dataclasses.replace(scenario, model=new)
 
 
@@ -79,8 +80,10 @@ def test_robust_residuals_and_mean_recomputed(band):
     """Every sampled residual and the band's mean, recomputed from single simulations."""
     s = band.stiffness_scales
     assert s[0] == pytest.approx(0.9) and s[-1] == pytest.approx(1.1) and 1.0 in s and s.size % 2 == 1
-    for braking, reported, mean in ((band.braking_time, band.residuals, band.mean_residual),
-                                    (band.nominal_braking_time, band.nominal_residuals, band.nominal_mean_residual)):
+    for braking, reported, mean in (
+        (band.braking_time, band.residuals, band.mean_residual),
+        (band.nominal_braking_time, band.nominal_residuals, band.nominal_mean_residual),
+    ):
         sc = planar(damping=1.0)
         values = np.array([residual(by_hand(sc, scale), braking) for scale in s])
         np.testing.assert_allclose(reported[:, 0], values, rtol=SAME, atol=NM)
@@ -105,8 +108,9 @@ def test_robust_worst_case_not_missed_between_samples(band, dense_band):
     """The denser band finds no worse case at either length than the samples (the phase moves
     ≤ 1/8 period between samples: a missed peak is ≤ 1 - cos(π/16) ≈ 2 %)."""
     _, values = dense_band
-    np.testing.assert_allclose(values[:, ::DENSER], [band.residuals[:, 0], band.nominal_residuals[:, 0]],
-                               rtol=SAME, atol=NM)  # the samples themselves
+    np.testing.assert_allclose(
+        values[:, ::DENSER], [band.residuals[:, 0], band.nominal_residuals[:, 0]], rtol=SAME, atol=NM
+    )  # the samples themselves
     for dense, worst in zip(values, (band.worst_residual, band.nominal_worst_residual)):
         assert worst * (1 - SAME) - NM <= dense.max() <= worst * 1.02
 
@@ -127,11 +131,13 @@ def test_robust_mean_against_a_denser_band(band, dense_band):
     measured difference: 1.8 % of the dense mean, 1.0 % of the worst case)."""
     scales, values = dense_band
     intervals, step = band.stiffness_scales.size - 1, np.pi * PHASE_STEP
-    for dense, mean, worst in zip(values, (band.mean_residual, band.nominal_mean_residual),
-                                  (band.worst_residual, band.nominal_worst_residual)):
+    for dense, mean, worst in zip(
+        values, (band.mean_residual, band.nominal_mean_residual), (band.worst_residual, band.nominal_worst_residual)
+    ):
         dense_mean = np.trapezoid(dense, scales) / (scales[-1] - scales[0])
-        bound = (trapezoid_error_bound(worst, intervals, step)
-                 + trapezoid_error_bound(worst, DENSER * intervals, step / DENSER))
+        bound = trapezoid_error_bound(worst, intervals, step) + trapezoid_error_bound(
+            worst, DENSER * intervals, step / DENSER
+        )
         assert abs(mean - dense_mean) <= bound
 
 
@@ -194,15 +200,24 @@ def test_damping_range(nominal):
     assert max(dense) <= r.worst_residual * 1.02
 
 
-@pytest.mark.parametrize("kwargs, fragment", [
-    ({"stiffness_pct": 0.0}, "stiffness_pct"), ({"stiffness_pct": 50.0}, "stiffness_pct"),
-    ({"stiffness_pct": float("nan")}, "stiffness_pct"), ({"stiffness_pct": "10"}, "stiffness_pct"),
-    ({"stiffness_pct": True}, "stiffness_pct"),
-    ({"damping_range": (2.0, 1.0)}, "damping_range"), ({"damping_range": (-1.0, 1.0)}, "damping_range"),
-    ({"damping_range": (1.0,)}, "damping_range"), ({"damping_range": (0.0, float("inf"))}, "damping_range"),
-    ({"damping_range": 5.0}, "damping_range"), ({"damping_range": "ab"}, "damping_range"),
-    ({"damping_samples": 1}, "damping_samples"), ({"xtol": 0.0}, "xtol"),
-])
+@pytest.mark.parametrize(
+    "kwargs, fragment",
+    [
+        ({"stiffness_pct": 0.0}, "stiffness_pct"),
+        ({"stiffness_pct": 50.0}, "stiffness_pct"),
+        ({"stiffness_pct": float("nan")}, "stiffness_pct"),
+        ({"stiffness_pct": "10"}, "stiffness_pct"),
+        ({"stiffness_pct": True}, "stiffness_pct"),
+        ({"damping_range": (2.0, 1.0)}, "damping_range"),
+        ({"damping_range": (-1.0, 1.0)}, "damping_range"),
+        ({"damping_range": (1.0,)}, "damping_range"),
+        ({"damping_range": (0.0, float("inf"))}, "damping_range"),
+        ({"damping_range": 5.0}, "damping_range"),
+        ({"damping_range": "ab"}, "damping_range"),
+        ({"damping_samples": 1}, "damping_samples"),
+        ({"xtol": 0.0}, "xtol"),
+    ],
+)
 def test_robust_input_errors(kwargs, fragment):
     args = {"stiffness_pct": 10.0} | kwargs
     with pytest.raises(rfemb.ModelError, match=fragment):
@@ -293,14 +308,24 @@ def test_stiffness_study_values_recomputed(tiny_study):
         assert residual(by_hand(beam, scale), case.lowest.braking_time) == pytest.approx(reported, rel=SAME, abs=NM)
 
 
-@pytest.mark.parametrize("kwargs, fragment", [
-    ({"scales": ()}, "scales"), ({"scales": (0.0,)}, "scales"), ({"scales": (float("nan"),)}, "scales"),
-    ({"scales": "soft"}, "scales"), ({"dampings": (-1.0,)}, "dampings"), ({"error_pct": 0.0}, "error_pct"),
-    ({"longest": 2.5}, "longest"), ({"xtol": -1.0}, "xtol"),
-    ({"scales": (1.0, 0.1), "longest": 0.05}, r"must exceed T₁/2, .*: T₁/2 = 0\.1256 s at s = 0\.1$"),
-    ({"scales": (1.0, 2.0), "dampings": (1.0, 5.0), "longest": 0.02},
-     r"T₁/2 = 0\.03972 s at s = 1, T₁/2 = 0\.02809 s at s = 2$"),
-])
+@pytest.mark.parametrize(
+    "kwargs, fragment",
+    [
+        ({"scales": ()}, "scales"),
+        ({"scales": (0.0,)}, "scales"),
+        ({"scales": (float("nan"),)}, "scales"),
+        ({"scales": "soft"}, "scales"),
+        ({"dampings": (-1.0,)}, "dampings"),
+        ({"error_pct": 0.0}, "error_pct"),
+        ({"longest": 2.5}, "longest"),
+        ({"xtol": -1.0}, "xtol"),
+        ({"scales": (1.0, 0.1), "longest": 0.05}, r"must exceed T₁/2, .*: T₁/2 = 0\.1256 s at s = 0\.1$"),
+        (
+            {"scales": (1.0, 2.0), "dampings": (1.0, 5.0), "longest": 0.02},
+            r"T₁/2 = 0\.03972 s at s = 1, T₁/2 = 0\.02809 s at s = 2$",
+        ),
+    ],
+)
 def test_stiffness_study_input_errors(kwargs, fragment):
     with pytest.raises(rfemb.ModelError, match=fragment):
         stiffness_study(**({"scales": (1.0,), "dampings": (1.0,)} | kwargs))
@@ -308,21 +333,47 @@ def test_stiffness_study_input_errors(kwargs, fragment):
 
 # -- command line ---------------------------------------------------------------------------
 
+
 def test_optimize_robust_json(capsys):
     from rfemb.cli import main
 
-    assert main(["optimize", "planar", "--range", "0.47", "0.485", "--robust", "2", "--damping-range", "1", "2",
-                 "--json"]) == 0
+    assert (
+        main(["optimize", "planar", "--range", "0.47", "0.485", "--robust", "2", "--damping-range", "1", "2", "--json"])
+        == 0
+    )
     out = json.loads(capsys.readouterr().out)
-    for key in ("braking_time", "residual_tip_range_mm", "estimate_s", "baseline_braking_time",
-                "baseline_residual_tip_range_mm", "reduction_factor", "n_simulations", "wall_time_s"):
+    for key in (
+        "braking_time",
+        "residual_tip_range_mm",
+        "estimate_s",
+        "baseline_braking_time",
+        "baseline_residual_tip_range_mm",
+        "reduction_factor",
+        "n_simulations",
+        "wall_time_s",
+    ):
         assert key in out  # DESIGN §4 keys unchanged
     robust = out["robust"]
     assert set(robust) == {
-        "stiffness_pct", "damping_range", "stiffness_scales", "dampings", "bounds_s", "at_bound", "braking_time",
-        "worst_residual_tip_range_mm", "mean_residual_tip_range_mm", "worst_case", "nominal_braking_time",
-        "nominal_residual_tip_range_mm", "nominal_worst_residual_tip_range_mm", "nominal_mean_residual_tip_range_mm",
-        "degradation_factor", "improvement_factor", "n_simulations", "wall_time_s"}
+        "stiffness_pct",
+        "damping_range",
+        "stiffness_scales",
+        "dampings",
+        "bounds_s",
+        "at_bound",
+        "braking_time",
+        "worst_residual_tip_range_mm",
+        "mean_residual_tip_range_mm",
+        "worst_case",
+        "nominal_braking_time",
+        "nominal_residual_tip_range_mm",
+        "nominal_worst_residual_tip_range_mm",
+        "nominal_mean_residual_tip_range_mm",
+        "degradation_factor",
+        "improvement_factor",
+        "n_simulations",
+        "wall_time_s",
+    }
     assert robust["stiffness_pct"] == 2.0 and robust["damping_range"] == [1.0, 2.0]
     assert robust["bounds_s"] == [0.47, 0.485]
     assert robust["nominal_braking_time"] == out["braking_time"]
@@ -332,24 +383,29 @@ def test_optimize_robust_json(capsys):
     assert robust["worst_case"]["damping"] in robust["dampings"]
 
 
-@pytest.mark.parametrize("argv, fragment", [
-    (["optimize", "planar", "--damping-range", "1", "2"], "--damping-range needs --robust"),
-    (["optimize", "planar", "--robust", "0"], "--robust must be"),
-    (["optimize", "planar", "--robust", "50"], "--robust must be"),
-    (["optimize", "planar", "--robust", "ten"], "--robust"),
-    (["optimize", "planar", "--robust", "10", "--damping-range", "2", "1"], "--damping-range A B"),
-    (["optimize", "planar", "--robust", "10", "--damping-range", "-1", "1"], "--damping-range A B"),
-    (["optimize", "planar", "--robust", "10", "--objective", "joint:4"], "--objective"),
-    (["optimize", "planar", "--robust", "10", "--max-decel", "5"], "--max-decel"),
-    (["stiffness-study", "--scales", "1", "0"], "--scales must all be > 0"),
-    (["stiffness-study", "--dampings", "-1"], "--dampings must all be ≥ 0"),
-    (["stiffness-study", "--error", "60"], "--error must be"),
-    (["stiffness-study", "--longest", "3"], "--longest must be"),
-    (["stiffness-study", "--scales", "1", "--dampings", "1", "--longest", "0.02"],
-     "`longest` (0.02 s) must exceed T₁/2, the shortest braking searched, of every beam; it does not: "
-     "T₁/2 = 0.03972 s at s = 1"),
-    (["stiffness-study", "--dampings", "x"], "--dampings"),
-])
+@pytest.mark.parametrize(
+    "argv, fragment",
+    [
+        (["optimize", "planar", "--damping-range", "1", "2"], "--damping-range needs --robust"),
+        (["optimize", "planar", "--robust", "0"], "--robust must be"),
+        (["optimize", "planar", "--robust", "50"], "--robust must be"),
+        (["optimize", "planar", "--robust", "ten"], "--robust"),
+        (["optimize", "planar", "--robust", "10", "--damping-range", "2", "1"], "--damping-range A B"),
+        (["optimize", "planar", "--robust", "10", "--damping-range", "-1", "1"], "--damping-range A B"),
+        (["optimize", "planar", "--robust", "10", "--objective", "joint:4"], "--objective"),
+        (["optimize", "planar", "--robust", "10", "--max-decel", "5"], "--max-decel"),
+        (["stiffness-study", "--scales", "1", "0"], "--scales must all be > 0"),
+        (["stiffness-study", "--dampings", "-1"], "--dampings must all be ≥ 0"),
+        (["stiffness-study", "--error", "60"], "--error must be"),
+        (["stiffness-study", "--longest", "3"], "--longest must be"),
+        (
+            ["stiffness-study", "--scales", "1", "--dampings", "1", "--longest", "0.02"],
+            "`longest` (0.02 s) must exceed T₁/2, the shortest braking searched, of every beam; it does not: "
+            "T₁/2 = 0.03972 s at s = 1",
+        ),
+        (["stiffness-study", "--dampings", "x"], "--dampings"),
+    ],
+)
 def test_bad_input_is_one_line_exit_2(argv, fragment, capsys):
     assert_one_line_error(argv, fragment, capsys)
 
@@ -363,8 +419,23 @@ def test_stiffness_study_out_must_be_a_directory(tmp_path, capsys):
 def test_stiffness_study_cli_files(tmp_path, capsys):
     from rfemb.cli import main
 
-    assert main(["stiffness-study", "--scales", "1", "--dampings", "1", "--longest", "0.3", "--out",
-                 str(tmp_path / "out"), "--json"]) == 0
+    assert (
+        main(
+            [
+                "stiffness-study",
+                "--scales",
+                "1",
+                "--dampings",
+                "1",
+                "--longest",
+                "0.3",
+                "--out",
+                str(tmp_path / "out"),
+                "--json",
+            ]
+        )
+        == 0
+    )
     out = json.loads(capsys.readouterr().out)
     assert out["n_cases"] == 1 and len(out["cases"]) == 1 and out["longest_s"] == 0.3
     lines = (tmp_path / "out" / "stiffness_study.csv").read_text().splitlines()

@@ -149,8 +149,9 @@ def test_stops_keep_speeds_and_final_pose_and_shift_the_braking_start(scenario, 
     case = shaping.shaped_scenario(scenario, profile, duration, mode=mode)
     paper = scenario.with_braking(duration)
     shift = mean_time_shift(profile, mode)
-    assert shaping.mean_time(shaping.shape(profile, duration, mode=mode)) == pytest.approx(duration / 2 + shift,
-                                                                                          abs=1e-15)
+    assert shaping.mean_time(shaping.shape(profile, duration, mode=mode)) == pytest.approx(
+        duration / 2 + shift, abs=1e-15
+    )
     assert case.t_brake - paper.t_brake == pytest.approx(-shift, abs=1e-15)
     assert case.t_stop == pytest.approx(case.t_brake + duration, abs=1e-15)
     assert case.t_end - case.t_stop == pytest.approx(scenario.t_end - scenario.t_stop, abs=1e-12)
@@ -217,30 +218,40 @@ def test_peak_decelerations_per_joint_type():
     assert list(short) == ["revolute"] and math.isnan(short["revolute"][1])  # ZVD cannot be 0.06 s short
 
 
-@pytest.mark.parametrize("call, message", [
-    (lambda m: shaping.shape("trapezoid", 0.5), "stop profile must be one of constant, s-curve, zv, zvd"),
-    (lambda m: shaping.shape("zv", 0.5), "a 'zv' stop needs the design `mode`"),
-    (lambda m: shaping.shape("zvd", 0.07, mode=m), "a 'zvd' stop must last more than 0.07944"),
-    (lambda m: shaping.shape("constant", math.nan), "`duration` must be a finite number"),
-    (lambda m: shaping.shape("constant", 0.0), "must last more than 0 s"),
-    (lambda m: shaping.shape("s-curve", 0.5, jerk_fraction=0.6), "`jerk_fraction` must be in (0, 0.5]"),
-    (lambda m: shaping.impulses("zvdd", m), "'zv' or 'zvd'"),
-    (lambda m: shaping.stop_drive([1.0], 1.0, 0.1), "`deceleration` must be a scalar PPoly"),
-    (lambda m: shaping.stop_drive(shaping.shape("constant", 0.5), 1.0, -0.1), "`t_brake` must be a finite number ≥"),
-    (lambda m: shaping.stop_drive(shaping.shape("constant", 0.5), True, 0.1), "`speed` must be a finite number"),
-    (lambda m: shaping.stop_drive(shaping.shape("constant", 0.5), math.inf, 0.1), "`speed` must be a finite"),
-    (lambda m: shaping.shaped_scenario(planar(), "constant", 2.5), "it would start before t = 0"),
-    (lambda m: shaping.shaped_scenario(dataclasses.replace(planar(), drives={0: Locked(), 1: Locked(), 2: Locked()}),
-                                       "constant", 0.5), "has no braking drive"),
-    (lambda m: shaping.compare_stops(planar(), [0.4, 0.3, 0.5]), "finite values (s), at least 3, increasing"),
-    (lambda m: shaping.compare_stops(planar(), [0.4, 0.5]), "finite values (s), at least 3, increasing"),
-    (lambda m: shaping.compare_stops(planar(), "0.4 0.5 0.6"), "`durations` must be a non-empty 1-D sequence"),
-    (lambda m: shaping.compare_stops(planar(), [0.0, 0.3, 0.5]), "`durations` must be > 0 s"),
-    (lambda m: shaping.compare_stops(planar(), [0.03, 0.05, 0.07]), "a 'zvd' stop must last more than"),
-    (lambda m: shaping.compare_stops(planar(), [0.3, 0.4, 0.5], stiffness_error=1.5), "`stiffness_error`"),
-    (lambda m: shaping.compare_stops(rigid(), [0.3, 0.4, 0.5]), "has no spring-damper joint"),
-    (lambda m: shaping.compare_stops(planar(), [0.3, 0.4, 0.5], profiles=("zx",)), "stop profile must be one of"),
-])
+@pytest.mark.parametrize(
+    "call, message",
+    [
+        (lambda m: shaping.shape("trapezoid", 0.5), "stop profile must be one of constant, s-curve, zv, zvd"),
+        (lambda m: shaping.shape("zv", 0.5), "a 'zv' stop needs the design `mode`"),
+        (lambda m: shaping.shape("zvd", 0.07, mode=m), "a 'zvd' stop must last more than 0.07944"),
+        (lambda m: shaping.shape("constant", math.nan), "`duration` must be a finite number"),
+        (lambda m: shaping.shape("constant", 0.0), "must last more than 0 s"),
+        (lambda m: shaping.shape("s-curve", 0.5, jerk_fraction=0.6), "`jerk_fraction` must be in (0, 0.5]"),
+        (lambda m: shaping.impulses("zvdd", m), "'zv' or 'zvd'"),
+        (lambda m: shaping.stop_drive([1.0], 1.0, 0.1), "`deceleration` must be a scalar PPoly"),
+        (
+            lambda m: shaping.stop_drive(shaping.shape("constant", 0.5), 1.0, -0.1),
+            "`t_brake` must be a finite number ≥",
+        ),
+        (lambda m: shaping.stop_drive(shaping.shape("constant", 0.5), True, 0.1), "`speed` must be a finite number"),
+        (lambda m: shaping.stop_drive(shaping.shape("constant", 0.5), math.inf, 0.1), "`speed` must be a finite"),
+        (lambda m: shaping.shaped_scenario(planar(), "constant", 2.5), "it would start before t = 0"),
+        (
+            lambda m: shaping.shaped_scenario(
+                dataclasses.replace(planar(), drives={0: Locked(), 1: Locked(), 2: Locked()}), "constant", 0.5
+            ),
+            "has no braking drive",
+        ),
+        (lambda m: shaping.compare_stops(planar(), [0.4, 0.3, 0.5]), "finite values (s), at least 3, increasing"),
+        (lambda m: shaping.compare_stops(planar(), [0.4, 0.5]), "finite values (s), at least 3, increasing"),
+        (lambda m: shaping.compare_stops(planar(), "0.4 0.5 0.6"), "`durations` must be a non-empty 1-D sequence"),
+        (lambda m: shaping.compare_stops(planar(), [0.0, 0.3, 0.5]), "`durations` must be > 0 s"),
+        (lambda m: shaping.compare_stops(planar(), [0.03, 0.05, 0.07]), "a 'zvd' stop must last more than"),
+        (lambda m: shaping.compare_stops(planar(), [0.3, 0.4, 0.5], stiffness_error=1.5), "`stiffness_error`"),
+        (lambda m: shaping.compare_stops(rigid(), [0.3, 0.4, 0.5]), "has no spring-damper joint"),
+        (lambda m: shaping.compare_stops(planar(), [0.3, 0.4, 0.5], profiles=("zx",)), "stop profile must be one of"),
+    ],
+)
 def test_bad_input_is_a_model_error(mode, call, message):
     with pytest.raises(ModelError) as info:
         call(mode)
@@ -278,8 +289,9 @@ def test_comparison_table(comparison):
     # ZV, ZVD: w/T_b, the boxes overlapping, T_b = T - π/ω_d resp. T - 2π/ω_d)
     w, T, half = math.pi / 2, c.reference_duration, c.mode.damped_half_period
     assert list(c.reference_peak) == ["revolute"]  # the planar robot's joints are all revolute
-    np.testing.assert_allclose(c.reference_peak["revolute"],
-                               [w / T, 4 * w / (3 * T), w / (T - half), w / (T - 2 * half)], rtol=1e-12)
+    np.testing.assert_allclose(
+        c.reference_peak["revolute"], [w / T, 4 * w / (3 * T), w / (T - half), w / (T - 2 * half)], rtol=1e-12
+    )
     rows = c.rows()
     assert [r["profile"] for r in rows] == list(shaping.PROFILES)
     assert rows[1]["reference_peak_deceleration_rad_s2"] == c.reference_peak["revolute"][1]
@@ -303,9 +315,28 @@ def test_cli_writes_table_curves_and_plot(comparison, scenario, tmp_path, monkey
 
     monkeypatch.setattr("rfemb.cli._stops.compare_stops", fake)
     out = tmp_path / "shapes"
-    assert main(["compare-stops", "--from", "0.4", "--to", "0.5", "--step", "0.05", "--jerk-fraction", "0.3",
-                 "--stiffness-error", "5", "--out", str(out), "--json"]) == 0
-    (sc, times, options), = calls
+    assert (
+        main(
+            [
+                "compare-stops",
+                "--from",
+                "0.4",
+                "--to",
+                "0.5",
+                "--step",
+                "0.05",
+                "--jerk-fraction",
+                "0.3",
+                "--stiffness-error",
+                "5",
+                "--out",
+                str(out),
+                "--json",
+            ]
+        )
+        == 0
+    )
+    ((sc, times, options),) = calls
     np.testing.assert_allclose(times, DURATIONS, rtol=1e-15)
     assert options["jerk_fraction"] == 0.3 and options["stiffness_error"] == 0.05
     assert sc.name == "planar" and sc.damping == 1.0 and sc.braking_time == pytest.approx(0.509)
@@ -333,8 +364,13 @@ def test_cli_prints_the_table(comparison, monkeypatch, capsys):
 
 def test_cli_prints_peaks_per_joint_type(comparison, monkeypatch, capsys):
     """A comparison braking revolute and prismatic joints: one peak column per unit."""
-    both = dataclasses.replace(comparison, reference_peak={"revolute": comparison.reference_peak["revolute"],
-                                                           "prismatic": np.array([0.5, 0.6, 0.7, math.nan])})
+    both = dataclasses.replace(
+        comparison,
+        reference_peak={
+            "revolute": comparison.reference_peak["revolute"],
+            "prismatic": np.array([0.5, 0.6, 0.7, math.nan]),
+        },
+    )
     monkeypatch.setattr("rfemb.cli._stops.compare_stops", lambda *a, **k: both)
     assert main(["compare-stops", "--from", "0.4", "--to", "0.5", "--step", "0.05"]) == 0
     lines = capsys.readouterr().out.splitlines()
@@ -349,30 +385,52 @@ def test_cli_set_overrides_the_model(comparison, tmp_path, monkeypatch, capsys):
     seen, titles = [], []
     monkeypatch.setattr("rfemb.cli._stops.compare_stops", lambda sc, *a, **k: seen.append(sc) or comparison)
     monkeypatch.setattr("rfemb.cli._stops.plot", lambda path, c, title: titles.append(title))
-    assert main(["compare-stops", "planar", "--set", "braking.time=0.3", "--set", "beams[0].stiffness_scale=1.1",
-                 "--from", "0.4", "--to", "0.5", "--step", "0.05", "--out", str(tmp_path)]) == 0
+    assert (
+        main(
+            [
+                "compare-stops",
+                "planar",
+                "--set",
+                "braking.time=0.3",
+                "--set",
+                "beams[0].stiffness_scale=1.1",
+                "--from",
+                "0.4",
+                "--to",
+                "0.5",
+                "--step",
+                "0.05",
+                "--out",
+                str(tmp_path),
+            ]
+        )
+        == 0
+    )
     (sc,) = seen
     assert sc.braking_time == 0.3
     np.testing.assert_allclose(sc.model.stiffness[3:], 1.1 * planar().model.stiffness[3:], rtol=1e-15)
     assert titles == ["planar, c = 1 N·m·s/rad: residual vibration after stops with the same speeds and final pose"]
 
 
-@pytest.mark.parametrize("argv, fragment", [
-    (["--set", "braking.time"], "--set: expected KEY=VALUE"),
-    (["--set", "beams[0].stifness_scale=1.1"], "stifness_scale"),
-    (["--from", "0.5", "--to", "0.4"], "--from A --to B must satisfy 0 < A < B"),
-    (["--from", "0", "--to", "0.4"], "0 < A < B"),
-    (["--step", "-0.1"], "--step must be > 0"),
-    (["--step", "abc"], "--step must be a number"),
-    (["--from", "0.4", "--to", "0.45", "--step", "0.05"], "at least 3 needed"),
-    (["--step", "1e-5"], "at most 2000"),
-    (["--jerk-fraction", "0.7"], "--jerk-fraction must be in (0, 0.5]"),
-    (["--stiffness-error", "0"], "--stiffness-error must be a percentage in (0, 100)"),
-    (["--damping", "-1"], "damping"),
-    (["cylinder"], "unknown model"),
-    (["--to", "2.5"], "it would start before t = 0"),
-    (["--out", "pyproject.toml"], "exists and is not a directory"),
-])
+@pytest.mark.parametrize(
+    "argv, fragment",
+    [
+        (["--set", "braking.time"], "--set: expected KEY=VALUE"),
+        (["--set", "beams[0].stifness_scale=1.1"], "stifness_scale"),
+        (["--from", "0.5", "--to", "0.4"], "--from A --to B must satisfy 0 < A < B"),
+        (["--from", "0", "--to", "0.4"], "0 < A < B"),
+        (["--step", "-0.1"], "--step must be > 0"),
+        (["--step", "abc"], "--step must be a number"),
+        (["--from", "0.4", "--to", "0.45", "--step", "0.05"], "at least 3 needed"),
+        (["--step", "1e-5"], "at most 2000"),
+        (["--jerk-fraction", "0.7"], "--jerk-fraction must be in (0, 0.5]"),
+        (["--stiffness-error", "0"], "--stiffness-error must be a percentage in (0, 100)"),
+        (["--damping", "-1"], "damping"),
+        (["cylinder"], "unknown model"),
+        (["--to", "2.5"], "it would start before t = 0"),
+        (["--out", "pyproject.toml"], "exists and is not a directory"),
+    ],
+)
 def test_cli_bad_input_is_one_line(argv, fragment, capsys, monkeypatch, tmp_path):
     (tmp_path / "pyproject.toml").write_text("")
     monkeypatch.chdir(tmp_path)

@@ -84,8 +84,9 @@ def test_free_oscillation_conserves_energy(gravity):
     """
     model, root = small_beam(gravity=gravity)
     # reference integrator: DOP853 (explicit, order 8) at rtol 1e-12, atol 1e-14 rad
-    r = simulate(model, {root: Locked()}, 1.0, method="DOP853", rtol=1e-12, atol=1e-14,
-                 q_free0=SMALL_Q0, qd_free0=SMALL_QD0)
+    r = simulate(
+        model, {root: Locked()}, 1.0, method="DOP853", rtol=1e-12, atol=1e-14, q_free0=SMALL_Q0, qd_free0=SMALL_QD0
+    )
     E = energies(model, r)
     E_eq = mechanical_energy(model, np.zeros(model.n), np.zeros(model.n))
     scale = E[0] - E_eq
@@ -106,8 +107,9 @@ def test_damped_oscillation_loses_energy_as_dissipated_work():
     model, root = small_beam(damping=2e-3)
     # DOP853 at rtol 1e-10, atol 1e-12: integration error ~1e-10 of E, far below the
     # physical decrease per 1 ms sample (>= 4e-7 of E(0), measured)
-    r = simulate(model, {root: Locked()}, 1.0, method="DOP853", rtol=1e-10, atol=1e-12,
-                 q_free0=SMALL_Q0, qd_free0=SMALL_QD0)
+    r = simulate(
+        model, {root: Locked()}, 1.0, method="DOP853", rtol=1e-10, atol=1e-12, q_free0=SMALL_Q0, qd_free0=SMALL_QD0
+    )
     E = energies(model, r)
     assert np.all(np.diff(E) < 0.0), f"energy rose by {np.diff(E).max():.3e} J at some sample"
     power = (model.damping[r.free] * r.qd[:, r.free] ** 2).sum(axis=1)
@@ -184,14 +186,17 @@ def test_braking_profile(T_eq, fraction):
 
 
 def test_final_pose_independent_of_braking_time():
-    finals = [[d(d.t_stop + 1.0)[0] for d in braking_profile(SPEEDS, dt, equivalent_time=1.0)]
-              for dt in (0.1, 0.469, 0.509, 1.7)]
+    finals = [
+        [d(d.t_stop + 1.0)[0] for d in braking_profile(SPEEDS, dt, equivalent_time=1.0)]
+        for dt in (0.1, 0.469, 0.509, 1.7)
+    ]
     # identical up to a few ulp (1e-15 rad), equal to w·T_eq
     np.testing.assert_allclose(finals, np.broadcast_to(SPEEDS, (4, 3)), rtol=1e-15, atol=0)
 
 
-@pytest.mark.parametrize("T_eq, dt_b", [(1.0, 0.0), (1.0, -0.1), (1.0, 2.0000001), (1.0, math.nan),
-                                        (1.0, math.inf), (2.0, 4.1), (2.0, 0.0)])
+@pytest.mark.parametrize(
+    "T_eq, dt_b", [(1.0, 0.0), (1.0, -0.1), (1.0, 2.0000001), (1.0, math.nan), (1.0, math.inf), (2.0, 4.1), (2.0, 0.0)]
+)
 def test_braking_time_out_of_range(T_eq, dt_b):
     limit = f"{2 * T_eq:g}"
     with pytest.raises(ModelError, match=re.escape(f"(0, {limit}]")) as info:
@@ -208,19 +213,22 @@ def test_braking_drive_rejects_bad_parameters():
         Braking(math.nan, 0.5, 0.5)
 
 
-@pytest.mark.parametrize("factory, kwargs, match", [
-    (planar, {"braking_time": 0.0}, r"\(0, 2\]"),
-    (planar, {"braking_time": 2.01}, r"\(0, 2\]"),
-    (planar, {"braking_time": math.nan}, r"\(0, 2\]"),
-    (spatial, {"braking_time": 4.01}, r"\(0, 4\]"),
-    (spatial, {"braking_time": -1.0}, r"\(0, 4\]"),
-    (planar, {"damping": -1.0}, "`damping`"),
-    (planar, {"damping": math.nan}, "`damping`"),
-    (spatial, {"damping": -0.5}, "`damping`"),
-    (planar, {"t_end": 1.25}, "`t_end`"),  # ≤ t_bf + 0.05 s = 1.3045 s
-    (planar, {"t_end": -1.0}, "`t_end`"),
-    (spatial, {"t_end": 3.0}, "`t_end`"),  # ≤ t_bf + 0.05 s = 3.05 s
-])
+@pytest.mark.parametrize(
+    "factory, kwargs, match",
+    [
+        (planar, {"braking_time": 0.0}, r"\(0, 2\]"),
+        (planar, {"braking_time": 2.01}, r"\(0, 2\]"),
+        (planar, {"braking_time": math.nan}, r"\(0, 2\]"),
+        (spatial, {"braking_time": 4.01}, r"\(0, 4\]"),
+        (spatial, {"braking_time": -1.0}, r"\(0, 4\]"),
+        (planar, {"damping": -1.0}, "`damping`"),
+        (planar, {"damping": math.nan}, "`damping`"),
+        (spatial, {"damping": -0.5}, "`damping`"),
+        (planar, {"t_end": 1.25}, "`t_end`"),  # ≤ t_bf + 0.05 s = 1.3045 s
+        (planar, {"t_end": -1.0}, "`t_end`"),
+        (spatial, {"t_end": 3.0}, "`t_end`"),  # ≤ t_bf + 0.05 s = 3.05 s
+    ],
+)
 def test_scenario_factories_reject_bad_input(factory, kwargs, match):
     with pytest.raises(ModelError, match=match):
         factory(**kwargs)
@@ -360,8 +368,9 @@ def planar_radau_tight(planar_scenario):
 
 
 def _residual(scn, result):
-    return residual_vibration(result, scn.window, frame=scn.tip_frame, vertical=scn.vertical,
-                              joints=scn.residual_joints)
+    return residual_vibration(
+        result, scn.window, frame=scn.tip_frame, vertical=scn.vertical, joints=scn.residual_joints
+    )
 
 
 def test_planar_residual_tip_range_converged(planar_scenario, planar_radau, planar_radau_tight, planar_run):
@@ -514,29 +523,32 @@ class NotADrive:
         return 0.0, 0.0, 0.0
 
 
-@pytest.mark.parametrize("change, match", [
-    ({"method": "Euler"}, "`method`"),
-    ({"method": "radau"}, "`method`"),
-    ({"t_end": 0.0}, "`t_end` must exceed `t_start`"),
-    ({"t_end": 0.5, "t_start": 0.5}, "`t_end` must exceed `t_start`"),
-    ({"t_end": math.nan}, "`t_end`"),
-    ({"t_start": math.inf}, "`t_start`"),
-    ({"rtol": -1e-6}, "`rtol`"),
-    ({"rtol": math.nan}, "`rtol`"),
-    ({"atol": 0.0}, "`atol`"),
-    ({"sample_dt": 0.0}, "`sample_dt`"),
-    ({"max_step": -1.0}, "`max_step`"),
-    ({"drives": {"root": NotADrive()}}, "drive of joint 'root' must be an AbstractDrive"),
-    ({"drives": {"root": 0.0}}, "AbstractDrive"),
-    ({"drives": {"elbow": Locked()}}, "unknown joint 'elbow'"),
-    ({"drives": {17: Locked()}}, "joint index 17 out of range"),
-    ({"drives": [Locked()]}, "`drives`"),
-    ({"q_free0": np.zeros(3)}, r"`q_free0`.*\(4,\)"),
-    ({"q_free0": np.zeros((4, 1))}, r"`q_free0`.*\(4,\)"),
-    ({"q_free0": [0.0, 0.0, math.nan, 0.0]}, "`q_free0`"),
-    ({"qd_free0": np.zeros(5)}, r"`qd_free0`.*\(4,\)"),
-    ({"loads_at": ("nope",)}, "unknown joint 'nope'"),
-])
+@pytest.mark.parametrize(
+    "change, match",
+    [
+        ({"method": "Euler"}, "`method`"),
+        ({"method": "radau"}, "`method`"),
+        ({"t_end": 0.0}, "`t_end` must exceed `t_start`"),
+        ({"t_end": 0.5, "t_start": 0.5}, "`t_end` must exceed `t_start`"),
+        ({"t_end": math.nan}, "`t_end`"),
+        ({"t_start": math.inf}, "`t_start`"),
+        ({"rtol": -1e-6}, "`rtol`"),
+        ({"rtol": math.nan}, "`rtol`"),
+        ({"atol": 0.0}, "`atol`"),
+        ({"sample_dt": 0.0}, "`sample_dt`"),
+        ({"max_step": -1.0}, "`max_step`"),
+        ({"drives": {"root": NotADrive()}}, "drive of joint 'root' must be an AbstractDrive"),
+        ({"drives": {"root": 0.0}}, "AbstractDrive"),
+        ({"drives": {"elbow": Locked()}}, "unknown joint 'elbow'"),
+        ({"drives": {17: Locked()}}, "joint index 17 out of range"),
+        ({"drives": [Locked()]}, "`drives`"),
+        ({"q_free0": np.zeros(3)}, r"`q_free0`.*\(4,\)"),
+        ({"q_free0": np.zeros((4, 1))}, r"`q_free0`.*\(4,\)"),
+        ({"q_free0": [0.0, 0.0, math.nan, 0.0]}, "`q_free0`"),
+        ({"qd_free0": np.zeros(5)}, r"`qd_free0`.*\(4,\)"),
+        ({"loads_at": ("nope",)}, "unknown joint 'nope'"),
+    ],
+)
 def test_simulate_rejects_bad_input(change, match):
     model, root = small_beam()
     kwargs = {"drives": {root: Locked()}, "t_end": 0.1, "method": "Radau"} | change
@@ -557,8 +569,10 @@ def test_simulate_rejects_all_joints_driven():
 def test_result_object(planar_scenario, planar_run):
     r, scn = planar_run, planar_scenario
     N, n, k = r.t.size, scn.model.n, 3
-    assert N == np.unique(np.concatenate([np.arange(0.0, scn.t_end, 1e-3),
-                                          [0.0, scn.t_brake, scn.t_stop, scn.t_end]])).size
+    assert (
+        np.unique(np.concatenate([np.arange(0.0, scn.t_end, 1e-3), [0.0, scn.t_brake, scn.t_stop, scn.t_end]])).size
+        == N
+    )
     for a in (r.q, r.qd, r.qdd):
         assert a.shape == (N, n) and np.isfinite(a).all()
     assert r.driving_torques.shape == (N, k)

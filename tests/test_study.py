@@ -24,15 +24,15 @@ import pytest
 distributed = pytest.importorskip("distributed")
 psutil = pytest.importorskip("psutil")
 
-from conftest import assert_one_line_error  # noqa: E402
-from rfemb import studies  # noqa: E402
-from rfemb._errors import ModelError  # noqa: E402
-from rfemb.analysis import residual_vibration  # noqa: E402
-from rfemb.cli import main  # noqa: E402
-from rfemb.io import load_scenario  # noqa: E402
+from conftest import assert_one_line_error
+from rfemb import studies
+from rfemb._errors import ModelError
+from rfemb.analysis import residual_vibration
+from rfemb.cli import main
+from rfemb.io import load_scenario
 from rfemb.io._modelfile import SHIPPED_DIR
-from rfemb.studies import _cluster  # noqa: E402
-from rfemb.studies._executor import DaskCluster, Processes, Serial, chunked, local, run_chunks  # noqa: E402
+from rfemb.studies import _cluster
+from rfemb.studies._executor import DaskCluster, Processes, Serial, chunked, local, run_chunks
 
 EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "study_planar.toml"
 DAMPING, SCALE = "beams[0].damping.per_sde", "beams[0].stiffness_scale"
@@ -84,8 +84,11 @@ def serial_rows(study: studies.Study) -> list[list[str]]:
 
 
 def test_grid_is_the_cartesian_product_in_spec_order(tmp_path):
-    path = write_spec(tmp_path / "s.toml", '"braking.time" = {start = 0.4, stop = 0.5, step = 0.05}\n'
-                                           f'"{DAMPING}" = [1, 2.5]\n"{SCALE}" = {{start = 0.9, stop = 1.1, num = 3}}')
+    path = write_spec(
+        tmp_path / "s.toml",
+        '"braking.time" = {start = 0.4, stop = 0.5, step = 0.05}\n'
+        f'"{DAMPING}" = [1, 2.5]\n"{SCALE}" = {{start = 0.9, stop = 1.1, num = 3}}',
+    )
     spec = studies.read_spec(path)
     assert spec.keys == ("braking.time", DAMPING, SCALE)
     assert spec.parameters[0][1] == pytest.approx((0.4, 0.45, 0.5), abs=1e-15)
@@ -140,14 +143,22 @@ def test_chunked_cuts_consecutive_slices():
 def test_the_executor_runs_chunks_anywhere_with_the_same_results(where, request):
     """`sum` of each chunk on every backend: callbacks in chunk order when asked; a failed
     chunk (sum of a number and a text: TypeError) is reported and the others run, or raised."""
-    backend = {"serial": Serial, "processes": lambda: Processes(2),
-               "dask": lambda: DaskCluster(request.getfixturevalue("client"), "rfemb-test")}[where]()
+    backend = {
+        "serial": Serial,
+        "processes": lambda: Processes(2),
+        "dask": lambda: DaskCluster(request.getfixturevalue("client"), "rfemb-test"),
+    }[where]()
     calls = []
     run_chunks(sum, chunked(list(range(10)), 3), lambda i, r: calls.append((i, r)), backend=backend, ordered=True)
     assert calls == [(0, 3), (1, 12), (2, 21), (3, 9)]
     done, failed = [], []
-    run_chunks(sum, [[1], [2, "x"], [3]], lambda i, r: done.append((i, r)), backend=backend,
-               on_failure=lambda i, err: failed.append((i, type(err))))
+    run_chunks(
+        sum,
+        [[1], [2, "x"], [3]],
+        lambda i, r: done.append((i, r)),
+        backend=backend,
+        on_failure=lambda i, err: failed.append((i, type(err))),
+    )
     assert sorted(done) == [(0, 1), (2, 3)] and failed == [(1, TypeError)]
     with pytest.raises(TypeError):
         run_chunks(sum, [[1], [2, "x"]], lambda i, r: None, backend=backend)
@@ -161,8 +172,13 @@ def test_local_is_this_process_for_one_job():
 # --------------------------------------------------------------------------- results
 
 
-@pytest.mark.parametrize("params", [("braking.time=0.42:0.5:5", f"{SCALE}=-1,1.0,1.2"),  # batched sweeps
-                                    (f"{DAMPING}=1,4", f"{SCALE}=-1,1.1")])  # one simulation per case
+@pytest.mark.parametrize(
+    "params",
+    [
+        ("braking.time=0.42:0.5:5", f"{SCALE}=-1,1.0,1.2"),  # batched sweeps
+        (f"{DAMPING}=1,4", f"{SCALE}=-1,1.1"),
+    ],
+)  # one simulation per case
 def test_table_equals_a_serial_evaluation_and_records_errors(client, tmp_path, params):
     study = studies.prepare_study(spec_of(*params, chunk=4))
     out = tmp_path / "t.csv"
@@ -174,8 +190,9 @@ def test_table_equals_a_serial_evaluation_and_records_errors(client, tmp_path, p
     bad = [float(s) < 0 for s in table.column(SCALE)]
     assert table.column("status") == ["error" if b else "ok" for b in bad]
     errors = [e for e, b in zip(table.column("error"), bad) if b]
-    assert errors and set(errors) == {"ModelFileError: planar: beams[0].stiffness_scale: found -1; "
-                                      "expected a number > 0"}
+    assert errors and set(errors) == {
+        "ModelFileError: planar: beams[0].stiffness_scale: found -1; expected a number > 0"
+    }
     assert summary.n_errors == sum(bad) and summary.n_ok == study.spec.n_cases - sum(bad)
     assert summary.cases_computed == study.spec.n_cases and summary.cases_reused == 0
     assert json.loads(studies.summary_path(out).read_text())["cases_computed"] == study.spec.n_cases
@@ -185,15 +202,21 @@ def test_rows_equal_independent_simulations_of_their_parameters(client, tmp_path
     """Each row is its own parameters' simulation: every case loaded and simulated alone.
     The batched sweep shares phase A with its chunk (another step partition than a lone
     run): integration error only, measured ≤ 1e-7 relative; allow 1e-6."""
-    study = studies.prepare_study(spec_of("braking.time=0.44,0.47,0.509", f"{DAMPING}=1,3", f"{SCALE}=0.9,1.1",
-                                          chunk=2))
+    study = studies.prepare_study(
+        spec_of("braking.time=0.44,0.47,0.509", f"{DAMPING}=1,3", f"{SCALE}=0.9,1.1", chunk=2)
+    )
     out = tmp_path / "t.csv"
     studies.run_study(study, out, client)
     table = studies.read_table(out)
     for (_, values), row in zip(study.spec.cases(), table.rows):
         scenario = load_scenario("planar", values)
-        vib = residual_vibration(scenario.simulate(), scenario.window, frame=scenario.tip_frame,
-                                 vertical=scenario.vertical, joints=scenario.residual_joints)
+        vib = residual_vibration(
+            scenario.simulate(),
+            scenario.window,
+            frame=scenario.tip_frame,
+            vertical=scenario.vertical,
+            joints=scenario.residual_joints,
+        )
         got = dict(zip(table.columns, row))
         assert got["status"] == "ok" and got["method"] == "modal"
         assert float(got["residual_tip_range_mm"]) == pytest.approx(vib.tip_range * 1e3, rel=1e-6)
@@ -210,8 +233,13 @@ def test_the_models_integrator_is_honoured(client, tmp_path):
     assert table.column("method") == ["modal-radau"] * 2
     for (_, values), tip in zip(study.spec.cases(), table.column("residual_tip_range_mm")):
         scenario = load_scenario("planar", values)
-        vib = residual_vibration(scenario.simulate(), scenario.window, frame=scenario.tip_frame,
-                                 vertical=scenario.vertical, joints=scenario.residual_joints)
+        vib = residual_vibration(
+            scenario.simulate(),
+            scenario.window,
+            frame=scenario.tip_frame,
+            vertical=scenario.vertical,
+            joints=scenario.residual_joints,
+        )
         assert float(tip) == vib.tip_range * 1e3
 
 
@@ -246,8 +274,13 @@ def test_a_fixed_end_time_runs_each_case_as_loaded_alone():
     for (_, values), row in zip(study.spec.cases(), serial_rows(study)):
         scenario = load_scenario("planar", values)
         assert scenario.t_end == 2.2
-        vib = residual_vibration(scenario.simulate(), scenario.window, frame=scenario.tip_frame,
-                                 vertical=scenario.vertical, joints=scenario.residual_joints)
+        vib = residual_vibration(
+            scenario.simulate(),
+            scenario.window,
+            frame=scenario.tip_frame,
+            vertical=scenario.vertical,
+            joints=scenario.residual_joints,
+        )
         assert float(dict(zip(study.columns(), row))["residual_tip_range_mm"]) == vib.tip_range * 1e3
 
 
@@ -279,8 +312,11 @@ def test_resume_after_the_process_was_killed(client, tmp_path):
     """SIGKILL `rfemb study` (default local cluster) once rows are written; its workers go
     with it; `--resume` computes exactly the missing cases and the table equals an
     uninterrupted run's, byte for byte."""
-    spec = write_spec(tmp_path / "s.toml", f'"braking.time" = {{start = 0.3, stop = 0.8, num = 60}}\n'
-                                           f'"{DAMPING}" = [1, 2, 3, 5]', chunk=6)
+    spec = write_spec(
+        tmp_path / "s.toml",
+        f'"braking.time" = {{start = 0.3, stop = 0.8, num = 60}}\n"{DAMPING}" = [1, 2, 3, 5]',
+        chunk=6,
+    )
     n_cases = 240
     out = tmp_path / "t.csv"
     argv = [sys.executable, "-m", "rfemb.cli", "study", str(spec), "--out", str(out), "--workers", "1", "--quiet"]
@@ -352,9 +388,12 @@ def test_a_failed_task_is_no_error_row_and_resume_computes_it(client, tmp_path):
     client.wait_for_workers(2)  # a worker restarted by an earlier test is there too
     client.run(exec, BREAK_ODD_CHUNKS, {})
     try:
-        with pytest.raises(studies.StudyInterrupted, match=r"2 of 4 tasks failed on the Dask cluster, not in a case "
-                                                      r"\(chunk 1: AttributeError: .*\); the table keeps 4 of 8 "
-                                                      r"cases: rerun with --resume"):
+        with pytest.raises(
+            studies.StudyInterrupted,
+            match=r"2 of 4 tasks failed on the Dask cluster, not in a case "
+            r"\(chunk 1: AttributeError: .*\); the table keeps 4 of 8 "
+            r"cases: rerun with --resume",
+        ):
             studies.run_study(study, out, client)
     finally:
         client.run(exec, REPAIR, {})
@@ -429,8 +468,9 @@ def test_a_model_file_next_to_the_spec(client, tmp_path):
     assert spec.model == str(model.resolve())
     out = tmp_path / "t.csv"
     studies.run_study(studies.prepare_study(spec), out, client)
-    same = studies.prepare_study(studies.spec_from_mapping({"model": "planar", "parameters": {
-        "braking.time": [0.45, 0.5], DAMPING: [2.0]}}))
+    same = studies.prepare_study(
+        studies.spec_from_mapping({"model": "planar", "parameters": {"braking.time": [0.45, 0.5], DAMPING: [2.0]}})
+    )
     mine = studies.read_table(out)
     assert mine.column("residual_tip_range_mm") == [row[4] for row in serial_rows(same)]
     model.write_text(model.read_text().replace("per_sde = 2.0", "per_sde = 3.0"))
@@ -444,68 +484,103 @@ def test_a_model_file_next_to_the_spec(client, tmp_path):
 def test_resume_refuses_a_table_of_another_study(client, tmp_path, capsys):
     out = tmp_path / "t.csv"
     address = client.scheduler.address
-    assert main(["study", "--param", "braking.time=0.45,0.5", "--out", str(out), "--scheduler", address,
-                 "--quiet"]) == 0
+    assert (
+        main(["study", "--param", "braking.time=0.45,0.5", "--out", str(out), "--scheduler", address, "--quiet"]) == 0
+    )
     capsys.readouterr()
-    assert_one_line_error(["study", "--param", "braking.time=0.45,0.55", "--out", str(out), "--resume", "--scheduler",
-                           address], "made by another study (parameters differ)", capsys)
-    assert_one_line_error(["study", "--param", "braking.time=0.45,0.5", "--out", str(out), "--scheduler", address],
-                          "exists; pass --resume", capsys)
+    assert_one_line_error(
+        ["study", "--param", "braking.time=0.45,0.55", "--out", str(out), "--resume", "--scheduler", address],
+        "made by another study (parameters differ)",
+        capsys,
+    )
+    assert_one_line_error(
+        ["study", "--param", "braking.time=0.45,0.5", "--out", str(out), "--scheduler", address],
+        "exists; pass --resume",
+        capsys,
+    )
     lines = out.read_text().splitlines()
-    lines[-1] = "1-0123456789" + lines[-1][lines[-1].index(","):]
+    lines[-1] = "1-0123456789" + lines[-1][lines[-1].index(",") :]
     out.write_text("\n".join(lines) + "\n")
-    assert_one_line_error(["study", "--param", "braking.time=0.45,0.5", "--out", str(out), "--resume", "--scheduler",
-                           address], "is not a case of this study", capsys)
+    assert_one_line_error(
+        ["study", "--param", "braking.time=0.45,0.5", "--out", str(out), "--resume", "--scheduler", address],
+        "is not a case of this study",
+        capsys,
+    )
 
 
 # --------------------------------------------------------------------------- command line
 
 
-@pytest.mark.parametrize("argv, fragment", [
-    (["--out", "t.csv"], "give a study spec"),
-    (["missing.toml", "--out", "t.csv"], "does not exist"),
-    (["--param", "braking.time", "--out", "t.csv"], "expected KEY=V1,V2"),
-    (["--param", "braking.time=0.5:0.4:3", "--out", "t.csv"], "start must be < stop"),
-    (["--param", "braking.time=0.4:0.5:1", "--out", "t.csv"], "expected an integer ≥ 2"),
-    (["--param", "braking.time=0.4,0.4", "--out", "t.csv"], "values repeat"),
-    (["--param", "braking.time=0.4:0.5:2000000", "--out", "t.csv"], "at most 1000000"),
-    (["--param", "braking.tme=0.4,0.5", "--out", "t.csv"], "did you mean 'time'?"),
-    (["--param", "beams[0].stiffness_scale=-1,-2", "--out", "t.csv"], "no value gives a valid model"),
-    (["--param", "braking.time=0.4", "--out", "t.csv", "--workers", "0"], "--workers must be ≥ 1"),
-    (["--param", "braking.time=0.4", "--out", "t.csv", "--workers", "2", "--scheduler", "tcp://127.0.0.1:1"],
-     "not allowed with argument"),
-    (["--param", "braking.time=0.4", "--out", "t.csv", "--plot", "p.xyz"], "unknown image format"),
-    (["--param", "braking.time=0.5,", "--out", "t.csv"], "empty value in '0.5,'"),
-    (["--param", "braking.time=0.4:0.5", "--out", "t.csv"], "expected START:STOP:NUM"),
-    (["--param", "braking.time=0.4", "--param", "braking.time=0.5", "--out", "t.csv"],
-     "parameter 'braking.time' is given twice"),
-    (["--param", "braking.time=0.4", "--out", "t.parquet"],
-     "a study table is CSV; expected a file name ending in .csv"),
-    (["--param", "braking.time=0.4", "--out", "t.csv", "--scheduler", "garbage"], "expected tcp://HOST:PORT"),
-    (["--param", "braking.time=0.4", "--out", "t.csv", "--scheduler", "tcp://host:99999"], "expected tcp://HOST:PORT"),
-    (["--param", "braking.time=0.4", "--out", "t.csv", "--scheduler", "host:8786"], "expected tcp://HOST:PORT"),
-    (["--param", "braking.time=0.4", "--out", "t.csv", "--retry-errors"], "add --resume"),
-    (["--param", "braking.time=0.4", "--out", "t.csv", "--start-timeout", "0"], "--start-timeout must be > 0"),
-])
+@pytest.mark.parametrize(
+    "argv, fragment",
+    [
+        (["--out", "t.csv"], "give a study spec"),
+        (["missing.toml", "--out", "t.csv"], "does not exist"),
+        (["--param", "braking.time", "--out", "t.csv"], "expected KEY=V1,V2"),
+        (["--param", "braking.time=0.5:0.4:3", "--out", "t.csv"], "start must be < stop"),
+        (["--param", "braking.time=0.4:0.5:1", "--out", "t.csv"], "expected an integer ≥ 2"),
+        (["--param", "braking.time=0.4,0.4", "--out", "t.csv"], "values repeat"),
+        (["--param", "braking.time=0.4:0.5:2000000", "--out", "t.csv"], "at most 1000000"),
+        (["--param", "braking.tme=0.4,0.5", "--out", "t.csv"], "did you mean 'time'?"),
+        (["--param", "beams[0].stiffness_scale=-1,-2", "--out", "t.csv"], "no value gives a valid model"),
+        (["--param", "braking.time=0.4", "--out", "t.csv", "--workers", "0"], "--workers must be ≥ 1"),
+        (
+            ["--param", "braking.time=0.4", "--out", "t.csv", "--workers", "2", "--scheduler", "tcp://127.0.0.1:1"],
+            "not allowed with argument",
+        ),
+        (["--param", "braking.time=0.4", "--out", "t.csv", "--plot", "p.xyz"], "unknown image format"),
+        (["--param", "braking.time=0.5,", "--out", "t.csv"], "empty value in '0.5,'"),
+        (["--param", "braking.time=0.4:0.5", "--out", "t.csv"], "expected START:STOP:NUM"),
+        (
+            ["--param", "braking.time=0.4", "--param", "braking.time=0.5", "--out", "t.csv"],
+            "parameter 'braking.time' is given twice",
+        ),
+        (
+            ["--param", "braking.time=0.4", "--out", "t.parquet"],
+            "a study table is CSV; expected a file name ending in .csv",
+        ),
+        (["--param", "braking.time=0.4", "--out", "t.csv", "--scheduler", "garbage"], "expected tcp://HOST:PORT"),
+        (
+            ["--param", "braking.time=0.4", "--out", "t.csv", "--scheduler", "tcp://host:99999"],
+            "expected tcp://HOST:PORT",
+        ),
+        (["--param", "braking.time=0.4", "--out", "t.csv", "--scheduler", "host:8786"], "expected tcp://HOST:PORT"),
+        (["--param", "braking.time=0.4", "--out", "t.csv", "--retry-errors"], "add --resume"),
+        (["--param", "braking.time=0.4", "--out", "t.csv", "--start-timeout", "0"], "--start-timeout must be > 0"),
+    ],
+)
 def test_bad_input_is_a_one_line_error(argv, fragment, capsys, tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     assert_one_line_error(["study", *argv], fragment, capsys)
 
 
-@pytest.mark.parametrize("text, fragment", [
-    ('model = "planar"\nparamters = {}\n', "unknown key 'paramters' (did you mean 'parameters'?)"),
-    ('model = "planar"\n[parameters]\n', "expected a table of at least one key path"),
-    ('model = "planar"\n[parameters]\n"braking.time" = []\n', "empty list"),
-    ('model = "planar"\n[parameters]\n"braking.time" = {start = 0.4, stop = 0.5, step = 0}\n', "expected a number > 0"),
-    ('model = "planar"\n[parameters]\n"braking.time" = {start = 0.4, stop = 0.5}\n', "expected start, stop and num"),
-    ('model = "planar"\n[parameters]\n"braking.time" = [0.4]\n[settings]\nchunks = 3\n', "did you mean 'chunk'"),
-    ('model = "planar"\n[parameters]\n"braking.time" = [0.4]\n[settings]\nmetrics = ["tip"]\n', "settings.metrics"),
-    ('model = "planar"\n[parameters\n', "invalid TOML"),
-    ('model = "planar"\n[parameters]\nbraking.time = [0.4, 0.5]\n',
-     'parameters.braking: found a table, not values; key paths must be quoted: "braking.time" = [...]'),
-    ('model = "planar"\n[parameters]\nbraking.time = {start = 0.4, stop = 0.5, num = 3}\n',
-     'key paths must be quoted: "braking.time" = [...]'),
-])
+@pytest.mark.parametrize(
+    "text, fragment",
+    [
+        ('model = "planar"\nparamters = {}\n', "unknown key 'paramters' (did you mean 'parameters'?)"),
+        ('model = "planar"\n[parameters]\n', "expected a table of at least one key path"),
+        ('model = "planar"\n[parameters]\n"braking.time" = []\n', "empty list"),
+        (
+            'model = "planar"\n[parameters]\n"braking.time" = {start = 0.4, stop = 0.5, step = 0}\n',
+            "expected a number > 0",
+        ),
+        (
+            'model = "planar"\n[parameters]\n"braking.time" = {start = 0.4, stop = 0.5}\n',
+            "expected start, stop and num",
+        ),
+        ('model = "planar"\n[parameters]\n"braking.time" = [0.4]\n[settings]\nchunks = 3\n', "did you mean 'chunk'"),
+        ('model = "planar"\n[parameters]\n"braking.time" = [0.4]\n[settings]\nmetrics = ["tip"]\n', "settings.metrics"),
+        ('model = "planar"\n[parameters\n', "invalid TOML"),
+        (
+            'model = "planar"\n[parameters]\nbraking.time = [0.4, 0.5]\n',
+            'parameters.braking: found a table, not values; key paths must be quoted: "braking.time" = [...]',
+        ),
+        (
+            'model = "planar"\n[parameters]\nbraking.time = {start = 0.4, stop = 0.5, num = 3}\n',
+            'key paths must be quoted: "braking.time" = [...]',
+        ),
+    ],
+)
 def test_bad_spec_is_a_one_line_error(text, fragment, capsys, tmp_path):
     spec = tmp_path / "s.toml"
     spec.write_text(text)
@@ -517,13 +592,46 @@ def test_progress_line_plot_and_summary(client, tmp_path, capsys):
     of a 2-D grid without it; --quiet silences the progress."""
     address = client.scheduler.address
     lines_png, heat_png = tmp_path / "lines.png", tmp_path / "heat.png"
-    assert main(["study", "--param", "braking.time=0.4:0.6:12", "--param", f"{DAMPING}=1,2", "--out",
-                 str(tmp_path / "a.csv"), "--scheduler", address, "--plot", str(lines_png)]) == 0
+    assert (
+        main(
+            [
+                "study",
+                "--param",
+                "braking.time=0.4:0.6:12",
+                "--param",
+                f"{DAMPING}=1,2",
+                "--out",
+                str(tmp_path / "a.csv"),
+                "--scheduler",
+                address,
+                "--plot",
+                str(lines_png),
+            ]
+        )
+        == 0
+    )
     captured = capsys.readouterr()
     assert captured.err.splitlines()[-1].startswith("study: 24/24 cases (100 %)") and "cases/s" in captured.err
     assert "24 cases (24 ok, 0 errors)" in captured.out
-    assert main(["study", "--param", f"{DAMPING}=1,2", "--param", f"{SCALE}=0.9,1.1", "--out",
-                 str(tmp_path / "b.csv"), "--scheduler", address, "--plot", str(heat_png), "--quiet"]) == 0
+    assert (
+        main(
+            [
+                "study",
+                "--param",
+                f"{DAMPING}=1,2",
+                "--param",
+                f"{SCALE}=0.9,1.1",
+                "--out",
+                str(tmp_path / "b.csv"),
+                "--scheduler",
+                address,
+                "--plot",
+                str(heat_png),
+                "--quiet",
+            ]
+        )
+        == 0
+    )
     assert capsys.readouterr().err == ""
     for png in (lines_png, heat_png):
         assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 10_000
@@ -535,16 +643,35 @@ def test_text_values_are_plotted_as_categories(client, tmp_path, capsys):
     """A text parameter on the heat map's axis (here simulation.method against the damping):
     one tick per value, in grid order; the command succeeds."""
     png = tmp_path / "pm.png"
-    assert main(["study", "--param", "simulation.method=modal,modal-radau", "--param", f"{DAMPING}=1,2", "--out",
-                 str(tmp_path / "pm.csv"), "--scheduler", client.scheduler.address, "--plot", str(png), "--quiet"]) == 0
+    assert (
+        main(
+            [
+                "study",
+                "--param",
+                "simulation.method=modal,modal-radau",
+                "--param",
+                f"{DAMPING}=1,2",
+                "--out",
+                str(tmp_path / "pm.csv"),
+                "--scheduler",
+                client.scheduler.address,
+                "--plot",
+                str(png),
+                "--quiet",
+            ]
+        )
+        == 0
+    )
     assert "4 cases (4 ok, 0 errors)" in capsys.readouterr().out
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
 def synthetic_table(options: dict) -> studies.StudyTable:
     """A table of `options` ({key: value texts}), every case ok, its tip range 1 + its index (mm)."""
-    rows = [[f"{i}-id", *values, "ok", repr(1.0 + i), "modal", "", ""]
-            for i, values in enumerate(itertools.product(*options.values()))]
+    rows = [
+        [f"{i}-id", *values, "ok", repr(1.0 + i), "modal", "", ""]
+        for i, values in enumerate(itertools.product(*options.values()))
+    ]
     columns = ["case_id", *options, "status", "residual_tip_range_mm", "method", "fallback", "error"]
     return studies.StudyTable({"parameters": options, "model": "planar", "n_cases": len(rows)}, columns, rows)
 
@@ -556,13 +683,15 @@ def tick_labels(axis) -> list[str]:
 def test_plot_axes_of_categories_and_numbers(tmp_path):
     """Text and true/false values: categories 0, 1, ... in grid order, labelled by value;
     numbers stay numbers; lines are labelled by the other parameters' values."""
-    fig = studies.plot_study(synthetic_table({"simulation.method": ["modal", "modal-radau", "Radau"]}),
-                             tmp_path / "a.png")
+    fig = studies.plot_study(
+        synthetic_table({"simulation.method": ["modal", "modal-radau", "Radau"]}), tmp_path / "a.png"
+    )
     (line,) = fig.axes[0].get_lines()
     assert tick_labels(fig.axes[0].xaxis) == ["modal", "modal-radau", "Radau"]
     assert list(line.get_xdata()) == [0, 1, 2] and list(line.get_ydata()) == [1, 2, 3]
-    fig = studies.plot_study(synthetic_table({"simulation.method": ["modal", "Radau"], "braking.time": ["0.5", "0.4"]}),
-                        tmp_path / "b.svg")
+    fig = studies.plot_study(
+        synthetic_table({"simulation.method": ["modal", "Radau"], "braking.time": ["0.5", "0.4"]}), tmp_path / "b.svg"
+    )
     lines = fig.axes[0].get_lines()
     assert [ln.get_label() for ln in lines] == ["simulation.method = modal", "simulation.method = Radau"]
     assert [list(ln.get_xdata()) for ln in lines] == [[0.4, 0.5]] * 2 and list(lines[1].get_ydata()) == [4, 3]
@@ -576,8 +705,25 @@ def test_plot_axes_of_categories_and_numbers(tmp_path):
 def test_a_study_without_an_ok_case_succeeds_without_its_plot(client, tmp_path, capsys):
     """Every case an error row: the study is complete (exit 0); the plot is a warning line."""
     png = tmp_path / "p.png"
-    assert main(["study", "--param", "braking.time=1.5", "--param", "braking.equivalent_time=0.5", "--out",
-                 str(tmp_path / "t.csv"), "--scheduler", client.scheduler.address, "--plot", str(png), "--quiet"]) == 0
+    assert (
+        main(
+            [
+                "study",
+                "--param",
+                "braking.time=1.5",
+                "--param",
+                "braking.equivalent_time=0.5",
+                "--out",
+                str(tmp_path / "t.csv"),
+                "--scheduler",
+                client.scheduler.address,
+                "--plot",
+                str(png),
+                "--quiet",
+            ]
+        )
+        == 0
+    )
     captured = capsys.readouterr()
     assert captured.err == f"rfemb: warning: no case succeeded: {str(png)!r} not written\n"
     assert "1 cases (0 ok, 1 errors)" in captured.out and not png.exists()
@@ -591,16 +737,20 @@ def assert_cluster_error(argv, fragment: str, capsys) -> None:
     assert main(argv) == 1
     captured = capsys.readouterr()
     lines = captured.err.strip().splitlines()
-    assert captured.out == "" and len(lines) == 1 and lines[0].startswith("rfemb: error:") and fragment in lines[0], \
+    assert captured.out == "" and len(lines) == 1 and lines[0].startswith("rfemb: error:") and fragment in lines[0], (
         captured.err
+    )
 
 
 def test_a_refused_resume_starts_no_cluster(client, tmp_path, capsys, monkeypatch):
     out = tmp_path / "t.csv"
     studies.run_study(studies.prepare_study(spec_of("braking.time=0.45,0.5")), out, client)
     monkeypatch.setattr(studies, "study_client", lambda **options: pytest.fail("the cluster was started"))
-    assert_one_line_error(["study", "--param", "braking.time=0.45,0.55", "--out", str(out), "--resume", "--workers",
-                           "1"], "made by another study (parameters differ)", capsys)
+    assert_one_line_error(
+        ["study", "--param", "braking.time=0.45,0.55", "--out", str(out), "--resume", "--workers", "1"],
+        "made by another study (parameters differ)",
+        capsys,
+    )
 
 
 def test_a_silent_scheduler_is_a_one_line_error_in_time(tmp_path, capsys):
@@ -609,17 +759,31 @@ def test_a_silent_scheduler_is_a_one_line_error_in_time(tmp_path, capsys):
     with socket.create_server(("127.0.0.1", 0)) as server:
         address = f"tcp://127.0.0.1:{server.getsockname()[1]}"
         started = time.monotonic()
-        assert_cluster_error(["study", "--param", "braking.time=0.45", "--out", str(tmp_path / "t.csv"), "--scheduler",
-                              address, "--start-timeout", "0.5"],
-                             f"no Dask scheduler answered at {address} within 0.5 s", capsys)
+        assert_cluster_error(
+            [
+                "study",
+                "--param",
+                "braking.time=0.45",
+                "--out",
+                str(tmp_path / "t.csv"),
+                "--scheduler",
+                address,
+                "--start-timeout",
+                "0.5",
+            ],
+            f"no Dask scheduler answered at {address} within 0.5 s",
+            capsys,
+        )
     assert time.monotonic() - started < 10 and not (tmp_path / "t.csv").exists()
 
 
 def test_a_local_cluster_that_does_not_start_in_time():
     """Workers that cannot start within the timeout: ClusterError, and no process stays."""
     before = set(psutil.Process().children(recursive=True))
-    with pytest.raises(studies.ClusterError, match="the local Dask cluster of 1 worker did not start"), \
-            studies.study_client(workers=1, timeout=0.01):
+    with (
+        pytest.raises(studies.ClusterError, match="the local Dask cluster of 1 worker did not start"),
+        studies.study_client(workers=1, timeout=0.01),
+    ):
         pass
     _assert_no_new_processes(before)
 
@@ -627,17 +791,23 @@ def test_a_local_cluster_that_does_not_start_in_time():
 def test_workers_with_another_rfemb_are_refused(client, tmp_path, capsys, monkeypatch):
     monkeypatch.setattr(_cluster, "__version__", "0.0.0+other")
     out = tmp_path / "t.csv"
-    assert_cluster_error(["study", "--param", "braking.time=0.45", "--out", str(out), "--scheduler",
-                          client.scheduler.address], "workers run another rfemb", capsys)
+    assert_cluster_error(
+        ["study", "--param", "braking.time=0.45", "--out", str(out), "--scheduler", client.scheduler.address],
+        "workers run another rfemb",
+        capsys,
+    )
     assert not out.exists()
 
 
 @pytest.mark.filterwarnings("ignore:Port .* is already in use:UserWarning")  # this scheduler's unused HTTP server
 def test_a_scheduler_without_workers_is_refused():
-    with distributed.LocalCluster(n_workers=0, processes=False, protocol="tcp://", host="127.0.0.1", scheduler_port=0,
-                                  dashboard_address=None) as empty, \
-            pytest.raises(studies.ClusterError, match="has no workers"), \
-            studies.study_client(scheduler=empty.scheduler_address):
+    with (
+        distributed.LocalCluster(
+            n_workers=0, processes=False, protocol="tcp://", host="127.0.0.1", scheduler_port=0, dashboard_address=None
+        ) as empty,
+        pytest.raises(studies.ClusterError, match="has no workers"),
+        studies.study_client(scheduler=empty.scheduler_address),
+    ):
         pass
 
 

@@ -52,6 +52,7 @@ def rel(got, ref) -> float:
 
 # -- Pinocchio side ---------------------------------------------------------------------------
 
+
 def pin_model(path, root_joint=None):
     pm = pin.buildModelFromUrdf(str(path)) if root_joint is None else pin.buildModelFromUrdf(str(path), root_joint)
     pm.gravity.linear = GRAVITY
@@ -73,7 +74,7 @@ def pin_configuration(pm, joints: dict[str, int], q) -> np.ndarray:
     qp = pin.neutral(pm)
     for name, i in joints.items():
         jm = pm.joints[pm.getJointId(name)]
-        qp[jm.idx_q:jm.idx_q + jm.nq] = (np.cos(q[i]), np.sin(q[i])) if jm.nq == 2 else q[i]
+        qp[jm.idx_q : jm.idx_q + jm.nq] = (np.cos(q[i]), np.sin(q[i])) if jm.nq == 2 else q[i]
     return qp
 
 
@@ -96,8 +97,11 @@ def dynamics_errors(model, pm, joints, rng) -> dict[str, float]:
         q, qd = rng.normal(size=(2, model.n))
         M, F = mass_matrix_and_bias(model, q, qd)
         M_ref, nle = pin_dynamics(pm, data, joints, q, qd, idx)
-        errors = {"M": rel(M, M_ref), "F": rel(F, nle),
-                  "F+damping": rel(F - model.spring_damper_forces(q, qd), nle + pm.damping[idx] * qd)}
+        errors = {
+            "M": rel(M, M_ref),
+            "F": rel(F, nle),
+            "F+damping": rel(F - model.spring_damper_forces(q, qd), nle + pm.damping[idx] * qd),
+        }
         worst = {k: max(worst[k], errors[k]) for k in worst}
     return worst
 
@@ -115,6 +119,7 @@ def load(path, **kw):
 
 # -- generated URDFs ------------------------------------------------------------------------
 
+
 def numbers(values) -> str:
     return " ".join(repr(float(v)) for v in values)
 
@@ -127,15 +132,28 @@ def link_xml(rng, name: str, massless: bool) -> str:
     if massless:
         return f'<link name="{name}"/>'
     I = random_inertia(rng)
-    tensor = " ".join(f'{k}="{float(I[i, j])!r}"' for k, (i, j) in
-                      {"ixx": (0, 0), "ixy": (0, 1), "ixz": (0, 2), "iyy": (1, 1), "iyz": (1, 2), "izz": (2, 2)}.items())
-    return (f'<link name="{name}"><inertial>{origin_xml(rng, 0.1)}<mass value="{rng.uniform(0.2, 3.0)!r}"/>'
-            f'<inertia {tensor}/></inertial></link>')
+    tensor = " ".join(
+        f'{k}="{float(I[i, j])!r}"'
+        for k, (i, j) in {
+            "ixx": (0, 0),
+            "ixy": (0, 1),
+            "ixz": (0, 2),
+            "iyy": (1, 1),
+            "iyz": (1, 2),
+            "izz": (2, 2),
+        }.items()
+    )
+    return (
+        f'<link name="{name}"><inertial>{origin_xml(rng, 0.1)}<mass value="{rng.uniform(0.2, 3.0)!r}"/>'
+        f"<inertia {tensor}/></inertial></link>"
+    )
 
 
 def joint_xml(rng, name: str, kind: str, parent: str, child: str) -> str:
-    parts = [f'<joint name="{name}" type="{kind}"><parent link="{parent}"/><child link="{child}"/>',
-             origin_xml(rng, 0.3)]
+    parts = [
+        f'<joint name="{name}" type="{kind}"><parent link="{parent}"/><child link="{child}"/>',
+        origin_xml(rng, 0.3),
+    ]
     if kind != "fixed":
         axis = rng.normal(size=3)
         parts.append(f'<axis xyz="{numbers(axis / np.linalg.norm(axis))}"/>')
@@ -153,10 +171,10 @@ def random_robot(rng, n_links: int, tag: str = "") -> tuple[list[str], list, lis
     parents = [None] + [int(rng.integers(0, i)) for i in range(1, n_links)]
     kinds = [None] + list(rng.permutation((KINDS * n_links)[: n_links - 1]))
     inner = {p for p in parents if p is not None}
-    elements = [link_xml(rng, f"{tag}l{i}", massless=i in inner and i > 0 and rng.random() < 0.3)
-                for i in range(n_links)]
-    elements += [joint_xml(rng, f"{tag}j{i}", kinds[i], f"{tag}l{parents[i]}", f"{tag}l{i}")
-                 for i in range(1, n_links)]
+    elements = [
+        link_xml(rng, f"{tag}l{i}", massless=i in inner and i > 0 and rng.random() < 0.3) for i in range(n_links)
+    ]
+    elements += [joint_xml(rng, f"{tag}j{i}", kinds[i], f"{tag}l{parents[i]}", f"{tag}l{i}") for i in range(1, n_links)]
     return elements, parents, kinds
 
 
@@ -167,11 +185,16 @@ def write_urdf(path, elements) -> None:
 def covers_every_feature(parents, kinds) -> bool:
     """Branching, a prismatic joint, and a fixed joint inside a chain (its child has children)."""
     children = [[i for i, p in enumerate(parents) if p == k] for k in range(len(parents))]
-    return (any(len(c) > 1 for c in children) and "prismatic" in kinds and "continuous" in kinds
-            and any(kinds[i] == "fixed" and children[i] for i in range(1, len(parents))))
+    return (
+        any(len(c) > 1 for c in children)
+        and "prismatic" in kinds
+        and "continuous" in kinds
+        and any(kinds[i] == "fixed" and children[i] for i in range(1, len(parents)))
+    )
 
 
 # -- dynamics against Pinocchio ---------------------------------------------------------------
+
 
 def test_shipped_gantry_arm_matches_pinocchio(rng):
     builder, robot = load(GANTRY)
@@ -198,13 +221,15 @@ def test_mounted_on_a_moving_body_with_offset_matches_one_urdf(tmp_path, rng):
     URDF where the robot's root hangs on the carrier by a fixed joint at that offset."""
     robot_elements, _, _ = random_robot(np.random.default_rng(5), 9)
     mount_axis, mount_at, offset = np.array([0.6, -0.8, 0.0]), np.array([0.1, 0.2, 0.3]), np.array([0.4, -0.3, 0.2])
-    carrier = ('<link name="ground"/>'
-               f'<joint name="mount" type="continuous"><parent link="ground"/><child link="carrier"/>'
-               f'<origin xyz="{numbers(mount_at)}"/><axis xyz="{numbers(mount_axis)}"/></joint>'
-               '<link name="carrier"><inertial><mass value="2.0"/>'
-               '<inertia ixx="0.02" ixy="0" ixz="0" iyy="0.03" iyz="0" izz="0.04"/></inertial></link>'
-               f'<joint name="carry" type="fixed"><parent link="carrier"/><child link="l0"/>'
-               f'<origin xyz="{numbers(offset)}"/></joint>')
+    carrier = (
+        '<link name="ground"/>'
+        f'<joint name="mount" type="continuous"><parent link="ground"/><child link="carrier"/>'
+        f'<origin xyz="{numbers(mount_at)}"/><axis xyz="{numbers(mount_axis)}"/></joint>'
+        '<link name="carrier"><inertial><mass value="2.0"/>'
+        '<inertia ixx="0.02" ixy="0" ixz="0" iyy="0.03" iyz="0" izz="0.04"/></inertial></link>'
+        f'<joint name="carry" type="fixed"><parent link="carrier"/><child link="l0"/>'
+        f'<origin xyz="{numbers(offset)}"/></joint>'
+    )
     write_urdf(tmp_path / "robot.urdf", robot_elements)
     write_urdf(tmp_path / "carried.urdf", [carrier, *robot_elements])
 
@@ -252,14 +277,23 @@ def test_round_trip_through_to_pinocchio_matches_the_urdf_model(rng):
 
 # -- placements --------------------------------------------------------------------------------
 
+
 def test_link_frames_tool_point_and_beam_tip_land_on_pinocchio_frames(rng):
     origin, tool_point, rod_length = np.array([0.4, -0.2, 0.1]), np.array([0.01, -0.02, 0.05]), 1.0
     builder, robot = load(GANTRY, origin=origin, prefix="g.")
     body, position = robot.point("tool0", tool_point)
     builder.add_frame("probe", body, position)
     rod = beam_from_physics(rod_length, 4, E=2.1e11, density=7850.0, diameter=0.02, inertia="solid")
-    add_beam(builder, rod, parent=body, origin=position, axis=robot.direction("tool0", (0, 1, 0)),
-             bending_axis=robot.direction("tool0", (1, 0, 0)), name="rod", tip_frame="rod.tip")
+    add_beam(
+        builder,
+        rod,
+        parent=body,
+        origin=position,
+        axis=robot.direction("tool0", (0, 1, 0)),
+        bending_axis=robot.direction("tool0", (1, 0, 0)),
+        name="rod",
+        tip_frame="rod.tip",
+    )
     model = builder.compile()
     pm = pin_model(GANTRY)
     data = pm.createData()
@@ -291,15 +325,20 @@ def test_body_attached_at_tool0_matches_pinocchio(rng):
     builder, robot = load(GANTRY)
     body, position = robot.point("tool0", point)
     R = robot.links["tool0"].rotation
-    clamp = builder.revolute("clamp", parent=body, axis=robot.direction("tool0", axis_local), origin=position,
-                             damping=0.7)
+    clamp = builder.revolute(
+        "clamp", parent=body, axis=robot.direction("tool0", axis_local), origin=position, damping=0.7
+    )
     builder.add_mass(clamp, mass=rod_mass, com=R @ rod_com, inertia=R @ rod @ R.T)
     model = builder.compile()
 
     pm = pin_model(GANTRY)
     tool = pm.frames[pm.getFrameId("tool0")]
-    jid = pm.addJoint(tool.parentJoint, pin.JointModelRevoluteUnaligned(axis_local),
-                      tool.placement * pin.SE3(np.eye(3), point), "clamp")
+    jid = pm.addJoint(
+        tool.parentJoint,
+        pin.JointModelRevoluteUnaligned(axis_local),
+        tool.placement * pin.SE3(np.eye(3), point),
+        "clamp",
+    )
     pm.appendBodyToJoint(jid, pin.Inertia(rod_mass, rod_com, rod), pin.SE3.Identity())
     damping = pm.damping.copy()
     damping[pm.joints[jid].idx_v] = 0.7
@@ -312,8 +351,9 @@ def test_robot_description():
     builder, robot = load(GANTRY)
     assert robot.sha256 == hashlib.sha256(GANTRY.read_bytes()).hexdigest()
     assert robot.root == "base_link" and robot.links["base_link"].body == -1
-    assert [robot.links[k].body for k in ("carriage", "riser", "turret", "upper_arm", "forearm", "flange", "tool0")] \
-        == [0, 0, 1, 2, 3, 3, 3]
+    assert [
+        robot.links[k].body for k in ("carriage", "riser", "turret", "upper_arm", "forearm", "flange", "tool0")
+    ] == [0, 0, 1, 2, 3, 3, 3]
     body, position = robot.point("tool0")
     np.testing.assert_allclose(builder.joint_position(body) + position, [0.9, 0.0, 0.69], atol=1e-15)
     np.testing.assert_allclose(builder.joint_position("shoulder_pitch"), [0.3, 0.0, 1.23], atol=1e-15)
@@ -345,12 +385,17 @@ VALID = """<?xml version="1.0"?>
     <limit lower="-1" upper="1" effort="1" velocity="1"/><!--dynamics--></joint>
 </robot>
 """
-EXTRA_LINK = '<link name="hand"><inertial><mass value="0.5"/><inertia ixx="1e-3" iyy="1e-3" izz="1e-3"/></inertial></link>'
+EXTRA_LINK = (
+    '<link name="hand"><inertial><mass value="0.5"/><inertia ixx="1e-3" iyy="1e-3" izz="1e-3"/></inertial></link>'
+)
 
 # (replace this, by that, message fragments); the file name is checked for every case
 BAD_URDFS = {
-    "floating": ('type="revolute"', 'type="floating"',
-                 ["joint 'shoulder'", "'floating' is not supported", "supported: revolute, continuous, prismatic, fixed"]),
+    "floating": (
+        'type="revolute"',
+        'type="floating"',
+        ["joint 'shoulder'", "'floating' is not supported", "supported: revolute, continuous, prismatic, fixed"],
+    ),
     "planar": ('type="revolute"', 'type="planar"', ["joint 'shoulder'", "'planar' is not supported"]),
     "no type": (' type="revolute"', "", ["joint 'shoulder'", "type None is not supported"]),
     "mimic": ("<!--dynamics-->", '<mimic joint="elbow" multiplier="2"/>', ["joint 'shoulder'", "<mimic>", "supported"]),
@@ -361,29 +406,58 @@ BAD_URDFS = {
     "triangle": ('ixx="0.01"', 'ixx="0.05"', ["link 'arm' <inertial>", "triangle inequality I1 + I2 ≥ I3"]),
     "inf inertia": ('iyy="0.02"', 'iyy="inf"', ["link 'arm' <inertial>", "<inertia> must be finite"]),
     "inertial origin": ('xyz="0.1 0 0"', 'xyz="0.1 nan 0"', ["link 'arm' <inertial>", "<origin> must be finite"]),
-    "massless with inertia": ('value="1.0"', 'value="0"', ["link 'arm' <inertial>", "on a body of mass 0; expected a zero tensor"]),
+    "massless with inertia": (
+        'value="1.0"',
+        'value="0"',
+        ["link 'arm' <inertial>", "on a body of mass 0; expected a zero tensor"],
+    ),
     "no mass element": ('<mass value="1.0"/>', "", ["link 'arm' <inertial>", "needs both <mass> and <inertia>"]),
     "nan joint origin": ('xyz="0 0 0.5"', 'xyz="0 nan 0.5"', ["joint 'shoulder'", "<origin> must be finite"]),
     "inf rpy": ('rpy="0 0 0"/><axis', 'rpy="0 inf 0"/><axis', ["joint 'shoulder'", "<origin> must be finite"]),
     "zero axis": ('xyz="0 0 1"', 'xyz="0 0 0"', ["joint 'shoulder'", "<axis xyz> must be a finite non-zero"]),
     "nan axis": ('xyz="0 0 1"', 'xyz="0 nan 1"', ["joint 'shoulder'", "<axis xyz>"]),
-    "negative damping": ("<!--dynamics-->", '<dynamics damping="-1"/>', ["joint 'shoulder' <dynamics>", "≥ 0, got -1.0"]),
+    "negative damping": (
+        "<!--dynamics-->",
+        '<dynamics damping="-1"/>',
+        ["joint 'shoulder' <dynamics>", "≥ 0, got -1.0"],
+    ),
     "damping word": ("<!--dynamics-->", '<dynamics damping="lots"/>', ["joint 'shoulder' <dynamics>", "got 'lots'"]),
-    "friction": ("<!--dynamics-->", '<dynamics damping="0.1" friction="0.5"/>',
-                 ["joint 'shoulder' <dynamics>", "`friction` 0.5 is not supported", "viscous `damping` only"]),
-    "unknown child": ('<child link="arm"/>', '<child link="armm"/>',
-                      ["joint 'shoulder'", "<child link='armm'> names no link (did you mean 'arm'?)"]),
+    "friction": (
+        "<!--dynamics-->",
+        '<dynamics damping="0.1" friction="0.5"/>',
+        ["joint 'shoulder' <dynamics>", "`friction` 0.5 is not supported", "viscous `damping` only"],
+    ),
+    "unknown child": (
+        '<child link="arm"/>',
+        '<child link="armm"/>',
+        ["joint 'shoulder'", "<child link='armm'> names no link (did you mean 'arm'?)"],
+    ),
     "duplicate link": ('<link name="base"/>', '<link name="base"/><link name="base"/>', ["two links are named 'base'"]),
-    "duplicate joint": ("</robot>", EXTRA_LINK + '<joint name="shoulder" type="fixed"><parent link="arm"/>'
-                        '<child link="hand"/></joint></robot>', ["two joints are named 'shoulder'"]),
-    "two parents": ("</robot>", ('<joint name="again" type="fixed"><parent link="base"/><child link="arm"/>'
-                                 "</joint></robot>"), ["link 'arm' is the child of two joints, 'shoulder' and 'again'"]),
+    "duplicate joint": (
+        "</robot>",
+        EXTRA_LINK + '<joint name="shoulder" type="fixed"><parent link="arm"/><child link="hand"/></joint></robot>',
+        ["two joints are named 'shoulder'"],
+    ),
+    "two parents": (
+        "</robot>",
+        ('<joint name="again" type="fixed"><parent link="base"/><child link="arm"/></joint></robot>'),
+        ["link 'arm' is the child of two joints, 'shoulder' and 'again'"],
+    ),
     "two roots": ("</robot>", '<link name="loose"/></robot>', ["one root link; root links: 'base', 'loose'"]),
-    "all in a loop": ("</robot>", ('<joint name="back" type="fixed"><parent link="arm"/><child link="base"/>'
-                                   "</joint></robot>"), ["root links: none (the joints form a loop)"]),
-    "detached loop": ("</robot>", ('<link name="a"/><link name="b"/><joint name="ab" type="fixed"><parent link="a"/>'
-                                   '<child link="b"/></joint><joint name="ba" type="fixed"><parent link="b"/>'
-                                   '<child link="a"/></joint></robot>'), ["links 'a', 'b' are not connected to the root link 'base'"]),
+    "all in a loop": (
+        "</robot>",
+        ('<joint name="back" type="fixed"><parent link="arm"/><child link="base"/></joint></robot>'),
+        ["root links: none (the joints form a loop)"],
+    ),
+    "detached loop": (
+        "</robot>",
+        (
+            '<link name="a"/><link name="b"/><joint name="ab" type="fixed"><parent link="a"/>'
+            '<child link="b"/></joint><joint name="ba" type="fixed"><parent link="b"/>'
+            '<child link="a"/></joint></robot>'
+        ),
+        ["links 'a', 'b' are not connected to the root link 'base'"],
+    ),
     "no parent element": ('<parent link="base"/>', "", ["invalid URDF: a required element", "is missing"]),
     "short xyz": ('xyz="0 0 0.5"', 'xyz="0 0.5"', ["invalid URDF: ValueError: could not broadcast"]),
     "no name": ('<link name="base"/>', "<link/>", ["invalid URDF: an element misses its 'name' attribute"]),
@@ -419,13 +493,16 @@ def test_missing_file(tmp_path):
         load(tmp_path / "nothing.urdf")
 
 
-@pytest.mark.parametrize("kwargs, fragment", [
-    ({"parent": "nowhere"}, "unknown body 'nowhere'"),
-    ({"parent": 7}, "body index 7 out of range"),
-    ({"origin": (0.0, 0.0)}, "add_urdf: `origin` must have shape (3,)"),
-    ({"origin": (0.0, np.nan, 0.0)}, "add_urdf: `origin` must be finite"),
-    ({"prefix": 3}, "add_urdf: `prefix` must be a string"),
-])
+@pytest.mark.parametrize(
+    "kwargs, fragment",
+    [
+        ({"parent": "nowhere"}, "unknown body 'nowhere'"),
+        ({"parent": 7}, "body index 7 out of range"),
+        ({"origin": (0.0, 0.0)}, "add_urdf: `origin` must have shape (3,)"),
+        ({"origin": (0.0, np.nan, 0.0)}, "add_urdf: `origin` must be finite"),
+        ({"prefix": 3}, "add_urdf: `prefix` must be a string"),
+    ],
+)
 def test_bad_arguments(kwargs, fragment):
     with pytest.raises(rfemb.ModelError) as err:
         load(GANTRY, **kwargs)
@@ -434,7 +511,9 @@ def test_bad_arguments(kwargs, fragment):
 
 def test_unknown_link_and_bad_vectors():
     _, robot = load(GANTRY)
-    with pytest.raises(rfemb.ModelError, match=r"gantry_arm\.urdf: no link 'tool' \(did you mean 'tool0'.*\?\); links: base_link"):
+    with pytest.raises(
+        rfemb.ModelError, match=r"gantry_arm\.urdf: no link 'tool' \(did you mean 'tool0'.*\?\); links: base_link"
+    ):
         robot.point("tool", (0, 0, 0))
     with pytest.raises(rfemb.ModelError, match=r"no link 'forarm' \(did you mean 'forearm'"):
         robot.direction("forarm", (1, 0, 0))

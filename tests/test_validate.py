@@ -22,7 +22,8 @@ TENSORS = {
 URDF = """<?xml version="1.0"?>
 <robot name="r"><link name="base"/>
   <link name="arm"><inertial><mass value="1.0"/>
-    <inertia ixx="{0[0][0]!r}" ixy="{0[0][1]!r}" ixz="{0[0][2]!r}" iyy="{0[1][1]!r}" iyz="{0[1][2]!r}" izz="{0[2][2]!r}"/>
+    <inertia ixx="{0[0][0]!r}" ixy="{0[0][1]!r}" ixz="{0[0][2]!r}"
+             iyy="{0[1][1]!r}" iyz="{0[1][2]!r}" izz="{0[2][2]!r}"/>
   </inertial></link>
   <joint name="j" type="revolute"><parent link="base"/><child link="arm"/><axis xyz="0 0 1"/>
     <limit lower="-1" upper="1" effort="1" velocity="1"/></joint>

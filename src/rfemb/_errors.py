@@ -35,6 +35,7 @@ class SimulationError(RuntimeError):
 
     def __init__(self, message: str, t: float, q: np.ndarray, qd: np.ndarray):
         self.t, self.q, self.qd = float(t), np.asarray(q), np.asarray(qd)
+
         def fmt(v):
             return np.array2string(v, precision=6, max_line_width=10**6, threshold=10**6)
 

@@ -15,8 +15,16 @@ import numpy as np
 
 from rfemb._errors import ModelError
 
-__all__ = ["array", "check_inertia", "finite_number", "finite_values", "inertia_problem", "number", "unit_vector",
-           "vector3"]
+__all__ = [
+    "array",
+    "check_inertia",
+    "finite_number",
+    "finite_values",
+    "inertia_problem",
+    "number",
+    "unit_vector",
+    "vector3",
+]
 
 _AXES = {"x": (1.0, 0.0, 0.0), "y": (0.0, 1.0, 0.0), "z": (0.0, 0.0, 1.0)}
 
@@ -29,8 +37,9 @@ def _prefix(where: str | None, name: str) -> str:
     return f"{where}: `{name}`" if where else f"`{name}`"
 
 
-def finite_number(name: str, value, expected: str = "a finite number", valid=lambda v: True, *,
-                  where: str | None = None) -> float:
+def finite_number(
+    name: str, value, expected: str = "a finite number", valid=lambda v: True, *, where: str | None = None
+) -> float:
     """`value` as a float if it is a finite real number (not a bool) for which `valid` holds,
     else ModelError "`name` must be `expected`, got `value`".
 
@@ -66,8 +75,15 @@ def finite_values(name: str, values, expected: str, valid) -> np.ndarray:
     return v
 
 
-def number(name: str, value, *, where: str | None = None, low: float | None = None, strict: bool = False,
-           high: float | None = None) -> float:
+def number(
+    name: str,
+    value,
+    *,
+    where: str | None = None,
+    low: float | None = None,
+    strict: bool = False,
+    high: float | None = None,
+) -> float:
     """:func:`finite_number` within bounds: ≥ `low` (> with `strict`) and ≤ `high`.
 
     Args:
@@ -89,8 +105,9 @@ def number(name: str, value, *, where: str | None = None, low: float | None = No
     return finite_number(name, value, expected, valid, where=where)
 
 
-def array(name: str, value, *, where: str | None = None, shape: tuple | None = None, low: float | None = None
-          ) -> np.ndarray:
+def array(
+    name: str, value, *, where: str | None = None, shape: tuple | None = None, low: float | None = None
+) -> np.ndarray:
     """`value` as a finite float array (of `shape` if given, entries ≥ `low` if given), else ModelError.
 
     Args:
@@ -170,15 +187,23 @@ def inertia_problem(mass: float, tensor: np.ndarray) -> str | None:
         return f"found a tensor of shape {tensor.shape} with entries {tensor.tolist()}; expected a finite 3 × 3 tensor"
     scale = np.abs(tensor).max()
     if mass == 0.0:
-        return None if scale == 0.0 else (f"found {tensor.tolist()} kg·m² on a body of mass 0; expected a zero "
-                                          "tensor (a massless body has no inertia)")
+        return (
+            None
+            if scale == 0.0
+            else (
+                f"found {tensor.tolist()} kg·m² on a body of mass 0; expected a zero "
+                "tensor (a massless body has no inertia)"
+            )
+        )
     tol = INERTIA_RTOL * scale
     if np.abs(tensor - tensor.T).max() > tol:
         return f"found a non-symmetric tensor {tensor.tolist()}; expected a symmetric one"
     principal = np.linalg.eigvalsh(0.5 * (tensor + tensor.T))
     if principal.min() < -tol:
-        return (f"found principal moments {principal.tolist()} kg·m²; expected a positive semi-definite tensor "
-                "(principal moments ≥ 0)")
+        return (
+            f"found principal moments {principal.tolist()} kg·m²; expected a positive semi-definite tensor "
+            "(principal moments ≥ 0)"
+        )
     a, b, c = principal
     if a + b < c - tol:
         return f"found principal moments {principal.tolist()} kg·m²; expected the triangle inequality I1 + I2 ≥ I3"

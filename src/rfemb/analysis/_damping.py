@@ -50,8 +50,10 @@ def with_first_mode_ratio(model: Model, drives: dict, t_stop: float, joints, rat
     except (ModelError, ValueError, np.linalg.LinAlgError) as err:
         raise ModelError(f"cannot be met ({err}); expected a ratio the beam's damping can give") from None
     if not (math.isfinite(omega) and omega > 0.0):
-        raise ModelError(f"found a first mode of {omega / (2 * math.pi):g} Hz at the final pose; "
-                         "expected a vibrating mode (f₁ > 0) to damp")
+        raise ModelError(
+            f"found a first mode of {omega / (2 * math.pi):g} Hz at the final pose; "
+            "expected a vibrating mode (f₁ > 0) to damp"
+        )
 
     def excess(tau: float) -> float:
         return _first_mode(_with_loss_time(model, joints, tau), drives, t_stop)[1] - ratio

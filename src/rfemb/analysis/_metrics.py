@@ -13,8 +13,18 @@ from rfemb.dynamics import frame_position, initial_equilibrium, joint_loads, ori
 from rfemb.integrate import SimulationResult
 from rfemb.integrate._modal import LinearResponse
 
-__all__ = ["ResidualVibration", "residual_vibration", "sample_times", "observation_rows", "modal_ranges",
-           "VibrationReport", "vibration_report", "peak_driving_torques", "beam_axis", "decay_rate"]
+__all__ = [
+    "ResidualVibration",
+    "residual_vibration",
+    "sample_times",
+    "observation_rows",
+    "modal_ranges",
+    "VibrationReport",
+    "vibration_report",
+    "peak_driving_torques",
+    "beam_axis",
+    "decay_rate",
+]
 
 SAMPLE_DT = 1e-4
 """s, spacing of the dense-output samples used by the metrics (DESIGN §3: 1e-4 s or finer)."""
@@ -42,8 +52,15 @@ class ResidualVibration:
     tip_final: np.ndarray
 
 
-def residual_vibration(result: SimulationResult, window: tuple[float, float], *, frame: str = "tip",
-                       vertical: int = 2, joints=(), dt: float = SAMPLE_DT) -> ResidualVibration:
+def residual_vibration(
+    result: SimulationResult,
+    window: tuple[float, float],
+    *,
+    frame: str = "tip",
+    vertical: int = 2,
+    joints=(),
+    dt: float = SAMPLE_DT,
+) -> ResidualVibration:
     """Peak-to-peak of the tip's vertical coordinate and of chosen joints over `window`.
 
     When the window lies in an exact linear solution (the modal integrator after the
@@ -94,8 +111,9 @@ def observation_rows(model, q_eq: np.ndarray, free: np.ndarray, frame: str, vert
     return rows
 
 
-def modal_ranges(amplitudes: np.ndarray, lam: np.ndarray, tau0: float, tau1: float, *,
-                 coarse: float = 5e-4, candidates: int = 4) -> np.ndarray:
+def modal_ranges(
+    amplitudes: np.ndarray, lam: np.ndarray, tau0: float, tau1: float, *, coarse: float = 5e-4, candidates: int = 4
+) -> np.ndarray:
     """Exact peak-to-peak of signals s_r(τ) = Re Σ_k a_rk exp(λ_k τ) over [tau0, tau1].
 
     The signals are sampled every `coarse` s; the best `candidates` sampled maxima and
@@ -185,8 +203,15 @@ class VibrationReport:
     peak_bending_time: float
 
 
-def vibration_report(result: SimulationResult, window: tuple[float, float], *, frame: str = "tip", joints=(),
-                     gripper: int | None = None, dt: float = SAMPLE_DT) -> VibrationReport:
+def vibration_report(
+    result: SimulationResult,
+    window: tuple[float, float],
+    *,
+    frame: str = "tip",
+    joints=(),
+    gripper: int | None = None,
+    dt: float = SAMPLE_DT,
+) -> VibrationReport:
     """Residual vibration statistics over `window` and peak driving / gripper loads.
 
     Args:
@@ -219,12 +244,23 @@ def vibration_report(result: SimulationResult, window: tuple[float, float], *, f
     peaks, times = peak_driving_torques(result)
     bending, when = _peak_bending(result, gripper, frame) if gripper is not None else (math.nan, math.nan)
     return VibrationReport(
-        window=(lo, hi), tip_equilibrium=tip_eq, tip_ptp=np.ptp(tip, axis=0), tip_rms=tip.std(axis=0),
-        displacement_ptp=float(np.ptp(d)), displacement_rms=float(d.std()), displacement_max=float(d.max()),
+        window=(lo, hi),
+        tip_equilibrium=tip_eq,
+        tip_ptp=np.ptp(tip, axis=0),
+        tip_rms=tip.std(axis=0),
+        displacement_ptp=float(np.ptp(d)),
+        displacement_rms=float(d.std()),
+        displacement_max=float(d.max()),
         joint_ptp={int(j): float(np.ptp(q[:, j])) for j in joints},
         joint_rms={int(j): float(q[:, j].std()) for j in joints},
-        decay_rate=sigma, decay_amplitude=amplitude, decay_peaks=count,
-        peak_torques=peaks, peak_torque_times=times, peak_bending_moment=bending, peak_bending_time=when)
+        decay_rate=sigma,
+        decay_amplitude=amplitude,
+        decay_peaks=count,
+        peak_torques=peaks,
+        peak_torque_times=times,
+        peak_bending_moment=bending,
+        peak_bending_time=when,
+    )
 
 
 def decay_rate(t: np.ndarray, deviation: np.ndarray) -> tuple[float, float, int]:
@@ -245,7 +281,7 @@ def decay_rate(t: np.ndarray, deviation: np.ndarray) -> tuple[float, float, int]
     crossings = np.flatnonzero(np.diff(np.signbit(deviation @ direction)))
     if crossings.size < 3:
         return math.nan, math.nan, 0
-    peaks = np.array([a + 1 + np.argmax(d[a + 1:b + 1]) for a, b in zip(crossings[:-1], crossings[1:])])
+    peaks = np.array([a + 1 + np.argmax(d[a + 1 : b + 1]) for a, b in zip(crossings[:-1], crossings[1:])])
     peaks = peaks[d[peaks] > 0]
     if peaks.size < 3:
         return math.nan, math.nan, int(peaks.size)

@@ -25,8 +25,16 @@ from scipy.optimize import brentq
 from rfemb.dynamics import LinearModel, frame_position, orientations, positions
 from rfemb.model import Model
 
-__all__ = ["Modes", "StateSpace", "Cantilever", "natural_modes", "state_space",
-           "frame_jacobian", "uniform_cantilever", "euler_bernoulli_hz"]
+__all__ = [
+    "Modes",
+    "StateSpace",
+    "Cantilever",
+    "natural_modes",
+    "state_space",
+    "frame_jacobian",
+    "uniform_cantilever",
+    "euler_bernoulli_hz",
+]
 
 
 @dataclass(frozen=True, eq=False)
@@ -109,7 +117,7 @@ def frame_jacobian(model: Model, q: np.ndarray, joints, frame: str, *, step: flo
     probes[np.arange(joints.size), joints] += step
     probes[joints.size + np.arange(joints.size), joints] -= step
     p = frame_position(model, probes, frame)
-    return ((p[: joints.size] - p[joints.size:]) / (2 * step)).T
+    return ((p[: joints.size] - p[joints.size :]) / (2 * step)).T
 
 
 def state_space(linear: LinearModel, model: Model, frame: str = "tip") -> StateSpace:
@@ -175,7 +183,11 @@ def uniform_cantilever(model: Model, free, frame: str, *, rtol: float = 1e-6) ->
     new = np.concatenate([[True], np.linalg.norm(np.diff(points, axis=0), axis=1) > rtol])
     m = int(new.sum())
     planes = free.size // m
-    if planes not in (1, 2) or free.size != m * planes or not np.array_equal(np.flatnonzero(new), np.arange(m) * planes):
+    if (
+        planes not in (1, 2)
+        or free.size != m * planes
+        or not np.array_equal(np.flatnonzero(new), np.arange(m) * planes)
+    ):
         return None
     sites = points[new]
     tip = frame_position(model, zero, frame)
@@ -188,8 +200,12 @@ def uniform_cantilever(model: Model, free, frame: str, *, rtol: float = 1e-6) ->
     rho_a = masses.sum() / (reach)
     expected = rho_a * spacing * np.where(np.arange(m) == m - 1, 0.5, 1.0)
     scale = rtol * reach
-    if (off_line.max() > scale or np.abs(along - spacing * np.arange(m)).max() > scale
-            or np.abs(axes @ d).max() > rtol or not np.allclose(masses, expected, rtol=rtol, atol=0)):
+    if (
+        off_line.max() > scale
+        or np.abs(along - spacing * np.arange(m)).max() > scale
+        or np.abs(axes @ d).max() > rtol
+        or not np.allclose(masses, expected, rtol=rtol, atol=0)
+    ):
         return None
     return Cantilever(m * spacing, m, spacing, float(k[0] * spacing), float(rho_a), planes)
 
@@ -197,8 +213,9 @@ def uniform_cantilever(model: Model, free, frame: str, *, rtol: float = 1e-6) ->
 def cantilever_roots(count: int) -> np.ndarray:
     """The first `count` roots βL of cos(βL)·cosh(βL) = -1 (clamped-free beam)."""
     f = lambda x: math.cos(x) + 1.0 / math.cosh(x)  # same roots, no overflow
-    return np.array([brentq(f, (n - 0.5) * math.pi - 1.0, (n - 0.5) * math.pi + 1.0, xtol=1e-14)
-                     for n in range(1, count + 1)])
+    return np.array(
+        [brentq(f, (n - 0.5) * math.pi - 1.0, (n - 0.5) * math.pi + 1.0, xtol=1e-14) for n in range(1, count + 1)]
+    )
 
 
 def euler_bernoulli_hz(beam: Cantilever, count: int) -> np.ndarray:

@@ -211,8 +211,9 @@ def _limits(scenario: Scenario, bounds, max_decel, max_torque, period):
 
         if excess(low) > 0:
             if excess(hi) > 0:
-                raise ModelError(f"no braking length in [{low:.4g}, {hi:.4g}] s keeps the peak driving torque "
-                                 f"≤ {max_torque:g} N·m")
+                raise ModelError(
+                    f"no braking length in [{low:.4g}, {hi:.4g}] s keeps the peak driving torque ≤ {max_torque:g} N·m"
+                )
             root = brentq(excess, low, hi, xtol=1e-5)
             lo = min(hi, root + 1e-5)
             while excess(lo) > 0:  # brentq brackets the root to xtol; step past it
@@ -246,8 +247,9 @@ def _polish(objective: _Objective, b: float, lo: float, hi: float, xtol: float) 
     return b
 
 
-def _checked_request(scenario: Scenario, near, bounds, joint, max_decel, max_torque,
-                     xtol) -> tuple[float, tuple | None]:
+def _checked_request(
+    scenario: Scenario, near, bounds, joint, max_decel, max_torque, xtol
+) -> tuple[float, tuple | None]:
     """(baseline s, bounds s or None) of :func:`optimize_braking`'s arguments, validated (ModelError)."""
     longest = 2.0 * scenario.equivalent_time
     if near is not None and bounds is not None:
@@ -268,8 +270,9 @@ def _checked_request(scenario: Scenario, near, bounds, joint, max_decel, max_tor
     return baseline, bounds
 
 
-def _minimum(objective: _Objective, estimate: float, baseline: float, period: float, lo: float, hi: float,
-             xtol: float) -> float:
+def _minimum(
+    objective: _Objective, estimate: float, baseline: float, period: float, lo: float, hi: float, xtol: float
+) -> float:
     """The objective's local minimum near `estimate` (s): a batched sweep over estimate ± T₁/2
     (`baseline` simulated with it), bounded Brent around the best sample, then :func:`_polish`."""
     a, b = max(lo, estimate - 0.5 * period), min(hi, estimate + 0.5 * period)
@@ -281,9 +284,16 @@ def _minimum(objective: _Objective, estimate: float, baseline: float, period: fl
     return _polish(objective, float(found.x) if found.fun <= values[k] else float(grid[k]), lo, hi, xtol)
 
 
-def optimize_braking(scenario: Scenario, *, near: float | None = None, bounds: tuple[float, float] | None = None,
-                     joint: int | None = None, max_decel: float | None = None, max_torque: float | None = None,
-                     xtol: float = 1e-5) -> BrakingOptimum:
+def optimize_braking(
+    scenario: Scenario,
+    *,
+    near: float | None = None,
+    bounds: tuple[float, float] | None = None,
+    joint: int | None = None,
+    max_decel: float | None = None,
+    max_torque: float | None = None,
+    xtol: float = 1e-5,
+) -> BrakingOptimum:
     """The braking length nearest the requested one that minimises the residual vibration.
 
     Args:
@@ -306,14 +316,25 @@ def optimize_braking(scenario: Scenario, *, near: float | None = None, bounds: t
     best = _minimum(objective, estimate, baseline, period, lo, hi, xtol)
     diagnosis = _diagnose(scenario.with_braking(best), joint, estimate, best, modes, period)
     return BrakingOptimum(
-        braking_time=best, value=objective(best), tip_range=objective.tip(best),
-        objective="tip" if joint is None else f"joint:{joint + 1}", estimate=estimate, mode_number=n, period=period,
-        estimate_value=objective(estimate), estimate_tip_range=objective.tip(estimate), baseline=baseline,
-        baseline_value=objective(baseline), baseline_tip_range=objective.tip(baseline), bounds=(lo, hi),
+        braking_time=best,
+        value=objective(best),
+        tip_range=objective.tip(best),
+        objective="tip" if joint is None else f"joint:{joint + 1}",
+        estimate=estimate,
+        mode_number=n,
+        period=period,
+        estimate_value=objective(estimate),
+        estimate_tip_range=objective.tip(estimate),
+        baseline=baseline,
+        baseline_value=objective(baseline),
+        baseline_tip_range=objective.tip(baseline),
+        bounds=(lo, hi),
         at_bound=min(best - lo, hi - best) <= xtol,
         peak_torque=None if max_torque is None else peak_torque(scenario.with_braking(best)),
-        n_simulations=objective.count + torque_runs + (max_torque is not None), diagnosis=diagnosis,
-        wall_time_s=time.perf_counter() - start)
+        n_simulations=objective.count + torque_runs + (max_torque is not None),
+        diagnosis=diagnosis,
+        wall_time_s=time.perf_counter() - start,
+    )
 
 
 def _diagnose(case: Scenario, joint, estimate, best, modes, period) -> Diagnosis:
@@ -322,12 +343,22 @@ def _diagnose(case: Scenario, joint, estimate, best, modes, period) -> Diagnosis
     b = min(estimate + 0.5 * period, 2.0 * case.equivalent_time)
     grid = np.linspace(a, b, 201)
     k = int(linear_residual(case, grid, joint=joint).argmin())
-    found = minimize_scalar(lambda x: float(linear_residual(case, [x], joint=joint)[0]), method="bounded",
-                            bounds=(grid[max(k - 1, 0)], grid[min(k + 1, grid.size - 1)]), options={"xatol": 1e-7})
+    found = minimize_scalar(
+        lambda x: float(linear_residual(case, [x], joint=joint)[0]),
+        method="bounded",
+        bounds=(grid[max(k - 1, 0)], grid[min(k + 1, grid.size - 1)]),
+        options={"xatol": 1e-7},
+    )
     zeta, omega = float(modes.damping_ratios[0]), 2 * math.pi * float(modes.frequencies_hz[0])
     moving = case.modes(case.t_brake).frequencies_hz[0]
     speed, decel = _quasi_static(case)
-    return Diagnosis(linear_optimum=float(found.x), linear_value=float(found.fun), damping_ratio=zeta,
-                     decay_during_braking=math.exp(-zeta * omega * best), frequency_start_hz=float(moving),
-                     frequency_stop_hz=float(modes.frequencies_hz[0]), speed_deflection=speed,
-                     decel_deflection=decel)
+    return Diagnosis(
+        linear_optimum=float(found.x),
+        linear_value=float(found.fun),
+        damping_ratio=zeta,
+        decay_during_braking=math.exp(-zeta * omega * best),
+        frequency_start_hz=float(moving),
+        frequency_stop_hz=float(modes.frequencies_hz[0]),
+        speed_deflection=speed,
+        decel_deflection=decel,
+    )

@@ -52,8 +52,16 @@ from rfemb.analysis._scenario import Scenario
 from rfemb.analysis._sweep import braking_sweep
 from rfemb.integrate import ModalNotApplicable, simulate
 
-__all__ = ["RobustResult", "ResidualCurve", "robust_braking", "perturbed_scenario", "stiffness_samples",
-           "two_stage_residual", "braking_grid", "check_percent"]
+__all__ = [
+    "RobustResult",
+    "ResidualCurve",
+    "robust_braking",
+    "perturbed_scenario",
+    "stiffness_samples",
+    "two_stage_residual",
+    "braking_grid",
+    "check_percent",
+]
 
 PER_PERIOD = 16
 """Grid points per first-mode period (of the stiffest model) in every sweep of this module."""
@@ -73,6 +81,7 @@ RADAU_STEP = 5e-3
 """s, step of "modal-radau" in :func:`two_stage_residual`: residuals within 4e-7 (relative)
 of those with 1 ms steps on the 0.1x and 0.2x beams at Δt_b = 0.3, 0.77, 1, 2 s (measured)."""
 
+
 def check_percent(name: str, value) -> float:
     """`value` (a percentage) as a float if it lies in (0, 50), else ModelError."""
     return finite_number(name, value, "a percentage in (0, 50)", lambda v: 0.0 < v < 50.0)
@@ -90,8 +99,12 @@ def perturbed_scenario(scenario: Scenario, stiffness_scale: float = 1.0, damping
     new_damping = None if damping is None else np.where(sde, damping, model.damping)
     changed = model.with_spring_dampers(stiffness=stiffness, damping=new_damping)
     perturbation = {"stiffness_scale": float(stiffness_scale), "damping": None if damping is None else float(damping)}
-    return dataclasses.replace(scenario, model=changed, damping=scenario.damping if damping is None else float(damping),
-                               parameters=scenario.parameters | {"perturbation": perturbation})
+    return dataclasses.replace(
+        scenario,
+        model=changed,
+        damping=scenario.damping if damping is None else float(damping),
+        parameters=scenario.parameters | {"perturbation": perturbation},
+    )
 
 
 def stiffness_samples(fraction: float, cycles: float) -> np.ndarray:
@@ -131,8 +144,9 @@ def two_stage_residual(case: Scenario) -> float:
     try:
         rest = simulate(case.model, case.drives, case.t_end, fallback="raise", **after)
     except ModalNotApplicable:
-        rest = simulate(case.model, case.drives, case.t_end, method="modal-radau", max_step=RADAU_STEP,
-                        fallback="raise", **after)
+        rest = simulate(
+            case.model, case.drives, case.t_end, method="modal-radau", max_step=RADAU_STEP, fallback="raise", **after
+        )
     return case.residual(rest).tip_range
 
 
@@ -263,8 +277,9 @@ def _damping_band(damping_range, samples: int) -> tuple:
     except (TypeError, ValueError):  # not two finite numbers (ModelError is a ValueError)
         lo = hi = math.nan
     if not 0.0 <= lo <= hi:
-        raise ModelError(f"`damping_range` must be two finite values (A, B), N·m·s/rad, with 0 ≤ A ≤ B, "
-                         f"got {damping_range!r}")
+        raise ModelError(
+            f"`damping_range` must be two finite values (A, B), N·m·s/rad, with 0 ≤ A ≤ B, got {damping_range!r}"
+        )
     return (lo,) if lo == hi else tuple(np.linspace(lo, hi, samples).tolist())
 
 
@@ -273,8 +288,10 @@ def _search_interval(nominal: BrakingOptimum, bounds) -> tuple[float, float]:
     if bounds is not None:
         lo, hi = float(bounds[0]), float(bounds[1])
         if not 0.0 < lo <= nominal.braking_time <= hi:
-            raise ModelError(f"`bounds` must satisfy 0 < A ≤ B and hold the nominal optimum "
-                             f"{nominal.braking_time:.6g} s, got {lo:g} {hi:g}")
+            raise ModelError(
+                f"`bounds` must satisfy 0 < A ≤ B and hold the nominal optimum "
+                f"{nominal.braking_time:.6g} s, got {lo:g} {hi:g}"
+            )
         return lo, hi
     lo_limit, hi_limit = nominal.bounds
     b, period = nominal.braking_time, nominal.period
@@ -289,9 +306,17 @@ def _least_worst(worst, grid: np.ndarray, xtol: float) -> float:
     return float(np.append(grid, x)[np.append(values, f).argmin()])
 
 
-def robust_braking(scenario: Scenario, stiffness_pct: float, *, damping_range=None, near: float | None = None,
-                   bounds: tuple[float, float] | None = None, nominal: BrakingOptimum | None = None,
-                   damping_samples: int = DAMPING_SAMPLES, xtol: float = 1e-4) -> RobustResult:
+def robust_braking(
+    scenario: Scenario,
+    stiffness_pct: float,
+    *,
+    damping_range=None,
+    near: float | None = None,
+    bounds: tuple[float, float] | None = None,
+    nominal: BrakingOptimum | None = None,
+    damping_samples: int = DAMPING_SAMPLES,
+    xtol: float = 1e-4,
+) -> RobustResult:
     """The braking length whose worst residual tip range over an uncertainty band is least.
 
     Args:
@@ -335,11 +360,22 @@ def robust_braking(scenario: Scenario, stiffness_pct: float, *, damping_range=No
     dampings = np.array([scenario.damping if c is None else c for c in band])
     i, j = np.unravel_index(int(at_best.argmax()), shape)
     return RobustResult(
-        braking_time=best, worst_residual=float(at_best.max()), mean_residual=float((weights * at_best).sum()),
-        worst_case=(float(scales[i]), float(dampings[j])), nominal_braking_time=nominal.braking_time,
-        nominal_residual=nominal.tip_range, nominal_worst_residual=float(at_nominal.max()),
-        nominal_mean_residual=float((weights * at_nominal).sum()), stiffness_pct=fraction * 100.0,
-        damping_range=None if damping_range is None else (band[0], band[-1]), stiffness_scales=scales,
-        dampings=dampings, residuals=at_best, nominal_residuals=at_nominal, bounds=(lo, hi), xtol=float(xtol),
+        braking_time=best,
+        worst_residual=float(at_best.max()),
+        mean_residual=float((weights * at_best).sum()),
+        worst_case=(float(scales[i]), float(dampings[j])),
+        nominal_braking_time=nominal.braking_time,
+        nominal_residual=nominal.tip_range,
+        nominal_worst_residual=float(at_nominal.max()),
+        nominal_mean_residual=float((weights * at_nominal).sum()),
+        stiffness_pct=fraction * 100.0,
+        damping_range=None if damping_range is None else (band[0], band[-1]),
+        stiffness_scales=scales,
+        dampings=dampings,
+        residuals=at_best,
+        nominal_residuals=at_nominal,
+        bounds=(lo, hi),
+        xtol=float(xtol),
         n_simulations=own_nominal * nominal.n_simulations + sum(curve.count for curve in curves),
-        wall_time_s=time.perf_counter() - start)
+        wall_time_s=time.perf_counter() - start,
+    )

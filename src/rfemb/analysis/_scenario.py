@@ -84,11 +84,13 @@ class Scenario:
             raise ModelError(f"scenario {self.name!r} has no braking drive, so its braking length cannot change")
         speeds = [self.drives[j].speed for j in braked]
         starts = [self.drives[j].start for j in braked]
-        profile, t_brake, t_stop, end = braking_timing(braking_time, self.equivalent_time, t_end, speeds, starts,
-                                                       self.t_end - self.t_stop)
+        profile, t_brake, t_stop, end = braking_timing(
+            braking_time, self.equivalent_time, t_end, speeds, starts, self.t_end - self.t_stop
+        )
         drives = self.drives | dict(zip(braked, profile))
-        return dataclasses.replace(self, drives=drives, braking_time=float(braking_time), t_brake=t_brake,
-                                   t_stop=t_stop, t_end=end)
+        return dataclasses.replace(
+            self, drives=drives, braking_time=float(braking_time), t_brake=t_brake, t_stop=t_stop, t_end=end
+        )
 
     @property
     def window(self) -> tuple[float, float]:
@@ -117,8 +119,9 @@ class Scenario:
         return residual_vibration(result, self.window, **options)
 
 
-def braking_timing(braking_time: float, t_eq: float, t_end: float | None, speeds, starts=None,
-                   settle: float = SETTLE) -> tuple[list, float, float, float]:
+def braking_timing(
+    braking_time: float, t_eq: float, t_end: float | None, speeds, starts=None, settle: float = SETTLE
+) -> tuple[list, float, float, float]:
     """The braked drives' profile and the test's times (validated).
 
     Args:

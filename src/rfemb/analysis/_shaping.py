@@ -51,9 +51,25 @@ from rfemb.analysis._scenario import Scenario
 from rfemb.integrate import ModalNotApplicable
 from rfemb.model import Braking, JointKind, Piecewise
 
-__all__ = ["PROFILES", "JERK_FRACTION", "STIFFNESS_ERROR", "Mode", "first_mode", "impulses", "shape",
-           "minimum_duration", "peak", "mean_time", "stop_drive", "shaped_scenario", "residual", "peak_decelerations",
-           "UNITS", "StopComparison", "compare_stops"]
+__all__ = [
+    "PROFILES",
+    "JERK_FRACTION",
+    "STIFFNESS_ERROR",
+    "Mode",
+    "first_mode",
+    "impulses",
+    "shape",
+    "minimum_duration",
+    "peak",
+    "mean_time",
+    "stop_drive",
+    "shaped_scenario",
+    "residual",
+    "peak_decelerations",
+    "UNITS",
+    "StopComparison",
+    "compare_stops",
+]
 
 PROFILES = ("constant", "s-curve", "zv", "zvd")
 """The stop shapes, in the order of every table."""
@@ -119,7 +135,7 @@ def shape(profile: str, duration: float, *, mode: Mode | None = None, jerk_fract
     _check_profile(profile, mode)
     T = finite_number("duration", duration)
     shortest = minimum_duration(profile, mode)
-    if not T > shortest:
+    if not shortest < T:
         why = " (its impulse sequence's length)" if shortest > 0.0 else ""
         raise ModelError(f"a {profile!r} stop must last more than {shortest:.6g} s{why}, got {T!r}")
     if profile == "constant":
@@ -166,8 +182,10 @@ def stop_drive(deceleration: PPoly, speed: float, t_brake: float, start: float =
     start: rad (m).  The joint is at rest from t_brake + T on, at start + speed·(t_brake + τ̄).
     """
     if not isinstance(deceleration, PPoly) or deceleration.c.ndim != 2 or deceleration.x[0] != 0.0:
-        raise ModelError(f"`deceleration` must be a scalar PPoly starting at τ = 0 (rfemb.analysis._shaping.shape), "
-                         f"got {deceleration!r}")
+        raise ModelError(
+            f"`deceleration` must be a scalar PPoly starting at τ = 0 (rfemb.analysis._shaping.shape), "
+            f"got {deceleration!r}"
+        )
     speed, start = finite_number("speed", speed), finite_number("start", start)
     t_brake = finite_number("t_brake", t_brake, "a finite number ≥ 0 s", lambda v: v >= 0.0)
     acc_x = t_brake + deceleration.x
@@ -182,8 +200,9 @@ def stop_drive(deceleration: PPoly, speed: float, t_brake: float, start: float =
     return Piecewise.from_ppoly(position)
 
 
-def shaped_scenario(scenario: Scenario, profile: str, duration: float, *, mode: Mode | None = None,
-                    jerk_fraction: float = JERK_FRACTION) -> Scenario:
+def shaped_scenario(
+    scenario: Scenario, profile: str, duration: float, *, mode: Mode | None = None, jerk_fraction: float = JERK_FRACTION
+) -> Scenario:
     """`scenario` with every braked joint stopping by `profile` in `duration` s, at the same pose.
 
     The braked joints are those with a :class:`rfemb.model.Braking` drive; they keep their
@@ -197,16 +216,30 @@ def shaped_scenario(scenario: Scenario, profile: str, duration: float, *, mode: 
     deceleration = shape(profile, duration, mode=mode, jerk_fraction=jerk_fraction)
     t_brake = scenario.equivalent_time - mean_time(deceleration)
     if t_brake < 0.0:
-        raise ModelError(f"a {profile!r} stop of {duration:g} s covers w·{mean_time(deceleration):.6g} s, more than "
-                         f"the scenario's w·T_eq (T_eq = {scenario.equivalent_time:g} s): it would start before t = 0")
+        raise ModelError(
+            f"a {profile!r} stop of {duration:g} s covers w·{mean_time(deceleration):.6g} s, more than "
+            f"the scenario's w·T_eq (T_eq = {scenario.equivalent_time:g} s): it would start before t = 0"
+        )
     drives = scenario.drives | {j: stop_drive(deceleration, d.speed, t_brake, d.start) for j, d in braked.items()}
     t_stop = float(t_brake + deceleration.x[-1])  # the drives' last breakpoint, to the bit
-    return dataclasses.replace(scenario, drives=drives, braking_time=float(duration), t_brake=t_brake, t_stop=t_stop,
-                               t_end=t_stop + (scenario.t_end - scenario.t_stop))
+    return dataclasses.replace(
+        scenario,
+        drives=drives,
+        braking_time=float(duration),
+        t_brake=t_brake,
+        t_stop=t_stop,
+        t_end=t_stop + (scenario.t_end - scenario.t_stop),
+    )
 
 
-def peak_decelerations(scenario: Scenario, duration: float, *, profiles=PROFILES, mode: Mode | None = None,
-                       jerk_fraction: float = JERK_FRACTION) -> dict[str, np.ndarray]:
+def peak_decelerations(
+    scenario: Scenario,
+    duration: float,
+    *,
+    profiles=PROFILES,
+    mode: Mode | None = None,
+    jerk_fraction: float = JERK_FRACTION,
+) -> dict[str, np.ndarray]:
     """Each shape's largest deceleration lasting `duration` s, per type of braked joint.
 
     Returns {joint type: (P,)}, one entry per :class:`rfemb.model.JointKind` among the
@@ -221,8 +254,14 @@ def peak_decelerations(scenario: Scenario, duration: float, *, profiles=PROFILES
         fastest[kind] = max(fastest.get(kind, 0.0), abs(drive.speed))
     if mode is None and any(p in ("zv", "zvd") for p in profiles):
         mode = first_mode(scenario)
-    per_unit_speed = np.array([peak(shape(p, duration, mode=mode, jerk_fraction=jerk_fraction))
-                               if duration > minimum_duration(p, mode) else math.nan for p in profiles])
+    per_unit_speed = np.array(
+        [
+            peak(shape(p, duration, mode=mode, jerk_fraction=jerk_fraction))
+            if duration > minimum_duration(p, mode)
+            else math.nan
+            for p in profiles
+        ]
+    )
     return {kind.name.lower(): fastest[kind] * per_unit_speed for kind in JointKind if kind in fastest}
 
 
@@ -286,12 +325,24 @@ class StopComparison:
         out = []
         for i, p in enumerate(self.profiles):
             ref, best = 1e3 * self.at_reference[i], 1e3 * self.at_best[i]
-            peaks = {f"reference_peak_deceleration_{_column_unit(kind)}": float(values[i])
-                     for kind, values in self.reference_peak.items()}
-            out.append({"profile": p, "reference_duration_s": self.reference_duration, **peaks,
-                        "reference_mm": ref[0], f"reference_k-{e}%_mm": ref[1], f"reference_k+{e}%_mm": ref[2],
-                        "best_duration_s": float(self.best_duration[i]),
-                        "best_mm": best[0], f"best_k-{e}%_mm": best[1], f"best_k+{e}%_mm": best[2]})
+            peaks = {
+                f"reference_peak_deceleration_{_column_unit(kind)}": float(values[i])
+                for kind, values in self.reference_peak.items()
+            }
+            out.append(
+                {
+                    "profile": p,
+                    "reference_duration_s": self.reference_duration,
+                    **peaks,
+                    "reference_mm": ref[0],
+                    f"reference_k-{e}%_mm": ref[1],
+                    f"reference_k+{e}%_mm": ref[2],
+                    "best_duration_s": float(self.best_duration[i]),
+                    "best_mm": best[0],
+                    f"best_k-{e}%_mm": best[1],
+                    f"best_k+{e}%_mm": best[2],
+                }
+            )
         return out
 
 
@@ -312,8 +363,9 @@ class _Residuals:
             return math.nan
         key = (float(duration), beam)
         if key not in self.memo:
-            case = shaped_scenario(self.beams[beam], self.profile, float(duration), mode=self.mode,
-                                   jerk_fraction=self.jerk_fraction)
+            case = shaped_scenario(
+                self.beams[beam], self.profile, float(duration), mode=self.mode, jerk_fraction=self.jerk_fraction
+            )
             self.memo[key] = residual(case)
         return self.memo[key]
 
@@ -333,8 +385,14 @@ class _Residuals:
         return min(picks)[1]
 
 
-def compare_stops(scenario: Scenario, durations, *, profiles=PROFILES, jerk_fraction: float = JERK_FRACTION,
-                  stiffness_error: float = STIFFNESS_ERROR) -> StopComparison:
+def compare_stops(
+    scenario: Scenario,
+    durations,
+    *,
+    profiles=PROFILES,
+    jerk_fraction: float = JERK_FRACTION,
+    stiffness_error: float = STIFFNESS_ERROR,
+) -> StopComparison:
     """Residual tip range of each stop shape over `durations` (N ≥ 3 increasing, s), at the
     paper's optimum and at each shape's best, for the nominal beam and the stiffness ±e off.
 
@@ -359,15 +417,27 @@ def compare_stops(scenario: Scenario, durations, *, profiles=PROFILES, jerk_frac
     curves = np.array([[[r(b, beam) for b in times] for beam in range(3)] for r in shapes])
     best = np.array([r.best(times, curves[i, 0], reference) for i, r in enumerate(shapes)])
     peaks = peak_decelerations(scenario, reference, profiles=profiles, mode=mode, jerk_fraction=jerk_fraction)
-    return StopComparison(profiles, times.copy(), mode, float(jerk_fraction), error, curves, reference,
-                          np.array([r.triple(reference) for r in shapes]), peaks, best,
-                          np.array([r.triple(b) for r, b in zip(shapes, best)]),
-                          sum(len(r.memo) for r in shapes), time.perf_counter() - start)
+    return StopComparison(
+        profiles,
+        times.copy(),
+        mode,
+        float(jerk_fraction),
+        error,
+        curves,
+        reference,
+        np.array([r.triple(reference) for r in shapes]),
+        peaks,
+        best,
+        np.array([r.triple(b) for r, b in zip(shapes, best)]),
+        sum(len(r.memo) for r in shapes),
+        time.perf_counter() - start,
+    )
 
 
 def _check_durations(durations) -> np.ndarray:
-    times = finite_values("durations", durations, "(s), at least 3, increasing",
-                          lambda v: v.size >= 3 and (np.diff(v) > 0).all())
+    times = finite_values(
+        "durations", durations, "(s), at least 3, increasing", lambda v: v.size >= 3 and (np.diff(v) > 0).all()
+    )
     if times[0] <= 0.0:
         raise ModelError(f"`durations` must be > 0 s, got {times[0]!r}")
     return times
@@ -385,4 +455,3 @@ def _check_profile(profile, mode, *, need_mode: bool = True) -> None:
         raise ModelError(f"stop profile must be one of {', '.join(PROFILES)}, got {profile!r}")
     if need_mode and profile in ("zv", "zvd") and not isinstance(mode, Mode):
         raise ModelError(f"a {profile!r} stop needs the design `mode` (rfemb.analysis._shaping.Mode), got {mode!r}")
-

@@ -90,8 +90,15 @@ def braking_sweep(scenario: Scenario, braking_times, *, max_step: float = MODAL_
         tip[i], joint[i] = vib.tip_range, [vib.joint_range[j] for j in case.residual_joints]
         methods[i] = res.method
         fallbacks[i] = res.fallback or fallbacks[i] or "post-stop state too far from equilibrium for the linear tail"
-    return SweepResult(times.copy(), tip, joint, tuple(scenario.residual_joints), tuple(methods), tuple(fallbacks),
-                       time.perf_counter() - start)
+    return SweepResult(
+        times.copy(),
+        tip,
+        joint,
+        tuple(scenario.residual_joints),
+        tuple(methods),
+        tuple(fallbacks),
+        time.perf_counter() - start,
+    )
 
 
 def _braked_states(cases: list[Scenario], max_step: float) -> list[np.ndarray]:
@@ -126,8 +133,9 @@ class _PhaseC:
         response = modal.linear_response(linear, self.z_eq, 0.0, self.z_eq)  # its modes only
         self.lam = response.lam
         self.V, self.Vinv = response.V, np.linalg.inv(response.V)
-        rows = observation_rows(scenario.model, linear.q, system.free, scenario.tip_frame, scenario.vertical,
-                                scenario.residual_joints)
+        rows = observation_rows(
+            scenario.model, linear.q, system.free, scenario.tip_frame, scenario.vertical, scenario.residual_joints
+        )
         self.modal_rows = rows @ response.V  # (1 + k, 2nf)
         self.window = (WINDOW_DELAY, scenario.t_end - scenario.t_stop)  # relative to each stop
 

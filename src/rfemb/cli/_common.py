@@ -11,8 +11,19 @@ from pathlib import Path
 from rfemb.analysis import Scenario
 from rfemb.io import load_scenario, shipped_models
 
-__all__ = ["InputError", "Parser", "add_model_arguments", "check_output", "finite", "model_overrides",
-           "output_directory", "plot_formats", "positive_int", "require_braking", "scenario_of"]
+__all__ = [
+    "InputError",
+    "Parser",
+    "add_model_arguments",
+    "check_output",
+    "finite",
+    "model_overrides",
+    "output_directory",
+    "plot_formats",
+    "positive_int",
+    "require_braking",
+    "scenario_of",
+]
 
 
 class InputError(Exception):
@@ -62,17 +73,34 @@ def add_model_arguments(p, *, braking: bool = True, default: str | None = None) 
     """The MODEL argument (shipped name or model file; optional when `default` names one)
     and the options that override it."""
     optional = {} if default is None else {"nargs": "?", "default": default}
-    p.add_argument("scenario", metavar="MODEL", **optional,
-                   help=f"a shipped model ({', '.join(shipped_models())}) or the path of a model file (.toml)"
-                        + ("" if default is None else f"; default {default}"))
+    p.add_argument(
+        "scenario",
+        metavar="MODEL",
+        **optional,
+        help=f"a shipped model ({', '.join(shipped_models())}) or the path of a model file (.toml)"
+        + ("" if default is None else f"; default {default}"),
+    )
     if braking:
-        p.add_argument("--braking", type=finite("--braking"), metavar="S",
-                       help="braking length Δt_b, s (default: the model's [braking] time)")
-    p.add_argument("--damping", type=finite("--damping"), metavar="C",
-                   help="damping of every beam SDE, N·m·s/rad (default: the model's)")
-    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", dest="overrides",
-                   help="override a model-file key, e.g. --set beams[0].stiffness_scale=1.1 (VALUE in TOML syntax; "
-                        "repeatable)")
+        p.add_argument(
+            "--braking",
+            type=finite("--braking"),
+            metavar="S",
+            help="braking length Δt_b, s (default: the model's [braking] time)",
+        )
+    p.add_argument(
+        "--damping",
+        type=finite("--damping"),
+        metavar="C",
+        help="damping of every beam SDE, N·m·s/rad (default: the model's)",
+    )
+    p.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        dest="overrides",
+        help="override a model-file key, e.g. --set beams[0].stiffness_scale=1.1 (VALUE in TOML syntax; repeatable)",
+    )
 
 
 def model_overrides(args) -> dict:
@@ -102,8 +130,9 @@ def scenario_of(args) -> Scenario:
 def require_braking(scenario: Scenario, command: str) -> None:
     """InputError unless the scenario brakes with the paper's profile (sweeps and optimisations need it)."""
     if scenario.braking_time is None:
-        raise InputError(f"{command} needs a model with a [braking] table and drives of type \"braking\"; "
-                         f"{scenario.source} has none")
+        raise InputError(
+            f'{command} needs a model with a [braking] table and drives of type "braking"; {scenario.source} has none'
+        )
 
 
 def output_directory(path: Path) -> Path:

@@ -17,9 +17,14 @@ def register(sub) -> None:
     """Add the `export` subcommand to the subparsers `sub`."""
     p = sub.add_parser("export", help="write a scenario's model as a MuJoCo MJCF file")
     add_model_arguments(p, braking=False)
-    p.add_argument("--mjcf", type=Path, required=True, metavar="FILE.xml",
-                   help="MJCF file to write: bodies, hinge/slide joints with the spring-dampers, inertias, "
-                        "a site per frame, a PD actuator per driven joint, keyframe 'initial'")
+    p.add_argument(
+        "--mjcf",
+        type=Path,
+        required=True,
+        metavar="FILE.xml",
+        help="MJCF file to write: bodies, hinge/slide joints with the spring-dampers, inertias, "
+        "a site per frame, a PD actuator per driven joint, keyframe 'initial'",
+    )
     p.set_defaults(run=run)
 
 
@@ -35,9 +40,11 @@ def _summary(text: str) -> str:
     timestep = float(root.find("option").get("timestep"))
     joints = [j.get("type") for j in root.iter("joint")]
     sites = [s.get("name") for s in root.iter("site")]
-    return (f"{sum(1 for _ in root.iter('body'))} bodies, {len(joints)} joints ({joints.count('hinge')} hinge, "
-            f"{joints.count('slide')} slide), {len(sites)} site{'s' * (len(sites) != 1)} ({', '.join(sites)}), "
-            f"{sum(1 for _ in root.iter('general'))} actuators, timestep {timestep:.3g} s")
+    return (
+        f"{sum(1 for _ in root.iter('body'))} bodies, {len(joints)} joints ({joints.count('hinge')} hinge, "
+        f"{joints.count('slide')} slide), {len(sites)} site{'s' * (len(sites) != 1)} ({', '.join(sites)}), "
+        f"{sum(1 for _ in root.iter('general'))} actuators, timestep {timestep:.3g} s"
+    )
 
 
 def run(args) -> int:
@@ -45,8 +52,11 @@ def run(args) -> int:
     check_output("--mjcf", args.mjcf)
     scenario = scenario_of(args)
     system = scenario.system
-    text = write_mjcf(scenario.model, args.mjcf, name=scenario.name, driven=system.driven,
-                      initial=_initial_state(system))
-    print(f"wrote {args.mjcf}: {scenario.name} (c = {scenario.damping:g} N·m·s/rad) in MuJoCo MJCF, "
-          f"{_summary(text)}, keyframe 'initial'")
+    text = write_mjcf(
+        scenario.model, args.mjcf, name=scenario.name, driven=system.driven, initial=_initial_state(system)
+    )
+    print(
+        f"wrote {args.mjcf}: {scenario.name} (c = {scenario.damping:g} N·m·s/rad) in MuJoCo MJCF, "
+        f"{_summary(text)}, keyframe 'initial'"
+    )
     return 0

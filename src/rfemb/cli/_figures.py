@@ -22,17 +22,25 @@ __all__ = ["register", "run"]
 def register(sub) -> None:
     """Add the `figures` subcommand to the subparsers `sub`."""
     p = sub.add_parser(
-        "figures", help="the paper's figures, sweeps, an animation and the comparison report",
+        "figures",
+        help="the paper's figures, sweeps, an animation and the comparison report",
         description="Simulate the paper's cases and write into DIR: fig08..fig13 and sweep_planar_c1/c5 as PNG "
-                    "and PDF, planar_motion.gif, and report.md (the paper's numbers and rfemb's side by side, "
-                    "the discretisation and classical-vs-modified tables). Full run: about two minutes.")
-    p.add_argument("--out", type=Path, required=True, metavar="DIR",
-                   help="directory for the images (created if missing)")
-    p.add_argument("--report", type=Path, metavar="PATH",
-                   help="write the report here instead of DIR/report.md (image links relative to PATH's directory; "
-                        "e.g. --out docs/figures --report docs/report.md)")
-    p.add_argument("--quick", action="store_true",
-                   help="coarse sweeps and studies, a short GIF: for tests, numbers less precise")
+        "and PDF, planar_motion.gif, and report.md (the paper's numbers and rfemb's side by side, "
+        "the discretisation and classical-vs-modified tables). Full run: about two minutes.",
+    )
+    p.add_argument(
+        "--out", type=Path, required=True, metavar="DIR", help="directory for the images (created if missing)"
+    )
+    p.add_argument(
+        "--report",
+        type=Path,
+        metavar="PATH",
+        help="write the report here instead of DIR/report.md (image links relative to PATH's directory; "
+        "e.g. --out docs/figures --report docs/report.md)",
+    )
+    p.add_argument(
+        "--quick", action="store_true", help="coarse sweeps and studies, a short GIF: for tests, numbers less precise"
+    )
     p.set_defaults(run=run)
 
 
@@ -65,8 +73,12 @@ def run(args) -> int:
             sys.stderr.write(f"figures: {step} ({time.perf_counter() - start:.0f} s)\n")
             sys.stderr.flush()
 
-    command = "rfemb figures --out " + out.as_posix() + (f" --report {report.as_posix()}" if report else "") \
+    command = (
+        "rfemb figures --out "
+        + out.as_posix()
+        + (f" --report {report.as_posix()}" if report else "")
         + (" --quick" if args.quick else "")
+    )
     result = make_figures(out, quick=args.quick, report=report, progress=progress, command=command)
     for paths in result.files.values():
         for p in paths:

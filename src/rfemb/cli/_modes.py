@@ -31,11 +31,16 @@ def register(sub) -> None:
     """Add the `modes` subcommand to the subparsers `sub`."""
     p = sub.add_parser("modes", help="natural frequencies and damping ratios of the beam at a robot pose")
     add_model_arguments(p, braking=False)
-    p.add_argument("--pose", choices=("initial", "final"), default="final",
-                   help="final: the stopped robot (default); initial: t = 0, moving at the phase-A speeds")
+    p.add_argument(
+        "--pose",
+        choices=("initial", "final"),
+        default="final",
+        help="final: the stopped robot (default); initial: t = 0, moving at the phase-A speeds",
+    )
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
-    p.add_argument("--export", type=Path, metavar="F.npz",
-                   help="write M, C, K and the state space A, B, C_out, D (numpy .npz)")
+    p.add_argument(
+        "--export", type=Path, metavar="F.npz", help="write M, C, K and the state space A, B, C_out, D (numpy .npz)"
+    )
     p.set_defaults(run=run)
 
 
@@ -54,10 +59,13 @@ def _euler_bernoulli(beam: Cantilever | None, modes: Modes) -> dict:
         "euler_bernoulli_hz": f_eb.tolist(),
         "euler_bernoulli_relative_difference": (modes.frequencies_hz[:count] / f_eb - 1.0).tolist(),
         "euler_bernoulli": {
-            "EI_Nm2": beam.EI, "mass_per_length_kg_m": beam.mass_per_length, "length_m": beam.length,
-            "sections": beam.sections, "bending_planes": beam.planes,
+            "EI_Nm2": beam.EI,
+            "mass_per_length_kg_m": beam.mass_per_length,
+            "length_m": beam.length,
+            "sections": beam.sections,
+            "bending_planes": beam.planes,
             "source": "clamped-free Euler-Bernoulli beam, no gravity; EI = k*Delta (SDE stiffness times section "
-                      "length), rhoA = beam mass beyond the first SDE / (L - Delta/2), L = sections*Delta",
+            "length), rhoA = beam mass beyond the first SDE / (L - Delta/2), L = sections*Delta",
         },
     }
 
@@ -66,11 +74,29 @@ def _export(path: Path, scenario: Scenario, pose: str, linear: LinearModel, mode
     """Atomically write the linearised model and its state space as a numpy .npz archive."""
     ss = state_space(linear, scenario.model, scenario.tip_frame)
     with atomic_write(path, "wb") as fh:
-        np.savez(fh, M=linear.M, C=linear.C, K=linear.K, A=ss.A, B=ss.B, C_out=ss.C, D=ss.D,
-                 inputs=np.array(ss.inputs), outputs=np.array(ss.outputs), q_eq=linear.q,
-                 free_joints=linear.free + 1, driven_joints=linear.driven + 1, t=linear.t, pose=pose,
-                 scenario=scenario.name, damping=scenario.damping, frequencies_hz=modes.frequencies_hz,
-                 damping_ratios=modes.damping_ratios, shapes=modes.shapes, rfemb=__version__)
+        np.savez(
+            fh,
+            M=linear.M,
+            C=linear.C,
+            K=linear.K,
+            A=ss.A,
+            B=ss.B,
+            C_out=ss.C,
+            D=ss.D,
+            inputs=np.array(ss.inputs),
+            outputs=np.array(ss.outputs),
+            q_eq=linear.q,
+            free_joints=linear.free + 1,
+            driven_joints=linear.driven + 1,
+            t=linear.t,
+            pose=pose,
+            scenario=scenario.name,
+            damping=scenario.damping,
+            frequencies_hz=modes.frequencies_hz,
+            damping_ratios=modes.damping_ratios,
+            shapes=modes.shapes,
+            rfemb=__version__,
+        )
 
 
 def run(args) -> int:
@@ -84,10 +110,14 @@ def run(args) -> int:
     if args.export is not None:
         _export(args.export, scenario, args.pose, linear, modes)
     summary = {
-        "scenario": scenario.name, "pose": args.pose, "t_s": linear.t, "damping": scenario.damping,
+        "scenario": scenario.name,
+        "pose": args.pose,
+        "t_s": linear.t,
+        "damping": scenario.damping,
         "robot": "moving at the phase-A speeds" if args.pose == "initial" else "at rest",
         "free_joints": (linear.free + 1).tolist(),
-        "frequencies_hz": modes.frequencies_hz.tolist(), "damping_ratios": modes.damping_ratios.tolist(),
+        "frequencies_hz": modes.frequencies_hz.tolist(),
+        "damping_ratios": modes.damping_ratios.tolist(),
         "periods_s": modes.periods_s.tolist(),
         **_euler_bernoulli(beam, modes),
         "export": None if args.export is None else str(args.export),
@@ -96,14 +126,18 @@ def run(args) -> int:
     if args.json:
         print(json.dumps(summary))
         return 0
-    print(f"{scenario.name}, {args.pose} pose (t = {linear.t:g} s, robot {summary['robot']}), "
-          f"c = {scenario.damping:g} N·m·s/rad: {modes.frequencies_hz.size} modes")
+    print(
+        f"{scenario.name}, {args.pose} pose (t = {linear.t:g} s, robot {summary['robot']}), "
+        f"c = {scenario.damping:g} N·m·s/rad: {modes.frequencies_hz.size} modes"
+    )
     eb = summary["euler_bernoulli_hz"] or []
     print(" mode   f (Hz)     zeta       T (s)" + ("     Euler-Bernoulli (Hz)" if eb else ""))
     for i, (f, z, T) in enumerate(zip(modes.frequencies_hz, modes.damping_ratios, modes.periods_s)):
         side = f"     {eb[i]:10.4f} ({f / eb[i] - 1:+.2%})" if i < len(eb) else ""
         print(f" {i + 1:4d} {f:10.4f} {z:9.5f} {T:11.6f}{side}")
     if beam is not None:
-        print(f"Euler-Bernoulli: EI = {beam.EI:.6g} N·m² (k·Δ), ρA = {beam.mass_per_length:.6g} kg/m, "
-              f"L = {beam.length:g} m")
+        print(
+            f"Euler-Bernoulli: EI = {beam.EI:.6g} N·m² (k·Δ), ρA = {beam.mass_per_length:.6g} kg/m, "
+            f"L = {beam.length:g} m"
+        )
     return 0

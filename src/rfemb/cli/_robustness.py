@@ -29,36 +29,64 @@ CSV_NAME, PNG_NAME = "stiffness_study.csv", "stiffness_study.png"
 
 def register(sub) -> None:
     """Add the `stiffness-study` subcommand to the subparsers `sub`."""
-    p = sub.add_parser("stiffness-study", help="best braking, reduction factor and its sensitivity vs beam stiffness "
-                                               "(the planar beam only, by design: no MODEL or --set)",
-                       description="The planar scenario's beam (only it, by design: no MODEL or --set) with every "
-                                   "SDE stiffness × s and damping c·√s: per beam T₁, the lowest-residual braking "
-                                   "length in [T₁/2, --longest] and the tuned one, their reduction factors and the "
-                                   "factor a stiffness error loses.")
-    p.add_argument("--scales", type=finite("--scales"), nargs="+", metavar="S",
-                   default=list(STUDY_SCALES), help="stiffness scales of the planar beam (default: %(default)s)")
-    p.add_argument("--dampings", type=finite("--dampings"), nargs="+", metavar="C", default=list(STUDY_DAMPINGS),
-                   help="the paper's c per line, N·m·s/rad, used as c·√s (default: %(default)s)")
-    p.add_argument("--error", type=finite("--error"), default=5.0, metavar="PCT",
-                   help="stiffness error for the sensitivity, %% (default 5)")
-    p.add_argument("--longest", type=finite("--longest"), default=2.0, metavar="S",
-                   help="longest braking length searched, s, in (0, 2] and above every beam's T₁/2 (default 2)")
-    p.add_argument("--out", type=Path, metavar="DIR",
-                   help=f"write {CSV_NAME} and {PNG_NAME} there (created if missing)")
+    p = sub.add_parser(
+        "stiffness-study",
+        help="best braking, reduction factor and its sensitivity vs beam stiffness "
+        "(the planar beam only, by design: no MODEL or --set)",
+        description="The planar scenario's beam (only it, by design: no MODEL or --set) with every "
+        "SDE stiffness × s and damping c·√s: per beam T₁, the lowest-residual braking "
+        "length in [T₁/2, --longest] and the tuned one, their reduction factors and the "
+        "factor a stiffness error loses.",
+    )
+    p.add_argument(
+        "--scales",
+        type=finite("--scales"),
+        nargs="+",
+        metavar="S",
+        default=list(STUDY_SCALES),
+        help="stiffness scales of the planar beam (default: %(default)s)",
+    )
+    p.add_argument(
+        "--dampings",
+        type=finite("--dampings"),
+        nargs="+",
+        metavar="C",
+        default=list(STUDY_DAMPINGS),
+        help="the paper's c per line, N·m·s/rad, used as c·√s (default: %(default)s)",
+    )
+    p.add_argument(
+        "--error",
+        type=finite("--error"),
+        default=5.0,
+        metavar="PCT",
+        help="stiffness error for the sensitivity, %% (default 5)",
+    )
+    p.add_argument(
+        "--longest",
+        type=finite("--longest"),
+        default=2.0,
+        metavar="S",
+        help="longest braking length searched, s, in (0, 2] and above every beam's T₁/2 (default 2)",
+    )
+    p.add_argument(
+        "--out", type=Path, metavar="DIR", help=f"write {CSV_NAME} and {PNG_NAME} there (created if missing)"
+    )
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     p.set_defaults(run=run)
 
 
 def _pick_columns(prefix: str, pick: BrakingPick) -> dict:
     return {
-        f"{prefix}_braking_time_s": pick.braking_time, f"{prefix}_mode_multiple": pick.mode_multiple,
+        f"{prefix}_braking_time_s": pick.braking_time,
+        f"{prefix}_mode_multiple": pick.mode_multiple,
         f"{prefix}_residual_tip_range_mm": pick.residual * 1e3,
         f"{prefix}_baseline_braking_time_s": pick.baseline_braking_time,
         f"{prefix}_baseline_residual_tip_range_mm": pick.baseline_residual * 1e3,
         f"{prefix}_reduction_factor": pick.reduction_factor,
         f"{prefix}_softer_residual_tip_range_mm": pick.softer_residual * 1e3,
         f"{prefix}_stiffer_residual_tip_range_mm": pick.stiffer_residual * 1e3,
-        f"{prefix}_sensitivity": pick.sensitivity, f"{prefix}_kept_reduction_factor": pick.kept_reduction_factor,
+        f"{prefix}_sensitivity": pick.sensitivity,
+        f"{prefix}_kept_reduction_factor": pick.kept_reduction_factor,
     }
 
 
@@ -66,19 +94,30 @@ def row(case: StiffnessCase) -> dict:
     """One case as CSV/JSON columns (lengths s, residuals mm): `lowest_*` the lowest-residual
     length, `tuned_*` the local minimum with the largest reduction factor."""
     return {
-        "stiffness_scale": case.stiffness_scale, "damping": case.damping, "sde_damping": case.sde_damping,
-        "period_s": case.period, "damping_ratio": case.damping_ratio,
-        **_pick_columns("lowest", case.lowest), "lowest_at_bound": case.at_bound, **_pick_columns("tuned", case.tuned),
-        "two_stage_cases": case.two_stage_cases, "n_simulations": case.n_simulations,
+        "stiffness_scale": case.stiffness_scale,
+        "damping": case.damping,
+        "sde_damping": case.sde_damping,
+        "period_s": case.period,
+        "damping_ratio": case.damping_ratio,
+        **_pick_columns("lowest", case.lowest),
+        "lowest_at_bound": case.at_bound,
+        **_pick_columns("tuned", case.tuned),
+        "two_stage_cases": case.two_stage_cases,
+        "n_simulations": case.n_simulations,
     }
 
 
 def write_csv(path: Path, study: StiffnessStudy) -> None:
     """`#` metadata lines, a header, one row per case (written atomically)."""
     rows = [row(case) for case in study.cases]
-    metadata = {"rfemb": __version__, "study": "planar beam, SDE stiffness x s, damping c*sqrt(s)",
-                "stiffness_error_pct": study.error_pct, "longest_braking_s": study.longest,
-                "n_simulations": study.n_simulations, "wall_time_s": round(study.wall_time_s, 3)}
+    metadata = {
+        "rfemb": __version__,
+        "study": "planar beam, SDE stiffness x s, damping c*sqrt(s)",
+        "stiffness_error_pct": study.error_pct,
+        "longest_braking_s": study.longest,
+        "n_simulations": study.n_simulations,
+        "wall_time_s": round(study.wall_time_s, 3),
+    }
     with atomic_write(path) as fh:
         for key, value in metadata.items():
             fh.write(f"# {key}: {json.dumps(value)}\n")
@@ -87,8 +126,11 @@ def write_csv(path: Path, study: StiffnessStudy) -> None:
             fh.write(",".join(f"{v:.10g}" if isinstance(v, float) else str(v) for v in r.values()) + "\n")
 
 
-STYLES = {"tuned": dict(ls="-", marker="o"), "kept": dict(ls="--", marker="v"),
-          "lowest": dict(ls=":", marker="s", mfc="none", ms=8)}
+STYLES = {
+    "tuned": dict(ls="-", marker="o"),
+    "kept": dict(ls="--", marker="v"),
+    "lowest": dict(ls=":", marker="s", mfc="none", ms=8),
+}
 """Line styles of :func:`plot_study`: the tuned length, it with the stiffness error, the lowest-residual length."""
 
 
@@ -104,20 +146,32 @@ def _damping_line(axes, cases: list, colour: str) -> None:
     length.loglog(s, [case.tuned.braking_time for case in cases], color=colour, **STYLES["tuned"])
     length.loglog(s, [case.lowest.braking_time for case in cases], color=colour, **STYLES["lowest"])
     for case in cases:
-        length.annotate(f"{case.lowest.mode_multiple:.0f}", (case.stiffness_scale, case.lowest.braking_time),
-                        textcoords="offset points", xytext=(6, -3), fontsize=7, color=colour)
+        length.annotate(
+            f"{case.lowest.mode_multiple:.0f}",
+            (case.stiffness_scale, case.lowest.braking_time),
+            textcoords="offset points",
+            xytext=(6, -3),
+            fontsize=7,
+            color=colour,
+        )
 
 
 def _legend(fig, study: StiffnessStudy, colours: list) -> None:
     """The damping lines' colours and the line styles' meaning, under the axes."""
     from matplotlib.lines import Line2D
 
-    keys = [Line2D([], [], color="0.3", label="tuned: the minimum with the largest factor", **STYLES["tuned"]),
-            Line2D([], [], color="0.3", label=f"tuned length, true stiffness ±{study.error_pct:g} % off",
-                   **STYLES["kept"]),
-            Line2D([], [], color="0.3", label=f"lowest residual in [T₁/2, {study.longest:g}] s (n·T₁ labelled)",
-                   **STYLES["lowest"]),
-            Line2D([], [], color="0.6", lw=4, alpha=0.5, label="T₁ (braking lengths)")]
+    keys = [
+        Line2D([], [], color="0.3", label="tuned: the minimum with the largest factor", **STYLES["tuned"]),
+        Line2D([], [], color="0.3", label=f"tuned length, true stiffness ±{study.error_pct:g} % off", **STYLES["kept"]),
+        Line2D(
+            [],
+            [],
+            color="0.3",
+            label=f"lowest residual in [T₁/2, {study.longest:g}] s (n·T₁ labelled)",
+            **STYLES["lowest"],
+        ),
+        Line2D([], [], color="0.6", lw=4, alpha=0.5, label="T₁ (braking lengths)"),
+    ]
     fig.legend(handles=colours + keys, fontsize=8, ncol=2, loc="outside lower center")
 
 
@@ -127,8 +181,9 @@ def _label_axes(axes) -> None:
 
     gain, level, length = axes
     gain.set_ylabel("reduction factor\n(worst up to T₁/2 longer) / minimum")
-    gain.set_title("Planar beam, SDE stiffness × s: what tuning Δt_b gains, and keeps with a stiffness error",
-                   fontsize=10)
+    gain.set_title(
+        "Planar beam, SDE stiffness × s: what tuning Δt_b gains, and keeps with a stiffness error", fontsize=10
+    )
     level.set_ylabel("residual tip range (mm)")
     length.set_ylabel("braking length Δt_b (s)")
     length.set_xlabel("stiffness scale s (× 1.5865e4 N·m/rad)")
@@ -162,16 +217,20 @@ def plot_study(path: Path, study: StiffnessStudy) -> None:
 
 
 def _print_table(study: StiffnessStudy) -> None:
-    print(f"planar beam, stiffness × s, damping c·√s; factor = worst up to T₁/2 longer / minimum; "
-          f"lost/kept: true stiffness ±{study.error_pct:g} % off")
+    print(
+        f"planar beam, stiffness × s, damping c·√s; factor = worst up to T₁/2 longer / minimum; "
+        f"lost/kept: true stiffness ±{study.error_pct:g} % off"
+    )
     print(f"{'':17}{'lowest residual in [T₁/2, ' + f'{study.longest:g}' + '] s':<37}{'tuned (largest factor)'}")
     pick = f"{'Δt_b s':>8} {'n':>5} {'mm':>8} {'factor':>6} {'lost':>5}  "
     print(f"{'s':>5} {'c':>4} {'T1 ms':>6} " + pick * 2 + "kept")
     for case in study.cases:
         cells = [f"{case.stiffness_scale:5g} {case.damping:4g} {case.period * 1e3:6.2f}"]
         for pick in (case.lowest, case.tuned):
-            cells.append(f"{pick.braking_time:8.4f} {pick.mode_multiple:5.1f} {pick.residual * 1e3:8.4g} "
-                         f"{pick.reduction_factor:6.3g} {pick.sensitivity:5.3g}")
+            cells.append(
+                f"{pick.braking_time:8.4f} {pick.mode_multiple:5.1f} {pick.residual * 1e3:8.4g} "
+                f"{pick.reduction_factor:6.3g} {pick.sensitivity:5.3g}"
+            )
         print(" ".join(cells) + f"  {case.tuned.kept_reduction_factor:.3g}")
     print(f"{len(study.cases)} beams, {study.n_simulations} simulations in {study.wall_time_s:.1f} s")
 
@@ -202,9 +261,20 @@ def run(args) -> int:
         plot_study(out / PNG_NAME, study)
         files = [(out / CSV_NAME).as_posix(), (out / PNG_NAME).as_posix()]
     if args.json:
-        print(json.dumps({"error_pct": study.error_pct, "longest_s": study.longest, "n_cases": len(study.cases),
-                          "n_simulations": study.n_simulations, "wall_time_s": study.wall_time_s, "files": files,
-                          "cases": [row(case) for case in study.cases]}, allow_nan=False))
+        print(
+            json.dumps(
+                {
+                    "error_pct": study.error_pct,
+                    "longest_s": study.longest,
+                    "n_cases": len(study.cases),
+                    "n_simulations": study.n_simulations,
+                    "wall_time_s": study.wall_time_s,
+                    "files": files,
+                    "cases": [row(case) for case in study.cases],
+                },
+                allow_nan=False,
+            )
+        )
         return 0
     _print_table(study)
     for name in files:

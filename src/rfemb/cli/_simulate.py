@@ -22,17 +22,32 @@ def register(sub) -> None:
     """Add the `simulate` subcommand to the subparsers `sub`."""
     sim = sub.add_parser("simulate", help="simulate a scenario and report its residual vibration")
     add_model_arguments(sim)
-    sim.add_argument("--t-end", type=finite("--t-end"), metavar="T",
-                     help="end of the simulation, s (default: the model's, t_stop + 1.5 in the shipped ones)")
-    sim.add_argument("--method", help=f"integrator: {', '.join(METHODS)} (default: the model's [simulation] method, "
-                                      "modal in the shipped ones: exponential, stiff part exact)")
-    sim.add_argument("--rtol", type=finite("--rtol"), help="relative tolerance of SciPy methods (default: the model's, 1e-6)")
-    sim.add_argument("--atol", type=finite("--atol"), help="absolute tolerance of SciPy methods (default: the model's, 1e-8)")
+    sim.add_argument(
+        "--t-end",
+        type=finite("--t-end"),
+        metavar="T",
+        help="end of the simulation, s (default: the model's, t_stop + 1.5 in the shipped ones)",
+    )
+    sim.add_argument(
+        "--method",
+        help=f"integrator: {', '.join(METHODS)} (default: the model's [simulation] method, "
+        "modal in the shipped ones: exponential, stiff part exact)",
+    )
+    sim.add_argument(
+        "--rtol", type=finite("--rtol"), help="relative tolerance of SciPy methods (default: the model's, 1e-6)"
+    )
+    sim.add_argument(
+        "--atol", type=finite("--atol"), help="absolute tolerance of SciPy methods (default: the model's, 1e-8)"
+    )
     sim.add_argument("--json", action="store_true", help="print one JSON object on stdout")
-    sim.add_argument("--out", type=Path, metavar="FILE",
-                     help=f"write the time series and metadata; format by suffix: {', '.join(FORMATS)} "
-                          "(CSV columns t, q1..qn, tip_x, tip_y, tip_z, then rates, torques, other frames; "
-                          "read back with rfemb.load_result)")
+    sim.add_argument(
+        "--out",
+        type=Path,
+        metavar="FILE",
+        help=f"write the time series and metadata; format by suffix: {', '.join(FORMATS)} "
+        "(CSV columns t, q1..qn, tip_x, tip_y, tip_z, then rates, torques, other frames; "
+        "read back with rfemb.load_result)",
+    )
     sim.set_defaults(run=run)
 
 
@@ -97,12 +112,19 @@ def run(args) -> int:
     period, modal_decay = _first_mode(scenario)
     need = scenario.t_stop + 0.05 + period
     if scenario.t_end < need:
-        raise InputError(f"t_end (--t-end or the model's simulation.t_end) must be ≥ t_stop + 0.05 s + one first-mode "
-                         f"period ({period:.4g} s) = {need:.4g} s, got {scenario.t_end:.6g}")
+        raise InputError(
+            f"t_end (--t-end or the model's simulation.t_end) must be ≥ t_stop + 0.05 s + one first-mode "
+            f"period ({period:.4g} s) = {need:.4g} s, got {scenario.t_end:.6g}"
+        )
     result = scenario.simulate()
     residual = scenario.residual(result)
-    report = vibration_report(result, scenario.window, frame=scenario.tip_frame, joints=scenario.residual_joints,
-                              gripper=scenario.gripper_joint)
+    report = vibration_report(
+        result,
+        scenario.window,
+        frame=scenario.tip_frame,
+        joints=scenario.residual_joints,
+        gripper=scenario.gripper_joint,
+    )
     grip_force, grip_torque = result.loads[scenario.gripper_joint]
     wall = time.perf_counter() - start
     summary = {
@@ -140,9 +162,13 @@ def run(args) -> int:
     else:
         joints = ", ".join(f"joint {k}: {v:.4g} mrad" for k, v in summary["residual_joint_range_mrad"].items())
         braking = "no braking drives" if scenario.braking_time is None else f"Δt_b = {scenario.braking_time:g} s"
-        print(f"{scenario.name}: {braking}, c = {scenario.damping:g} N·m·s/rad, "
-              f"braking {scenario.t_brake:.6g}–{scenario.t_stop:.6g} s, simulated to {scenario.t_end:.6g} s")
-        print(f"residual tip range {summary['residual_tip_range_mm']:.4g} mm; {joints} "
-              f"(window {residual.window[0]:.4g}–{residual.window[1]:.4g} s)")
+        print(
+            f"{scenario.name}: {braking}, c = {scenario.damping:g} N·m·s/rad, "
+            f"braking {scenario.t_brake:.6g}–{scenario.t_stop:.6g} s, simulated to {scenario.t_end:.6g} s"
+        )
+        print(
+            f"residual tip range {summary['residual_tip_range_mm']:.4g} mm; {joints} "
+            f"(window {residual.window[0]:.4g}–{residual.window[1]:.4g} s)"
+        )
         print(f"{result.n_steps} steps, {result.nfev} evaluations, {wall:.2f} s")
     return 0

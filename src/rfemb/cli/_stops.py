@@ -34,25 +34,50 @@ CSV_NAME, CURVES_NAME, PNG_NAME = "shaping.csv", "shaping_curves.csv", "shaping.
 MAX_DURATIONS = 2000
 """Most durations accepted (each costs 3 simulations per stop shape)."""
 
-LABELS = {"constant": "constant deceleration (the paper's)", "s-curve": "S-curve (jerk-limited)",
-          "zv": "ZV-shaped", "zvd": "ZVD-shaped"}
+LABELS = {
+    "constant": "constant deceleration (the paper's)",
+    "s-curve": "S-curve (jerk-limited)",
+    "zv": "ZV-shaped",
+    "zvd": "ZVD-shaped",
+}
 
 
 def register(sub) -> None:
     """Add the `compare-stops` subcommand to the subparsers `sub`."""
     p = sub.add_parser("compare-stops", help="constant-deceleration braking vs S-curve, ZV and ZVD stops")
     add_model_arguments(p, braking=False, default="planar")
-    p.add_argument("--from", dest="start", type=finite("--from"), default=0.05, metavar="A",
-                   help="shortest stop duration, s (default 0.05)")
-    p.add_argument("--to", dest="stop", type=finite("--to"), default=1.0, metavar="B",
-                   help="longest stop duration, s (default 1)")
+    p.add_argument(
+        "--from",
+        dest="start",
+        type=finite("--from"),
+        default=0.05,
+        metavar="A",
+        help="shortest stop duration, s (default 0.05)",
+    )
+    p.add_argument(
+        "--to", dest="stop", type=finite("--to"), default=1.0, metavar="B", help="longest stop duration, s (default 1)"
+    )
     p.add_argument("--step", type=finite("--step"), default=0.005, metavar="S", help="spacing, s (default 0.005)")
-    p.add_argument("--jerk-fraction", type=finite("--jerk-fraction"), default=JERK_FRACTION, metavar="R",
-                   help=f"S-curve: share of the duration in each jerk phase, (0, 0.5] (default {JERK_FRACTION:g})")
-    p.add_argument("--stiffness-error", type=finite("--stiffness-error"), default=100 * STIFFNESS_ERROR,
-                   metavar="PCT", help=f"the true beam stiffness is ±PCT %% off (default {100 * STIFFNESS_ERROR:g})")
-    p.add_argument("--out", type=Path, metavar="DIR",
-                   help=f"write {CSV_NAME}, {CURVES_NAME} and {PNG_NAME} there (created if missing)")
+    p.add_argument(
+        "--jerk-fraction",
+        type=finite("--jerk-fraction"),
+        default=JERK_FRACTION,
+        metavar="R",
+        help=f"S-curve: share of the duration in each jerk phase, (0, 0.5] (default {JERK_FRACTION:g})",
+    )
+    p.add_argument(
+        "--stiffness-error",
+        type=finite("--stiffness-error"),
+        default=100 * STIFFNESS_ERROR,
+        metavar="PCT",
+        help=f"the true beam stiffness is ±PCT %% off (default {100 * STIFFNESS_ERROR:g})",
+    )
+    p.add_argument(
+        "--out",
+        type=Path,
+        metavar="DIR",
+        help=f"write {CSV_NAME}, {CURVES_NAME} and {PNG_NAME} there (created if missing)",
+    )
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     p.set_defaults(run=run)
 
@@ -78,18 +103,25 @@ def _mm(value: float) -> float | None:
 
 def _table(comparison: StopComparison) -> list[dict]:
     """:meth:`StopComparison.rows` with NaN (a stop that cannot be that short) as None."""
-    return [{k: None if isinstance(v, float) and math.isnan(v) else v for k, v in r.items()}
-            for r in comparison.rows()]
+    return [{k: None if isinstance(v, float) and math.isnan(v) else v for k, v in r.items()} for r in comparison.rows()]
 
 
 def _metadata(scenario: Scenario, comparison: StopComparison) -> dict:
     mode = comparison.mode
-    return {"rfemb": __version__, "scenario": scenario.name, "source": scenario.source,
-            "damping": scenario.damping, "first_mode_hz": mode.omega / (2 * math.pi), "first_mode_zeta": mode.zeta,
-            "zv_spacing_s": mode.damped_half_period, "jerk_fraction": comparison.jerk_fraction,
-            "stiffness_error_pct": 100 * comparison.stiffness_error,
-            "reference_duration_s": comparison.reference_duration, "n_simulations": comparison.n_simulations,
-            "wall_time_s": round(comparison.wall_time_s, 3)}
+    return {
+        "rfemb": __version__,
+        "scenario": scenario.name,
+        "source": scenario.source,
+        "damping": scenario.damping,
+        "first_mode_hz": mode.omega / (2 * math.pi),
+        "first_mode_zeta": mode.zeta,
+        "zv_spacing_s": mode.damped_half_period,
+        "jerk_fraction": comparison.jerk_fraction,
+        "stiffness_error_pct": 100 * comparison.stiffness_error,
+        "reference_duration_s": comparison.reference_duration,
+        "n_simulations": comparison.n_simulations,
+        "wall_time_s": round(comparison.wall_time_s, 3),
+    }
 
 
 def _curve_columns(comparison: StopComparison) -> dict:
@@ -123,19 +155,24 @@ def plot(path: Path, comparison: StopComparison, title: str) -> None:
     for i, p in enumerate(comparison.profiles):
         nominal, soft, stiff = 1e3 * comparison.curves[i]
         nominal_ax.semilogy(t, nominal, color=f"C{i}", lw=1.2, label=LABELS[p])
-        nominal_ax.semilogy(comparison.best_duration[i], 1e3 * comparison.at_best[i, 0], "o", color=f"C{i}",
-                            mfc="none", ms=8)
+        nominal_ax.semilogy(
+            comparison.best_duration[i], 1e3 * comparison.at_best[i, 0], "o", color=f"C{i}", mfc="none", ms=8
+        )
         robust_ax.fill_between(t, np.fmin(soft, stiff), np.fmax(soft, stiff), color=f"C{i}", alpha=0.2, lw=0)
         robust_ax.semilogy(t, np.fmax(soft, stiff), color=f"C{i}", lw=1.2, label=f"{LABELS[p]}: worse of the two")
     for ax in (nominal_ax, robust_ax):
-        ax.axvline(comparison.reference_duration, color="0.4", ls=":", lw=1,
-                   label=f"the paper's optimum, {comparison.reference_duration:.4f} s")
+        ax.axvline(
+            comparison.reference_duration,
+            color="0.4",
+            ls=":",
+            lw=1,
+            label=f"the paper's optimum, {comparison.reference_duration:.4f} s",
+        )
         ax.set_ylabel("residual tip range (mm)")
         ax.grid(True, which="both", alpha=0.3)
     nominal_ax.plot([], [], "o", color="0.3", mfc="none", label="best duration of each stop")
     nominal_ax.set_title(f"{title}\nnominal beam (every stop designed for it)", fontsize=10)
-    robust_ax.set_title(f"true beam stiffness −{e} % and +{e} % (band between them), the stops unchanged",
-                        fontsize=10)
+    robust_ax.set_title(f"true beam stiffness −{e} % and +{e} % (band between them), the stops unchanged", fontsize=10)
     robust_ax.set_xlabel("total stop duration (s)")
     nominal_ax.legend(fontsize=8, loc="upper right")
     robust_ax.legend(fontsize=8, loc="upper right")
@@ -145,8 +182,10 @@ def plot(path: Path, comparison: StopComparison, title: str) -> None:
 def _print_table(comparison: StopComparison) -> None:
     e = f"{100 * comparison.stiffness_error:g}"
     mode = comparison.mode
-    print(f"first mode {mode.omega / (2 * math.pi):.4f} Hz, ζ = {mode.zeta:.5f}; residual tip range (mm), "
-          f"nominal and true stiffness -{e} % / +{e} %")
+    print(
+        f"first mode {mode.omega / (2 * math.pi):.4f} Hz, ζ = {mode.zeta:.5f}; residual tip range (mm), "
+        f"nominal and true stiffness -{e} % / +{e} %"
+    )
     head = f"{'nominal':>9} {'-' + e + '%':>8} {'+' + e + '%':>8}"
     kinds = list(comparison.reference_peak)
     at = f"at {comparison.reference_duration:.5f} s (the paper's optimum)"
@@ -155,8 +194,10 @@ def _print_table(comparison: StopComparison) -> None:
     for i, p in enumerate(comparison.profiles):
         ref, best = 1e3 * comparison.at_reference[i], 1e3 * comparison.at_best[i]
         peaks = "".join(f"{comparison.reference_peak[k][i]:10.4g} " for k in kinds)
-        print(f"{p:<12} {peaks}{ref[0]:9.4g} {ref[1]:8.4g} {ref[2]:8.4g}   "
-              f"{comparison.best_duration[i]:8.5f} {best[0]:9.4g} {best[1]:8.4g} {best[2]:8.4g}")
+        print(
+            f"{p:<12} {peaks}{ref[0]:9.4g} {ref[1]:8.4g} {ref[2]:8.4g}   "
+            f"{comparison.best_duration[i]:8.5f} {best[0]:9.4g} {best[1]:8.4g} {best[2]:8.4g}"
+        )
     print("peak deceleration of the fastest braked " + " and ".join(f"{k} joint ({UNITS[k]})" for k in kinds))
     print(f"{comparison.n_simulations} simulations in {comparison.wall_time_s:.1f} s")
 
@@ -175,20 +216,32 @@ def run(args) -> int:
         out = output_directory(args.out)
     scenario = load_scenario(args.scenario, model_overrides(args))
     require_braking(scenario, "compare-stops")
-    comparison = compare_stops(scenario, times, profiles=PROFILES, jerk_fraction=args.jerk_fraction,
-                               stiffness_error=args.stiffness_error / 100.0)
+    comparison = compare_stops(
+        scenario,
+        times,
+        profiles=PROFILES,
+        jerk_fraction=args.jerk_fraction,
+        stiffness_error=args.stiffness_error / 100.0,
+    )
     metadata = _metadata(scenario, comparison)
     rows = _table(comparison)
     files = []
     if out is not None:
         _write_csv(out / CSV_NAME, metadata, {key: [r[key] for r in rows] for key in rows[0]})
         _write_csv(out / CURVES_NAME, metadata, _curve_columns(comparison))
-        plot(out / PNG_NAME, comparison, f"{scenario.name}, c = {scenario.damping:g} N·m·s/rad: residual vibration "
-             f"after stops with the same speeds and final pose")
+        plot(
+            out / PNG_NAME,
+            comparison,
+            f"{scenario.name}, c = {scenario.damping:g} N·m·s/rad: residual vibration "
+            f"after stops with the same speeds and final pose",
+        )
         files = [(out / name).as_posix() for name in (CSV_NAME, CURVES_NAME, PNG_NAME)]
     if args.json:
-        print(json.dumps({**metadata, "table": rows, "curves": _curve_columns(comparison), "files": files},
-                         allow_nan=False))
+        print(
+            json.dumps(
+                {**metadata, "table": rows, "curves": _curve_columns(comparison), "files": files}, allow_nan=False
+            )
+        )
         return 0
     _print_table(comparison)
     for name in files:

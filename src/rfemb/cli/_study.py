@@ -29,21 +29,40 @@ LOG_EVERY = 10.0
 def register(sub) -> None:
     """Add the `study` subcommand to the subparsers `sub`."""
     p = sub.add_parser("study", help="residual vibration over a grid of model parameters, on Dask")
-    p.add_argument("spec", nargs="?", type=Path, metavar="SPEC.toml",
-                   help="study spec: model, [parameters], [settings] (docs/study.md)")
+    p.add_argument(
+        "spec",
+        nargs="?",
+        type=Path,
+        metavar="SPEC.toml",
+        help="study spec: model, [parameters], [settings] (docs/study.md)",
+    )
     p.add_argument("--model", metavar="MODEL", help="shipped model name or model file (default: the spec's, or planar)")
-    p.add_argument("--param", action="append", default=[], metavar="KEY=VALUES",
-                   help="a parameter's values, KEY=V1,V2,... or KEY=START:STOP:NUM (repeatable; adds to or "
-                        "replaces the spec's)")
-    p.add_argument("--out", type=Path, required=True, metavar="FILE.csv",
-                   help="the table, one row per case (NAME.summary.json beside it)")
+    p.add_argument(
+        "--param",
+        action="append",
+        default=[],
+        metavar="KEY=VALUES",
+        help="a parameter's values, KEY=V1,V2,... or KEY=START:STOP:NUM (repeatable; adds to or replaces the spec's)",
+    )
+    p.add_argument(
+        "--out",
+        type=Path,
+        required=True,
+        metavar="FILE.csv",
+        help="the table, one row per case (NAME.summary.json beside it)",
+    )
     where = p.add_mutually_exclusive_group()
-    where.add_argument("--workers", type=positive_int("--workers"), metavar="N",
-                       help="local worker processes (default: one per CPU)")
+    where.add_argument(
+        "--workers", type=positive_int("--workers"), metavar="N", help="local worker processes (default: one per CPU)"
+    )
     where.add_argument("--scheduler", metavar="tcp://HOST:PORT", help="run on this existing Dask cluster")
-    p.add_argument("--start-timeout", type=finite("--start-timeout"), default=studies.START_TIMEOUT, metavar="S",
-                   help=f"s each local worker may take to start, or the scheduler to answer (default "
-                        f"{studies.START_TIMEOUT:g})")
+    p.add_argument(
+        "--start-timeout",
+        type=finite("--start-timeout"),
+        default=studies.START_TIMEOUT,
+        metavar="S",
+        help=f"s each local worker may take to start, or the scheduler to answer (default {studies.START_TIMEOUT:g})",
+    )
     again = p.add_mutually_exclusive_group()
     again.add_argument("--resume", action="store_true", help="complete an existing table: compute only missing cases")
     again.add_argument("--overwrite", action="store_true", help="start again even if --out exists")
@@ -143,10 +162,12 @@ def run(args) -> int:
     summary = dataclasses.replace(summary, wall_time_s=time.perf_counter() - started)  # with the cluster's shutdown
     studies.write_summary(summary)
     _plot(args, summary)
-    print(f"{summary.n_cases} cases ({summary.n_ok} ok, {summary.n_errors} errors): {summary.cases_computed} "
-          f"computed ({summary.cases_reused} kept from the table) in {summary.compute_time_s:.2f} s, "
-          f"{summary.cases_per_s:.1f} cases/s on {summary.workers} worker{'s' * (summary.workers != 1)}; "
-          f"wall time {summary.wall_time_s:.2f} s")
+    print(
+        f"{summary.n_cases} cases ({summary.n_ok} ok, {summary.n_errors} errors): {summary.cases_computed} "
+        f"computed ({summary.cases_reused} kept from the table) in {summary.compute_time_s:.2f} s, "
+        f"{summary.cases_per_s:.1f} cases/s on {summary.workers} worker{'s' * (summary.workers != 1)}; "
+        f"wall time {summary.wall_time_s:.2f} s"
+    )
     print(f"table: {summary.table}; summary: {studies.summary_path(args.out)}")
     return 0
 
@@ -163,8 +184,15 @@ def _on_cluster(args, study: studies.Study, started: float) -> studies.StudySumm
     progress = ProgressLine(args.quiet)
     try:
         with studies.study_client(workers=args.workers, scheduler=args.scheduler, timeout=args.start_timeout) as client:
-            return studies.run_study(study, args.out, client, resume=args.resume, retry_errors=args.retry_errors,
-                                     on_progress=progress, started=started)
+            return studies.run_study(
+                study,
+                args.out,
+                client,
+                resume=args.resume,
+                retry_errors=args.retry_errors,
+                on_progress=progress,
+                started=started,
+            )
     finally:
         progress.close()
 

@@ -47,14 +47,22 @@ def register(sub) -> None:
     """Add the `sweep` subcommand to the subparsers `sub`."""
     p = sub.add_parser("sweep", help="residual vibration for a range of braking lengths")
     add_model_arguments(p, braking=False)
-    p.add_argument("--from", dest="start", type=finite("--from"), required=True, metavar="A",
-                   help="shortest braking length, s")
-    p.add_argument("--to", dest="stop", type=finite("--to"), required=True, metavar="B", help="longest braking length, s")
+    p.add_argument(
+        "--from", dest="start", type=finite("--from"), required=True, metavar="A", help="shortest braking length, s"
+    )
+    p.add_argument(
+        "--to", dest="stop", type=finite("--to"), required=True, metavar="B", help="longest braking length, s"
+    )
     grid = p.add_mutually_exclusive_group(required=True)
     grid.add_argument("--step", type=finite("--step"), metavar="S", help="spacing, s (A, A+S, ... ≤ B)")
     grid.add_argument("--num", type=int, metavar="N", help="N equally spaced lengths, both ends included")
-    p.add_argument("--jobs", type=positive_int("--jobs"), default=1, metavar="N",
-                   help="worker processes (default 1; the numbers do not depend on it)")
+    p.add_argument(
+        "--jobs",
+        type=positive_int("--jobs"),
+        default=1,
+        metavar="N",
+        help="worker processes (default 1; the numbers do not depend on it)",
+    )
     p.add_argument("--out", type=Path, metavar="FILE.csv", help="write one row per case as the sweep runs")
     p.add_argument("--plot", type=Path, metavar="FILE.png", help="plot the residual tip range (needs matplotlib)")
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
@@ -104,7 +112,9 @@ class _Progress:
     def update(self, done: int) -> None:
         if self.on:
             bar = "#" * round(30 * done / self.total)
-            self.stream.write(f"\rsweep [{bar:<30}] {done}/{self.total} cases, {time.perf_counter() - self.start:.1f} s")
+            self.stream.write(
+                f"\rsweep [{bar:<30}] {done}/{self.total} cases, {time.perf_counter() - self.start:.1f} s"
+            )
             self.stream.flush()
 
     def close(self) -> None:
@@ -116,7 +126,8 @@ class _Rows:
     """CSV rows appended as chunks arrive, in case order (metadata lines, header first)."""
 
     def __init__(self, path: Path | None, metadata: dict, joints):
-        self.fh = None if path is None else open(path, "w")
+        # open while the chunks arrive, closed by close()
+        self.fh = None if path is None else open(path, "w")  # noqa: SIM115
         if self.fh:
             for key, value in metadata.items():
                 self.fh.write(f"# {key}: {json.dumps(value)}\n")
@@ -167,16 +178,22 @@ def run(args) -> int:
     overrides = model_overrides(args)
     scenario = load_scenario(args.scenario, overrides)
     require_braking(scenario, "rfemb sweep")
-    times = braking_lengths(args.start, args.stop, step=args.step, num=args.num,
-                            longest=2.0 * scenario.equivalent_time)
+    times = braking_lengths(args.start, args.stop, step=args.step, num=args.num, longest=2.0 * scenario.equivalent_time)
     check_output("--out", args.out)
     check_output("--plot", args.plot)
     if args.plot is not None and (args.plot.suffix[1:].lower() or "png") not in plot_formats():
         raise InputError(f"--plot: unknown image format {args.plot.suffix!r}; use .png, .pdf or .svg")
     period = float(scenario.modes().periods_s[0])
     joints = scenario.residual_joints
-    metadata = {"rfemb": __version__, "scenario": scenario.name, "damping": scenario.damping,
-                "from": args.start, "to": args.stop, "n_cases": int(times.size), "first_period_s": period}
+    metadata = {
+        "rfemb": __version__,
+        "scenario": scenario.name,
+        "damping": scenario.damping,
+        "from": args.start,
+        "to": args.stop,
+        "n_cases": int(times.size),
+        "first_period_s": period,
+    }
     rows, progress, done = _Rows(args.out, metadata, joints), _Progress(times.size), [0]
 
     def on_chunk(result):
@@ -194,19 +211,37 @@ def run(args) -> int:
     methods = [m for r in results for m in r.methods]
     minima = local_minima(tip)
     if args.plot is not None:
-        plot_sweep(args.plot, times, tip, period,
-                   f"{scenario.name}, c = {scenario.damping:g} N·m·s/rad: residual tip range (T₁ = {period:.5f} s)")
+        plot_sweep(
+            args.plot,
+            times,
+            tip,
+            period,
+            f"{scenario.name}, c = {scenario.damping:g} N·m·s/rad: residual tip range (T₁ = {period:.5f} s)",
+        )
     wall = time.perf_counter() - start
-    cases = [{"braking_time": float(b), "residual_tip_range_mm": float(t),
-              "residual_joint_range_mrad": {str(j + 1): float(v) for j, v in zip(joints, row)}, "method": m}
-             for b, t, row, m in zip(times, tip, joint, methods)]
+    cases = [
+        {
+            "braking_time": float(b),
+            "residual_tip_range_mm": float(t),
+            "residual_joint_range_mrad": {str(j + 1): float(v) for j, v in zip(joints, row)},
+            "method": m,
+        }
+        for b, t, row, m in zip(times, tip, joint, methods)
+    ]
     summary = {
-        "scenario": scenario.name, "damping": scenario.damping, "n_cases": int(times.size), "jobs": args.jobs,
+        "scenario": scenario.name,
+        "damping": scenario.damping,
+        "n_cases": int(times.size),
+        "jobs": args.jobs,
         "first_period_s": period,
-        "modal_estimates_s": [n * period for n in range(math.ceil(times[0] / period), math.floor(times[-1] / period) + 1)],
+        "modal_estimates_s": [
+            n * period for n in range(math.ceil(times[0] / period), math.floor(times[-1] / period) + 1)
+        ],
         "local_minima": [{"braking_time": float(times[i]), "residual_tip_range_mm": float(tip[i])} for i in minima],
-        "out": None if args.out is None else str(args.out), "plot": None if args.plot is None else str(args.plot),
-        "wall_time_s": wall, "cases": cases,
+        "out": None if args.out is None else str(args.out),
+        "plot": None if args.plot is None else str(args.plot),
+        "wall_time_s": wall,
+        "cases": cases,
     }
     if args.json:
         print(json.dumps(summary))
@@ -215,11 +250,15 @@ def run(args) -> int:
     print(f"{scenario.name}, c = {scenario.damping:g} N·m·s/rad, {times.size} braking lengths, T₁ = {period:.6f} s")
     print(f"  Δt_b (s)   tip (mm){names}")
     for c in cases:
-        print(f"  {c['braking_time']:8.5f} {c['residual_tip_range_mm']:10.5g}"
-              + "".join(f" {v:17.5g}" for v in c["residual_joint_range_mrad"].values()))
+        print(
+            f"  {c['braking_time']:8.5f} {c['residual_tip_range_mm']:10.5g}"
+            + "".join(f" {v:17.5g}" for v in c["residual_joint_range_mrad"].values())
+        )
     for m in summary["local_minima"]:
         n = round(m["braking_time"] / period)
-        print(f"local minimum at {m['braking_time']:.5f} s: {m['residual_tip_range_mm']:.4g} mm "
-              f"({n}·T₁ = {n * period:.5f} s)")
+        print(
+            f"local minimum at {m['braking_time']:.5f} s: {m['residual_tip_range_mm']:.4g} mm "
+            f"({n}·T₁ = {n * period:.5f} s)"
+        )
     print(f"{times.size} cases in {wall:.2f} s")
     return 0

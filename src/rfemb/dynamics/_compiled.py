@@ -23,9 +23,17 @@ from numba import njit
 
 from rfemb.model import Model
 
-__all__ = ["KernelArrays", "KernelWorkspace", "KernelModel", "kernel_model", "make_workspace",
-           "fill_mass_matrix_and_bias", "mass_matrix_and_bias_into", "mass_matrix_and_bias_ws",
-           "fast_mass_matrix_and_bias"]
+__all__ = [
+    "KernelArrays",
+    "KernelWorkspace",
+    "KernelModel",
+    "kernel_model",
+    "make_workspace",
+    "fill_mass_matrix_and_bias",
+    "mass_matrix_and_bias_into",
+    "mass_matrix_and_bias_ws",
+    "fast_mass_matrix_and_bias",
+]
 
 
 class KernelArrays(NamedTuple):
@@ -88,10 +96,14 @@ class KernelModel:
     def __init__(self, model: Model):
         f = np.ascontiguousarray
         floats = (model.axis, model.origin, model.com, model.mass, model.inertia, model.gravity)
-        self._tree = KernelArrays(f(model.parent, dtype=np.int64), f(model.is_revolute, dtype=np.bool_),
-                                  *(f(a, dtype=np.float64) for a in floats))
-        self.stiffness, self.damping, self.rest = (f(a, dtype=np.float64) for a in
-                                                   (model.stiffness, model.damping, model.rest))
+        self._tree = KernelArrays(
+            f(model.parent, dtype=np.int64),
+            f(model.is_revolute, dtype=np.bool_),
+            *(f(a, dtype=np.float64) for a in floats),
+        )
+        self.stiffness, self.damping, self.rest = (
+            f(a, dtype=np.float64) for a in (model.stiffness, model.damping, model.rest)
+        )
         self.n = model.n
 
     def arrays(self) -> KernelArrays:
@@ -158,8 +170,9 @@ def _accumulate_cross(out, a, b, scale):
 @njit(cache=True)
 def make_workspace(n: int) -> KernelWorkspace:
     """The :class:`KernelWorkspace` of n bodies (allocate once, reuse per call)."""
-    return KernelWorkspace(np.empty((n, 3, 3)), np.empty((8, n, 3)), np.empty((2, n, 3, n + 1)),
-                           np.empty((3, 3, 3)), np.empty((6, 3)))
+    return KernelWorkspace(
+        np.empty((n, 3, 3)), np.empty((8, n, 3)), np.empty((2, n, 3, n + 1)), np.empty((3, 3, 3)), np.empty((6, 3))
+    )
 
 
 @njit(cache=True)
@@ -295,8 +308,14 @@ def fill_mass_matrix_and_bias(tree, q, qd, M, F, ws):
                 lever[c] = o[k, c] - o[p, c]
             for col in range(n + 1):
                 f0, f1, f2 = C1[k, 0, col], C1[k, 1, col], C1[k, 2, col]
-                if f0 == 0.0 and f1 == 0.0 and f2 == 0.0 and C2[k, 0, col] == 0.0 \
-                        and C2[k, 1, col] == 0.0 and C2[k, 2, col] == 0.0:
+                if (
+                    f0 == 0.0
+                    and f1 == 0.0
+                    and f2 == 0.0
+                    and C2[k, 0, col] == 0.0
+                    and C2[k, 1, col] == 0.0
+                    and C2[k, 2, col] == 0.0
+                ):
                     continue
                 C1[p, 0, col] += f0
                 C1[p, 1, col] += f1
@@ -307,8 +326,14 @@ def fill_mass_matrix_and_bias(tree, q, qd, M, F, ws):
     # -- Eq. 6: projection on the joint axes ------------------------------------------------
     for i in range(n):
         for col in range(n + 1):
-            v = (a[i, 0] * C1[i, 0, col] + a[i, 1] * C1[i, 1, col] + a[i, 2] * C1[i, 2, col]
-                 + e[i, 0] * C2[i, 0, col] + e[i, 1] * C2[i, 1, col] + e[i, 2] * C2[i, 2, col])
+            v = (
+                a[i, 0] * C1[i, 0, col]
+                + a[i, 1] * C1[i, 1, col]
+                + a[i, 2] * C1[i, 2, col]
+                + e[i, 0] * C2[i, 0, col]
+                + e[i, 1] * C2[i, 1, col]
+                + e[i, 2] * C2[i, 2, col]
+            )
             if col < n:
                 M[i, col] = v
             else:
@@ -328,4 +353,3 @@ def fast_mass_matrix_and_bias(model: Model, q, qd) -> tuple[np.ndarray, np.ndarr
     F = np.empty(km.n)
     mass_matrix_and_bias_into(*km.arrays(), np.asarray(q, dtype=np.float64), np.asarray(qd, dtype=np.float64), M, F)
     return M, F
-

@@ -102,9 +102,12 @@ def interaction_tables(model: Model, kin: Kinematics, f_ext=None, t_ext=None) ->
     force = (subtree @ linear.reshape(n, -1)).reshape(n, 3, n + 2)
     torque = (subtree @ moment_about_base.reshape(n, -1)).reshape(n, 3, n + 2) - _skew(kin.origin) @ force
     return InteractionTables(
-        C1=force[:, :, :n], C2=torque[:, :, :n],
-        D1=force[:, :, n], D2=torque[:, :, n],
-        E1=force[:, :, n + 1], E2=torque[:, :, n + 1],
+        C1=force[:, :, :n],
+        C2=torque[:, :, :n],
+        D1=force[:, :, n],
+        D2=torque[:, :, n],
+        E1=force[:, :, n + 1],
+        E2=torque[:, :, n + 1],
     )
 
 

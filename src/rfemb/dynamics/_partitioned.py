@@ -114,7 +114,6 @@ class PartitionedSystem:
             raise _NonFinite(t, y)
         return out
 
-
     def stiff_jacobian(self, t: float, y: np.ndarray, piece: float | None = None) -> np.ndarray:
         """Approximate d(rhs)/dy, (2nf, 2nf), for implicit methods' Newton iterations.
 

@@ -27,8 +27,18 @@ from rfemb.dynamics._compiled import (
 from rfemb.integrate._errors import ModalUnsupported
 from rfemb.model import PolynomialDrive
 
-__all__ = ["FreeProblem", "StageWorkspace", "Samples", "drive_table", "driven_motion", "free_problem",
-           "make_stage_workspace", "free_accelerations", "empty_samples", "sample_partitioned"]
+__all__ = [
+    "FreeProblem",
+    "StageWorkspace",
+    "Samples",
+    "drive_table",
+    "driven_motion",
+    "free_problem",
+    "make_stage_workspace",
+    "free_accelerations",
+    "empty_samples",
+    "sample_partitioned",
+]
 
 
 class FreeProblem(NamedTuple):
@@ -106,8 +116,9 @@ def drive_table(drives) -> np.ndarray:
     tables = []
     for d in drives:
         if not isinstance(d, PolynomialDrive):
-            raise ModalUnsupported(f"drive {type(d).__name__} is not compiled (only polynomial drives are: "
-                                   "Braking, Locked, Piecewise)")
+            raise ModalUnsupported(
+                f"drive {type(d).__name__} is not compiled (only polynomial drives are: Braking, Locked, Piecewise)"
+            )
         tables.append(d.pieces)
     rows = max((p.shape[0] for p in tables), default=1)
     width = max((p.shape[1] for p in tables), default=2)
@@ -167,8 +178,15 @@ def free_problem(system, table: np.ndarray | None = None) -> FreeProblem:
 def make_stage_workspace(problem):
     """The :class:`StageWorkspace` of a :class:`FreeProblem`."""
     n, nf, nd = problem.tree.parent.size, problem.free.size, problem.driven.size
-    return StageWorkspace(make_workspace(n), np.empty((2, n)), np.empty((3, nd)), np.empty((n, n)), np.empty(n),
-                          np.empty((2, nf, nf)), np.empty(nf))
+    return StageWorkspace(
+        make_workspace(n),
+        np.empty((2, n)),
+        np.empty((3, nd)),
+        np.empty((n, n)),
+        np.empty(n),
+        np.empty((2, nf, nf)),
+        np.empty(nf),
+    )
 
 
 @njit(cache=True)

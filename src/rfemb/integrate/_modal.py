@@ -47,7 +47,14 @@ from rfemb.integrate._etd import phi_functions, step_of, uniform_grid
 from rfemb.integrate._remainder import ModalSetup, make_remainder_workspace, remainder
 from rfemb.integrate._stepper import PieceCounts
 
-__all__ = ["integrate_piece", "phi_coefficients", "Etdrk4Coefficients", "LinearResponse", "ModalPiece", "linear_response"]
+__all__ = [
+    "integrate_piece",
+    "phi_coefficients",
+    "Etdrk4Coefficients",
+    "LinearResponse",
+    "ModalPiece",
+    "linear_response",
+]
 
 MAX_DEFLECTION = 0.01
 """rad, largest SDE angle for which the modal split is trusted (the same bound as the linear
@@ -231,8 +238,17 @@ class LinearResponse:
         return float(np.abs(self.V[:nf] * self.c[None, :]).sum(axis=1).max())
 
 
-def integrate_piece(system, setup: ModalSetup, t0: float, t1: float, z0: np.ndarray, max_step: float, *,
-                    max_deflection: float = MAX_DEFLECTION, max_mass_change: float = MAX_MASS_CHANGE):
+def integrate_piece(
+    system,
+    setup: ModalSetup,
+    t0: float,
+    t1: float,
+    z0: np.ndarray,
+    max_step: float,
+    *,
+    max_deflection: float = MAX_DEFLECTION,
+    max_mass_change: float = MAX_MASS_CHANGE,
+):
     """ETDRK4 over one smooth piece (a :class:`rfemb.integrate._stepper.PieceIntegrator`).
 
     Args:
@@ -254,12 +270,23 @@ def integrate_piece(system, setup: ModalSetup, t0: float, t1: float, z0: np.ndar
     W = np.empty((grid.steps + 1, setup.lam.size), dtype=np.complex128)
     N = np.empty_like(W)
     checks = StepChecks(setup.M0, max_deflection, max_mass_change)
-    status, done = _etdrk4_piece(setup.split(system), grid, setup.Vinv @ z0.astype(np.complex128),
-                                 phi_coefficients(setup.lam, grid.h), checks, W, N)
+    status, done = _etdrk4_piece(
+        setup.split(system),
+        grid,
+        setup.Vinv @ z0.astype(np.complex128),
+        phi_coefficients(setup.lam, grid.h),
+        checks,
+        W,
+        N,
+    )
     if status != 0:
         t_fail = grid.t0 + done * grid.h
-        raise ModalUnsupported(f"at t = {t_fail:.6g} s the deflection exceeds {max_deflection} rad or the mass matrix "
-                               f"changed by more than {max_mass_change:.0%} from M0", t_fail, (setup.V @ W[done]).real)
+        raise ModalUnsupported(
+            f"at t = {t_fail:.6g} s the deflection exceeds {max_deflection} rad or the mass matrix "
+            f"changed by more than {max_mass_change:.0%} from M0",
+            t_fail,
+            (setup.V @ W[done]).real,
+        )
     piece = ModalPiece(grid.t0, float(t1), grid.h, setup.lam, setup.V, W, N)
     return piece, (setup.V @ W[-1]).real, PieceCounts(4 * grid.steps + 1, grid.steps)
 

@@ -38,11 +38,13 @@ __all__ = ["RADAU_A", "RADAU_C", "RadauStep", "RadauPiece", "integrate_piece"]
 _S6 = math.sqrt(6.0)
 RADAU_C = np.array([(4.0 - _S6) / 10.0, (4.0 + _S6) / 10.0, 1.0])
 """Collocation nodes of Radau IIA-5."""
-RADAU_A = np.array([
-    [(88.0 - 7.0 * _S6) / 360.0, (296.0 - 169.0 * _S6) / 1800.0, (-2.0 + 3.0 * _S6) / 225.0],
-    [(296.0 + 169.0 * _S6) / 1800.0, (88.0 + 7.0 * _S6) / 360.0, (-2.0 - 3.0 * _S6) / 225.0],
-    [(16.0 - _S6) / 36.0, (16.0 + _S6) / 36.0, 1.0 / 9.0],
-])
+RADAU_A = np.array(
+    [
+        [(88.0 - 7.0 * _S6) / 360.0, (296.0 - 169.0 * _S6) / 1800.0, (-2.0 + 3.0 * _S6) / 225.0],
+        [(296.0 + 169.0 * _S6) / 1800.0, (88.0 + 7.0 * _S6) / 360.0, (-2.0 - 3.0 * _S6) / 225.0],
+        [(16.0 - _S6) / 36.0, (16.0 + _S6) / 36.0, 1.0 / 9.0],
+    ]
+)
 """Butcher matrix of Radau IIA-5 (stiffly accurate: the last row is the weights)."""
 
 
@@ -169,8 +171,17 @@ class RadauPiece:
         return (self.V @ w.T).real
 
 
-def integrate_piece(system, setup: ModalSetup, t0: float, t1: float, z0: np.ndarray, max_step: float, *,
-                    tol: float = 1e-12, max_iter: int = 12):
+def integrate_piece(
+    system,
+    setup: ModalSetup,
+    t0: float,
+    t1: float,
+    z0: np.ndarray,
+    max_step: float,
+    *,
+    tol: float = 1e-12,
+    max_iter: int = 12,
+):
     """Radau IIA-5 over one smooth piece (a :class:`rfemb.integrate._stepper.PieceIntegrator`).
 
     Args:
@@ -192,11 +203,21 @@ def integrate_piece(system, setup: ModalSetup, t0: float, t1: float, z0: np.ndar
     m = setup.lam.size
     W = np.empty((grid.steps + 1, m), dtype=np.complex128)
     G = np.empty((grid.steps, 3, m), dtype=np.complex128)
-    status, done, evaluations = _radau_piece(setup.split(system), grid, setup.Vinv @ z0.astype(np.complex128),
-                                             _radau_step(setup.lam, grid.h, tol, max_iter), W, G)
+    status, done, evaluations = _radau_piece(
+        setup.split(system),
+        grid,
+        setup.Vinv @ z0.astype(np.complex128),
+        _radau_step(setup.lam, grid.h, tol, max_iter),
+        W,
+        G,
+    )
     if status != 0:
         t_fail = grid.t0 + done * grid.h
-        raise ModalUnsupported(f"Radau stage iteration did not converge at t = {t_fail:.6g} s (nonlinearity too "
-                               "strong for the linear part's Jacobian)", t_fail, (setup.V @ W[done]).real)
+        raise ModalUnsupported(
+            f"Radau stage iteration did not converge at t = {t_fail:.6g} s (nonlinearity too "
+            "strong for the linear part's Jacobian)",
+            t_fail,
+            (setup.V @ W[done]).real,
+        )
     piece = RadauPiece(grid.t0, float(t1), grid.h, setup.lam, setup.V, W, G)
     return piece, (setup.V @ W[-1]).real, PieceCounts(evaluations, grid.steps)

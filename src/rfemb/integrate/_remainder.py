@@ -100,18 +100,26 @@ def modal_setup(system, q_free0: np.ndarray, *, max_condition: float = 1e8) -> M
     """
     problem = free_problem(system)
     nf = system.free.size
-    M0 = free_accelerations(problem, 0.0, 0.0, q_free0, np.zeros(nf), np.empty(nf),
-                            make_stage_workspace(problem)).copy()
+    M0 = free_accelerations(
+        problem, 0.0, 0.0, q_free0, np.zeros(nf), np.empty(nf), make_stage_workspace(problem)
+    ).copy()
     M0inv = np.linalg.inv(M0)
     A_v = np.hstack([-M0inv * problem.stiffness[system.free], -M0inv * problem.damping[system.free]])
     A = np.vstack([np.hstack([np.zeros((nf, nf)), np.eye(nf)]), A_v])
     lam, V = np.linalg.eig(A)
     cond = np.linalg.cond(V)
     if not np.isfinite(cond) or cond > max_condition:
-        raise ModalUnsupported(f"the linear part's eigenbasis is ill-conditioned "
-                               f"(cond {cond:.2g} > {max_condition:.0e})")
-    return ModalSetup(M0, lam.astype(np.complex128), V.astype(np.complex128), np.linalg.inv(V).astype(np.complex128),
-                      A_v, problem.table)
+        raise ModalUnsupported(
+            f"the linear part's eigenbasis is ill-conditioned (cond {cond:.2g} > {max_condition:.0e})"
+        )
+    return ModalSetup(
+        M0,
+        lam.astype(np.complex128),
+        V.astype(np.complex128),
+        np.linalg.inv(V).astype(np.complex128),
+        A_v,
+        problem.table,
+    )
 
 
 @njit(cache=True)

@@ -39,8 +39,19 @@ from rfemb.integrate._remainder import modal_setup
 from rfemb.integrate._stepper import PieceCounts, PieceIntegrator
 from rfemb.model import Model
 
-__all__ = ["PartitionedSystem", "SimulationResult", "Status", "simulate", "initial_equilibrium", "warm_up", "METHODS",
-           "FALLBACKS", "ModalMethod", "MODAL_METHODS", "ModalNotApplicable"]
+__all__ = [
+    "PartitionedSystem",
+    "SimulationResult",
+    "Status",
+    "simulate",
+    "initial_equilibrium",
+    "warm_up",
+    "METHODS",
+    "FALLBACKS",
+    "ModalMethod",
+    "MODAL_METHODS",
+    "ModalNotApplicable",
+]
 
 SCIPY_METHODS = ("Radau", "BDF", "LSODA", "DOP853", "RK45")
 METHODS = ("modal", "modal-radau") + SCIPY_METHODS
@@ -56,7 +67,6 @@ over the 200-case planar sweep against h = 0.5 ms; 4th order in h)."""
 MODAL_RADAU_MAX_STEP = 2e-3
 """s, default step of the compiled Radau IIA-5 in modal coordinates (planar case: 5e-6 relative
 error of the residual at 2 ms, 3e-4 at 5 ms)."""
-
 
 
 @dataclass(frozen=True)
@@ -272,10 +282,22 @@ def _check_options(model, t_start, t_end, method, rtol, atol, sample_dt, max_ste
     return tuple(model.joint_index(j) for j in loads_at)
 
 
-def simulate(model: Model, drives, t_end: float, *, t_start: float = 0.0, q_free0=None,
-             qd_free0=None, method: str = "modal", rtol: float = 1e-6, atol: float = 1e-8,
-             sample_dt: float = 1e-3, loads_at=(), max_step: float | None = None,
-             fallback: str = "radau") -> SimulationResult:
+def simulate(
+    model: Model,
+    drives,
+    t_end: float,
+    *,
+    t_start: float = 0.0,
+    q_free0=None,
+    qd_free0=None,
+    method: str = "modal",
+    rtol: float = 1e-6,
+    atol: float = 1e-8,
+    sample_dt: float = 1e-3,
+    loads_at=(),
+    max_step: float | None = None,
+    fallback: str = "radau",
+) -> SimulationResult:
     """Simulate `model` with the joints in `drives` prescribed and the others free.
 
     **Main arguments:**
@@ -310,14 +332,29 @@ def simulate(model: Model, drives, t_end: float, *, t_start: float = 0.0, q_free
     cuts = system.breakpoints
     times = np.concatenate([[t_start], cuts[(cuts > t_start) & (cuts < t_end)], [t_end]])
     y0 = np.concatenate([q_f, qd_f])
-    common = dict(system=system, segments=tuple(zip(times[:-1], times[1:])), status=Status.SUCCESS,
-                  sample_dt=sample_dt, loads_at=loads_idx)
+    common = dict(
+        system=system,
+        segments=tuple(zip(times[:-1], times[1:])),
+        status=Status.SUCCESS,
+        sample_dt=sample_dt,
+        loads_at=loads_idx,
+    )
     reason = None
     if method in MODAL_METHODS:
         try:
             dense, counts = _integrate_modal(system, times, y0, step, MODAL_METHODS[method])
-            return SimulationResult(dense=dense, nfev=counts.evaluations, njev=0, nlu=0, n_steps=counts.steps,
-                                    method=method, rtol=None, atol=None, max_step=step, **common)
+            return SimulationResult(
+                dense=dense,
+                nfev=counts.evaluations,
+                njev=0,
+                nlu=0,
+                n_steps=counts.steps,
+                method=method,
+                rtol=None,
+                atol=None,
+                max_step=step,
+                **common,
+            )
         except ModalUnsupported as why:
             if fallback == "raise":
                 raise _not_applicable(system, method, why, t_start, y0) from why
@@ -325,9 +362,19 @@ def simulate(model: Model, drives, t_end: float, *, t_start: float = 0.0, q_free
             warnings.warn(f"{method} integrator not applicable ({reason}); using Radau", FallbackWarning, stacklevel=2)
             method, step = "Radau", (math.inf if max_step is None else max_step)
     dense, counts = _integrate_scipy(system, times, y0, method, rtol, atol, step)
-    return SimulationResult(dense=dense, nfev=int(counts[0]), njev=int(counts[1]), nlu=int(counts[2]),
-                            n_steps=int(counts[3]), method=method, rtol=rtol, atol=atol, max_step=step,
-                            fallback=reason, **common)
+    return SimulationResult(
+        dense=dense,
+        nfev=int(counts[0]),
+        njev=int(counts[1]),
+        nlu=int(counts[2]),
+        n_steps=int(counts[3]),
+        method=method,
+        rtol=rtol,
+        atol=atol,
+        max_step=step,
+        fallback=reason,
+        **common,
+    )
 
 
 def _not_applicable(system, method, why: ModalUnsupported, t_start, y0) -> ModalNotApplicable:
@@ -341,14 +388,25 @@ def _not_applicable(system, method, why: ModalUnsupported, t_start, y0) -> Modal
 def _integrate_scipy(system, times, y, method, rtol, atol, max_step):
     """solve_ivp piece by piece; returns (dense callables, counts (nfev, njev, nlu, steps))."""
     from scipy.integrate import solve_ivp  # imported here: scipy.integrate costs ~0.6 s at start-up
+
     nf = system.free.size
     dense, counts = [], np.zeros(4, dtype=int)
     for a, b in zip(times[:-1], times[1:]):
         piece = 0.5 * (a + b)
         implicit = {"jac": system.stiff_jacobian} if method in ("Radau", "BDF") else {}
         try:
-            sol = solve_ivp(system.rhs, (a, b), y, method=method, rtol=rtol, atol=atol,
-                            dense_output=True, max_step=max_step, args=(piece,), **implicit)
+            sol = solve_ivp(
+                system.rhs,
+                (a, b),
+                y,
+                method=method,
+                rtol=rtol,
+                atol=atol,
+                dense_output=True,
+                max_step=max_step,
+                args=(piece,),
+                **implicit,
+            )
         except _NonFinite as err:
             q, qd, _ = system.full_state(err.t, err.y[:nf], err.y[nf:], piece)
             raise SimulationError("non-finite free accelerations", err.t, q, qd) from None
@@ -404,8 +462,15 @@ def warm_up() -> None:
 
     builder = TreeBuilder(gravity=(0.0, -9.81, 0.0))
     root = builder.revolute("root", parent=None, axis="z")
-    beam = beam_from_elements(length=0.2, sde_positions=[0.1], masses=[0.1, 0.1], perpendicular=[1e-4, 1e-4],
-                              axial=1e-6, stiffness=100.0, damping=0.1)
+    beam = beam_from_elements(
+        length=0.2,
+        sde_positions=[0.1],
+        masses=[0.1, 0.1],
+        perpendicular=[1e-4, 1e-4],
+        axial=1e-6,
+        stiffness=100.0,
+        damping=0.1,
+    )
     add_beam(builder, beam, parent=root, axis="x", bending_axis="z")
     result = simulate(builder.compile(), {0: Braking(0.1, 0.05, 0.05)}, 0.2, loads_at=(0,))
     _ = result.driving_torques  # the compiled sampling

@@ -52,5 +52,6 @@ class PieceIntegrator(Protocol):
     :class:`rfemb.integrate._errors.ModalUnsupported` when its assumptions fail.
     """
 
-    def __call__(self, system: PartitionedSystem, setup: ModalSetup, t0: float, t1: float, z0: np.ndarray,
-                 max_step: float) -> tuple[DensePiece, np.ndarray, PieceCounts]: ...
+    def __call__(
+        self, system: PartitionedSystem, setup: ModalSetup, t0: float, t1: float, z0: np.ndarray, max_step: float
+    ) -> tuple[DensePiece, np.ndarray, PieceCounts]: ...

@@ -96,12 +96,12 @@ MAX_TIMESTEP = 1e-3
 class _MjBody:
     """One MuJoCo body: the rfemb joints it carries (in order) and its placement."""
 
-    joints: list            # rfemb joint indices, applied in this order
-    joint_pos: list         # (3,) position of each joint in this body's frame, m
-    pos: np.ndarray         # body position in the parent MuJoCo body's frame, m
-    parent: int             # index of the parent MuJoCo body in document order, -1 for the world
-    depth: int              # nesting level, 1 for a child of the world
-    children: list = field(default_factory=list)   # indices of the child MuJoCo bodies
+    joints: list  # rfemb joint indices, applied in this order
+    joint_pos: list  # (3,) position of each joint in this body's frame, m
+    pos: np.ndarray  # body position in the parent MuJoCo body's frame, m
+    parent: int  # index of the parent MuJoCo body in document order, -1 for the world
+    depth: int  # nesting level, 1 for a child of the world
+    children: list = field(default_factory=list)  # indices of the child MuJoCo bodies
 
     @property
     def last(self) -> int:
@@ -137,14 +137,14 @@ def _mujoco_tree(model: Model, sites: tuple, massless: str) -> list[_MjBody]:
     document (depth-first) order."""
     n_children = np.bincount(np.asarray(model.parent) + 1, minlength=model.n + 1)[1:]
     framed = {model.frames[name][0] for name in sites}
-    bodies, owner = [], {}                  # owner[i]: index of the MuJoCo body holding rfemb body i
+    bodies, owner = [], {}  # owner[i]: index of the MuJoCo body holding rfemb body i
 
     def mergeable(p):
         return p >= 0 and massless == "merge" and model.mass[p] == 0.0 and n_children[p] == 1 and p not in framed
 
     for i in map(int, depth_first_order(model)):
         p = int(model.parent[i])
-        if mergeable(p):                    # the connector p's only child joins p's MuJoCo body
+        if mergeable(p):  # the connector p's only child joins p's MuJoCo body
             owner[i] = owner[p]
             body = bodies[owner[i]]
             body.joints.append(i)
@@ -159,8 +159,10 @@ def _mujoco_tree(model: Model, sites: tuple, massless: str) -> list[_MjBody]:
             bodies.append(_MjBody([i], [np.zeros(3)], bodies[up].offset + model.origin[i], up, bodies[up].depth + 1))
     deepest = max(bodies, key=lambda b: b.depth)
     if deepest.depth > MAX_NESTING:
-        raise ModelError(f"to_mjcf: the tree nests {deepest.depth} MuJoCo bodies (down to body "
-                         f"{model.names[deepest.last]!r}); MuJoCo's XML parser accepts at most {MAX_NESTING}")
+        raise ModelError(
+            f"to_mjcf: the tree nests {deepest.depth} MuJoCo bodies (down to body "
+            f"{model.names[deepest.last]!r}); MuJoCo's XML parser accepts at most {MAX_NESTING}"
+        )
     return bodies
 
 
@@ -168,7 +170,7 @@ def _inertial(model: Model, i: int) -> tuple[float, np.ndarray, bool]:
     """(mass kg, inertia (3, 3) kg·m² about the COM, stand-in?) that body i is exported with."""
     mass = float(model.mass[i])
     inertia = np.asarray(model.inertia[i], float)
-    principal = np.linalg.eigvalsh(inertia)          # ascending
+    principal = np.linalg.eigvalsh(inertia)  # ascending
     added = max(TINY_INERTIA, RELATIVE_INERTIA * principal[-1])
     singular = principal[0] < added or principal[0] + principal[1] - principal[2] < added
     if singular:
@@ -192,8 +194,9 @@ def _names(kind: str, values, known) -> tuple:
 def _frame_name(model: Model):
     def known(name):
         if name not in model.frames:
-            raise ModelError(f"to_mjcf: unknown frame {name!r} in `sites`; the model's frames: "
-                             f"{', '.join(model.frames) or 'none'}")
+            raise ModelError(
+                f"to_mjcf: unknown frame {name!r} in `sites`; the model's frames: {', '.join(model.frames) or 'none'}"
+            )
         return name
 
     return known
@@ -219,9 +222,17 @@ def _options(model: Model, name, timestep, integrator, sites, driven, kp, kv, in
         if not isinstance(initial, (tuple, list)) or len(initial) != 2:
             raise ModelError(f"to_mjcf: `initial` must be a pair (q, q') of ({model.n},) vectors, got {initial!r}")
         initial = (model.state_vector("q", initial[0]), model.state_vector("qd", initial[1]))
-    return _Options(name=name, timestep=None if timestep is None else number("timestep", timestep, where="to_mjcf", low=0.0, strict=True),
-                    integrator=integrator, sites=sites, driven=driven, kp=number("kp", kp, where="to_mjcf", low=0.0, strict=True),
-                    kv=number("kv", kv, where="to_mjcf", low=0.0), initial=initial, massless=massless)
+    return _Options(
+        name=name,
+        timestep=None if timestep is None else number("timestep", timestep, where="to_mjcf", low=0.0, strict=True),
+        integrator=integrator,
+        sites=sites,
+        driven=driven,
+        kp=number("kp", kp, where="to_mjcf", low=0.0, strict=True),
+        kv=number("kv", kv, where="to_mjcf", low=0.0),
+        initial=initial,
+        massless=massless,
+    )
 
 
 # --------------------------------------------------------------------------------------
@@ -255,9 +266,19 @@ def default_timestep(model: Model) -> float:
     return min(MAX_TIMESTEP, 1.0 / omega_max)
 
 
-def to_mjcf(model: Model, *, name: str = "rfemb", timestep: float | None = None,
-            integrator: str = "implicitfast", sites=None, driven=(), kp: float = 1e9, kv: float = 1e6,
-            initial=None, massless: str = "merge") -> str:
+def to_mjcf(
+    model: Model,
+    *,
+    name: str = "rfemb",
+    timestep: float | None = None,
+    integrator: str = "implicitfast",
+    sites=None,
+    driven=(),
+    kp: float = 1e9,
+    kv: float = 1e6,
+    initial=None,
+    massless: str = "merge",
+) -> str:
     """MJCF document (str) of `model`; see the module docstring for the mapping.
 
     Args:
@@ -282,10 +303,15 @@ def to_mjcf(model: Model, *, name: str = "rfemb", timestep: float | None = None,
     if opts.timestep is None:
         opts = dataclasses.replace(opts, timestep=default_timestep(model))
     bodies = _mujoco_tree(model, opts.sites, opts.massless)
-    lines = [f"<mujoco model={quoteattr(opts.name)}>", *_header(model, bodies, opts),
-             '  <compiler angle="radian" inertiafromgeom="false" autolimits="true"/>',
-             f'  <option timestep="{opts.timestep!r}" integrator="{opts.integrator}" gravity="{_fmt(model.gravity)}">',
-             '    <flag contact="disable"/>', "  </option>", "  <worldbody>"]
+    lines = [
+        f"<mujoco model={quoteattr(opts.name)}>",
+        *_header(model, bodies, opts),
+        '  <compiler angle="radian" inertiafromgeom="false" autolimits="true"/>',
+        f'  <option timestep="{opts.timestep!r}" integrator="{opts.integrator}" gravity="{_fmt(model.gravity)}">',
+        '    <flag contact="disable"/>',
+        "  </option>",
+        "  <worldbody>",
+    ]
     lines += _bodies_xml(model, bodies, opts.sites)
     lines.append("  </worldbody>")
     lines += _actuators_xml(model, opts)
@@ -328,15 +354,20 @@ _DRAWN = 'contype="0" conaffinity="0" group="1"'
 _LINK, _MASS = "0.6 0.6 0.7 1", "0.8 0.3 0.2 1"
 
 
-def _geoms_xml(model: Model, bodies: list[_MjBody], body: _MjBody, sites: tuple, radius: float,
-               pad: str) -> list[str]:
+def _geoms_xml(model: Model, bodies: list[_MjBody], body: _MjBody, sites: tuple, radius: float, pad: str) -> list[str]:
     """Massless, contact-free drawing aids: capsules from the body's origin to its joints,
     children and sites, a sphere at the COM."""
-    ends = [*body.joint_pos[:-1], *(bodies[c].pos for c in body.children),
-            *(body.offset + model.frames[s][1] for s in sites if model.frames[s][0] == body.last)]
+    ends = [
+        *body.joint_pos[:-1],
+        *(bodies[c].pos for c in body.children),
+        *(body.offset + model.frames[s][1] for s in sites if model.frames[s][0] == body.last),
+    ]
     start = _fmt(body.offset)
-    lines = [f'{pad}<geom type="capsule" size="{radius!r}" fromto="{start} {_fmt(end)}" {_DRAWN} rgba="{_LINK}"/>'
-             for end in ends if np.linalg.norm(end - body.offset) > radius]
+    lines = [
+        f'{pad}<geom type="capsule" size="{radius!r}" fromto="{start} {_fmt(end)}" {_DRAWN} rgba="{_LINK}"/>'
+        for end in ends
+        if np.linalg.norm(end - body.offset) > radius
+    ]
     if model.mass[body.last] > 0.0:
         com = _fmt(body.offset + model.com[body.last])
         lines.append(f'{pad}<geom type="sphere" size="{2.0 * radius!r}" pos="{com}" {_DRAWN} rgba="{_MASS}"/>')
@@ -346,7 +377,7 @@ def _geoms_xml(model: Model, bodies: list[_MjBody], body: _MjBody, sites: tuple,
 def _bodies_xml(model: Model, bodies: list[_MjBody], sites: tuple) -> list[str]:
     """The nested ``<body>`` elements of the worldbody (built without recursion)."""
     radius = _draw_radius(model)
-    lines, open_bodies = [], []             # indices of the bodies still open, outermost first
+    lines, open_bodies = [], []  # indices of the bodies still open, outermost first
     for k, body in enumerate(bodies):
         while open_bodies and open_bodies[-1] != body.parent:
             open_bodies.pop()
@@ -359,8 +390,7 @@ def _bodies_xml(model: Model, bodies: list[_MjBody], sites: tuple) -> list[str]:
     return lines
 
 
-def _body_xml(model: Model, bodies: list[_MjBody], body: _MjBody, sites: tuple, radius: float,
-              pad: str) -> list[str]:
+def _body_xml(model: Model, bodies: list[_MjBody], body: _MjBody, sites: tuple, radius: float, pad: str) -> list[str]:
     """The opening tag of `body` and its joints, inertial, geoms and sites."""
     i = body.last
     lines = [f'{pad}<body name={quoteattr("b_" + model.names[i])} pos="{_fmt(body.pos)}">']
@@ -370,14 +400,19 @@ def _body_xml(model: Model, bodies: list[_MjBody], body: _MjBody, sites: tuple, 
             f'{pad}  <joint name={quoteattr(model.names[j])} type="{kind}" pos="{_fmt(jpos)}"'
             f' axis="{_fmt(model.axis[j])}" stiffness="{float(model.stiffness[j])!r}"'
             f' springref="{float(model.rest[j])!r}" damping="{float(model.damping[j])!r}" armature="0"'
-            ' frictionloss="0" limited="false"/>')
+            ' frictionloss="0" limited="false"/>'
+        )
     mass, I, _ = _inertial(model, i)
     full = (I[0, 0], I[1, 1], I[2, 2], I[0, 1], I[0, 2], I[1, 2])
-    lines.append(f'{pad}  <inertial mass="{mass!r}" pos="{_fmt(body.offset + model.com[i])}"'
-                 f' fullinertia="{_fmt(full)}"/>')
+    lines.append(
+        f'{pad}  <inertial mass="{mass!r}" pos="{_fmt(body.offset + model.com[i])}" fullinertia="{_fmt(full)}"/>'
+    )
     lines += _geoms_xml(model, bodies, body, sites, radius, pad + "  ")
-    lines += [f'{pad}  <site name={quoteattr(site)} pos="{_fmt(body.offset + model.frames[site][1])}"/>'
-              for site in sites if model.frames[site][0] == i]
+    lines += [
+        f'{pad}  <site name={quoteattr(site)} pos="{_fmt(body.offset + model.frames[site][1])}"/>'
+        for site in sites
+        if model.frames[site][0] == i
+    ]
     return lines
 
 
@@ -387,8 +422,10 @@ def _actuators_xml(model: Model, opts: _Options) -> list[str]:
     lines = ["  <actuator>"]
     for j in opts.driven:
         joint = quoteattr(model.names[j])
-        lines.append(f'    <general name={joint} joint={joint} gaintype="fixed" gainprm="1" biastype="affine"'
-                     f' biasprm="0 {-opts.kp!r} {-opts.kv!r}" ctrllimited="false" forcelimited="false"/>')
+        lines.append(
+            f'    <general name={joint} joint={joint} gaintype="fixed" gainprm="1" biastype="affine"'
+            f' biasprm="0 {-opts.kp!r} {-opts.kv!r}" ctrllimited="false" forcelimited="false"/>'
+        )
     return lines + ["  </actuator>"]
 
 
@@ -399,8 +436,11 @@ def _keyframe_xml(model: Model, opts: _Options) -> list[str]:
     order = depth_first_order(model)
     ctrl = opts.kp * q[list(opts.driven)] + opts.kv * qd[list(opts.driven)]
     ctrl_attr = f' ctrl="{_fmt(ctrl)}"' if opts.driven else ""
-    return ["  <keyframe>", f'    <key name="initial" qpos="{_fmt(q[order])}" qvel="{_fmt(qd[order])}"{ctrl_attr}/>',
-            "  </keyframe>"]
+    return [
+        "  <keyframe>",
+        f'    <key name="initial" qpos="{_fmt(q[order])}" qvel="{_fmt(qd[order])}"{ctrl_attr}/>',
+        "  </keyframe>",
+    ]
 
 
 def _header(model: Model, bodies: list[_MjBody], opts: _Options) -> list[str]:
@@ -410,24 +450,36 @@ def _header(model: Model, bodies: list[_MjBody], opts: _Options) -> list[str]:
     hinges = int(np.sum(model.kind == JointKind.REVOLUTE))
     text = [
         f"rfemb {__version__}: MJCF export of an rfemb joint-coordinate tree (robot + rigid finite elements).",
-        (f"{model.n} rfemb bodies in {len(bodies)} MuJoCo bodies; {model.n} joints ({hinges} hinge, "
-        f"{model.n - hinges} slide); sites (rfemb frames): {', '.join(opts.sites) or 'none'}."),
+        (
+            f"{model.n} rfemb bodies in {len(bodies)} MuJoCo bodies; {model.n} joints ({hinges} hinge, "
+            f"{model.n - hinges} slide); sites (rfemb frames): {', '.join(opts.sites) or 'none'}."
+        ),
         "SI units, angles in rad. qpos = 0 is rfemb's q = 0; body frames are parallel to the world there.",
-        ("Joint spring-dampers: stiffness, damping, springref = rfemb's k, c, rest "
-        "(qfrc_passive = -k (q - rest) - c q'). Geoms only draw the tree: no mass, no contacts."),
-        (f"MuJoCo body 'b_NAME' holds rfemb body NAME; massless connectors merged into their only child "
-        f"(exact): {', '.join(merged) or 'none'}."),
-        (f"Stand-in inertials (mass >= {TINY_MASS:g} kg, inertia + {TINY_INERTIA:g} kg m2; MuJoCo refuses "
-        f"massless moving bodies): {', '.join(standins) or 'none'}."),
+        (
+            "Joint spring-dampers: stiffness, damping, springref = rfemb's k, c, rest "
+            "(qfrc_passive = -k (q - rest) - c q'). Geoms only draw the tree: no mass, no contacts."
+        ),
+        (
+            f"MuJoCo body 'b_NAME' holds rfemb body NAME; massless connectors merged into their only child "
+            f"(exact): {', '.join(merged) or 'none'}."
+        ),
+        (
+            f"Stand-in inertials (mass >= {TINY_MASS:g} kg, inertia + {TINY_INERTIA:g} kg m2; MuJoCo refuses "
+            f"massless moving bodies): {', '.join(standins) or 'none'}."
+        ),
     ]
     if opts.driven:
-        text.append(f"Driven joints: one actuator each, force = kp (q_ref - q) + kv (q'_ref - q'), kp = {opts.kp:g}, "
-                    f"kv = {opts.kv:g}; drive them with ctrl = kp q_ref + kv q'_ref. rfemb's exact drives "
-                    "(prescribed q_d(t)) are not exported.")
+        text.append(
+            f"Driven joints: one actuator each, force = kp (q_ref - q) + kv (q'_ref - q'), kp = {opts.kp:g}, "
+            f"kv = {opts.kv:g}; drive them with ctrl = kp q_ref + kv q'_ref. rfemb's exact drives "
+            "(prescribed q_d(t)) are not exported."
+        )
     else:
         text.append("Prescribed drives are not exported: every joint is free (add actuators to drive the robot).")
     if opts.initial is not None:
-        text.append("Keyframe 'initial': the start state given to the exporter, with the actuators' matching ctrl "
-                    "(mj_resetDataKeyframe).")
+        text.append(
+            "Keyframe 'initial': the start state given to the exporter, with the actuators' matching ctrl "
+            "(mj_resetDataKeyframe)."
+        )
     wrapped = [w for line in text for w in textwrap.wrap(line.replace("--", "- -"), 96, subsequent_indent="  ")]
     return ["  <!--", *(f"    {line}" for line in wrapped), "  -->"]

@@ -43,22 +43,60 @@ SHIPPED_DIR = Path(__file__).parent / "models"
 SHIPPED_PREFIX = "rfemb:"
 """A path starting with this prefix names a file in :data:`SHIPPED_DIR`."""
 
-TOP = ("format", "name", "description", "gravity", "robot", "joints", "masses", "frames", "beams", "braking",
-       "drives", "simulation", "outputs")
+TOP = (
+    "format",
+    "name",
+    "description",
+    "gravity",
+    "robot",
+    "joints",
+    "masses",
+    "frames",
+    "beams",
+    "braking",
+    "drives",
+    "simulation",
+    "outputs",
+)
 JOINT = ("name", "type", "parent", "axis", "origin", "stiffness", "damping", "rest", "mass", "com", "inertia")
 PART = ("body", "mass", "com", "inertia")
 FRAME = ("name", "body", "position")
 ROBOT = ("urdf", "origin", "prefix")
-BEAM = ("name", "parent", "origin", "axis", "bending_axis", "rfe", "root", "tip_frame", "length", "sections", "E",
-        "density", "diameter", "section", "G", "poisson", "shear_coefficient", "inertia", "elements", "damping",
-        "stiffness_scale", "tip_mass")
+BEAM = (
+    "name",
+    "parent",
+    "origin",
+    "axis",
+    "bending_axis",
+    "rfe",
+    "root",
+    "tip_frame",
+    "length",
+    "sections",
+    "E",
+    "density",
+    "diameter",
+    "section",
+    "G",
+    "poisson",
+    "shear_coefficient",
+    "inertia",
+    "elements",
+    "damping",
+    "stiffness_scale",
+    "tip_mass",
+)
 PHYSICS = ("sections", "E", "density", "diameter", "section", "G", "poisson", "shear_coefficient", "inertia")
 ELEMENTS = ("sde_positions", "masses", "perpendicular", "axial", "stiffness")
 DAMPING = ("per_sde", "loss_time", "material", "first_mode_ratio")
 BRAKING = ("time", "equivalent_time")
 DRIVE = ("joint", "type", "speed", "start", "value", "breaks", "coefficients", "t", "q", "speed_start", "speed_end")
-DRIVE_KEYS = {"braking": ("speed", "start"), "locked": ("value",), "polynomial": ("breaks", "coefficients"),
-              "tabulated": ("t", "q", "speed_start", "speed_end")}
+DRIVE_KEYS = {
+    "braking": ("speed", "start"),
+    "locked": ("value",),
+    "polynomial": ("breaks", "coefficients"),
+    "tabulated": ("t", "q", "speed_start", "speed_end"),
+}
 SIMULATION = ("t_end", "settle", "method", "rtol", "atol")
 OUTPUTS = ("tip_frame", "vertical", "residual_joints", "loads_at", "gripper")
 RFE_VARIANTS = ("planar", "spatial", "classical")
@@ -83,10 +121,14 @@ def resolve_source(source) -> tuple[Path, str]:
         return path, str(source)
     names = ", ".join(shipped)
     if path.is_dir():
-        raise ModelError(f"model {str(source)!r} is a directory; expected a model file (.toml) or a shipped model ({names})")
+        raise ModelError(
+            f"model {str(source)!r} is a directory; expected a model file (.toml) or a shipped model ({names})"
+        )
     if path.suffix == "" and not path.parent.name:
-        raise ModelError(f"unknown model {str(source)!r}{did_you_mean(str(source), shipped)}; expected a shipped model "
-                         f"({names}) or a model file path")
+        raise ModelError(
+            f"unknown model {str(source)!r}{did_you_mean(str(source), shipped)}; expected a shipped model "
+            f"({names}) or a model file path"
+        )
     raise ModelError(f"model file {str(source)!r} does not exist (shipped models: {names})")
 
 
@@ -109,8 +151,12 @@ def load_scenario(source, overrides=None) -> Scenario:
     document = apply_overrides(document, overrides, label)
     digest = hashlib.sha256(raw)
     scenario = _Reader(document, label, path.parent, digest).scenario()
-    return dataclasses.replace(scenario, source=label, source_sha256=digest.hexdigest(),
-                               parameters={"model": document, "overrides": dict(overrides or {})})
+    return dataclasses.replace(
+        scenario,
+        source=label,
+        source_sha256=digest.hexdigest(),
+        parameters={"model": document, "overrides": dict(overrides or {})},
+    )
 
 
 class _Places:
@@ -146,13 +192,19 @@ class _Places:
 
     def _is_link(self, name: str) -> bool:
         """A URDF link's name (joint names of the builder take precedence)."""
-        return self.robot is not None and name in self.robot.links and \
-            name not in {self.builder.name_of(i) for i in range(self.builder.n)}
+        return (
+            self.robot is not None
+            and name in self.robot.links
+            and name not in {self.builder.name_of(i) for i in range(self.builder.n)}
+        )
 
     def _check(self, section: Section, key: str, name: str) -> None:
         if not self.has(name):
-            raise section.error(key, f"unknown body {name!r}{did_you_mean(name, self.known())}; expected \"base\", "
-                                     "a joint name or a URDF link name")
+            raise section.error(
+                key,
+                f'unknown body {name!r}{did_you_mean(name, self.known())}; expected "base", '
+                "a joint name or a URDF link name",
+            )
 
 
 class _Reader:
@@ -189,18 +241,28 @@ class _Reader:
         from rfemb.io._urdf import add_urdf
 
         path = self._referenced(sec, "urdf")
-        return self._built(sec, "urdf", add_urdf, self.builder, path,
-                           origin=sec.vector("origin", (0.0, 0.0, 0.0), unit="length"), prefix=sec.string("prefix", ""))
+        return self._built(
+            sec,
+            "urdf",
+            add_urdf,
+            self.builder,
+            path,
+            origin=sec.vector("origin", (0.0, 0.0, 0.0), unit="length"),
+            prefix=sec.string("prefix", ""),
+        )
 
     def _referenced(self, sec: Section, key: str) -> Path:
         """A file named by `key`: relative to the model file, or "rfemb:..." shipped; hashed."""
         text = sec.string(key)
-        path = SHIPPED_DIR / text[len(SHIPPED_PREFIX):] if text.startswith(SHIPPED_PREFIX) else self.folder / text
+        path = SHIPPED_DIR / text[len(SHIPPED_PREFIX) :] if text.startswith(SHIPPED_PREFIX) else self.folder / text
         try:
             self.digest.update(path.read_bytes())
         except OSError as err:
-            raise sec.error(key, f"cannot read {text!r} ({err.strerror or err}); expected a file relative to the "
-                                 f"model file, or \"{SHIPPED_PREFIX}robots/...\" for a shipped one") from None
+            raise sec.error(
+                key,
+                f"cannot read {text!r} ({err.strerror or err}); expected a file relative to the "
+                f'model file, or "{SHIPPED_PREFIX}robots/..." for a shipped one',
+            ) from None
         return path
 
     def _built(self, sec: Section, key: str | None, build, *args, **kwargs):
@@ -233,15 +295,18 @@ class _Reader:
         for sec in pending:
             parent = parents[sec.string("name")]
             if parent not in names:
-                return sec.error("parent", f"unknown parent {parent!r}{did_you_mean(parent, self.places.known() + names)}; "
-                                           "expected \"base\", a joint name or a URDF link name")
+                return sec.error(
+                    "parent",
+                    f"unknown parent {parent!r}{did_you_mean(parent, self.places.known() + names)}; "
+                    'expected "base", a joint name or a URDF link name',
+                )
         start = pending[0].string("name")
         cycle, node = [start], parents[start]
         while node not in cycle:
             cycle.append(node)
             node = parents[node]
-        cycle = cycle[cycle.index(node):] + [node]
-        return pending[0].error("parent", f"cyclic parents: {' -> '.join(cycle)}; expected a tree rooted at \"base\"")
+        cycle = cycle[cycle.index(node) :] + [node]
+        return pending[0].error("parent", f'cyclic parents: {" -> ".join(cycle)}; expected a tree rooted at "base"')
 
     def _joint(self, sec: Section) -> None:
         kind = sec.string("type", choices=("revolute", "prismatic"))
@@ -250,9 +315,18 @@ class _Reader:
         axis = self.places.direction(parent, sec.vector("axis", axis=True))
         add = self.builder.revolute if kind == "revolute" else self.builder.prismatic
         unit = "angle" if kind == "revolute" else "length"
-        joint = self._built(sec, None, add, sec.string("name"), parent=None if body < 0 else body, axis=axis, origin=origin,
-                            stiffness=sec.number("stiffness", 0.0, low=0.0), damping=sec.number("damping", 0.0, low=0.0),
-                            rest=sec.number("rest", 0.0, unit=unit))
+        joint = self._built(
+            sec,
+            None,
+            add,
+            sec.string("name"),
+            parent=None if body < 0 else body,
+            axis=axis,
+            origin=origin,
+            stiffness=sec.number("stiffness", 0.0, low=0.0),
+            damping=sec.number("damping", 0.0, low=0.0),
+            rest=sec.number("rest", 0.0, unit=unit),
+        )
         if "mass" in sec:
             self._part(sec, joint, sec.vector("com", (0.0, 0.0, 0.0), unit="length"), np.eye(3))  # its own body frame
         else:
@@ -275,8 +349,9 @@ class _Reader:
         value = sec.raw("inertia")
         if isinstance(value, dict):
             rod = sec.section("inertia", ("transverse", "axial", "axis"), optional=False)
-            tensor = axis_symmetric_inertia(rod.number("transverse", low=0.0), rod.number("axial", low=0.0),
-                                            rod.vector("axis", axis=True))
+            tensor = axis_symmetric_inertia(
+                rod.number("transverse", low=0.0), rod.number("axial", low=0.0), rod.vector("axis", axis=True)
+            )
         else:
             arr = sec.array("inertia")
             if arr.shape == (3,):
@@ -287,8 +362,11 @@ class _Reader:
             elif arr.shape == (3, 3):
                 tensor = arr
             else:
-                raise sec.error("inertia", f"found shape {arr.shape}; expected [[3 × 3]], [Ixx, Iyy, Izz], "
-                                           "[Ixx, Iyy, Izz, Ixy, Ixz, Iyz] or {transverse, axial, axis}")
+                raise sec.error(
+                    "inertia",
+                    f"found shape {arr.shape}; expected [[3 × 3]], [Ixx, Iyy, Izz], "
+                    "[Ixx, Iyy, Izz, Ixy, Ixz, Iyz] or {transverse, axial, axis}",
+                )
         problem = inertia_problem(mass, tensor)
         if problem:
             raise sec.error("inertia", problem)
@@ -320,11 +398,20 @@ class _Reader:
         variant = sec.string("rfe", "planar", choices=RFE_VARIANTS)
         beam, ratio = self._beam_data(sec, variant)
         attached = self._built(
-            sec, None, add_beam, self.builder, beam, parent=body, origin=origin,
+            sec,
+            None,
+            add_beam,
+            self.builder,
+            beam,
+            parent=body,
+            origin=origin,
             axis=self.places.direction(parent, sec.vector("axis", "x", axis=True)),
-            bending_axis=self.places.direction(parent, sec.vector("bending_axis", "z", axis=True)), variant=variant,
-            root=sec.string("root", "merge", choices=("merge", "omit")), name=name,
-            tip_frame=sec.string("tip_frame", f"{name}.tip"))
+            bending_axis=self.places.direction(parent, sec.vector("bending_axis", "z", axis=True)),
+            variant=variant,
+            root=sec.string("root", "merge", choices=("merge", "omit")),
+            name=name,
+            tip_frame=sec.string("tip_frame", f"{name}.tip"),
+        )
         tip_mass = sec.number("tip_mass", 0.0, unit="mass", low=0.0)
         if tip_mass > 0.0:
             tip_body, at = self.builder.frame_location(attached.tip_frame)
@@ -339,7 +426,9 @@ class _Reader:
         if "elements" in sec:
             extra = [k for k in PHYSICS if k in sec]
             if extra:
-                raise sec.error(extra[0], "given with [elements]; expected either physics keys or element data, not both")
+                raise sec.error(
+                    extra[0], "given with [elements]; expected either physics keys or element data, not both"
+                )
             beam = self._elements(sec, length, variant)
         else:
             beam = self._physics(sec, length, variant)
@@ -356,21 +445,34 @@ class _Reader:
         if not 1 <= sections <= MAX_SECTIONS:
             raise sec.error("sections", f"found {sections}; expected an integer from 1 to {MAX_SECTIONS}")
         if ("diameter" in sec) == ("section" in sec):
-            raise sec.error("diameter", "expected exactly one of `diameter` (m) and `section` (a table "
-                                        "{area, I1, I2, J})")
+            raise sec.error(
+                "diameter", "expected exactly one of `diameter` (m) and `section` (a table {area, I1, I2, J})"
+            )
         section = None
         if "section" in sec:
             s = sec.section("section", ("area", "I1", "I2", "J"), optional=False)
             section = CrossSection(*(s.number(k, low=0.0, strict=True) for k in ("area", "I1", "I2", "J")))
-        inertia = sec.string("inertia", "solid" if variant == "classical" else "thin-rod", choices=("thin-rod", "solid"))
-        options = {"G": sec.number("G", None, unit="pressure", low=0.0, strict=True),
-                   "poisson": sec.number("poisson", None, low=-1.0, strict=True, high=0.5),
-                   "shear_coefficient": sec.number("shear_coefficient", None, low=0.0, strict=True)}
+        inertia = sec.string(
+            "inertia", "solid" if variant == "classical" else "thin-rod", choices=("thin-rod", "solid")
+        )
+        options = {
+            "G": sec.number("G", None, unit="pressure", low=0.0, strict=True),
+            "poisson": sec.number("poisson", None, low=-1.0, strict=True, high=0.5),
+            "shear_coefficient": sec.number("shear_coefficient", None, low=0.0, strict=True),
+        }
         return self._built(
-            sec, None, beam_from_physics, length, sections, E=sec.number("E", unit="pressure", low=0.0, strict=True),
-            density=sec.number("density", unit="density", low=0.0, strict=True), section=section,
+            sec,
+            None,
+            beam_from_physics,
+            length,
+            sections,
+            E=sec.number("E", unit="pressure", low=0.0, strict=True),
+            density=sec.number("density", unit="density", low=0.0, strict=True),
+            section=section,
             diameter=sec.number("diameter", None, unit="length", low=0.0, strict=True) if section is None else None,
-            inertia=inertia, **options)
+            inertia=inertia,
+            **options,
+        )
 
     def _elements(self, sec: Section, length: float, variant: str):
         el = sec.section("elements", ELEMENTS, optional=False)
@@ -378,20 +480,34 @@ class _Reader:
         if positions.size < 1:
             raise el.error("sde_positions", "found an empty array; expected at least 1 SDE (section)")
         if variant == "classical":
-            raise sec.error("rfe", "found \"classical\" with [elements]; expected a beam from physics for classical RFE "
-                                   "(it needs E, G and the section to set the axial, shear and torsion springs)")
+            raise sec.error(
+                "rfe",
+                'found "classical" with [elements]; expected a beam from physics for classical RFE '
+                "(it needs E, G and the section to set the axial, shear and torsion springs)",
+            )
         m = positions.size
         data = {key: el.array(key) for key in ("masses", "perpendicular", "axial")}
         for key, arr in data.items():
             shapes = ((m + 1,), (m + 1, 2)) if key == "perpendicular" else ((m + 1,),)
             if arr.shape not in shapes:
-                raise el.error(key, f"found shape {arr.shape}; expected {m + 1} values (RFE_0..RFE_{m})"
-                                    + (f" or {m + 1} × 2" if len(shapes) > 1 else ""))
+                raise el.error(
+                    key,
+                    f"found shape {arr.shape}; expected {m + 1} values (RFE_0..RFE_{m})"
+                    + (f" or {m + 1} × 2" if len(shapes) > 1 else ""),
+                )
         stiffness = el.array("stiffness")
         if stiffness.shape not in ((), (m,), (m, 2)):
             raise el.error("stiffness", f"found shape {stiffness.shape}; expected a number, {m} values or {m} × 2")
-        return self._built(sec, "elements", beam_from_elements, length=length, sde_positions=positions,
-                           stiffness=stiffness, damping=0.0, **data)
+        return self._built(
+            sec,
+            "elements",
+            beam_from_elements,
+            length=length,
+            sde_positions=positions,
+            stiffness=stiffness,
+            damping=0.0,
+            **data,
+        )
 
     def _damped(self, sec: Section, damping: Section, kind: str, beam):
         """(beam with its damping set, target ratio or None) for one `damping` form."""
@@ -403,15 +519,19 @@ class _Reader:
             try:
                 c = np.broadcast_to(c if c.ndim != 1 else c[:, None], k.shape)
             except ValueError:
-                raise damping.error("per_sde", f"found shape {c.shape}; expected a number, {k.shape[0]} values or "
-                                               f"{k.shape[0]} × 2") from None
+                raise damping.error(
+                    "per_sde", f"found shape {c.shape}; expected a number, {k.shape[0]} values or {k.shape[0]} × 2"
+                ) from None
             return _with_damping(beam, c), None
         if kind == "loss_time":
             return _with_loss_time(beam, damping.number("loss_time", unit="time", low=0.0)), None
         if kind == "material":
             if "E" not in sec:
-                raise damping.error("material", "found a beam from element data; expected a beam from physics (E) for "
-                                                "material damping, or use `loss_time` (s)")
+                raise damping.error(
+                    "material",
+                    "found a beam from element data; expected a beam from physics (E) for "
+                    "material damping, or use `loss_time` (s)",
+                )
             E = sec.number("E", unit="pressure")
             return _with_loss_time(beam, damping.number("material", low=0.0) / E), None
         ratio = damping.number("first_mode_ratio", low=0.0, strict=True, high=0.99)
@@ -424,8 +544,10 @@ class _Reader:
         if not targets:
             return model
         if len({b.ratio for b in targets}) > 1:
-            raise targets[1].section.error("damping.first_mode_ratio", "differs between beams; expected one first-mode "
-                                                                       "damping ratio for the whole system")
+            raise targets[1].section.error(
+                "damping.first_mode_ratio",
+                "differs between beams; expected one first-mode damping ratio for the whole system",
+            )
         joints = np.concatenate([b.attached.sde_joints.ravel() for b in targets])
         try:
             return with_first_mode_ratio(model, drives, t_stop, joints, targets[0].ratio)
@@ -441,8 +563,11 @@ class _Reader:
         for sec in sections:
             name = sec.string("joint")
             if name not in model.names:
-                raise sec.error("joint", f"unknown joint {name!r}{did_you_mean(name, model.names)}; expected one of "
-                                         f"the model's joints ({', '.join(model.names[:8])}{', ...' if model.n > 8 else ''})")
+                raise sec.error(
+                    "joint",
+                    f"unknown joint {name!r}{did_you_mean(name, model.names)}; expected one of "
+                    f"the model's joints ({', '.join(model.names[:8])}{', ...' if model.n > 8 else ''})",
+                )
             j = model.names.index(name)
             if j in sde:
                 raise sec.error("joint", f"found {name!r}, a beam SDE joint (always free); expected a robot joint")
@@ -462,12 +587,18 @@ class _Reader:
         timing = {"braking_time": None, "equivalent_time": None, "t_brake": 0.0}
         if braked:
             if braking is None:
-                raise braked[0][3].error("type", "found \"braking\" without a [braking] table; expected [braking] "
-                                                 "with `time` and `equivalent_time` (s)")
+                raise braked[0][3].error(
+                    "type",
+                    'found "braking" without a [braking] table; expected [braking] '
+                    "with `time` and `equivalent_time` (s)",
+                )
             drives |= self._braking(braking, braked, timing)
         elif braking is not None:
-            raise braking.error(None, "found [braking] (in the file, or from an override such as --braking) but no "
-                                      "drive of type \"braking\"; expected both or neither")
+            raise braking.error(
+                None,
+                "found [braking] (in the file, or from an override such as --braking) but no "
+                'drive of type "braking"; expected both or neither',
+            )
         ends = [max(d.breakpoints) for d in drives.values() if d.breakpoints]
         starts = [min(d.breakpoints) for d in drives.values() if d.breakpoints]
         timing["t_stop"] = max(ends, default=0.0)
@@ -479,9 +610,14 @@ class _Reader:
         t_eq = braking.number("equivalent_time", unit="time", low=0.0, strict=True)
         dt = braking.number("time", unit="time", low=0.0, strict=True)
         if dt > 2.0 * t_eq:
-            raise braking.error("time", f"found {dt:g} s, longer than the motion allows; expected 0 < time ≤ "
-                                        f"2·equivalent_time = {2 * t_eq:g} s (braking starts at equivalent_time - time/2 ≥ 0)")
-        profile = braking_profile([w for _, w, _, _ in braked], dt, equivalent_time=t_eq, starts=[s for _, _, s, _ in braked])
+            raise braking.error(
+                "time",
+                f"found {dt:g} s, longer than the motion allows; expected 0 < time ≤ "
+                f"2·equivalent_time = {2 * t_eq:g} s (braking starts at equivalent_time - time/2 ≥ 0)",
+            )
+        profile = braking_profile(
+            [w for _, w, _, _ in braked], dt, equivalent_time=t_eq, starts=[s for _, _, s, _ in braked]
+        )
         timing.update(braking_time=dt, equivalent_time=t_eq, t_brake=profile[0].t_brake)
         return {j: d for (j, *_), d in zip(braked, profile)}
 
@@ -498,9 +634,12 @@ class _Reader:
                 raise sec.error("breaks", f"found {breaks.size} breakpoint(s); expected at least 2 (one piece)")
             coefficients = sec.array("coefficients", shape=(breaks.size - 1, None))
             return Piecewise.polynomial(breaks, coefficients[:, ::-1].T)  # ascending powers per piece -> SciPy's
-        return Piecewise.tabulated(sec.array("t", shape=(None,), unit="time"), sec.array("q", shape=(None,), unit=unit),
-                                   speed_start=sec.number("speed_start", 0.0, unit=speed),
-                                   speed_end=sec.number("speed_end", 0.0, unit=speed))
+        return Piecewise.tabulated(
+            sec.array("t", shape=(None,), unit="time"),
+            sec.array("q", shape=(None,), unit=unit),
+            speed_start=sec.number("speed_start", 0.0, unit=speed),
+            speed_end=sec.number("speed_end", 0.0, unit=speed),
+        )
 
     def _simulation(self, t_stop: float) -> tuple[float, dict]:
         """(t_end s, solver options) of [simulation]."""
@@ -508,11 +647,16 @@ class _Reader:
         settle = sim.number("settle", SETTLE, unit="time", low=WINDOW_DELAY, strict=True, high=MAX_SETTLE)
         t_end = sim.number("t_end", t_stop + settle, unit="time")
         if not t_stop + WINDOW_DELAY < t_end <= t_stop + MAX_SETTLE:
-            raise sim.error("t_end", f"found {t_end:g} s; expected more than the stop ({t_stop:g} s) + {WINDOW_DELAY} s "
-                                     f"and at most the stop + {MAX_SETTLE:g} s")
-        solver = {"method": sim.string("method", "modal", choices=METHODS),
-                  "rtol": sim.number("rtol", 1e-6, low=0.0, strict=True),
-                  "atol": sim.number("atol", 1e-8, low=0.0, strict=True)}
+            raise sim.error(
+                "t_end",
+                f"found {t_end:g} s; expected more than the stop ({t_stop:g} s) + {WINDOW_DELAY} s "
+                f"and at most the stop + {MAX_SETTLE:g} s",
+            )
+        solver = {
+            "method": sim.string("method", "modal", choices=METHODS),
+            "rtol": sim.number("rtol", 1e-6, low=0.0, strict=True),
+            "atol": sim.number("atol", 1e-8, low=0.0, strict=True),
+        }
         return t_end, solver
 
     # -- outputs ---------------------------------------------------------------------------------
@@ -521,8 +665,10 @@ class _Reader:
         first = beams[0] if beams else None
         tip = out.string("tip_frame", first.attached.tip_frame if first else REQUIRED)
         if tip not in model.frames:
-            raise out.error("tip_frame", f"unknown frame {tip!r}{did_you_mean(tip, model.frames)}; expected one of: "
-                                         f"{', '.join(model.frames)}")
+            raise out.error(
+                "tip_frame",
+                f"unknown frame {tip!r}{did_you_mean(tip, model.frames)}; expected one of: {', '.join(model.frames)}",
+            )
         residual = self._joint_list(out, "residual_joints", model, first.residual if first else REQUIRED)
         gripper = self._joint_list(out, "gripper", model, [model.names[first.body]] if first else REQUIRED, single=True)
         loads = self._joint_list(out, "loads_at", model, [])
@@ -532,10 +678,25 @@ class _Reader:
         if driven:
             raise out.error("residual_joints", f"found driven joint {driven[0]!r}; expected free (beam) joints")
         rfe = "classical" if first is not None and first.variant == "classical" else "modified"
-        return Scenario(name, model, drives, timing["braking_time"], float(model.damping[residual[0]]), timing["t_brake"],
-                        timing["t_stop"], t_end, "xyz".index(vertical), tuple(residual), tip, gripper[0],
-                        timing["equivalent_time"], rfe=rfe, beam=first.attached if first else None, solver=solver,
-                        loads_at=tuple(loads))
+        return Scenario(
+            name,
+            model,
+            drives,
+            timing["braking_time"],
+            float(model.damping[residual[0]]),
+            timing["t_brake"],
+            timing["t_stop"],
+            t_end,
+            "xyz".index(vertical),
+            tuple(residual),
+            tip,
+            gripper[0],
+            timing["equivalent_time"],
+            rfe=rfe,
+            beam=first.attached if first else None,
+            solver=solver,
+            loads_at=tuple(loads),
+        )
 
     def _joint_list(self, out: Section, key: str, model, default, *, single=False) -> list[int]:
         """Joint indices named by `key`: a list of joint names (one name when `single`)."""
@@ -550,8 +711,9 @@ class _Reader:
             raise out.error(key, "found an empty list; expected at least one joint name")
         for name in names:
             if name not in model.names:
-                raise out.error(key, f"unknown joint {name!r}{did_you_mean(name, model.names)}; expected {expected} "
-                                     "of the model")
+                raise out.error(
+                    key, f"unknown joint {name!r}{did_you_mean(name, model.names)}; expected {expected} of the model"
+                )
         return [model.names.index(n) for n in names]
 
 
@@ -573,8 +735,11 @@ def _with_damping(beam, bending):
     tau = np.divide(bending[:, 0], beam.stiffness[:, 0], out=np.zeros(len(bending)), where=beam.stiffness[:, 0] > 0)
     extra = {}
     if beam.classical:
-        extra = {"axial_damping": tau * beam.axial_stiffness, "shear_damping": tau[:, None] * beam.shear_stiffness,
-                 "torsion_damping": tau * beam.torsion_stiffness}
+        extra = {
+            "axial_damping": tau * beam.axial_stiffness,
+            "shear_damping": tau[:, None] * beam.shear_stiffness,
+            "torsion_damping": tau * beam.torsion_stiffness,
+        }
     return dataclasses.replace(beam, damping=np.array(bending, dtype=float), **extra)
 
 
@@ -591,4 +756,3 @@ def _scaled(beam, scale: float):
     if beam.classical:
         extra = {k: scale * getattr(beam, k) for k in ("axial_stiffness", "shear_stiffness", "torsion_stiffness")}
     return dataclasses.replace(beam, stiffness=scale * beam.stiffness, **extra)
-

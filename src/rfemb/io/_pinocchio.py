@@ -49,7 +49,8 @@ def to_pinocchio(model: Model):
         placement = pin.SE3(np.eye(3), np.asarray(model.origin[i], dtype=float))
         jid = pm.addJoint(pin_id[int(model.parent[i])], joint, placement, model.names[i])
         pin_id[int(i)] = jid
-        inertia = pin.Inertia(float(model.mass[i]), np.asarray(model.com[i], dtype=float),
-                              np.asarray(model.inertia[i], dtype=float))
+        inertia = pin.Inertia(
+            float(model.mass[i]), np.asarray(model.com[i], dtype=float), np.asarray(model.inertia[i], dtype=float)
+        )
         pm.appendBodyToJoint(jid, inertia, pin.SE3.Identity())
     return pm, order

@@ -49,8 +49,17 @@ FORMAT_VERSION = 1
 
 LAYOUT_KEY = "rfemb_result"
 ARRAYS = ("t", "q", "qd", "qdd", "driving_torques", "frames")
-RESERVED = ("rfemb_version", "created", "scenario", "model_source", "model_sha256", "parameters", "solver",
-            "status", LAYOUT_KEY)
+RESERVED = (
+    "rfemb_version",
+    "created",
+    "scenario",
+    "model_source",
+    "model_sha256",
+    "parameters",
+    "solver",
+    "status",
+    LAYOUT_KEY,
+)
 """Metadata keys written by :func:`save_result` (a caller's `metadata` may not use them)."""
 
 LAYOUT_FIELDS = ("format_version", "joint_names", "driven", "frame_names", "tip_frame", "units")
@@ -96,18 +105,21 @@ class StoredResult:
 
 
 def result_format(path) -> str:
-    """"csv", "npz" or "hdf5" from the suffix of `path`; for HDF5 also checks that h5py is installed."""
+    """ "csv", "npz" or "hdf5" from the suffix of `path`; for HDF5 also checks that h5py is installed."""
     suffix = Path(path).suffix.lower()
     if suffix not in FORMATS:
-        raise ModelError(f"unsupported result file suffix {suffix or '(none)'!r} of {str(path)!r}; "
-                         f"expected one of {', '.join(FORMATS)}")
+        raise ModelError(
+            f"unsupported result file suffix {suffix or '(none)'!r} of {str(path)!r}; "
+            f"expected one of {', '.join(FORMATS)}"
+        )
     if FORMATS[suffix] == "hdf5":
         _h5py()
     return FORMATS[suffix]
 
 
-def save_result(path, result: SimulationResult, scenario: Scenario | None = None, *,
-                metadata: dict | None = None) -> Path:
+def save_result(
+    path, result: SimulationResult, scenario: Scenario | None = None, *, metadata: dict | None = None
+) -> Path:
     """Write `result` to `path` atomically; the format follows the suffix (:data:`FORMATS`).
 
     Arguments:
@@ -151,6 +163,7 @@ def load_result(path) -> StoredResult:
 
 # ---------------------------------------------------------------- content and metadata
 
+
 def _content(result: SimulationResult, scenario: Scenario | None) -> tuple[dict, dict]:
     """The arrays and the layout of `result`."""
     model, driven, frames = result.model, [int(j) for j in result.driven], result.frames
@@ -159,18 +172,36 @@ def _content(result: SimulationResult, scenario: Scenario | None) -> tuple[dict,
         raise ModelError(f"the scenario's tip frame {tip!r} is not among the result's frames {sorted(frames)}")
     names = list(frames)
     stacked = np.stack([frames[f] for f in names]) if names else np.empty((0, result.t.size, 3))
-    arrays = {"t": result.t, "q": result.q, "qd": result.qd, "qdd": result.qdd,
-              "driving_torques": result.driving_torques, "frames": stacked}
-    layout = {"format_version": FORMAT_VERSION, "joint_names": list(model.names), "driven": driven,
-              "frame_names": names, "tip_frame": tip, "units": _units(model.is_revolute, driven)}
+    arrays = {
+        "t": result.t,
+        "q": result.q,
+        "qd": result.qd,
+        "qdd": result.qdd,
+        "driving_torques": result.driving_torques,
+        "frames": stacked,
+    }
+    layout = {
+        "format_version": FORMAT_VERSION,
+        "joint_names": list(model.names),
+        "driven": driven,
+        "frame_names": names,
+        "tip_frame": tip,
+        "units": _units(model.is_revolute, driven),
+    }
     return {k: np.ascontiguousarray(v, dtype=float) for k, v in arrays.items()}, layout
 
 
 def _units(revolute: np.ndarray, driven: list[int]) -> dict:
     """Array name -> unit (or one unit per column)."""
     coordinate = ["rad" if r else "m" for r in revolute]
-    return {"t": "s", "q": coordinate, "qd": [u + "/s" for u in coordinate], "qdd": [u + "/s²" for u in coordinate],
-            "driving_torques": ["N·m" if revolute[j] else "N" for j in driven], "frames": "m"}
+    return {
+        "t": "s",
+        "q": coordinate,
+        "qd": [u + "/s" for u in coordinate],
+        "qdd": [u + "/s²" for u in coordinate],
+        "driving_torques": ["N·m" if revolute[j] else "N" for j in driven],
+        "frames": "m",
+    }
 
 
 def _metadata(result: SimulationResult, scenario: Scenario | None, extra: dict | None) -> dict:
@@ -181,9 +212,16 @@ def _metadata(result: SimulationResult, scenario: Scenario | None, extra: dict |
         raise ModelError(f"`metadata` must be a dict or None, got {type(extra).__name__}")
     for key in extra:
         _check_key(key)
-    solver = {"method": result.method, "fallback": result.fallback, "rtol": result.rtol, "atol": result.atol,
-              "max_step": result.max_step, "sample_dt": result.sample_dt, "n_steps": result.n_steps,
-              "nfev": result.nfev}
+    solver = {
+        "method": result.method,
+        "fallback": result.fallback,
+        "rtol": result.rtol,
+        "atol": result.atol,
+        "max_step": result.max_step,
+        "sample_dt": result.sample_dt,
+        "n_steps": result.n_steps,
+        "nfev": result.nfev,
+    }
     meta = {
         "rfemb_version": __version__,
         "created": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
@@ -200,14 +238,21 @@ def _metadata(result: SimulationResult, scenario: Scenario | None, extra: dict |
 
 
 def _parameters(scenario: Scenario) -> dict:
-    return {**scenario.parameters, "braking_time": scenario.braking_time, "damping": scenario.damping,
-            "t_brake": scenario.t_brake, "t_stop": scenario.t_stop, "t_end": scenario.t_end}
+    return {
+        **scenario.parameters,
+        "braking_time": scenario.braking_time,
+        "damping": scenario.damping,
+        "t_brake": scenario.t_brake,
+        "t_stop": scenario.t_stop,
+        "t_end": scenario.t_end,
+    }
 
 
 def _check_key(key) -> None:
     if not isinstance(key, str) or not key or key != key.strip() or any(c in key for c in ":\r\n"):
-        raise ModelError(f"metadata key {key!r} must be a non-empty string without ':', line breaks or "
-                         "surrounding spaces")
+        raise ModelError(
+            f"metadata key {key!r} must be a non-empty string without ':', line breaks or surrounding spaces"
+        )
     if key in RESERVED:
         raise ModelError(f"metadata key {key!r} is written by save_result itself; reserved keys: {', '.join(RESERVED)}")
 
@@ -244,35 +289,58 @@ def _stored(path: Path, arrays: dict, layout, metadata) -> StoredResult:
     arrays = {name: np.asarray(arrays[name]) for name in ARRAYS}
     N = arrays["t"].shape[0] if arrays["t"].ndim == 1 else -1  # -1: fails the check of t
     n = len(layout["joint_names"])
-    expected = {"t": (N,), "q": (N, n), "qd": (N, n), "qdd": (N, n), "driving_torques": (N, len(layout["driven"])),
-                "frames": (len(layout["frame_names"]), N, 3)}
+    expected = {
+        "t": (N,),
+        "q": (N, n),
+        "qd": (N, n),
+        "qdd": (N, n),
+        "driving_torques": (N, len(layout["driven"])),
+        "frames": (len(layout["frame_names"]), N, 3),
+    }
     for name, shape in expected.items():
         if arrays[name].shape != shape or arrays[name].dtype != np.float64:
-            raise ModelError(f"{str(path)!r}: array {name!r} is {arrays[name].dtype}{arrays[name].shape}; "
-                             f"expected float64{shape} (N samples, {n} joints)")
+            raise ModelError(
+                f"{str(path)!r}: array {name!r} is {arrays[name].dtype}{arrays[name].shape}; "
+                f"expected float64{shape} (N samples, {n} joints)"
+            )
     frames = dict(zip(layout["frame_names"], arrays.pop("frames")))
-    return StoredResult(**arrays, driven=np.array(layout["driven"], dtype=int),
-                        joint_names=tuple(layout["joint_names"]), frames=frames, tip_frame=layout["tip_frame"],
-                        units=layout["units"], metadata=metadata)
+    return StoredResult(
+        **arrays,
+        driven=np.array(layout["driven"], dtype=int),
+        joint_names=tuple(layout["joint_names"]),
+        frames=frames,
+        tip_frame=layout["tip_frame"],
+        units=layout["units"],
+        metadata=metadata,
+    )
 
 
 def _check_layout(path: Path, layout) -> None:
     if not isinstance(layout, dict) or set(layout) != set(LAYOUT_FIELDS):
         raise ModelError(f"{str(path)!r}: {LAYOUT_KEY} must be a JSON object with keys {', '.join(LAYOUT_FIELDS)}")
     if layout["format_version"] != FORMAT_VERSION:
-        raise ModelError(f"{str(path)!r}: result format version {layout['format_version']!r}; "
-                         f"this rfemb reads version {FORMAT_VERSION}")
+        raise ModelError(
+            f"{str(path)!r}: result format version {layout['format_version']!r}; "
+            f"this rfemb reads version {FORMAT_VERSION}"
+        )
     names, driven, frames = layout["joint_names"], layout["driven"], layout["frame_names"]
-    well_formed = (all(isinstance(x, list) for x in (names, driven, frames))
-                   and all(isinstance(s, str) for s in names + frames) and len(set(frames)) == len(frames)
-                   and all(isinstance(j, int) and 0 <= j < len(names) for j in driven)
-                   and (layout["tip_frame"] is None or layout["tip_frame"] in frames) and isinstance(layout["units"], dict))
+    well_formed = (
+        all(isinstance(x, list) for x in (names, driven, frames))
+        and all(isinstance(s, str) for s in names + frames)
+        and len(set(frames)) == len(frames)
+        and all(isinstance(j, int) and 0 <= j < len(names) for j in driven)
+        and (layout["tip_frame"] is None or layout["tip_frame"] in frames)
+        and isinstance(layout["units"], dict)
+    )
     if not well_formed:
-        raise ModelError(f"{str(path)!r}: inconsistent {LAYOUT_KEY} (joint names, driven joints within them, "
-                         "unique frame names, tip frame among them, units)")
+        raise ModelError(
+            f"{str(path)!r}: inconsistent {LAYOUT_KEY} (joint names, driven joints within them, "
+            "unique frame names, tip frame among them, units)"
+        )
 
 
 # ---------------------------------------------------------------- CSV
+
 
 def _csv_blocks(layout: dict) -> list[tuple[str | int, list[str]]]:
     """The CSV's column blocks in order: (array name, or frame index, column names)."""
@@ -286,8 +354,11 @@ def _csv_blocks(layout: dict) -> list[tuple[str | int, list[str]]]:
 
     blocks = [("t", ["t"]), ("q", numbered("q", range(n)))]
     blocks += [(frames.index(tip), xyz("tip"))] if tip is not None else []
-    blocks += [("qd", numbered("qd", range(n))), ("qdd", numbered("qdd", range(n))),
-               ("driving_torques", numbered("tau", layout["driven"]))]
+    blocks += [
+        ("qd", numbered("qd", range(n))),
+        ("qdd", numbered("qdd", range(n))),
+        ("driving_torques", numbered("tau", layout["driven"])),
+    ]
     return blocks + [(i, xyz(name)) for i, name in enumerate(frames) if name != tip]
 
 
@@ -296,8 +367,10 @@ def _write_csv(tmp: Path, arrays: dict, layout: dict, metadata: dict) -> None:
     columns = [c for _, names in blocks for c in names]
     bad = sorted({c for c in columns if columns.count(c) > 1 or any(ch in c for ch in ",\r\n")})
     if bad:
-        raise ModelError(f"frame names give duplicate CSV columns or columns with ',' or line breaks: {bad}; "
-                         "rename the frames or write .npz/.h5")
+        raise ModelError(
+            f"frame names give duplicate CSV columns or columns with ',' or line breaks: {bad}; "
+            "rename the frames or write .npz/.h5"
+        )
     table = np.column_stack([arrays["frames"][src] if isinstance(src, int) else arrays[src] for src, _ in blocks])
     with open(tmp, "w", encoding="utf-8", newline="\n") as fh:
         fh.writelines(f"# {key}: {_json(value)}\n" for key, value in {LAYOUT_KEY: layout, **metadata}.items())
@@ -314,8 +387,9 @@ def _read_csv(path: Path) -> tuple[dict, dict, dict]:
         blocks = _csv_blocks(layout)
         columns = [c for _, names in blocks for c in names]
         if header != columns:
-            raise ModelError(f"{str(path)!r}: header {','.join(header)!r} does not match its layout; "
-                             f"expected {','.join(columns)!r}")
+            raise ModelError(
+                f"{str(path)!r}: header {','.join(header)!r} does not match its layout; expected {','.join(columns)!r}"
+            )
         try:
             table = np.loadtxt(fh, delimiter=",", ndmin=2).reshape(-1, len(columns))
         except (UnicodeDecodeError, ValueError) as err:
@@ -347,7 +421,7 @@ def _text_lines(path: Path, fh) -> Iterator[str]:
 def _csv_arrays(table: np.ndarray, blocks) -> dict:
     arrays, frames, start = {}, {}, 0
     for src, names in blocks:
-        part, start = table[:, start:start + len(names)], start + len(names)
+        part, start = table[:, start : start + len(names)], start + len(names)
         if isinstance(src, int):
             frames[src] = part
         else:
@@ -357,6 +431,7 @@ def _csv_arrays(table: np.ndarray, blocks) -> dict:
 
 
 # ---------------------------------------------------------------- NPZ
+
 
 def _write_npz(tmp: Path, arrays: dict, layout: dict, metadata: dict) -> None:
     np.savez(tmp, **arrays, metadata=np.array(_json(metadata)), **{LAYOUT_KEY: np.array(_json(layout))})
@@ -381,12 +456,14 @@ def _read_npz(path: Path) -> tuple[dict, dict, dict]:
 
 # ---------------------------------------------------------------- HDF5
 
+
 def _h5py():
     try:
         import h5py
     except ImportError:
-        raise ModelError("HDF5 result files need h5py: install the `hdf5` extra (pip install 'rfemb[hdf5]') "
-                         "or write .csv/.npz") from None
+        raise ModelError(
+            "HDF5 result files need h5py: install the `hdf5` extra (pip install 'rfemb[hdf5]') or write .csv/.npz"
+        ) from None
     return h5py
 
 

@@ -55,8 +55,14 @@ def _article(noun: str) -> str:
 
 def _kind(value) -> str:
     """The TOML name of a value's type, for messages."""
-    return {bool: "a boolean", int: "an integer", float: "a number", str: "a string", list: "an array",
-            dict: "a table"}.get(type(value), type(value).__name__)
+    return {
+        bool: "a boolean",
+        int: "an integer",
+        float: "a number",
+        str: "a string",
+        list: "an array",
+        dict: "a table",
+    }.get(type(value), type(value).__name__)
 
 
 def _show(value) -> str:
@@ -95,8 +101,9 @@ class Section:
         self.table = table
         for key in table:
             if key not in self.allowed:
-                raise self.error(key, f"unknown key{did_you_mean(key, self.allowed)}; expected one of: {', '.join(self.allowed)}")
-
+                raise self.error(
+                    key, f"unknown key{did_you_mean(key, self.allowed)}; expected one of: {', '.join(self.allowed)}"
+                )
 
     def key(self, key: str) -> str:
         """Key path of `key` in this table."""
@@ -117,8 +124,17 @@ class Section:
             raise self.error(key, "missing; this key is required")
         return default
 
-    def number(self, key: str, default=REQUIRED, *, unit: str | None = None, low: float | None = None,
-               strict: bool = False, high: float | None = None, integer: bool = False):
+    def number(
+        self,
+        key: str,
+        default=REQUIRED,
+        *,
+        unit: str | None = None,
+        low: float | None = None,
+        strict: bool = False,
+        high: float | None = None,
+        integer: bool = False,
+    ):
         """A finite number (SI units; a string "VALUE UNIT" when `unit` names a dimension),
         ≥ `low` (> with `strict`), ≤ `high`; an int when `integer`."""
         if key not in self.table and default is not REQUIRED:
@@ -135,7 +151,9 @@ class Section:
         if not math.isfinite(value):
             raise ModelFileError(self.file, where, f"found {value}; expected a finite number")
         if low is not None and (value <= low if strict else value < low):
-            raise ModelFileError(self.file, where, f"found {value:g}; expected a number {'>' if strict else '≥'} {low:g}")
+            raise ModelFileError(
+                self.file, where, f"found {value:g}; expected a number {'>' if strict else '≥'} {low:g}"
+            )
         if high is not None and value > high:
             raise ModelFileError(self.file, where, f"found {value:g}; expected a number ≤ {high:g}")
         return value
@@ -145,17 +163,22 @@ class Section:
             try:
                 return float(value)
             except OverflowError:  # an integer beyond the float range
-                raise ModelFileError(self.file, where, f"found {_show(value)}, too large; expected a finite "
-                                                       "number") from None
+                raise ModelFileError(
+                    self.file, where, f"found {_show(value)}, too large; expected a finite number"
+                ) from None
         if isinstance(value, str) and unit is not None:
             units = UNITS[unit]
             match = _QUANTITY.fullmatch(value)
             if match and match.group(2) in units:
                 return float(match.group(1)) * units[match.group(2)]
             found = f"unit {match.group(2)!r}" if match else f"{value!r}"
-            raise ModelFileError(self.file, where, f"found {found}; expected {_article(unit)} as a number in "
-                                 f"{next(iter(units))} or a string like \"1.5 {list(units)[-1]}\" "
-                                 f"(units: {', '.join(units)})")
+            raise ModelFileError(
+                self.file,
+                where,
+                f"found {found}; expected {_article(unit)} as a number in "
+                f'{next(iter(units))} or a string like "1.5 {list(units)[-1]}" '
+                f"(units: {', '.join(units)})",
+            )
         expected = f"a number ({_article(unit)} in {next(iter(UNITS[unit]))})" if unit else "a number"
         raise ModelFileError(self.file, where, f"found {_kind(value)} {_show(value)}; expected {expected}")
 
@@ -167,8 +190,9 @@ class Section:
         if not isinstance(value, str):
             raise self.error(key, f"found {_kind(value)} {_show(value)}; expected a string")
         if choices is not None and value not in choices:
-            raise self.error(key, f"found {value!r}{did_you_mean(value, choices)}; expected one of: "
-                                  f"{', '.join(map(repr, choices))}")
+            raise self.error(
+                key, f"found {value!r}{did_you_mean(value, choices)}; expected one of: {', '.join(map(repr, choices))}"
+            )
         return value
 
     def array(self, key: str, default=REQUIRED, *, shape=None, unit: str | None = None) -> np.ndarray:
@@ -182,9 +206,15 @@ class Section:
         try:
             arr = np.array(flat, dtype=float)
         except ValueError:  # ragged nesting
-            raise ModelFileError(self.file, where, f"found a ragged array {_show(value)}; expected {_shape_text(shape)}") from None
-        if shape is not None and (arr.ndim != len(shape) or any(s is not None and s != n for s, n in zip(shape, arr.shape))):
-            raise ModelFileError(self.file, where, f"found shape {arr.shape} {_show(value)}; expected {_shape_text(shape)}")
+            raise ModelFileError(
+                self.file, where, f"found a ragged array {_show(value)}; expected {_shape_text(shape)}"
+            ) from None
+        if shape is not None and (
+            arr.ndim != len(shape) or any(s is not None and s != n for s, n in zip(shape, arr.shape))
+        ):
+            raise ModelFileError(
+                self.file, where, f"found shape {arr.shape} {_show(value)}; expected {_shape_text(shape)}"
+            )
         if not np.isfinite(arr).all():
             raise ModelFileError(self.file, where, f"found non-finite values {_show(value)}; expected finite numbers")
         return arr
@@ -202,7 +232,7 @@ class Section:
             named = {"x": 0, "y": 1, "z": 2}
             sign, name = (-1.0, value[1:]) if value.startswith("-") else (1.0, value)
             if name not in named:
-                raise self.error(key, f"found {value!r}; expected \"x\", \"y\", \"z\" (optionally with '-') or [x, y, z]")
+                raise self.error(key, f'found {value!r}; expected "x", "y", "z" (optionally with \'-\') or [x, y, z]')
             v = np.zeros(3)
             v[named[name]] = sign
             return v
@@ -248,8 +278,10 @@ def parse_key_path(path: str) -> list:
     for part in path.split("."):
         match = _TOKEN.fullmatch(part)
         if not match:
-            raise ValueError(f"malformed key path {path!r}: expected keys separated by '.', "
-                             "each optionally followed by [index] or [*], e.g. beams[0].sections")
+            raise ValueError(
+                f"malformed key path {path!r}: expected keys separated by '.', "
+                "each optionally followed by [index] or [*], e.g. beams[0].sections"
+            )
         tokens.append(match.group(1))
         tokens.extend(EVERY if i == EVERY else int(i) for i in re.findall(r"\[(\d+|\*)\]", match.group(2)))
     return tokens

@@ -91,8 +91,9 @@ class UrdfRobot:
         try:
             return self.links[link]
         except (KeyError, TypeError):
-            raise ModelError(f"{self.path}: no link {link!r}{did_you_mean(link, self.links)}; "
-                             f"links: {', '.join(self.links)}") from None
+            raise ModelError(
+                f"{self.path}: no link {link!r}{did_you_mean(link, self.links)}; links: {', '.join(self.links)}"
+            ) from None
 
     def point(self, link: str, xyz=(0.0, 0.0, 0.0)) -> tuple[int, np.ndarray]:
         """A point given in `link`'s frame (xyz (3,), m) as (rfemb body index, position (3,)
@@ -155,11 +156,13 @@ def add_urdf(builder: TreeBuilder, path, *, parent=None, origin=(0.0, 0.0, 0.0),
         if joint.type != "fixed":
             _ensure_new_joint_name(builder, path, prefix + joint.name)
     placements, joint_index = _build(builder, path, root, children, links, mount, root_position, prefix)
-    return UrdfRobot(path=path, sha256=hashlib.sha256(data).hexdigest(), root=root,
-                     joints=joint_index, links=placements)
+    return UrdfRobot(
+        path=path, sha256=hashlib.sha256(data).hexdigest(), root=root, joints=joint_index, links=placements
+    )
 
 
 # -- reading and checking --------------------------------------------------------------------
+
 
 def _read(path: Path):
     """(bytes of the file, yourdfpy Robot); every failure is a one-line ModelError."""
@@ -181,13 +184,19 @@ def _read(path: Path):
         raise ModelError(f"{path}: the root element is <{xml_root.tag}>, expected <robot>")
     try:
         with np.errstate(invalid="ignore"):  # non-finite rpy: reported by the checks that follow
-            urdf = yourdfpy.URDF.load(io.BytesIO(data), build_scene_graph=False, build_collision_scene_graph=False,
-                                      load_meshes=False, load_collision_meshes=False)
+            urdf = yourdfpy.URDF.load(
+                io.BytesIO(data),
+                build_scene_graph=False,
+                build_collision_scene_graph=False,
+                load_meshes=False,
+                load_collision_meshes=False,
+            )
     except KeyError as exc:
         raise ModelError(f"{path}: invalid URDF: an element misses its {exc} attribute") from None
     except AttributeError as exc:  # yourdfpy reads <joint>'s <parent> and <child> unchecked
-        raise ModelError(f"{path}: invalid URDF: a required element (a joint's <parent> or <child>?) is "
-                         f"missing: {_one_line(exc)}") from None
+        raise ModelError(
+            f"{path}: invalid URDF: a required element (a joint's <parent> or <child>?) is missing: {_one_line(exc)}"
+        ) from None
     except (ValueError, TypeError, IndexError) as exc:  # what yourdfpy's parsing raises
         raise ModelError(f"{path}: invalid URDF: {type(exc).__name__}: {_one_line(exc)}") from None
     return data, urdf.robot
@@ -245,8 +254,10 @@ def _check_joint(path: Path, joint, links: dict) -> None:
     if joint.type not in SUPPORTED_JOINTS:
         raise ModelError(f"{where}: type {joint.type!r} is not supported; supported: {', '.join(SUPPORTED_JOINTS)}")
     if joint.mimic is not None:
-        raise ModelError(f"{where}: <mimic> joints are not supported (every rfemb joint is an independent "
-                         f"coordinate); supported: {', '.join(SUPPORTED_JOINTS)} without <mimic>")
+        raise ModelError(
+            f"{where}: <mimic> joints are not supported (every rfemb joint is an independent "
+            f"coordinate); supported: {', '.join(SUPPORTED_JOINTS)} without <mimic>"
+        )
     for role in ("parent", "child"):
         name = getattr(joint, role)
         if name not in links:
@@ -276,8 +287,10 @@ def _joint_damping(path: Path, joint) -> float:
     if not np.isfinite(values["damping"]) or values["damping"] < 0.0:
         raise ModelError(f"{where}: `damping` must be a finite number ≥ 0, got {values['damping']}")
     if values["friction"] != 0.0:
-        raise ModelError(f"{where}: `friction` {values['friction']} is not supported (rfemb has no Coulomb "
-                         "friction); supported: viscous `damping` only")
+        raise ModelError(
+            f"{where}: `friction` {values['friction']} is not supported (rfemb has no Coulomb "
+            "friction); supported: viscous `damping` only"
+        )
     return values["damping"]
 
 
@@ -287,8 +300,10 @@ def _tree(path: Path, links: dict, joints: dict) -> tuple[str, dict]:
     parent_joint = {}
     for joint in joints.values():
         if joint.child in parent_joint:
-            raise ModelError(f"{path}: link {joint.child!r} is the child of two joints, "
-                             f"{parent_joint[joint.child]!r} and {joint.name!r} (closed chains are not supported)")
+            raise ModelError(
+                f"{path}: link {joint.child!r} is the child of two joints, "
+                f"{parent_joint[joint.child]!r} and {joint.name!r} (closed chains are not supported)"
+            )
         parent_joint[joint.child] = joint.name
         children[joint.parent].append(joint)
     roots = [name for name in links if name not in parent_joint]
@@ -302,8 +317,10 @@ def _tree(path: Path, links: dict, joints: dict) -> tuple[str, dict]:
         stack.extend(j.child for j in children[name])
     if len(reached) != len(links):
         loose = sorted(set(links) - reached)
-        raise ModelError(f"{path}: links {', '.join(map(repr, loose))} are not connected to the root "
-                         f"link {roots[0]!r} (the joints form a loop)")
+        raise ModelError(
+            f"{path}: links {', '.join(map(repr, loose))} are not connected to the root "
+            f"link {roots[0]!r} (the joints form a loop)"
+        )
     return roots[0], children
 
 
@@ -316,6 +333,7 @@ def _ensure_new_joint_name(builder: TreeBuilder, path: Path, name: str) -> None:
 
 
 # -- building ----------------------------------------------------------------------------------
+
 
 def _build(builder, path, root, children, links, mount, root_position, prefix):
     """Walk the tree depth-first in document order, adding joints, masses and frames.
@@ -351,8 +369,13 @@ def _child_pose(joint, position: np.ndarray, rotation: np.ndarray) -> tuple[np.n
 def _add_joint(builder, path, joint, prefix, parent_body, origin, rotation) -> int:
     """Add the rfemb joint of a movable URDF joint (axis in the child frame) and its body."""
     add = builder.prismatic if joint.type == "prismatic" else builder.revolute
-    return add(prefix + joint.name, parent=parent_body, axis=rotation @ np.asarray(joint.axis, dtype=float),
-               origin=origin, damping=_joint_damping(path, joint))
+    return add(
+        prefix + joint.name,
+        parent=parent_body,
+        axis=rotation @ np.asarray(joint.axis, dtype=float),
+        origin=origin,
+        damping=_joint_damping(path, joint),
+    )
 
 
 def _add_link_mass(builder, path, link, body, position, rotation) -> None:
@@ -366,6 +389,7 @@ def _add_link_mass(builder, path, link, body, position, rotation) -> None:
 
 
 # -- helpers -----------------------------------------------------------------------------------
+
 
 def _frozen(a: np.ndarray) -> np.ndarray:
     a = np.array(a, dtype=float)

@@ -147,7 +147,9 @@ class RFEBeam:
         if m < 1 or s.ndim != 1:
             raise ModelError(f"{where}: a beam needs at least 1 SDE (section), got {m}")
         if not (np.all(np.diff(s) > 0) and s[0] > 0 and s[-1] < self.length):
-            raise ModelError(f"{where}: `sde_positions` must increase strictly inside (0, {self.length}), got {s.tolist()}")
+            raise ModelError(
+                f"{where}: `sde_positions` must increase strictly inside (0, {self.length}), got {s.tolist()}"
+            )
         if len(self.elements) != m + 1:
             raise ModelError(f"{where}: {m} SDEs need {m + 1} elements (RFE_0..RFE_{m}), got {len(self.elements)}")
         for j, el in enumerate(self.elements):
@@ -163,8 +165,10 @@ class RFEBeam:
         given = [key for key in extra if getattr(self, key) is not None]
         if given and len(given) != len(extra):
             missing = ", ".join(f"`{k}`" for k in extra if k not in given)
-            raise ModelError(f"{where}: classical-RFE data need all of `axial_stiffness`, `shear_stiffness` and "
-                             f"`torsion_stiffness`; missing {missing}")
+            raise ModelError(
+                f"{where}: classical-RFE data need all of `axial_stiffness`, `shear_stiffness` and "
+                f"`torsion_stiffness`; missing {missing}"
+            )
         for key, shape in extra.items():
             damp = key.replace("stiffness", "damping")
             if not given:
@@ -173,8 +177,10 @@ class RFEBeam:
                 continue
             arr = _broadcast(where, key, getattr(self, key), shape)
             if (arr <= 0).any():
-                raise ModelError(f"{where}: `{key}` must be > 0 (a zero spring would leave a free mechanism; "
-                                 f"use a modified-RFE variant to lock that DOF), got {arr.tolist()}")
+                raise ModelError(
+                    f"{where}: `{key}` must be > 0 (a zero spring would leave a free mechanism; "
+                    f"use a modified-RFE variant to lock that DOF), got {arr.tolist()}"
+                )
             object.__setattr__(self, key, arr)
             value = getattr(self, damp)
             object.__setattr__(self, damp, _broadcast(where, damp, 0.0 if value is None else value, shape))
@@ -206,10 +212,20 @@ def timoshenko_shear_coefficient(poisson: float) -> float:
     return 6.0 * (1.0 + poisson) / (7.0 + 6.0 * poisson)
 
 
-def beam_from_physics(length: float, sections: int, *, E: float, density: float,
-                      section: CrossSection | None = None, diameter: float | None = None,
-                      damping: float = 0.0, inertia: str = "thin-rod", G: float | None = None,
-                      poisson: float | None = None, shear_coefficient: float | None = None) -> RFEBeam:
+def beam_from_physics(
+    length: float,
+    sections: int,
+    *,
+    E: float,
+    density: float,
+    section: CrossSection | None = None,
+    diameter: float | None = None,
+    damping: float = 0.0,
+    inertia: str = "thin-rod",
+    G: float | None = None,
+    poisson: float | None = None,
+    shear_coefficient: float | None = None,
+) -> RFEBeam:
     """Classical RFE discretisation (Kruszewski) of a uniform beam.
 
     Sections of length Δ = L/m; SDE j at (j - 1/2)Δ; RFE masses ρAl of their pieces; SDE
@@ -261,13 +277,18 @@ def beam_from_physics(length: float, sections: int, *, E: float, density: float,
         G = number("G", G, where=where, low=0.0, strict=True)
         implied = E / (2.0 * G) - 1.0
         if nu is not None and abs(implied - nu) > 1e-9:
-            raise ModelError(f"{where}: `G` = {G:.6g} Pa implies ν = E/(2G) - 1 = {implied:.6g}, "
-                             f"inconsistent with `poisson` = {nu}; give one of them")
+            raise ModelError(
+                f"{where}: `G` = {G:.6g} Pa implies ν = E/(2G) - 1 = {implied:.6g}, "
+                f"inconsistent with `poisson` = {nu}; give one of them"
+            )
         if not -1.0 < implied <= 0.5:
             raise ModelError(f"{where}: `G` = {G:.6g} Pa implies ν = E/(2G) - 1 = {implied:.6g} outside (-1, 0.5]")
         nu = implied
-    kappa = timoshenko_shear_coefficient(nu) if shear_coefficient is None else \
-        number("shear_coefficient", shear_coefficient, where=where, low=0.0, strict=True)
+    kappa = (
+        timoshenko_shear_coefficient(nu)
+        if shear_coefficient is None
+        else number("shear_coefficient", shear_coefficient, where=where, low=0.0, strict=True)
+    )
     dx = L / sections
     sde = (np.arange(sections) + 0.5) * dx
     bounds = np.concatenate([[0.0], sde, [L]])
@@ -285,16 +306,37 @@ def beam_from_physics(length: float, sections: int, *, E: float, density: float,
     tau = float(damping) / k_bend[0]  # s, Kelvin-Voigt loss time
     k_axial, k_shear, k_torsion = E * sec.area / dx, kappa * G * sec.area / dx, G * sec.J / dx
     ones = np.ones(sections)
-    return RFEBeam(L, sde, tuple(elements), np.tile(k_bend, (sections, 1)), np.full((sections, 2), float(damping)),
-                   axial_stiffness=k_axial * ones, shear_stiffness=np.full((sections, 2), k_shear),
-                   torsion_stiffness=k_torsion * ones, axial_damping=tau * k_axial * ones,
-                   shear_damping=np.full((sections, 2), tau * k_shear), torsion_damping=tau * k_torsion * ones)
+    return RFEBeam(
+        L,
+        sde,
+        tuple(elements),
+        np.tile(k_bend, (sections, 1)),
+        np.full((sections, 2), float(damping)),
+        axial_stiffness=k_axial * ones,
+        shear_stiffness=np.full((sections, 2), k_shear),
+        torsion_stiffness=k_torsion * ones,
+        axial_damping=tau * k_axial * ones,
+        shear_damping=np.full((sections, 2), tau * k_shear),
+        torsion_damping=tau * k_torsion * ones,
+    )
 
 
-def beam_from_elements(*, length: float, sde_positions, masses, perpendicular, axial,
-                       stiffness, damping, axial_stiffness=None, shear_stiffness=None,
-                       torsion_stiffness=None, axial_damping=None, shear_damping=None,
-                       torsion_damping=None) -> RFEBeam:
+def beam_from_elements(
+    *,
+    length: float,
+    sde_positions,
+    masses,
+    perpendicular,
+    axial,
+    stiffness,
+    damping,
+    axial_stiffness=None,
+    shear_stiffness=None,
+    torsion_stiffness=None,
+    axial_damping=None,
+    shear_damping=None,
+    torsion_damping=None,
+) -> RFEBeam:
     """A beam from explicit element data (e.g. the paper's printed numbers).
 
     Mass centres are at the geometric centres of the elements.
@@ -340,8 +382,10 @@ def beam_from_elements(*, length: float, sde_positions, masses, perpendicular, a
         "shear_damping": per_element("shear_damping", shear_damping, m, pair=True),
         "torsion_damping": per_element("torsion_damping", torsion_damping, m),
     }
-    elements = tuple(RigidElement(float(mass[j]), float(centers[j]), (float(ax[j]), float(perp[j, 0]), float(perp[j, 1])))
-                     for j in range(m + 1))
+    elements = tuple(
+        RigidElement(float(mass[j]), float(centers[j]), (float(ax[j]), float(perp[j, 0]), float(perp[j, 1])))
+        for j in range(m + 1)
+    )
     return RFEBeam(float(length), s, elements, k, c, **extra)
 
 
@@ -369,9 +413,19 @@ class AttachedBeam:
         return self.sde_joints[:, self.dofs.index(dof)].copy()
 
 
-def add_beam(builder: TreeBuilder, beam: RFEBeam, *, parent, origin=(0.0, 0.0, 0.0), axis="x",
-             bending_axis="z", variant: str = "planar", root: str = "merge", name: str = "beam",
-             tip_frame: str = "tip") -> AttachedBeam:
+def add_beam(
+    builder: TreeBuilder,
+    beam: RFEBeam,
+    *,
+    parent,
+    origin=(0.0, 0.0, 0.0),
+    axis="x",
+    bending_axis="z",
+    variant: str = "planar",
+    root: str = "merge",
+    name: str = "beam",
+    tip_frame: str = "tip",
+) -> AttachedBeam:
     """Attach an RFE beam to body `parent` of `builder`.
 
     Args:
@@ -406,16 +460,20 @@ def add_beam(builder: TreeBuilder, beam: RFEBeam, *, parent, origin=(0.0, 0.0, 0
         raise ModelError(f"{where}: `bending_axis` must be perpendicular to `axis`, got {b1.tolist()} vs {d.tolist()}")
     if variant == "classical":
         if not beam.classical:
-            raise ModelError(f"{where}: variant 'classical' needs the beam's axial, shear and torsion stiffnesses; "
-                             "build it with beam_from_physics (which fills them) or give `axial_stiffness`, "
-                             "`shear_stiffness` and `torsion_stiffness` to beam_from_elements")
+            raise ModelError(
+                f"{where}: variant 'classical' needs the beam's axial, shear and torsion stiffnesses; "
+                "build it with beam_from_physics (which fills them) or give `axial_stiffness`, "
+                "`shear_stiffness` and `torsion_stiffness` to beam_from_elements"
+            )
         flat = [j for j, el in enumerate(beam.elements[1:], start=1) if not el.moments[0] > 0.0]
         if flat:
-            raise ModelError(f"{where}: variant 'classical' needs a lengthwise moment of inertia > 0 in every RFE "
-                             f"after the clamp (the torsion joints would move no inertia: singular mass matrix); "
-                             f"RFE_{flat[0]} has {beam.elements[flat[0]].moments[0]} kg·m² ({len(flat)} such). "
-                             "Use beam_from_physics(..., inertia='solid') or give `axial` moments to "
-                             "beam_from_elements")
+            raise ModelError(
+                f"{where}: variant 'classical' needs a lengthwise moment of inertia > 0 in every RFE "
+                f"after the clamp (the torsion joints would move no inertia: singular mass matrix); "
+                f"RFE_{flat[0]} has {beam.elements[flat[0]].moments[0]} kg·m² ({len(flat)} such). "
+                "Use beam_from_physics(..., inertia='solid') or give `axial` moments to "
+                "beam_from_elements"
+            )
     b2 = np.cross(d, b1)
     frame = np.column_stack([d, b1, b2])  # beam axes in parent coordinates
     parent_body = builder.body_index(parent)
@@ -436,10 +494,14 @@ def add_beam(builder: TreeBuilder, beam: RFEBeam, *, parent, origin=(0.0, 0.0, 0
         k, c = beam.stiffness[j], beam.damping[j]
         loc = offset + (s - prev_s) * d
         if variant == "planar":
-            body = builder.revolute(f"{name}.sde{j + 1}", parent=prev, axis=b1, origin=loc, stiffness=k[0], damping=c[0])
+            body = builder.revolute(
+                f"{name}.sde{j + 1}", parent=prev, axis=b1, origin=loc, stiffness=k[0], damping=c[0]
+            )
             joints.append([body])
         elif variant == "spatial":
-            first = builder.revolute(f"{name}.sde{j + 1}a", parent=prev, axis=b1, origin=loc, stiffness=k[0], damping=c[0])
+            first = builder.revolute(
+                f"{name}.sde{j + 1}a", parent=prev, axis=b1, origin=loc, stiffness=k[0], damping=c[0]
+            )
             body = builder.revolute(f"{name}.sde{j + 1}b", parent=first, axis=b2, stiffness=k[1], damping=c[1])
             joints.append([first, body])
         else:
@@ -453,8 +515,14 @@ def add_beam(builder: TreeBuilder, beam: RFEBeam, *, parent, origin=(0.0, 0.0, 0
             )
             body, row = prev, []
             for (add, ax, kk, cc), dof in zip(chain, CLASSICAL_DOFS):
-                body = add(f"{name}.sde{j + 1}.{dof}", parent=body, axis=ax, origin=loc if not row else (0.0, 0.0, 0.0),
-                           stiffness=kk, damping=cc)
+                body = add(
+                    f"{name}.sde{j + 1}.{dof}",
+                    parent=body,
+                    axis=ax,
+                    origin=loc if not row else (0.0, 0.0, 0.0),
+                    stiffness=kk,
+                    damping=cc,
+                )
                 row.append(body)
             joints.append(row)
         merge(body, beam.elements[j + 1], np.zeros(3), s)

@@ -27,8 +27,17 @@ from rfemb._errors import ModelError
 if typing.TYPE_CHECKING:  # scipy.interpolate is imported when a Piecewise drive is made (0.4 s)
     from scipy.interpolate import PPoly
 
-__all__ = ["AbstractDrive", "PolynomialDrive", "Locked", "Braking", "Piecewise", "Prescribed", "braking_profile",
-           "evaluate_pieces", "CONTINUITY_RTOL"]
+__all__ = [
+    "AbstractDrive",
+    "PolynomialDrive",
+    "Locked",
+    "Braking",
+    "Piecewise",
+    "Prescribed",
+    "braking_profile",
+    "evaluate_pieces",
+    "CONTINUITY_RTOL",
+]
 
 
 class AbstractDrive(abc.ABC):
@@ -97,8 +106,11 @@ def _derivative_coefficients(a):
     """Coefficients of q, q', q'' for q = Σ_p a_p τ^p, a = (a_0, ..., a_D) (numbers or arrays),
     each highest power first: (a_D .. a_0), (D a_D .. 1 a_1), (D(D-1) a_D .. 2 a_2)."""
     top = len(a) - 1
-    return ([a[p] for p in range(top, -1, -1)], [p * a[p] for p in range(top, 0, -1)],
-            [p * (p - 1) * a[p] for p in range(top, 1, -1)])
+    return (
+        [a[p] for p in range(top, -1, -1)],
+        [p * a[p] for p in range(top, 0, -1)],
+        [p * (p - 1) * a[p] for p in range(top, 1, -1)],
+    )
 
 
 def _polyval(coefficients, tau):
@@ -174,9 +186,9 @@ class Braking(PolynomialDrive):
     def pieces(self):
         """Phases A, B, C; with t_brake = 0 phase A has zero length and applies only before 0."""
         w, t0, dt, s = self.speed, self.t_brake, self.duration, self.start
-        return _read_only([[0.0, s, w, 0.0],
-                           [t0, s + w * t0, w, -0.5 * w / dt],
-                           [self.t_stop, s + w * (t0 + 0.5 * dt), 0.0, 0.0]])
+        return _read_only(
+            [[0.0, s, w, 0.0], [t0, s + w * t0, w, -0.5 * w / dt], [self.t_stop, s + w * (t0 + 0.5 * dt), 0.0, 0.0]]
+        )
 
 
 CONTINUITY_RTOL = 1e-9
@@ -247,8 +259,10 @@ class Piecewise(PolynomialDrive):
             if not isinstance(val, (int, float, np.floating, np.integer)) or not math.isfinite(val):
                 raise ModelError(f"Piecewise.tabulated: `{key}` must be a finite number, got {val!r}")
         if speed_end != 0.0:
-            raise ModelError(f"Piecewise.tabulated: `speed_end` must be 0 (the joint is held at its last sample "
-                             f"from t = {t[-1]:g} s on), got {speed_end!r}")
+            raise ModelError(
+                f"Piecewise.tabulated: `speed_end` must be 0 (the joint is held at its last sample "
+                f"from t = {t[-1]:g} s on), got {speed_end!r}"
+            )
         from scipy.interpolate import CubicSpline
 
         return cls(CubicSpline(t, q, bc_type=((1, float(speed_start)), (1, 0.0))))
@@ -298,13 +312,16 @@ def _check_breaks(name: str, x: np.ndarray) -> None:
     if x.size < 2:
         raise ModelError(f"Piecewise: `{name}` needs at least 2 values (one piece), got {x.size}")
     if x[0] != 0.0:
-        raise ModelError(f"Piecewise: `{name}` must start at 0 s (a drive starts at t = 0), "
-                         f"got {name}[0] = {float(x[0])}")
+        raise ModelError(
+            f"Piecewise: `{name}` must start at 0 s (a drive starts at t = 0), got {name}[0] = {float(x[0])}"
+        )
     bad = np.flatnonzero(np.diff(x) <= 0.0)
     if bad.size:
         i = int(bad[0]) + 1
-        raise ModelError(f"Piecewise: `{name}` must be strictly increasing, got {name}[{i}] = {float(x[i])} "
-                         f"after {name}[{i - 1}] = {float(x[i - 1])}")
+        raise ModelError(
+            f"Piecewise: `{name}` must be strictly increasing, got {name}[{i}] = {float(x[i])} "
+            f"after {name}[{i - 1}] = {float(x[i - 1])}"
+        )
 
 
 def _at_piece_ends(c: np.ndarray, h: np.ndarray):
@@ -331,11 +348,15 @@ def _check_pieces(x: np.ndarray, c: np.ndarray) -> None:
         bad = np.flatnonzero(jump > CONTINUITY_RTOL * (size[:-1] + np.abs(start[1:])))
         if bad.size:
             i = int(bad[0]) + 1
-            raise ModelError(f"Piecewise: {name} must be continuous, but at breaks[{i}] = {x[i]:g} s it jumps "
-                             f"from {float(end[i - 1])} to {float(start[i])}")
+            raise ModelError(
+                f"Piecewise: {name} must be continuous, but at breaks[{i}] = {x[i]:g} s it jumps "
+                f"from {float(end[i - 1])} to {float(start[i])}"
+            )
     if abs(v_end[-1]) > CONTINUITY_RTOL * v_size[-1]:
-        raise ModelError(f"Piecewise: the speed at the last breakpoint ({x[-1]:g} s) must be 0, since the joint "
-                         f"is held there, got q' = {float(v_end[-1])}")
+        raise ModelError(
+            f"Piecewise: the speed at the last breakpoint ({x[-1]:g} s) must be 0, since the joint "
+            f"is held there, got q' = {float(v_end[-1])}"
+        )
 
 
 @typing.final

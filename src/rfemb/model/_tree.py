@@ -138,8 +138,17 @@ class TreeBuilder:
         )
         return len(self._joints) - 1
 
-    def revolute(self, name: str, *, parent, axis, origin=(0.0, 0.0, 0.0),
-                 stiffness: float = 0.0, damping: float = 0.0, rest: float = 0.0) -> int:
+    def revolute(
+        self,
+        name: str,
+        *,
+        parent,
+        axis,
+        origin=(0.0, 0.0, 0.0),
+        stiffness: float = 0.0,
+        damping: float = 0.0,
+        rest: float = 0.0,
+    ) -> int:
         """Add a revolute joint and the body it moves; returns the body index.
 
         Args:
@@ -152,8 +161,17 @@ class TreeBuilder:
         """
         return self._add_joint(JointKind.REVOLUTE, name, parent, axis, origin, stiffness, damping, rest)
 
-    def prismatic(self, name: str, *, parent, axis, origin=(0.0, 0.0, 0.0),
-                  stiffness: float = 0.0, damping: float = 0.0, rest: float = 0.0) -> int:
+    def prismatic(
+        self,
+        name: str,
+        *,
+        parent,
+        axis,
+        origin=(0.0, 0.0, 0.0),
+        stiffness: float = 0.0,
+        damping: float = 0.0,
+        rest: float = 0.0,
+    ) -> int:
         """Add a prismatic joint (slide along unit `axis`, m) and its body; see :meth:`revolute`."""
         return self._add_joint(JointKind.PRISMATIC, name, parent, axis, origin, stiffness, damping, rest)
 
@@ -255,9 +273,21 @@ class TreeBuilder:
             ancestors=ancestors,
             chain_next=chain_next,
         )
-        for arr in (model.parent, model.kind, model.axis, model.origin, model.mass, model.com,
-                    model.inertia, model.stiffness, model.damping, model.rest, model.gravity,
-                    model.ancestors, model.chain_next):
+        for arr in (
+            model.parent,
+            model.kind,
+            model.axis,
+            model.origin,
+            model.mass,
+            model.com,
+            model.inertia,
+            model.stiffness,
+            model.damping,
+            model.rest,
+            model.gravity,
+            model.ancestors,
+            model.chain_next,
+        ):
             arr.setflags(write=False)
         return model
 

@@ -51,9 +51,9 @@ def _panel(ax, case: Case, lo: np.ndarray, hi: np.ndarray) -> tuple:
     ax.set_yticks([])
     ax.set_title(f"Δt_b = {case.braking_time:.4g} s: residual {case.tip_range_mm:.3g} mm", fontsize=9)
     ax.plot([lo[0], hi[0]], [0, 0], color="0.6", lw=0.8)
-    robot, = ax.plot([], [], "-o", color="0.25", lw=3, ms=4)
-    beam, = ax.plot([], [], "-", color="C0", lw=2)
-    trail, = ax.plot([], [], "-", color="C3", lw=0.6, alpha=0.6)
+    (robot,) = ax.plot([], [], "-o", color="0.25", lw=3, ms=4)
+    (beam,) = ax.plot([], [], "-", color="C0", lw=2)
+    (trail,) = ax.plot([], [], "-", color="C3", lw=0.6, alpha=0.6)
     ax.set_xlabel(" ", fontsize=9)  # time and phase, set per frame
     return robot, beam, trail
 
@@ -67,12 +67,13 @@ def _draw(panel: tuple, ax, case: Case, chain: tuple[np.ndarray, np.ndarray], k:
     robot.set_data(rp[k, :, 0], rp[k, :, 1])
     beam.set_data(bp[k, :, 0], bp[k, :, 1])
     start = max(0, k - TRAIL)
-    trail.set_data(bp[start:k + 1, -1, 0], bp[start:k + 1, -1, 1])
+    trail.set_data(bp[start : k + 1, -1, 0], bp[start : k + 1, -1, 1])
     ax.set_xlabel(f"t = {t:.3f} s,  phase {phase}", fontsize=9, color=PHASE_COLOURS[phase])
 
 
-def animate_planar(path: Path, cases: tuple[Case, ...], *, frames: int = 140, fps: int = 25,
-                   magnify: float = MAGNIFY) -> Path:
+def animate_planar(
+    path: Path, cases: tuple[Case, ...], *, frames: int = 140, fps: int = 25, magnify: float = MAGNIFY
+) -> Path:
     """GIF of the planar motion, one panel per case: arms, and the beam with its SDE angles
     × `magnify`; time and phase shown. Frames equally spaced in time up to the earliest end.
 

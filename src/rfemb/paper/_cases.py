@@ -24,8 +24,19 @@ from rfemb.paper._comparisons import classical_vs_modified, discretisation_study
 from rfemb.paper._explain import explain
 from rfemb.paper._scenarios import PAPER, PLANAR_BEAM, planar, spatial
 
-__all__ = ["Case", "Optimum", "ImpliedBeam", "SweepCurve", "StudyNumbers", "STEEL_DENSITY", "run_case",
-           "scaled_beam", "sweep_curve", "implied_beam", "compute_numbers"]
+__all__ = [
+    "Case",
+    "Optimum",
+    "ImpliedBeam",
+    "SweepCurve",
+    "StudyNumbers",
+    "STEEL_DENSITY",
+    "run_case",
+    "scaled_beam",
+    "sweep_curve",
+    "implied_beam",
+    "compute_numbers",
+]
 
 STEEL_DENSITY = 7850.0
 """kg/m³, steel's density (the report's Euler–Bernoulli f₁ of a steel beam with the printed EI)."""
@@ -34,10 +45,22 @@ OPTIMA = {
     "planar_c1": ("planar c = 1", "optimum planar c = 1", "planar", PAPER["planar_c1_pair"][0], 1.0, None),
     "planar_c5": ("planar c = 5", "optimum planar c = 5", "planar", PAPER["planar_c5_pair"][0], 5.0, None),
     "spatial_tip": ("spatial c = 10, tip", "optimum spatial (tip)", "spatial", PAPER["spatial_pair"][0], 10.0, None),
-    "spatial_j6": ("spatial c = 10, joint 6", "optimum spatial (joint 6)", "spatial", PAPER["spatial_pair"][0],
-                   10.0, 5),
-    "spatial_j7": ("spatial c = 10, joint 7", "optimum spatial (joint 7)", "spatial", PAPER["spatial_pair"][0],
-                   10.0, 6),
+    "spatial_j6": (
+        "spatial c = 10, joint 6",
+        "optimum spatial (joint 6)",
+        "spatial",
+        PAPER["spatial_pair"][0],
+        10.0,
+        5,
+    ),
+    "spatial_j7": (
+        "spatial c = 10, joint 7",
+        "optimum spatial (joint 7)",
+        "spatial",
+        PAPER["spatial_pair"][0],
+        10.0,
+        6,
+    ),
 }
 """Optimum key -> (label, timed step, scenario, baseline Δt_b s, c N·m·s/rad, 0-based joint or None for the tip)."""
 
@@ -125,10 +148,25 @@ class Optimum:
     def of(cls, label: str, opt: BrakingOptimum, name: str) -> Optimum:
         """The summary of `opt`, an optimum of the scenario called `name`."""
         unit = "mm" if opt.objective == "tip" else "mrad"
-        return cls(label, opt.objective, unit, opt.baseline, opt.braking_time, 1e3 * opt.value,
-                   1e3 * opt.baseline_value, opt.reduction_factor, 1e3 * opt.tip_range, opt.estimate,
-                   opt.mode_number, opt.period, opt.diagnosis.damping_ratio, opt.diagnosis.linear_optimum,
-                   explain(opt, name), opt.n_simulations, opt.wall_time_s)
+        return cls(
+            label,
+            opt.objective,
+            unit,
+            opt.baseline,
+            opt.braking_time,
+            1e3 * opt.value,
+            1e3 * opt.baseline_value,
+            opt.reduction_factor,
+            1e3 * opt.tip_range,
+            opt.estimate,
+            opt.mode_number,
+            opt.period,
+            opt.diagnosis.damping_ratio,
+            opt.diagnosis.linear_optimum,
+            explain(opt, name),
+            opt.n_simulations,
+            opt.wall_time_s,
+        )
 
 
 @dataclass(frozen=True)
@@ -220,12 +258,14 @@ def sweep_curve(damping: float, braking_times) -> SweepCurve:
     res = braking_sweep(scenario, braking_times)
     tip = 1e3 * res.tip_range
     minima = tuple((float(res.braking_times[i]), float(tip[i])) for i in local_minima(tip))
-    return SweepCurve(float(damping), res.braking_times, tip, minima, float(scenario.modes().periods_s[0]),
-                      res.wall_time_s)
+    return SweepCurve(
+        float(damping), res.braking_times, tip, minima, float(scenario.modes().periods_s[0]), res.wall_time_s
+    )
 
 
-def implied_beam(damping: float, pair: tuple, start: float, *, iterations: int = 5, xtol: float = 1e-5,
-                 mass_check: bool = True) -> ImpliedBeam:
+def implied_beam(
+    damping: float, pair: tuple, start: float, *, iterations: int = 5, xtol: float = 1e-5, mass_check: bool = True
+) -> ImpliedBeam:
     """Scale the planar SDE stiffness until rfemb's optimum near `pair[0]` sits there.
 
     The optimum scales like T₁ ∝ 1/√k: starting from rfemb's optimum `start` (s) of the
@@ -247,10 +287,22 @@ def implied_beam(damping: float, pair: tuple, start: float, *, iterations: int =
     modes = stiff.modes()
     res = braking_sweep(stiff, list(pair))
     tip = tuple(float(v) for v in 1e3 * res.tip_range)
-    mass_opt = optimize_braking(scaled_beam(base, mass=1.0 / factor), near=target).braking_time if mass_check \
-        else math.nan
-    return ImpliedBeam(float(damping), target, tuple(pair), factor, optimum, runs, float(modes.frequencies_hz[0]),
-                       float(modes.periods_s[0]), tip, tip[1] / tip[0], mass_opt)
+    mass_opt = (
+        optimize_braking(scaled_beam(base, mass=1.0 / factor), near=target).braking_time if mass_check else math.nan
+    )
+    return ImpliedBeam(
+        float(damping),
+        target,
+        tuple(pair),
+        factor,
+        optimum,
+        runs,
+        float(modes.frequencies_hz[0]),
+        float(modes.periods_s[0]),
+        tip,
+        tip[1] / tip[0],
+        mass_opt,
+    )
 
 
 class _Steps:
@@ -280,14 +332,19 @@ def _optima(step: _Steps) -> dict:
 def _implied_beams(step: _Steps, optima: dict, quick: bool) -> dict:
     """c -> :class:`ImpliedBeam` for the paper's planar pairs, from rfemb's optima."""
     fit = {"iterations": 1, "mass_check": False} if quick else {}
-    return {c: step(f"implied beam c = {c:g}", implied_beam, c, PAPER[key], optima[opt].braking_time, **fit)
-            for c, key, opt in ((1.0, "planar_c1_pair", "planar_c1"), (5.0, "planar_c5_pair", "planar_c5"))}
+    return {
+        c: step(f"implied beam c = {c:g}", implied_beam, c, PAPER[key], optima[opt].braking_time, **fit)
+        for c, key, opt in ((1.0, "planar_c1_pair", "planar_c1"), (5.0, "planar_c5_pair", "planar_c5"))
+    }
 
 
 def _studies(step: _Steps, quick: bool) -> tuple[list, object]:
     """(discretisation study, classical versus modified RFE), smaller in a quick run."""
-    disc = step("discretisation study", discretisation_study,
-                **({"sections": (10, 20), "coarse": 11, "fine": 11} if quick else {}))
+    disc = step(
+        "discretisation study",
+        discretisation_study,
+        **({"sections": (10, 20), "coarse": 11, "fine": 11} if quick else {}),
+    )
     comparison = step("classical vs modified", classical_vs_modified, **({"sections": 5, "repeat": 1} if quick else {}))
     return disc, comparison
 
@@ -307,16 +364,30 @@ def compute_numbers(cases: dict, *, quick: bool = False, progress=None) -> Study
     optima = _optima(step)
     implied = _implied_beams(step, optima, quick)
     disc, comparison = _studies(step, quick)
-    radau = {} if quick else {b: step(f"Radau cross-check {b} s", _radau_tip, planar(b, 1.0))
-                              for b in PAPER["planar_c1_pair"]}
+    radau = (
+        {}
+        if quick
+        else {b: step(f"Radau cross-check {b} s", _radau_tip, planar(b, 1.0)) for b in PAPER["planar_c1_pair"]}
+    )
     area = math.pi * PLANAR_BEAM["diameter"] ** 2 / 4.0
     steel = float(euler_bernoulli_frequencies(1, mass_per_length=STEEL_DENSITY * area)[0])
     return StudyNumbers(
-        quick=quick, cases={k: (c.tip_range_mm, dict(c.joint_range_mrad)) for k, c in cases.items()},
-        planar_hz=p_modes.frequencies_hz[:3].copy(), planar_period=float(p_modes.periods_s[0]),
-        spatial_hz=s_modes.frequencies_hz[:4].copy(), spatial_period=float(s_modes.periods_s[0]),
-        optima=optima, implied=implied, sweeps=sweeps, discretisation=disc, comparison=comparison,
-        spatial_axes=_final_axes(spatial()), radau=radau, steel_hz=steel, timings=step.timings)
+        quick=quick,
+        cases={k: (c.tip_range_mm, dict(c.joint_range_mrad)) for k, c in cases.items()},
+        planar_hz=p_modes.frequencies_hz[:3].copy(),
+        planar_period=float(p_modes.periods_s[0]),
+        spatial_hz=s_modes.frequencies_hz[:4].copy(),
+        spatial_period=float(s_modes.periods_s[0]),
+        optima=optima,
+        implied=implied,
+        sweeps=sweeps,
+        discretisation=disc,
+        comparison=comparison,
+        spatial_axes=_final_axes(spatial()),
+        radau=radau,
+        steel_hz=steel,
+        timings=step.timings,
+    )
 
 
 def _radau_tip(scenario: Scenario) -> float:

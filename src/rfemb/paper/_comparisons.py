@@ -44,17 +44,35 @@ from rfemb.analysis._modes import cantilever_roots
 from rfemb.dynamics import linearize
 from rfemb.paper._scenarios import PLANAR_BEAM, planar
 
-__all__ = ["VariantResult", "ComparisonResult", "DiscretisationCase", "classical_vs_modified",
-           "discretisation_study", "euler_bernoulli_frequencies", "inplane_bending_frequencies",
-           "mode_groups", "discretisation_table"]
+__all__ = [
+    "VariantResult",
+    "ComparisonResult",
+    "DiscretisationCase",
+    "classical_vs_modified",
+    "discretisation_study",
+    "euler_bernoulli_frequencies",
+    "inplane_bending_frequencies",
+    "mode_groups",
+    "discretisation_table",
+]
 
-_GROUPS = {"axial": "axial", "shear1": "shear", "shear2": "shear", "torsion": "torsion",
-           "bend1": "bending", "bend2": "bending"}
+_GROUPS = {
+    "axial": "axial",
+    "shear1": "shear",
+    "shear2": "shear",
+    "torsion": "torsion",
+    "bend1": "bending",
+    "bend2": "bending",
+}
 
 
-def euler_bernoulli_frequencies(count: int = 3, *, EI: float = PLANAR_BEAM["EI"],
-                                mass_per_length: float = PLANAR_BEAM["mass_per_length"],
-                                length: float = PLANAR_BEAM["length"]) -> np.ndarray:
+def euler_bernoulli_frequencies(
+    count: int = 3,
+    *,
+    EI: float = PLANAR_BEAM["EI"],
+    mass_per_length: float = PLANAR_BEAM["mass_per_length"],
+    length: float = PLANAR_BEAM["length"],
+) -> np.ndarray:
     """(count,) Hz, the first cantilever bending frequencies (EI N·m², ρA kg/m, L m)."""
     if not isinstance(count, (int, np.integer)) or isinstance(count, bool) or count < 1:
         raise ModelError(f"`count` must be an integer ≥ 1, got {count!r}")
@@ -76,8 +94,9 @@ def _strain_shares(model, free, shapes, groups):
     return np.array([energy[[where[int(j)] for j in g]].sum(axis=0) / total for g in groups])
 
 
-def inplane_bending_frequencies(scenario: Scenario, count: int = 3, *, normal=(0.0, 0.0, 1.0),
-                                coupling_tol: float = 1e-6) -> tuple[np.ndarray, np.ndarray]:
+def inplane_bending_frequencies(
+    scenario: Scenario, count: int = 3, *, normal=(0.0, 0.0, 1.0), coupling_tol: float = 1e-6
+) -> tuple[np.ndarray, np.ndarray]:
     """The first `count` in-plane bending frequencies (Hz) of a planar scenario's beam.
 
     The free coordinates are split into in-plane ones (prismatic joints with axes in the
@@ -98,8 +117,10 @@ def inplane_bending_frequencies(scenario: Scenario, count: int = 3, *, normal=(0
     along = np.abs(model.axis[free] @ n)
     inplane = np.where(model.is_revolute[free], along > 1 - 1e-9, along < 1e-9)
     P, O = np.flatnonzero(inplane), np.flatnonzero(~inplane)
-    coupling = max(np.abs(K[np.ix_(P, O)]).max(initial=0.0) / np.abs(K).max(),
-                   np.abs(M[np.ix_(P, O)]).max(initial=0.0) / np.abs(M).max())
+    coupling = max(
+        np.abs(K[np.ix_(P, O)]).max(initial=0.0) / np.abs(K).max(),
+        np.abs(M[np.ix_(P, O)]).max(initial=0.0) / np.abs(M).max(),
+    )
     keep = P if coupling < coupling_tol else np.arange(free.size)
     w2, shapes = eigh(K[np.ix_(keep, keep)], M[np.ix_(keep, keep)])
     share = _strain_shares(model, free[keep], shapes, [scenario.beam.joints_of("bend1")])[0]
@@ -197,11 +218,15 @@ class ComparisonResult:
             lines.append("| " + " | ".join([label, *values]) + " |")
 
         row("coordinates n (free)", [f"{r.coordinates} ({r.free})" for r in rows])
-        row("mass matrix M (M_ff)", [f"{r.mass_matrix[0]}×{r.mass_matrix[1]} ({r.free_mass_matrix[0]}×"
-                                     f"{r.free_mass_matrix[1]})" for r in rows])
+        row(
+            "mass matrix M (M_ff)",
+            [f"{r.mass_matrix[0]}×{r.mass_matrix[1]} ({r.free_mass_matrix[0]}×{r.free_mass_matrix[1]})" for r in rows],
+        )
         for i in range(3):
-            row(f"f{i + 1} Hz (E-B {self.euler_bernoulli_hz[i]:.3f})",
-                [f"{r.frequencies_hz[i]:.3f} ({r.eb_error[i]:+.2%})" for r in rows])
+            row(
+                f"f{i + 1} Hz (E-B {self.euler_bernoulli_hz[i]:.3f})",
+                [f"{r.frequencies_hz[i]:.3f} ({r.eb_error[i]:+.2%})" for r in rows],
+            )
         row("simulate() s", [f"{r.simulate_s:.3f}" for r in rows])
         row("build+simulate+metric s", [f"{r.wall_time_s:.3f}" for r in rows])
         row("method", [r.method + (f" (fallback: {r.fallback})" if r.fallback else "") for r in rows])
@@ -240,16 +265,29 @@ def _variant(braking_time, damping, repeat, **kw) -> tuple[VariantResult, Scenar
     n, nf = scenario.model.n, result.free.size
     inertia = kw.get("inertia") or ("solid" if kw.get("rfe") == "classical" else "printed")
     return VariantResult(
-        rfe=kw.get("rfe", "modified"), inertia=inertia, coordinates=n, free=nf, mass_matrix=(n, n),
-        free_mass_matrix=(nf, nf), frequencies_hz=freqs, bending_share=share, eb_error=freqs / eb - 1.0,
-        first_other_hz=first, build_s=min(builds), simulate_s=min(sims), wall_time_s=min(walls),
-        method=result.method, fallback=result.fallback or (str(caught[0].message) if caught else None),
+        rfe=kw.get("rfe", "modified"),
+        inertia=inertia,
+        coordinates=n,
+        free=nf,
+        mass_matrix=(n, n),
+        free_mass_matrix=(nf, nf),
+        frequencies_hz=freqs,
+        bending_share=share,
+        eb_error=freqs / eb - 1.0,
+        first_other_hz=first,
+        build_s=min(builds),
+        simulate_s=min(sims),
+        wall_time_s=min(walls),
+        method=result.method,
+        fallback=result.fallback or (str(caught[0].message) if caught else None),
         residual_tip_range_mm=1e3 * vib.tip_range,
-        residual_joint_range_mrad=1e3 * vib.joint_range[sc.residual_joints[0]]), scenario
+        residual_joint_range_mrad=1e3 * vib.joint_range[sc.residual_joints[0]],
+    ), scenario
 
 
-def classical_vs_modified(sections: int = 10, braking_time: float = 0.509, damping: float = 1.0, *,
-                          repeat: int = 3) -> ComparisonResult:
+def classical_vs_modified(
+    sections: int = 10, braking_time: float = 0.509, damping: float = 1.0, *, repeat: int = 3
+) -> ComparisonResult:
     """The planar scenario with modified and with classical RFE.
 
     Modified: ``planar(braking_time, damping)`` — the printed element data for 10
@@ -269,11 +307,17 @@ def classical_vs_modified(sections: int = 10, braking_time: float = 0.509, dampi
     classical, _ = _variant(braking_time, damping, repeat, rfe="classical", sections=sections)
     diff = classical.residual_tip_range_mm - modified.residual_tip_range_mm
     return ComparisonResult(
-        modified=modified, classical=classical, reference=reference,
-        euler_bernoulli_hz=euler_bernoulli_frequencies(3), braking_time=float(braking_time), damping=float(damping),
-        residual_difference_mm=diff, residual_difference_rel=diff / modified.residual_tip_range_mm,
+        modified=modified,
+        classical=classical,
+        reference=reference,
+        euler_bernoulli_hz=euler_bernoulli_frequencies(3),
+        braking_time=float(braking_time),
+        damping=float(damping),
+        residual_difference_mm=diff,
+        residual_difference_rel=diff / modified.residual_tip_range_mm,
         frequency_difference_rel=classical.frequencies_hz / modified.frequencies_hz - 1.0,
-        time_ratio=classical.simulate_s / modified.simulate_s)
+        time_ratio=classical.simulate_s / modified.simulate_s,
+    )
 
 
 @dataclass(frozen=True)
@@ -307,8 +351,15 @@ class DiscretisationCase:
     sweep_fallbacks: int = 0
 
 
-def discretisation_study(sections=(10, 20, 40), braking_time: float = 0.509, damping: float = 1.0, *,
-                         optimizer: str = "auto", coarse: int = 61, fine: int = 41) -> list[DiscretisationCase]:
+def discretisation_study(
+    sections=(10, 20, 40),
+    braking_time: float = 0.509,
+    damping: float = 1.0,
+    *,
+    optimizer: str = "auto",
+    coarse: int = 61,
+    fine: int = 41,
+) -> list[DiscretisationCase]:
     """Residual at a fixed Δt_b and the best Δt_b near it for the modified planar beam from
     physics (EI = 1586.5 N·m², ρA = 3.15 kg/m) cut into each number of `sections`.
 
@@ -350,17 +401,27 @@ def _fixed_length(scenario: Scenario, sections: int, braking_time: float) -> dic
     freqs = np.sqrt(np.clip(eigh(K, M, eigvals_only=True)[:3], 0.0, None)) / (2.0 * math.pi)
     period = 1.0 / freqs[0]
     estimate = max(1, round(braking_time / period)) * period
-    return dict(sections=sections, sde_damping=float(scenario.model.damping[scenario.residual_joints[0]]),
-                frequencies_hz=freqs, period_s=float(period), residual_tip_range_mm=1e3 * vib.tip_range,
-                estimate_s=float(estimate))
+    return dict(
+        sections=sections,
+        sde_damping=float(scenario.model.damping[scenario.residual_joints[0]]),
+        frequencies_hz=freqs,
+        period_s=float(period),
+        residual_tip_range_mm=1e3 * vib.tip_range,
+        estimate_s=float(estimate),
+    )
 
 
 def _best_by_optimizer(scenario: Scenario, common: dict, braking_time: float) -> DiscretisationCase:
     """The best length by :func:`rfemb.analysis.optimize_braking` near `braking_time`."""
     opt = optimize_braking(scenario, near=float(braking_time))
-    return DiscretisationCase(**common, optimal_braking_s=float(opt.braking_time),
-                              optimal_residual_mm=1e3 * float(opt.tip_range), method="optimize",
-                              resolution_s=1e-5, n_simulations=int(opt.n_simulations) + 1)
+    return DiscretisationCase(
+        **common,
+        optimal_braking_s=float(opt.braking_time),
+        optimal_residual_mm=1e3 * float(opt.tip_range),
+        method="optimize",
+        resolution_s=1e-5,
+        n_simulations=int(opt.n_simulations) + 1,
+    )
 
 
 def _best_by_sweeps(scenario: Scenario, common: dict, coarse: int, fine: int) -> DiscretisationCase:
@@ -375,17 +436,27 @@ def _best_by_sweeps(scenario: Scenario, common: dict, coarse: int, fine: int) ->
     second = braking_sweep(scenario, fine_grid)
     i = int(np.nanargmin(second.tip_range))
     return DiscretisationCase(
-        **common, optimal_braking_s=float(fine_grid[i]), optimal_residual_mm=1e3 * float(second.tip_range[i]),
-        method="sweep", resolution_s=float(fine_grid[1] - fine_grid[0]), n_simulations=coarse + fine + 1,
-        sweep_fallbacks=sum(f is not None for f in first.fallbacks + second.fallbacks))
+        **common,
+        optimal_braking_s=float(fine_grid[i]),
+        optimal_residual_mm=1e3 * float(second.tip_range[i]),
+        method="sweep",
+        resolution_s=float(fine_grid[1] - fine_grid[0]),
+        n_simulations=coarse + fine + 1,
+        sweep_fallbacks=sum(f is not None for f in first.fallbacks + second.fallbacks),
+    )
 
 
 def discretisation_table(cases: list[DiscretisationCase], braking_time: float = 0.509) -> str:
     """Markdown table of :func:`discretisation_study`."""
-    lines = [f"| sections | c per SDE | f1, f2, f3 Hz | residual at {braking_time} s mm | n·T₁ s | "
-             "best Δt_b s | residual there mm |", "|---|---|---|---|---|---|---|"]
+    lines = [
+        f"| sections | c per SDE | f1, f2, f3 Hz | residual at {braking_time} s mm | n·T₁ s | "
+        "best Δt_b s | residual there mm |",
+        "|---|---|---|---|---|---|---|",
+    ]
     for c in cases:
-        lines.append(f"| {c.sections} | {c.sde_damping:g} | {', '.join(f'{f:.3f}' for f in c.frequencies_hz)} | "
-                     f"{c.residual_tip_range_mm:.4f} | {c.estimate_s:.4f} | {c.optimal_braking_s:.5f} | "
-                     f"{c.optimal_residual_mm:.5f} |")
+        lines.append(
+            f"| {c.sections} | {c.sde_damping:g} | {', '.join(f'{f:.3f}' for f in c.frequencies_hz)} | "
+            f"{c.residual_tip_range_mm:.4f} | {c.estimate_s:.4f} | {c.optimal_braking_s:.5f} | "
+            f"{c.optimal_residual_mm:.5f} |"
+        )
     return "\n".join(lines)

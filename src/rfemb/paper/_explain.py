@@ -39,8 +39,10 @@ WHERE = {False: "the residual's local minimum", True: "the smallest residual in 
 ESTIMATE = "{opt.mode_number}·T₁ = {opt.estimate:.5f} s"
 """The estimate, a multiple of T₁ inside the allowed interval."""
 
-CLIPPED_ESTIMATE = ("the estimate {opt.estimate:.5f} s (no multiple of T₁ lies in the interval; "
-                    "{opt.mode_number}·T₁ = {v.multiple:.5f} s, clipped)")
+CLIPPED_ESTIMATE = (
+    "the estimate {opt.estimate:.5f} s (no multiple of T₁ lies in the interval; "
+    "{opt.mode_number}·T₁ = {v.multiple:.5f} s, clipped)"
+)
 """The estimate when no multiple of T₁ lies in the allowed interval."""
 
 AT_BOUND = " The optimum lies on a limit of the allowed interval [{opt.bounds[0]:.5f}, {opt.bounds[1]:.5f}] s."
@@ -77,12 +79,19 @@ class Offset:
         """The numbers of `opt` and its diagnosis."""
         d = opt.diagnosis
         multiple = opt.mode_number * opt.period
-        return cls(shift_ms=(opt.braking_time - opt.estimate) * 1e3,
-                   linear_shift_ms=(d.linear_optimum - opt.estimate) * 1e3,
-                   rest_ms=(opt.braking_time - d.linear_optimum) * 1e3, period_ms=opt.period * 1e3,
-                   multiple=multiple, clipped=abs(opt.estimate - multiple) > 1e-9, speed_mm=d.speed_deflection * 1e3,
-                   decel_mm=d.decel_deflection * 1e3, value=opt.value * 1e3, linear_value=d.linear_value * 1e3,
-                   unit="mm" if opt.objective == "tip" else "mrad")
+        return cls(
+            shift_ms=(opt.braking_time - opt.estimate) * 1e3,
+            linear_shift_ms=(d.linear_optimum - opt.estimate) * 1e3,
+            rest_ms=(opt.braking_time - d.linear_optimum) * 1e3,
+            period_ms=opt.period * 1e3,
+            multiple=multiple,
+            clipped=abs(opt.estimate - multiple) > 1e-9,
+            speed_mm=d.speed_deflection * 1e3,
+            decel_mm=d.decel_deflection * 1e3,
+            value=opt.value * 1e3,
+            linear_value=d.linear_value * 1e3,
+            unit="mm" if opt.objective == "tip" else "mrad",
+        )
 
 
 def explain(opt: BrakingOptimum, name: str = "") -> str:
@@ -94,6 +103,9 @@ def explain(opt: BrakingOptimum, name: str = "") -> str:
     """
     fields = {"opt": opt, "d": opt.diagnosis, "v": Offset.of(opt)}
     return EXPLANATION.format(
-        **fields, prefix=NAMED.format(name=name) if name else "", where=WHERE[bool(opt.at_bound)],
+        **fields,
+        prefix=NAMED.format(name=name) if name else "",
+        where=WHERE[bool(opt.at_bound)],
         estimate=(CLIPPED_ESTIMATE if fields["v"].clipped else ESTIMATE).format(**fields),
-        bound=AT_BOUND.format(**fields) if opt.at_bound else "")
+        bound=AT_BOUND.format(**fields) if opt.at_bound else "",
+    )

@@ -94,9 +94,12 @@ def _pair(cases: dict, key: str) -> tuple[Case, Case]:
 
 def _sweep_marks(pair: tuple[Case, Case], optimum) -> list[SweepMark]:
     """The paper's pair and rfemb's optimum (:class:`rfemb.paper._cases.Optimum`) on a sweep plot."""
-    marks = [SweepMark(case.braking_time, case.tip_range_mm,
-                       f"{name}: {case.braking_time:g} s, {case.tip_range_mm:.3g} mm", marker)
-             for case, marker, name in zip(pair, ("v", "^"), ("paper's choice", "paper's other"))]
+    marks = [
+        SweepMark(
+            case.braking_time, case.tip_range_mm, f"{name}: {case.braking_time:g} s, {case.tip_range_mm:.3g} mm", marker
+        )
+        for case, marker, name in zip(pair, ("v", "^"), ("paper's choice", "paper's other"))
+    ]
     label = f"rfemb optimum: {optimum.braking_time:.5f} s, {optimum.tip_range_mm:.3g} mm"
     return marks + [SweepMark(optimum.braking_time, optimum.tip_range_mm, label, "*", "C4", 12.0)]
 
@@ -110,21 +113,29 @@ def _plot_figures(out: Path, cases: dict, numbers: StudyNumbers) -> dict:
     files[key] = plot_tip_pair(out / FIGURES[key][0], _pair(cases, key), title)
     for key, (c, opt) in SWEEPS.items():
         curve = numbers.sweeps[c]
-        files[key] = plot_sweep(out / FIGURES[key][0], curve.braking_times, curve.tip_mm, curve.period_s,
-                                SWEEP_TITLE.format(c=c, period=curve.period_s),
-                                marks=_sweep_marks(_pair(cases, key), numbers.optima[opt]), formats=("png", "pdf"))
+        files[key] = plot_sweep(
+            out / FIGURES[key][0],
+            curve.braking_times,
+            curve.tip_mm,
+            curve.period_s,
+            SWEEP_TITLE.format(c=c, period=curve.period_s),
+            marks=_sweep_marks(_pair(cases, key), numbers.optima[opt]),
+            formats=("png", "pdf"),
+        )
     return {key: files[key] for key in FIGURES}
 
 
 def _animate(out: Path, cases: dict, numbers: StudyNumbers, quick: bool) -> Path:
     """The GIF of the paper's c = 1 choice against rfemb's optimum (24 frames in a quick run, else 140)."""
     best = run_case(planar(numbers.optima["planar_c1"].braking_time, 1.0))
-    return animate_planar(out / ANIMATION, (cases[("planar", 1.0, PAPER["planar_c1_pair"][0])], best),
-                          frames=24 if quick else 140)
+    return animate_planar(
+        out / ANIMATION, (cases[("planar", 1.0, PAPER["planar_c1_pair"][0])], best), frames=24 if quick else 140
+    )
 
 
-def make_figures(out: Path, *, quick: bool = False, report: Path | None = None, progress=None,
-                 command: str | None = None) -> FiguresResult:
+def make_figures(
+    out: Path, *, quick: bool = False, report: Path | None = None, progress=None, command: str | None = None
+) -> FiguresResult:
     """Simulate the paper's cases, write every figure (PNG + PDF), the GIF and the report.
 
     Args:

@@ -21,8 +21,17 @@ from rfemb.io import atomic_path
 from rfemb.paper._cases import Case
 from rfemb.paper._format import braking_label
 
-__all__ = ["PLOT_DPI", "SAMPLE_DT", "PHASE_COLOURS", "SweepMark", "new_figure", "save_figure", "plot_joint_pair",
-           "plot_tip_pair", "plot_sweep"]
+__all__ = [
+    "PLOT_DPI",
+    "SAMPLE_DT",
+    "PHASE_COLOURS",
+    "SweepMark",
+    "new_figure",
+    "save_figure",
+    "plot_joint_pair",
+    "plot_tip_pair",
+    "plot_sweep",
+]
 
 PLOT_DPI = 110
 """dpi of the PNG figures (moderate: they are committed under docs/figures)."""
@@ -61,8 +70,11 @@ def save_figure(fig, path: Path, formats: Sequence[str] | None = None, dpi: floa
       dpi: resolution of the raster formats.
     """
     path = Path(path)
-    targets = [(path, path.suffix[1:].lower() or "png")] if formats is None else \
-        [(path.with_suffix(f".{fmt}"), fmt) for fmt in formats]
+    targets = (
+        [(path, path.suffix[1:].lower() or "png")]
+        if formats is None
+        else [(path.with_suffix(f".{fmt}"), fmt) for fmt in formats]
+    )
     for target, fmt in targets:
         with atomic_path(target) as tmp:
             fig.savefig(tmp, format=fmt, dpi=dpi)
@@ -77,8 +89,17 @@ def _shade_phases(ax, scenario: Scenario, t_end: float) -> None:
     top = blended_transform_factory(ax.transData, ax.transAxes)
     for name, (a, b) in spans.items():
         ax.axvspan(a, b, color=PHASE_COLOURS[name], alpha=0.10, lw=0)
-        ax.text(0.5 * (a + b), 0.97, name, transform=top, ha="center", va="top", fontsize=11, weight="bold",
-                color=PHASE_COLOURS[name])
+        ax.text(
+            0.5 * (a + b),
+            0.97,
+            name,
+            transform=top,
+            ha="center",
+            va="top",
+            fontsize=11,
+            weight="bold",
+            color=PHASE_COLOURS[name],
+        )
     for t in (scenario.t_brake, scenario.t_stop):
         ax.axvline(t, color="0.4", lw=0.6, ls=":")
 
@@ -94,8 +115,11 @@ def plot_joint_pair(stem: Path, pair: tuple[Case, Case], joint: int, title: str)
         ax.plot(t, 1e3 * q[:, joint - 1], color="k", lw=0.8)
         ax.margins(y=0.14)  # room for the phase labels above the curve
         _shade_phases(ax, sc, sc.t_end)
-        ax.set_title(f"({tag}) Δt_b = {braking_label(sc.braking_time)} s: residual range "
-                     f"{case.joint_range_mrad[joint]:.3g} mrad", fontsize=10)
+        ax.set_title(
+            f"({tag}) Δt_b = {braking_label(sc.braking_time)} s: residual range "
+            f"{case.joint_range_mrad[joint]:.3g} mrad",
+            fontsize=10,
+        )
         ax.set_xlabel("time t (s)")
         ax.grid(True, alpha=0.3)
     axes[0].set_xlim(0.0, max(c.scenario.t_end for c in pair))
@@ -125,8 +149,9 @@ def plot_tip_pair(stem: Path, pair: tuple[Case, Case], title: str) -> list[Path]
         ax.plot(t, y, color="k", lw=0.8)
         ax.axvspan(0.0, WINDOW_DELAY, color="0.5", alpha=0.2, lw=0)
         ax.text(WINDOW_DELAY, 0.03, " window →", transform=ax.get_xaxis_transform(), fontsize=8, color="0.3")
-        ax.set_title(f"({tag}) Δt_b = {case.braking_time:g} s: residual tip range {case.tip_range_mm:.3g} mm",
-                     fontsize=10)
+        ax.set_title(
+            f"({tag}) Δt_b = {case.braking_time:g} s: residual tip range {case.tip_range_mm:.3g} mm", fontsize=10
+        )
         ax.set_xlabel("time after the stop t − t_bf (s)")
         ax.grid(True, alpha=0.3)
     axes[0].set_xlim(0.0, min(c.scenario.t_end - c.scenario.t_stop for c in pair))
@@ -158,8 +183,15 @@ def _mark_multiples(ax, b: np.ndarray, period: float) -> None:
     named = last - first < MAX_NAMED_MULTIPLES
     for n in range(first, last + 1):
         ax.axvline(n * period, color="C3", ls="--", lw=0.8, label="n·T₁ (modal estimate)" if n == first else None)
-        ax.annotate(f"{n}T₁ = {n * period:.4f} s" if named else f"{n}T₁", (n * period, 1.0),
-                    xycoords=("data", "axes fraction"), ha="center", va="bottom", fontsize=8, color="C3")
+        ax.annotate(
+            f"{n}T₁ = {n * period:.4f} s" if named else f"{n}T₁",
+            (n * period, 1.0),
+            xycoords=("data", "axes fraction"),
+            ha="center",
+            va="bottom",
+            fontsize=8,
+            color="C3",
+        )
 
 
 def _mark_minima(ax, b: np.ndarray, r: np.ndarray) -> None:
@@ -167,8 +199,16 @@ def _mark_minima(ax, b: np.ndarray, r: np.ndarray) -> None:
     minima = local_minima(r)
     ax.plot(b[minima], r[minima], "o", color="C1", ms=4, label="local minima (sampled)")
     for i in minima[np.argsort(r[minima])[:MAX_LABELS]]:
-        ax.annotate(f"{b[i]:.4f} s\n{r[i]:.3g} mm", (b[i], r[i]), textcoords="offset points", xytext=(8, -6),
-                    ha="left", va="top", fontsize=7, color="C1")
+        ax.annotate(
+            f"{b[i]:.4f} s\n{r[i]:.3g} mm",
+            (b[i], r[i]),
+            textcoords="offset points",
+            xytext=(8, -6),
+            ha="left",
+            va="top",
+            fontsize=7,
+            color="C1",
+        )
 
 
 def _log_axis(ax) -> None:
@@ -180,9 +220,17 @@ def _log_axis(ax) -> None:
     ax.tick_params(axis="y", which="minor", labelsize=7)
 
 
-def plot_sweep(path: Path, braking_times, tip_range_mm, period: float, title: str, *,
-               marks: Sequence[SweepMark] = (), formats: Sequence[str] | None = None,
-               dpi: float = PLOT_DPI) -> list[Path]:
+def plot_sweep(
+    path: Path,
+    braking_times,
+    tip_range_mm,
+    period: float,
+    title: str,
+    *,
+    marks: Sequence[SweepMark] = (),
+    formats: Sequence[str] | None = None,
+    dpi: float = PLOT_DPI,
+) -> list[Path]:
     """Residual tip range (log scale) against Δt_b: n·T₁ marked, local minima labelled, and `marks`.
 
     Args:
@@ -205,8 +253,17 @@ def plot_sweep(path: Path, braking_times, tip_range_mm, period: float, title: st
     _mark_multiples(ax, b, period)
     _mark_minima(ax, b, r)
     for i, mark in enumerate(marks):
-        ax.plot([mark.braking_time], [mark.tip_range_mm], mark.marker, color=mark.colour, ms=mark.size, mec="k",
-                mew=0.5, label=mark.label, zorder=5 + i)
+        ax.plot(
+            [mark.braking_time],
+            [mark.tip_range_mm],
+            mark.marker,
+            color=mark.colour,
+            ms=mark.size,
+            mec="k",
+            mew=0.5,
+            label=mark.label,
+            zorder=5 + i,
+        )
     ax.set_ylim(min([r.min(), *(m.tip_range_mm for m in marks)]) / 4, r.max() * 1.6)  # room for the labels
     _log_axis(ax)
     ax.set_xlabel("braking length Δt_b (s)")

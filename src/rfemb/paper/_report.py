@@ -61,24 +61,39 @@ PLANAR_ROWS = (
     ("planar c = 1, Δt_b = {v.b1} s: residual tip range (mm)", "≈ {v.paper_tip[1]:g}", "{v.tip_c1[1]:.4g}"),
     ("planar c = 1: tip range ratio {v.b1} s / {v.a1} s", "≈ {v.paper_ratio:g}", "{v.ratio_c1:.3g}"),
     ("planar c = 1, Δt_b = {v.a1} s / {v.b1} s: tip range with SciPy Radau (mm)", "—", "{v.radau}"),
-    ("planar c = 1, Δt_b = {v.a1} s: joint 4 residual range (mrad)", "not given (Fig. 9a: the smaller)",
-     "{v.joint_c1[0]:.4g}"),
-    ("planar c = 1, Δt_b = {v.b1} s: joint 4 residual range (mrad)", "not given (Fig. 9b: the larger)",
-     "{v.joint_c1[1]:.4g}"),
+    (
+        "planar c = 1, Δt_b = {v.a1} s: joint 4 residual range (mrad)",
+        "not given (Fig. 9a: the smaller)",
+        "{v.joint_c1[0]:.4g}",
+    ),
+    (
+        "planar c = 1, Δt_b = {v.b1} s: joint 4 residual range (mrad)",
+        "not given (Fig. 9b: the larger)",
+        "{v.joint_c1[1]:.4g}",
+    ),
     ("planar c = 1: joint 4 range ratio {v.b1} s / {v.a1} s", "> 1 (Fig. 9)", "{v.joint_ratio_c1:.3g}"),
     ("planar c = 5, Δt_b = {v.a5} s: residual tip range (mm)", "not given", "{v.tip_c5[0]:.4g}"),
     ("planar c = 5, Δt_b = {v.b5} s: residual tip range (mm)", "not given", "{v.tip_c5[1]:.4g}"),
-    ("planar c = 5, Δt_b = {v.a5} s: joint 4 residual range (mrad)", "not given (Fig. 8a: the smaller)",
-     "{v.joint_c5[0]:.4g}"),
-    ("planar c = 5, Δt_b = {v.b5} s: joint 4 residual range (mrad)", "not given (Fig. 8b: the larger)",
-     "{v.joint_c5[1]:.4g}"),
+    (
+        "planar c = 5, Δt_b = {v.a5} s: joint 4 residual range (mrad)",
+        "not given (Fig. 8a: the smaller)",
+        "{v.joint_c5[0]:.4g}",
+    ),
+    (
+        "planar c = 5, Δt_b = {v.b5} s: joint 4 residual range (mrad)",
+        "not given (Fig. 8b: the larger)",
+        "{v.joint_c5[1]:.4g}",
+    ),
     ("planar c = 5: joint 4 range ratio {v.b5} s / {v.a5} s", "> 1 (Fig. 8)", "{v.joint_ratio_c5:.3g}"),
 )
 """Rows on the planar cases: (label, paper, rfemb) templates."""
 
 SPATIAL_ROWS = (
-    ("spatial c = 10, Δt_b = {length} s: joint 6 residual range (mrad)", "not given (Fig. 12{tag}: {size})",
-     "{joint6:.4g}"),
+    (
+        "spatial c = 10, Δt_b = {length} s: joint 6 residual range (mrad)",
+        "not given (Fig. 12{tag}: {size})",
+        "{joint6:.4g}",
+    ),
     ("spatial c = 10, Δt_b = {length} s: joint 7 residual range (mrad)", "not given (Fig. 13{tag})", "{joint7:.4g}"),
     ("spatial c = 10, Δt_b = {length} s: residual tip range (mm)", "not given", "{tip:.4g}"),
 )
@@ -89,8 +104,11 @@ SPATIAL_CASES = (("a", "the smaller"), ("b", "the larger"))
 
 SPATIAL_RATIO_ROWS = (
     ("spatial c = 10: joint 6 range ratio {v.b2_label} s / {v.a2_label} s", "> 1 (Fig. 12)", "{v.joint6_ratio:.3g}"),
-    ("spatial c = 10: joint 7 range ratio {v.b2_label} s / {v.a2_label} s", "≈ 1 (Fig. 13: weakly affected)",
-     "{v.joint7_ratio:.3g}"),
+    (
+        "spatial c = 10: joint 7 range ratio {v.b2_label} s / {v.a2_label} s",
+        "≈ 1 (Fig. 13: weakly affected)",
+        "{v.joint7_ratio:.3g}",
+    ),
 )
 
 OPTIMUM_ROWS = (
@@ -112,24 +130,44 @@ JOINT_RANGE = "{joint} range (mrad)"
 
 MODE_ROWS = (
     ("planar: first three frequencies f₁, f₂, f₃ (Hz)", "not given", "{v.planar_hz}"),
-    ("planar: first period T₁ (s)", "not given (the pair fits ≈ {v.implied_period[0]:.4f} = {v.a1}/6)",
-     "{n.planar_period:.5f}"),
+    (
+        "planar: first period T₁ (s)",
+        "not given (the pair fits ≈ {v.implied_period[0]:.4f} = {v.a1}/6)",
+        "{n.planar_period:.5f}",
+    ),
     ("planar: modal multiples n·T₁ near 0.5 s (s)", "not given", "{v.multiples}"),
-    ("planar: f₁ implied by the paper's pair (Hz)",
-     "{v.implied_hz[0]:.2f} ({v.a1}/6), {v.implied_hz[1]:.2f} ({v.a5}/6)",
-     "{i1.frequency_hz:.3f} (c = 1), {i5.frequency_hz:.3f} (c = 5): beams whose optimum is there"),
-    ("planar: EI putting the c = 1 optimum at {v.a1} s (N·m²)", "{beam[EI]:g} (printed k·Δ)",
-     "{v.implied_EI[0]:.1f} (× {i1.stiffness_factor:.4f}, optimum {i1.optimum:.5f} s)"),
-    ("planar: EI putting the c = 5 optimum at {v.a5} s (N·m²)", "{beam[EI]:g} (printed k·Δ)",
-     "{v.implied_EI[1]:.1f} (× {i5.stiffness_factor:.4f}, optimum {i5.optimum:.5f} s)"),
-    ("planar: ρA for the c = 1 optimum at {v.a1} s, k kept (kg/m)", "{beam[mass_per_length]:g} (printed)",
-     "{v.implied_rho_a:.3f} (× {v.mass_factor:.4f}, {v.mass_check})"),
-    ("planar, that EI, c = 1: residual tip range at {v.a1} s / {v.b1} s (mm)",
-     "≈ {v.paper_tip[0]:g} / ≈ {v.paper_tip[1]:g}", "{i1.tip_mm[0]:.4g} / {i1.tip_mm[1]:.4g}"),
+    (
+        "planar: f₁ implied by the paper's pair (Hz)",
+        "{v.implied_hz[0]:.2f} ({v.a1}/6), {v.implied_hz[1]:.2f} ({v.a5}/6)",
+        "{i1.frequency_hz:.3f} (c = 1), {i5.frequency_hz:.3f} (c = 5): beams whose optimum is there",
+    ),
+    (
+        "planar: EI putting the c = 1 optimum at {v.a1} s (N·m²)",
+        "{beam[EI]:g} (printed k·Δ)",
+        "{v.implied_EI[0]:.1f} (× {i1.stiffness_factor:.4f}, optimum {i1.optimum:.5f} s)",
+    ),
+    (
+        "planar: EI putting the c = 5 optimum at {v.a5} s (N·m²)",
+        "{beam[EI]:g} (printed k·Δ)",
+        "{v.implied_EI[1]:.1f} (× {i5.stiffness_factor:.4f}, optimum {i5.optimum:.5f} s)",
+    ),
+    (
+        "planar: ρA for the c = 1 optimum at {v.a1} s, k kept (kg/m)",
+        "{beam[mass_per_length]:g} (printed)",
+        "{v.implied_rho_a:.3f} (× {v.mass_factor:.4f}, {v.mass_check})",
+    ),
+    (
+        "planar, that EI, c = 1: residual tip range at {v.a1} s / {v.b1} s (mm)",
+        "≈ {v.paper_tip[0]:g} / ≈ {v.paper_tip[1]:g}",
+        "{i1.tip_mm[0]:.4g} / {i1.tip_mm[1]:.4g}",
+    ),
     ("planar, that EI, c = 1: tip range ratio {v.b1} s / {v.a1} s", "≈ {v.paper_ratio:g}", "{i1.ratio:.3g}"),
     ("spatial: lowest frequencies (Hz)", "not given", "{v.spatial_hz}"),
-    ("spatial: first period T₁ (s)", "not given",
-     "{n.spatial_period:.5f} ({v.a2_label} s = {v.a2_periods:.2f}·T₁, {v.b2_label} s = {v.b2_periods:.2f}·T₁)"),
+    (
+        "spatial: first period T₁ (s)",
+        "not given",
+        "{n.spatial_period:.5f} ({v.a2_label} s = {v.a2_periods:.2f}·T₁, {v.b2_label} s = {v.b2_periods:.2f}·T₁)",
+    ),
 )
 """Rows on the modes and on the beams implied by the paper's pairs."""
 
@@ -166,8 +204,9 @@ JOINTS_WAY = {True: "the same way", False: "partly the other way"}
 MINIMUM = "{0:.4f} s ({1:.3g} mm)"
 CHECKS = "; "
 CHECK_RADAU = "SciPy's Radau gives the same residuals to {worst:.1e} (relative)"
-CHECK_SECTIONS = ("{sections} sections of the beam built from physics change the residual at {a1} s by at most "
-                  "{spread_pct:.1f} %")
+CHECK_SECTIONS = (
+    "{sections} sections of the beam built from physics change the residual at {a1} s by at most {spread_pct:.1f} %"
+)
 SECTIONS = "/"
 CHECK_CLASSICAL = "classical six-DOF SDEs change it by {change_pct:+.2f} %"
 
@@ -189,17 +228,22 @@ printed data imply ρ ≈ 10,030 kg/m³ and E ≈ 2.02e11 Pa; a steel beam ({v.s
 EI would be stiffer still (Euler–Bernoulli f₁ = {n.steel_hz:.2f} Hz). Which value the paper's own computation used \
 cannot be told from its text."""
 
-MASS_SAME = ("its optimum lands at {i1.mass_optimum:.5f} s as well: only k/m sets the clamped beam's modes, "
-             "gravity's share of the stiffness being negligible here")
-MASS_MOVED = ("its optimum lands at {i1.mass_optimum:.5f} s, {shift_ms:+.2f} ms from {a1} s: the heavier elements "
-              "also change gravity's and the motion's loads")
+MASS_SAME = (
+    "its optimum lands at {i1.mass_optimum:.5f} s as well: only k/m sets the clamped beam's modes, "
+    "gravity's share of the stiffness being negligible here"
+)
+MASS_MOVED = (
+    "its optimum lands at {i1.mass_optimum:.5f} s, {shift_ms:+.2f} ms from {a1} s: the heavier elements "
+    "also change gravity's and the motion's loads"
+)
 NOT_CHECKED = "not checked in a quick run"
 MASS_OPTIMUM = "optimum {i1.mass_optimum:.5f} s"
 SAME_OPTIMUM_S = 5e-5
 """s: the heavier beam's optimum counts as the softer one's within this."""
 
-RATIO_REPRODUCED = ("the ranking and the size of the effect are reproduced (within a factor {agreement:.2f} on the "
-                    "ratio)")
+RATIO_REPRODUCED = (
+    "the ranking and the size of the effect are reproduced (within a factor {agreement:.2f} on the ratio)"
+)
 RATIO_NOT_REPRODUCED = "even then the ranking is not reproduced"
 
 OPTIMUM = """\
@@ -238,9 +282,11 @@ the beam, not in the world."""
 JOINT6_RANKING = {True: "the paper's ranking", False: "the reverse of the paper's ranking"}
 """Joint 6's ranking of the spatial pair, by "the paper's choice leaves less"."""
 
-GEOMETRY = ("At the final pose the beam points along {beam}, joint 6's axis is {axis6} and joint 7's {axis7}: "
-            "joint 6 bends the beam in {plane6} and joint 7 in {plane7}, so the tip's vertical range measures "
-            "joint 7's direction. ")
+GEOMETRY = (
+    "At the final pose the beam points along {beam}, joint 6's axis is {axis6} and joint 7's {axis7}: "
+    "joint 6 bends the beam in {plane6} and joint 7 in {plane7}, so the tip's vertical range measures "
+    "joint 7's direction. "
+)
 BENDING_PLANES = {"horizontal": "the horizontal plane", "vertical": "the vertical plane", "oblique": "an oblique plane"}
 ONE_DIRECTION = ": as the paper concludes, the method works in one bending direction and hardly in the other. "
 NO_CONCLUSION = ". "
@@ -254,20 +300,20 @@ IMAGE = "![{caption}]({link})\n\n*{caption}*"
 CAPTIONS = {
     "fig09": "Fig. 9: planar, c = 1, SDE joint 4, Δt_b = {v.a1} s (a) and {v.b1} s (b), phases A/B/C shaded",
     "fig10": "Fig. 10: planar, c = 1, tip vertical position after the stop about its final equilibrium, "
-             "Δt_b = {v.a1} s (a) and {v.b1} s (b), identical scales",
+    "Δt_b = {v.a1} s (a) and {v.b1} s (b), identical scales",
     "fig08": "Fig. 8: planar, c = 5, SDE joint 4, Δt_b = {v.a5} s (a) and {v.b5} s (b)",
     "fig12": "Fig. 12: spatial, c = 10, SDE joint 6 (first direction), Δt_b = {v.a2_label} s (a) and "
-             "{v.b2_label} s (b)",
+    "{v.b2_label} s (b)",
     "fig13": "Fig. 13: spatial, c = 10, SDE joint 7 (second direction), Δt_b = {v.a2_label} s (a) and "
-             "{v.b2_label} s (b)",
+    "{v.b2_label} s (b)",
     "sweep_c1": "Sweep: planar, c = 1, residual tip range for {v.sweep_c1.count} braking lengths from "
-                "{v.sweep_c1.first:g} to {v.sweep_c1.last:g} s ({v.sweep_c1.wall_time_s:.1f} s, batched), n·T₁ and "
-                "the sampled local minima marked",
+    "{v.sweep_c1.first:g} to {v.sweep_c1.last:g} s ({v.sweep_c1.wall_time_s:.1f} s, batched), n·T₁ and "
+    "the sampled local minima marked",
     "sweep_c5": "Sweep: planar, c = 5, residual tip range for {v.sweep_c5.count} braking lengths from "
-                "{v.sweep_c5.first:g} to {v.sweep_c5.last:g} s ({v.sweep_c5.wall_time_s:.1f} s, batched), n·T₁ and "
-                "the sampled local minima marked",
+    "{v.sweep_c5.first:g} to {v.sweep_c5.last:g} s ({v.sweep_c5.wall_time_s:.1f} s, batched), n·T₁ and "
+    "the sampled local minima marked",
     "animation": "Animation: planar, c = 1, the paper's {v.a1} s (left) against rfemb's optimum "
-                 "{o1.braking_time:.4f} s (right); SDE angles magnified ×{magnify:g}",
+    "{o1.braking_time:.4f} s (right); SDE angles magnified ×{magnify:g}",
 }
 """Image key -> caption, in the report's order."""
 
@@ -445,8 +491,18 @@ class ReportValues:
 def _paper() -> dict:
     """The paper's pairs and reported numbers."""
     (a1, b1), (a5, b5), (a2, b2) = PAPER["planar_c1_pair"], PAPER["planar_c5_pair"], PAPER["spatial_pair"]
-    return dict(a1=a1, b1=b1, a5=a5, b5=b5, a2=a2, b2=b2, a2_label=braking_label(a2), b2_label=braking_label(b2),
-                paper_tip=PAPER["planar_c1_tip_mm"], paper_ratio=PAPER["planar_c1_ratio"])
+    return dict(
+        a1=a1,
+        b1=b1,
+        a5=a5,
+        b5=b5,
+        a2=a2,
+        b2=b2,
+        a2_label=braking_label(a2),
+        b2_label=braking_label(b2),
+        paper_tip=PAPER["planar_c1_tip_mm"],
+        paper_ratio=PAPER["planar_c1_ratio"],
+    )
 
 
 def _cases(n: StudyNumbers, p: dict) -> dict:
@@ -457,22 +513,40 @@ def _cases(n: StudyNumbers, p: dict) -> dict:
     joint_c5 = (n.joint("planar", 5, a5, 4), n.joint("planar", 5, b5, 4))
     joint6 = (n.joint("spatial", 10, a2, 6), n.joint("spatial", 10, b2, 6))
     joint7 = (n.joint("spatial", 10, a2, 7), n.joint("spatial", 10, b2, 7))
-    return dict(tip_c1=tip_c1, tip_c5=tip_c5, joint_c1=joint_c1, joint_c5=joint_c5, ratio_c1=tip_c1[1] / tip_c1[0],
-                joint_ratio_c1=joint_c1[1] / joint_c1[0], joint_ratio_c5=joint_c5[1] / joint_c5[0], joint6=joint6,
-                joint7=joint7, tip_spatial=(n.tip("spatial", 10, a2), n.tip("spatial", 10, b2)),
-                joint6_ratio=joint6[1] / joint6[0], joint7_ratio=joint7[1] / joint7[0])
+    return dict(
+        tip_c1=tip_c1,
+        tip_c5=tip_c5,
+        joint_c1=joint_c1,
+        joint_c5=joint_c5,
+        ratio_c1=tip_c1[1] / tip_c1[0],
+        joint_ratio_c1=joint_c1[1] / joint_c1[0],
+        joint_ratio_c5=joint_c5[1] / joint_c5[0],
+        joint6=joint6,
+        joint7=joint7,
+        tip_spatial=(n.tip("spatial", 10, a2), n.tip("spatial", 10, b2)),
+        joint6_ratio=joint6[1] / joint6[0],
+        joint7_ratio=joint7[1] / joint7[0],
+    )
 
 
 def _modes(n: StudyNumbers, p: dict) -> dict:
     """The final poses' frequencies and the paper's lengths in periods."""
     T = n.planar_period
     a1, a5 = p["a1"], p["a5"]
-    return dict(planar_hz=LIST.join(FREQUENCY.format(x) for x in n.planar_hz),
-                spatial_hz=LIST.join(FREQUENCY.format(x) for x in n.spatial_hz),
-                multiples=LIST.join(MULTIPLE.format(k=k, t=k * T) for k in range(5, 8)), six_periods=6 * T,
-                seven_periods=7 * T, six_and_half_periods=6.5 * T, b1_from_minimum_ms=1e3 * abs(p["b1"] - 6 * T),
-                a1_periods=a1 / T, a2_periods=p["a2"] / n.spatial_period, b2_periods=p["b2"] / n.spatial_period,
-                implied_period=(a1 / 6, a5 / 6), implied_hz=(6 / a1, 6 / a5))
+    return dict(
+        planar_hz=LIST.join(FREQUENCY.format(x) for x in n.planar_hz),
+        spatial_hz=LIST.join(FREQUENCY.format(x) for x in n.spatial_hz),
+        multiples=LIST.join(MULTIPLE.format(k=k, t=k * T) for k in range(5, 8)),
+        six_periods=6 * T,
+        seven_periods=7 * T,
+        six_and_half_periods=6.5 * T,
+        b1_from_minimum_ms=1e3 * abs(p["b1"] - 6 * T),
+        a1_periods=a1 / T,
+        a2_periods=p["a2"] / n.spatial_period,
+        b2_periods=p["b2"] / n.spatial_period,
+        implied_period=(a1 / 6, a5 / 6),
+        implied_hz=(6 / a1, 6 / a5),
+    )
 
 
 def _checks(n: StudyNumbers, p: dict, tip_c1: tuple, residual_difference_pct: float) -> str:
@@ -485,8 +559,11 @@ def _checks(n: StudyNumbers, p: dict, tip_c1: tuple, residual_difference_pct: fl
     at_a1 = [d for d in n.discretisation if abs(d.residual_tip_range_mm) > 0]
     if at_a1:
         spread = max(abs(d.residual_tip_range_mm / at_a1[0].residual_tip_range_mm - 1) for d in at_a1)
-        checks.append(CHECK_SECTIONS.format(sections=SECTIONS.join(str(d.sections) for d in at_a1), a1=a1,
-                                            spread_pct=100 * spread))
+        checks.append(
+            CHECK_SECTIONS.format(
+                sections=SECTIONS.join(str(d.sections) for d in at_a1), a1=a1, spread_pct=100 * spread
+            )
+        )
     checks.append(CHECK_CLASSICAL.format(change_pct=residual_difference_pct))
     return CHECKS.join(checks)
 
@@ -496,9 +573,13 @@ def _planar_prose(n: StudyNumbers, p: dict, c: dict, residual_difference_pct: fl
     tip_c5_ratio = c["tip_c5"][1] / c["tip_c5"][0]
     same_way = (c["joint_ratio_c1"] < 1) == (c["ratio_c1"] < 1) and (c["joint_ratio_c5"] < 1) == (tip_c5_ratio < 1)
     radau = RADAU_PAIR.format(*(n.radau[b] for b in (p["a1"], p["b1"]))) if n.radau else NOT_RUN
-    return dict(ranking=RANKING[c["ratio_c1"] < 1], joints_way=JOINTS_WAY[same_way],
-                minima_c1=LIST.join(MINIMUM.format(x, y) for x, y in n.sweeps[1.0].minima),
-                checks=_checks(n, p, c["tip_c1"], residual_difference_pct), radau=radau)
+    return dict(
+        ranking=RANKING[c["ratio_c1"] < 1],
+        joints_way=JOINTS_WAY[same_way],
+        minima_c1=LIST.join(MINIMUM.format(x, y) for x, y in n.sweeps[1.0].minima),
+        checks=_checks(n, p, c["tip_c1"], residual_difference_pct),
+        radau=radau,
+    )
 
 
 def _implied(n: StudyNumbers, p: dict) -> dict:
@@ -514,13 +595,20 @@ def _implied(n: StudyNumbers, p: dict) -> dict:
         mass_text = NOT_CHECKED
     agreement = max(i1.ratio, p["paper_ratio"]) / min(i1.ratio, p["paper_ratio"])
     return dict(
-        runs_plural="s" if i1.iterations != 1 else "", implied_EI=(beam["EI"] * s, beam["EI"] * i5.stiffness_factor),
-        implied_k=SDE_STIFFNESS * s, implied_E_GPa=beam["EI"] * s / (math.pi * beam["diameter"] ** 4 / 64) / 1e9,
-        mass_factor=1 / s, implied_rho_a=beam["mass_per_length"] / s, mass_text=mass_text,
+        runs_plural="s" if i1.iterations != 1 else "",
+        implied_EI=(beam["EI"] * s, beam["EI"] * i5.stiffness_factor),
+        implied_k=SDE_STIFFNESS * s,
+        implied_E_GPa=beam["EI"] * s / (math.pi * beam["diameter"] ** 4 / 64) / 1e9,
+        mass_factor=1 / s,
+        implied_rho_a=beam["mass_per_length"] / s,
+        mass_text=mass_text,
         mass_check=MASS_OPTIMUM.format(i1=i1) if math.isfinite(i1.mass_optimum) else NOT_CHECKED,
         ratio_verdict=RATIO_REPRODUCED.format(agreement=agreement) if i1.ratio > 1 else RATIO_NOT_REPRODUCED,
-        tip_vs_paper=i1.tip_mm[0] / p["paper_tip"][0], softer_pct=100 * (1 - s), heavier_pct=100 * (1 / s - 1),
-        steel_density=STEEL_DENSITY)
+        tip_vs_paper=i1.tip_mm[0] / p["paper_tip"][0],
+        softer_pct=100 * (1 - s),
+        heavier_pct=100 * (1 / s - 1),
+        steel_density=STEEL_DENSITY,
+    )
 
 
 def _bending_plane(axis: np.ndarray) -> str:
@@ -534,12 +622,20 @@ def _spatial_prose(n: StudyNumbers, c: dict) -> dict:
     ax6, ax7, beam = n.spatial_axes.get(6), n.spatial_axes.get(7), n.spatial_axes.get("beam")
     geometry = ""
     if ax6 is not None and ax7 is not None and beam is not None:
-        geometry = GEOMETRY.format(beam=vector_label(beam), axis6=vector_label(ax6), axis7=vector_label(ax7),
-                                   plane6=_bending_plane(ax6), plane7=_bending_plane(ax7))
+        geometry = GEOMETRY.format(
+            beam=vector_label(beam),
+            axis6=vector_label(ax6),
+            axis7=vector_label(ax7),
+            plane6=_bending_plane(ax6),
+            plane7=_bending_plane(ax7),
+        )
     o6, o7 = n.optima["spatial_j6"], n.optima["spatial_j7"]
     one_direction = o6.reduction_factor > ONE_DIRECTION_FACTOR * o7.reduction_factor
-    return dict(joint6_ranking=JOINT6_RANKING[c["joint6"][0] < c["joint6"][1]], geometry=geometry,
-                conclusion=ONE_DIRECTION if one_direction else NO_CONCLUSION)
+    return dict(
+        joint6_ranking=JOINT6_RANKING[c["joint6"][0] < c["joint6"][1]],
+        geometry=geometry,
+        conclusion=ONE_DIRECTION if one_direction else NO_CONCLUSION,
+    )
 
 
 def _change(disc: list) -> Change | None:
@@ -547,11 +643,13 @@ def _change(disc: list) -> Change | None:
     if len(disc) < 2:
         return None
     first, last = disc[0], disc[-1]
-    return Change(f1_pct=100 * (last.frequencies_hz[0] / first.frequencies_hz[0] - 1),
-                  braking_ms=1e3 * (last.optimal_braking_s - first.optimal_braking_s),
-                  residual_pct=100 * (last.residual_tip_range_mm / first.residual_tip_range_mm - 1),
-                  best_residual_pct=100 * (last.optimal_residual_mm / first.optimal_residual_mm - 1),
-                  cost_ms=1e3 * abs(last.optimal_braking_s - first.optimal_braking_s))
+    return Change(
+        f1_pct=100 * (last.frequencies_hz[0] / first.frequencies_hz[0] - 1),
+        braking_ms=1e3 * (last.optimal_braking_s - first.optimal_braking_s),
+        residual_pct=100 * (last.residual_tip_range_mm / first.residual_tip_range_mm - 1),
+        best_residual_pct=100 * (last.optimal_residual_mm / first.optimal_residual_mm - 1),
+        cost_ms=1e3 * abs(last.optimal_braking_s - first.optimal_braking_s),
+    )
 
 
 def _optima_and_studies(n: StudyNumbers, p: dict) -> dict:
@@ -559,14 +657,19 @@ def _optima_and_studies(n: StudyNumbers, p: dict) -> dict:
     o1, o5, comp = n.optima["planar_c1"], n.optima["planar_c5"], n.comparison
     T = n.planar_period
     return dict(
-        offset_c1_ms=1e3 * (o1.braking_time - o1.estimate), period_stretch=o5.damping_ratio ** 2 / 2,
-        stretch_at_six_ms=1e3 * 6 * T * o5.damping_ratio ** 2 / 2,
-        optimum_shift_ms=1e3 * (o5.braking_time - o1.braking_time), paper_shift_ms=1e3 * (p["a5"] - p["a1"]),
-        sweep_c1=Span.of(n.sweeps[1.0]), sweep_c5=Span.of(n.sweeps[5.0]),
-        change=_change(n.discretisation), paper_gap_ms=1e3 * (p["a1"] - o1.braking_time),
+        offset_c1_ms=1e3 * (o1.braking_time - o1.estimate),
+        period_stretch=o5.damping_ratio**2 / 2,
+        stretch_at_six_ms=1e3 * 6 * T * o5.damping_ratio**2 / 2,
+        optimum_shift_ms=1e3 * (o5.braking_time - o1.braking_time),
+        paper_shift_ms=1e3 * (p["a5"] - p["a1"]),
+        sweep_c1=Span.of(n.sweeps[1.0]),
+        sweep_c5=Span.of(n.sweeps[5.0]),
+        change=_change(n.discretisation),
+        paper_gap_ms=1e3 * (p["a1"] - o1.braking_time),
         frequency_difference_pct=100 * np.abs(comp.frequency_difference_rel).max(),
         residual_difference_pct=100 * comp.residual_difference_rel,
-        residual_difference_um=1e3 * comp.residual_difference_mm)
+        residual_difference_um=1e3 * comp.residual_difference_mm,
+    )
 
 
 def report_values(n: StudyNumbers, *, wall_time_s: float | None = None, command: str | None = None) -> ReportValues:
@@ -580,20 +683,35 @@ def report_values(n: StudyNumbers, *, wall_time_s: float | None = None, command:
     p = _paper()
     cases = _cases(n, p)
     rest = _optima_and_studies(n, p)
-    run = dict(command=command or DEFAULT_COMMAND, version=__version__,
-               wall_time="" if wall_time_s is None else WALL_TIME.format(seconds=wall_time_s))
+    run = dict(
+        command=command or DEFAULT_COMMAND,
+        version=__version__,
+        wall_time="" if wall_time_s is None else WALL_TIME.format(seconds=wall_time_s),
+    )
     prose = _planar_prose(n, p, cases, rest["residual_difference_pct"])
-    return ReportValues(**p, **run, **cases, **_modes(n, p), **prose, **_implied(n, p), **_spatial_prose(n, cases),
-                        **rest)
+    return ReportValues(
+        **p, **run, **cases, **_modes(n, p), **prose, **_implied(n, p), **_spatial_prose(n, cases), **rest
+    )
 
 
 # -- filling the templates --------------------------------------------------------------------------------
 def _namespace(n: StudyNumbers, v: ReportValues) -> dict:
     """The fields every template is filled from (see the module notes)."""
     o = n.optima
-    return {"n": n, "v": v, "o1": o["planar_c1"], "o5": o["planar_c5"], "ot": o["spatial_tip"],
-            "o6": o["spatial_j6"], "o7": o["spatial_j7"], "i1": n.implied[1.0], "i5": n.implied[5.0],
-            "comp": n.comparison, "beam": PLANAR_BEAM, "magnify": MAGNIFY}
+    return {
+        "n": n,
+        "v": v,
+        "o1": o["planar_c1"],
+        "o5": o["planar_c5"],
+        "ot": o["spatial_tip"],
+        "o6": o["spatial_j6"],
+        "o7": o["spatial_j7"],
+        "i1": n.implied[1.0],
+        "i5": n.implied[5.0],
+        "comp": n.comparison,
+        "beam": PLANAR_BEAM,
+        "magnify": MAGNIFY,
+    }
 
 
 def _fill(rows, fields: dict) -> list[tuple[str, str, str]]:
@@ -606,8 +724,14 @@ def _spatial_rows(fields: dict) -> list[tuple[str, str, str]]:
     v = fields["v"]
     rows = []
     for k, (tag, size) in enumerate(SPATIAL_CASES):
-        case = dict(length=(v.a2_label, v.b2_label)[k], tag=tag, size=size, joint6=v.joint6[k], joint7=v.joint7[k],
-                    tip=v.tip_spatial[k])
+        case = dict(
+            length=(v.a2_label, v.b2_label)[k],
+            tag=tag,
+            size=size,
+            joint6=v.joint6[k],
+            joint7=v.joint7[k],
+            tip=v.tip_spatial[k],
+        )
         rows += _fill(SPATIAL_ROWS, case)
     return rows + _fill(SPATIAL_RATIO_ROWS, fields)
 
@@ -619,8 +743,10 @@ def _optimum_rows(fields: dict) -> list[tuple[str, str, str]]:
         o = fields["n"].optima[key]
         value, factor = (cell.format(**fields) for cell in PAPER_OPTIMUM.get(key, (NOT_GIVEN, NOT_GIVEN)))
         what = TIP_RANGE if o.objective == "tip" else JOINT_RANGE.format(joint=o.objective.replace(":", " "))
-        rows += _fill(OPTIMUM_ROWS, dict(o=o, baseline=braking_label(o.baseline), what=what, paper_value=value,
-                                         paper_factor=factor))
+        rows += _fill(
+            OPTIMUM_ROWS,
+            dict(o=o, baseline=braking_label(o.baseline), what=what, paper_value=value, paper_factor=factor),
+        )
     return rows
 
 
@@ -641,28 +767,49 @@ def _table(head: str, row: str, rows) -> str:
 
 def _images(images: dict, here: Path, fields: dict) -> list[str]:
     """The figure blocks, linked relative to the report's directory `here`, in :data:`CAPTIONS` order."""
-    return [IMAGE.format(caption=caption.format(**fields), link=Path(os.path.relpath(images[key], here)).as_posix())
-            for key, caption in CAPTIONS.items() if key in images]
+    return [
+        IMAGE.format(caption=caption.format(**fields), link=Path(os.path.relpath(images[key], here)).as_posix())
+        for key, caption in CAPTIONS.items()
+        if key in images
+    ]
 
 
 def _blocks(n: StudyNumbers, v: ReportValues, images: dict, here: Path) -> list[str]:
     """The report's paragraphs, tables and images, in order (optional ones left out)."""
     fields = _namespace(n, v)
     disc, comp = n.discretisation, n.comparison
-    blocks = [TITLE, INTRODUCTION.format(**fields), QUICK if n.quick else "", TABLE_TITLE,
-              _table(TABLE_HEAD, TABLE_ROW, _rows(fields)), DIFFERENCES_TITLE,
-              *(t.format(**fields) for t in (PLANAR_PAIR, IMPLIED_BEAM, OPTIMUM, DAMPING, SPATIAL)),
-              FIGURES_TITLE, *_images(images, here, fields), DISCRETISATION_TITLE, DISCRETISATION.format(**fields),
-              discretisation_table(disc, v.a1),
-              DISCRETISATION_CHANGE.format(**fields, first=disc[0], last=disc[-1]) if v.change else "",
-              CLASSICAL_TITLE, CLASSICAL.format(**fields), comp.table(), CLASSICAL_SUMMARY.format(**fields)]
+    blocks = [
+        TITLE,
+        INTRODUCTION.format(**fields),
+        QUICK if n.quick else "",
+        TABLE_TITLE,
+        _table(TABLE_HEAD, TABLE_ROW, _rows(fields)),
+        DIFFERENCES_TITLE,
+        *(t.format(**fields) for t in (PLANAR_PAIR, IMPLIED_BEAM, OPTIMUM, DAMPING, SPATIAL)),
+        FIGURES_TITLE,
+        *_images(images, here, fields),
+        DISCRETISATION_TITLE,
+        DISCRETISATION.format(**fields),
+        discretisation_table(disc, v.a1),
+        DISCRETISATION_CHANGE.format(**fields, first=disc[0], last=disc[-1]) if v.change else "",
+        CLASSICAL_TITLE,
+        CLASSICAL.format(**fields),
+        comp.table(),
+        CLASSICAL_SUMMARY.format(**fields),
+    ]
     if n.timings:
         blocks += [RUN_TITLE, _table(RUN_HEAD, RUN_ROW, n.timings.items())]
     return [b for b in blocks if b]
 
 
-def write_report(path: Path, numbers: StudyNumbers, images: dict | None = None, *,
-                 wall_time_s: float | None = None, command: str | None = None) -> Path:
+def write_report(
+    path: Path,
+    numbers: StudyNumbers,
+    images: dict | None = None,
+    *,
+    wall_time_s: float | None = None,
+    command: str | None = None,
+) -> Path:
     """Write the Markdown report to `path` (atomically).
 
     Args:

@@ -27,8 +27,14 @@ SPEEDS = (math.pi / 4.0, math.pi / 4.0, math.pi / 2.0)
 SDE_STIFFNESS = 1.5865e4
 """k of every planar SDE, N·m/rad, as printed."""
 
-PLANAR_BEAM = {"length": 1.0, "diameter": 0.02, "EI": 1586.5, "mass_per_length": 3.15, "sections": 10,
-               "G_over_E": 1.0 / 2.6}
+PLANAR_BEAM = {
+    "length": 1.0,
+    "diameter": 0.02,
+    "EI": 1586.5,
+    "mass_per_length": 3.15,
+    "sections": 10,
+    "G_over_E": 1.0 / 2.6,
+}
 """The planar beam's physics as the printed element data imply it (DESIGN §3): EI = k·Δ =
 1.5865e4 N·m/rad · 0.1 m, ρA = 0.315 kg / 0.1 m, d = 0.02 m, and G = E/2.6 (ν = 0.3);
 used when :func:`planar` builds the beam from physics."""
@@ -51,8 +57,15 @@ def _rod(mass, length, direction, lengthwise=None, perpendicular=None, radius=0.
     return axis_symmetric_inertia(perp, axial, direction)
 
 
-def planar(braking_time: float = 0.509, damping: float = 1.0, *, t_end: float | None = None,
-           rfe: str = "modified", sections: int | None = None, inertia: str | None = None) -> Scenario:
+def planar(
+    braking_time: float = 0.509,
+    damping: float = 1.0,
+    *,
+    t_end: float | None = None,
+    rfe: str = "modified",
+    sections: int | None = None,
+    inertia: str | None = None,
+) -> Scenario:
     """The paper's planar RRR robot with a 1 m elastic beam (paper section 4, DESIGN §3).
 
     * Vertical plane, gravity 9.81 m/s² along -y; all joints revolute about +z (CCW > 0).
@@ -101,8 +114,9 @@ def planar(braking_time: float = 0.509, damping: float = 1.0, *, t_end: float | 
     c = number("damping", damping, low=0.0)
     if rfe not in ("modified", "classical"):
         raise ModelError(f"`rfe` must be 'modified' or 'classical', got {rfe!r}")
-    if sections is not None and (not isinstance(sections, (int, np.integer)) or isinstance(sections, bool)
-                                 or sections < 1):
+    if sections is not None and (
+        not isinstance(sections, (int, np.integer)) or isinstance(sections, bool) or sections < 1
+    ):
         raise ModelError(f"`sections` must be None or an integer ≥ 1, got {sections!r}")
     profile, t_brake, t_stop, end = braking_timing(braking_time, 1.0, t_end, SPEEDS)
     b = TreeBuilder(gravity=(0.0, -9.81, 0.0))
@@ -110,14 +124,31 @@ def planar(braking_time: float = 0.509, damping: float = 1.0, *, t_end: float | 
     if sections is None and inertia is None and rfe == "modified":
         beam = _printed_planar_beam(c)
     else:
-        beam = _planar_beam(PLANAR_BEAM["sections"] if sections is None else int(sections), c,
-                            inertia=inertia or ("solid" if rfe == "classical" else "thin-rod"))
+        beam = _planar_beam(
+            PLANAR_BEAM["sections"] if sections is None else int(sections),
+            c,
+            inertia=inertia or ("solid" if rfe == "classical" else "thin-rod"),
+        )
     variant = "classical" if rfe == "classical" else "planar"
     attached = add_beam(b, beam, parent=joints[-1], axis="x", bending_axis="z", variant=variant, root="merge")
     model = b.compile()
-    return Scenario("planar", model, dict(zip(joints, profile)), float(braking_time), c, t_brake,
-                    t_stop, end, 1, (int(attached.joints_of("bend1")[0]),), attached.tip_frame, joints[-1], 1.0,
-                    rfe=rfe, beam=attached)
+    return Scenario(
+        "planar",
+        model,
+        dict(zip(joints, profile)),
+        float(braking_time),
+        c,
+        t_brake,
+        t_stop,
+        end,
+        1,
+        (int(attached.joints_of("bend1")[0]),),
+        attached.tip_frame,
+        joints[-1],
+        1.0,
+        rfe=rfe,
+        beam=attached,
+    )
 
 
 def _planar_arms(b: TreeBuilder) -> tuple[int, int, int]:
@@ -135,9 +166,15 @@ def _printed_planar_beam(damping: float):
     half = np.isin(np.arange(11), [0, 10])  # RFE_0 and RFE_10 are half elements
     masses = np.where(half, 0.1575, 0.315)
     perp = np.where(half, 3.28125e-5, 0.0002625)
-    return beam_from_elements(length=1.0, sde_positions=0.05 + 0.1 * np.arange(10), masses=masses,
-                              perpendicular=perp, axial=masses * 0.01**2 / 2.0, stiffness=SDE_STIFFNESS,
-                              damping=damping)
+    return beam_from_elements(
+        length=1.0,
+        sde_positions=0.05 + 0.1 * np.arange(10),
+        masses=masses,
+        perpendicular=perp,
+        axial=masses * 0.01**2 / 2.0,
+        stiffness=SDE_STIFFNESS,
+        damping=damping,
+    )
 
 
 def _planar_beam(sections: int, damping: float, *, inertia: str):
@@ -147,8 +184,16 @@ def _planar_beam(sections: int, damping: float, *, inertia: str):
     second_moment = math.pi * d**4 / 64.0
     E = p["EI"] / second_moment
     density = p["mass_per_length"] / (math.pi * d**2 / 4.0)
-    return beam_from_physics(p["length"], sections, E=E, density=density, diameter=d, G=E * p["G_over_E"],
-                             damping=damping * sections / p["sections"], inertia=inertia)
+    return beam_from_physics(
+        p["length"],
+        sections,
+        E=E,
+        density=density,
+        diameter=d,
+        G=E * p["G_over_E"],
+        damping=damping * sections / p["sections"],
+        inertia=inertia,
+    )
 
 
 def spatial(braking_time: float = 2.0, damping: float = 10.0, *, t_end: float | None = None) -> Scenario:
@@ -183,13 +228,35 @@ def spatial(braking_time: float = 2.0, damping: float = 10.0, *, t_end: float | 
     profile, t_brake, t_stop, end = braking_timing(braking_time, 2.0, t_end, SPEEDS)
     b = TreeBuilder(gravity=(0.0, 0.0, -9.81))
     j1, j2, j3, j4, j5 = _spatial_arms(b)
-    attached = add_beam(b, _spatial_beam(c), parent=j5, origin=(0.0, 0.08, 0.0), axis="x", bending_axis="y",
-                        variant="spatial", root="omit")
+    attached = add_beam(
+        b,
+        _spatial_beam(c),
+        parent=j5,
+        origin=(0.0, 0.08, 0.0),
+        axis="x",
+        bending_axis="y",
+        variant="spatial",
+        root="omit",
+    )
     model = b.compile()
     drives = dict(zip((j1, j2, j3), profile)) | {j4: Locked(0.0), j5: Locked(0.0)}
     sde1 = attached.sde_joints[0]
-    return Scenario("spatial", model, drives, float(braking_time), c, t_brake, t_stop, end, 2,
-                    (int(sde1[0]), int(sde1[1])), attached.tip_frame, j5, 2.0, beam=attached)
+    return Scenario(
+        "spatial",
+        model,
+        drives,
+        float(braking_time),
+        c,
+        t_brake,
+        t_stop,
+        end,
+        2,
+        (int(sde1[0]), int(sde1[1])),
+        attached.tip_frame,
+        j5,
+        2.0,
+        beam=attached,
+    )
 
 
 def _spatial_arms(b: TreeBuilder) -> tuple[int, int, int, int, int]:
@@ -204,8 +271,12 @@ def _spatial_arms(b: TreeBuilder) -> tuple[int, int, int, int, int]:
     b.add_mass(j3, mass=20.0, com=0.75 * down, inertia=_rod(20.0, 1.5, down, lengthwise=0.032, perpendicular=3.766))
     j4 = b.revolute("joint4", parent=j3, axis="z", origin=1.5 * down)
     j5 = b.revolute("joint5", parent=j4, axis="y")
-    b.add_mass(j5, mass=0.5, com=(0.0, 0.04, 0.0),
-               inertia=_rod(0.5, 0.08, "y", lengthwise=0.00013333, perpendicular=0.00026667))
+    b.add_mass(
+        j5,
+        mass=0.5,
+        com=(0.0, 0.04, 0.0),
+        inertia=_rod(0.5, 0.08, "y", lengthwise=0.00013333, perpendicular=0.00026667),
+    )
     return j1, j2, j3, j4, j5
 
 
@@ -215,5 +286,12 @@ def _spatial_beam(damping: float):
     masses = np.array([0.245355] + [0.49071] * 7 + [0.245355])
     perp = np.array([2.044625e-4] + [0.0016357] * 7 + [2.044625e-4])
     axial = np.array([1.226775e-5] + [2.45355e-5] * 7 + [1.226775e-5])
-    return beam_from_elements(length=1.6, sde_positions=0.1 + 0.2 * np.arange(n_rfe - 1), masses=masses,
-                              perpendicular=perp, axial=axial, stiffness=7.93252e3, damping=damping)
+    return beam_from_elements(
+        length=1.6,
+        sde_positions=0.1 + 0.2 * np.arange(n_rfe - 1),
+        masses=masses,
+        perpendicular=perp,
+        axial=axial,
+        stiffness=7.93252e3,
+        damping=damping,
+    )

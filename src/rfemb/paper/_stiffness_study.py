@@ -154,8 +154,15 @@ def _pick(curve, perturbed, grid, values, b: float, residual: float, period: flo
     window = _baseline_window(b, 0.5 * period, grid[0], grid[-1])
     baseline_b, baseline = _worst_in(curve, grid, values, window, xtol)
     softer, stiffer = (float(c([b])[0]) for c in perturbed)
-    return BrakingPick(braking_time=b, mode_multiple=b / period, residual=residual, baseline_braking_time=baseline_b,
-                       baseline_residual=baseline, softer_residual=softer, stiffer_residual=stiffer)
+    return BrakingPick(
+        braking_time=b,
+        mode_multiple=b / period,
+        residual=residual,
+        baseline_braking_time=baseline_b,
+        baseline_residual=baseline,
+        softer_residual=softer,
+        stiffer_residual=stiffer,
+    )
 
 
 def _study_beam(stiffness_scale: float, damping: float) -> tuple[Scenario, float, float]:
@@ -175,12 +182,20 @@ def _check_longest(longest: float, beams: list) -> None:
             short[s] = max(short.get(s, 0.0), 0.5 * period)
     if short:
         listing = ", ".join(f"T₁/2 = {half:.4g} s at s = {s:g}" for s, half in short.items())
-        raise ModelError(f"`longest` ({longest:g} s) must exceed T₁/2, the shortest braking searched, of every beam; "
-                         f"it does not: {listing}")
+        raise ModelError(
+            f"`longest` ({longest:g} s) must exceed T₁/2, the shortest braking searched, of every beam; "
+            f"it does not: {listing}"
+        )
 
 
-def _study_case(stiffness_scale: float, damping: float, study_beam: tuple[Scenario, float, float], error: float,
-                longest: float, xtol: float) -> StiffnessCase:
+def _study_case(
+    stiffness_scale: float,
+    damping: float,
+    study_beam: tuple[Scenario, float, float],
+    error: float,
+    longest: float,
+    xtol: float,
+) -> StiffnessCase:
     """One beam of the study (see :func:`stiffness_study`); `study_beam` from :func:`_study_beam`."""
     beam, period, zeta = study_beam
     lo = 0.5 * period
@@ -201,13 +216,22 @@ def _study_case(stiffness_scale: float, damping: float, study_beam: tuple[Scenar
         tuned = _pick(curve, perturbed, grid, values, float(x[j]), float(f[j]), period, xtol)
     every = [curve, *perturbed]
     return StiffnessCase(
-        stiffness_scale=float(stiffness_scale), damping=float(damping), sde_damping=beam.damping, period=period,
-        damping_ratio=zeta, lowest=best, at_bound=b >= longest, tuned=tuned,
-        two_stage_cases=sum(c.two_stage_cases for c in every), n_simulations=sum(c.count for c in every))
+        stiffness_scale=float(stiffness_scale),
+        damping=float(damping),
+        sde_damping=beam.damping,
+        period=period,
+        damping_ratio=zeta,
+        lowest=best,
+        at_bound=b >= longest,
+        tuned=tuned,
+        two_stage_cases=sum(c.two_stage_cases for c in every),
+        n_simulations=sum(c.count for c in every),
+    )
 
 
-def stiffness_study(scales=STUDY_SCALES, dampings=STUDY_DAMPINGS, *, error_pct: float = 5.0, longest: float = 2.0,
-                    xtol: float = 1e-5) -> StiffnessStudy:
+def stiffness_study(
+    scales=STUDY_SCALES, dampings=STUDY_DAMPINGS, *, error_pct: float = 5.0, longest: float = 2.0, xtol: float = 1e-5
+) -> StiffnessStudy:
     """Best braking per beam stiffness: how much tuning gains and how much a stiffness error costs.
 
     Over the planar scenario (DESIGN §3) with every SDE stiffness × s and damping c·√s (the
@@ -235,6 +259,10 @@ def stiffness_study(scales=STUDY_SCALES, dampings=STUDY_DAMPINGS, *, error_pct: 
     beams = [((float(s), float(c)), _study_beam(float(s), float(c))) for c in dampings for s in scales]
     _check_longest(longest, beams)
     cases = tuple(_study_case(s, c, beam, error, longest, xtol) for (s, c), beam in beams)
-    return StiffnessStudy(cases=cases, error_pct=error * 100.0, longest=float(longest),
-                          n_simulations=sum(case.n_simulations for case in cases),
-                          wall_time_s=time.perf_counter() - start)
+    return StiffnessStudy(
+        cases=cases,
+        error_pct=error * 100.0,
+        longest=float(longest),
+        n_simulations=sum(case.n_simulations for case in cases),
+        wall_time_s=time.perf_counter() - start,
+    )

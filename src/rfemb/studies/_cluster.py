@@ -43,10 +43,18 @@ def scheduler_address(text: str) -> str:
         port = parts.port
     except ValueError:
         port = None
-    if parts.scheme != "tcp" or not parts.hostname or not port or parts.path or parts.query or parts.fragment \
-            or parts.username is not None:
-        raise ModelError(f"scheduler address {text!r}: expected tcp://HOST:PORT (PORT 1-65535), "
-                         "e.g. tcp://10.0.0.5:8786")
+    if (
+        parts.scheme != "tcp"
+        or not parts.hostname
+        or not port
+        or parts.path
+        or parts.query
+        or parts.fragment
+        or parts.username is not None
+    ):
+        raise ModelError(
+            f"scheduler address {text!r}: expected tcp://HOST:PORT (PORT 1-65535), e.g. tcp://10.0.0.5:8786"
+        )
     return text
 
 
@@ -100,12 +108,21 @@ def _local_cluster(n: int, timeout: float):
     try:
         with warnings.catch_warnings():  # the scheduler's unused HTTP server takes another port than 8787: no news
             warnings.filterwarnings("ignore", message="Port .* is already in use", category=UserWarning)
-            cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
-                                   scheduler_port=0, dashboard_address=None, silence_logs=logging.CRITICAL,
-                                   death_timeout=timeout)
+            cluster = LocalCluster(
+                n_workers=n,
+                threads_per_worker=1,
+                processes=True,
+                host="127.0.0.1",
+                scheduler_port=0,
+                dashboard_address=None,
+                silence_logs=logging.CRITICAL,
+                death_timeout=timeout,
+            )
     except Exception as err:  # noqa: BLE001 - any start failure is one line
-        raise ClusterError(f"the local Dask cluster of {n} worker{'s' * (n != 1)} did not start (each worker may take "
-                           f"{timeout:g} s): {one_line(err)}") from None
+        raise ClusterError(
+            f"the local Dask cluster of {n} worker{'s' * (n != 1)} did not start (each worker may take "
+            f"{timeout:g} s): {one_line(err)}"
+        ) from None
     with cluster:
         yield cluster
 
@@ -123,8 +140,9 @@ def _answers(address: str, timeout: float) -> None:
         try:
             pool.submit(asyncio.run, handshake()).result()
         except (TimeoutError, OSError) as err:
-            raise ClusterError(f"no Dask scheduler answered at {address} within {timeout:g} s ({one_line(err)})") \
-                from None
+            raise ClusterError(
+                f"no Dask scheduler answered at {address} within {timeout:g} s ({one_line(err)})"
+            ) from None
 
 
 @contextlib.contextmanager
@@ -135,8 +153,10 @@ def _connected(target, timeout: float):
     try:
         client = Client(target, timeout=timeout)
     except Exception as err:  # noqa: BLE001 - any connection failure is one line
-        raise ClusterError(f"cannot connect to the Dask scheduler {getattr(target, 'scheduler_address', target)} "
-                           f"within {timeout:g} s: {one_line(err)}") from None
+        raise ClusterError(
+            f"cannot connect to the Dask scheduler {getattr(target, 'scheduler_address', target)} "
+            f"within {timeout:g} s: {one_line(err)}"
+        ) from None
     with client:
         yield client
 
@@ -146,18 +166,20 @@ def _check_workers(client) -> None:
     try:
         versions = client.run(importlib.metadata.version, "rfemb")
     except Exception as err:  # noqa: BLE001 - a worker without rfemb, or one that cannot answer
-        raise ClusterError(f"cannot read the workers' rfemb version ({one_line(err)}); they need rfemb {__version__}") \
-            from None
+        raise ClusterError(
+            f"cannot read the workers' rfemb version ({one_line(err)}); they need rfemb {__version__}"
+        ) from None
     if not versions:
         raise ClusterError(f"the Dask scheduler {client.scheduler.address} has no workers")
     other = {worker: v for worker, v in versions.items() if v != __version__}
     if other:
         worker, version = next(iter(other.items()))
-        raise ClusterError(f"{len(other)} of {len(versions)} workers run another rfemb ({worker}: rfemb {version}); "
-                           f"this study needs rfemb {__version__} on every worker")
+        raise ClusterError(
+            f"{len(other)} of {len(versions)} workers run another rfemb ({worker}: rfemb {version}); "
+            f"this study needs rfemb {__version__} on every worker"
+        )
 
 
 def _available_cpus() -> int:
     """The CPUs this process may run on."""
     return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
-

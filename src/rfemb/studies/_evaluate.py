@@ -107,8 +107,10 @@ def evaluate_chunk(chunk: Chunk) -> list[Outcome]:
         warnings.simplefilter("ignore")  # fallbacks are recorded in the outcome
         if chunk.batched:
             return _evaluate_batched(chunk)
-        return [_evaluate_case(index, lambda v=values: load_scenario(chunk.model, v), chunk.joints)
-                for index, values in chunk.cases]
+        return [
+            _evaluate_case(index, lambda v=values: load_scenario(chunk.model, v), chunk.joints)
+            for index, values in chunk.cases
+        ]
 
 
 def _evaluate_batched(chunk: Chunk) -> list[Outcome]:
@@ -170,9 +172,17 @@ def _swept(base: Scenario, cases: dict, joints: tuple) -> dict[int, Outcome]:
     if _sweepable(base):
         with contextlib.suppress(Exception):  # the fast path; if it fails, each case on its own below says why
             sweep = braking_sweep(base, [case.braking_time for case in cases.values()])
-            return {index: Outcome(index, STATUS_OK, float(sweep.tip_range[i]),
-                                   tuple(float(v) for v in sweep.joint_range[i]), sweep.methods[i],
-                                   sweep.fallbacks[i] or "") for i, index in enumerate(cases)}
+            return {
+                index: Outcome(
+                    index,
+                    STATUS_OK,
+                    float(sweep.tip_range[i]),
+                    tuple(float(v) for v in sweep.joint_range[i]),
+                    sweep.methods[i],
+                    sweep.fallbacks[i] or "",
+                )
+                for i, index in enumerate(cases)
+            }
     return {index: _evaluate_case(index, lambda c=case: c, joints) for index, case in cases.items()}
 
 
@@ -191,13 +201,20 @@ def _evaluate_case(index: int, scenario_of, joints: tuple) -> Outcome:
         vib = scenario.residual(result)
     except CASE_ERRORS as err:
         return Outcome.failed(index, err)
-    return Outcome(index, STATUS_OK, float(vib.tip_range), tuple(float(vib.joint_range[j]) for j in joints),
-                   result.method, result.fallback or "")
+    return Outcome(
+        index,
+        STATUS_OK,
+        float(vib.tip_range),
+        tuple(float(vib.joint_range[j]) for j in joints),
+        result.method,
+        result.fallback or "",
+    )
 
 
 def _check_joints(scenario: Scenario, joints: tuple) -> None:
     """ModelError unless `scenario` reports the study's residual joints `joints` (0-based)."""
     if tuple(scenario.residual_joints) != tuple(joints):
-        raise ModelError(f"this case reports residual joints {[j + 1 for j in scenario.residual_joints]}, "
-                         f"the study's table {[j + 1 for j in joints]}")
-
+        raise ModelError(
+            f"this case reports residual joints {[j + 1 for j in scenario.residual_joints]}, "
+            f"the study's table {[j + 1 for j in joints]}"
+        )

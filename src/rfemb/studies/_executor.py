@@ -102,8 +102,10 @@ class DaskCluster:
         from distributed import as_completed
 
         run = uuid.uuid4().hex[:8]
-        futures = {self.client.submit(function, chunk, key=f"{self.name}-{run}-{index}", retries=self.retries): index
-                   for index, chunk in enumerate(chunks)}
+        futures = {
+            self.client.submit(function, chunk, key=f"{self.name}-{run}-{index}", retries=self.retries): index
+            for index, chunk in enumerate(chunks)
+        }
         for future in as_completed(futures):
             yield futures.pop(future), future
 
@@ -124,11 +126,18 @@ def chunked(items: Sequence, size: int) -> list:
       items: a list, tuple or array (slices keep its type).
       size: items per chunk, ≥ 1.
     """
-    return [items[start:start + size] for start in range(0, len(items), size)]
+    return [items[start : start + size] for start in range(0, len(items), size)]
 
 
-def run_chunks(function: Callable, chunks: Sequence, on_chunk: Callable, *, backend: Backend | None = None,
-               ordered: bool = False, on_failure: Callable | None = None) -> None:
+def run_chunks(
+    function: Callable,
+    chunks: Sequence,
+    on_chunk: Callable,
+    *,
+    backend: Backend | None = None,
+    ordered: bool = False,
+    on_failure: Callable | None = None,
+) -> None:
     """Run ``function(chunk)`` for every chunk on `backend`, calling back as each one finishes.
 
     Args:

@@ -56,10 +56,14 @@ def plot_study(table: StudyTable, path: Path):
         _panel(fig, ax, [r for r in ok if layout.panel is None or r[layout.panel] == value], layout, options, metric)
         ax.set_title(f"{layout.panel} = {value}" if layout.panel else "", fontsize=9)
     if not layout.heat and len(axes[0].get_lines()) > 1:
-        fig.legend(handles=axes[0].get_lines(), loc="outside lower center", ncols=min(5, len(axes[0].get_lines())),
-                   fontsize=7)
-    fig.suptitle(f"{table.metadata['model']}: {_label(metric)}, {table.metadata['n_cases']} cases "
-                 f"({len(table.rows) - len(ok)} errors)", fontsize=10)
+        fig.legend(
+            handles=axes[0].get_lines(), loc="outside lower center", ncols=min(5, len(axes[0].get_lines())), fontsize=7
+        )
+    fig.suptitle(
+        f"{table.metadata['model']}: {_label(metric)}, {table.metadata['n_cases']} cases "
+        f"({len(table.rows) - len(ok)} errors)",
+        fontsize=10,
+    )
     with atomic_write(path, "wb") as fh:
         fig.savefig(fh, format=Path(path).suffix[1:].lower() or "png", dpi=150)
     return fig
@@ -158,12 +162,18 @@ def _lines(ax, rows, x: _Axis, line_keys: list, options: dict, metric: str) -> N
     """One line per combination of `line_keys` (in grid order), `metric` against `x`
     (with markers when x is categories)."""
     for combination in itertools.product(*(options[k] for k in line_keys)):
-        points = sorted((x.at[r[x.key]], float(r[metric])) for r in rows
-                        if all(r[k] == v for k, v in zip(line_keys, combination)))
+        points = sorted(
+            (x.at[r[x.key]], float(r[metric])) for r in rows if all(r[k] == v for k, v in zip(line_keys, combination))
+        )
         if points:
             xs, ys = np.array(points).T
-            ax.plot(xs, ys, lw=1.0, marker="o" if x.categories else None,
-                    label=", ".join(f"{k} = {v}" for k, v in zip(line_keys, combination)) or None)
+            ax.plot(
+                xs,
+                ys,
+                lw=1.0,
+                marker="o" if x.categories else None,
+                label=", ".join(f"{k} = {v}" for k, v in zip(line_keys, combination)) or None,
+            )
     ax.set_yscale("log")
     x.label(ax, "x")
     ax.set_ylabel(_label(metric))

@@ -99,8 +99,16 @@ def write_summary(summary: StudySummary) -> Path:
     return path
 
 
-def run_study(study: Study, out: Path, client, *, resume: bool = False, retry_errors: bool = False,
-              on_progress: Callable | None = None, started: float | None = None) -> StudySummary:
+def run_study(
+    study: Study,
+    out: Path,
+    client,
+    *,
+    resume: bool = False,
+    retry_errors: bool = False,
+    on_progress: Callable | None = None,
+    started: float | None = None,
+) -> StudySummary:
     """Compute every case of a study missing from its table, on a Dask cluster.
 
     Args:
@@ -142,11 +150,20 @@ def run_study(study: Study, out: Path, client, *, resume: bool = False, retry_er
     computed = len(rows) - reused
     n_ok = sum(row[study.columns().index("status")] == STATUS_OK for row in rows.values())
     summary = StudySummary(
-        table=str(out), n_cases=study.spec.n_cases, n_ok=n_ok, n_errors=len(rows) - n_ok, cases_computed=computed,
-        cases_reused=reused, chunks_computed=len(chunks), workers=len(client.nthreads()),
-        scheduler=str(client.scheduler.address), wall_time_s=time.perf_counter() - started,
-        compute_time_s=compute_time, cases_per_s=computed / compute_time if computed and compute_time > 0 else 0.0,
-        spec_sha256=study.digest)
+        table=str(out),
+        n_cases=study.spec.n_cases,
+        n_ok=n_ok,
+        n_errors=len(rows) - n_ok,
+        cases_computed=computed,
+        cases_reused=reused,
+        chunks_computed=len(chunks),
+        workers=len(client.nthreads()),
+        scheduler=str(client.scheduler.address),
+        wall_time_s=time.perf_counter() - started,
+        compute_time_s=compute_time,
+        cases_per_s=computed / compute_time if computed and compute_time > 0 else 0.0,
+        spec_sha256=study.digest,
+    )
     write_summary(summary)
     return summary
 
@@ -158,8 +175,9 @@ def _kept_rows(study: Study, out: Path, resume: bool, retry_errors: bool) -> dic
     return resumable_rows(study, out, retry_errors=retry_errors) if resume and out.exists() else {}
 
 
-def _compute(study: Study, chunks: list[Chunk], client, out: Path, rows: dict[int, list[str]],
-             progress: Callable[[int], None]) -> None:
+def _compute(
+    study: Study, chunks: list[Chunk], client, out: Path, rows: dict[int, list[str]], progress: Callable[[int], None]
+) -> None:
     """Every chunk on the cluster, its new rows appended to the table as it finishes.
 
     Args:
@@ -175,6 +193,7 @@ def _compute(study: Study, chunks: list[Chunk], client, out: Path, rows: dict[in
     """
     failed = []
     with appending(out) as append:
+
         def record(index: int, outcomes: list[Outcome]) -> None:
             """Append the rows of a finished chunk's cases the table does not hold yet."""
             new = {o.index: study.row(o) for o in outcomes if o.index not in rows}
@@ -183,8 +202,13 @@ def _compute(study: Study, chunks: list[Chunk], client, out: Path, rows: dict[in
             progress(len(rows))
 
         backend = DaskCluster(client, f"rfemb-study-{study.digest[:12]}", RETRIES)
-        run_chunks(evaluate_chunk, chunks, record, backend=backend,
-                   on_failure=lambda index, err: failed.append((chunks[index], err)))
+        run_chunks(
+            evaluate_chunk,
+            chunks,
+            record,
+            backend=backend,
+            on_failure=lambda index, err: failed.append((chunks[index], err)),
+        )
     if failed:
         raise StudyInterrupted(_failures(failed, len(chunks), len(rows), study.spec.n_cases))
 
@@ -192,5 +216,7 @@ def _compute(study: Study, chunks: list[Chunk], client, out: Path, rows: dict[in
 def _failures(failed: list[tuple[Chunk, BaseException]], n_chunks: int, n_rows: int, n_cases: int) -> str:
     """One line on the tasks that failed on the cluster: how many, the first one's error."""
     chunk, err = min(failed, key=lambda f: f[0].number)
-    return (f"{len(failed)} of {n_chunks} tasks failed on the Dask cluster, not in a case (chunk {chunk.number}: "
-            f"{one_line(err)}); the table keeps {n_rows} of {n_cases} cases: rerun with --resume to compute the rest")
+    return (
+        f"{len(failed)} of {n_chunks} tasks failed on the Dask cluster, not in a case (chunk {chunk.number}: "
+        f"{one_line(err)}); the table keeps {n_rows} of {n_cases} cases: rerun with --resume to compute the rest"
+    )

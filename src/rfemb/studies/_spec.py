@@ -24,8 +24,20 @@ from rfemb._errors import ModelError
 from rfemb.io import shipped_models
 from rfemb.io._schema import did_you_mean
 
-__all__ = ["StudySpec", "read_spec", "spec_from_mapping", "resolve_model", "parameter_values", "parse_param_option",
-           "canonical", "is_number", "BRAKING", "METRICS", "DEFAULT_CHUNK", "MAX_CASES"]
+__all__ = [
+    "StudySpec",
+    "read_spec",
+    "spec_from_mapping",
+    "resolve_model",
+    "parameter_values",
+    "parse_param_option",
+    "canonical",
+    "is_number",
+    "BRAKING",
+    "METRICS",
+    "DEFAULT_CHUNK",
+    "MAX_CASES",
+]
 
 BRAKING = "braking.time"
 """The parameter whose cases share a model and run as one batched sweep."""
@@ -133,11 +145,15 @@ def spec_from_mapping(data: dict, *, base: Path = Path("."), name: str = "spec")
       name: the spec's name in error messages.
     """
     settings = _check_document(data, name)
-    parameters = tuple((key, parameter_values(value, f"{name}: parameters.{key!r}"))
-                       for key, value in data["parameters"].items())
-    spec = StudySpec(model=resolve_model(data["model"], base), parameters=parameters,
-                     metrics=_metrics(settings.get("metrics", list(METRICS)), name),
-                     chunk=_chunk_size(settings.get("chunk", DEFAULT_CHUNK), name))
+    parameters = tuple(
+        (key, parameter_values(value, f"{name}: parameters.{key!r}")) for key, value in data["parameters"].items()
+    )
+    spec = StudySpec(
+        model=resolve_model(data["model"], base),
+        parameters=parameters,
+        metrics=_metrics(settings.get("metrics", list(METRICS)), name),
+        chunk=_chunk_size(settings.get("chunk", DEFAULT_CHUNK), name),
+    )
     _check_grid(spec)
     return spec
 
@@ -165,8 +181,9 @@ def _check_quoted(key: str, value, name: str) -> None:
         inner, value = next(iter(value.items()))
         path = f"{path}.{inner}"
     if path != key:
-        raise ModelError(f"{name}: parameters.{key}: found a table, not values; key paths must be quoted: "
-                         f'"{path}" = [...]')
+        raise ModelError(
+            f'{name}: parameters.{key}: found a table, not values; key paths must be quoted: "{path}" = [...]'
+        )
 
 
 def resolve_model(model: str, base: Path) -> str:
@@ -200,8 +217,10 @@ def parameter_values(given, where: str) -> tuple:
         return tuple(given)
     if isinstance(given, dict):
         return _range(given, where)
-    raise ModelError(f"{where}: found {given!r}; expected a list of values or a range table "
-                     "{start, stop, num} / {start, stop, step}")
+    raise ModelError(
+        f"{where}: found {given!r}; expected a list of values or a range table "
+        "{start, stop, num} / {start, stop, step}"
+    )
 
 
 def _range(given: dict, where: str) -> tuple:
@@ -275,8 +294,7 @@ def _check_keys(table: dict, allowed, where: str) -> None:
     """ModelError naming the first key of `table` not in `allowed` (with a suggestion)."""
     for key in table:
         if key not in allowed:
-            raise ModelError(f"{where}: unknown key {key!r}{did_you_mean(key, allowed)}; "
-                             f"expected {', '.join(allowed)}")
+            raise ModelError(f"{where}: unknown key {key!r}{did_you_mean(key, allowed)}; expected {', '.join(allowed)}")
 
 
 def _check_value(value, where: str) -> None:
@@ -304,8 +322,9 @@ def _check_count(count: int, where: str) -> None:
 def _metrics(given, name: str) -> tuple:
     """``settings.metrics`` checked, in the order of :data:`METRICS`."""
     if not isinstance(given, list) or not given or any(m not in METRICS for m in given):
-        raise ModelError(f"{name}: settings.metrics: found {given!r}; expected a non-empty list of "
-                         f"{', '.join(map(repr, METRICS))}")
+        raise ModelError(
+            f"{name}: settings.metrics: found {given!r}; expected a non-empty list of {', '.join(map(repr, METRICS))}"
+        )
     return tuple(m for m in METRICS if m in given)
 
 
@@ -333,4 +352,3 @@ def canonical(value) -> str:
     if isinstance(value, float):
         return repr(value)
     return str(value)
-

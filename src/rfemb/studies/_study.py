@@ -69,16 +69,29 @@ class Study:
             metrics += [v * 1e3 for v in outcome.joint_range] or [math.nan] * len(self.joints)
         shown = ["" if math.isnan(m) else repr(m) for m in metrics]
         values = self.spec.case(outcome.index).values()
-        return [self.case_ids[outcome.index], *map(canonical, values), outcome.status, *shown, outcome.method,
-                outcome.fallback, outcome.error]
+        return [
+            self.case_ids[outcome.index],
+            *map(canonical, values),
+            outcome.status,
+            *shown,
+            outcome.method,
+            outcome.fallback,
+            outcome.error,
+        ]
 
     def metadata(self) -> dict:
         """The table's `#` lines (no timing, no cluster: a resumed table equals a fresh one)."""
         spec = self.spec
-        return {"rfemb_study": __version__, "model": spec.model, "model_id": self.model_id,
-                "parameters": {k: [canonical(v) for v in values] for k, values in spec.parameters},
-                "metrics": list(spec.metrics), "chunk": spec.chunk, "n_cases": spec.n_cases,
-                "spec_sha256": self.digest}
+        return {
+            "rfemb_study": __version__,
+            "model": spec.model,
+            "model_id": self.model_id,
+            "parameters": {k: [canonical(v) for v in values] for k, values in spec.parameters},
+            "metrics": list(spec.metrics),
+            "chunk": spec.chunk,
+            "n_cases": spec.n_cases,
+            "spec_sha256": self.digest,
+        }
 
     def chunks(self) -> list[Chunk]:
         """The study's chunks, in a fixed order: the cases in grid order or, when
@@ -86,8 +99,9 @@ class Study:
         first appearance), cut into runs of ``spec.chunk`` cases."""
         groups = self._groups() if self.batched else [list(self.spec.cases())]
         runs = [run for group in groups for run in chunked(group, self.spec.chunk)]
-        return [Chunk(number, self.spec.model, tuple(run), self.batched, self.joints)
-                for number, run in enumerate(runs)]
+        return [
+            Chunk(number, self.spec.model, tuple(run), self.batched, self.joints) for number, run in enumerate(runs)
+        ]
 
     def _groups(self) -> list[list]:
         """The cases, (index, values), grouped by their values of every parameter but BRAKING."""
@@ -113,22 +127,30 @@ def prepare_study(spec: StudySpec) -> Study:
     for key, values in spec.parameters:
         _check_parameter(spec.model, key, values)
     model_id = base.source_sha256 or spec.model
-    return Study(spec, tuple(int(j) for j in base.residual_joints), model_id, _digest(spec, model_id),
-                 _case_ids(spec, model_id))
+    return Study(
+        spec, tuple(int(j) for j in base.residual_joints), model_id, _digest(spec, model_id), _case_ids(spec, model_id)
+    )
 
 
 def _digest(spec: StudySpec, model_id: str) -> str:
     """SHA-256 (hex) of what the table's rows depend on: model, parameters, metrics and chunk size."""
-    return _sha256({"model": model_id, "parameters": [[k, [canonical(v) for v in values]]
-                                                      for k, values in spec.parameters],
-                    "metrics": list(spec.metrics), "chunk": spec.chunk})
+    return _sha256(
+        {
+            "model": model_id,
+            "parameters": [[k, [canonical(v) for v in values]] for k, values in spec.parameters],
+            "metrics": list(spec.metrics),
+            "chunk": spec.chunk,
+        }
+    )
 
 
 def _case_ids(spec: StudySpec, model_id: str) -> tuple[str, ...]:
     """(n_cases,) "index-hash": the grid index zero-padded, 10 hex digits of the case's model and values."""
     width = len(str(max(spec.n_cases - 1, 0)))
-    return tuple(f"{index:0{width}d}-{_sha256([model_id, {k: canonical(v) for k, v in values.items()}])[:10]}"
-                 for index, values in spec.cases())
+    return tuple(
+        f"{index:0{width}d}-{_sha256([model_id, {k: canonical(v) for k, v in values.items()}])[:10]}"
+        for index, values in spec.cases()
+    )
 
 
 def _check_parameter(model: str, key: str, values) -> None:
@@ -146,4 +168,3 @@ def _check_parameter(model: str, key: str, values) -> None:
 def _sha256(data) -> str:
     """SHA-256 (hex) of `data` as canonical JSON (sorted keys)."""
     return hashlib.sha256(json.dumps(data, sort_keys=True, ensure_ascii=False).encode()).hexdigest()
-

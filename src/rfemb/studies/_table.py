@@ -61,7 +61,7 @@ def read_table(path: Path) -> StudyTable:
     except UnicodeDecodeError:
         raise ModelError(f"{path}: not a study table (not UTF-8 text)") from None
     if not text.endswith("\n"):
-        text = text[:text.rfind("\n") + 1]
+        text = text[: text.rfind("\n") + 1]
     lines = text.splitlines(keepends=True)
     metadata = {}
     while lines and lines[0].startswith("#"):
@@ -97,11 +97,14 @@ def resumable_rows(study: Study, path: Path, *, retry_errors: bool = False) -> d
     """
     table = read_table(path)
     if table.metadata.get("spec_sha256") != study.digest:
-        raise ModelError(f"{path} was made by another study ({_difference(table.metadata, study.metadata())}); "
-                         "refusing to resume it: use another --out, or --overwrite to start again")
+        raise ModelError(
+            f"{path} was made by another study ({_difference(table.metadata, study.metadata())}); "
+            "refusing to resume it: use another --out, or --overwrite to start again"
+        )
     if table.columns != study.columns():
-        raise ModelError(f"{path}: columns {table.columns} differ from this study's {study.columns()}; "
-                         "refusing to resume it")
+        raise ModelError(
+            f"{path}: columns {table.columns} differ from this study's {study.columns()}; refusing to resume it"
+        )
     position = {case_id: index for index, case_id in enumerate(study.case_ids)}
     rows, status = {}, table.columns.index("status")
     for row in table.rows:
@@ -141,6 +144,7 @@ def appending(path: Path) -> Iterator[Callable[[Iterable[list[str]]], None]]:
       path: an existing table (see :func:`write_table`).
     """
     with open(path, "a", encoding="utf-8", newline="") as fh:
+
         def append(rows: Iterable[list[str]]) -> None:
             """Append `rows` (each a list of cells), flushed and fsynced."""
             fh.write(_csv_text(rows))
