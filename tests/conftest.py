@@ -66,3 +66,10 @@ def planar_scenario():
 @pytest.fixture(scope="session")
 def spatial_scenario():
     return spatial()
+
+
+def pytest_collection_modifyitems(items):
+    """A test that starts Dask clusters is slow too (`pytest -m "not slow"` leaves it out)."""
+    for item in items:
+        if item.get_closest_marker("cluster"):
+            item.add_marker(pytest.mark.slow)

@@ -357,6 +357,7 @@ def test_planar_sections_scale_damping_with_stiffness():
     np.testing.assert_allclose(sc.model.damping[sde], 1.5 * 20 / 10, rtol=1e-12)  # c/k kept
 
 
+@pytest.mark.slow
 def test_classical_planar_scenario_simulates_like_the_modified_one():
     modified, classical = planar(), planar(rfe="classical")
     assert classical.rfe == "classical" and modified.rfe == "modified"
@@ -401,6 +402,7 @@ def test_inplane_bending_modes_of_the_classical_scenario():
 
 
 # -- studies (small, fast versions) ---------------------------------------------------------------
+@pytest.mark.slow
 def test_classical_vs_modified_study():
     r = classical_vs_modified(repeat=1)
     assert (r.modified.coordinates, r.classical.coordinates) == (13, 63)

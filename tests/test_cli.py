@@ -98,6 +98,7 @@ def test_bad_input_is_one_line_exit_2(argv, fragment, capsys):
     assert_one_line_error(argv, fragment, capsys)
 
 
+@pytest.mark.slow
 def test_console_script_exit_status():
     """The installed `rfemb` script itself: exit 2 and one line, no traceback."""
     script = Path(sys.executable).with_name("rfemb")

@@ -79,6 +79,7 @@ def planar_sweep(tmp_path_factory):
     return data, csv, png
 
 
+@pytest.mark.slow
 def test_sweep_json_contract(planar_sweep):
     data, _, _ = planar_sweep
     assert data["n_cases"] == 41 and len(data["cases"]) == 41 and data["wall_time_s"] > 0
@@ -153,6 +154,7 @@ def test_optimize_joint_objective_with_range():
     assert data["reduction_factor"] == pytest.approx(data["baseline_objective_value"] / data["objective_value"])
 
 
+@pytest.mark.slow
 def test_optimize_spatial_json():
     data = run_json(["optimize", "spatial"])
     assert data.keys() >= OPTIMIZE_KEYS and data["baseline_braking_time"] == 2.0

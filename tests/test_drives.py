@@ -300,6 +300,7 @@ def _relative_errors(got, want):
     return error[:, :nf].max() / np.abs(want[:, :nf]).max(), error[:, nf:].max() / np.abs(want[:, nf:]).max()
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("method, step", [("modal", 1e-3), ("modal-radau", 2.5e-4)])
 def test_piecewise_stop_on_compiled_integrators_matches_scipy_radau(quintic_reference, method, step):
     """A quintic stop of the root on the small beam: the compiled integrators with the

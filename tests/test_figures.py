@@ -115,6 +115,7 @@ def table(report: str) -> dict[str, tuple[str, str]]:
     return rows
 
 
+@pytest.mark.slow
 def test_writes_every_file(quick_run):
     directory, out, _ = quick_run
     magic = {".png": b"\x89PNG", ".pdf": b"%PDF", ".gif": b"GIF8"}
@@ -128,6 +129,7 @@ def test_writes_every_file(quick_run):
     assert report.stat().st_size > 1000 and str(report) in out
 
 
+@pytest.mark.slow
 def test_report_table_has_every_row(quick_run):
     directory, _, _ = quick_run
     text = (directory / "report.md").read_text(encoding="utf-8")
@@ -153,6 +155,7 @@ def test_report_table_has_every_row(quick_run):
         assert (directory / link).is_file(), link
 
 
+@pytest.mark.slow
 def test_report_elsewhere_links_relative(quick_run, tmp_path):
     """A report written elsewhere (--report) links the images relative to its own directory."""
     from rfemb.paper import write_report

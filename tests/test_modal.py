@@ -127,6 +127,7 @@ def _check_case(case, tol=RESIDUAL_RTOL):
     return got, ref
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("which", ["planar_509", "planar_469"])
 def test_planar_residual_matches_radau(which, request):
     case = request.getfixturevalue(which)
@@ -135,6 +136,7 @@ def test_planar_residual_matches_radau(which, request):
     assert 1e-3 < ref.tip_range < 1e-2
 
 
+@pytest.mark.slow
 def test_near_minimum_residual_matches_radau(near_minimum, planar_509):
     case = near_minimum
     dt = case.sc.braking_time
@@ -153,6 +155,7 @@ def test_near_minimum_residual_matches_radau(near_minimum, planar_509):
     _check_case(case)
 
 
+@pytest.mark.slow
 def test_spatial_residual_matches_radau(spatial_case):
     got, ref = _check_case(spatial_case)
     assert set(ref.joint_range) == {5, 6} and 1e-3 < ref.tip_range < 1e-2
@@ -163,6 +166,7 @@ def test_spatial_residual_matches_radau(spatial_case):
 # --------------------------------------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_residual_converges_when_halving_the_step(planar_509):
     sc = planar_509.sc
     tips = [residual(sc.simulate(max_step=h), sc).tip_range for h in (20e-3, 10e-3, 5e-3, 2.5e-3)]
@@ -177,6 +181,7 @@ def test_residual_converges_when_halving_the_step(planar_509):
     assert abs(tips[-1] / ref - 1) < 3e-5
 
 
+@pytest.mark.slow
 def test_dense_state_during_motion_matches_reference(planar_509):
     """res.state(t) in phases A and B (the ETDRK4 pieces) against the Radau reference.
 
@@ -218,6 +223,7 @@ def test_dense_state_during_motion_matches_reference(planar_509):
         assert errors[coarse][1] >= 3 * errors[fine][1], errors
 
 
+@pytest.mark.slow
 def test_step_values_and_dense_output_agree(planar_509):
     """The ETDRK4 step values z_k = Re(V w_k) against the reference, and the dense output
     through them. Measured node errors (of max|q_f|): 7.4e-7, 1.05e-7, 7.6e-9 at 10, 5,
@@ -253,6 +259,7 @@ def test_step_values_and_dense_output_agree(planar_509):
 # --------------------------------------------------------------------------------------
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("which", ["planar_509", "spatial_case"])
 def test_post_stop_linear_solution(which, request):
     case = request.getfixturevalue(which)
@@ -281,6 +288,7 @@ def test_post_stop_linear_solution(which, request):
     assert np.abs(y[nf:] - y_ref[nf:]).max() <= 1e-4 * np.abs(y_ref[nf:]).max()
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("which", ["planar_509", "spatial_case"])
 def test_fast_residual_metric_equals_generic_path(which, request):
     """residual_vibration on the linear tail (fast path) vs sampling res.state(t) every 1e-4 s.
@@ -442,6 +450,7 @@ def test_etdrk4_converges_above_the_linear_limit():
     assert drift[5e-3] >= 50 * drift[1e-3], drift  # it is the step's error (measured ratio 143)
 
 
+@pytest.mark.slow
 def test_modal_default_accuracy_does_not_drop_across_the_linear_limit():
     """Below the linear tail's bound (0.01 rad on Σ_k |V_ik c_k|, which exceeds the largest
     deflection, so amplitudes up to ~0.006 rad of this shape qualify) the whole locked run is
@@ -485,6 +494,7 @@ def test_energy_decreases_with_damping():
 # --------------------------------------------------------------------------------------
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("which", ["planar_509", "spatial_case"])
 def test_initial_equilibrium(which, request):
     case = request.getfixturevalue(which)
@@ -521,6 +531,7 @@ def test_initial_state_given_explicitly():
         np.testing.assert_allclose(y, np.concatenate([q0, v0]), rtol=0, atol=1e-15)
 
 
+@pytest.mark.slow
 def test_initial_state_is_q_free0_to_round_off(planar_509):
     """The modal state at t = 0 is Re(V (V⁻¹ z0)): z0 up to the round-off of the modal
     transform (cond(V) · eps · |z0|, measured ~1e-19 rad on the planar 1e-3 rad)."""

@@ -414,6 +414,7 @@ def mutated(draw, doc):
     return doc
 
 
+@pytest.mark.slow
 @settings(max_examples=200, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(data=st.data(), name=st.sampled_from(sorted(DOCUMENTS)))
 def test_mutated_files_raise_only_model_file_errors(tmp_path, data, name):
@@ -435,6 +436,7 @@ def test_random_text_raises_only_model_file_errors(tmp_path, text):
         load_scenario(path)
 
 
+@pytest.mark.slow
 def test_a_new_user_copies_the_example_and_changes_beam_and_robot(tmp_path, capsys):
     """The issue's "done": copy the shipped example, change the beam length and the robot
     (another URDF, the beam on another link), and run simulate, modes and optimize."""

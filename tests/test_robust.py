@@ -60,6 +60,7 @@ def band(nominal):
     return robust_braking(planar(damping=1.0), 10.0, nominal=nominal)
 
 
+@pytest.mark.slow
 def test_robust_worst_case_not_above_nominal(band, nominal):
     assert band.nominal_braking_time == nominal.braking_time
     assert band.bounds[0] <= band.braking_time <= band.bounds[1] and not band.at_bound
@@ -147,6 +148,7 @@ def small_band(nominal):
     return robust_braking(planar(damping=1.0), 5.0, nominal=nominal)
 
 
+@pytest.mark.slow
 def test_no_braking_length_beats_the_robust_one(small_band):
     """Brute force: on a 1 ms grid over the whole search interval, the band's samples find no
     length with a lower worst case; on a 0.2 ms grid within ±5 ms of the result, nor does a
@@ -186,6 +188,7 @@ def test_small_band_recovers_the_nominal_optimum(nominal):
     assert tiny.nominal_worst_residual == pytest.approx(nominal.tip_range, rel=1e-4)
 
 
+@pytest.mark.slow
 def test_damping_range(nominal):
     """c ∈ [0.5, 5] as well, searched in a narrow range: 3 damping samples, worst case at a
     sample, and no worse damping between the samples."""
@@ -273,6 +276,7 @@ def tiny_study():
     return stiffness_study((1.0, 2.0), (1.0,), longest=0.5)
 
 
+@pytest.mark.slow
 def test_stiffness_study_columns_consistent(tiny_study):
     assert [c.stiffness_scale for c in tiny_study.cases] == [1.0, 2.0] and tiny_study.longest == 0.5
     for case in tiny_study.cases:
@@ -334,6 +338,7 @@ def test_stiffness_study_input_errors(kwargs, fragment):
 # -- command line ---------------------------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_optimize_robust_json(capsys):
     from rfemb.cli import main
 
@@ -416,6 +421,7 @@ def test_stiffness_study_out_must_be_a_directory(tmp_path, capsys):
     assert_one_line_error(["stiffness-study", "--scales", "1", "--out", str(target)], "not a directory", capsys)
 
 
+@pytest.mark.slow
 def test_stiffness_study_cli_files(tmp_path, capsys):
     from rfemb.cli import main
 
@@ -446,6 +452,7 @@ def test_stiffness_study_cli_files(tmp_path, capsys):
     assert (tmp_path / "out" / "stiffness_study.png").stat().st_size > 10_000
 
 
+@pytest.mark.slow
 def test_optimize_robust_text(capsys):
     from rfemb.cli import main
 

@@ -271,6 +271,7 @@ def comparison(scenario):
     return shaping.compare_stops(scenario, DURATIONS)
 
 
+@pytest.mark.slow
 def test_comparison_table(comparison):
     c = comparison
     assert c.profiles == shaping.PROFILES and c.curves.shape == (4, 3, 3) and np.isfinite(c.curves).all()

@@ -373,6 +373,7 @@ def _residual(scn, result):
     )
 
 
+@pytest.mark.slow
 def test_planar_residual_tip_range_converged(planar_scenario, planar_radau, planar_radau_tight, planar_run):
     scn = planar_scenario
     assert (planar_radau.rtol, planar_radau.atol) == (1e-6, 1e-8)
@@ -406,6 +407,7 @@ def _expected_drive(t, w, t_bo, t_bf):
     return q, qd, qdd
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", ["planar_run", "planar_radau"])
 def test_segments_are_drive_phases(request, planar_scenario, name):
     scn, result = planar_scenario, request.getfixturevalue(name)
@@ -598,6 +600,7 @@ def test_result_object(planar_scenario, planar_run):
         r.frame_positions("nope", [0.0])
 
 
+@pytest.mark.slow
 def test_result_of_scipy_method_records_its_settings(planar_radau):
     r = planar_radau
     assert r.method == "Radau" and (r.rtol, r.atol) == (1e-6, 1e-8)
@@ -605,6 +608,7 @@ def test_result_of_scipy_method_records_its_settings(planar_radau):
     assert r.success
 
 
+@pytest.mark.slow
 def test_fast_motion_after_a_very_short_stop_falls_back():
     """Braking over 1 ns leaves the beam barely bent but moving fast at the stop: the linear
     tail's bound covers position and speed, so the default refuses it and Radau runs (the

@@ -24,6 +24,8 @@ import pytest
 distributed = pytest.importorskip("distributed")
 psutil = pytest.importorskip("psutil")
 
+pytestmark = pytest.mark.cluster  # Dask clusters (a shared one and some of their own): slow too
+
 from conftest import assert_one_line_error
 from rfemb import studies
 from rfemb._errors import ModelError
