@@ -1,6 +1,6 @@
 """rfemb against its peers, measured in one run: ``python benchmarks/run.py [--quick]``.
 
-Sections (issue 3): (a) one M+F evaluation, rfemb vs Pinocchio crba+rnea, both from
+Sections: (a) one M+F evaluation, rfemb vs Pinocchio crba+rnea, both from
 Python; (b) one planar case, rfemb's default and general-stiff methods vs MuJoCo and
 Exudyn at their largest steps within 1 % (``data/peers_planar.json``), errors against the
 converged reference (``data/reference_planar.json``); (c) the 200-case planar sweep,

@@ -113,7 +113,7 @@ def test_cantilever_frequencies_converge_to_euler_bernoulli(frequency_errors):
     report = "relative errors (rows 5/10/20/40 sections, columns modes 1-3):\n" + np.array2string(errs, precision=4)
     # |error| decreases strictly with every refinement, for every mode
     assert np.all(np.diff(np.abs(errs), axis=0) < 0.0), report
-    # first mode at 10 sections: 0.23 % measured, the brief's bound is 0.5 %
+    # first mode at 10 sections: 0.23 % measured, the bound is 0.5 % (DESIGN §5: convergence to Euler–Bernoulli)
     assert abs(frequency_errors[10][0]) < 5e-3, report
     # O(1/m²): doubling the sections divides the error by 4 (measured 4.00, 4.00, 4.00 from
     # 20 to 40 sections, 3.99-4.02 from 10 to 20); the band allows the higher-order terms.

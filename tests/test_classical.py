@@ -1,4 +1,4 @@
-"""Classical RFE beams (six-DOF SDEs) against the modified ones (rfemb.model._beams, issue 4 item 7).
+"""Classical RFE beams (six-DOF SDEs) against the modified ones (rfemb.model, DESIGN §2).
 
 Reference beam: the paper's planar one from physics (rfemb.paper.PLANAR_BEAM):
 L = 1 m, d = 0.02 m, EI = 1586.5 N·m², ρA = 3.15 kg/m, G = E/2.6 (ν = 0.3), κ = 0.886;
@@ -94,7 +94,7 @@ def test_classical_and_modified_agree_on_first_frequency(m):
     f_classical = bending_frequencies(*clamped(beam(m), "classical"))
     f_modified = bending_frequencies(*clamped(beam(m, inertia="thin-rod"), "planar"))
     f_eb = euler_bernoulli_frequencies(3)
-    # the brief's bound is 1 %; measured -2.30e-4 (10 sections), -2.29e-4 (20)
+    # the bound is 1 %; measured -2.30e-4 (10 sections), -2.29e-4 (20)
     assert abs(f_classical[0] / f_modified[0] - 1.0) < 1e-2
     assert abs(f_classical[0] / f_modified[0] - 1.0) < 5e-4  # what is measured, with margin
     # both within 0.25 % of Euler-Bernoulli at 10 sections (measured +0.21 %, +0.23 %)

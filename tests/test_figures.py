@@ -71,7 +71,7 @@ ROWS = (
     "spatial: lowest frequencies (Hz)",
     "spatial: first period T₁ (s)",
 )
-"""Labels of the report's comparison table (issue 4, item 5)."""
+"""Labels of the report's comparison table (the paper's numbers against rfemb's)."""
 
 
 def run(argv) -> tuple[int, str, str]:

@@ -44,7 +44,7 @@ from rfemb.paper import planar, spatial
 REFERENCE = dict(method="Radau", rtol=1e-9, atol=1e-11)
 """The tight reference integration."""
 
-# Residual vibration, modal vs the Radau reference: the brief's 0.1 %. Measured (tip,
+# Residual vibration, modal vs the Radau reference: within 0.1 %. Measured (tip,
 # SDE ranges): 0.509 s: 7.0e-6, 1.3e-6; 0.469 s: 6.2e-7, 2.5e-6; near minimum
 # (Δt_b ≈ 0.4765 s, a residual 20x smaller): 1.8e-5, 4.6e-5; spatial: 9.5e-6, 5.6e-6 /
 # 9.5e-6. Part of these differences is the metric itself: on the modal result the

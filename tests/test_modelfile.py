@@ -438,7 +438,7 @@ def test_random_text_raises_only_model_file_errors(tmp_path, text):
 
 @pytest.mark.slow
 def test_a_new_user_copies_the_example_and_changes_beam_and_robot(tmp_path, capsys):
-    """The issue's "done": copy the shipped example, change the beam length and the robot
+    """A new user's first session: copy the shipped example, change the beam length and the robot
     (another URDF, the beam on another link), and run simulate, modes and optimize."""
     from rfemb.cli import main
     from rfemb.io import shipped_robot

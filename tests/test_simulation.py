@@ -92,7 +92,7 @@ def test_free_oscillation_conserves_energy(gravity):
     scale = E[0] - E_eq
     assert scale > 0.0
     drift = np.abs(E - E[0]).max() / scale
-    # 1e-8: the brief's bound; measured 1.5e-12 (no gravity) and 5e-10 (hanging), the
+    # 1e-8 (DESIGN §5: energy conserved); measured 1.5e-12 (no gravity) and 5e-10 (hanging), the
     # integrator's error at rtol 1e-12 accumulated over ~10 periods of the fastest mode
     assert drift <= 1e-8, f"energy drift {drift:.3e}"
     # the test is not vacuous: the springs exchange a large part of the energy
@@ -322,7 +322,7 @@ def test_driving_torques_match_pinocchio_rnea(scenario_run):
     rows = np.union1d(np.arange(0, result.t.size, 3), np.searchsorted(result.t, [scn.t_brake, scn.t_stop]))
     tau = _rnea_along(result, rows)
     d, f = result.driven, result.free
-    # 1e-8 (brief): independent algorithms agree to round-off, measured ~1e-15 relative
+    # 1e-8: independent algorithms agree to round-off, measured ~1e-15 relative
     # to each joint's largest torque; a modelling error shows at >= 1e-3
     for col, j in enumerate(d):
         err = rel(tau[:, j], result.driving_torques[rows, col])
@@ -381,7 +381,7 @@ def test_planar_residual_tip_range_converged(planar_scenario, planar_radau, plan
     base, tight = _residual(scn, planar_radau), _residual(scn, planar_radau_tight)
     assert tight.tip_range > 1e-4  # a measurable residual vibration (m)
     change = abs(base.tip_range - tight.tip_range) / tight.tip_range
-    # 0.1 % (brief); measured 8e-8 (SDE 1 range: 7e-8)
+    # 0.1 %; measured 8e-8 (SDE 1 range: 7e-8)
     assert change < 1e-3, f"tip range changed by {change:.3e}"
     j = scn.residual_joints[0]
     assert abs(base.joint_range[j] - tight.joint_range[j]) < 1e-3 * tight.joint_range[j]
