@@ -17,6 +17,7 @@ from rfemb.analysis._minima import refined_minima as refined_minima
 from rfemb.analysis._modes import Cantilever as Cantilever
 from rfemb.analysis._modes import Modes as Modes
 from rfemb.analysis._modes import StateSpace as StateSpace
+from rfemb.analysis._modes import cantilever_roots as cantilever_roots
 from rfemb.analysis._modes import euler_bernoulli_hz as euler_bernoulli_hz
 from rfemb.analysis._modes import frame_jacobian as frame_jacobian
 from rfemb.analysis._modes import natural_modes as natural_modes
@@ -47,6 +48,7 @@ __all__ = [
     "Cantilever",
     "uniform_cantilever",
     "euler_bernoulli_hz",
+    "cantilever_roots",
     "ResidualVibration",
     "residual_vibration",
     "VibrationReport",

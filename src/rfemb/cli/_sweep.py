@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from rfemb._version import __version__
-from rfemb.analysis import SweepResult, braking_sweep, local_minima
+from rfemb.analysis import Scenario, SweepResult, braking_sweep, local_minima
 from rfemb.io import load_scenario
 from rfemb.paper import plot_sweep
 from rfemb.studies._executor import chunked, local, run_chunks
@@ -172,9 +172,8 @@ def sweep_chunks(source: str, overrides: dict, times: np.ndarray, jobs: int, on_
     return results
 
 
-def run(args) -> int:
-    """Run `rfemb sweep`; returns the exit status."""
-    start = time.perf_counter()
+def _checked_inputs(args) -> tuple[dict, Scenario, np.ndarray]:
+    """(overrides, scenario, braking lengths (N,) s) of the command line, checked before any work."""
     overrides = model_overrides(args)
     scenario = load_scenario(args.scenario, overrides)
     require_braking(scenario, "rfemb sweep")
@@ -183,8 +182,11 @@ def run(args) -> int:
     check_output("--plot", args.plot)
     if args.plot is not None and (args.plot.suffix[1:].lower() or "png") not in plot_formats():
         raise InputError(f"--plot: unknown image format {args.plot.suffix!r}; use .png, .pdf or .svg")
-    period = float(scenario.modes().periods_s[0])
-    joints = scenario.residual_joints
+    return overrides, scenario, times
+
+
+def _swept(args, overrides: dict, scenario: Scenario, times: np.ndarray, period: float) -> list[SweepResult]:
+    """Every chunk's result, CSV rows and the progress line written as the chunks arrive."""
     metadata = {
         "rfemb": __version__,
         "scenario": scenario.name,
@@ -194,7 +196,7 @@ def run(args) -> int:
         "n_cases": int(times.size),
         "first_period_s": period,
     }
-    rows, progress, done = _Rows(args.out, metadata, joints), _Progress(times.size), [0]
+    rows, progress, done = _Rows(args.out, metadata, scenario.residual_joints), _Progress(times.size), [0]
 
     def on_chunk(result):
         rows.add(result)
@@ -202,23 +204,18 @@ def run(args) -> int:
         progress.update(done[0])
 
     try:
-        results = sweep_chunks(args.scenario, overrides, times, args.jobs, on_chunk)
+        return sweep_chunks(args.scenario, overrides, times, args.jobs, on_chunk)
     finally:
         rows.close()
         progress.close()
+
+
+def _summary(args, scenario: Scenario, times: np.ndarray, results: list[SweepResult], period: float) -> dict:
+    """The --json object without its wall time: cases, n·T₁ estimates and the sampled local minima."""
+    joints = scenario.residual_joints
     tip = np.concatenate([r.tip_range for r in results]) * 1e3
     joint = np.concatenate([r.joint_range for r in results]) * 1e3
     methods = [m for r in results for m in r.methods]
-    minima = local_minima(tip)
-    if args.plot is not None:
-        plot_sweep(
-            args.plot,
-            times,
-            tip,
-            period,
-            f"{scenario.name}, c = {scenario.damping:g} N·m·s/rad: residual tip range (T₁ = {period:.5f} s)",
-        )
-    wall = time.perf_counter() - start
     cases = [
         {
             "braking_time": float(b),
@@ -228,26 +225,31 @@ def run(args) -> int:
         }
         for b, t, row, m in zip(times, tip, joint, methods)
     ]
-    summary = {
+    estimates = range(math.ceil(times[0] / period), math.floor(times[-1] / period) + 1)
+    return {
         "scenario": scenario.name,
         "damping": scenario.damping,
         "n_cases": int(times.size),
         "jobs": args.jobs,
         "first_period_s": period,
-        "modal_estimates_s": [
-            n * period for n in range(math.ceil(times[0] / period), math.floor(times[-1] / period) + 1)
+        "modal_estimates_s": [n * period for n in estimates],
+        "local_minima": [
+            {"braking_time": float(times[i]), "residual_tip_range_mm": float(tip[i])} for i in local_minima(tip)
         ],
-        "local_minima": [{"braking_time": float(times[i]), "residual_tip_range_mm": float(tip[i])} for i in minima],
         "out": None if args.out is None else str(args.out),
         "plot": None if args.plot is None else str(args.plot),
-        "wall_time_s": wall,
         "cases": cases,
     }
-    if args.json:
-        print(json.dumps(summary))
-        return 0
+
+
+def _print_table(summary: dict, joints, period: float) -> None:
+    """The human-readable table: one line per case, then the local minima and the time taken."""
     names = "".join(f"  joint {j + 1} (mrad)" for j in joints)
-    print(f"{scenario.name}, c = {scenario.damping:g} N·m·s/rad, {times.size} braking lengths, T₁ = {period:.6f} s")
+    cases = summary["cases"]
+    print(
+        f"{summary['scenario']}, c = {summary['damping']:g} N·m·s/rad, {len(cases)} braking lengths, "
+        f"T₁ = {period:.6f} s"
+    )
     print(f"  Δt_b (s)   tip (mm){names}")
     for c in cases:
         print(
@@ -260,5 +262,23 @@ def run(args) -> int:
             f"local minimum at {m['braking_time']:.5f} s: {m['residual_tip_range_mm']:.4g} mm "
             f"({n}·T₁ = {n * period:.5f} s)"
         )
-    print(f"{times.size} cases in {wall:.2f} s")
+    print(f"{len(cases)} cases in {summary['wall_time_s']:.2f} s")
+
+
+def run(args) -> int:
+    """Run `rfemb sweep`; returns the exit status."""
+    start = time.perf_counter()
+    overrides, scenario, times = _checked_inputs(args)
+    period = float(scenario.modes().periods_s[0])
+    results = _swept(args, overrides, scenario, times, period)
+    summary = _summary(args, scenario, times, results, period)
+    if args.plot is not None:
+        tip = [c["residual_tip_range_mm"] for c in summary["cases"]]
+        title = f"{scenario.name}, c = {scenario.damping:g} N·m·s/rad: residual tip range (T₁ = {period:.5f} s)"
+        plot_sweep(args.plot, times, np.array(tip), period, title)
+    summary["wall_time_s"] = time.perf_counter() - start
+    if args.json:
+        print(json.dumps(summary))
+    else:
+        _print_table(summary, scenario.residual_joints, period)
     return 0

@@ -14,7 +14,7 @@ Definitions used by both:
 * Frequencies are those of ``rfemb modes`` (DESIGN §4): undamped natural frequencies of
   the free subsystem linearised about its static equilibrium at the final pose (robot
   stopped, gravity included). Euler-Bernoulli: clamped-free cantilever,
-  f_n = (β_n L)²/(2π L²)·√(EI/ρA) (roots β_n L from :func:`rfemb.analysis._modes.cantilever_roots`),
+  f_n = (β_n L)²/(2π L²)·√(EI/ρA) (roots β_n L from :func:`rfemb.analysis.cantilever_roots`),
   with the beam of :data:`rfemb.paper._scenarios.PLANAR_BEAM`.
 * In-plane bending modes of a classical beam: the linearised problem splits exactly (by
   the mirror symmetry about the plane of motion) into in-plane coordinates (axial,
@@ -39,8 +39,7 @@ import numpy as np
 from scipy.linalg import eigh
 
 from rfemb._errors import ModelError
-from rfemb.analysis import Scenario, braking_sweep, optimize_braking
-from rfemb.analysis._modes import cantilever_roots
+from rfemb.analysis import Scenario, braking_sweep, cantilever_roots, optimize_braking
 from rfemb.dynamics import linearize
 from rfemb.paper._scenarios import PLANAR_BEAM, planar
 
