@@ -102,32 +102,24 @@ def _check_out_format(path: Path | None) -> None:
             raise InputError(f"--out: {err}") from None
 
 
-def run(args) -> int:
-    """Run `rfemb simulate`; returns the exit status."""
-    _check_out_format(args.out)
-    _scenario(args)  # bad input fails before the compiled kernels load
-    warm_up()  # Numba's one-time loading is not part of wall_time_s (DESIGN §4)
-    start = time.perf_counter()
-    scenario = _scenario(args)
-    period, modal_decay = _first_mode(scenario)
+def _check_long_enough(scenario: Scenario, period: float) -> None:
+    """InputError unless the residual window holds at least one first-mode period."""
     need = scenario.t_stop + 0.05 + period
     if scenario.t_end < need:
         raise InputError(
             f"t_end (--t-end or the model's simulation.t_end) must be ≥ t_stop + 0.05 s + one first-mode "
             f"period ({period:.4g} s) = {need:.4g} s, got {scenario.t_end:.6g}"
         )
-    result = scenario.simulate()
+
+
+def _summary(scenario: Scenario, result, modal_decay: float) -> dict:
+    """The --json object (DESIGN §4) without its wall time: residuals, the vibration report, peak
+    gripper loads and the integrator's counts."""
     residual = scenario.residual(result)
-    report = vibration_report(
-        result,
-        scenario.window,
-        frame=scenario.tip_frame,
-        joints=scenario.residual_joints,
-        gripper=scenario.gripper_joint,
-    )
+    joints, gripper = scenario.residual_joints, scenario.gripper_joint
+    report = vibration_report(result, scenario.window, frame=scenario.tip_frame, joints=joints, gripper=gripper)
     grip_force, grip_torque = result.loads[scenario.gripper_joint]
-    wall = time.perf_counter() - start
-    summary = {
+    return {
         "scenario": scenario.name,
         "model_source": scenario.source,
         "model_sha256": scenario.source_sha256,
@@ -153,22 +145,41 @@ def run(args) -> int:
         "n_steps": result.n_steps,
         "nfev": result.nfev,
         "status": result.status.name.lower(),
-        "wall_time_s": wall,
     }
+
+
+def _print_summary(scenario: Scenario, summary: dict) -> None:
+    """Three human-readable lines: the case, the residual ranges, the integrator's work."""
+    joints = ", ".join(f"joint {k}: {v:.4g} mrad" for k, v in summary["residual_joint_range_mrad"].items())
+    braking = "no braking drives" if scenario.braking_time is None else f"Δt_b = {scenario.braking_time:g} s"
+    window = summary["residual_window_s"]
+    print(
+        f"{scenario.name}: {braking}, c = {scenario.damping:g} N·m·s/rad, "
+        f"braking {scenario.t_brake:.6g}–{scenario.t_stop:.6g} s, simulated to {scenario.t_end:.6g} s"
+    )
+    print(
+        f"residual tip range {summary['residual_tip_range_mm']:.4g} mm; {joints} "
+        f"(window {window[0]:.4g}–{window[1]:.4g} s)"
+    )
+    print(f"{summary['n_steps']} steps, {summary['nfev']} evaluations, {summary['wall_time_s']:.2f} s")
+
+
+def run(args) -> int:
+    """Run `rfemb simulate`; returns the exit status."""
+    _check_out_format(args.out)
+    _scenario(args)  # bad input fails before the compiled kernels load
+    warm_up()  # Numba's one-time loading is not part of wall_time_s (DESIGN §4)
+    start = time.perf_counter()
+    scenario = _scenario(args)
+    period, modal_decay = _first_mode(scenario)
+    _check_long_enough(scenario, period)
+    result = scenario.simulate()
+    summary = _summary(scenario, result, modal_decay)
+    summary["wall_time_s"] = time.perf_counter() - start
     if args.out is not None:
         save_result(args.out, result, scenario, metadata={"summary": summary})
     if args.json:
         print(json.dumps(summary))
     else:
-        joints = ", ".join(f"joint {k}: {v:.4g} mrad" for k, v in summary["residual_joint_range_mrad"].items())
-        braking = "no braking drives" if scenario.braking_time is None else f"Δt_b = {scenario.braking_time:g} s"
-        print(
-            f"{scenario.name}: {braking}, c = {scenario.damping:g} N·m·s/rad, "
-            f"braking {scenario.t_brake:.6g}–{scenario.t_stop:.6g} s, simulated to {scenario.t_end:.6g} s"
-        )
-        print(
-            f"residual tip range {summary['residual_tip_range_mm']:.4g} mm; {joints} "
-            f"(window {residual.window[0]:.4g}–{residual.window[1]:.4g} s)"
-        )
-        print(f"{result.n_steps} steps, {result.nfev} evaluations, {wall:.2f} s")
+        _print_summary(scenario, summary)
     return 0
