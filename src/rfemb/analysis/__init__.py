@@ -31,8 +31,11 @@ from rfemb.analysis._robust import RobustResult as RobustResult
 from rfemb.analysis._robust import perturbed_scenario as perturbed_scenario
 from rfemb.analysis._robust import robust_braking as robust_braking
 from rfemb.analysis._scenario import Scenario as Scenario
+from rfemb.analysis._shaping import Mode as Mode
 from rfemb.analysis._shaping import StopComparison as StopComparison
 from rfemb.analysis._shaping import compare_stops as compare_stops
+from rfemb.analysis._shaping import first_mode as first_mode
+from rfemb.analysis._shaping import shape as shape
 from rfemb.analysis._shaping import shaped_scenario as shaped_scenario
 from rfemb.analysis._shaping import stop_drive as stop_drive
 from rfemb.analysis._sweep import SweepResult as SweepResult
@@ -71,4 +74,7 @@ __all__ = [
     "compare_stops",
     "stop_drive",
     "shaped_scenario",
+    "shape",
+    "Mode",
+    "first_mode",
 ]

@@ -322,7 +322,7 @@ DISCRETISATION_TITLE = "## Convergence in the discretisation (planar beam from p
 DISCRETISATION = """\
 The modified planar beam built from physics (EI = {beam[EI]:g} N·m², ρA = {beam[mass_per_length]:g} kg/m, thin-rod \
 inertia; the damping per SDE scaled with the section count so that c/k stays the paper's), c = 1, residual at \
-Δt_b = {v.a1} s and the best Δt_b near n·T₁ (`rfemb.paper._comparisons.discretisation_study`, two batched sweeps \
+Δt_b = {v.a1} s and the best Δt_b near n·T₁ (`rfemb.paper.discretisation_study`, two batched sweeps \
 per section count):"""
 
 DISCRETISATION_CHANGE = """\
@@ -338,7 +338,7 @@ CLASSICAL = """\
 The same planar beam ({comp.modified.free} sections, Δt_b = {comp.braking_time:g} s, c = {comp.damping:g}) with the \
 modified method (one bending joint per SDE; the printed element data, and the beam from physics with solid inertia) \
 and with classical six-DOF SDEs (axial EA/Δ, two shears κGA/Δ, torsion GJ/Δ, two bendings EI/Δ; solid inertia; \
-`rfemb.paper._comparisons.classical_vs_modified`). Frequencies are the in-plane bending ones at the final pose, \
+`rfemb.paper.classical_vs_modified`). Frequencies are the in-plane bending ones at the final pose, \
 against Euler–Bernoulli; times are the best of the timed runs after a warm-up:"""
 
 CLASSICAL_SUMMARY = """\
