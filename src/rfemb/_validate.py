@@ -10,6 +10,7 @@ instead, for readers that report it at a key path of their own (model files, URD
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 
 import numpy as np
 
@@ -75,6 +76,26 @@ def finite_values(name: str, values, expected: str, valid) -> np.ndarray:
     return v
 
 
+def bounds(low: float | None = None, strict: bool = False, high: float | None = None) -> tuple[str, Callable[[float], bool]]:
+    """The one rule for a bounded number: its text ("> 0 and ≤ 2") and its predicate.
+
+    Args:
+      low: lower bound (None: none).
+      strict: the lower bound is exclusive (> low) instead of inclusive (≥ low).
+      high: inclusive upper bound (None: none).
+
+    Returns:
+      (text, valid): text is "" without bounds; valid(v) is True for v within them.
+    """
+    parts = ([] if low is None else [f"{'>' if strict else '≥'} {low:g}"]) + ([] if high is None else [f"≤ {high:g}"])
+
+    def valid(v: float) -> bool:
+        above = low is None or (v > low if strict else v >= low)
+        return above and (high is None or v <= high)
+
+    return " and ".join(parts), valid
+
+
 def number(
     name: str,
     value,
@@ -84,7 +105,7 @@ def number(
     strict: bool = False,
     high: float | None = None,
 ) -> float:
-    """:func:`finite_number` within bounds: ≥ `low` (> with `strict`) and ≤ `high`.
+    """:func:`finite_number` within :func:`bounds`: ≥ `low` (> with `strict`) and ≤ `high`.
 
     Args:
       name: the argument's name, for the message.
@@ -94,14 +115,8 @@ def number(
       strict: the lower bound is exclusive (> low) instead of inclusive (≥ low).
       high: inclusive upper bound (None: none).
     """
-    bounds = [] if low is None else [f"{'>' if strict else '≥'} {low:g}"]
-    bounds += [] if high is None else [f"≤ {high:g}"]
-
-    def valid(v: float) -> bool:
-        above = low is None or (v > low if strict else v >= low)
-        return above and (high is None or v <= high)
-
-    expected = "a finite number" + "".join(f" {b}" if i == 0 else f" and {b}" for i, b in enumerate(bounds))
+    text, valid = bounds(low, strict, high)
+    expected = f"a finite number {text}" if text else "a finite number"
     return finite_number(name, value, expected, valid, where=where)
 
 

@@ -22,6 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from rfemb._errors import ModelFileError
+from rfemb._validate import bounds
 
 __all__ = ["Section", "UNITS", "REQUIRED", "read_toml", "parse_key_path", "apply_overrides", "did_you_mean"]
 
@@ -150,12 +151,9 @@ class Section:
             value = self._quantity(where, value, unit)
         if not math.isfinite(value):
             raise ModelFileError(self.file, where, f"found {value}; expected a finite number")
-        if low is not None and (value <= low if strict else value < low):
-            raise ModelFileError(
-                self.file, where, f"found {value:g}; expected a number {'>' if strict else '≥'} {low:g}"
-            )
-        if high is not None and value > high:
-            raise ModelFileError(self.file, where, f"found {value:g}; expected a number ≤ {high:g}")
+        text, valid = bounds(low, strict, high)
+        if not valid(value):
+            raise ModelFileError(self.file, where, f"found {value:g}; expected a number {text}")
         return value
 
     def _quantity(self, where: str, value, unit: str | None) -> float:
