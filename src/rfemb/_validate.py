@@ -87,7 +87,8 @@ def bounds(low: float | None = None, strict: bool = False, high: float | None = 
     Returns:
       (text, valid): text is "" without bounds; valid(v) is True for v within them.
     """
-    parts = ([] if low is None else [f"{'>' if strict else '≥'} {low:g}"]) + ([] if high is None else [f"≤ {high:g}"])
+    parts = [] if low is None else [f"{'>' if strict else '≥'} {low:g}"]
+    parts += [] if high is None else [f"≤ {high:g}"]
 
     def valid(v: float) -> bool:
         above = low is None or (v > low if strict else v >= low)
