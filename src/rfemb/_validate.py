@@ -76,7 +76,9 @@ def finite_values(name: str, values, expected: str, valid) -> np.ndarray:
     return v
 
 
-def bounds(low: float | None = None, strict: bool = False, high: float | None = None) -> tuple[str, Callable[[float], bool]]:
+def bounds(
+    low: float | None = None, strict: bool = False, high: float | None = None
+) -> tuple[str, Callable[[float], bool]]:
     """The one rule for a bounded number: its text ("> 0 and ≤ 2") and its predicate.
 
     Args:
