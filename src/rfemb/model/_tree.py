@@ -232,64 +232,119 @@ class TreeBuilder:
         return pos
 
     def compile(self) -> Model:
-        """Validate and freeze into a :class:`Model`."""
+        """Validate and freeze into a :class:`Model`.
+
+        The bodies must be numbered with predecessors first and every joint must move some mass
+        (paper, section 3); every array of the model is read-only.
+        """
         if not self._joints:
             raise ModelError("the model has no joints")
-        js = self._joints
-        n = len(js)
-        parent = np.array([j.parent for j in js], dtype=np.intp)
-        if any(parent[i] >= i for i in range(n)):
-            raise ModelError("bodies must be numbered with predecessors before successors")
-        ancestors = np.zeros((n, n), dtype=bool)
-        for i in range(n):
-            ancestors[i, i] = True
-            if parent[i] >= 0:
-                ancestors[i] |= ancestors[parent[i]]
-        chain_next = np.full((n, n), -1, dtype=np.intp)
-        for i in range(n):
-            k = i
-            while parent[k] >= 0:
-                chain_next[i, parent[k]] = k
-                k = parent[k]
-        mass = np.array([j.mass for j in js])
-        # every joint must move some inertia, else M is singular
-        moved = ancestors.T.astype(float) @ mass
-        for i in np.flatnonzero(moved <= 0.0):
-            raise ModelError(f"joint {js[i].name!r} moves no mass: the mass matrix would be singular")
+        parent = _parent_array(self._joints)
+        ancestors = _ancestor_table(parent)
+        chain_next = _chain_next_table(parent)
+        arrays = _joint_arrays(self._joints)
+        _check_moved_mass(arrays["names"], ancestors, arrays["mass"])
         model = Model(
-            names=tuple(j.name for j in js),
             parent=parent,
-            kind=np.array([int(j.kind) for j in js], dtype=np.intp),
-            axis=np.array([j.axis for j in js]),
-            origin=np.array([j.origin for j in js]),
-            mass=mass,
-            com=np.array([j.com for j in js]),
-            inertia=np.array([j.inertia for j in js]),
-            stiffness=np.array([j.stiffness for j in js]),
-            damping=np.array([j.damping for j in js]),
-            rest=np.array([j.rest for j in js]),
+            **arrays,
             gravity=self.gravity.copy(),
             frames={k: (b, p.copy()) for k, (b, p) in self._frames.items()},
             ancestors=ancestors,
             chain_next=chain_next,
         )
-        for arr in (
-            model.parent,
-            model.kind,
-            model.axis,
-            model.origin,
-            model.mass,
-            model.com,
-            model.inertia,
-            model.stiffness,
-            model.damping,
-            model.rest,
-            model.gravity,
-            model.ancestors,
-            model.chain_next,
-        ):
-            arr.setflags(write=False)
+        _freeze_arrays(model)
         return model
+
+
+def _parent_array(joints: list[_JointSpec]) -> np.ndarray:
+    """(n,) int, the direct predecessor of every body, -1 for the base; ModelError unless parent[i] < i.
+
+    Args:
+      joints: the builder's n joint specifications, in body order.
+    """
+    n = len(joints)
+    parent = np.array([j.parent for j in joints], dtype=np.intp)
+    if any(parent[i] >= i for i in range(n)):
+        raise ModelError("bodies must be numbered with predecessors before successors")
+    return parent
+
+
+def _ancestor_table(parent: np.ndarray) -> np.ndarray:
+    """(n, n) bool, [i, k] True when B^k is on the reference chain of B^i (k = i included).
+
+    Args:
+      parent: (n,) int, direct predecessors, parent[i] < i (-1 for the base).
+    """
+    n = parent.size
+    ancestors = np.zeros((n, n), dtype=bool)
+    for i in range(n):
+        ancestors[i, i] = True
+        if parent[i] >= 0:
+            ancestors[i] |= ancestors[parent[i]]
+    return ancestors
+
+
+def _chain_next_table(parent: np.ndarray) -> np.ndarray:
+    """(n, n) int, [i, k] the body after strict ancestor k on the chain from the base to i, else -1.
+
+    Args:
+      parent: (n,) int, direct predecessors, parent[i] < i (-1 for the base).
+    """
+    n = parent.size
+    chain_next = np.full((n, n), -1, dtype=np.intp)
+    for i in range(n):
+        k = i
+        while parent[k] >= 0:
+            chain_next[i, parent[k]] = k
+            k = parent[k]
+    return chain_next
+
+
+def _joint_arrays(joints: list[_JointSpec]) -> dict:
+    """The per-joint fields of :class:`Model`, stacked over the n joints.
+
+    Args:
+      joints: the builder's n joint specifications, in body order.
+
+    Returns:
+      names (n,) str; kind (n,) int; axis, origin (n, 3) (unit; m); mass (n,) kg; com (n, 3) m;
+      inertia (n, 3, 3) kg·m²; stiffness, damping, rest (n,) (N·m/rad, N·m·s/rad, rad, or N/m,
+      N·s/m, m for prismatic joints).
+    """
+    return dict(
+        names=tuple(j.name for j in joints),
+        kind=np.array([int(j.kind) for j in joints], dtype=np.intp),
+        axis=np.array([j.axis for j in joints]),
+        origin=np.array([j.origin for j in joints]),
+        mass=np.array([j.mass for j in joints]),
+        com=np.array([j.com for j in joints]),
+        inertia=np.array([j.inertia for j in joints]),
+        stiffness=np.array([j.stiffness for j in joints]),
+        damping=np.array([j.damping for j in joints]),
+        rest=np.array([j.rest for j in joints]),
+    )
+
+
+def _check_moved_mass(names: tuple[str, ...], ancestors: np.ndarray, mass: np.ndarray) -> None:
+    """ModelError naming the first joint whose subtree has no mass (the mass matrix would be singular).
+
+    Args:
+      names: (n,) joint names.
+      ancestors: (n, n) bool, see :func:`_ancestor_table`.
+      mass: (n,) kg of every body.
+    """
+    moved = ancestors.T.astype(float) @ mass  # (n,) kg, mass of every body's subtree
+    massless = np.flatnonzero(moved <= 0.0)
+    if massless.size:
+        raise ModelError(f"joint {names[massless[0]]!r} moves no mass: the mass matrix would be singular")
+
+
+def _freeze_arrays(model: Model) -> None:
+    """Make every array field of `model` read-only (the frames' positions stay the model's own copies)."""
+    for f in dataclasses.fields(model):
+        value = getattr(model, f.name)
+        if isinstance(value, np.ndarray):
+            value.setflags(write=False)
 
 
 def _frozen(a: np.ndarray) -> np.ndarray:
