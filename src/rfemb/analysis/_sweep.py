@@ -24,7 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from rfemb._errors import ModelError
+from rfemb._errors import FallbackWarning, ModelError
 from rfemb.analysis._metrics import modal_ranges, observation_rows
 from rfemb.analysis._scenario import WINDOW_DELAY, Scenario
 from rfemb.dynamics import initial_equilibrium, linearize
@@ -84,7 +84,7 @@ def braking_sweep(scenario: Scenario, braking_times, *, max_step: float = MODAL_
     for i in np.flatnonzero(~linear):  # each on its own, with the general fallback
         case = cases[i]
         with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
+            warnings.simplefilter("ignore", FallbackWarning)  # the result records the fallback
             res = case.simulate()
         vib = case.residual(res)
         tip[i], joint[i] = vib.tip_range, [vib.joint_range[j] for j in case.residual_joints]

@@ -17,6 +17,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from rfemb._errors import FallbackWarning
 from rfemb.analysis import BrakingOptimum, Scenario, braking_sweep, local_minima, optimize_braking
 from rfemb.dynamics import frame_position, linearize, orientations, positions
 from rfemb.integrate import SimulationResult
@@ -92,7 +93,7 @@ class Case:
 def run_case(scenario: Scenario) -> Case:
     """Simulate `scenario` and measure its residual vibration (DESIGN §3)."""
     with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
+        warnings.simplefilter("ignore", FallbackWarning)  # the result records the fallback
         result = scenario.simulate()
     vib = scenario.residual(result)
     return Case(scenario, result, 1e3 * vib.tip_range, {j + 1: 1e3 * v for j, v in vib.joint_range.items()})

@@ -38,7 +38,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.linalg import eigh
 
-from rfemb._errors import ModelError
+from rfemb._errors import FallbackWarning, ModelError
 from rfemb.analysis import Scenario, braking_sweep, cantilever_roots, optimize_braking
 from rfemb.dynamics import linearize
 from rfemb.paper._scenarios import PLANAR_BEAM, planar
@@ -248,7 +248,7 @@ def _variant(braking_time, damping, repeat, **kw) -> tuple[VariantResult, Scenar
         sc = build()
         t1 = time.perf_counter()
         with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
+            warnings.simplefilter("ignore", FallbackWarning)  # the result records the fallback
             result = sc.simulate()
         t2 = time.perf_counter()
         vib = sc.residual(result)
@@ -393,7 +393,7 @@ def _fixed_length(scenario: Scenario, sections: int, braking_time: float) -> dic
     """The :class:`DiscretisationCase` fields of `scenario` (a beam of `sections` sections) at
     its own braking length, `braking_time` s."""
     with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
+        warnings.simplefilter("ignore", FallbackWarning)  # the result records the fallback
         result = scenario.simulate()
     vib = scenario.residual(result)
     K, M, _, _ = _linear_problem(scenario)

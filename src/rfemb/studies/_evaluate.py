@@ -14,7 +14,7 @@ import math
 import warnings
 from dataclasses import dataclass
 
-from rfemb._errors import ModelError, SimulationError
+from rfemb._errors import FallbackWarning, ModelError, SimulationError
 from rfemb.analysis import Scenario, braking_sweep
 from rfemb.io import load_scenario
 from rfemb.studies._spec import BRAKING, is_number
@@ -104,7 +104,7 @@ def evaluate_chunk(chunk: Chunk) -> list[Outcome]:
       chunk: from :meth:`Study.chunks`.
     """
     with warnings.catch_warnings():
-        warnings.simplefilter("ignore")  # fallbacks are recorded in the outcome
+        warnings.simplefilter("ignore", FallbackWarning)  # fallbacks are recorded in the outcome
         if chunk.batched:
             return _evaluate_batched(chunk)
         return [
