@@ -198,6 +198,9 @@ def mass_matrix_and_bias_ws(parent, revolute, axis, origin, com, mass, inertia, 
 def fill_mass_matrix_and_bias(tree, q, qd, M, F, ws):
     """Fill M (n, n) and F (n,) of Eq. 6 (gravity included, no spring-dampers) at (q, q').
 
+    The stages: :func:`_forward_pass` (Eqs. 1-2), :func:`_backward_pass` (Eqs. 3-5), :func:`_project_on_axes`
+    (Eq. 6) and :func:`_symmetrise`.
+
     Args:
       tree: the model's :class:`KernelArrays`.
       q: (n,) joint coordinates, rad or m.
@@ -206,139 +209,282 @@ def fill_mass_matrix_and_bias(tree, q, qd, M, F, ws):
       F: (n,) output, the bias forces (N·m or N).
       ws: :class:`KernelWorkspace` of n bodies (:func:`make_workspace`).
     """
-    parent, revolute, axis, origin, com, mass, inertia, gravity = tree
-    n = q.size
-    T, vec, C, mat3, v3 = ws
-    R, TI, Iw = mat3[0], mat3[1], mat3[2]
-    vec[2:] = 0.0
-    C[:] = 0.0
-    o = vec[0]  # body origins (Eq. 1b)
-    x = vec[1]  # mass centres
-    e = vec[2]  # world rotation axes
-    a = vec[3]  # world slide axes
-    w = vec[4]  # angular velocities (Eq. 2a)
-    wR = vec[5]  # angular-acceleration remainders (Eq. 2c)
-    oR = vec[6]  # origin acceleration remainders (Eq. 2d)
-    xR = vec[7]  # mass-centre acceleration remainders
-    step, tmp, r, lin, ang, lever = v3[0], v3[1], v3[2], v3[3], v3[4], v3[5]
-    # -- forward pass: Eqs. 1-2 along each reference chain --------------------------------
-    for i in range(n):
+    _forward_pass(tree, q, qd, ws)
+    _backward_pass(tree, ws)
+    _project_on_axes(ws.vectors[2], ws.vectors[3], ws.tables, M, F)
+    _symmetrise(M)
+
+
+# The stages are inlined (inline="always"). The per-body steps have no branch of their own: Numba's reference
+# counting of the arrays they take is then pruned away, as in one function; the branches stay in the passes.
+
+# -- forward pass: Eqs. 1-2 along each reference chain, predecessors first --------------------------------------
+
+
+@njit(cache=True, inline="always")
+def _forward_pass(tree, q, qd, ws):
+    """Eqs. 1-2 for every body, predecessors first: orientations, origins, axes, velocities and remainders.
+
+    Args:
+      tree: the model's :class:`KernelArrays` (n bodies, predecessors first).
+      q: (n,) joint coordinates, rad or m.
+      qd: (n,) joint rates, rad/s or m/s.
+      ws: :class:`KernelWorkspace`; fills `rotation` and `vectors` (all eight rows).
+    """
+    parent, revolute, axis, origin, com = tree.parent, tree.revolute, tree.axis, tree.origin, tree.com
+    T, vec, R = ws.rotation, ws.vectors, ws.mat3[0]
+    o, e, a, w, wR = vec[0], vec[2], vec[3], vec[4], vec[5]
+    step, tmp, r = ws.vec3[0], ws.vec3[1], ws.vec3[2]
+    vec[2:] = 0.0  # one of the two axes stays zero per joint; velocities and remainders accumulate
+    for i in range(q.size):
         p = parent[i]
-        if p < 0:
+        if p < 0:  # Eq. 1b: the step l_i = o_i - o_p and the joint's axis, in the base frame
             for c in range(3):
                 step[c] = origin[i, c]
                 tmp[c] = axis[i, c]
         else:
             _matvec(T[p], origin[i], step)
             _matvec(T[p], axis[i], tmp)
-        if revolute[i]:
+        if revolute[i]:  # Eq. 1a: T_i = T_p R(axis_i, q_i)
             e[i] = tmp
             _rotation(axis[i], q[i], R)
             if p < 0:
                 T[i] = R
             else:
                 _matmul(T[p], R, T[i])
-        else:
+        else:  # a slide: T_i = T_p (the identity on the base) and l_i += q_i a_i
             a[i] = tmp
             for c in range(3):
                 step[c] += q[i] * tmp[c]
             for rr in range(3):
                 for cc in range(3):
                     T[i, rr, cc] = (1.0 if rr == cc else 0.0) if p < 0 else T[p, rr, cc]
-        if p >= 0:
-            for c in range(3):
-                o[i, c] = o[p, c] + step[c]
-                w[i, c] = w[p, c] + qd[i] * e[i, c]
-                wR[i, c] = wR[p, c]
-                oR[i, c] = oR[p, c]
-            # o_i moves with body p plus the slide: ω^R_p x l + ω_p x (ω_p x l) + 2 p' ω_p x a
-            _accumulate_cross(oR[i], wR[p], step, 1.0)
-            _cross(w[p], step, tmp)
-            _accumulate_cross(oR[i], w[p], tmp, 1.0)
-            _accumulate_cross(oR[i], w[p], a[i], 2.0 * qd[i])
-        else:
+        if p < 0:  # Eqs. 1b, 2a on the base; the remainders stay zero
             for c in range(3):
                 o[i, c] = step[c]
                 w[i, c] = qd[i] * e[i, c]
-        _accumulate_cross(wR[i], w[i], e[i], qd[i])
-        _matvec(T[i], com[i], r)
-        for c in range(3):
-            x[i, c] = o[i, c] + r[c]
-            xR[i, c] = oR[i, c]
-        _accumulate_cross(xR[i], wR[i], r, 1.0)
-        _cross(w[i], r, tmp)
-        _accumulate_cross(xR[i], w[i], tmp, 1.0)
-    # -- Eq. 4 per body, Eq. 5 accumulated backwards (columns 0..n-1: q''; n: bias) -----------
-    C1, C2 = C[0], C[1]
-    for k in range(n - 1, -1, -1):
-        _matmul(T[k], inertia[k], TI)
-        for rr in range(3):
-            for cc in range(3):
-                Iw[rr, cc] = TI[rr, 0] * T[k, cc, 0] + TI[rr, 1] * T[k, cc, 1] + TI[rr, 2] * T[k, cc, 2]
-        mk = mass[k]
+        else:
+            _follow_predecessor(p, i, qd[i], step, vec, tmp)
+        _accumulate_cross(wR[i], w[i], e[i], qd[i])  # Eq. 2c: ω^R_i += q'_i ω_i x e_i
+        _mass_centre_motion(i, T[i], com[i], vec, r, tmp)
+
+
+@njit(cache=True, inline="always")
+def _follow_predecessor(p, i, qd_i, step, vec, tmp):
+    """Eqs. 1b, 2a, 2d and the start of 2c for body i from its predecessor p (not the base).
+
+    o_i = o_p + l, ω_i = ω_p + e_i q'_i, ω^R_i = ω^R_p and
+    o^R_i = o^R_p + ω^R_p x l + ω_p x (ω_p x l) + 2 q'_i ω_p x a_i (o_i moves with body p, plus the slide).
+
+    Args:
+      p: the predecessor, its motion known.
+      i: the body.
+      qd_i: rad/s or m/s, the joint rate.
+      step: (3,) m, l = o_i - o_p in the base frame.
+      vec: (8, n, 3) :attr:`KernelWorkspace.vectors`; reads the axes, writes row i of o, ω, ω^R, o^R.
+      tmp: (3,) scratch.
+    """
+    o, e, a, w, wR, oR = vec[0], vec[2], vec[3], vec[4], vec[5], vec[6]
+    for c in range(3):
+        o[i, c] = o[p, c] + step[c]
+        w[i, c] = w[p, c] + qd_i * e[i, c]
+        wR[i, c] = wR[p, c]
+        oR[i, c] = oR[p, c]
+    _accumulate_cross(oR[i], wR[p], step, 1.0)
+    _cross(w[p], step, tmp)
+    _accumulate_cross(oR[i], w[p], tmp, 1.0)
+    _accumulate_cross(oR[i], w[p], a[i], 2.0 * qd_i)
+
+
+@njit(cache=True, inline="always")
+def _mass_centre_motion(i, Ti, com_i, vec, r, tmp):
+    """Body i's mass centre x_i = o_i + r and its remainder x^R_i = o^R_i + ω^R_i x r + ω_i x (ω_i x r), r = T_i c_i.
+
+    Args:
+      i: the body, its origin's motion known.
+      Ti: (3, 3) its orientation in the base frame.
+      com_i: (3,) m, its mass centre in the body frame.
+      vec: (8, n, 3) :attr:`KernelWorkspace.vectors`; writes row i of x and x^R.
+      r: (3,) output, m, x_i - o_i in the base frame.
+      tmp: (3,) scratch.
+    """
+    o, x, w, wR, oR, xR = vec[0], vec[1], vec[4], vec[5], vec[6], vec[7]
+    _matvec(Ti, com_i, r)
+    for c in range(3):
+        x[i, c] = o[i, c] + r[c]
+        xR[i, c] = oR[i, c]
+    _accumulate_cross(xR[i], wR[i], r, 1.0)
+    _cross(w[i], r, tmp)
+    _accumulate_cross(xR[i], w[i], tmp, 1.0)
+
+
+# -- backward pass: Eq. 3 columns and Eq. 4 per body, Eq. 5 accumulated towards the base -------------------------
+
+
+@njit(cache=True, inline="always")
+def _backward_pass(tree, ws):
+    """Eqs. 3-5 for every body, leaves first: its Newton-Euler load per unit q''_j and its bias, plus its subtree's.
+
+    Args:
+      tree: the model's :class:`KernelArrays`.
+      ws: :class:`KernelWorkspace` after :func:`_forward_pass`; fills `tables` (columns 0..n-1: q''; n: bias).
+    """
+    parent, mass, inertia, gravity = tree.parent, tree.mass, tree.inertia, tree.gravity
+    T, vec, C, TI, Iw, v3 = ws.rotation, ws.vectors, ws.tables, ws.mat3[1], ws.mat3[2], ws.vec3
+    o, x, r, lever = vec[0], vec[1], v3[2], v3[5]
+    C[:] = 0.0
+    for k in range(parent.size - 1, -1, -1):
+        _world_inertia(T[k], inertia[k], TI, Iw)
         for c in range(3):
             r[c] = x[k, c] - o[k, c]
-        # Jacobian columns of B^k (Eq. 3): A1[:, j] = a_j + e_j x (x_k - o_j), A2[:, j] = e_j
         j = k
-        while j >= 0:
-            for c in range(3):
-                lever[c] = x[k, c] - o[j, c]
-                lin[c] = mk * a[j, c]
-            _accumulate_cross(lin, e[j], lever, mk)
-            _matvec(Iw, e[j], ang)
-            _accumulate_cross(ang, r, lin, 1.0)
-            for c in range(3):
-                C1[k, c, j] += lin[c]
-                C2[k, c, j] += ang[c]
+        while j >= 0:  # Eqs. 3-4: one column per joint, from k back to the base
+            _chain_column(k, j, mass[k], Iw, r, vec, C, v3)
             j = parent[j]
-        # bias: m x^R - f_e (gravity), I ω^R + ω x I ω
-        for c in range(3):
-            lin[c] = mk * (xR[k, c] - gravity[c])
-        _matvec(Iw, w[k], tmp)
-        _matvec(Iw, wR[k], ang)
-        _accumulate_cross(ang, w[k], tmp, 1.0)
-        _accumulate_cross(ang, r, lin, 1.0)
-        for c in range(3):
-            C1[k, c, n] += lin[c]
-            C2[k, c, n] += ang[c]
-        # pass the subtree's load to the predecessor, moment shifted to its origin
-        p = parent[k]
-        if p >= 0:
-            for c in range(3):
-                lever[c] = o[k, c] - o[p, c]
-            for col in range(n + 1):
-                f0, f1, f2 = C1[k, 0, col], C1[k, 1, col], C1[k, 2, col]
-                if (
-                    f0 == 0.0
-                    and f1 == 0.0
-                    and f2 == 0.0
-                    and C2[k, 0, col] == 0.0
-                    and C2[k, 1, col] == 0.0
-                    and C2[k, 2, col] == 0.0
-                ):
-                    continue
-                C1[p, 0, col] += f0
-                C1[p, 1, col] += f1
-                C1[p, 2, col] += f2
-                C2[p, 0, col] += C2[k, 0, col] + lever[1] * f2 - lever[2] * f1
-                C2[p, 1, col] += C2[k, 1, col] + lever[2] * f0 - lever[0] * f2
-                C2[p, 2, col] += C2[k, 2, col] + lever[0] * f1 - lever[1] * f0
-    # -- Eq. 6: projection on the joint axes ------------------------------------------------
+        _bias_column(k, mass[k], gravity, Iw, r, vec, C, v3)
+        if parent[k] >= 0:
+            _shift_to_predecessor(C, k, parent[k], o, lever)
+
+
+@njit(cache=True, inline="always")
+def _world_inertia(Tk, Ik, TI, Iw):
+    """Iw = T_k I_k T_kᵀ, the inertia about the mass centre in the base frame.
+
+    Args:
+      Tk: (3, 3) the body's orientation in the base frame.
+      Ik: (3, 3) kg·m², its inertia about the mass centre in the body frame.
+      TI: (3, 3) scratch, T_k I_k.
+      Iw: (3, 3) output, kg·m².
+    """
+    _matmul(Tk, Ik, TI)
+    for rr in range(3):
+        for cc in range(3):
+            Iw[rr, cc] = TI[rr, 0] * Tk[cc, 0] + TI[rr, 1] * Tk[cc, 1] + TI[rr, 2] * Tk[cc, 2]
+
+
+@njit(cache=True, inline="always")
+def _chain_column(k, j, mk, Iw, r, vec, C, v3):
+    """Eqs. 3-4: body k's force and moment about o_k per unit q''_j, for a joint j on its chain, into column j.
+
+    The Jacobian columns of B^k are A1[:, j] = a_j + e_j x (x_k - o_j) and A2[:, j] = e_j (Eq. 3); column j
+    gets m_k A1[:, j] and Iw A2[:, j] + r x m_k A1[:, j] (Eq. 4).
+
+    Args:
+      k: the body.
+      j: a joint from k back to the base.
+      mk: kg, the body's mass.
+      Iw: (3, 3) kg·m², its inertia about the mass centre in the base frame.
+      r: (3,) m, x_k - o_k.
+      vec: (8, n, 3) :attr:`KernelWorkspace.vectors` of the forward pass.
+      C: (2, n, 3, n + 1) :attr:`KernelWorkspace.tables`; adds to row k, column j.
+      v3: (6, 3) :attr:`KernelWorkspace.vec3`; rows 3-5 scratch.
+    """
+    o, x, e, a = vec[0], vec[1], vec[2], vec[3]
+    lin, ang, lever = v3[3], v3[4], v3[5]
+    for c in range(3):
+        lever[c] = x[k, c] - o[j, c]
+        lin[c] = mk * a[j, c]
+    _accumulate_cross(lin, e[j], lever, mk)
+    _matvec(Iw, e[j], ang)
+    _accumulate_cross(ang, r, lin, 1.0)
+    for c in range(3):
+        C[0, k, c, j] += lin[c]
+        C[1, k, c, j] += ang[c]
+
+
+@njit(cache=True, inline="always")
+def _bias_column(k, mk, gravity, Iw, r, vec, C, v3):
+    """Eq. 4's remainder for body k: the force m_k (x^R_k - g) and its moment about o_k, Iw ω^R + ω x Iw ω + r x force.
+
+    Args:
+      k: the body.
+      mk: kg, its mass.
+      gravity: (3,) m/s², base frame.
+      Iw: (3, 3) kg·m², its inertia about the mass centre in the base frame.
+      r: (3,) m, x_k - o_k.
+      vec: (8, n, 3) :attr:`KernelWorkspace.vectors` of the forward pass.
+      C: (2, n, 3, n + 1) :attr:`KernelWorkspace.tables`; adds to row k, column n.
+      v3: (6, 3) :attr:`KernelWorkspace.vec3`; rows 1, 3 and 4 scratch.
+    """
+    w, wR, xR = vec[4], vec[5], vec[7]
+    tmp, lin, ang = v3[1], v3[3], v3[4]
+    n = C.shape[3] - 1
+    for c in range(3):
+        lin[c] = mk * (xR[k, c] - gravity[c])
+    _matvec(Iw, w[k], tmp)
+    _matvec(Iw, wR[k], ang)
+    _accumulate_cross(ang, w[k], tmp, 1.0)
+    _accumulate_cross(ang, r, lin, 1.0)
+    for c in range(3):
+        C[0, k, c, n] += lin[c]
+        C[1, k, c, n] += ang[c]
+
+
+@njit(cache=True, inline="always")
+def _shift_to_predecessor(C, k, p, o, lever):
+    """Eq. 5: add body k's subtree load (every column) to its predecessor's, the moment shifted from o_k to o_p.
+
+    Args:
+      C: (2, n, 3, n + 1) :attr:`KernelWorkspace.tables`; reads row k, adds to row p.
+      k: the body, its subtree complete.
+      p: its predecessor (not the base).
+      o: (n, 3) m, the origins in the base frame.
+      lever: (3,) scratch, m, o_k - o_p.
+    """
+    for c in range(3):
+        lever[c] = o[k, c] - o[p, c]
+    for col in range(C.shape[3]):
+        f0, f1, f2 = C[0, k, 0, col], C[0, k, 1, col], C[0, k, 2, col]
+        m0, m1, m2 = C[1, k, 0, col], C[1, k, 1, col], C[1, k, 2, col]
+        if f0 == 0.0 and f1 == 0.0 and f2 == 0.0 and m0 == 0.0 and m1 == 0.0 and m2 == 0.0:
+            continue  # a joint on no chain of the subtree
+        C[0, p, 0, col] += f0
+        C[0, p, 1, col] += f1
+        C[0, p, 2, col] += f2
+        C[1, p, 0, col] += m0 + lever[1] * f2 - lever[2] * f1
+        C[1, p, 1, col] += m1 + lever[2] * f0 - lever[0] * f2
+        C[1, p, 2, col] += m2 + lever[0] * f1 - lever[1] * f0
+
+
+# -- Eq. 6: projection on the joint axes -----------------------------------------------------------------------
+
+
+@njit(cache=True, inline="always")
+def _project_on_axes(e, a, C, M, F):
+    """Eq. 6: M[i, j] and F[i], joint i's subtree load projected on its axis (force on a_i, moment on e_i).
+
+    Args:
+      e: (n, 3) rotation axes in the base frame (zero rows for prismatic joints).
+      a: (n, 3) slide axes in the base frame (zero rows for revolute joints).
+      C: (2, n, 3, n + 1) :attr:`KernelWorkspace.tables` after :func:`_backward_pass`.
+      M: (n, n) output, the mass matrix (kg·m², kg, kg·m), before :func:`_symmetrise`.
+      F: (n,) output, the bias forces (N·m or N).
+    """
+    n = F.size
     for i in range(n):
         for col in range(n + 1):
             v = (
-                a[i, 0] * C1[i, 0, col]
-                + a[i, 1] * C1[i, 1, col]
-                + a[i, 2] * C1[i, 2, col]
-                + e[i, 0] * C2[i, 0, col]
-                + e[i, 1] * C2[i, 1, col]
-                + e[i, 2] * C2[i, 2, col]
+                a[i, 0] * C[0, i, 0, col]
+                + a[i, 1] * C[0, i, 1, col]
+                + a[i, 2] * C[0, i, 2, col]
+                + e[i, 0] * C[1, i, 0, col]
+                + e[i, 1] * C[1, i, 1, col]
+                + e[i, 2] * C[1, i, 2, col]
             )
             if col < n:
                 M[i, col] = v
             else:
                 F[i] = v
-    for i in range(n):  # symmetrise (round-off)
+
+
+@njit(cache=True, inline="always")
+def _symmetrise(M):
+    """M = (M + Mᵀ)/2 in place: removes the round-off asymmetry of Eq. 6.
+
+    Args:
+      M: (n, n) the mass matrix (kg·m², kg, kg·m).
+    """
+    for i in range(M.shape[0]):
         for j in range(i):
             s = 0.5 * (M[i, j] + M[j, i])
             M[i, j] = s

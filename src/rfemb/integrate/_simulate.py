@@ -300,68 +300,159 @@ def simulate(
 ) -> SimulationResult:
     """Simulate `model` with the joints in `drives` prescribed and the others free.
 
-    **Main arguments:**
-      model: the tree.  drives: joint (name or index) -> :class:`rfemb.model.AbstractDrive`.
-      t_end: s, end of the simulation.
+    The steps: check the options, build the :class:`PartitionedSystem`, the initial state, the pieces between the
+    drives' breakpoints, then integrate them with a modal method (falling back to Radau when it does not apply)
+    or a SciPy method, and return the result.
 
-    **Other arguments:**
-      t_start: s.  q_free0, qd_free0: (nf,) initial free coordinates and rates; default
-        the initial equilibrium (:func:`initial_equilibrium`) at rest.
-      method: one of :data:`METHODS`: "modal" (default), "modal-radau" (both in modal
-        coordinates, see `fallback`) or a SciPy method.
-      rtol, atol: error tolerances of the SciPy methods (and of a modal fallback).
+    Args:
+      model: the tree.
+      drives: joint (name or index) -> :class:`rfemb.model.AbstractDrive`.
+      t_end: s, end of the simulation.
+      t_start: s, start of the simulation.
+      q_free0: (nf,) initial free coordinates; default the initial equilibrium (:func:`initial_equilibrium`).
+      qd_free0: (nf,) initial free rates; default at rest.
+      method: one of :data:`METHODS`: "modal" (default), "modal-radau" (both in modal coordinates, see
+        `fallback`) or a SciPy method.
+      rtol: relative error tolerance of the SciPy methods (and of a modal fallback).
+      atol: absolute error tolerance of the SciPy methods (and of a modal fallback).
       sample_dt: s, spacing of the samples (`t`, `q`, ...; the dense solution is exact).
       loads_at: joints whose full interaction loads (Eq. 5) are sampled.
-      max_step: s, largest step (default: 10 ms for "modal", 2 ms for "modal-radau",
-        unbounded for SciPy).
-      fallback: one of :data:`FALLBACKS`, when a modal method's assumptions fail: "radau"
-        (default) runs SciPy's "Radau" instead, warns (:class:`rfemb.FallbackWarning`) and
-        records why (`SimulationResult.fallback`); "raise" raises :class:`ModalNotApplicable`.
+      max_step: s, largest step (default: 10 ms for "modal", 2 ms for "modal-radau", unbounded for SciPy).
+      fallback: one of :data:`FALLBACKS`, when a modal method's assumptions fail: "radau" (default) runs SciPy's
+        "Radau" instead, warns (:class:`rfemb.FallbackWarning`) and records why (`SimulationResult.fallback`);
+        "raise" raises :class:`ModalNotApplicable`.
 
     Raises:
-      ModelError: bad input.  SimulationError: the integrator failed (time and state given).
+      ModelError: bad input.
+      SimulationError: the integrator failed (time and state given).
       ModalNotApplicable: with ``fallback="raise"``, the modal method does not apply (why, time and state given).
     """
-    default = MODAL_METHODS[method].max_step if method in MODAL_METHODS else math.inf
-    step = default if max_step is None else max_step
+    step = _default_max_step(method) if max_step is None else max_step
     loads_idx = _check_options(model, t_start, t_end, method, rtol, atol, sample_dt, step, loads_at, fallback)
     system = PartitionedSystem(model, drives)
+    y0 = _initial_state(system, t_start, q_free0, qd_free0)
+    times = _piece_boundaries(system, t_start, t_end)
+    common = _common_fields(system, times, sample_dt, loads_idx)
+    reason = None
+    if method in MODAL_METHODS:
+        try:
+            return _simulate_modal(system, times, y0, method, step, common)
+        except ModalUnsupported as why:
+            reason = _fall_back(system, method, why, fallback, t_start, y0)
+            method, step = "Radau", (math.inf if max_step is None else max_step)
+    return _simulate_scipy(system, times, y0, method, rtol, atol, step, common, fallback=reason)
+
+
+def _default_max_step(method) -> float:
+    """s, the default largest step of `method` (one of :data:`METHODS`): its :class:`ModalMethod`'s, else unbounded."""
+    return MODAL_METHODS[method].max_step if method in MODAL_METHODS else math.inf
+
+
+def _initial_state(system, t_start, q_free0, qd_free0) -> np.ndarray:
+    """(2nf,) the free coordinates and rates (q_f, q'_f) at `t_start`.
+
+    Args:
+      system: the :class:`PartitionedSystem`.
+      t_start: s.
+      q_free0: (nf,) rad or m, or None for the initial equilibrium (:func:`initial_equilibrium`).
+      qd_free0: (nf,) rad/s or m/s, or None for rest.
+    """
     nf = system.free.size
     q_f = initial_equilibrium(system, t_start) if q_free0 is None else _vector("q_free0", q_free0, nf)
     qd_f = np.zeros(nf) if qd_free0 is None else _vector("qd_free0", qd_free0, nf)
+    return np.concatenate([q_f, qd_f])
+
+
+def _piece_boundaries(system, t_start, t_end) -> np.ndarray:
+    """s, the boundaries of the smooth pieces integrated separately: t_start, the breakpoints inside, t_end.
+
+    Args:
+      system: the :class:`PartitionedSystem` (its drives' breakpoints).
+      t_start: s.
+      t_end: s.
+    """
     cuts = system.breakpoints
-    times = np.concatenate([[t_start], cuts[(cuts > t_start) & (cuts < t_end)], [t_end]])
-    y0 = np.concatenate([q_f, qd_f])
-    common = dict(
+    return np.concatenate([[t_start], cuts[(cuts > t_start) & (cuts < t_end)], [t_end]])
+
+
+def _common_fields(system, times, sample_dt, loads_at) -> dict:
+    """The :class:`SimulationResult` fields that do not depend on the integrator.
+
+    Args:
+      system: the :class:`PartitionedSystem`.
+      times: s, the piece boundaries (:func:`_piece_boundaries`).
+      sample_dt: s, spacing of the samples.
+      loads_at: joint indices whose loads are sampled.
+    """
+    return dict(
         system=system,
         segments=tuple(zip(times[:-1], times[1:])),
         status=Status.SUCCESS,
         sample_dt=sample_dt,
-        loads_at=loads_idx,
+        loads_at=loads_at,
     )
-    reason = None
-    if method in MODAL_METHODS:
-        try:
-            dense, counts = _integrate_modal(system, times, y0, step, MODAL_METHODS[method])
-            return SimulationResult(
-                dense=dense,
-                nfev=counts.evaluations,
-                njev=0,
-                nlu=0,
-                n_steps=counts.steps,
-                method=method,
-                rtol=None,
-                atol=None,
-                max_step=step,
-                **common,
-            )
-        except ModalUnsupported as why:
-            if fallback == "raise":
-                raise _not_applicable(system, method, why, t_start, y0) from why
-            reason = str(why)
-            warnings.warn(f"{method} integrator not applicable ({reason}); using Radau", FallbackWarning, stacklevel=2)
-            method, step = "Radau", (math.inf if max_step is None else max_step)
-    dense, counts = _integrate_scipy(system, times, y0, method, rtol, atol, step)
+
+
+def _simulate_modal(system, times, y0, method, max_step, common) -> SimulationResult:
+    """The result of a method of :data:`MODAL_METHODS`; raises ModalUnsupported when it does not apply.
+
+    Args:
+      system: the :class:`PartitionedSystem`.
+      times: s, the piece boundaries.
+      y0: (2nf,) the initial free state.
+      method: its name in :data:`MODAL_METHODS`.
+      max_step: s, largest step.
+      common: the fields of :func:`_common_fields`.
+    """
+    dense, counts = _integrate_modal(system, times, y0, max_step, MODAL_METHODS[method])
+    return SimulationResult(
+        dense=dense,
+        nfev=counts.evaluations,
+        njev=0,
+        nlu=0,
+        n_steps=counts.steps,
+        method=method,
+        rtol=None,
+        atol=None,
+        max_step=max_step,
+        **common,
+    )
+
+
+def _fall_back(system, method, why: ModalUnsupported, fallback, t_start, y0) -> str:
+    """Why the modal `method` does not apply, with a :class:`rfemb.FallbackWarning` (Radau runs next).
+
+    Args:
+      system: the :class:`PartitionedSystem`.
+      method: the modal method's name.
+      why: the reason, with its time and state when known.
+      fallback: one of :data:`FALLBACKS`; "raise" raises :class:`ModalNotApplicable` instead of warning.
+      t_start: s, the time of the error when `why` has none.
+      y0: (2nf,) the state of the error when `why` has none.
+    """
+    if fallback == "raise":
+        raise _not_applicable(system, method, why, t_start, y0) from why
+    reason = str(why)
+    # stacklevel 3: the warning names the caller of simulate, as when simulate warned itself
+    warnings.warn(f"{method} integrator not applicable ({reason}); using Radau", FallbackWarning, stacklevel=3)
+    return reason
+
+
+def _simulate_scipy(system, times, y0, method, rtol, atol, max_step, common, fallback=None) -> SimulationResult:
+    """The result of a SciPy method (:data:`SCIPY_METHODS`).
+
+    Args:
+      system: the :class:`PartitionedSystem`.
+      times: s, the piece boundaries.
+      y0: (2nf,) the initial free state.
+      method: its name in :data:`SCIPY_METHODS`.
+      rtol: relative error tolerance.
+      atol: absolute error tolerance.
+      max_step: s, largest step.
+      common: the fields of :func:`_common_fields`.
+      fallback: why a modal method fell back to this one, None if none did.
+    """
+    dense, counts = _integrate_scipy(system, times, y0, method, rtol, atol, max_step)
     return SimulationResult(
         dense=dense,
         nfev=int(counts[0]),
@@ -371,8 +462,8 @@ def simulate(
         method=method,
         rtol=rtol,
         atol=atol,
-        max_step=step,
-        fallback=reason,
+        max_step=max_step,
+        fallback=fallback,
         **common,
     )
 
@@ -387,36 +478,56 @@ def _not_applicable(system, method, why: ModalUnsupported, t_start, y0) -> Modal
 
 def _integrate_scipy(system, times, y, method, rtol, atol, max_step):
     """solve_ivp piece by piece; returns (dense callables, counts (nfev, njev, nlu, steps))."""
-    from scipy.integrate import solve_ivp  # imported here: scipy.integrate costs ~0.6 s at start-up
-
-    nf = system.free.size
     dense, counts = [], np.zeros(4, dtype=int)
     for a, b in zip(times[:-1], times[1:]):
-        piece = 0.5 * (a + b)
-        implicit = {"jac": system.stiff_jacobian} if method in ("Radau", "BDF") else {}
-        try:
-            sol = solve_ivp(
-                system.rhs,
-                (a, b),
-                y,
-                method=method,
-                rtol=rtol,
-                atol=atol,
-                dense_output=True,
-                max_step=max_step,
-                args=(piece,),
-                **implicit,
-            )
-        except _NonFinite as err:
-            q, qd, _ = system.full_state(err.t, err.y[:nf], err.y[nf:], piece)
-            raise SimulationError("non-finite free accelerations", err.t, q, qd) from None
-        if sol.status != 0:
-            q, qd, _ = system.full_state(sol.t[-1], sol.y[:nf, -1], sol.y[nf:, -1], piece)
-            raise SimulationError(f"{method} failed ({sol.message})", sol.t[-1], q, qd)
+        sol = _solve_piece(system, a, b, y, method, rtol, atol, max_step)
         counts += (sol.nfev, sol.njev, sol.nlu, sol.t.size - 1)
         dense.append(sol.sol)
         y = sol.y[:, -1]
     return tuple(dense), counts
+
+
+def _solve_piece(system, a, b, y, method, rtol, atol, max_step):
+    """solve_ivp's solution over one piece, the drives' motion being that of the piece.
+
+    Args:
+      system: the :class:`PartitionedSystem`.
+      a: s, start of the piece.
+      b: s, end of the piece.
+      y: (2nf,) the free state at `a`.
+      method: a SciPy method.
+      rtol: relative error tolerance.
+      atol: absolute error tolerance.
+      max_step: s, largest step.
+
+    Raises:
+      SimulationError: non-finite accelerations or a failed step (time and state given).
+    """
+    from scipy.integrate import solve_ivp  # imported here: scipy.integrate costs ~0.6 s at start-up
+
+    nf = system.free.size
+    piece = 0.5 * (a + b)
+    implicit = {"jac": system.stiff_jacobian} if method in ("Radau", "BDF") else {}
+    try:
+        sol = solve_ivp(
+            system.rhs,
+            (a, b),
+            y,
+            method=method,
+            rtol=rtol,
+            atol=atol,
+            dense_output=True,
+            max_step=max_step,
+            args=(piece,),
+            **implicit,
+        )
+    except _NonFinite as err:
+        q, qd, _ = system.full_state(err.t, err.y[:nf], err.y[nf:], piece)
+        raise SimulationError("non-finite free accelerations", err.t, q, qd) from None
+    if sol.status != 0:
+        q, qd, _ = system.full_state(sol.t[-1], sol.y[:nf, -1], sol.y[nf:, -1], piece)
+        raise SimulationError(f"{method} failed ({sol.message})", sol.t[-1], q, qd)
+    return sol
 
 
 def _integrate_modal(system, times, y, max_step, method: ModalMethod):
@@ -428,10 +539,8 @@ def _integrate_modal(system, times, y, max_step, method: ModalMethod):
     dense, evals, steps = [], 0, 0
     for a, b in zip(times[:-1], times[1:]):
         if method.linear_tail and a >= at_rest - 1e-12:
-            linear = linearize(system, a)
-            z_eq = np.concatenate([linear.q[system.free], np.zeros(nf)])
-            response = modal.linear_response(linear, z_eq, a, y)
-            if response.deflection_bound() <= modal.MAX_LINEAR_DEFLECTION:  # position and speed
+            response = _linear_tail(system, a, y)
+            if response is not None:
                 dense.append(response)
                 y = response(b)[:, 0]
                 continue
@@ -443,6 +552,21 @@ def _integrate_modal(system, times, y, max_step, method: ModalMethod):
         evals += counts.evaluations
         steps += counts.steps
     return tuple(dense), PieceCounts(evals, steps)
+
+
+def _linear_tail(system, a, y):
+    """The exact solution of the system linearised at `a`, or None when its deflection bound (position and speed)
+    exceeds :data:`rfemb.integrate._modal.MAX_LINEAR_DEFLECTION`.
+
+    Args:
+      system: the :class:`PartitionedSystem`, every drive at rest from `a` on.
+      a: s, start of the piece.
+      y: (2nf,) the free state at `a`.
+    """
+    linear = linearize(system, a)
+    z_eq = np.concatenate([linear.q[system.free], np.zeros(system.free.size)])
+    response = modal.linear_response(linear, z_eq, a, y)
+    return response if response.deflection_bound() <= modal.MAX_LINEAR_DEFLECTION else None
 
 
 def _vector(name, value, size):
