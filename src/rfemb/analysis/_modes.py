@@ -37,20 +37,31 @@ __all__ = [
 ]
 
 
+MODE_KINDS = ("oscillatory", "overdamped", "rigid", "unstable")
+"""What :attr:`Modes.kinds` calls a mode: a damped oscillation (ζ < 1), an overdamped one
+(ζ ≥ 1, real decaying eigenvalues), a rigid-body mode (ω = 0: a free joint without a
+spring) or an unstable one (a negative stiffness eigenvalue, or a growing eigenvalue)."""
+
+
 @dataclass(frozen=True, eq=False)
 class Modes:
     """Natural modes, ascending in frequency.
 
     Attributes:
-      frequencies_hz: (nf,) undamped natural frequencies.  periods_s: (nf,) their inverses.
-      damping_ratios: (nf,) from the damped eigenproblem (≥ 1: overdamped).
+      frequencies_hz: (nf,) undamped natural frequencies, ≥ 0 (0 for a rigid or statically
+        unstable mode).  periods_s: (nf,) their inverses (inf where the frequency is 0).
+      damping_ratios: (nf,) from the damped eigenproblem (≥ 1: overdamped; < 0: a growing
+        oscillation); nan exactly where no ratio exists (a rigid mode, a non-oscillating
+        unstable one).
       shapes: (nf, nf) mass-normalised undamped mode shapes, one per column.
+      kinds: (nf,) one of :data:`MODE_KINDS` per mode.
     """
 
     frequencies_hz: np.ndarray
     periods_s: np.ndarray
     damping_ratios: np.ndarray
     shapes: np.ndarray
+    kinds: tuple[str, ...] = ()
 
 
 def natural_modes(linear: LinearModel) -> Modes:
@@ -59,7 +70,9 @@ def natural_modes(linear: LinearModel) -> Modes:
     Damped eigenvalues λ come in complex pairs (ω = |λ|, ζ = -Re λ/|λ|) or, for
     overdamped modes, in real pairs λ1, λ2 (ω = √(λ1 λ2), ζ = -(λ1 + λ2)/(2ω)); real
     ones are paired in order of magnitude. Both lists are sorted by ω and matched by rank.
-    A rigid-body mode (a free robot joint without a spring) has ω = 0 and ζ = nan.
+    A rigid-body mode (a free robot joint without a spring) has ω = 0 and ζ = nan; a mode
+    with a negative stiffness eigenvalue or a growing damped eigenvalue is "unstable"
+    (:attr:`Modes.kinds`), never a nan frequency.
     """
     K = 0.5 * (linear.K + linear.K.T)
     w2, shapes = eigh(K, linear.M)
@@ -69,19 +82,62 @@ def natural_modes(linear: LinearModel) -> Modes:
     A = np.block([[np.zeros((nf, nf)), np.eye(nf)], [-Minv @ linear.K, -Minv @ linear.C]])
     lam = eig(A, right=False)
     scale = np.abs(lam).max()
+    real = np.abs(lam.imag) <= 1e-9 * scale
+    if real.any():  # their eigenvectors tell which two belong to one mode
+        lam, vectors = eig(A)
+        real = np.abs(lam.imag) <= 1e-9 * scale
+        owner = np.argmax(np.abs(shapes.T @ linear.M @ vectors[:nf, real].real), axis=0)
     complex_ = lam[lam.imag > 1e-9 * scale]
-    real = np.sort(lam[np.abs(lam.imag) <= 1e-9 * scale].real)[::-1]
-    pairs = [(abs(z), -z.real / abs(z)) for z in complex_]
-    for l1, l2 in zip(real[0::2], real[1::2]):
-        w = np.sqrt(l1 * l2)
-        with np.errstate(divide="ignore", invalid="ignore"):  # a rigid mode (ω = 0) has no ζ: nan
-            pairs.append((w, -(l1 + l2) / (2 * w)))
-    pairs.sort()
-    zeta = np.array([z for _, z in pairs][:nf])
+    pairs = [(abs(z), -z.real / abs(z), z.real > 1e-9 * scale) for z in complex_]
+    if real.any():
+        pairs += [_real_pair(l1, l2, 1e-9 * scale) for l1, l2 in _paired(lam[real].real, owner)]
+    pairs.sort(key=lambda pair: pair[0])
+    zeta = np.array([z for _, z, _ in pairs][:nf])
+    growing = [g for _, _, g in pairs][:nf]
+    tiny = 1e-10 * max(np.abs(w2).max(initial=0.0), 1e-300)
+    kinds = tuple(_kind(w2[i], zeta[i], growing[i], tiny) for i in range(nf))
     freq = omega / (2 * np.pi)
     with np.errstate(divide="ignore"):
         periods = 1.0 / freq
-    return Modes(freq, periods, zeta, shapes)
+    return Modes(freq, periods, zeta, shapes, kinds)
+
+
+def _paired(values: np.ndarray, owner: np.ndarray) -> list[tuple[float, float]]:
+    """Real damped eigenvalues (1/s) in pairs (l1 ≥ l2): two whose eigenvectors lie closest to
+    the same undamped mode (`owner`, its index per value) form one pair; any left over pair
+    in order of value."""
+    pairs, left = [], []
+    for mode in np.unique(owner):
+        mine = sorted(values[owner == mode], reverse=True)
+        pairs += list(zip(mine[0:-1:2], mine[1::2]))
+        left += mine[len(mine) - len(mine) % 2 :]
+    left.sort(reverse=True)
+    return pairs + list(zip(left[0::2], left[1::2]))
+
+
+def _real_pair(l1: float, l2: float, tiny: float) -> tuple[float, float, bool]:
+    """(sort key, ζ or nan, growing) of a mode with real damped eigenvalues l1 ≥ l2 (1/s).
+
+    Both decaying: overdamped, ω = √(λ1 λ2), ζ = -(λ1 + λ2)/(2ω) ≥ 1. One zero (|λ| ≤ `tiny`):
+    a rigid mode, ω = 0, no ζ. One growing: statically unstable (λ1 λ2 = k < 0), no ζ, the key
+    -√|λ1 λ2| sorts it first, as its ω² < 0 does among the undamped modes.
+    """
+    if l1 > tiny:
+        return -math.sqrt(abs(l1 * l2)), math.nan, True
+    if l1 >= -tiny:
+        return 0.0, math.nan, False
+    w = math.sqrt(l1 * l2)
+    return w, -(l1 + l2) / (2 * w), False
+
+
+def _kind(w2: float, zeta: float, growing: bool, tiny: float) -> str:
+    """The :data:`MODE_KINDS` entry of a mode of undamped ω² `w2` (1/s²) matched with damping
+    ratio `zeta` and a `growing` damped eigenvalue; |ω²| ≤ `tiny` counts as zero."""
+    if w2 < -tiny or growing:
+        return "unstable"
+    if w2 <= tiny:
+        return "rigid"
+    return "overdamped" if zeta >= 1.0 else "oscillatory"
 
 
 @dataclass(frozen=True, eq=False)

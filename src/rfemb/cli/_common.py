@@ -114,6 +114,8 @@ def model_overrides(args) -> dict:
             value = tomllib.loads(f"value = {text}")["value"]
         except tomllib.TOMLDecodeError:
             value = text.strip()  # a bare word: a string
+        except RecursionError:  # tomllib recurses once per nested array or inline table
+            raise InputError(f"--set {key.strip()}: value nested too deeply; expected a TOML value") from None
         overrides[key.strip()] = value
     if getattr(args, "braking", None) is not None:
         overrides["braking.time"] = args.braking

@@ -99,6 +99,16 @@ def _export(path: Path, scenario: Scenario, pose: str, linear: LinearModel, mode
         )
 
 
+def _finite_or_none(values) -> list:
+    """`values` as a JSON list, null where a number is not finite (no ratio, an infinite period)."""
+    return [float(v) if np.isfinite(v) else None for v in values]
+
+
+def _cell(value: float, width: int, digits: int) -> str:
+    """`value` in a table column, "-" when it is not finite."""
+    return f"{value:{width}.{digits}f}" if np.isfinite(value) else f"{'-':>{width}}"
+
+
 def run(args) -> int:
     """Run `rfemb modes`; returns the exit status."""
     start = time.perf_counter()
@@ -117,8 +127,9 @@ def run(args) -> int:
         "robot": "moving at the phase-A speeds" if args.pose == "initial" else "at rest",
         "free_joints": (linear.free + 1).tolist(),
         "frequencies_hz": modes.frequencies_hz.tolist(),
-        "damping_ratios": modes.damping_ratios.tolist(),
-        "periods_s": modes.periods_s.tolist(),
+        "damping_ratios": _finite_or_none(modes.damping_ratios),
+        "periods_s": _finite_or_none(modes.periods_s),
+        "mode_kinds": list(modes.kinds),
         **_euler_bernoulli(beam, modes),
         "export": None if args.export is None else str(args.export),
         "wall_time_s": time.perf_counter() - start,
@@ -131,10 +142,10 @@ def run(args) -> int:
         f"c = {scenario.damping:g} N·m·s/rad: {modes.frequencies_hz.size} modes"
     )
     eb = summary["euler_bernoulli_hz"] or []
-    print(" mode   f (Hz)     zeta       T (s)" + ("     Euler-Bernoulli (Hz)" if eb else ""))
-    for i, (f, z, T) in enumerate(zip(modes.frequencies_hz, modes.damping_ratios, modes.periods_s)):
+    print(" mode   f (Hz)     zeta       T (s)  kind" + ("           Euler-Bernoulli (Hz)" if eb else ""))
+    for i, (f, z, T, kind) in enumerate(zip(modes.frequencies_hz, modes.damping_ratios, modes.periods_s, modes.kinds)):
         side = f"     {eb[i]:10.4f} ({f / eb[i] - 1:+.2%})" if i < len(eb) else ""
-        print(f" {i + 1:4d} {f:10.4f} {z:9.5f} {T:11.6f}{side}")
+        print(f" {i + 1:4d} {f:10.4f} {_cell(z, 9, 5)} {_cell(T, 11, 6)}  {kind:<11}{side}")
     if beam is not None:
         print(
             f"Euler-Bernoulli: EI = {beam.EI:.6g} N·m² (k·Δ), ρA = {beam.mass_per_length:.6g} kg/m, "

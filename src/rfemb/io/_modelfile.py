@@ -101,7 +101,13 @@ SIMULATION = ("t_end", "settle", "method", "rtol", "atol")
 OUTPUTS = ("tip_frame", "vertical", "residual_joints", "loads_at", "gripper")
 RFE_VARIANTS = ("planar", "spatial", "classical")
 MAX_SECTIONS = 1000
-"""Most sections of a beam from physics (the cost of a simulation grows as sections²)."""
+"""Most sections of a beam, from physics or element data (a simulation's cost grows as sections²)."""
+MAX_JOINTS = 10_000
+"""Most joints of the whole model, SDE joints included (a 1000-section classical beam has 6000)."""
+MAX_DRIVE_PIECES = 10_000
+"""Most pieces of a polynomial or tabulated drive (the integrator restarts at every breakpoint)."""
+MAX_DRIVE_DEGREE = 15
+"""Highest degree of a polynomial drive's pieces."""
 MAX_SETTLE = 100.0
 """s, the longest simulated time after the stop (samples are kept in memory)."""
 
@@ -412,6 +418,10 @@ class _Reader:
             name=name,
             tip_frame=sec.string("tip_frame", f"{name}.tip"),
         )
+        if self.builder.n > MAX_JOINTS:
+            raise sec.error(
+                None, f"the model reaches {self.builder.n} joints with this beam; expected at most {MAX_JOINTS}"
+            )
         tip_mass = sec.number("tip_mass", 0.0, unit="mass", low=0.0)
         if tip_mass > 0.0:
             tip_body, at = self.builder.frame_location(attached.tip_frame)
@@ -486,6 +496,8 @@ class _Reader:
                 "(it needs E, G and the section to set the axial, shear and torsion springs)",
             )
         m = positions.size
+        if m > MAX_SECTIONS:
+            raise el.error("sde_positions", f"found {m} SDEs; expected at most {MAX_SECTIONS} (sections)")
         data = {key: el.array(key) for key in ("masses", "perpendicular", "axial")}
         for key, arr in data.items():
             shapes = ((m + 1,), (m + 1, 2)) if key == "perpendicular" else ((m + 1,),)
@@ -629,13 +641,19 @@ class _Reader:
         from rfemb.model import Piecewise
 
         if kind == "polynomial":
-            breaks = sec.array("breaks", shape=(None,), unit="time")
+            breaks = _pieces(sec, "breaks")
             if breaks.size < 2:
                 raise sec.error("breaks", f"found {breaks.size} breakpoint(s); expected at least 2 (one piece)")
             coefficients = sec.array("coefficients", shape=(breaks.size - 1, None))
+            if coefficients.shape[1] > MAX_DRIVE_DEGREE + 1:
+                raise sec.error(
+                    "coefficients",
+                    f"found {coefficients.shape[1]} coefficients per piece; expected at most "
+                    f"{MAX_DRIVE_DEGREE + 1} (degree ≤ {MAX_DRIVE_DEGREE})",
+                )
             return Piecewise.polynomial(breaks, coefficients[:, ::-1].T)  # ascending powers per piece -> SciPy's
         return Piecewise.tabulated(
-            sec.array("t", shape=(None,), unit="time"),
+            _pieces(sec, "t"),
             sec.array("q", shape=(None,), unit=unit),
             speed_start=sec.number("speed_start", 0.0, unit=speed),
             speed_end=sec.number("speed_end", 0.0, unit=speed),
@@ -717,6 +735,14 @@ class _Reader:
         return [model.names.index(n) for n in names]
 
 
+def _pieces(sec: Section, key: str) -> np.ndarray:
+    """The breakpoints (s) of a drive at `key`, at most :data:`MAX_DRIVE_PIECES` pieces."""
+    breaks = sec.array(key, shape=(None,), unit="time")
+    if breaks.size > MAX_DRIVE_PIECES + 1:
+        raise sec.error(key, f"found {breaks.size - 1} pieces; expected at most {MAX_DRIVE_PIECES}")
+    return breaks
+
+
 @dataclasses.dataclass(frozen=True)
 class _BeamInfo:
     """A beam as added: its table, placement, variant, first-mode damping target (or None),
@@ -732,7 +758,7 @@ class _BeamInfo:
 
 def _with_damping(beam, bending):
     """`beam` with bending damping (m, 2) and the other DOFs damped with the same loss time."""
-    tau = np.divide(bending[:, 0], beam.stiffness[:, 0], out=np.zeros(len(bending)), where=beam.stiffness[:, 0] > 0)
+    tau = bending[:, 0] / beam.stiffness[:, 0]  # every SDE stiffness is > 0 (RFEBeam)
     extra = {}
     if beam.classical:
         extra = {

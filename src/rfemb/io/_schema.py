@@ -24,7 +24,31 @@ import numpy as np
 from rfemb._errors import ModelFileError
 from rfemb._validate import bounds
 
-__all__ = ["Section", "UNITS", "REQUIRED", "read_toml", "parse_key_path", "apply_overrides", "did_you_mean"]
+__all__ = [
+    "Section",
+    "UNITS",
+    "REQUIRED",
+    "MAX_FILE_BYTES",
+    "MAX_DEPTH",
+    "MAX_TABLES",
+    "read_toml",
+    "parse_key_path",
+    "apply_overrides",
+    "did_you_mean",
+]
+
+MAX_FILE_BYTES = 2**20
+"""Largest TOML file read (1 MiB; a 1000-section beam from element data takes ~100 kB)."""
+
+MAX_DEPTH = 16
+"""Most levels of tables and arrays nested below the document (``beams[0].elements.perpendicular``
+with its rows is 5); the same bound holds for a key path and for an override's value."""
+
+MAX_TABLES = 1000
+"""Most tables in one array of tables (``[[joints]]``, ``[[beams]]``, ``[[drives]]``, ...)."""
+
+MAX_KEY_PATH = 200
+"""Longest key path accepted by an override (characters), e.g. ``beams[0].damping.per_sde``."""
 
 REQUIRED = object()
 """Marker default: the key must be present."""
@@ -73,18 +97,63 @@ def _show(value) -> str:
 
 
 def read_toml(path: Path, name: str | None = None) -> tuple[dict, bytes]:
-    """(document, raw bytes) of a TOML file; ModelFileError for unreadable or invalid TOML."""
+    """(document, raw bytes) of a TOML file; ModelFileError for an unreadable file, one larger
+    than :data:`MAX_FILE_BYTES`, invalid TOML or nesting deeper than :data:`MAX_DEPTH`."""
     label = name or str(path)
     try:
-        raw = Path(path).read_bytes()
+        with open(path, "rb") as fh:
+            raw = fh.read(MAX_FILE_BYTES + 1)
     except OSError as err:
         raise ModelFileError(label, "", f"cannot read the file ({err.strerror or err})") from None
+    if len(raw) > MAX_FILE_BYTES:
+        raise ModelFileError(label, "", f"larger than {MAX_FILE_BYTES} bytes; expected a TOML file of at most 1 MiB")
+    return parse_toml(raw, label), raw
+
+
+def parse_toml(raw: bytes, label: str) -> dict:
+    """The document of TOML text `raw` (UTF-8, a byte-order mark allowed); ModelFileError
+    naming `label` for text that is not UTF-8, not TOML or nested deeper than :data:`MAX_DEPTH`."""
     try:
-        return tomllib.loads(raw.decode("utf-8-sig")), raw  # a byte-order mark is allowed
+        document = tomllib.loads(raw.decode("utf-8-sig"))
     except UnicodeDecodeError:
         raise ModelFileError(label, "", "not UTF-8 text; expected a TOML file") from None
     except tomllib.TOMLDecodeError as err:
         raise ModelFileError(label, "", f"invalid TOML ({err})") from None
+    except RecursionError:  # tomllib recurses once per nested array or inline table
+        raise ModelFileError(label, "", _too_deep("tables and arrays nested")) from None
+    check_depth(document, label, "")
+    return document
+
+
+def _too_deep(what: str) -> str:
+    return f"{what} more than {MAX_DEPTH} levels deep; expected at most {MAX_DEPTH}"
+
+
+def nesting_depth(value) -> int:
+    """Levels of tables (dict) and arrays (list) in `value`: 0 for a scalar, [1] is 1, {a = [1]} 2.
+
+    Iterative, so any depth is measured without recursion.
+    """
+    deepest, stack = 0, [(value, 0)]
+    while stack:
+        node, depth = stack.pop()
+        if isinstance(node, (dict, list)):
+            deepest = max(deepest, depth + 1)
+            stack.extend((child, depth + 1) for child in (node.values() if isinstance(node, dict) else node))
+    return deepest
+
+
+def check_depth(value, file: str, key: str = "", above: int = -1) -> None:
+    """ModelFileError unless `value` nests at most :data:`MAX_DEPTH` levels of tables and
+    arrays below the document.
+
+    Args:
+      value: a document (the default `above` = -1 leaves the document itself out) or an
+        override's value.  file: file label.  key: its key path, for the message.
+      above: the levels of tables and arrays that hold `value` (a key path of n tokens: n - 1).
+    """
+    if above + nesting_depth(value) > MAX_DEPTH:
+        raise ModelFileError(file, key, _too_deep("tables and arrays nested"))
 
 
 class Section:
@@ -251,6 +320,8 @@ class Section:
         value = self.raw(key, [] if optional else REQUIRED)
         if not isinstance(value, list):
             raise self.error(key, f"found {_kind(value)} {_show(value)}; expected an array of tables ([[{key}]])")
+        if len(value) > MAX_TABLES:
+            raise self.error(key, f"found {len(value)} tables; expected at most {MAX_TABLES}")
         return [Section(v, self.file, f"{self.key(key)}[{i}]", allowed) for i, v in enumerate(value)]
 
 
@@ -272,6 +343,8 @@ EVERY = "*"
 def parse_key_path(path: str) -> list:
     """``"beams[0].damping.per_sde"`` -> ["beams", 0, "damping", "per_sde"] (``[*]`` gives
     :data:`EVERY`); ValueError if malformed."""
+    if len(path) > MAX_KEY_PATH:
+        raise ValueError(f"key path of {len(path)} characters; expected at most {MAX_KEY_PATH}")
     tokens = []
     for part in path.split("."):
         match = _TOKEN.fullmatch(part)
@@ -291,12 +364,14 @@ def apply_overrides(document: dict, overrides, file: str) -> dict:
     Missing tables on the way are created; list indices must exist, ``[*]`` sets the key in
     every entry. The values are checked later, with the rest of the document.
     """
+    check_depth(document, file)
     doc = copy.deepcopy(document)
     for path, value in dict(overrides or {}).items():
         try:
             tokens = parse_key_path(path)
         except ValueError as err:
             raise ModelFileError(file, path, str(err)) from None
+        check_depth(value, file, path, len(tokens) - 1)
         _set(doc, tokens, value, [], file)
     return doc
 

@@ -80,6 +80,22 @@ def _nonnegative(where: str, name: str, arr: np.ndarray) -> np.ndarray:
     return arr
 
 
+def _check_no_free_hinge(where: str, stiffness: np.ndarray) -> None:
+    """ModelError unless every SDE bending stiffness (m, 2) N·m/rad is > 0 (docs/limits.md).
+
+    A zero-stiffness SDE is a free hinge: under gravity or a moving robot the beam has no
+    static equilibrium to start from, and at rest it has a zero-frequency mode; rfemb
+    refuses it rather than simulate a mechanism. Model a real hinge as a robot joint.
+    """
+    zero = np.argwhere(stiffness <= 0)
+    if zero.size:
+        j, axis = zero[0]
+        raise ModelError(
+            f"{where}: SDE {j + 1} has bending stiffness {stiffness[j, axis]:g} N·m/rad about axis {axis + 1}; "
+            "expected > 0 at every SDE (a zero-stiffness SDE is a free hinge, which rfemb does not simulate)"
+        )
+
+
 def _broadcast(where: str, name: str, value, shape) -> np.ndarray:
     """`value` broadcast to `shape`, finite and ≥ 0, read-only; else ModelError."""
     try:
@@ -148,7 +164,8 @@ class RFEBeam:
       length: m.
       sde_positions: (m,) m, arc length of every SDE from the attachment point, increasing.
       elements: m + 1 :class:`RigidElement`, RFE_0 (clamped) .. RFE_m (free end).
-      stiffness: (m, 2) N·m/rad, bending stiffness of every SDE about axes 1 and 2.
+      stiffness: (m, 2) N·m/rad, bending stiffness of every SDE about axes 1 and 2, each > 0
+        (a zero one would be a free hinge, refused).
       damping: (m, 2) N·m·s/rad.
 
     Classical-RFE data (optional; None for a bending-only beam; needed by
@@ -178,6 +195,7 @@ class RFEBeam:
         for key in ("stiffness", "damping"):
             arr = np.broadcast_to(np.asarray(getattr(self, key), dtype=float), (m, 2)).copy()
             object.__setattr__(self, key, _nonnegative(where, key, arr))
+        _check_no_free_hinge(where, self.stiffness)
         given = {key: getattr(self, key) for key in _CLASSICAL_FIELDS}
         for key, arr in _checked_classical(where, m, given).items():
             object.__setattr__(self, key, arr)

@@ -14,7 +14,6 @@ import contextlib
 import dataclasses
 import itertools
 import math
-import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -22,7 +21,7 @@ import numpy as np
 
 from rfemb._errors import ModelError
 from rfemb.io import shipped_models
-from rfemb.io._schema import did_you_mean
+from rfemb.io._schema import did_you_mean, read_toml
 
 __all__ = [
     "StudySpec",
@@ -127,12 +126,7 @@ def read_spec(path: Path) -> StudySpec:
       path: the spec file; a model path in it is relative to the file's folder.
     """
     path = Path(path)
-    try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
-    except tomllib.TOMLDecodeError as err:
-        raise ModelError(f"{path}: invalid TOML: {err}") from None
-    except UnicodeDecodeError:
-        raise ModelError(f"{path}: not a UTF-8 text file") from None
+    data, _ = read_toml(path)  # size, encoding and nesting checked as for a model file
     return spec_from_mapping(data, base=path.parent, name=str(path))
 
 
