@@ -82,7 +82,7 @@ def test_simulated_residual_matches_closed_form(dt):
     assert vib.tip_range == pytest.approx(analytic_range(dt), rel=1e-6)
     assert vib.joint_range[1] == pytest.approx(analytic_range(dt), rel=1e-6)  # the tip moves with x
     report = vibration_report(res, sc.window, frame="tip", joints=sc.residual_joints)
-    # sampled every 1e-4 s: each peak is missed by ≤ (ω dt/2)²/2 = 4.9e-6 relative
+    # sampled every 5e-4 s, each extremum refined by the parabola through three samples: ≤ (ωh)⁴/40 = 2.3e-8 relative
     assert report.tip_ptp[1] == pytest.approx(analytic_range(dt), rel=1e-5)
     assert report.joint_ptp[1] == pytest.approx(analytic_range(dt), rel=1e-5)
     # a sine about its equilibrium: |x| peaks at A, its RMS about the window mean is A/√2
@@ -111,8 +111,8 @@ def test_decay_rate_of_a_damped_oscillator():
     c = 0.8  # N·s/m: σ = 0.4 1/s, ζ = 0.032
     sc = oscillator(0.375, damping=c)
     report = vibration_report(sc.simulate(), sc.window, frame="tip")
-    # a peak every T_d/2 = 0.05 s over 1.45 s, each sampled within 5e-6 relative: the
-    # fitted rate to ~1e-5 (allow 1e-4)
+    # a peak every T_d/2 = 0.05 s over 1.45 s, each refined to ~2e-8 relative: the fitted
+    # rate to ~1e-6 (allow 1e-4)
     assert report.decay_rate == pytest.approx(c / (2 * MASS), rel=1e-4)
     assert report.decay_peaks >= 27
     modes = sc.modes()
@@ -189,8 +189,8 @@ def test_vibration_report_on_the_planar_scenario():
     res = sc.simulate()
     exact = sc.residual(res)
     rep = vibration_report(res, sc.window, frame=sc.tip_frame, joints=sc.residual_joints, gripper=sc.gripper_joint)
-    # sampled vs exact extrema: the 12.6 Hz peaks are missed by ≤ 8e-6 relative (measured 9e-6
-    # together with the 79 Hz mode's share)
+    # refined samples vs exact extrema: measured 1.3e-6 (tip, whose exact value is on the tip's
+    # Jacobian) and 2.2e-6 (joint 4, with the 79 and 223 Hz modes' share)
     assert rep.tip_ptp[sc.vertical] == pytest.approx(exact.tip_range, rel=3e-5)
     assert rep.joint_ptp[3] == pytest.approx(exact.joint_range[3], rel=3e-5)
     assert rep.tip_ptp[2] == 0.0  # planar

@@ -9,7 +9,8 @@ import numpy as np
 
 from rfemb._errors import ModelError
 from rfemb.analysis._modes import frame_jacobian
-from rfemb.dynamics import frame_position, initial_equilibrium, joint_loads, orientations, positions
+from rfemb.dynamics import frame_position, initial_equilibrium, orientations, positions
+from rfemb.dynamics._frames import body_rotations, frame_positions
 from rfemb.integrate import SimulationResult
 from rfemb.integrate._modal import LinearResponse
 
@@ -27,7 +28,14 @@ __all__ = [
 ]
 
 SAMPLE_DT = 1e-4
-"""s, spacing of the dense-output samples used by the metrics (DESIGN §3: 1e-4 s or finer)."""
+"""s, spacing of the dense-output samples of :func:`residual_vibration` off the exact linear tail (DESIGN §3:
+1e-4 s or finer)."""
+
+REPORT_DT = 5e-4
+"""s, spacing of the samples of :func:`vibration_report`, whose extrema are refined by the parabola through the
+three samples around them: in the planar case the tip's and joint 4's peak-to-peak within 2.2e-6 relative of the
+exact extrema (raw samples every 1e-4 s: 8.6e-6; refined samples every 1e-3 s: 4.2e-5 for joint 4, whose 223 Hz
+mode is then sampled 4.5 times per period)."""
 
 
 def sample_times(start: float, end: float, dt: float = SAMPLE_DT) -> np.ndarray:
@@ -87,7 +95,7 @@ def residual_vibration(
     else:
         t = sample_times(lo, min(hi, t_hi), dt)
         q, _ = result.state(t)
-        positions = frame_position(result.model, q, frame)
+        positions = frame_positions(result.model, q, [frame])[:, 0]
         tip_range, tip_final = float(np.ptp(positions[:, vertical])), positions[-1]
         joint_range = {int(j): float(np.ptp(q[:, j])) for j in joints}
     return ResidualVibration(window=(lo, hi), tip_range=tip_range, joint_range=joint_range, tip_final=tip_final)
@@ -159,7 +167,7 @@ def _linear_ranges(result: SimulationResult, response: LinearResponse, window, f
     rows = observation_rows(result.model, q_eq[0], free, frame, vertical, joints)
     amplitudes = (rows @ response.V) * response.c[None, :]
     spans = modal_ranges(amplitudes, response.lam, window[0] - response.t0, window[1] - response.t0)
-    tip_final = frame_position(result.model, result.state([window[1]])[0][0], frame)
+    tip_final = frame_positions(result.model, result.state([window[1]])[0][0], [frame])[0]
     return float(spans[0]), {int(j): float(spans[r]) for r, j in enumerate(joints, start=1)}, tip_final
 
 
@@ -167,7 +175,8 @@ def _linear_ranges(result: SimulationResult, response: LinearResponse, window, f
 class VibrationReport:
     """Residual vibration in a window after the stop, and peak loads over the whole motion.
 
-    Window quantities, from the continuous solution sampled every `dt` (DESIGN §3):
+    Window quantities, from the continuous solution sampled every `dt`, extrema refined by the parabola through
+    the three samples around them (DESIGN §3):
       window: (t0, t1) s.  tip_equilibrium: (3,) m, the tip at the static equilibrium of
         the pose at t1 (the final pose once the robot has stopped).
       tip_ptp, tip_rms: (3,) m, peak-to-peak and RMS about the window mean of tip x, y, z.
@@ -177,12 +186,14 @@ class VibrationReport:
       decay_rate: 1/s, σ of the envelope a·exp(-σ (t - t0)) fitted to the successive peaks
         of d(t) (:func:`decay_rate`; nan with fewer than 3 peaks).
       decay_amplitude: m, that envelope at t0.  decay_peaks: number of peaks fitted.
-    Whole motion (the result's sample grid plus both one-sided limits at every piece end):
+    Whole motion (the result's sample grid plus both one-sided limits at every piece end; :func:`peak_driving_torques`):
       peak_torques: (k,) N·m (N if prismatic), max |Q_d| of each driven joint.
       peak_torque_times: (k,) s.
       peak_bending_moment: N·m, max over time of the gripper torque's component across the
         beam axis, |a × τ| (τ about the gripper joint, world frame; a from :func:`beam_axis`);
         nan when no gripper is given.  peak_bending_time: s.
+      peak_gripper_force, peak_gripper_torque: N, N·m, max over time of the magnitudes of the gripper joint's
+        interaction force and torque (Eq. 5); nan when no gripper is given.
     """
 
     window: tuple[float, float]
@@ -201,6 +212,8 @@ class VibrationReport:
     peak_torque_times: np.ndarray
     peak_bending_moment: float
     peak_bending_time: float
+    peak_gripper_force: float = math.nan
+    peak_gripper_torque: float = math.nan
 
 
 def vibration_report(
@@ -210,7 +223,7 @@ def vibration_report(
     frame: str = "tip",
     joints=(),
     gripper: int | None = None,
-    dt: float = SAMPLE_DT,
+    dt: float = REPORT_DT,
 ) -> VibrationReport:
     """Residual vibration statistics over `window` and peak driving / gripper loads.
 
@@ -218,9 +231,9 @@ def vibration_report(
       window: (t0, t1) s inside the simulated span, e.g. ``Scenario.window``.
       frame: the tip frame.  joints: free joint indices (0-based) to report.
       gripper: joint index holding the beam (``Scenario.gripper_joint``); its loads must
-        have been recorded (`loads_at`). None skips the bending moment.
-      dt: s, sample spacing in the window (≤ 1e-4 s keeps sampled peaks within 1e-5 of the
-        true ones for the paper's first modes).
+        have been recorded (`loads_at`). None skips the bending moment and the gripper loads.
+      dt: s, sample spacing in the window (:data:`REPORT_DT`; with the refined extrema, 5e-4 s keeps the peaks
+        within 3e-6 of the true ones in the paper's cases).
     """
     lo, hi = (float(w) for w in window)
     t_lo, t_hi = result.t_span
@@ -234,33 +247,53 @@ def vibration_report(
         raise ModelError(f"the loads of joint {gripper + 1} were not recorded (simulate with loads_at)")
     t = sample_times(lo, min(hi, t_hi), dt)
     q, _ = result.state(t)
-    tip = frame_position(result.model, q, frame)
-    q_eq = result.state([t[-1]])[0][0]
+    q_eq = q[-1].copy()
     q_eq[result.free] = initial_equilibrium(result.system, t[-1])
-    tip_eq = frame_position(result.model, q_eq, frame)
+    tips = frame_positions(result.model, np.vstack([q, q_eq]), [frame])[:, 0]
+    tip, tip_eq = tips[:-1], tips[-1]
     deviation = tip - tip_eq
     d = np.linalg.norm(deviation, axis=1)
     sigma, amplitude, count = decay_rate(t, deviation)
-    peaks, times = peak_driving_torques(result)
-    bending, when = _peak_bending(result, gripper, frame) if gripper is not None else (math.nan, math.nan)
+    motion = _motion_peaks(result, gripper, frame)
     return VibrationReport(
         window=(lo, hi),
         tip_equilibrium=tip_eq,
-        tip_ptp=np.ptp(tip, axis=0),
+        tip_ptp=np.array([_refined_ptp(x) for x in tip.T]),
         tip_rms=tip.std(axis=0),
-        displacement_ptp=float(np.ptp(d)),
+        displacement_ptp=_refined_ptp(d),
         displacement_rms=float(d.std()),
-        displacement_max=float(d.max()),
-        joint_ptp={int(j): float(np.ptp(q[:, j])) for j in joints},
+        displacement_max=_refined_max(d)[0],
+        joint_ptp={int(j): _refined_ptp(q[:, j]) for j in joints},
         joint_rms={int(j): float(q[:, j].std()) for j in joints},
         decay_rate=sigma,
         decay_amplitude=amplitude,
         decay_peaks=count,
-        peak_torques=peaks,
-        peak_torque_times=times,
-        peak_bending_moment=bending,
-        peak_bending_time=when,
+        **motion,
     )
+
+
+def _parabola_peak(x: np.ndarray, k: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Value and offset (in samples, |offset| ≤ 1/2) of the vertex of the parabola through x[k-1], x[k], x[k+1],
+    for local maxima k (M,) of equally spaced samples x; the sample itself at either end of x."""
+    inner = (k > 0) & (k < x.size - 1)
+    a, b, c = x[np.clip(k - 1, 0, None)], x[k], x[np.clip(k + 1, None, x.size - 1)]
+    curve = a - 2.0 * b + c
+    use = inner & (curve < 0.0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        offset = np.where(use, 0.5 * (a - c) / curve, 0.0)
+    return b - 0.25 * (a - c) * offset, offset
+
+
+def _refined_max(x: np.ndarray) -> tuple[float, float]:
+    """The maximum of equally spaced samples x, refined (:func:`_parabola_peak`), and its index (fractional)."""
+    k = np.array([int(np.argmax(x))])
+    value, offset = _parabola_peak(x, k)
+    return float(value[0]), float(k[0] + offset[0])
+
+
+def _refined_ptp(x: np.ndarray) -> float:
+    """Peak-to-peak of equally spaced samples x, both extrema refined (:func:`_parabola_peak`)."""
+    return _refined_max(x)[0] + _refined_max(-x)[0]
 
 
 def decay_rate(t: np.ndarray, deviation: np.ndarray) -> tuple[float, float, int]:
@@ -269,7 +302,8 @@ def decay_rate(t: np.ndarray, deviation: np.ndarray) -> tuple[float, float, int]
     d(t) = |deviation(t)| peaks twice per period of the dominant mode: once between each
     pair of successive zero crossings of the principal coordinate (the projection on the
     deviation's main direction), where the largest sample is taken (so ripples of higher
-    modes are not counted), and log d_peak = log a - σ (t - t0) is fitted by least squares.
+    modes are not counted) and refined by the parabola through it and its neighbours, and
+    log d_peak = log a - σ (t - t0) is fitted by least squares.
 
     Args:
       t: (N,) s, equally spaced.  deviation: (N, r) a vector signal about its equilibrium.
@@ -285,30 +319,20 @@ def decay_rate(t: np.ndarray, deviation: np.ndarray) -> tuple[float, float, int]
     peaks = peaks[d[peaks] > 0]
     if peaks.size < 3:
         return math.nan, math.nan, int(peaks.size)
-    slope, intercept = np.polyfit(t[peaks] - t[0], np.log(d[peaks]), 1)
+    value, offset = _parabola_peak(d, peaks)
+    times = t[peaks] + offset * (t[1] - t[0])
+    slope, intercept = np.polyfit(times - t[0], np.log(value), 1)
     return float(-slope), float(math.exp(intercept)), int(peaks.size)
-
-
-def _piece_ends(result: SimulationResult):
-    """(time, piece) pairs for both ends of every smooth piece: the one-sided limits."""
-    return [(t, 0.5 * (a + b)) for a, b in result.segments for t in (a, b)]
 
 
 def peak_driving_torques(result: SimulationResult) -> tuple[np.ndarray, np.ndarray]:
     """Max |Q_d| (k,) N·m (N) of each driven joint over the whole motion, and when (k,) s.
 
     On the result's sample grid (`sample_dt`) plus both one-sided limits at every piece end
-    (q''_d jumps there, and so do the torques).
+    (q''_d jumps there, and so do the torques), by the compiled kernels.
     """
-    t, Q = [result.t], [result.driving_torques]
-    nf = result.free.size
-    for time_, piece in _piece_ends(result):
-        y = result.free_state([time_])[0]
-        Q.append(result.system.accelerations(time_, y[:nf], y[nf:], piece)[3][None, result.driven])
-        t.append([time_])
-    t, Q = np.concatenate(t), np.abs(np.concatenate(Q))
-    worst = Q.argmax(axis=0)
-    return Q[worst, np.arange(Q.shape[1])], t[worst]
+    peaks = _motion_peaks(result, None, None)
+    return peaks["peak_torques"], peaks["peak_torque_times"]
 
 
 def beam_axis(model, gripper: int, frame: str) -> np.ndarray:
@@ -328,19 +352,25 @@ def beam_axis(model, gripper: int, frame: str) -> np.ndarray:
     return d / np.linalg.norm(d)
 
 
-def _peak_bending(result: SimulationResult, gripper: int, frame: str) -> tuple[float, float]:
-    """Peak |a × τ| N·m at the gripper joint and its time, on the grid plus piece ends."""
-    axis = beam_axis(result.model, gripper, frame)
-    q, torque, t = [result.q], [result.loads[gripper][1]], [result.t]
-    nf = result.free.size
-    for time_, piece in _piece_ends(result):
-        y = result.free_state([time_])[0]
-        qi, qdi, qddi, _ = result.system.accelerations(time_, y[:nf], y[nf:], piece)
-        q.append(qi[None])
-        torque.append(joint_loads(result.model, qi, qdi, qddi, [gripper])[1])
-        t.append([time_])
-    q, torque, t = np.concatenate(q), np.concatenate(torque), np.concatenate(t)
-    a = orientations(result.model, q)[0][:, gripper] @ axis
-    moment = np.linalg.norm(np.cross(a, torque), axis=1)
-    k = int(moment.argmax())
-    return float(moment[k]), float(t[k])
+def _motion_peaks(result: SimulationResult, gripper: int | None, frame: str | None) -> dict:
+    """The whole-motion fields of :class:`VibrationReport` (the gripper's nan when `gripper` is None), from the
+    compiled kernels on the result's grid and at both one-sided limits of every piece end."""
+    grid = result._samples_grid()
+    t = np.concatenate([grid, [t for a, b in result.segments for t in (a, b)]])
+    which = np.concatenate([result._piece_of(grid), np.repeat(np.arange(len(result.segments)), 2)])
+    joints, loads = result._samples_at(t, which)
+    Q = np.abs(joints["Q"][:, result.driven])
+    worst = Q.argmax(axis=0)
+    out = {"peak_torques": Q[worst, np.arange(Q.shape[1])], "peak_torque_times": t[worst]}
+    if gripper is None:
+        return out | dict.fromkeys(("peak_bending_moment", "peak_bending_time"), math.nan)
+    force, torque = loads[gripper]
+    a = body_rotations(result.model, joints["q"], [gripper])[:, 0] @ beam_axis(result.model, gripper, frame)
+    bending = np.linalg.norm(np.cross(a, torque), axis=1)
+    k = int(bending.argmax())
+    return out | {
+        "peak_bending_moment": float(bending[k]),
+        "peak_bending_time": float(t[k]),
+        "peak_gripper_force": float(np.linalg.norm(force, axis=1).max()),
+        "peak_gripper_torque": float(np.linalg.norm(torque, axis=1).max()),
+    }

@@ -118,7 +118,6 @@ def _summary(scenario: Scenario, result, modal_decay: float) -> dict:
     residual = scenario.residual(result)
     joints, gripper = scenario.residual_joints, scenario.gripper_joint
     report = vibration_report(result, scenario.window, frame=scenario.tip_frame, joints=joints, gripper=gripper)
-    grip_force, grip_torque = result.loads[scenario.gripper_joint]
     return {
         "scenario": scenario.name,
         "model_source": scenario.source,
@@ -133,8 +132,8 @@ def _summary(scenario: Scenario, result, modal_decay: float) -> dict:
         "residual_window_s": list(residual.window),
         "tip_final_m": residual.tip_final.tolist(),
         **_report_keys(report, result.driven, modal_decay),
-        "peak_gripper_force_N": float(np.linalg.norm(grip_force, axis=1).max()),
-        "peak_gripper_torque_Nm": float(np.linalg.norm(grip_torque, axis=1).max()),
+        "peak_gripper_force_N": report.peak_gripper_force,
+        "peak_gripper_torque_Nm": report.peak_gripper_torque,
         "n_coordinates": scenario.model.n,
         "driven_joints": [int(j) + 1 for j in result.driven],
         "method": result.method,

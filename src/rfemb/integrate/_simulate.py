@@ -29,7 +29,8 @@ from functools import cached_property
 import numpy as np
 
 from rfemb._errors import FallbackWarning, ModelError, SimulationError
-from rfemb.dynamics import PartitionedSystem, frame_position, initial_equilibrium, joint_loads, linearize
+from rfemb.dynamics import PartitionedSystem, initial_equilibrium, joint_loads, linearize
+from rfemb.dynamics._frames import frame_positions
 from rfemb.dynamics._partitioned import _NonFinite
 from rfemb.integrate import _modal as modal
 from rfemb.integrate import _radau as radau
@@ -197,22 +198,36 @@ class SimulationResult:
         if frame not in self.model.frames:
             raise ModelError(f"unknown frame {frame!r}; frames: {sorted(self.model.frames)}")
         q, _ = self.state(t)
-        return frame_position(self.model, q, frame)
+        return frame_positions(self.model, q, [frame])[:, 0]
 
     @cached_property
     def _samples(self) -> dict:
         """Accelerations, driving torques, frames and loads on the sample grid."""
+        t = self._samples_grid()
+        out, loads = self._samples_at(t, self._piece_of(t))
+        names = list(self.model.frames)
+        positions = frame_positions(self.model, out["q"], names)
+        frames = {name: positions[:, k] for k, name in enumerate(names)}
+        return {"t": t, **out, "loads": loads, "frames": frames}
+
+    def _samples_grid(self) -> np.ndarray:
+        """(N,) s, the sample times: a grid of spacing `sample_dt` plus every piece boundary."""
         lo, hi = self.t_span
         times = np.array([a for a, _ in self.segments] + [hi])
-        t = np.unique(np.concatenate([np.arange(lo, hi, self.sample_dt), times]))
-        y = self.free_state(t)
-        pieces = np.array([0.5 * sum(self.segments[s]) for s in self._piece_of(t)])
+        return np.unique(np.concatenate([np.arange(lo, hi, self.sample_dt), times]))
+
+    def _samples_at(self, t, which) -> tuple[dict, dict]:
+        """Joint samples ("q", "qd", "qdd", "Q": (M, n) each) and the loads at `loads_at` at times t (M,) s, each on
+        its piece `which` (M,) (a time at a piece's end gives that piece's one-sided limit)."""
+        y = np.empty((t.size, 2 * self.free.size))
+        for s in np.unique(which):
+            sel = which == s
+            y[sel] = self.dense[s](t[sel]).T
+        pieces = np.array([0.5 * sum(self.segments[s]) for s in which])
         try:
-            out, loads = self._samples_compiled(t, pieces, y)
+            return self._samples_compiled(t, pieces, y)
         except ModalUnsupported:  # drives without a compiled form
-            out, loads = self._samples_python(t, pieces, y)
-        frames = {name: frame_position(self.model, out["q"], name) for name in self.model.frames}
-        return {"t": t, **out, "loads": loads, "frames": frames}
+            return self._samples_python(t, pieces, y)
 
     def _samples_compiled(self, t, pieces, y):
         """:meth:`_samples` by :func:`rfemb.integrate._free_dynamics.sample_partitioned`; raises

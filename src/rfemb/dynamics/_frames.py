@@ -1,0 +1,109 @@
+"""Compiled frame kinematics on many samples (Eqs. 1a-1b), for trajectories and post-processing.
+
+:func:`frame_positions` and :func:`body_rotations` evaluate, for a batch of joint coordinates, what
+:func:`rfemb.dynamics.frame_position` and :func:`rfemb.dynamics.orientations` give, in one compiled loop over
+the samples that visits only the bodies on the requested chains. They agree with the NumPy reference to
+round-off (tests/test_frames.py).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from rfemb._errors import ModelError
+from rfemb.dynamics._compiled import _matmul, _matvec, _rotation, kernel_model
+from rfemb.model import Model
+
+__all__ = ["frame_positions", "body_rotations", "poses"]
+
+
+@njit(cache=True)
+def _poses(parent, revolute, axis, origin, needed, body, local, q, position, rotation):
+    """Positions of points fixed to bodies and those bodies' orientations, sample by sample (Eqs. 1a-1b).
+
+    Args:
+      parent, revolute, axis, origin: the tree's :class:`rfemb.dynamics._compiled.KernelArrays` fields.
+      needed: (c,) int64, ascending: every body on the chains of `body` (the only ones evaluated).
+      body: (F,) int64, the body of each point.
+      local: (F, 3) m, each point in its body's frame.
+      q: (N, n) joint coordinates, rad or m.
+      position: (N, F, 3) output, m, the points in the base frame.
+      rotation: (N, F, 3, 3) output, the orientations T of their bodies.
+    """
+    n = parent.size
+    T = np.empty((n, 3, 3))
+    o = np.empty((n, 3))
+    R = np.empty((3, 3))
+    step = np.empty(3)
+    slide = np.empty(3)
+    for s in range(q.shape[0]):
+        for i in needed:
+            p = parent[i]
+            for c in range(3):
+                slide[c] = origin[i, c] if revolute[i] else origin[i, c] + q[s, i] * axis[i, c]
+            if revolute[i]:
+                _rotation(axis[i], q[s, i], R)
+            if p < 0:  # on the base: T_i = R_i, o_i = origin + slide
+                for c in range(3):
+                    o[i, c] = slide[c]
+                    for d in range(3):
+                        T[i, c, d] = R[c, d] if revolute[i] else (1.0 if c == d else 0.0)
+            else:  # Eq. 1a: T_i = T_p R_i; Eq. 1b: o_i = o_p + T_p (origin + slide)
+                _matvec(T[p], slide, step)
+                for c in range(3):
+                    o[i, c] = o[p, c] + step[c]
+                if revolute[i]:
+                    _matmul(T[p], R, T[i])
+                else:
+                    T[i] = T[p]
+        for f in range(body.size):
+            b = body[f]
+            _matvec(T[b], local[f], step)
+            for c in range(3):
+                position[s, f, c] = o[b, c] + step[c]
+            rotation[s, f] = T[b]
+
+
+def poses(model: Model, q, bodies, points) -> tuple[np.ndarray, np.ndarray]:
+    """Points fixed to bodies, and the bodies' orientations, for joint coordinates q.
+
+    Args:
+      model: the tree.
+      q: (..., n) joint coordinates, rad or m.
+      bodies: (F,) body indices.
+      points: (F, 3) m, each point in its body's frame.
+    Returns:
+      positions (..., F, 3) m and orientations (..., F, 3, 3), base frame.
+    """
+    q = np.asarray(q, dtype=np.float64)
+    if q.shape[-1:] != (model.n,):
+        raise ModelError(f"`q` must have {model.n} joint coordinates in its last axis, got shape {q.shape}")
+    body = np.asarray(bodies, dtype=np.int64).reshape(-1)
+    local = np.ascontiguousarray(np.asarray(points, dtype=np.float64).reshape(body.size, 3))
+    flat = np.ascontiguousarray(q.reshape(-1, model.n))
+    needed = np.flatnonzero(model.ancestors[body].any(axis=0)).astype(np.int64)
+    position = np.empty((flat.shape[0], body.size, 3))
+    rotation = np.empty((flat.shape[0], body.size, 3, 3))
+    parent, revolute, axis, origin = kernel_model(model).arrays()[:4]
+    _poses(parent, revolute, axis, origin, needed, body, local, flat, position, rotation)
+    lead = q.shape[:-1]
+    return position.reshape(lead + (body.size, 3)), rotation.reshape(lead + (body.size, 3, 3))
+
+
+def frame_positions(model: Model, q, frames) -> np.ndarray:
+    """Positions (..., F, 3), m, of named frames for joint coordinates q (..., n): compiled
+    :func:`rfemb.dynamics.frame_position` for F frames at once."""
+    unknown = [f for f in frames if f not in model.frames]
+    if unknown:
+        raise ModelError(f"unknown frame {unknown[0]!r}; frames: {sorted(model.frames)}")
+    bodies = [model.frames[f][0] for f in frames]
+    points = np.array([model.frames[f][1] for f in frames], dtype=np.float64).reshape(len(frames), 3)
+    return poses(model, q, bodies, points)[0]
+
+
+def body_rotations(model: Model, q, bodies) -> np.ndarray:
+    """Orientations T (..., B, 3, 3) of bodies for joint coordinates q (..., n): compiled
+    :func:`rfemb.dynamics.orientations` for B bodies."""
+    bodies = np.asarray(bodies, dtype=np.int64).reshape(-1)
+    return poses(model, q, bodies, np.zeros((bodies.size, 3)))[1]
