@@ -6,6 +6,7 @@ one line naming the time and exits with status 1.
 
 from __future__ import annotations
 
+import importlib
 import os
 import sys
 import warnings
@@ -13,21 +14,36 @@ import warnings
 from rfemb._errors import ModelError, SimulationError
 from rfemb._version import __version__
 
-from . import _check, _export, _figures, _modes, _optimize, _robustness, _simulate, _stops, _study, _sweep
 from ._common import InputError, Parser
 
 __all__ = ["main"]
 
-SUBCOMMANDS = (_simulate, _modes, _sweep, _optimize, _figures, _export, _check, _study, _robustness, _stops)
-"""Modules with ``register(subparsers)``; each sets ``run(args) -> int`` as default."""
+SUBCOMMANDS = {
+    "simulate": "_simulate",
+    "modes": "_modes",
+    "sweep": "_sweep",
+    "optimize": "_optimize",
+    "figures": "_figures",
+    "export": "_export",
+    "check": "_check",
+    "study": "_study",
+    "stiffness-study": "_robustness",
+    "compare-stops": "_stops",
+}
+"""Subcommand -> its module, which has ``register(subparsers)`` and sets ``run(args) -> int`` as default.
+
+A command line naming one of them imports that module alone (start-up: the others' imports, e.g. the paper's
+figures or Dask, are not paid for); any other (``--help``, a typo) registers them all."""
 
 
-def _parser() -> Parser:
+def _parser(argv) -> Parser:
+    """The parser of `argv`: the subcommand it names, or every subcommand."""
     p = Parser(prog="rfemb", description="Robots carrying elastic beams: simulate the paper's scenarios.")
     p.add_argument("--version", action="version", version=f"rfemb {__version__}")
     sub = p.add_subparsers(dest="command", required=True, parser_class=Parser)
-    for command in SUBCOMMANDS:
-        command.register(sub)
+    named = next((a for a in argv if not a.startswith("-")), None)  # the top level takes no option values
+    for name in [named] if named in SUBCOMMANDS else SUBCOMMANDS:
+        importlib.import_module(f"{__name__}.{SUBCOMMANDS[name]}").register(sub)
     return p
 
 
@@ -39,7 +55,8 @@ def main(argv=None) -> int:
     """Entry point of the ``rfemb`` console script; returns the exit status."""
     warnings.showwarning = _one_line_warning
     try:
-        args = _parser().parse_args(argv)
+        argv = sys.argv[1:] if argv is None else list(argv)
+        args = _parser(argv).parse_args(argv)
         return args.run(args)
     except (InputError, ModelError) as err:
         print(f"rfemb: error: {err}", file=sys.stderr)

@@ -18,7 +18,7 @@ from rfemb.analysis import (
     state_space,
     uniform_cantilever,
 )
-from rfemb.dynamics import LinearModel, PartitionedSystem, linearize
+from rfemb.dynamics import LinearModel, PartitionedSystem, fast_mass_matrix_and_bias, linearize
 from rfemb.io import atomic_write
 
 from ._common import add_model_arguments, check_output, scenario_of
@@ -47,6 +47,12 @@ def register(sub) -> None:
 def _linear_model(scenario: Scenario, pose: str) -> tuple[PartitionedSystem, LinearModel]:
     system = scenario.system
     return system, linearize(system, 0.0 if pose == "initial" else scenario.t_stop)
+
+
+def _load_kernel(scenario: Scenario) -> None:
+    """Load (on the very first run, compile) the compiled M, F kernel the linearisation evaluates."""
+    zero = np.zeros(scenario.model.n)
+    fast_mass_matrix_and_bias(scenario.model, zero, zero)
 
 
 def _euler_bernoulli(beam: Cantilever | None, modes: Modes) -> dict:
@@ -114,6 +120,9 @@ def run(args) -> int:
     start = time.perf_counter()
     check_output("--export", args.export)
     scenario = scenario_of(args)
+    built = time.perf_counter() - start
+    _load_kernel(scenario)  # Numba's one-time loading is not part of wall_time_s (DESIGN §4)
+    start = time.perf_counter() - built
     system, linear = _linear_model(scenario, args.pose)
     modes = natural_modes(linear)
     beam = uniform_cantilever(scenario.model, system.free, scenario.tip_frame)

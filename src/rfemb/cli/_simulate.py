@@ -166,15 +166,16 @@ def _print_summary(scenario: Scenario, summary: dict) -> None:
 def run(args) -> int:
     """Run `rfemb simulate`; returns the exit status."""
     _check_out_format(args.out)
-    _scenario(args)  # bad input fails before the compiled kernels load
+    start = time.perf_counter()
+    scenario = _scenario(args)  # bad input fails before the compiled kernels load
+    built = time.perf_counter() - start
     warm_up()  # Numba's one-time loading is not part of wall_time_s (DESIGN §4)
     start = time.perf_counter()
-    scenario = _scenario(args)
     period, modal_decay = _first_mode(scenario)
     _check_long_enough(scenario, period)
     result = scenario.simulate()
     summary = _summary(scenario, result, modal_decay)
-    summary["wall_time_s"] = time.perf_counter() - start
+    summary["wall_time_s"] = built + time.perf_counter() - start
     if args.out is not None:
         save_result(args.out, result, scenario, metadata={"summary": summary})
     if args.json:
