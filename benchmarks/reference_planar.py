@@ -41,7 +41,7 @@ from scipy.integrate import solve_ivp
 
 from rfemb.analysis import residual_vibration
 from rfemb.dynamics import frame_position
-from rfemb.dynamics._compiled import kernel_model, mass_matrix_and_bias_into
+from rfemb.dynamics._compiled import kernel_model, make_workspace, mass_matrix_and_bias_into
 from rfemb.integrate._simulate import PartitionedSystem
 from rfemb.model import Braking
 from rfemb.paper import planar
@@ -66,9 +66,8 @@ def _drive(t, piece, w, t0, dt, s0):
 
 
 @njit(cache=True)
-def _rhs(t, y, piece, arrays, free, driven, profile, k, c, rest, q, qd, M, F):
+def _rhs(t, y, piece, arrays, free, driven, profile, k, c, rest, q, qd, M, F, bodies):
     """d/dt (q_f, q_f') of the partitioned equations; profile rows: (w, t_bo, Δt_b, start)."""
-    parent, revolute, axis, origin, com, mass, inertia, gravity = arrays
     nf = free.size
     qdd_d = np.empty(driven.size)
     for m in range(driven.size):
@@ -76,7 +75,7 @@ def _rhs(t, y, piece, arrays, free, driven, profile, k, c, rest, q, qd, M, F):
         q[j], qd[j], qdd_d[m] = _drive(t, piece, profile[m, 0], profile[m, 1], profile[m, 2], profile[m, 3])
     for m in range(nf):
         q[free[m]], qd[free[m]] = y[m], y[nf + m]
-    mass_matrix_and_bias_into(parent, revolute, axis, origin, com, mass, inertia, gravity, q, qd, M, F)
+    mass_matrix_and_bias_into(arrays.parent, arrays.revolute, arrays.body, q, qd, M, F, bodies)
     Mff = np.empty((nf, nf))
     b = np.empty(nf)
     for r in range(nf):
@@ -96,6 +95,7 @@ def _rhs(t, y, piece, arrays, free, driven, profile, k, c, rest, q, qd, M, F):
 def _rk4(t0, t1, steps, y0, arrays, free, driven, profile, k, c, rest, n):
     """Classical RK4 over [t0, t1] in `steps` equal steps; returns y at every step (steps+1, 2nf)."""
     q, qd, M, F = np.zeros(n), np.zeros(n), np.empty((n, n)), np.empty(n)
+    bodies = make_workspace(n).bodies
     piece = 0.5 * (t0 + t1)
     h = (t1 - t0) / steps
     out = np.empty((steps + 1, y0.size))
@@ -103,10 +103,10 @@ def _rk4(t0, t1, steps, y0, arrays, free, driven, profile, k, c, rest, n):
     y = y0.copy()
     for s in range(steps):
         t = t0 + s * h
-        k1 = _rhs(t, y, piece, arrays, free, driven, profile, k, c, rest, q, qd, M, F)
-        k2 = _rhs(t + 0.5 * h, y + 0.5 * h * k1, piece, arrays, free, driven, profile, k, c, rest, q, qd, M, F)
-        k3 = _rhs(t + 0.5 * h, y + 0.5 * h * k2, piece, arrays, free, driven, profile, k, c, rest, q, qd, M, F)
-        k4 = _rhs(t + h, y + h * k3, piece, arrays, free, driven, profile, k, c, rest, q, qd, M, F)
+        k1 = _rhs(t, y, piece, arrays, free, driven, profile, k, c, rest, q, qd, M, F, bodies)
+        k2 = _rhs(t + 0.5 * h, y + 0.5 * h * k1, piece, arrays, free, driven, profile, k, c, rest, q, qd, M, F, bodies)
+        k3 = _rhs(t + 0.5 * h, y + 0.5 * h * k2, piece, arrays, free, driven, profile, k, c, rest, q, qd, M, F, bodies)
+        k4 = _rhs(t + h, y + h * k3, piece, arrays, free, driven, profile, k, c, rest, q, qd, M, F, bodies)
         y = y + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
         out[s + 1] = y
     return out
@@ -156,6 +156,7 @@ class Problem:
             np.zeros(n),
             np.empty((n, n)),
             np.empty(n),
+            make_workspace(n).bodies,
         )
 
     def tip_y(self, y: np.ndarray) -> np.ndarray:

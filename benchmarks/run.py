@@ -38,7 +38,12 @@ from rfemb.analysis import (
     residual_vibration,
 )
 from rfemb.dynamics import fast_mass_matrix_and_bias
-from rfemb.dynamics._compiled import kernel_model, make_workspace, mass_matrix_and_bias_ws
+from rfemb.dynamics._compiled import (
+    fill_mass_matrix_and_bias,
+    kernel_model,
+    make_workspace,
+    mass_matrix_and_bias_into,
+)
 from rfemb.io import to_pinocchio
 from rfemb.paper import planar, spatial
 
@@ -79,30 +84,64 @@ def tip_range(scenario, **options) -> float:
 
 # -- (a) ------------------------------------------------------------------------------------
 def bench_mass_matrix() -> None:
+    """Each timing is the fastest of 60 batches of 300 calls, the batches of all contenders interleaved (on a
+    loaded machine the fastest batch is the one least disturbed; interleaving gives each the same load)."""
     import pinocchio as pin
+    from numba import njit
 
-    header("(a) one M + F evaluation, called from Python")
+    @njit
+    def in_compiled_loop(tree, q, qd, M, F, ws, calls):
+        for _ in range(calls):
+            fill_mass_matrix_and_bias(tree, q, qd, M, F, ws)
+
+    def fastest(contenders: dict, batches: int = 60, calls: int = 300) -> dict:
+        best = dict.fromkeys(contenders, np.inf)
+        for _ in range(batches):
+            for name, (fn, per_call) in contenders.items():
+                start = time.perf_counter()
+                if per_call:
+                    for _ in range(calls):
+                        fn()
+                else:
+                    fn(calls)
+                best[name] = min(best[name], (time.perf_counter() - start) / calls)
+        return best
+
+    header("(a) one M + F evaluation (Pinocchio: crba + rnea), called from Python; fastest batch")
     rng = np.random.default_rng(0)
+    targets = {13: 3.0, 21: 2.0}  # issue 11: Pinocchio / rfemb at 13 and 21 coordinates
+    ratios = []
     for sc in (planar(), spatial()):
         model = sc.model
-        q, qd = rng.normal(size=model.n) * 0.1, rng.normal(size=model.n)
+        n = model.n
+        q, qd = rng.normal(size=n) * 0.1, rng.normal(size=n)
         pm, order = to_pinocchio(model)
         data = pm.createData()
-        qp, vp, zero = q[order], qd[order], np.zeros(model.n)
-        t_pin = median_time(lambda: (pin.crba(pm, data, qp), pin.rnea(pm, data, qp, vp, zero)), inner=2000)
-        km = kernel_model(model)
-        arrays, ws = km.arrays(), make_workspace(model.n)
-        M, F = np.empty((model.n, model.n)), np.empty(model.n)
+        qp, vp, zero = q[order], qd[order], np.zeros(n)
+        tree, ws = kernel_model(model).arrays(), make_workspace(n)
+        M, F = np.empty((n, n)), np.empty(n)
+        in_compiled_loop(tree, q, qd, M, F, ws, 1)
         fast_mass_matrix_and_bias(model, q, qd)
-        t_public = median_time(lambda: fast_mass_matrix_and_bias(model, q, qd), inner=2000)
-        t_kernel = median_time(lambda: mass_matrix_and_bias_ws(*arrays, q, qd, M, F, ws), inner=2000)
+        t = fastest(
+            {
+                "pin": (lambda: (pin.crba(pm, data, qp), pin.rnea(pm, data, qp, vp, zero)), True),
+                "public": (lambda: fast_mass_matrix_and_bias(model, q, qd), True),
+                "into": (lambda: mass_matrix_and_bias_into(*tree, q, qd, M, F, ws.bodies), True),
+                "loop": (lambda calls: in_compiled_loop(tree, q, qd, M, F, ws, calls), False),
+            }
+        )
         t_numpy = median_time(lambda: rfemb.dynamics.mass_matrix_and_bias(model, q, qd), inner=200)
-        n = model.n
-        print(row(f"Pinocchio crba + rnea, n = {n}", t_pin))
-        print(row(f"rfemb fast_mass_matrix_and_bias, n = {n}", t_public, None))
-        print(row(f"rfemb compiled kernel alone (workspace), n = {n}", t_kernel))
+        print(row(f"Pinocchio crba + rnea, n = {n}", t["pin"]))
+        print(row(f"rfemb fast_mass_matrix_and_bias, n = {n}", t["public"]))
+        print(row(f"rfemb kernel, scratch reused, n = {n}", t["into"]))
+        print(row(f"rfemb kernel in compiled code (+ load tables), n = {n}", t["loop"]))
         print(row(f"rfemb NumPy reference (paper's tables), n = {n}", t_numpy))
-        print(f"|   Pinocchio / rfemb public: {t_pin / t_public:.2f}×; Pinocchio / kernel: {t_pin / t_kernel:.2f}× |")
+        ratios.append((n, t["pin"] / t["public"], t["pin"] / t["into"]))
+    for n, public, into in ratios:
+        print(
+            f"|   n = {n}: Pinocchio / rfemb public {public:.2f}×, / kernel {into:.2f}× "
+            f"(target ≥ {targets.get(n, float('nan')):g}×) |"
+        )
 
 
 # -- (b) ------------------------------------------------------------------------------------

@@ -1,9 +1,11 @@
 """The compiled (Numba) kernels agree with the NumPy reference formulation.
 
-* `fast_mass_matrix_and_bias` (compiled Eqs. 1-6) equals `rfemb.dynamics.mass_matrix_and_bias`
-  (Jacobian tables and subtree sums) on random branching trees — revolute and prismatic
+* `fast_mass_matrix_and_bias` (compiled Eqs. 1-6: the RNEA and CRBA recursions in
+  `rfemb.dynamics._compiled`) equals `rfemb.dynamics.mass_matrix_and_bias` (the paper's
+  Jacobian tables and subtree sums) on random branching trees — revolute and prismatic
   joints about random axes, massless connector bodies — of 1..30 bodies, and on both
-  scenarios at random states; M is symmetric.
+  scenarios at random states; M is symmetric. The kernel's Eq. 5 joint-load tables
+  (`fill_load_tables`) equal the reference's `interaction_tables` on the same trees.
 * The compiled partitioned solve `rfemb.integrate._free_dynamics.free_accelerations` (what the
   modal integrators evaluate) gives the free accelerations of `PartitionedSystem.accelerations`
   (the Python path SciPy's integrators use).
@@ -13,9 +15,11 @@
 
 Error measure: ``rel(got, ref) = max|got - ref| / max|ref|`` over a whole array (as in
 tests/test_dynamics.py). The two formulations are different algorithms (recursive passes
-vs. table sums), so they agree to round-off only, not bitwise: measured worst 7.6e-15 for
-M and F over all the trees below, hence the 1e-13 tolerance (13x margin; any modelling
-difference, a wrong lever arm or a missing term, is >= 1e-3).
+vs. table sums, spatial vectors about the base origin vs. lever arms from each joint), so
+they agree to round-off only, not bitwise: measured worst 8.7e-15 for M and F over all the
+trees below (1.6e-15 on the scenarios), hence the 1e-13 tolerance (11x margin; any modelling
+difference, a wrong lever arm or a missing term, is >= 1e-3). The load tables agree to
+3.1e-15 (trees) and 4.4e-16 (scenarios), under the same tolerance.
 
 The kernel arrays are cached per model (`rfemb.dynamics._compiled.kernel_model`); the cache must
 neither hand a new model the arrays of a dead one nor keep models alive
@@ -31,7 +35,9 @@ import pytest
 
 from conftest import random_tree  # tests/ is on sys.path under pytest
 from rfemb.dynamics import PartitionedSystem, fast_mass_matrix_and_bias, mass_matrix_and_bias
-from rfemb.dynamics._compiled import KernelArrays, kernel_model
+from rfemb.dynamics._compiled import KernelArrays, fill_mass_matrix_and_bias, kernel_model, make_workspace
+from rfemb.dynamics._kinematics import kinematics
+from rfemb.dynamics._newton_euler import interaction_tables
 from rfemb.integrate._errors import ModalUnsupported
 from rfemb.integrate._free_dynamics import (
     drive_table,
@@ -119,6 +125,36 @@ def test_kernel_matches_reference_random_trees(seed, n):
             check_kernel(model, q, qd, f"tree seed={seed} n={n} variant={k}")
 
 
+def check_load_tables(model, q, qd, what):
+    """The kernel's Eq. 5 tables (per unit q'' and at q'' = 0) against the reference's, each table judged as a whole."""
+    n = model.n
+    ws = make_workspace(n)
+    fill_mass_matrix_and_bias(kernel_model(model).arrays(), q, qd, np.empty((n, n)), np.empty(n), ws)
+    ref = interaction_tables(model, kinematics(model, q, qd))
+    force, moment = ws.tables
+    for name, got, expected in (
+        ("C1", force[:, :, :n], ref.C1),
+        ("C2", moment[:, :, :n], ref.C2),
+        ("D1 + E1", force[:, :, n], ref.D1 + ref.E1),
+        ("D2 + E2", moment[:, :, n], ref.D2 + ref.E2),
+    ):
+        assert_rel(got, expected, KERNEL_RTOL, f"{what}: {name}")
+
+
+@pytest.mark.parametrize("n", (1, 2, 5, 13, 30))
+def test_load_tables_match_reference_random_trees(n):
+    rng = np.random.default_rng(104729 + n)
+    for k, (prismatic, massless) in enumerate(((0.3, 0.15), (0.8, 0.1), (0.2, 0.6))):
+        model = random_tree(rng, n, prismatic=prismatic, massless=massless)
+        check_load_tables(model, rng.normal(size=n) * 1.5, rng.normal(size=n) * 2.0, f"tree n={n} variant={k}")
+
+
+def test_load_tables_match_reference_scenarios(planar_scenario, spatial_scenario):
+    rng = np.random.default_rng(5)
+    for scenario in (planar_scenario, spatial_scenario):
+        check_load_tables(scenario.model, *scenario_state(scenario, rng), scenario.name)
+
+
 def test_random_trees_cover_every_joint_and_body_kind():
     # the trees above really contain what the kernel must handle: prismatic joints,
     # massless connectors, branching (a body with two successors), several roots
@@ -173,22 +209,23 @@ def test_kernel_cache_follows_the_model():
 
 
 def test_kernel_model_arrays_are_the_models():
-    # the kernel layout: contiguous float64/int64/bool copies of the model's arrays
+    # the kernel layout: C-contiguous int64 joint rows and one float64 row per body (the base's: gravity)
     model = random_tree(np.random.default_rng(5), 7)
     km = kernel_model(model)
     assert isinstance(km.arrays(), KernelArrays)
-    parent, revolute, axis, origin, com, mass, inertia, gravity = km.arrays()
-    assert parent.dtype == np.int64 and revolute.dtype == np.bool_
-    assert all(a.dtype == np.float64 and a.flags.c_contiguous for a in (axis, origin, com, mass, inertia, gravity))
+    parent, revolute, body = km.arrays()
+    assert parent.dtype == revolute.dtype == np.int64 and body.dtype == np.float64
+    assert all(a.flags.c_contiguous for a in km.arrays()) and body.shape == (8, 19)
     np.testing.assert_array_equal(parent, model.parent)
     np.testing.assert_array_equal(revolute, model.is_revolute)
     for got, ref in (
-        (axis, model.axis),
-        (origin, model.origin),
-        (com, model.com),
-        (mass, model.mass),
-        (inertia, model.inertia),
-        (gravity, model.gravity),
+        (body[:7, 0:3], model.axis),
+        (body[:7, 3:6], model.origin),
+        (body[:7, 6:9], model.com),
+        (body[:7, 9], model.mass),
+        (body[:7, 10:], model.inertia.reshape(7, 9)),
+        (body[7, :3], model.gravity),
+        (body[7, 3:], np.zeros(16)),
         (km.stiffness, model.stiffness),
         (km.damping, model.damping),
         (km.rest, model.rest),

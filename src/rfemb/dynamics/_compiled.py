@@ -1,16 +1,35 @@
-"""Compiled (Numba) kernels of the paper's formulation, for the hot loops.
+"""Compiled (Numba) kernels of the paper's formulation, for the hot loops: recursions over the tree.
 
-`fill_mass_matrix_and_bias` evaluates exactly the quantities of :mod:`rfemb.dynamics._newton_euler`
-(Eqs. 1-6) in recursive form: a forward pass along the chains (Eqs. 1-2: orientations,
-origins, angular velocities, acceleration remainders), the Jacobian tables A¹, A² built
-column by column (Eq. 3), and a backward pass that accumulates each body's Newton-Euler
-terms into its predecessor (Eq. 5, the kinetostatic principle, with the moment shifted
-to each joint's location), followed by the projection on the joint axes (Eq. 6). It
-agrees with the NumPy reference to round-off (tests/test_compiled.py).
+`fill_mass_matrix_and_bias` evaluates the M and F of :mod:`rfemb.dynamics._newton_euler`
+(Eqs. 1-6) as the recursions of Featherstone, *Rigid Body Dynamics Algorithms* (2008): a
+recursive Newton-Euler pass (RNEA, ch. 5.3) for the bias F and a composite-rigid-body pass
+(CRBA, ch. 6.2) for M. Every quantity is a spatial vector in the base frame with its moment
+about the base origin ("ground coordinates", ch. 2.8), so the passes need no transform between
+bodies. The correspondence with the paper:
 
-The kernels take the tree as one :class:`KernelArrays` and their scratch arrays as one
-:class:`KernelWorkspace` (NamedTuples of arrays, which Numba passes as typed structs).
-Compiled functions are cached on disk (``cache=True``): only the first run ever compiles.
+- forward pass, predecessors first (Eqs. 1-2): T^i = T^p R^i (Eq. 1a); the origin o^i and the mass
+  centre x^i (Eq. 1b); the joint's motion S_i = (e^i, o^i x e^i + a^i), column i of the Jacobian
+  tables A^{2,k}, A^{1,k} of Eq. 3 taken about the base origin; the spatial velocity
+  V_i = V_p + S_i q'_i (Eqs. 2a-2b); the acceleration at q'' = 0, A_i = A_p + q'_i V_i x S_i with
+  A_base = (0, -g): the remainders omega^{i,R}, x^{i,R} of Eqs. 2c-2d with gravity, the external
+  force m^k g of Eq. 4, carried as a base acceleration.
+- per body (Eq. 4): the Newton-Euler load at q'' = 0, I_i A_i + V_i x* I_i V_i, with I_i the body's
+  spatial inertia in the base frame (mass, first moment m x^i, inertia about the base origin).
+- backward pass, leaves first (Eq. 5, the kinetostatic principle): each subtree's load and
+  composite inertia I^c added into its predecessor's (all moments are about one point: no shift).
+- Eq. 6: F_i = S_i . (subtree load of i) (the RNEA's projection) and M[k, i] = S_k . I^c_i S_i for
+  every joint k on body i's chain (the CRBA: a unit q''_i moves i's subtree as one rigid body).
+
+F costs O(n), M O(n d) (d the tree's depth: one 6-term product per nonzero of M), against
+O(n²) for the tables of the reference. :func:`fill_load_tables` gives the Eq. 5 joint-load
+tables from the same quantities. The kernels agree with the NumPy reference to round-off
+(tests/test_compiled.py).
+
+The tree is one :class:`KernelArrays` and the scratch one :class:`KernelWorkspace`
+(NamedTuples of arrays, free to pass between compiled functions). From Python each argument
+costs ~0.1 µs to type and a NamedTuple several µs, so :func:`mass_matrix_and_bias_into` takes
+the tree's three arrays one by one instead. Compiled functions are cached on disk
+(``cache=True``): only the first run ever compiles.
 """
 
 from __future__ import annotations
@@ -28,79 +47,92 @@ __all__ = [
     "KernelWorkspace",
     "KernelModel",
     "kernel_model",
+    "kernel_arrays",
     "make_workspace",
     "fill_mass_matrix_and_bias",
+    "fill_load_tables",
     "mass_matrix_and_bias_into",
-    "mass_matrix_and_bias_ws",
     "fast_mass_matrix_and_bias",
 ]
 
+# Columns of a row of KernelArrays.body: the joint axis, its location, the mass centre, the mass and the
+# inertia (row-major); row n (the base) holds gravity in columns 0..2.
+_AXIS, _ORIGIN, _COM, _M, _INERTIA = 0, 3, 6, 9, 10
+_BODY_COLUMNS = 19
+
+# Columns of a row of KernelWorkspace.bodies. The subtree block FA .. MASS is contiguous, so that the backward
+# pass adds it to the predecessor's in one loop; SA, SL (S_i), W, V (V_i), AA, AL (A_i), FA, FL and UA, UL are
+# spatial vectors of six contiguous columns (angular part first).
+_T, _O, _SA, _SL, _W, _V, _AA, _AL = 0, 9, 12, 15, 18, 21, 24, 27
+_FA, _FL, _H, _J, _MASS, _UA, _UL = 30, 33, 36, 39, 48, 49, 52
+_SUBTREE = _MASS + 1 - _FA
+_COLUMNS = 55
+
 
 class KernelArrays(NamedTuple):
-    """A tree of n bodies in the layout the kernels take (contiguous int64/bool/float64).
+    """A tree of n bodies in the layout the kernels take (C-contiguous, :func:`kernel_arrays`).
 
     Attributes:
       parent: (n,) int64, index of the direct predecessor, -1 for the base.
-      revolute: (n,) bool, True for a revolute joint, False for a prismatic one.
-      axis: (n, 3) unit joint axes in the parent frame.
-      origin: (n, 3) m, joint locations in the parent frame.
-      com: (n, 3) m, mass centres in the body frame.
-      mass: (n,) kg.
-      inertia: (n, 3, 3) kg·m² about the mass centre, body frame.
-      gravity: (3,) m/s², base frame.
+      revolute: (n,) int64, 1 for a revolute joint, 0 for a prismatic one.
+      body: (n + 1, 19) float64, per body: the unit joint axis and the joint's location (m) in the parent
+        frame, the mass centre in the body frame (m), the mass (kg) and the inertia about the mass centre in
+        the body frame (9, row-major, kg·m²); row n: gravity (m/s², base frame) in columns 0..2, zeros.
     """
 
     parent: np.ndarray
     revolute: np.ndarray
-    axis: np.ndarray
-    origin: np.ndarray
-    com: np.ndarray
-    mass: np.ndarray
-    inertia: np.ndarray
-    gravity: np.ndarray
+    body: np.ndarray
 
 
 class KernelWorkspace(NamedTuple):
     """Scratch arrays of :func:`fill_mass_matrix_and_bias` for n bodies (:func:`make_workspace`).
 
     Attributes:
-      rotation: (n, 3, 3) body orientations in the base frame (Eq. 1a).
-      vectors: (8, n, 3) per body: origin (m), mass centre (m), rotation axis, slide axis,
-        angular velocity (rad/s), and the angular (rad/s²), origin and mass-centre (m/s²)
-        acceleration remainders (Eqs. 1b-2d).
-      tables: (2, n, 3, n + 1) the subtree's force (N) and its moment about the joint's location
-        (N·m) per unit q''_j in column j, the bias in column n (Eq. 5).
-      mat3: (3, 3, 3) 3x3 scratch.
-      vec3: (6, 3) 3-vector scratch.
+      bodies: (n + 1, 55) one row per body, base frame, moments about the base origin; row n is the base
+        (identity, at rest, accelerating by -g). Columns: T^i (9, row-major, Eq. 1a), origin o^i (3, m),
+        the joint's motion S_i (angular e^i, linear o^i x e^i + a^i), the spatial velocity (rad/s, m/s)
+        and acceleration at q'' = 0 (rad/s², m/s²), then the subtree's load at q'' = 0 (N·m, N), first
+        moment (kg·m), inertia about the base origin (9, kg·m²) and mass (kg), and I^c_i S_i (6).
+      tables: (2, n, 3, n + 1) the Eq. 5 load of joint i (:func:`fill_load_tables`): force (N) and moment
+        about the joint's location (N·m) per unit q''_j in column j, the part at q'' = 0 in column n.
     """
 
-    rotation: np.ndarray
-    vectors: np.ndarray
+    bodies: np.ndarray
     tables: np.ndarray
-    mat3: np.ndarray
-    vec3: np.ndarray
+
+
+def kernel_arrays(model: Model) -> KernelArrays:
+    """A model's :class:`KernelArrays` (new arrays; :func:`kernel_model` caches them)."""
+    n = model.n
+    body = np.zeros((n + 1, _BODY_COLUMNS))
+    body[:n, _AXIS : _AXIS + 3] = model.axis
+    body[:n, _ORIGIN : _ORIGIN + 3] = model.origin
+    body[:n, _COM : _COM + 3] = model.com
+    body[:n, _M] = model.mass
+    body[:n, _INERTIA:] = np.reshape(model.inertia, (n, 9))
+    body[n, :3] = model.gravity
+    ints = (np.array(a, dtype=np.int64) for a in (model.parent, model.is_revolute))
+    return KernelArrays(*ints, body)
 
 
 class KernelModel:
     """A model's arrays in the layout the kernels take, built once per model (:func:`kernel_model`).
 
     Attributes:
+      bodies: (n + 1, 55) float64, the scratch of :func:`fast_mass_matrix_and_bias`.
       stiffness: (n,) float64, joint spring stiffnesses (N·m/rad; N/m for prismatic joints).
       damping: (n,) float64, joint damping (N·m·s/rad; N·s/m).
       rest: (n,) float64, spring rest positions (rad; m).
       n: number of bodies.
     """
 
-    __slots__ = ("_tree", "stiffness", "damping", "rest", "n")
+    __slots__ = ("_tree", "bodies", "stiffness", "damping", "rest", "n")
 
     def __init__(self, model: Model):
+        self._tree = kernel_arrays(model)
+        self.bodies = np.empty((model.n + 1, _COLUMNS))
         f = np.ascontiguousarray
-        floats = (model.axis, model.origin, model.com, model.mass, model.inertia, model.gravity)
-        self._tree = KernelArrays(
-            f(model.parent, dtype=np.int64),
-            f(model.is_revolute, dtype=np.bool_),
-            *(f(a, dtype=np.float64) for a in floats),
-        )
         self.stiffness, self.damping, self.rest = (
             f(a, dtype=np.float64) for a in (model.stiffness, model.damping, model.rest)
         )
@@ -123,379 +155,343 @@ def kernel_model(model: Model) -> KernelModel:
 
 
 @njit(cache=True)
-def _cross(a, b, out):
-    out[0] = a[1] * b[2] - a[2] * b[1]
-    out[1] = a[2] * b[0] - a[0] * b[2]
-    out[2] = a[0] * b[1] - a[1] * b[0]
-
-
-@njit(cache=True)
-def _rotation(axis, angle, R):
-    """Rodrigues: rotation by `angle` about unit `axis`."""
-    c, s = np.cos(angle), np.sin(angle)
-    x, y, z = axis[0], axis[1], axis[2]
-    C = 1.0 - c
-    R[0, 0] = c + x * x * C
-    R[0, 1] = x * y * C - z * s
-    R[0, 2] = x * z * C + y * s
-    R[1, 0] = y * x * C + z * s
-    R[1, 1] = c + y * y * C
-    R[1, 2] = y * z * C - x * s
-    R[2, 0] = z * x * C - y * s
-    R[2, 1] = z * y * C + x * s
-    R[2, 2] = c + z * z * C
-
-
-@njit(cache=True)
-def _matvec(A, v, out):
-    for r in range(3):
-        out[r] = A[r, 0] * v[0] + A[r, 1] * v[1] + A[r, 2] * v[2]
-
-
-@njit(cache=True)
-def _matmul(A, B, out):
-    for r in range(3):
-        for c in range(3):
-            out[r, c] = A[r, 0] * B[0, c] + A[r, 1] * B[1, c] + A[r, 2] * B[2, c]
-
-
-@njit(cache=True)
-def _accumulate_cross(out, a, b, scale):
-    """out += scale · (a x b)."""
-    out[0] += scale * (a[1] * b[2] - a[2] * b[1])
-    out[1] += scale * (a[2] * b[0] - a[0] * b[2])
-    out[2] += scale * (a[0] * b[1] - a[1] * b[0])
-
-
-@njit(cache=True)
 def make_workspace(n: int) -> KernelWorkspace:
     """The :class:`KernelWorkspace` of n bodies (allocate once, reuse per call)."""
-    return KernelWorkspace(
-        np.empty((n, 3, 3)), np.empty((8, n, 3)), np.empty((2, n, 3, n + 1)), np.empty((3, 3, 3)), np.empty((6, 3))
-    )
+    return KernelWorkspace(np.empty((n + 1, _COLUMNS)), np.empty((2, n, 3, n + 1)))
 
 
 @njit(cache=True)
-def mass_matrix_and_bias_into(parent, revolute, axis, origin, com, mass, inertia, gravity, q, qd, M, F):
-    """:func:`fill_mass_matrix_and_bias` with the tree's arrays one by one (``*tree``) and its own scratch arrays.
+def mass_matrix_and_bias_into(parent, revolute, body, q, qd, M, F, bodies):
+    """M and F of :func:`fill_mass_matrix_and_bias` (not the tables), the arrays one by one (``*km.arrays()``):
+    the cheapest call from Python.
 
-    The flat form is the cheapest call from Python (each array is typed directly; a workspace
-    returned to Python costs as much as the evaluation) and suits compiled code that holds the
-    arrays separately.
+    Args:
+      parent: (n,) int64, :attr:`KernelArrays.parent`.
+      revolute: (n,) int64, :attr:`KernelArrays.revolute`.
+      body: (n + 1, 19) float64, :attr:`KernelArrays.body`.
+      q: (n,) joint coordinates, rad or m.
+      qd: (n,) joint rates, rad/s or m/s.
+      M: (n, n) output, the mass matrix (kg·m², kg, kg·m).
+      F: (n,) output, the bias forces (N·m or N).
+      bodies: (n + 1, 55) float64 scratch (:attr:`KernelWorkspace.bodies`).
     """
-    tree = KernelArrays(parent, revolute, axis, origin, com, mass, inertia, gravity)
-    fill_mass_matrix_and_bias(tree, q, qd, M, F, make_workspace(q.size))
-
-
-@njit(cache=True)
-def mass_matrix_and_bias_ws(parent, revolute, axis, origin, com, mass, inertia, gravity, q, qd, M, F, ws):
-    """:func:`fill_mass_matrix_and_bias` with the tree's arrays one by one (e.g. ``*km.arrays()``)."""
-    tree = KernelArrays(parent, revolute, axis, origin, com, mass, inertia, gravity)
-    fill_mass_matrix_and_bias(tree, q, qd, M, F, ws)
+    _mass_matrix_and_bias(KernelArrays(parent, revolute, body), q, qd, M, F, bodies)
 
 
 @njit(cache=True)
 def fill_mass_matrix_and_bias(tree, q, qd, M, F, ws):
-    """Fill M (n, n) and F (n,) of Eq. 6 (gravity included, no spring-dampers) at (q, q').
+    """Fill M (n, n) and F (n,) of Eq. 6 (gravity included, no spring-dampers) at (q, q'), and the Eq. 5 tables.
 
-    The stages: :func:`_forward_pass` (Eqs. 1-2), :func:`_backward_pass` (Eqs. 3-5), :func:`_project_on_axes`
-    (Eq. 6) and :func:`_symmetrise`.
+    The stages: :func:`_forward_pass` (Eqs. 1-2, and Eq. 4 per body), :func:`_backward_pass`
+    (Eqs. 5-6: F by the RNEA, M by the CRBA) and :func:`fill_load_tables` (the Eq. 5 tables, which
+    :func:`rfemb.integrate._free_dynamics.sample_partitioned` reads after each evaluation).
 
     Args:
       tree: the model's :class:`KernelArrays`.
       q: (n,) joint coordinates, rad or m.
       qd: (n,) joint rates, rad/s or m/s.
-      M: (n, n) output, the mass matrix (kg·m², kg, kg·m).
+      M: (n, n) output, the mass matrix (kg·m², kg, kg·m), symmetric bit for bit.
       F: (n,) output, the bias forces (N·m or N).
       ws: :class:`KernelWorkspace` of n bodies (:func:`make_workspace`).
     """
-    _forward_pass(tree, q, qd, ws)
-    _backward_pass(tree, ws)
-    _project_on_axes(ws.vectors[2], ws.vectors[3], ws.tables, M, F)
-    _symmetrise(M)
-
-
-# The stages are inlined (inline="always"). The per-body steps have no branch of their own: Numba's reference
-# counting of the arrays they take is then pruned away, as in one function; the branches stay in the passes.
-
-# -- forward pass: Eqs. 1-2 along each reference chain, predecessors first --------------------------------------
+    _mass_matrix_and_bias(tree, q, qd, M, F, ws.bodies)
+    fill_load_tables(tree, ws)
 
 
 @njit(cache=True, inline="always")
-def _forward_pass(tree, q, qd, ws):
-    """Eqs. 1-2 for every body, predecessors first: orientations, origins, axes, velocities and remainders.
+def _mass_matrix_and_bias(tree, q, qd, M, F, B):
+    """M and F of :func:`fill_mass_matrix_and_bias` with the workspace's `bodies` B (n + 1, 55)."""
+    _forward_pass(tree, q, qd, B)
+    _backward_pass(tree.parent, B, M, F)
+
+
+# The steps work on whole arrays with explicit indices and on scalars (3-vectors as three floats): no array
+# view is made per body, whose reference counting would cost more than the arithmetic. They are inlined.
+
+# -- small steps on 3-vectors held as scalars -----------------------------------------------------------------
+
+
+@njit(cache=True, inline="always")
+def _cross(a0, a1, a2, b0, b1, b2):
+    """a x b."""
+    return a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0
+
+
+@njit(cache=True, inline="always")
+def _get3(B, i, col):
+    """B[i, col : col + 3] as three floats."""
+    return B[i, col], B[i, col + 1], B[i, col + 2]
+
+
+@njit(cache=True, inline="always")
+def _set3(B, i, col, a0, a1, a2):
+    """B[i, col : col + 3] = (a0, a1, a2)."""
+    B[i, col], B[i, col + 1], B[i, col + 2] = a0, a1, a2
+
+
+@njit(cache=True, inline="always")
+def _matvec(B, i, col, v0, v1, v2):
+    """A v with A (3, 3) stored row-major in B[i, col : col + 9]."""
+    return (
+        B[i, col] * v0 + B[i, col + 1] * v1 + B[i, col + 2] * v2,
+        B[i, col + 3] * v0 + B[i, col + 4] * v1 + B[i, col + 5] * v2,
+        B[i, col + 6] * v0 + B[i, col + 7] * v1 + B[i, col + 8] * v2,
+    )
+
+
+@njit(cache=True, inline="always")
+def _inertia_times(B, i, k, col):
+    """I^c_i u: the subtree inertia of row i (first moment h, inertia J about the base origin, mass m) on the
+    motion u = B[k, col : col + 6] (angular, then linear); returns the force (moment about the base origin,
+    then force) J ua + h x ul, m ul - h x ua as six floats."""
+    u0, u1, u2 = _get3(B, k, col)
+    u3, u4, u5 = _get3(B, k, col + 3)
+    h0, h1, h2 = _get3(B, i, _H)
+    m = B[i, _MASS]
+    a0, a1, a2 = _matvec(B, i, _J, u0, u1, u2)
+    c0, c1, c2 = _cross(h0, h1, h2, u3, u4, u5)
+    d0, d1, d2 = _cross(h0, h1, h2, u0, u1, u2)
+    return a0 + c0, a1 + c1, a2 + c2, m * u3 - d0, m * u4 - d1, m * u5 - d2
+
+
+@njit(cache=True, inline="always")
+def _pair(B, i, k, col):
+    """S_k . f, the motion of joint k paired with the force in B[i, col : col + 6]."""
+    return (
+        B[k, _SA] * B[i, col]
+        + B[k, _SA + 1] * B[i, col + 1]
+        + B[k, _SA + 2] * B[i, col + 2]
+        + B[k, _SL] * B[i, col + 3]
+        + B[k, _SL + 1] * B[i, col + 4]
+        + B[k, _SL + 2] * B[i, col + 5]
+    )
+
+
+# -- forward pass: Eqs. 1-2 along each reference chain, predecessors first; Eq. 4 per body ----------------------
+
+
+@njit(cache=True, inline="always")
+def _forward_pass(tree, q, qd, B):
+    """Eqs. 1-2 and Eq. 4 (at q'' = 0) for every body, predecessors first.
 
     Args:
       tree: the model's :class:`KernelArrays` (n bodies, predecessors first).
       q: (n,) joint coordinates, rad or m.
       qd: (n,) joint rates, rad/s or m/s.
-      ws: :class:`KernelWorkspace`; fills `rotation` and `vectors` (all eight rows).
+      B: (n + 1, 55) :attr:`KernelWorkspace.bodies`; fills columns T .. AL and each body's own load and inertia
+        in the subtree block (the backward pass adds the successors').
     """
-    parent, revolute, axis, origin, com = tree.parent, tree.revolute, tree.axis, tree.origin, tree.com
-    T, vec, R = ws.rotation, ws.vectors, ws.mat3[0]
-    o, e, a, w, wR = vec[0], vec[2], vec[3], vec[4], vec[5]
-    step, tmp, r = ws.vec3[0], ws.vec3[1], ws.vec3[2]
-    vec[2:] = 0.0  # one of the two axes stays zero per joint; velocities and remainders accumulate
-    for i in range(q.size):
-        p = parent[i]
-        if p < 0:  # Eq. 1b: the step l_i = o_i - o_p and the joint's axis, in the base frame
-            for c in range(3):
-                step[c] = origin[i, c]
-                tmp[c] = axis[i, c]
-        else:
-            _matvec(T[p], origin[i], step)
-            _matvec(T[p], axis[i], tmp)
-        if revolute[i]:  # Eq. 1a: T_i = T_p R(axis_i, q_i)
-            e[i] = tmp
-            _rotation(axis[i], q[i], R)
-            if p < 0:
-                T[i] = R
-            else:
-                _matmul(T[p], R, T[i])
-        else:  # a slide: T_i = T_p (the identity on the base) and l_i += q_i a_i
-            a[i] = tmp
-            for c in range(3):
-                step[c] += q[i] * tmp[c]
-            for rr in range(3):
-                for cc in range(3):
-                    T[i, rr, cc] = (1.0 if rr == cc else 0.0) if p < 0 else T[p, rr, cc]
-        if p < 0:  # Eqs. 1b, 2a on the base; the remainders stay zero
-            for c in range(3):
-                o[i, c] = step[c]
-                w[i, c] = qd[i] * e[i, c]
-        else:
-            _follow_predecessor(p, i, qd[i], step, vec, tmp)
-        _accumulate_cross(wR[i], w[i], e[i], qd[i])  # Eq. 2c: ω^R_i += q'_i ω_i x e_i
-        _mass_centre_motion(i, T[i], com[i], vec, r, tmp)
+    n = q.size
+    _base_row(tree.body, B, n)
+    for i in range(n):
+        p = tree.parent[i] if tree.parent[i] >= 0 else n
+        _place_joint(tree, i, p, q[i], B)
+        _joint_motion(i, p, qd[i], B)
+        _body_inertia(tree.body, i, B)
+        _body_load(i, B)
 
 
 @njit(cache=True, inline="always")
-def _follow_predecessor(p, i, qd_i, step, vec, tmp):
-    """Eqs. 1b, 2a, 2d and the start of 2c for body i from its predecessor p (not the base).
-
-    o_i = o_p + l, ω_i = ω_p + e_i q'_i, ω^R_i = ω^R_p and
-    o^R_i = o^R_p + ω^R_p x l + ω_p x (ω_p x l) + 2 q'_i ω_p x a_i (o_i moves with body p, plus the slide).
-
-    Args:
-      p: the predecessor, its motion known.
-      i: the body.
-      qd_i: rad/s or m/s, the joint rate.
-      step: (3,) m, l = o_i - o_p in the base frame.
-      vec: (8, n, 3) :attr:`KernelWorkspace.vectors`; reads the axes, writes row i of o, ω, ω^R, o^R.
-      tmp: (3,) scratch.
-    """
-    o, e, a, w, wR, oR = vec[0], vec[2], vec[3], vec[4], vec[5], vec[6]
-    for c in range(3):
-        o[i, c] = o[p, c] + step[c]
-        w[i, c] = w[p, c] + qd_i * e[i, c]
-        wR[i, c] = wR[p, c]
-        oR[i, c] = oR[p, c]
-    _accumulate_cross(oR[i], wR[p], step, 1.0)
-    _cross(w[p], step, tmp)
-    _accumulate_cross(oR[i], w[p], tmp, 1.0)
-    _accumulate_cross(oR[i], w[p], a[i], 2.0 * qd_i)
+def _base_row(body, B, n):
+    """The base's row n: identity orientation, at the origin, at rest, accelerating by -g (gravity as Eq. 4's
+    external force m g, carried by every body as a base acceleration)."""
+    for c in range(_FA):
+        B[n, c] = 0.0
+    B[n, _T], B[n, _T + 4], B[n, _T + 8] = 1.0, 1.0, 1.0
+    _set3(B, n, _AL, -body[n, 0], -body[n, 1], -body[n, 2])
 
 
 @njit(cache=True, inline="always")
-def _mass_centre_motion(i, Ti, com_i, vec, r, tmp):
-    """Body i's mass centre x_i = o_i + r and its remainder x^R_i = o^R_i + ω^R_i x r + ω_i x (ω_i x r), r = T_i c_i.
+def _place_joint(tree, i, p, q_i, B):
+    """Eq. 1: body i's orientation T^i, origin o^i and joint motion S_i from its predecessor's row p.
 
-    Args:
-      i: the body, its origin's motion known.
-      Ti: (3, 3) its orientation in the base frame.
-      com_i: (3,) m, its mass centre in the body frame.
-      vec: (8, n, 3) :attr:`KernelWorkspace.vectors`; writes row i of x and x^R.
-      r: (3,) output, m, x_i - o_i in the base frame.
-      tmp: (3,) scratch.
+    T^i = T^p R(axis, q_i) and o^i = o^p + T^p origin for a revolute joint, S_i = (e, o^i x e) with
+    e = T^p axis; T^i = T^p and o^i = o^p + T^p (origin + q_i axis) for a prismatic one, S_i = (0, a).
     """
-    o, x, w, wR, oR, xR = vec[0], vec[1], vec[4], vec[5], vec[6], vec[7]
-    _matvec(Ti, com_i, r)
-    for c in range(3):
-        x[i, c] = o[i, c] + r[c]
-        xR[i, c] = oR[i, c]
-    _accumulate_cross(xR[i], wR[i], r, 1.0)
-    _cross(w[i], r, tmp)
-    _accumulate_cross(xR[i], w[i], tmp, 1.0)
-
-
-# -- backward pass: Eq. 3 columns and Eq. 4 per body, Eq. 5 accumulated towards the base -------------------------
+    x0, x1, x2 = _get3(tree.body, i, _AXIS)
+    s0, s1, s2 = _matvec(B, p, _T, x0, x1, x2)
+    g0, g1, g2 = _get3(tree.body, i, _ORIGIN)
+    l0, l1, l2 = _matvec(B, p, _T, g0, g1, g2)
+    o0, o1, o2 = B[p, _O] + l0, B[p, _O + 1] + l1, B[p, _O + 2] + l2
+    if tree.revolute[i] != 0:
+        _rotate(B, p, i, x0, x1, x2, q_i)
+        _set3(B, i, _SA, s0, s1, s2)
+        c0, c1, c2 = _cross(o0, o1, o2, s0, s1, s2)
+        _set3(B, i, _SL, c0, c1, c2)
+    else:
+        for c in range(9):
+            B[i, _T + c] = B[p, _T + c]
+        o0, o1, o2 = o0 + q_i * s0, o1 + q_i * s1, o2 + q_i * s2
+        _set3(B, i, _SA, 0.0, 0.0, 0.0)
+        _set3(B, i, _SL, s0, s1, s2)
+    _set3(B, i, _O, o0, o1, o2)
 
 
 @njit(cache=True, inline="always")
-def _backward_pass(tree, ws):
-    """Eqs. 3-5 for every body, leaves first: its Newton-Euler load per unit q''_j and its bias, plus its subtree's.
-
-    Args:
-      tree: the model's :class:`KernelArrays`.
-      ws: :class:`KernelWorkspace` after :func:`_forward_pass`; fills `tables` (columns 0..n-1: q''; n: bias).
-    """
-    parent, mass, inertia, gravity = tree.parent, tree.mass, tree.inertia, tree.gravity
-    T, vec, C, TI, Iw, v3 = ws.rotation, ws.vectors, ws.tables, ws.mat3[1], ws.mat3[2], ws.vec3
-    o, x, r, lever = vec[0], vec[1], v3[2], v3[5]
-    C[:] = 0.0
-    for k in range(parent.size - 1, -1, -1):
-        _world_inertia(T[k], inertia[k], TI, Iw)
-        for c in range(3):
-            r[c] = x[k, c] - o[k, c]
-        j = k
-        while j >= 0:  # Eqs. 3-4: one column per joint, from k back to the base
-            _chain_column(k, j, mass[k], Iw, r, vec, C, v3)
-            j = parent[j]
-        _bias_column(k, mass[k], gravity, Iw, r, vec, C, v3)
-        if parent[k] >= 0:
-            _shift_to_predecessor(C, k, parent[k], o, lever)
+def _rotate(B, p, i, x, y, z, angle):
+    """T^i = T^p R, R the rotation by `angle` (rad) about the unit axis (x, y, z) (Rodrigues)."""
+    c, s = np.cos(angle), np.sin(angle)
+    C = 1.0 - c
+    r00, r01, r02 = c + x * x * C, x * y * C - z * s, x * z * C + y * s
+    r10, r11, r12 = y * x * C + z * s, c + y * y * C, y * z * C - x * s
+    r20, r21, r22 = z * x * C - y * s, z * y * C + x * s, c + z * z * C
+    for r in range(3):
+        t0, t1, t2 = B[p, _T + 3 * r], B[p, _T + 3 * r + 1], B[p, _T + 3 * r + 2]
+        B[i, _T + 3 * r] = t0 * r00 + t1 * r10 + t2 * r20
+        B[i, _T + 3 * r + 1] = t0 * r01 + t1 * r11 + t2 * r21
+        B[i, _T + 3 * r + 2] = t0 * r02 + t1 * r12 + t2 * r22
 
 
 @njit(cache=True, inline="always")
-def _world_inertia(Tk, Ik, TI, Iw):
-    """Iw = T_k I_k T_kᵀ, the inertia about the mass centre in the base frame.
-
-    Args:
-      Tk: (3, 3) the body's orientation in the base frame.
-      Ik: (3, 3) kg·m², its inertia about the mass centre in the body frame.
-      TI: (3, 3) scratch, T_k I_k.
-      Iw: (3, 3) output, kg·m².
-    """
-    _matmul(Tk, Ik, TI)
-    for rr in range(3):
-        for cc in range(3):
-            Iw[rr, cc] = TI[rr, 0] * Tk[cc, 0] + TI[rr, 1] * Tk[cc, 1] + TI[rr, 2] * Tk[cc, 2]
-
-
-@njit(cache=True, inline="always")
-def _chain_column(k, j, mk, Iw, r, vec, C, v3):
-    """Eqs. 3-4: body k's force and moment about o_k per unit q''_j, for a joint j on its chain, into column j.
-
-    The Jacobian columns of B^k are A1[:, j] = a_j + e_j x (x_k - o_j) and A2[:, j] = e_j (Eq. 3); column j
-    gets m_k A1[:, j] and Iw A2[:, j] + r x m_k A1[:, j] (Eq. 4).
-
-    Args:
-      k: the body.
-      j: a joint from k back to the base.
-      mk: kg, the body's mass.
-      Iw: (3, 3) kg·m², its inertia about the mass centre in the base frame.
-      r: (3,) m, x_k - o_k.
-      vec: (8, n, 3) :attr:`KernelWorkspace.vectors` of the forward pass.
-      C: (2, n, 3, n + 1) :attr:`KernelWorkspace.tables`; adds to row k, column j.
-      v3: (6, 3) :attr:`KernelWorkspace.vec3`; rows 3-5 scratch.
-    """
-    o, x, e, a = vec[0], vec[1], vec[2], vec[3]
-    lin, ang, lever = v3[3], v3[4], v3[5]
-    for c in range(3):
-        lever[c] = x[k, c] - o[j, c]
-        lin[c] = mk * a[j, c]
-    _accumulate_cross(lin, e[j], lever, mk)
-    _matvec(Iw, e[j], ang)
-    _accumulate_cross(ang, r, lin, 1.0)
-    for c in range(3):
-        C[0, k, c, j] += lin[c]
-        C[1, k, c, j] += ang[c]
+def _joint_motion(i, p, qd_i, B):
+    """Eq. 2: V_i = V_p + S_i q'_i and, at q'' = 0, A_i = A_p + q'_i V_i x S_i (Featherstone's cross product
+    of motions: (w, v) x (sa, sl) = (w x sa, w x sl + v x sa))."""
+    a0, a1, a2 = _get3(B, i, _SA)
+    l0, l1, l2 = _get3(B, i, _SL)
+    w0, w1, w2 = B[p, _W] + qd_i * a0, B[p, _W + 1] + qd_i * a1, B[p, _W + 2] + qd_i * a2
+    v0, v1, v2 = B[p, _V] + qd_i * l0, B[p, _V + 1] + qd_i * l1, B[p, _V + 2] + qd_i * l2
+    _set3(B, i, _W, w0, w1, w2)
+    _set3(B, i, _V, v0, v1, v2)
+    c0, c1, c2 = _cross(w0, w1, w2, a0, a1, a2)
+    _set3(B, i, _AA, B[p, _AA] + qd_i * c0, B[p, _AA + 1] + qd_i * c1, B[p, _AA + 2] + qd_i * c2)
+    c0, c1, c2 = _cross(w0, w1, w2, l0, l1, l2)
+    d0, d1, d2 = _cross(v0, v1, v2, a0, a1, a2)
+    _set3(B, i, _AL, B[p, _AL] + qd_i * (c0 + d0), B[p, _AL + 1] + qd_i * (c1 + d1), B[p, _AL + 2] + qd_i * (c2 + d2))
 
 
 @njit(cache=True, inline="always")
-def _bias_column(k, mk, gravity, Iw, r, vec, C, v3):
-    """Eq. 4's remainder for body k: the force m_k (x^R_k - g) and its moment about o_k, Iw ω^R + ω x Iw ω + r x force.
-
-    Args:
-      k: the body.
-      mk: kg, its mass.
-      gravity: (3,) m/s², base frame.
-      Iw: (3, 3) kg·m², its inertia about the mass centre in the base frame.
-      r: (3,) m, x_k - o_k.
-      vec: (8, n, 3) :attr:`KernelWorkspace.vectors` of the forward pass.
-      C: (2, n, 3, n + 1) :attr:`KernelWorkspace.tables`; adds to row k, column n.
-      v3: (6, 3) :attr:`KernelWorkspace.vec3`; rows 1, 3 and 4 scratch.
-    """
-    w, wR, xR = vec[4], vec[5], vec[7]
-    tmp, lin, ang = v3[1], v3[3], v3[4]
-    n = C.shape[3] - 1
-    for c in range(3):
-        lin[c] = mk * (xR[k, c] - gravity[c])
-    _matvec(Iw, w[k], tmp)
-    _matvec(Iw, wR[k], ang)
-    _accumulate_cross(ang, w[k], tmp, 1.0)
-    _accumulate_cross(ang, r, lin, 1.0)
-    for c in range(3):
-        C[0, k, c, n] += lin[c]
-        C[1, k, c, n] += ang[c]
+def _body_inertia(body, i, B):
+    """Body i's spatial inertia in the base frame: mass m, first moment h = m x^i with x^i = o^i + T^i c
+    (Eq. 1b), and J = T^i I T^iᵀ + m (|x|² 1 - x xᵀ) about the base origin (symmetric: six products)."""
+    m = body[i, _M]
+    c0, c1, c2 = _matvec(B, i, _T, body[i, _COM], body[i, _COM + 1], body[i, _COM + 2])
+    x = (B[i, _O] + c0, B[i, _O + 1] + c1, B[i, _O + 2] + c2)
+    _set3(B, i, _H, m * x[0], m * x[1], m * x[2])
+    B[i, _MASS] = m
+    xx = x[0] * x[0] + x[1] * x[1] + x[2] * x[2]
+    for r in range(3):
+        k0, k1, k2 = _row_times(B, i, r, body, i, _INERTIA)  # row r of T I
+        for c in range(r, 3):
+            v = k0 * B[i, _T + 3 * c] + k1 * B[i, _T + 3 * c + 1] + k2 * B[i, _T + 3 * c + 2] - m * x[r] * x[c]
+            if r == c:
+                v += m * xx
+            B[i, _J + 3 * r + c] = v
+            B[i, _J + 3 * c + r] = v
 
 
 @njit(cache=True, inline="always")
-def _shift_to_predecessor(C, k, p, o, lever):
-    """Eq. 5: add body k's subtree load (every column) to its predecessor's, the moment shifted from o_k to o_p.
-
-    Args:
-      C: (2, n, 3, n + 1) :attr:`KernelWorkspace.tables`; reads row k, adds to row p.
-      k: the body, its subtree complete.
-      p: its predecessor (not the base).
-      o: (n, 3) m, the origins in the base frame.
-      lever: (3,) scratch, m, o_k - o_p.
-    """
-    for c in range(3):
-        lever[c] = o[k, c] - o[p, c]
-    for col in range(C.shape[3]):
-        f0, f1, f2 = C[0, k, 0, col], C[0, k, 1, col], C[0, k, 2, col]
-        m0, m1, m2 = C[1, k, 0, col], C[1, k, 1, col], C[1, k, 2, col]
-        if f0 == 0.0 and f1 == 0.0 and f2 == 0.0 and m0 == 0.0 and m1 == 0.0 and m2 == 0.0:
-            continue  # a joint on no chain of the subtree
-        C[0, p, 0, col] += f0
-        C[0, p, 1, col] += f1
-        C[0, p, 2, col] += f2
-        C[1, p, 0, col] += m0 + lever[1] * f2 - lever[2] * f1
-        C[1, p, 1, col] += m1 + lever[2] * f0 - lever[0] * f2
-        C[1, p, 2, col] += m2 + lever[0] * f1 - lever[1] * f0
-
-
-# -- Eq. 6: projection on the joint axes -----------------------------------------------------------------------
+def _row_times(B, i, r, A, k, col):
+    """Row r of T^i (in B[i, _T :]) times the 3x3 matrix stored row-major in A[k, col : col + 9]."""
+    t0, t1, t2 = B[i, _T + 3 * r], B[i, _T + 3 * r + 1], B[i, _T + 3 * r + 2]
+    return (
+        t0 * A[k, col] + t1 * A[k, col + 3] + t2 * A[k, col + 6],
+        t0 * A[k, col + 1] + t1 * A[k, col + 4] + t2 * A[k, col + 7],
+        t0 * A[k, col + 2] + t1 * A[k, col + 5] + t2 * A[k, col + 8],
+    )
 
 
 @njit(cache=True, inline="always")
-def _project_on_axes(e, a, C, M, F):
-    """Eq. 6: M[i, j] and F[i], joint i's subtree load projected on its axis (force on a_i, moment on e_i).
+def _body_load(i, B):
+    """Eq. 4 at q'' = 0 for body i: I_i A_i + V_i x* I_i V_i, with the force cross product
+    (w, v) x* (pa, pl) = (w x pa + v x pl, w x pl)."""
+    w0, w1, w2 = _get3(B, i, _W)
+    v0, v1, v2 = _get3(B, i, _V)
+    pa0, pa1, pa2, pl0, pl1, pl2 = _inertia_times(B, i, i, _W)
+    fa0, fa1, fa2, fl0, fl1, fl2 = _inertia_times(B, i, i, _AA)
+    c0, c1, c2 = _cross(w0, w1, w2, pa0, pa1, pa2)
+    d0, d1, d2 = _cross(v0, v1, v2, pl0, pl1, pl2)
+    e0, e1, e2 = _cross(w0, w1, w2, pl0, pl1, pl2)
+    _set3(B, i, _FA, fa0 + c0 + d0, fa1 + c1 + d1, fa2 + c2 + d2)
+    _set3(B, i, _FL, fl0 + e0, fl1 + e1, fl2 + e2)
+
+
+# -- backward pass: Eq. 5 accumulated towards the base, Eq. 6 projected on the joints ---------------------------
+
+
+@njit(cache=True, inline="always")
+def _backward_pass(parent, B, M, F):
+    """Eqs. 5-6 for every body, leaves first: F_i = S_i . f_i (RNEA), M's column i above the diagonal,
+    M[k, i] = S_k . I^c_i S_i for k on i's chain (CRBA), then the subtree's block added into the predecessor's.
 
     Args:
-      e: (n, 3) rotation axes in the base frame (zero rows for prismatic joints).
-      a: (n, 3) slide axes in the base frame (zero rows for revolute joints).
-      C: (2, n, 3, n + 1) :attr:`KernelWorkspace.tables` after :func:`_backward_pass`.
-      M: (n, n) output, the mass matrix (kg·m², kg, kg·m), before :func:`_symmetrise`.
-      F: (n,) output, the bias forces (N·m or N).
+      parent: (n,) int64 predecessors.
+      B: (n + 1, 55) :attr:`KernelWorkspace.bodies` after :func:`_forward_pass`; completes the subtree block and
+        fills columns UA, UL (I^c_i S_i).
+      M: (n, n) output, kg·m², kg, kg·m.
+      F: (n,) output, N·m or N.
     """
     n = F.size
     for i in range(n):
-        for col in range(n + 1):
-            v = (
-                a[i, 0] * C[0, i, 0, col]
-                + a[i, 1] * C[0, i, 1, col]
-                + a[i, 2] * C[0, i, 2, col]
-                + e[i, 0] * C[1, i, 0, col]
-                + e[i, 1] * C[1, i, 1, col]
-                + e[i, 2] * C[1, i, 2, col]
-            )
-            if col < n:
-                M[i, col] = v
-            else:
-                F[i] = v
+        for j in range(i + 1, n):
+            M[i, j] = 0.0  # joints on no common chain; the others are set below
+    for i in range(n - 1, -1, -1):
+        F[i] = _pair(B, i, i, _FA)
+        u = _inertia_times(B, i, i, _SA)
+        for c in range(6):
+            B[i, _UA + c] = u[c]
+        M[i, i] = _pair(B, i, i, _UA)
+        k = parent[i]
+        while k >= 0:
+            M[k, i] = _pair(B, i, k, _UA)
+            k = parent[k]
+        p = parent[i]
+        if p >= 0:
+            for c in range(_FA, _FA + _SUBTREE):
+                B[p, c] += B[i, c]
+    for i in range(n):
+        for j in range(i + 1, n):
+            M[j, i] = M[i, j]
+
+
+# -- Eq. 5 tables: every joint's load per unit q''_j ----------------------------------------------------------
+
+
+@njit(cache=True)
+def fill_load_tables(tree, ws):
+    """The Eq. 5 tables of the last evaluation in `ws`: joint i's load (moment about o^i) per unit q''_j and at
+    q'' = 0, O(n d) (d the tree's depth).
+
+    A unit q''_j moves the subtree of j: joint i carries I^c_i S_j when j is on i's chain (all of i's
+    subtree moves), I^c_j S_j when i is on j's chain, nothing otherwise; at q'' = 0 it carries f_i.
+
+    Args:
+      tree: the model's :class:`KernelArrays`.
+      ws: :class:`KernelWorkspace` of an evaluation (:func:`fill_mass_matrix_and_bias`); fills its `tables`.
+    """
+    parent, B, C = tree.parent, ws.bodies, ws.tables
+    n = parent.size
+    C[:] = 0.0
+    for i in range(n):
+        _put_load(C, B, i, n, _get3(B, i, _FA) + _get3(B, i, _FL))
+        u = _get3(B, i, _UA) + _get3(B, i, _UL)
+        _put_load(C, B, i, i, u)
+        k = parent[i]
+        while k >= 0:
+            _put_load(C, B, k, i, u)  # i in k's subtree: I^c_i S_i
+            _put_load(C, B, i, k, _inertia_times(B, i, k, _SA))  # k on i's chain: I^c_i S_k
+            k = parent[k]
 
 
 @njit(cache=True, inline="always")
-def _symmetrise(M):
-    """M = (M + Mᵀ)/2 in place: removes the round-off asymmetry of Eq. 6.
-
-    Args:
-      M: (n, n) the mass matrix (kg·m², kg, kg·m).
-    """
-    for i in range(M.shape[0]):
-        for j in range(i):
-            s = 0.5 * (M[i, j] + M[j, i])
-            M[i, j] = s
-            M[j, i] = s
+def _put_load(C, B, i, col, f):
+    """C[:, i, :, col] = the spatial force f (six floats: moment about the base origin, force) as force and
+    moment about the joint's location o^i."""
+    o0, o1, o2 = _get3(B, i, _O)
+    c0, c1, c2 = _cross(o0, o1, o2, f[3], f[4], f[5])
+    C[0, i, 0, col], C[0, i, 1, col], C[0, i, 2, col] = f[3], f[4], f[5]
+    C[1, i, 0, col], C[1, i, 1, col], C[1, i, 2, col] = f[0] - c0, f[1] - c1, f[2] - c2
 
 
 def fast_mass_matrix_and_bias(model: Model, q, qd) -> tuple[np.ndarray, np.ndarray]:
     """Compiled M(q) (n, n) and F(q, q') (n,); same contract as
-    :func:`rfemb.dynamics._newton_euler.mass_matrix_and_bias` without external loads."""
+    :func:`rfemb.dynamics._newton_euler.mass_matrix_and_bias` without external loads.
+
+    The model's scratch is shared by the calls: the kernel holds the GIL, so threads take turns.
+    """
     km = kernel_model(model)
     M = np.empty((km.n, km.n))
     F = np.empty(km.n)
-    mass_matrix_and_bias_into(*km.arrays(), np.asarray(q, dtype=np.float64), np.asarray(qd, dtype=np.float64), M, F)
+    mass_matrix_and_bias_into(
+        *km.arrays(), np.asarray(q, dtype=np.float64), np.asarray(qd, dtype=np.float64), M, F, km.bodies
+    )
     return M, F
