@@ -23,6 +23,7 @@ PACKAGES = (
     "rfemb.io",
     "rfemb.studies",
     "rfemb.paper",
+    "rfemb.view",
 )
 LAYERS = PACKAGES[1:]
 

@@ -29,6 +29,7 @@ SUBCOMMANDS = {
     "study": "_study",
     "stiffness-study": "_robustness",
     "compare-stops": "_stops",
+    "view": "_view",
 }
 """Subcommand -> its module, which has ``register(subparsers)`` and sets ``run(args) -> int`` as default.
 
