@@ -12,10 +12,36 @@ import numpy as np
 from numba import njit
 
 from rfemb._errors import ModelError
-from rfemb.dynamics._compiled import _matmul, _matvec, _rotation, kernel_model
+from rfemb.dynamics._compiled import _AXIS, _ORIGIN, kernel_model
 from rfemb.model import Model
 
 __all__ = ["frame_positions", "body_rotations", "poses"]
+
+
+@njit(cache=True)
+def _rotation(axis, angle, R):
+    """Rodrigues: R (3, 3) = rotation by `angle` (rad) about the unit `axis` (3,)."""
+    c, s = np.cos(angle), np.sin(angle)
+    x, y, z = axis[0], axis[1], axis[2]
+    C = 1.0 - c
+    R[0, 0], R[0, 1], R[0, 2] = c + x * x * C, x * y * C - z * s, x * z * C + y * s
+    R[1, 0], R[1, 1], R[1, 2] = y * x * C + z * s, c + y * y * C, y * z * C - x * s
+    R[2, 0], R[2, 1], R[2, 2] = z * x * C - y * s, z * y * C + x * s, c + z * z * C
+
+
+@njit(cache=True)
+def _matvec(A, v, out):
+    """out (3,) = A (3, 3) v (3,)."""
+    for r in range(3):
+        out[r] = A[r, 0] * v[0] + A[r, 1] * v[1] + A[r, 2] * v[2]
+
+
+@njit(cache=True)
+def _matmul(A, B, out):
+    """out (3, 3) = A B for 3x3 A, B."""
+    for r in range(3):
+        for c in range(3):
+            out[r, c] = A[r, 0] * B[0, c] + A[r, 1] * B[1, c] + A[r, 2] * B[2, c]
 
 
 @njit(cache=True)
@@ -23,7 +49,8 @@ def _poses(parent, revolute, axis, origin, needed, body, local, q, position, rot
     """Positions of points fixed to bodies and those bodies' orientations, sample by sample (Eqs. 1a-1b).
 
     Args:
-      parent, revolute, axis, origin: the tree's :class:`rfemb.dynamics._compiled.KernelArrays` fields.
+      parent, revolute: (n,) int64, the tree's :class:`rfemb.dynamics._compiled.KernelArrays` fields.
+      axis, origin: (n, 3), the joint axes and locations (m) in the parent frames.
       needed: (c,) int64, ascending: every body on the chains of `body` (the only ones evaluated).
       body: (F,) int64, the body of each point.
       local: (F, 3) m, each point in its body's frame.
@@ -85,7 +112,8 @@ def poses(model: Model, q, bodies, points) -> tuple[np.ndarray, np.ndarray]:
     needed = np.flatnonzero(model.ancestors[body].any(axis=0)).astype(np.int64)
     position = np.empty((flat.shape[0], body.size, 3))
     rotation = np.empty((flat.shape[0], body.size, 3, 3))
-    parent, revolute, axis, origin = kernel_model(model).arrays()[:4]
+    parent, revolute, tree_body = kernel_model(model).arrays()
+    axis, origin = (np.ascontiguousarray(tree_body[: model.n, c : c + 3]) for c in (_AXIS, _ORIGIN))
     _poses(parent, revolute, axis, origin, needed, body, local, flat, position, rotation)
     lead = q.shape[:-1]
     return position.reshape(lead + (body.size, 3)), rotation.reshape(lead + (body.size, 3, 3))
