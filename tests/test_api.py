@@ -24,6 +24,7 @@ PACKAGES = (
     "rfemb.studies",
     "rfemb.paper",
     "rfemb.view",
+    "rfemb.validation",
 )
 LAYERS = PACKAGES[1:]
 

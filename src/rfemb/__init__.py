@@ -9,7 +9,8 @@ The subpackages are layers, each importing only those before it (docs/architectu
 twin, partitioned system) -> :mod:`rfemb.integrate` (``simulate``) -> :mod:`rfemb.analysis`
 (modes, metrics, sweeps, optimisation, robustness, shaping, ``Scenario``) -> :mod:`rfemb.io`
 (model files, URDF, MJCF, result files) -> :mod:`rfemb.studies` (Dask parameter studies)
-and :mod:`rfemb.paper` (the paper's scenarios, figures and report) -> the ``rfemb``
+and :mod:`rfemb.paper` (the paper's scenarios, figures and report) and :mod:`rfemb.validation`
+(robot logs replayed, the beam identified from them) -> the ``rfemb``
 command. Every public name has one home, listed in docs/api.md.
 """
 
@@ -26,7 +27,7 @@ from rfemb._errors import ModelFileError as ModelFileError
 from rfemb._errors import SimulationError as SimulationError
 from rfemb._version import __version__ as __version__
 
-_LAZY = ("paper", "studies")
+_LAZY = ("paper", "studies", "validation")
 """Subpackages loaded on first use (their plots and clusters need optional extras)."""
 
 __all__ = [
@@ -42,6 +43,7 @@ __all__ = [
     "model",
     "paper",
     "studies",
+    "validation",
 ]
 
 

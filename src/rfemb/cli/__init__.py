@@ -30,6 +30,7 @@ SUBCOMMANDS = {
     "stiffness-study": "_robustness",
     "compare-stops": "_stops",
     "view": "_view",
+    "replay": "_replay",
 }
 """Subcommand -> its module, which has ``register(subparsers)`` and sets ``run(args) -> int`` as default.
 

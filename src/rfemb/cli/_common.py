@@ -137,16 +137,16 @@ def require_braking(scenario: Scenario, command: str) -> None:
         )
 
 
-def output_directory(path: Path) -> Path:
-    """`path` as an existing, writable directory (created if missing); InputError otherwise."""
+def output_directory(path: Path, flag: str = "--out") -> Path:
+    """`path` (given by option `flag`) as an existing, writable directory (created if missing); InputError otherwise."""
     if path.exists() and not path.is_dir():
-        raise InputError(f"--out: {str(path)!r} exists and is not a directory")
+        raise InputError(f"{flag}: {str(path)!r} exists and is not a directory")
     try:
         path.mkdir(parents=True, exist_ok=True)
     except OSError as err:
-        raise InputError(f"--out: cannot create directory {str(path)!r}: {err.strerror or err}") from None
+        raise InputError(f"{flag}: cannot create directory {str(path)!r}: {err.strerror or err}") from None
     if not os.access(path, os.W_OK | os.X_OK):
-        raise InputError(f"--out: directory {str(path)!r} is not writable")
+        raise InputError(f"{flag}: directory {str(path)!r} is not writable")
     return path
 
 

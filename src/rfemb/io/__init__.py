@@ -1,5 +1,5 @@
 """The file layer: model files (TOML) and their schema, URDF robots, MuJoCo MJCF export,
-Pinocchio models, result files (CSV, NPZ, HDF5) and atomic writes.
+Pinocchio models, result files (CSV, NPZ, HDF5), robot logs and atomic writes.
 """
 
 from rfemb.io._files import atomic_path as atomic_path
@@ -13,6 +13,9 @@ from rfemb.io._pinocchio import to_pinocchio as to_pinocchio
 from rfemb.io._results import StoredResult as StoredResult
 from rfemb.io._results import load_result as load_result
 from rfemb.io._results import save_result as save_result
+from rfemb.io._robotlog import RobotLog as RobotLog
+from rfemb.io._robotlog import log_drives as log_drives
+from rfemb.io._robotlog import read_robot_log as read_robot_log
 from rfemb.io._urdf import LinkPlacement as LinkPlacement
 from rfemb.io._urdf import UrdfRobot as UrdfRobot
 from rfemb.io._urdf import add_urdf as add_urdf
@@ -32,6 +35,9 @@ __all__ = [
     "StoredResult",
     "save_result",
     "load_result",
+    "RobotLog",
+    "read_robot_log",
+    "log_drives",
     "atomic_path",
     "atomic_write",
 ]

@@ -1,0 +1,86 @@
+"""`rfemb replay MODEL LOG...`: the beam under logged robot motions; predicted against measured joint torques."""
+
+from __future__ import annotations
+
+import json
+import math
+import warnings
+from pathlib import Path
+
+from rfemb.io import read_robot_log
+from rfemb.io._robotlog import SIGNALS
+from rfemb.validation import Replay, replay
+from rfemb.validation._prediction_file import write_prediction
+
+from ._common import add_model_arguments, output_directory, scenario_of
+
+
+def register(sub) -> None:
+    """Add the `replay` subcommand to the subparsers `sub`."""
+    p = sub.add_parser("replay", help="replay robot logs on a model: predicted against measured external torques")
+    add_model_arguments(p, braking=False)
+    p.add_argument("logs", nargs="+", type=Path, metavar="LOG", help="robot log (.csv, .csv.xz, .csv.gz)")
+    p.add_argument("--out-dir", type=Path, metavar="DIR", help="write DIR/<log name>.pred.csv for every log")
+    p.add_argument(
+        "--signal",
+        choices=SIGNALS,
+        default="commanded",
+        help="the logged positions the robot follows (default commanded)",
+    )
+    p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+    p.set_defaults(run=run)
+
+
+def summary(result: Replay) -> dict:
+    """The JSON record of one replayed log: the metric measured and predicted, the fit, timings."""
+    measured, predicted = result.residuals()
+    return {
+        "log": result.log.name,
+        "t_stop": result.t_stop,
+        "measured": _metric(measured),
+        "predicted": _metric(predicted),
+        "fit_nrmse": result.fit(),
+        "wall_time_s": result.wall_time,
+    }
+
+
+def _metric(value) -> dict:
+    return {
+        "residual_Nm": value.residual,
+        "frequency_hz": None if math.isnan(value.frequency) else value.frequency,
+        "joint": value.joint + 1,
+        "rms_Nm": value.rms.tolist(),
+    }
+
+
+def run(args) -> int:
+    out = None if args.out_dir is None else output_directory(args.out_dir, flag="--out-dir")
+    scenario = scenario_of(args)
+    records = []
+    for path in args.logs:
+        log = read_robot_log(path)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)
+            result = replay(scenario, log, signal=args.signal)
+        record = summary(result)
+        if out is not None:
+            record["prediction_file"] = str(write_prediction(result, out / f"{log.name}.pred.csv"))
+        records.append(record)
+        if not args.json:
+            _print(record)
+    if args.json:
+        print(json.dumps({"model": scenario.source, "signal": args.signal, "logs": records}, indent=2))
+    return 0
+
+
+def _print(record: dict) -> None:
+    m, p = record["measured"], record["predicted"]
+    print(
+        f"{record['log']}: residual {1e3 * m['residual_Nm']:.0f} mN·m measured, {1e3 * p['residual_Nm']:.0f} predicted;"
+        f" f {_hz(m['frequency_hz'])} measured, {_hz(p['frequency_hz'])} predicted; fit {record['fit_nrmse']:.2f}"
+        f" ({record['wall_time_s']:.2f} s)"
+    )
+
+
+def _hz(value) -> str:
+    return "none" if value is None else f"{value:.3f} Hz"

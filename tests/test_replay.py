@@ -1,0 +1,77 @@
+"""Replay of a measured motion on the shipped panda-strip model, the residual metric, and the command.
+
+The fixture is derived from the public panda-strip measurements (Mamedov et al., ICRA 2023,
+arXiv 2210.00578, their `beam_handling` repository; tests/data/README.md): the strip
+horizontal, a 15 cm motion, then ringing at 2.93 Hz."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from rfemb.cli import main
+from rfemb.io import load_scenario, read_robot_log
+from rfemb.validation import replay, torque_residual
+
+FIXTURE = Path(__file__).parent / "data" / "panda_strip_ocp_Z_15cm_1_every2ms.csv.xz"
+
+
+@pytest.mark.slow  # scipy.signal's import alone takes seconds
+def test_the_metric_of_a_known_signal():
+    t = np.arange(0.0, 8.0, 1e-3)
+    tau = np.zeros((t.size, 3))
+    tau[:, 1] = 2.0 + 0.3 * np.sin(2 * np.pi * 3.0 * t)  # offset removed, 3 Hz passes the 1.5-6 Hz band
+    tau[:, 2] = 0.1 * np.sin(2 * np.pi * 30.0 * t)  # outside the band
+    value = torque_residual(t, tau, 1.0)
+    assert value.joint == 1
+    assert value.frequency == pytest.approx(
+        3.0, rel=3e-3
+    )  # a pure tone; the filter's edge transients move the end crossings
+    assert value.rms[1] == pytest.approx(0.3 / np.sqrt(2), rel=0.02)  # the filter's gain at 3 Hz is 1 within 2 %
+    assert value.rms[2] < 0.1 * 0.1 / np.sqrt(2) and value.rms[0] == 0.0  # 30 Hz: what passes is the window's edges
+    assert value.window == pytest.approx((1.101, 6.099))
+
+
+@pytest.fixture(scope="module")
+def replayed():
+    return replay(load_scenario("panda-strip"), read_robot_log(FIXTURE))
+
+
+@pytest.mark.slow
+def test_the_nominal_model_rings_at_the_measured_frequency(replayed):
+    measured, predicted = replayed.residuals()
+    assert measured.frequency == pytest.approx(2.9325, abs=1e-3)
+    assert predicted.frequency == pytest.approx(measured.frequency, rel=0.01)  # the issue's target: 3 % nominal
+    assert measured.joint == predicted.joint == 3  # joint 4 feels the vertical ringing most
+    # nominal damping (1 % of critical) leaves more vibration than measured: 0.84 against 0.56 N·m
+    assert 1.2 < predicted.residual / measured.residual < 1.8
+
+
+@pytest.mark.slow
+def test_the_static_prediction_and_the_tip(replayed):
+    # the strip's weight (0.327 kg) on the joints at the first sample; joint 1 is vertical, joint 7 along the flange
+    np.testing.assert_allclose(replayed.predicted[0], [0.0, -1.238, -0.416, 1.516, 0.833, 0.283, 0.0], atol=2e-3)
+    assert replayed.tip_deflection[0] == pytest.approx(0.04415, abs=1e-4)  # m, the static sag of the horizontal strip
+    assert replayed.t.shape == replayed.predicted[:, 0].shape == (2888,)
+
+
+@pytest.mark.slow
+def test_the_replay_command_writes_the_prediction(tmp_path, capsys):
+    assert main(["replay", "panda-strip", str(FIXTURE), "--out-dir", str(tmp_path), "--json"]) == 0
+    record = json.loads(capsys.readouterr().out)["logs"][0]
+    assert record["log"] == "panda_strip_ocp_Z_15cm_1_every2ms"
+    assert record["measured"]["frequency_hz"] == pytest.approx(2.9325, abs=1e-3)
+    table = np.genfromtxt(record["prediction_file"], delimiter=",", names=True)
+    assert table.dtype.names[:2] == ("t", "tau_ext_1") and table.dtype.names[-1] == "tip_deflection"
+    np.testing.assert_array_equal(table["meas_tau_ext_4"], read_robot_log(FIXTURE).tau_ext[:, 3])
+
+
+def test_a_bad_log_exits_with_one_line(tmp_path, capsys):
+    bad = tmp_path / "bad.csv"
+    bad.write_text("duration, q[0]\n1, nan\n")
+    assert main(["replay", "panda-strip", str(bad)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "bad.csv" in err
