@@ -2,13 +2,17 @@
 
 from __future__ import annotations
 
+import os
+
 import numpy as np
 import pytest
 
-from rfemb._errors import ModelFileError
-from rfemb.io import _modelfile, load_scenario
-from rfemb.io._modelfile import MAX_DRIVE_DEGREE, MAX_DRIVE_PIECES, MAX_SECTIONS
-from rfemb.io._schema import MAX_TABLES
+from rfemb._errors import ModelError, ModelFileError
+from rfemb.io import _modelfile, add_urdf, load_scenario
+from rfemb.io._modelfile import MAX_DRIVE_DEGREE, MAX_DRIVE_PIECES, MAX_SECTIONS, SHIPPED_DIR
+from rfemb.io._schema import MAX_TABLES, read_toml
+from rfemb.io._urdf import MAX_URDF_BYTES
+from rfemb.model import TreeBuilder
 from test_modelfile import physics_document, planar_document, write
 
 
@@ -116,3 +120,41 @@ def test_pieces_of_a_polynomial_drive(tmp_path):
     }
     with pytest.raises(ModelFileError, match=f"drives\\[0\\].breaks: found {MAX_DRIVE_PIECES + 1} pieces"):
         load(tmp_path, doc)
+
+
+GANTRY = (SHIPPED_DIR / "gantry.toml").read_text()
+
+
+def test_a_device_is_not_read_to_its_end(tmp_path):
+    """/dev/zero as a model file or a URDF: refused after the limit, not read forever."""
+    with pytest.raises(ModelError, match="'/dev/zero' is not a regular file"):
+        load_scenario("/dev/zero")
+    os.mkfifo(tmp_path / "fifo")  # opening it would block until something writes
+    for device in ("/dev/zero", "fifo"):
+        model = write(tmp_path, GANTRY.replace("rfemb:robots/gantry_arm.urdf", device))
+        with pytest.raises(ModelFileError, match=f"robot.urdf: cannot read '{device}' \\(not a regular file\\)"):
+            load_scenario(model)
+        with pytest.raises(ModelError, match="not a regular file"):
+            add_urdf(TreeBuilder(), device if device.startswith("/") else tmp_path / device)
+    with pytest.raises(ModelFileError, match="cannot read the file \\(not a regular file\\)"):
+        read_toml(tmp_path / "fifo")
+
+
+def padded(text: str, size: int) -> str:
+    """`text` followed by XML comments (lines of at most 1000 bytes) to exactly `size` bytes."""
+    missing = size - len(text.encode())
+    line = "<!--" + "x" * 992 + "-->\n"  # 1000 bytes
+    last = missing % len(line)
+    return text + line * (missing // len(line)) + ("<!--" + "x" * (last - 8) + "-->\n" if last else "")
+
+
+@pytest.mark.slow
+def test_urdf_file_size(tmp_path):
+    robot = (SHIPPED_DIR / "robots" / "gantry_arm.urdf").read_text()
+    model = write(tmp_path, GANTRY.replace("rfemb:robots/gantry_arm.urdf", "robot.urdf"))
+    (tmp_path / "robot.urdf").write_text(padded(robot, MAX_URDF_BYTES))
+    assert (tmp_path / "robot.urdf").stat().st_size == MAX_URDF_BYTES
+    assert load_scenario(model).model.n > 0
+    (tmp_path / "robot.urdf").write_text(padded(robot, MAX_URDF_BYTES + 1))
+    with pytest.raises(ModelError, match=f"larger than {MAX_URDF_BYTES} bytes"):
+        add_urdf(TreeBuilder(), tmp_path / "robot.urdf")

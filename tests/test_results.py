@@ -384,3 +384,43 @@ def test_cli_hdf5_without_h5py(tmp_path, monkeypatch, capsys):
     monkeypatch.setattr(Scenario, "simulate", lambda *a, **k: pytest.fail("simulated despite a missing h5py"))
     monkeypatch.setitem(sys.modules, "h5py", None)
     assert_one_line_error([*SHORT_RUN, "--out", str(tmp_path / "run.h5")], "rfemb[hdf5]", capsys)
+
+
+# -- any damaged file: ModelError, never another exception ------------------------------------
+
+
+def damaged(raw: bytes, seed: int) -> bytes:
+    """`raw` with random bytes overwritten, a random cut or random bytes inserted (seeded)."""
+    rng = np.random.default_rng(seed)
+    b = bytearray(raw)
+    kind = seed % 3
+    if kind == 0:
+        for at in rng.integers(0, len(b), rng.integers(1, 20)):
+            b[at] = int(rng.integers(256))
+    elif kind == 1:
+        b = b[: int(rng.integers(len(b)))]
+    else:
+        at = int(rng.integers(len(b)))
+        b[at:at] = rng.integers(0, 256, int(rng.integers(1, 50))).astype(np.uint8).tobytes()
+    return bytes(b)
+
+
+@pytest.mark.parametrize("suffix", [".csv", ".npz", ".h5"])
+@pytest.mark.parametrize("seed", range(8))
+def test_damaged_files_raise_model_error(saved, tmp_path, suffix, seed):
+    """Found by mutation: a damaged NPZ entry raised BadZipFile (bad CRC-32, bad header)."""
+    raw = saved(suffix).read_bytes() if seed else b""
+    path = tmp_path / f"damaged{suffix}"
+    path.write_bytes(damaged(raw, seed) if raw else raw)
+    try:
+        load_result(path)
+    except ModelError as err:
+        assert "\n" not in str(err)
+
+
+def test_deeply_nested_json_metadata(saved):
+    """Found by mutation: RecursionError from json.loads of a deep `# key: [[[...` line."""
+    path = saved(".csv")
+    csv_edit(path, '"joint_names": ', '"joint_names": ' + "[" * 100_000 + "]" * 100_000 + ', "x": ')
+    with pytest.raises(ModelError, match="is not valid JSON"):
+        load_result(path)

@@ -404,6 +404,7 @@ BAD_URDFS = {
     "not a number": ('value="1.0"', 'value="heavy"', ["invalid URDF", "could not convert string to float: 'heavy'"]),
     "not definite": ('ixx="0.01"', 'ixx="-0.01"', ["link 'arm' <inertial>", "positive semi-definite"]),
     "triangle": ('ixx="0.01"', 'ixx="0.05"', ["link 'arm' <inertial>", "triangle inequality I1 + I2 ≥ I3"]),
+    "inertia near the float range": ('ixx="0.01"', 'ixx="1e308"', ["link 'arm' <inertial>", "triangle inequality"]),
     "inf inertia": ('iyy="0.02"', 'iyy="inf"', ["link 'arm' <inertial>", "<inertia> must be finite"]),
     "inertial origin": ('xyz="0.1 0 0"', 'xyz="0.1 nan 0"', ["link 'arm' <inertial>", "<origin> must be finite"]),
     "massless with inertia": (

@@ -213,18 +213,20 @@ def inertia_problem(mass: float, tensor: np.ndarray) -> str | None:
                 "tensor (a massless body has no inertia)"
             )
         )
-    tol = INERTIA_RTOL * scale
-    if np.abs(tensor - tensor.T).max() > tol:
+    if scale == 0.0:
+        return None  # a point mass
+    unit = tensor / scale  # entries ≤ 1, tolerances INERTIA_RTOL: no overflow near the float range
+    if np.abs(unit - unit.T).max() > INERTIA_RTOL:
         return f"found a non-symmetric tensor {tensor.tolist()}; expected a symmetric one"
-    principal = np.linalg.eigvalsh(0.5 * (tensor + tensor.T))
-    if principal.min() < -tol:
+    a, b, c = np.linalg.eigvalsh(0.5 * (unit + unit.T))
+    principal = [float(scale * a), float(scale * b), float(scale * c)]
+    if a < -INERTIA_RTOL:
         return (
-            f"found principal moments {principal.tolist()} kg·m²; expected a positive semi-definite tensor "
+            f"found principal moments {principal} kg·m²; expected a positive semi-definite tensor "
             "(principal moments ≥ 0)"
         )
-    a, b, c = principal
-    if a + b < c - tol:
-        return f"found principal moments {principal.tolist()} kg·m²; expected the triangle inequality I1 + I2 ≥ I3"
+    if a + b < c - INERTIA_RTOL:
+        return f"found principal moments {principal} kg·m²; expected the triangle inequality I1 + I2 ≥ I3"
     return None
 
 

@@ -53,11 +53,20 @@ def _one_line_warning(message, category, filename, lineno, file=None, line=None)
     print(f"rfemb: warning: {message}", file=sys.stderr)
 
 
+def _checked_argv(argv) -> list[str]:
+    """The arguments, InputError for one holding a NUL character (no file name can)."""
+    argv = list(argv)
+    bad = next((arg for arg in argv if "\0" in arg), None)
+    if bad is not None:
+        raise InputError(f"argument {bad!r} contains a NUL character; expected text without one")
+    return argv
+
+
 def main(argv=None) -> int:
     """Entry point of the ``rfemb`` console script; returns the exit status."""
     warnings.showwarning = _one_line_warning
     try:
-        argv = sys.argv[1:] if argv is None else list(argv)
+        argv = _checked_argv(sys.argv[1:] if argv is None else argv)
         args = _parser(argv).parse_args(argv)
         return args.run(args)
     except (InputError, ModelError) as err:

@@ -22,7 +22,8 @@ from rfemb.paper import BrakingPick, StiffnessCase, StiffnessStudy, stiffness_st
 from rfemb.paper._plots import new_figure, save_figure
 from rfemb.paper._stiffness_study import STUDY_DAMPINGS, STUDY_SCALES
 
-from ._common import InputError, finite, output_directory
+from ._common import InputError, finite
+from ._outputs import all_or_none, check_directory
 
 CSV_NAME, PNG_NAME = "stiffness_study.csv", "stiffness_study.png"
 
@@ -249,17 +250,17 @@ def _check(args) -> None:
 def run(args) -> int:
     """Run `rfemb stiffness-study`; returns the exit status."""
     _check(args)
-    out = None
     if args.out is not None:
         if importlib.util.find_spec("matplotlib") is None:
             raise InputError(f"--out writes {PNG_NAME}, which needs matplotlib: pip install 'rfemb[plot]'")
-        out = output_directory(args.out)
+        check_directory(args.out)
     study = stiffness_study(args.scales, args.dampings, error_pct=args.error, longest=args.longest)
     files = []
-    if out is not None:
-        write_csv(out / CSV_NAME, study)
-        plot_study(out / PNG_NAME, study)
-        files = [(out / CSV_NAME).as_posix(), (out / PNG_NAME).as_posix()]
+    if args.out is not None:
+        with all_or_none(args.out, (CSV_NAME, PNG_NAME)) as tmp:
+            write_csv(tmp[CSV_NAME], study)
+            plot_study(tmp[PNG_NAME], study)
+        files = [(args.out / CSV_NAME).as_posix(), (args.out / PNG_NAME).as_posix()]
     if args.json:
         print(
             json.dumps(

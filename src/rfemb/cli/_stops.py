@@ -27,7 +27,8 @@ from rfemb.analysis._shaping import JERK_FRACTION, PROFILES, STIFFNESS_ERROR, UN
 from rfemb.io import atomic_write, load_scenario
 from rfemb.paper._plots import new_figure, save_figure
 
-from ._common import InputError, add_model_arguments, finite, model_overrides, output_directory, require_braking
+from ._common import InputError, add_model_arguments, finite, model_overrides, require_braking
+from ._outputs import all_or_none, check_directory
 
 CSV_NAME, CURVES_NAME, PNG_NAME = "shaping.csv", "shaping_curves.csv", "shaping.png"
 
@@ -209,11 +210,10 @@ def run(args) -> int:
         raise InputError(f"--jerk-fraction must be in (0, 0.5], got {args.jerk_fraction:g}")
     if not 0.0 < args.stiffness_error < 100.0:
         raise InputError(f"--stiffness-error must be a percentage in (0, 100), got {args.stiffness_error:g}")
-    out = None
     if args.out is not None:
         if importlib.util.find_spec("matplotlib") is None:
             raise InputError(f"--out writes {PNG_NAME}, which needs matplotlib: pip install 'rfemb[plot]'")
-        out = output_directory(args.out)
+        check_directory(args.out)
     scenario = load_scenario(args.scenario, model_overrides(args))
     require_braking(scenario, "compare-stops")
     comparison = compare_stops(
@@ -226,16 +226,17 @@ def run(args) -> int:
     metadata = _metadata(scenario, comparison)
     rows = _table(comparison)
     files = []
-    if out is not None:
-        _write_csv(out / CSV_NAME, metadata, {key: [r[key] for r in rows] for key in rows[0]})
-        _write_csv(out / CURVES_NAME, metadata, _curve_columns(comparison))
-        plot(
-            out / PNG_NAME,
-            comparison,
-            f"{scenario.name}, c = {scenario.damping:g} N·m·s/rad: residual vibration "
-            f"after stops with the same speeds and final pose",
-        )
-        files = [(out / name).as_posix() for name in (CSV_NAME, CURVES_NAME, PNG_NAME)]
+    if args.out is not None:
+        with all_or_none(args.out, (CSV_NAME, CURVES_NAME, PNG_NAME)) as tmp:
+            _write_csv(tmp[CSV_NAME], metadata, {key: [r[key] for r in rows] for key in rows[0]})
+            _write_csv(tmp[CURVES_NAME], metadata, _curve_columns(comparison))
+            plot(
+                tmp[PNG_NAME],
+                comparison,
+                f"{scenario.name}, c = {scenario.damping:g} N·m·s/rad: residual vibration "
+                f"after stops with the same speeds and final pose",
+            )
+        files = [(args.out / name).as_posix() for name in (CSV_NAME, CURVES_NAME, PNG_NAME)]
     if args.json:
         print(
             json.dumps(

@@ -10,6 +10,7 @@ soon as their chunk and every earlier one have finished.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import sys
@@ -21,7 +22,7 @@ import numpy as np
 
 from rfemb._version import __version__
 from rfemb.analysis import Scenario, SweepResult, braking_sweep, local_minima
-from rfemb.io import load_scenario
+from rfemb.io import atomic_write, load_scenario
 from rfemb.paper import plot_sweep
 from rfemb.studies._executor import chunked, local, run_chunks
 
@@ -123,11 +124,12 @@ class _Progress:
 
 
 class _Rows:
-    """CSV rows appended as chunks arrive, in case order (metadata lines, header first)."""
+    """CSV rows appended as chunks arrive, in case order (metadata lines, header first), to
+    `fh`: the temporary file of :func:`rfemb.io.atomic_write`, renamed over --out only when
+    the sweep succeeds (None: no --out)."""
 
-    def __init__(self, path: Path | None, metadata: dict, joints):
-        # open while the chunks arrive, closed by close()
-        self.fh = None if path is None else open(path, "w")  # noqa: SIM115
+    def __init__(self, fh, metadata: dict, joints):
+        self.fh = fh
         if self.fh:
             for key, value in metadata.items():
                 self.fh.write(f"# {key}: {json.dumps(value)}\n")
@@ -142,10 +144,6 @@ class _Rows:
                 values = [f"{b:.12g}", f"{tip * 1e3:.12g}"] + [f"{v * 1e3:.12g}" for v in joint]
                 self.fh.write(",".join(values + [method]) + "\n")
             self.fh.flush()
-
-    def close(self) -> None:
-        if self.fh:
-            self.fh.close()
 
 
 def sweep_chunks(source: str, overrides: dict, times: np.ndarray, jobs: int, on_chunk) -> list[SweepResult]:
@@ -196,18 +194,18 @@ def _swept(args, overrides: dict, scenario: Scenario, times: np.ndarray, period:
         "n_cases": int(times.size),
         "first_period_s": period,
     }
-    rows, progress, done = _Rows(args.out, metadata, scenario.residual_joints), _Progress(times.size), [0]
+    progress, done = _Progress(times.size), [0]
+    with contextlib.ExitStack() as stack:
+        fh = None if args.out is None else stack.enter_context(atomic_write(args.out))
+        rows = _Rows(fh, metadata, scenario.residual_joints)
 
-    def on_chunk(result):
-        rows.add(result)
-        done[0] += result.braking_times.size
-        progress.update(done[0])
+        def on_chunk(result):
+            rows.add(result)
+            done[0] += result.braking_times.size
+            progress.update(done[0])
 
-    try:
+        stack.callback(progress.close)
         return sweep_chunks(args.scenario, overrides, times, args.jobs, on_chunk)
-    finally:
-        rows.close()
-        progress.close()
 
 
 def _summary(args, scenario: Scenario, times: np.ndarray, results: list[SweepResult], period: float) -> dict:

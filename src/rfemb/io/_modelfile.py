@@ -20,7 +20,8 @@ from rfemb._validate import inertia_problem
 from rfemb.analysis import Scenario, with_first_mode_ratio
 from rfemb.analysis._scenario import SETTLE, WINDOW_DELAY
 from rfemb.integrate._simulate import METHODS
-from rfemb.io._schema import REQUIRED, Section, apply_overrides, did_you_mean, read_toml
+from rfemb.io._schema import REQUIRED, Section, apply_overrides, did_you_mean, read_limited, read_toml
+from rfemb.io._urdf import MAX_URDF_BYTES
 from rfemb.model import (
     CrossSection,
     Locked,
@@ -126,6 +127,10 @@ def resolve_source(source) -> tuple[Path, str]:
     if path.is_file():
         return path, str(source)
     names = ", ".join(shipped)
+    if path.exists() and not path.is_dir():
+        raise ModelError(
+            f"model {str(source)!r} is not a regular file (a device or a pipe?); expected a model file (.toml)"
+        )
     if path.is_dir():
         raise ModelError(
             f"model {str(source)!r} is a directory; expected a model file (.toml) or a shipped model ({names})"
@@ -262,13 +267,18 @@ class _Reader:
         text = sec.string(key)
         path = SHIPPED_DIR / text[len(SHIPPED_PREFIX) :] if text.startswith(SHIPPED_PREFIX) else self.folder / text
         try:
-            self.digest.update(path.read_bytes())
+            raw = read_limited(path, MAX_URDF_BYTES)
         except OSError as err:
             raise sec.error(
                 key,
                 f"cannot read {text!r} ({err.strerror or err}); expected a file relative to the "
                 f'model file, or "{SHIPPED_PREFIX}robots/..." for a shipped one',
             ) from None
+        if raw is None:
+            raise sec.error(
+                key, f"{text!r} is larger than {MAX_URDF_BYTES} bytes; expected a URDF file of at most 16 MiB"
+            )
+        self.digest.update(raw)
         return path
 
     def _built(self, sec: Section, key: str | None, build, *args, **kwargs):

@@ -28,6 +28,7 @@ from __future__ import annotations
 import datetime
 import json
 import zipfile
+import zlib
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -274,7 +275,7 @@ def _json(value) -> str:
 def _parse_json(path: Path, text, what: str):
     try:
         return json.loads(text)
-    except (TypeError, ValueError) as err:
+    except (TypeError, ValueError, RecursionError) as err:  # RecursionError: nested too deeply to parse
         raise ModelError(f"{str(path)!r}: {what} is not valid JSON ({err})") from None
 
 
@@ -439,14 +440,18 @@ def _write_npz(tmp: Path, arrays: dict, layout: dict, metadata: dict) -> None:
 
 def _read_npz(path: Path) -> tuple[dict, dict, dict]:
     failure = f"{str(path)!r}: not an NPZ archive written by save_result"
+    damaged = (OSError, EOFError, ValueError, zipfile.BadZipFile, zlib.error)
     try:
         data = np.load(path, allow_pickle=False)
-    except (OSError, EOFError, ValueError, zipfile.BadZipFile) as err:
+    except damaged as err:
         raise ModelError(f"{failure} ({err})") from None
     if not isinstance(data, np.lib.npyio.NpzFile):
         raise ModelError(f"{failure} (it holds a single .npy array)")
-    with data:
-        entries = {key: data[key] for key in data.files}
+    try:
+        with data:
+            entries = {key: data[key] for key in data.files}  # a damaged entry fails here
+    except damaged as err:
+        raise ModelError(f"{failure} ({err})") from None
     texts = [entries.pop(key, None) for key in (LAYOUT_KEY, "metadata")]
     if any(text is None or text.shape != () or text.dtype.kind != "U" for text in texts):
         raise ModelError(f"{str(path)!r}: expected text entries {LAYOUT_KEY!r} and 'metadata' of an rfemb result")

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import copy
 import difflib
+import errno
 import math
 import re
 import tomllib
@@ -101,13 +102,23 @@ def read_toml(path: Path, name: str | None = None) -> tuple[dict, bytes]:
     than :data:`MAX_FILE_BYTES`, invalid TOML or nesting deeper than :data:`MAX_DEPTH`."""
     label = name or str(path)
     try:
-        with open(path, "rb") as fh:
-            raw = fh.read(MAX_FILE_BYTES + 1)
+        raw = read_limited(path, MAX_FILE_BYTES)
     except OSError as err:
         raise ModelFileError(label, "", f"cannot read the file ({err.strerror or err})") from None
-    if len(raw) > MAX_FILE_BYTES:
+    if raw is None:
         raise ModelFileError(label, "", f"larger than {MAX_FILE_BYTES} bytes; expected a TOML file of at most 1 MiB")
     return parse_toml(raw, label), raw
+
+
+def read_limited(path: Path, limit: int) -> bytes | None:
+    """The bytes of the regular file `path`, or None when it holds more than `limit` bytes (it
+    never reads more than `limit` + 1); OSError as open() raises it, and for a device, a pipe
+    or a folder (which could be endless or block)."""
+    if Path(path).exists() and not Path(path).is_file():
+        raise OSError(errno.EINVAL, "not a regular file")
+    with open(path, "rb") as fh:
+        raw = fh.read(limit + 1)
+    return raw if len(raw) <= limit else None
 
 
 def parse_toml(raw: bytes, label: str) -> dict:

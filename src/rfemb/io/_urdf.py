@@ -35,10 +35,13 @@ import numpy as np
 
 from rfemb._errors import ModelError
 from rfemb._validate import inertia_problem, vector3
-from rfemb.io._schema import did_you_mean
+from rfemb.io._schema import did_you_mean, read_limited
 from rfemb.model import TreeBuilder
 
 __all__ = ["SUPPORTED_JOINTS", "LinkPlacement", "UrdfRobot", "add_urdf", "shipped_robot"]
+
+MAX_URDF_BYTES = 2**24
+"""Largest URDF file read (16 MiB; meshes are separate files and are not read)."""
 
 SUPPORTED_JOINTS = ("revolute", "continuous", "prismatic", "fixed")
 """URDF joint types :func:`add_urdf` accepts."""
@@ -172,9 +175,11 @@ def _read(path: Path):
     except ImportError as exc:
         raise ModelError(f"reading URDF files needs yourdfpy (pip install 'rfemb[urdf]'): {exc}") from None
     try:
-        data = path.read_bytes()
+        data = read_limited(path, MAX_URDF_BYTES)
     except OSError as exc:
         raise ModelError(f"cannot read URDF file {str(path)!r}: {exc.strerror or exc}") from None
+    if data is None:
+        raise ModelError(f"{path}: larger than {MAX_URDF_BYTES} bytes; expected a URDF file of at most 16 MiB")
     try:
         # yourdfpy silently recovers from malformed XML: check well-formedness first
         xml_root = etree.fromstring(data)
