@@ -1,7 +1,7 @@
 """The analysis layer: what rfemb computes from models and simulations.
 
 Natural modes and state space, residual vibration and the vibration report, batched
-braking sweeps, the braking-length optimum, robust braking, shaped stops, damping from a
+braking sweeps, the braking-length optimum, robust braking, shaped stops, planned stops, damping from a
 first-mode ratio, and :class:`Scenario`, a model with its drives and the settings of a test.
 """
 
@@ -27,6 +27,11 @@ from rfemb.analysis._optimize import BrakingOptimum as BrakingOptimum
 from rfemb.analysis._optimize import Diagnosis as Diagnosis
 from rfemb.analysis._optimize import linear_residual as linear_residual
 from rfemb.analysis._optimize import optimize_braking as optimize_braking
+from rfemb.analysis._plan import Limits as Limits
+from rfemb.analysis._plan import StopPlan as StopPlan
+from rfemb.analysis._plan import controller_samples as controller_samples
+from rfemb.analysis._plan import min_time_stop as min_time_stop
+from rfemb.analysis._plan import plan_stop as plan_stop
 from rfemb.analysis._robust import RobustResult as RobustResult
 from rfemb.analysis._robust import perturbed_scenario as perturbed_scenario
 from rfemb.analysis._robust import robust_braking as robust_braking
@@ -77,4 +82,9 @@ __all__ = [
     "shape",
     "Mode",
     "first_mode",
+    "Limits",
+    "StopPlan",
+    "plan_stop",
+    "min_time_stop",
+    "controller_samples",
 ]
