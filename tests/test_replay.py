@@ -6,6 +6,7 @@ horizontal, a 15 cm motion, then ringing at 2.93 Hz."""
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from pathlib import Path
 
@@ -14,7 +15,7 @@ import pytest
 
 from rfemb.cli import main
 from rfemb.io import load_scenario, read_robot_log
-from rfemb.validation import replay, torque_residual
+from rfemb.validation import identify, replay, torque_residual
 
 FIXTURE = Path(__file__).parent / "data" / "panda_strip_ocp_Z_15cm_1_every2ms.csv.xz"
 
@@ -75,3 +76,32 @@ def test_a_bad_log_exits_with_one_line(tmp_path, capsys):
     assert main(["replay", "panda-strip", str(bad)]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "bad.csv" in err
+
+
+@pytest.mark.slow
+def test_identify_recovers_known_parameters_from_a_synthetic_log():
+    """A log whose torques are the replay of a beam 3 % softer and damped at ζ₁ = 2 %: the fit finds them."""
+    log = read_robot_log(FIXTURE)
+    truth = load_scenario(
+        "panda-strip", {"beams[0].stiffness_scale": 0.97, "beams[0].damping": {"first_mode_ratio": 0.02}}
+    )
+    synthetic = dataclasses.replace(log, tau_ext=replay(truth, log).predicted)
+    found = identify(load_scenario("panda-strip"), [synthetic])
+    # the fit linearises each log once at the model's stiffness: the sag 3 % off costs < 0.1 % in the scale
+    assert found.stiffness_scale == pytest.approx(0.97, rel=1e-3)
+    assert found.damping_ratio == pytest.approx(0.02, rel=0.02)
+    assert found.fit < 0.05  # 0.037: the fit's frozen linearisation (sag, pose) and the filter's window edges
+    assert found.stiffness_ci < 1e-3 and found.damping_ci < 1e-3
+
+
+@pytest.mark.slow
+def test_the_identify_command_writes_a_model_every_command_reads(tmp_path, capsys):
+    out = tmp_path / "fitted.toml"
+    assert main(["identify", "panda-strip", str(FIXTURE), "--out", str(out), "--json"]) == 0
+    record = json.loads(capsys.readouterr().out)
+    assert 0.95 < record["stiffness_scale"] < 1.05 and 0.005 < record["first_mode_damping_ratio"] < 0.05
+    fitted = load_scenario(out)
+    assert fitted.parameters["model"]["beams"][0]["stiffness_scale"] == pytest.approx(record["stiffness_scale"])
+    assert main(["check", str(out)]) == 0
+    assert main(["identify", "panda-strip", str(FIXTURE), "--out", str(tmp_path / "missing" / "f.toml")]) == 2
+    assert "does not exist" in capsys.readouterr().err

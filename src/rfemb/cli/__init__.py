@@ -31,6 +31,7 @@ SUBCOMMANDS = {
     "compare-stops": "_stops",
     "view": "_view",
     "replay": "_replay",
+    "identify": "_identify",
 }
 """Subcommand -> its module, which has ``register(subparsers)`` and sets ``run(args) -> int`` as default.
 

@@ -1,6 +1,8 @@
 """Validation against measurements: robot logs replayed on a model, the residual metric of the
 logged torques, and the beam identified from them (docs/validation.md)."""
 
+from rfemb.validation._identify import Identified as Identified
+from rfemb.validation._identify import identify as identify
 from rfemb.validation._metric import TorqueResidual as TorqueResidual
 from rfemb.validation._metric import band_passed as band_passed
 from rfemb.validation._metric import fit_error as fit_error
@@ -9,4 +11,14 @@ from rfemb.validation._replay import Replay as Replay
 from rfemb.validation._replay import metric_stop as metric_stop
 from rfemb.validation._replay import replay as replay
 
-__all__ = ["TorqueResidual", "torque_residual", "band_passed", "fit_error", "Replay", "replay", "metric_stop"]
+__all__ = [
+    "TorqueResidual",
+    "torque_residual",
+    "band_passed",
+    "fit_error",
+    "Replay",
+    "replay",
+    "metric_stop",
+    "Identified",
+    "identify",
+]
