@@ -9,23 +9,27 @@
 * Against the full nonlinear simulation: G's directional derivative differs from finite
   differences of `simulate`'s end state by the linearisation alone (measured ≈ 1 %, bounded 5 %).
 * The planar stop at the tuned braking's duration: the simulated residual ≤ 1/100 of the tuned
-  braking's, limits kept at the controller's rate.
+  braking's, limits kept at the controller's rate; `rfemb plan` writes a model file that
+  `rfemb simulate` brings to the same residual, a controller table, and one-line errors.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import json
 
 import numpy as np
 import pytest
 from scipy.interpolate import BSpline
 from scipy.linalg import expm
 
+from conftest import assert_one_line_error
 from rfemb._errors import ModelError
 from rfemb.analysis import Limits, controller_samples, plan_stop
 from rfemb.analysis._plan import _Beam, _Evaluation, _Problem
 from rfemb.analysis._plan_basis import StopBasis
 from rfemb.analysis._plan_linear import final_pose, response_matrix, weights
+from rfemb.cli import main
 from rfemb.model import Locked
 from rfemb.paper import planar
 
@@ -167,3 +171,44 @@ def test_bad_requests(tuned):
         plan_stop(tuned, 2.5)
     with pytest.raises(ModelError, match="acceleration"):
         plan_stop(tuned, TUNED, limits=Limits(acceleration=[1.0, 2.0]))
+
+
+@pytest.mark.slow
+def test_cli_plan_writes_a_model_file_that_simulates_to_the_plan(tmp_path, capsys):
+    out = tmp_path / "plan.toml"
+    limits = tmp_path / "limits.toml"
+    limits.write_text("acceleration = { joint1 = 2.5, joint2 = 2.5, joint3 = 5.0 }\njerk = 150.0\n")
+    assert main(["plan", "planar", "--duration", str(TUNED), "--limits", str(limits), "--out", str(out), "--json"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["residual_tip_range_mm"] <= summary["same_duration_braking_residual_tip_range_mm"] / 100.0
+    assert main(["simulate", str(out), "--json"]) == 0
+    simulated = json.loads(capsys.readouterr().out)
+    assert simulated["residual_tip_range_mm"] == pytest.approx(summary["residual_tip_range_mm"], rel=1e-9)
+    table = tmp_path / "plan.csv"
+    assert main(["plan", "planar", "--duration", str(TUNED), "--out", str(table), "--rate", "500"]) == 0
+    rows = np.loadtxt(table, delimiter=",", skiprows=1)
+    header = table.read_text().splitlines()[0].split(",")
+    assert header[:4] == ["t", "q_joint1", "q_joint2", "q_joint3"] and len(header) == 10
+    assert rows[-1, 0] == pytest.approx(summary["t_stop"]) and np.diff(rows[:-1, 0]) == pytest.approx(2e-3)
+    assert rows[-1, 4:7] == pytest.approx(np.zeros(3), abs=1e-12)  # at rest at the end
+
+
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (["--target", "0.01"], "--target needs --min-time"),
+        (["--robust", "60"], "--robust must be"),
+        (["--damping-range", "0", "1"], "--damping-range needs --robust"),
+        (["--out", "plan.npz"], "expected a .toml or .csv"),
+    ],
+)
+def test_cli_plan_bad_input(argv, message, capsys):
+    assert_one_line_error(["plan", "planar", *argv], message, capsys)
+
+
+def test_cli_plan_bad_limits_file(tmp_path, capsys):
+    path = tmp_path / "limits.toml"
+    path.write_text("accel = 2.0\n")
+    assert_one_line_error(["plan", "planar", "--limits", str(path)], "unknown key 'accel'", capsys)
+    path.write_text("jerk = { joint9 = 2.0 }\n")
+    assert_one_line_error(["plan", "planar", "--limits", str(path)], "'joint9' is not a planned joint", capsys)

@@ -32,6 +32,7 @@ SUBCOMMANDS = {
     "view": "_view",
     "replay": "_replay",
     "identify": "_identify",
+    "plan": "_plan",
 }
 """Subcommand -> its module, which has ``register(subparsers)`` and sets ``run(args) -> int`` as default.
 

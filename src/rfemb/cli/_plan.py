@@ -1,0 +1,293 @@
+"""`rfemb plan MODEL`: the braked joints' stop that leaves the least residual vibration.
+
+:func:`rfemb.analysis.plan_stop` in `--duration T` (default the model's braking length) or, with
+`--min-time`, :func:`rfemb.analysis.min_time_stop`: the shortest plan whose simulated residual tip
+range is ≤ `--target MM` (default 5 % of the model's own braking's). `--robust PCT` minimises the
+worst case over the SDE stiffness band ±PCT % (and `--damping-range A B`). `--limits FILE` reads a
+TOML file of `velocity`, `acceleration`, `jerk` and `torque` bounds, each one number for every
+braked joint or a table {joint name = bound}. `--out PLAN.toml` writes the model file with the
+braked joints' drives replaced by the plan's polynomial ones (`rfemb simulate PLAN.toml` verifies
+it); `--out PLAN.csv` the controller's table t, q, q', q'' of each planned joint at `--rate` Hz.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import tomllib
+from pathlib import Path
+
+from rfemb.analysis import Limits, Scenario, StopPlan, controller_samples, min_time_stop, plan_stop
+from rfemb.analysis._plan import FINAL
+from rfemb.analysis._plan_linear import OBJECTIVES
+from rfemb.io import atomic_write
+from rfemb.io._modelfile import resolve_source
+
+from ._common import InputError, add_model_arguments, check_output, finite, positive_int, require_braking, scenario_of
+
+LIMIT_KEYS = ("velocity", "acceleration", "jerk", "torque")
+
+
+def register(sub) -> None:
+    """Add the `plan` subcommand to the subparsers `sub`."""
+    p = sub.add_parser("plan", help="the stop (a designed motion of the braked joints) leaving the least vibration")
+    add_model_arguments(p, braking=False)
+    p.add_argument(
+        "--stop", action="store_true", help="plan the stop from the phase-A speeds to rest (the default task)"
+    )
+    when = p.add_mutually_exclusive_group()
+    when.add_argument("--duration", type=finite("--duration"), metavar="T", help="stop duration, s (default: Δt_b)")
+    when.add_argument("--min-time", action="store_true", help="the shortest stop leaving ≤ --target")
+    p.add_argument(
+        "--target",
+        type=finite("--target"),
+        metavar="MM",
+        help="with --min-time: residual tip range, mm (default 5 %% of the model's braking's)",
+    )
+    p.add_argument(
+        "--robust", type=finite("--robust"), metavar="PCT", help="worst case over SDE stiffness ±PCT %% (0 < PCT < 50)"
+    )
+    p.add_argument(
+        "--damping-range",
+        type=finite("--damping-range"),
+        nargs=2,
+        metavar=("A", "B"),
+        help="with --robust: SDE damping in [A, B] N·m·s/rad",
+    )
+    p.add_argument(
+        "--limits", type=Path, metavar="FILE", help="TOML file of velocity, acceleration, jerk, torque bounds"
+    )
+    p.add_argument("--objective", choices=OBJECTIVES, default="tip", help="residual measure minimised (default tip)")
+    p.add_argument("--final", choices=FINAL, default="fixed", help="final pose: the model's (fixed, default) or free")
+    p.add_argument(
+        "--intervals",
+        type=positive_int("--intervals"),
+        metavar="L",
+        help="spline intervals (default 2 per first-mode period)",
+    )
+    p.add_argument(
+        "--rate",
+        type=finite("--rate"),
+        default=1000.0,
+        metavar="HZ",
+        help="controller rate of --out .csv (default 1000)",
+    )
+    p.add_argument(
+        "--out", type=Path, metavar="PLAN.toml|PLAN.csv", help="write the plan as a model file or a controller table"
+    )
+    p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+    p.set_defaults(run=run)
+
+
+def read_limits(path: Path, scenario: Scenario, joints) -> Limits:
+    """The :class:`rfemb.analysis.Limits` of a limits file, per planned joint (InputError on bad input)."""
+    try:
+        document = tomllib.loads(path.read_text())
+    except (OSError, UnicodeDecodeError) as err:
+        raise InputError(f"--limits: cannot read {str(path)!r}: {getattr(err, 'strerror', None) or err}") from None
+    except tomllib.TOMLDecodeError as err:
+        raise InputError(f"--limits: {path}: not valid TOML ({err})") from None
+    stray = sorted(set(document) - set(LIMIT_KEYS))
+    if stray:
+        raise InputError(f"--limits: {path}: unknown key {stray[0]!r}; expected {', '.join(LIMIT_KEYS)}")
+    names = [scenario.model.names[j] for j in joints]
+    values = {}
+    for key, given in document.items():
+        if isinstance(given, dict):
+            unknown = sorted(set(given) - set(names))
+            if unknown:
+                raise InputError(f"--limits: {path}: {key}: {unknown[0]!r} is not a planned joint ({', '.join(names)})")
+            given = [given.get(n, math.inf) for n in names]
+        elif isinstance(given, list) and len(given) != len(names):
+            raise InputError(f"--limits: {path}: {key}: expected {len(names)} values ({', '.join(names)})")
+        values[key] = given
+    for key, given in values.items():
+        items = given if isinstance(given, list) else [given]
+        if not all(isinstance(v, (int, float)) and not isinstance(v, bool) and v > 0 for v in items):
+            raise InputError(f"--limits: {path}: {key}: expected numbers > 0, got {given!r}")
+        values[key] = [1e300 if v == math.inf else float(v) for v in items] if isinstance(given, list) else float(given)
+    return Limits(**values)
+
+
+def _check(args) -> None:
+    if args.target is not None and not args.min_time:
+        raise InputError("--target needs --min-time")
+    if args.target is not None and not args.target > 0:
+        raise InputError(f"--target must be > 0 mm, got {args.target:g}")
+    if args.robust is not None and not 0 < args.robust < 50:
+        raise InputError(f"--robust must be a percentage in (0, 50), got {args.robust:g}")
+    if args.damping_range is not None and args.robust is None:
+        raise InputError("--damping-range needs --robust PCT")
+    if not args.rate > 0:
+        raise InputError(f"--rate must be > 0 Hz, got {args.rate:g}")
+    if args.out is not None and args.out.suffix not in (".toml", ".csv"):
+        raise InputError(f"--out: expected a .toml or .csv file, got {str(args.out)!r}")
+    check_output("--out", args.out)
+
+
+def run(args) -> int:
+    _check(args)
+    scenario = scenario_of(args)
+    require_braking(scenario, "rfemb plan")
+    from rfemb.analysis._plan import _Problem
+
+    joints = _Problem(scenario, scenario.braking_time, 1, "free").joints
+    limits = read_limits(args.limits, scenario, joints) if args.limits is not None else Limits()
+    options = dict(
+        limits=limits,
+        objective=args.objective,
+        final=args.final,
+        stiffness_pct=args.robust,
+        damping_range=args.damping_range,
+        intervals=args.intervals,
+    )
+    braking = _braking_residual(scenario, scenario.braking_time)
+    if args.min_time:
+        target = 0.05 * braking if args.target is None else args.target * 1e-3
+        period = float(scenario.modes().periods_s[0])
+        plan = min_time_stop(scenario, target, bounds=(period, scenario.braking_time), **options)
+    else:
+        plan = plan_stop(scenario, scenario.braking_time if args.duration is None else args.duration, **options)
+    if args.out is not None:
+        _write(args.out, plan, scenario, args.rate)
+    summary = _summary(plan, scenario, braking, _braking_residual(scenario, plan.duration), args)
+    if args.json:
+        print(json.dumps(summary))
+    else:
+        _print(summary)
+    return 0
+
+
+def _braking_residual(scenario: Scenario, duration: float) -> float:
+    """m, the residual tip range of the model's constant braking lasting `duration`."""
+    case = scenario.with_braking(duration)
+    return case.residual(case.simulate(), joints=()).tip_range
+
+
+def _summary(plan: StopPlan, scenario: Scenario, braking: float, same: float, args) -> dict:
+    names = [scenario.model.names[j] for j in plan.joints]
+    return {
+        "scenario": scenario.name,
+        "model_source": scenario.source,
+        "duration_s": plan.duration,
+        "t_brake": plan.scenario.t_brake,
+        "t_stop": plan.scenario.t_stop,
+        "joints": names,
+        "speeds": plan.speeds.tolist(),
+        "intervals": plan.intervals,
+        "objective": plan.objective,
+        "final": plan.final,
+        "robust_pct": args.robust,
+        "residual_tip_range_mm": plan.tip_range * 1e3,
+        "worst_residual_tip_range_mm": plan.worst_tip_range * 1e3,
+        "band": [{"stiffness_scale": s, "damping": c, "residual_tip_range_mm": r * 1e3} for s, c, r, _ in plan.band],
+        "braking_time": scenario.braking_time,
+        "braking_residual_tip_range_mm": braking * 1e3,
+        "same_duration_braking_residual_tip_range_mm": same * 1e3,
+        "peaks": {key: dict(zip(names, values.tolist())) for key, values in plan.peaks.items()},
+        "history": list(plan.history),
+        "n_simulations": plan.n_simulations,
+        "wall_time_s": plan.wall_time_s,
+        "out": None if args.out is None else str(args.out),
+    }
+
+
+def _print(s: dict) -> None:
+    print(
+        f"plan      {s['scenario']}: stop of {s['duration_s']:.6g} s from t = {s['t_brake']:.6g} s "
+        f"({', '.join(s['joints'])}; {s['intervals']} spline intervals, objective {s['objective']}, pose {s['final']})"
+    )
+    print(
+        f"residual  {s['residual_tip_range_mm']:.4g} mm simulated; the constant braking of the same length "
+        f"leaves {s['same_duration_braking_residual_tip_range_mm']:.4g} mm"
+    )
+    if len(s["band"]) > 1:
+        print(f"band      worst {s['worst_residual_tip_range_mm']:.4g} mm over {len(s['band'])} models")
+    for key, values in s["peaks"].items():
+        print(f"peak {key:<12} " + ", ".join(f"{n} {v:.4g}" for n, v in values.items()))
+    print(
+        f"planned   {s['n_simulations']} simulations in {s['wall_time_s']:.2f} s"
+        + (f"; wrote {s['out']}" if s["out"] else "")
+    )
+
+
+def _write(path: Path, plan: StopPlan, scenario: Scenario, rate: float) -> None:
+    if path.suffix == ".csv":
+        rows = controller_samples(plan, rate)
+        names = [scenario.model.names[j] for j in plan.joints]
+        with atomic_write(path) as fh:
+            out = csv.writer(fh)
+            out.writerow(["t"] + [f"{p}_{n}" for p in ("q", "qd", "qdd") for n in names])
+            for i, t in enumerate(rows["t"]):
+                out.writerow([repr(float(t))] + [repr(float(v)) for key in ("q", "qd", "qdd") for v in rows[key][i]])
+        return
+    with atomic_write(path) as fh:
+        fh.write(toml_text(plan_document(plan, scenario)))
+
+
+def plan_document(plan: StopPlan, scenario: Scenario) -> dict:
+    """The scenario's model-file document with its braking drives replaced by the plan's polynomial ones."""
+    document = json.loads(json.dumps(scenario.parameters["model"]))  # a deep copy
+    document.pop("braking", None)
+    names = {scenario.model.names[j]: j for j in plan.joints}
+    for drive in document.get("drives", []):
+        if drive.get("joint") in names:
+            pieces = plan.scenario.drives[names[drive["joint"]]].pieces
+            joint = drive["joint"]
+            drive.clear()
+            drive.update(
+                joint=joint, type="polynomial", breaks=pieces[:, 0].tolist(), coefficients=pieces[:-1, 1:].tolist()
+            )
+    simulation = document.setdefault("simulation", {})
+    simulation.pop("t_end", None)
+    simulation["settle"] = plan.scenario.t_end - plan.scenario.t_stop
+    robot = document.get("robot")
+    if isinstance(robot, dict) and isinstance(robot.get("urdf"), str) and not robot["urdf"].startswith("rfemb:"):
+        folder = resolve_source(scenario.source)[0].parent
+        robot["urdf"] = str((folder / robot["urdf"]).resolve())
+    document["description"] = (
+        f"{document.get('description', '')} (stop planned by rfemb plan: {plan.duration:.6g} s)".strip()
+    )
+    return document
+
+
+def toml_text(document: dict) -> str:
+    """TOML text of a model-file document: its plain keys, then its tables and arrays of tables
+    (tables below those written inline)."""
+    lines = [_line(k, v) for k, v in document.items() if not (isinstance(v, dict) or _is_tables(v))]
+    for key, value in document.items():
+        if isinstance(value, dict):
+            lines += ["", f"[{key}]"] + [_line(k, v) for k, v in value.items()]
+        elif _is_tables(value):
+            for item in value:
+                lines += ["", f"[[{key}]]"] + [_line(k, v) for k, v in item.items()]
+    return "\n".join(lines) + "\n"
+
+
+def _is_tables(value) -> bool:
+    return isinstance(value, list) and bool(value) and all(isinstance(v, dict) for v in value)
+
+
+def _line(key: str, value) -> str:
+    return f"{_key(key)} = {_value(value)}"
+
+
+def _key(key: str) -> str:
+    return key if key.replace("_", "").replace("-", "").isalnum() else json.dumps(key)
+
+
+def _value(value) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, (int, float)):
+        return (
+            repr(value) if math.isfinite(value) else ("nan" if math.isnan(value) else ("inf" if value > 0 else "-inf"))
+        )
+    if isinstance(value, str):
+        return json.dumps(value, ensure_ascii=False)
+    if isinstance(value, list):
+        return "[" + ", ".join(_value(v) for v in value) + "]"
+    if isinstance(value, dict):
+        return "{ " + ", ".join(f"{_key(k)} = {_value(v)}" for k, v in value.items()) + " }"
+    raise InputError(f"cannot write {value!r} to a model file")
