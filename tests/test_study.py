@@ -825,3 +825,72 @@ def test_progress_line_rate_and_time_left():
     line(300, 1000, 250, 5.0)  # within LOG_EVERY of the last line: not shown
     line(1000, 1000, 950, 19.0)  # the last one always
     assert stream.getvalue().splitlines()[-1] == "study: 1000/1000 cases (100 %), 50.0 cases/s, 0 s left"
+
+
+# --------------------------------------------------------------------------- a cluster that changes under a study
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _start(*argv: str) -> subprocess.Popen:
+    """A Dask scheduler or worker process of this interpreter, its output discarded."""
+    return subprocess.Popen([sys.executable, "-m", *argv], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+
+
+@contextlib.contextmanager
+def own_cluster():
+    """A scheduler and one worker in processes of their own; yields (address, scheduler process)."""
+    address = f"tcp://127.0.0.1:{_free_port()}"
+    port = address.rsplit(":", 1)[1]
+    scheduler = _start("distributed.cli.dask_scheduler", "--host", "127.0.0.1", "--port", port, "--no-dashboard")
+    worker = _start("distributed.cli.dask_worker", address, "--nthreads", "1", "--no-dashboard")
+    try:
+        with distributed.Client(address, timeout=60) as c:
+            c.wait_for_workers(1, timeout=60)
+        yield address, scheduler
+    finally:
+        for p in (worker, scheduler):
+            p.kill()
+            p.wait(timeout=30)
+
+
+def test_a_scheduler_that_disappears_leaves_a_table_that_resume_completes(tmp_path):
+    """The scheduler is killed once the first rows are in the table: the study stops with
+    StudyInterrupted or ClusterError in bounded time, its rows kept; on a new cluster
+    --resume completes the table, equal to one computed in this process."""
+    study = studies.prepare_study(spec_of("braking.time=0.35:0.75:12", chunk=2))
+    out = tmp_path / "t.csv"
+    with own_cluster() as (address, scheduler), studies.study_client(scheduler=address, timeout=60) as client:
+
+        def kill_scheduler(done, *progress):
+            if done >= 2 and scheduler.poll() is None:
+                scheduler.kill()
+
+        started = time.monotonic()
+        with pytest.raises((studies.StudyInterrupted, studies.ClusterError)):
+            studies.run_study(study, out, client, on_progress=kill_scheduler)
+        assert time.monotonic() - started < 120
+    kept = studies.read_table(out).rows
+    assert 2 <= len(kept) < study.spec.n_cases
+    with own_cluster() as (address, _), studies.study_client(scheduler=address, timeout=60) as client:
+        summary = studies.run_study(study, out, client, resume=True)
+    assert summary.cases_reused == len(kept) and summary.n_ok == study.spec.n_cases
+    assert studies.read_table(out).rows == serial_rows(study)
+
+
+def test_a_worker_with_another_rfemb_computes_nothing(client, tmp_path, monkeypatch):
+    """Every task checks its worker's rfemb version (a worker that joins after the start was
+    not checked): here the study's version differs from every worker's, so no case is
+    computed and the study stops with the worker named."""
+    import rfemb.studies._run as run
+
+    monkeypatch.setattr(run, "__version__", "0.0.0+other")
+    study = studies.prepare_study(spec_of("braking.time=0.40:0.50:4", chunk=2))
+    out = tmp_path / "t.csv"
+    with pytest.raises(studies.StudyInterrupted, match=r"runs rfemb .* this study needs rfemb 0.0.0\+other"):
+        studies.run_study(study, out, client)
+    assert studies.read_table(out).rows == []

@@ -180,6 +180,29 @@ def _check_workers(client) -> None:
         )
 
 
+def on_this_version(version: str, function, chunk):
+    """``function(chunk)`` on a worker running rfemb `version`; ClusterError on any other.
+
+    Every task of a study runs through it, so a worker that joined the cluster after the
+    study started (and after :func:`study_client` checked the first ones) is checked too:
+    its tasks fail, they compute nothing, and the study stops with that error.
+
+    Args:
+      version: the rfemb version of the process that runs the study.
+      function: chunk -> result, e.g. :func:`rfemb.studies.evaluate_chunk`.
+      chunk: its argument.
+    """
+    installed = importlib.metadata.version("rfemb")
+    if installed != version:
+        from distributed import get_worker
+
+        raise ClusterError(
+            f"worker {get_worker().address} runs rfemb {installed} (it joined after the study started?); "
+            f"this study needs rfemb {version} on every worker"
+        )
+    return function(chunk)
+
+
 def _available_cpus() -> int:
     """The CPUs this process may run on."""
     return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1

@@ -12,6 +12,7 @@ resumed run computes only the cases missing from the table.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import json
 import time
 from collections.abc import Callable
@@ -21,7 +22,7 @@ from pathlib import Path
 from rfemb._errors import ModelError
 from rfemb._version import __version__
 from rfemb.io import atomic_write
-from rfemb.studies._cluster import ClusterError
+from rfemb.studies._cluster import ClusterError, on_this_version
 from rfemb.studies._evaluate import STATUS_OK, Chunk, Outcome, evaluate_chunk, one_line
 from rfemb.studies._executor import DaskCluster, run_chunks
 from rfemb.studies._study import Study
@@ -203,7 +204,7 @@ def _compute(
 
         backend = DaskCluster(client, f"rfemb-study-{study.digest[:12]}", RETRIES)
         run_chunks(
-            evaluate_chunk,
+            functools.partial(on_this_version, __version__, evaluate_chunk),
             chunks,
             record,
             backend=backend,
