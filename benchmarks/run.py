@@ -6,8 +6,9 @@ Exudyn at their largest steps within 1 % (``data/peers_planar.json``), errors ag
 converged reference (``data/reference_planar.json``); (c) the 200-case planar sweep,
 rfemb's batched sweep vs a MuJoCo loop, rfemb's worst error against the RK4 reference
 (``data/reference_sweep_planar.json``); (d) the spatial case; (e) scaling with the number
-of beam sections; (f) process wall time of ``rfemb simulate planar --json``, first run
-(empty Numba cache) and cached.
+of beam sections; (f) whole processes of ``rfemb simulate planar --json`` (first run with an
+empty Numba cache, and cached) and of the other commands, against a whole MuJoCo process doing
+the planar case (``mujoco_process.py``), and the commands' ``wall_time_s``.
 
 Every timing is the median of repeated runs in this process (warm: compilation excluded
 except in (f)); ratios are peer time / rfemb time. ``--quick`` shortens the MuJoCo sweep
@@ -18,8 +19,10 @@ sections. Needs the ``bench`` extra.
 from __future__ import annotations
 
 import json
+import math
 import os
 import pathlib
+import resource
 import statistics
 import subprocess
 import sys
@@ -251,24 +254,63 @@ def bench_scaling() -> None:
 
 
 # -- (f) ------------------------------------------------------------------------------------
+CLI_COMMANDS = {
+    "simulate planar --json": ["simulate", "planar", "--json"],
+    "modes planar --json": ["modes", "planar", "--json"],
+    "sweep planar --num 200 --json": ["sweep", "planar", "--from", "0.4", "--to", "0.6", "--num", "200", "--json"],
+    "check planar --json": ["check", "planar", "--json"],
+    "export planar --mjcf": ["export", "planar", "--mjcf", "{tmp}/planar_export.xml"],
+}
+"""The commands whose whole processes (f) times, by label."""
+
+
 def bench_cli() -> None:
-    header("(f) process wall time of `rfemb simulate planar --json`")
-    exe = pathlib.Path(sys.executable).with_name("rfemb")
-    cmd = [str(exe), "simulate", "planar", "--json"]
-    with tempfile.TemporaryDirectory() as cache:
-        env = dict(os.environ, NUMBA_CACHE_DIR=cache)
-        start = time.perf_counter()
-        subprocess.run(cmd, env=env, check=True, capture_output=True)
-        first = time.perf_counter() - start
-        cached = statistics.median(_timed_run(cmd, env) for _ in range(3))
-    print(row("first run (empty Numba cache: compiles)", first))
-    print(row("cached", cached))
+    """(f) Whole processes, first run (empty Numba cache) and cached, against a whole MuJoCo process doing the
+    planar case at its 1 % step (``mujoco_process.py``), and the commands' own ``wall_time_s``."""
+    import mujoco_process
+
+    header("(f) whole processes: `rfemb ...` against a whole MuJoCo process (planar case)")
+    exe = str(pathlib.Path(sys.executable).with_name("rfemb"))
+    dt = json.loads((DATA / "peers_planar.json").read_text())["cases"][0]["mujoco"]["step"]
+    with tempfile.TemporaryDirectory() as tmp:
+        env = dict(os.environ, NUMBA_CACHE_DIR=str(pathlib.Path(tmp) / "numba"))
+        mujoco_process.prepare(pathlib.Path(tmp), planar(0.509, 1.0), dt)
+        peer = [sys.executable, str(HERE / "mujoco_process.py"), tmp]
+        first = _timed_run([exe, *CLI_COMMANDS["simulate planar --json"]], env)[0]
+        runs = {
+            label: [_timed_run([exe, *(a.format(tmp=tmp) for a in cmd)], env) for _ in range(3)]
+            for label, cmd in CLI_COMMANDS.items()
+        }
+        mj = [_timed_run(peer, env) for _ in range(3)]
+    cached = {label: statistics.median(r[0] for r in rs) for label, rs in runs.items()}
+    cpu = {label: statistics.median(r[2] for r in rs) for label, rs in runs.items()}
+    wall = {label: statistics.median(r[1].get("wall_time_s", math.nan) for r in rs) for label, rs in runs.items()}
+    print(row("simulate planar --json, first run (compiles)", first))
+    for label, seconds in cached.items():
+        print(row(f"{label}, cached", seconds))
+        print(row(f"{label}, cached, CPU", cpu[label]))
+    sim = "simulate planar --json"
+    print(row(f"whole MuJoCo process, dt = {dt:g} s", statistics.median(r[0] for r in mj), cached[sim]))
+    print(row(f"whole MuJoCo process, dt = {dt:g} s, CPU", statistics.median(r[2] for r in mj), cpu[sim]))
+    sim_mj = statistics.median(peers.simulate_mujoco(planar(0.509, 1.0), dt)["wall_time"] for _ in range(3))
+    print(row("simulate planar --json: wall_time_s", wall["simulate planar --json"]))
+    print(row(f"MuJoCo simulation alone, dt = {dt:g} s", sim_mj, wall["simulate planar --json"]))
+    print(row("modes planar --json: wall_time_s", wall["modes planar --json"]))
+    print(row("sweep planar --num 200 --json: wall_time_s", wall["sweep planar --num 200 --json"]))
 
 
-def _timed_run(cmd, env) -> float:
+def _timed_run(cmd, env) -> tuple[float, dict, float]:
+    """(wall s, the JSON object it printed or {}, CPU s: user + system) of one whole process `cmd`."""
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
     start = time.perf_counter()
-    subprocess.run(cmd, env=env, check=True, capture_output=True)
-    return time.perf_counter() - start
+    out = subprocess.run(cmd, env=env, check=True, capture_output=True, text=True).stdout
+    seconds = time.perf_counter() - start
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    cpu = after.ru_utime + after.ru_stime - before.ru_utime - before.ru_stime
+    try:
+        return seconds, json.loads(out), cpu
+    except json.JSONDecodeError:
+        return seconds, {}, cpu
 
 
 def main() -> None:
