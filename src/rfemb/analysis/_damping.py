@@ -7,7 +7,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from scipy.optimize import brentq
 
 from rfemb._errors import ModelError
 from rfemb.analysis._modes import natural_modes
@@ -54,6 +53,8 @@ def with_first_mode_ratio(model: Model, drives: dict, t_stop: float, joints, rat
             f"found a first mode of {omega / (2 * math.pi):g} Hz at the final pose; "
             "expected a vibrating mode (f₁ > 0) to damp"
         )
+
+    from scipy.optimize import brentq  # imported here: scipy.optimize costs ~0.2 s at start-up
 
     def excess(tau: float) -> float:
         return _first_mode(_with_loss_time(model, joints, tau), drives, t_stop)[1] - ratio

@@ -20,7 +20,6 @@ from dataclasses import dataclass
 
 import numpy as np
 from scipy.linalg import eig, eigh
-from scipy.optimize import brentq
 
 from rfemb.dynamics import LinearModel, frame_position, orientations, positions
 from rfemb.model import Model
@@ -267,11 +266,21 @@ def uniform_cantilever(model: Model, free, frame: str, *, rtol: float = 1e-6) ->
 
 
 def cantilever_roots(count: int) -> np.ndarray:
-    """The first `count` roots βL of cos(βL)·cosh(βL) = -1 (clamped-free beam)."""
-    f = lambda x: math.cos(x) + 1.0 / math.cosh(x)  # same roots, no overflow
-    return np.array(
-        [brentq(f, (n - 0.5) * math.pi - 1.0, (n - 0.5) * math.pi + 1.0, xtol=1e-14) for n in range(1, count + 1)]
-    )
+    """The first `count` roots βL of cos(βL)·cosh(βL) = -1 (clamped-free beam).
+
+    Newton's method on cos x + 1/cosh x (the same roots, no overflow) from (n - 1/2)π, each root's start within
+    0.31 of it, to round-off (no scipy.optimize import at start-up).
+    """
+    roots = []
+    for n in range(1, count + 1):
+        x = (n - 0.5) * math.pi
+        for _ in range(50):
+            step = (math.cos(x) + 1.0 / math.cosh(x)) / (-math.sin(x) - math.tanh(x) / math.cosh(x))
+            x -= step
+            if abs(step) <= 1e-15 * x:
+                break
+        roots.append(x)
+    return np.array(roots)
 
 
 def euler_bernoulli_hz(beam: Cantilever, count: int) -> np.ndarray:

@@ -29,7 +29,6 @@ import time
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.optimize import brentq, minimize_scalar
 
 from rfemb._errors import ModelError
 from rfemb.analysis._metrics import modal_ranges, peak_driving_torques
@@ -214,6 +213,8 @@ def _limits(scenario: Scenario, bounds, max_decel, max_torque, period):
                 raise ModelError(
                     f"no braking length in [{low:.4g}, {hi:.4g}] s keeps the peak driving torque ≤ {max_torque:g} N·m"
                 )
+            from scipy.optimize import brentq  # imported here: scipy.optimize costs ~0.2 s at start-up
+
             root = brentq(excess, low, hi, xtol=1e-5)
             lo = min(hi, root + 1e-5)
             while excess(lo) > 0:  # brentq brackets the root to xtol; step past it
@@ -280,6 +281,8 @@ def _minimum(
     values = objective.many(list(grid) + [estimate, baseline])[:GRID]
     k = int(values.argmin())
     left, right = grid[max(k - 1, 0)], grid[min(k + 1, GRID - 1)]
+    from scipy.optimize import minimize_scalar  # imported here: scipy.optimize costs ~0.2 s at start-up
+
     found = minimize_scalar(objective, bounds=(left, right), method="bounded", options={"xatol": xtol})
     return _polish(objective, float(found.x) if found.fun <= values[k] else float(grid[k]), lo, hi, xtol)
 
@@ -343,6 +346,8 @@ def _diagnose(case: Scenario, joint, estimate, best, modes, period) -> Diagnosis
     b = min(estimate + 0.5 * period, 2.0 * case.equivalent_time)
     grid = np.linspace(a, b, 201)
     k = int(linear_residual(case, grid, joint=joint).argmin())
+    from scipy.optimize import minimize_scalar  # imported here: scipy.optimize costs ~0.2 s at start-up
+
     found = minimize_scalar(
         lambda x: float(linear_residual(case, [x], joint=joint)[0]),
         method="bounded",

@@ -38,10 +38,9 @@ import dataclasses
 import math
 import time
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
-from scipy.interpolate import PPoly
-from scipy.optimize import minimize_scalar
 
 from rfemb._errors import ModelError
 from rfemb._validate import finite_number, finite_values
@@ -50,6 +49,9 @@ from rfemb.analysis._robust import perturbed_scenario
 from rfemb.analysis._scenario import Scenario
 from rfemb.integrate import ModalNotApplicable
 from rfemb.model import Braking, JointKind, Piecewise
+
+if TYPE_CHECKING:
+    from scipy.interpolate import PPoly
 
 __all__ = [
     "PROFILES",
@@ -138,6 +140,8 @@ def shape(profile: str, duration: float, *, mode: Mode | None = None, jerk_fract
     if not shortest < T:
         why = " (its impulse sequence's length)" if shortest > 0.0 else ""
         raise ModelError(f"a {profile!r} stop must last more than {shortest:.6g} s{why}, got {T!r}")
+    from scipy.interpolate import PPoly  # imported here: scipy.interpolate costs ~0.2 s at start-up
+
     if profile == "constant":
         return PPoly([[1.0 / T]], [0.0, T])
     if profile == "s-curve":
@@ -147,6 +151,8 @@ def shape(profile: str, duration: float, *, mode: Mode | None = None, jerk_fract
 
 
 def _s_curve(T: float, r: float) -> PPoly:
+    from scipy.interpolate import PPoly  # imported here: scipy.interpolate costs ~0.2 s at start-up
+
     r = finite_number("jerk_fraction", r, "in (0, 0.5]", lambda v: 0.0 < v <= 0.5)
     peak = 1.0 / ((1.0 - r) * T)  # area: peak·(T - r·T)
     jerk = peak / (r * T)
@@ -157,6 +163,8 @@ def _s_curve(T: float, r: float) -> PPoly:
 
 def _boxes(amplitudes: np.ndarray, times: np.ndarray, length: float) -> PPoly:
     """Σ_i amplitudes[i]/length on [times[i], times[i] + length): piecewise constant."""
+    from scipy.interpolate import PPoly  # imported here: scipy.interpolate costs ~0.2 s at start-up
+
     edges = np.sort(np.concatenate([times, times + length]))
     edges = edges[np.concatenate([[True], np.diff(edges) > _BREAK_MERGE])]
     middle = 0.5 * (edges[:-1] + edges[1:])
@@ -181,6 +189,8 @@ def stop_drive(deceleration: PPoly, speed: float, t_brake: float, start: float =
     deceleration: â on [0, T] (:func:`shape`).  speed: rad/s (m/s).  t_brake: s, ≥ 0.
     start: rad (m).  The joint is at rest from t_brake + T on, at start + speed·(t_brake + τ̄).
     """
+    from scipy.interpolate import PPoly  # imported here: scipy.interpolate costs ~0.2 s at start-up
+
     if not isinstance(deceleration, PPoly) or deceleration.c.ndim != 2 or deceleration.x[0] != 0.0:
         raise ModelError(
             f"`deceleration` must be a scalar PPoly starting at τ = 0 (rfemb.analysis._shaping.shape), "
@@ -378,6 +388,8 @@ class _Residuals:
         i = int(np.nanargmin(values))
         lo = max(durations[max(i - 1, 0)], minimum_duration(self.profile, self.mode) + 1e-6)
         hi = durations[min(i + 1, durations.size - 1)]
+        from scipy.optimize import minimize_scalar  # imported here: scipy.optimize costs ~0.2 s at start-up
+
         found = minimize_scalar(self, bounds=(lo, hi), method="bounded", options={"xatol": 1e-5})
         picks = [(values[i], float(durations[i])), (found.fun, float(found.x))]
         if durations[0] <= candidate <= durations[-1] and candidate > minimum_duration(self.profile, self.mode):

@@ -21,7 +21,6 @@ from collections.abc import Mapping
 
 import numpy as np
 from scipy.linalg import eigh
-from scipy.optimize import root
 
 from rfemb._errors import ModelError, SimulationError
 from rfemb.dynamics._compiled import fast_mass_matrix_and_bias
@@ -172,6 +171,41 @@ def _stiffest(system: PartitionedSystem, q, qd) -> float:
     return float(eigh(np.diag(system.model.stiffness[f]), M[np.ix_(f, f)], eigvals_only=True)[-1])
 
 
+def _newton(residual, x: np.ndarray, *, step: float = 1e-7, iterations: int = 30) -> np.ndarray:
+    """A root of `residual` (nf,) -> (nf,) near `x` by Newton's method, the Jacobian by central differences of
+    `step` and kept while each step at least halves the residual's max norm (else refreshed).
+
+    Stops when a step changes x by ≤ 1e-13 of its size (round-off), when even a fresh Jacobian's step does not
+    reduce the residual, or after `iterations`; returns the best point found (the caller checks it). It replaces
+    SciPy's hybr: about as many evaluations (~25 for ten SDEs) without importing scipy.optimize (~0.2 s at
+    start-up).
+    """
+    eye = np.eye(x.size) * step
+
+    def jacobian(x):
+        return np.column_stack([(residual(x + e) - residual(x - e)) / (2 * step) for e in eye])
+
+    r = residual(x)
+    J, fresh = jacobian(x), True
+    for _ in range(iterations):
+        try:
+            dx = np.linalg.solve(J, -r)
+        except np.linalg.LinAlgError:
+            return x
+        r_new = residual(x + dx)
+        if not (np.isfinite(r_new).all() and np.abs(r_new).max() < np.abs(r).max()):
+            if fresh:
+                return x
+            J, fresh = jacobian(x), True
+            continue
+        halved = np.abs(r_new).max() <= 0.5 * np.abs(r).max()
+        x, r = x + dx, r_new
+        if np.abs(dx).max() <= 1e-13 * np.abs(x).max():
+            return x
+        J, fresh = (J, False) if halved else (jacobian(x), True)
+    return x
+
+
 @per_pose
 def initial_equilibrium(system: PartitionedSystem, t: float = 0.0, *, tol: float = 1e-9) -> np.ndarray:
     """Free coordinates q_f (nf,) for which the free accelerations vanish at time t.
@@ -197,8 +231,7 @@ def initial_equilibrium(system: PartitionedSystem, t: float = 0.0, *, tol: float
     def residual(q_f):
         return system.accelerations(t, q_f, zero, piece, qdd_d=no_accel)[2][system.free]
 
-    sol = root(residual, zero, method="hybr", options={"xtol": 1e-15})
-    q_f = sol.x
+    q_f = _newton(residual, zero)
     worst = np.abs(residual(q_f)).max()
     q, qd, _ = system.full_state(t, q_f, zero, piece)
     if not (worst <= tol or worst <= 1e3 * np.finfo(float).eps * np.abs(q_f).max() * _stiffest(system, q, qd)):
