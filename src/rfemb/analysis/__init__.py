@@ -32,6 +32,9 @@ from rfemb.analysis._plan import StopPlan as StopPlan
 from rfemb.analysis._plan import controller_samples as controller_samples
 from rfemb.analysis._plan import min_time_stop as min_time_stop
 from rfemb.analysis._plan import plan_stop as plan_stop
+from rfemb.analysis._plan_advisor import StopAdvice as StopAdvice
+from rfemb.analysis._plan_advisor import StopAdvisor as StopAdvisor
+from rfemb.analysis._plan_advisor import StopState as StopState
 from rfemb.analysis._robust import RobustResult as RobustResult
 from rfemb.analysis._robust import perturbed_scenario as perturbed_scenario
 from rfemb.analysis._robust import robust_braking as robust_braking
@@ -87,4 +90,7 @@ __all__ = [
     "plan_stop",
     "min_time_stop",
     "controller_samples",
+    "StopState",
+    "StopAdvice",
+    "StopAdvisor",
 ]

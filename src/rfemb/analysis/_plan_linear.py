@@ -27,10 +27,20 @@ import numpy as np
 from rfemb.analysis._metrics import observation_rows
 from rfemb.analysis._plan_basis import StopBasis
 from rfemb.analysis._scenario import WINDOW_DELAY, Scenario
-from rfemb.dynamics import linearize
+from rfemb.dynamics import PartitionedSystem, linearize
 from rfemb.integrate._etd import phi_functions
+from rfemb.model import Locked
 
-__all__ = ["OBJECTIVES", "FinalPose", "final_pose", "response_matrix", "weights"]
+__all__ = [
+    "OBJECTIVES",
+    "FinalPose",
+    "final_pose",
+    "held_pose",
+    "linearised",
+    "response_matrix",
+    "weights",
+    "free_response",
+]
 
 OBJECTIVES = ("tip", "energy")
 """Residual measures a plan minimises: the tip's mean-square vertical deviation over the window, or
@@ -60,9 +70,20 @@ class FinalPose:
 
 def final_pose(scenario: Scenario) -> FinalPose:
     """The linearisation at `scenario`'s stop (t_stop: every drive at rest) and its modes."""
-    system = scenario.system
+    return linearised(scenario, scenario.system, scenario.t_stop)
+
+
+def held_pose(scenario: Scenario, pose) -> FinalPose:
+    """The linearisation with the driven joints held at `pose` ((k,) rad or m, scenario.system.driven order)."""
+    driven = scenario.system.driven
+    system = PartitionedSystem(scenario.model, {int(j): Locked(float(q)) for j, q in zip(driven, pose)})
+    return linearised(scenario, system, 0.0)
+
+
+def linearised(scenario: Scenario, system: PartitionedSystem, t: float) -> FinalPose:
+    """The :class:`FinalPose` of `system` at time `t` (its drives at rest then), observed as `scenario` says."""
     nf = system.free.size
-    linear = linearize(system, scenario.t_stop)
+    linear = linearize(system, t)
     Minv = np.linalg.inv(linear.M)
     A = np.block([[np.zeros((nf, nf)), np.eye(nf)], [-Minv @ linear.K, -Minv @ linear.C]])
     B = np.vstack([np.zeros((nf, linear.M_fd.shape[1])), -Minv @ linear.M_fd])
@@ -75,15 +96,22 @@ def final_pose(scenario: Scenario) -> FinalPose:
 
 def response_matrix(pose: FinalPose, basis: StopBasis) -> np.ndarray:
     """(2nf, k·nb) G: δz at the stop's end per coefficient, joint-major (c = [c_1; ...; c_k])."""
-    h = basis.step
-    lam = pose.lam
-    z = lam * h
-    phis = phi_functions(z, 4)  # φ1..φ4 (2nf,)
-    P = np.stack([math.factorial(k) * h ** (k + 1) * phis[k] for k in range(4)], axis=1)  # (2nf, 4)
+    return _inputs(pose.V, pose.beta, _integrals(pose.lam, basis, basis.local))
+
+
+def _integrals(lam: np.ndarray, basis: StopBasis, local: np.ndarray) -> np.ndarray:
+    """(2nf, nb) R_mj = ∫₀^T e^{λ_m (T - s)} f_j(s) ds for f_j(s_l + τ) = Σ_k local[j, l, k] τ^k, exactly."""
+    h, order = basis.step, local.shape[2]
+    phis = phi_functions(lam * h, order)
+    P = np.stack([math.factorial(k) * h ** (k + 1) * phis[k] for k in range(order)], axis=1)  # (2nf, K)
     E = np.exp(np.outer(lam, basis.duration - (basis.starts + h)))  # (2nf, L)
-    R = np.einsum("ml,mk,jlk->mj", E, P, basis.local)  # (2nf, nb)
-    modal = pose.beta[:, :, None] * R[:, None, :]  # (2nf, k, nb)
-    return (pose.V @ modal.reshape(lam.size, -1)).real
+    return np.einsum("ml,mk,jlk->mj", E, P, local)
+
+
+def _inputs(V: np.ndarray, beta: np.ndarray, R: np.ndarray) -> np.ndarray:
+    """(2nf, k·nb) Re(V (β_:i R_:j)), joint-major."""
+    modal = beta[:, :, None] * R[:, None, :]
+    return (V @ modal.reshape(R.shape[0], -1)).real
 
 
 def weights(pose: FinalPose, objective: str) -> np.ndarray:
@@ -104,3 +132,8 @@ def weights(pose: FinalPose, objective: str) -> np.ndarray:
     Vinv = np.linalg.inv(pose.V)
     W = (np.conj(Vinv).T @ (np.conj(g)[:, None] * H * g[None, :]) @ Vinv).real
     return 0.5 * (W + W.T)
+
+
+def free_response(pose: FinalPose, duration: float) -> np.ndarray:
+    """(2nf, 2nf) Re(V e^{ΛT} V⁻¹): δz(T) of the beam left alone for T s from δz(0)."""
+    return (pose.V @ (np.exp(pose.lam * duration)[:, None] * np.linalg.inv(pose.V))).real
