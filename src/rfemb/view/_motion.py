@@ -14,7 +14,7 @@ import numpy as np
 
 from rfemb._errors import ModelError
 from rfemb.analysis import Scenario
-from rfemb.dynamics import frame_position
+from rfemb.dynamics._frames import frame_positions
 
 __all__ = ["Motion", "motion_of", "simulate_motion", "DISPLAY_DT", "PHASES"]
 
@@ -82,10 +82,8 @@ def motion_of(scenario: Scenario, result) -> Motion:
     rigid = q.copy()
     if scenario.beam is not None:
         rigid[:, scenario.beam.sde_joints.ravel()] = 0.0
-    up = scenario.vertical
-    deflection = (
-        frame_position(model, q, scenario.tip_frame)[:, up] - frame_position(model, rigid, scenario.tip_frame)[:, up]
-    )
+    tips = frame_positions(model, np.stack([q, rigid]), [scenario.tip_frame])[..., 0, scenario.vertical]
+    deflection = tips[0] - tips[1]
     driven = np.asarray(result.driven, dtype=int)
     return Motion(
         t=t_all[keep],
@@ -115,4 +113,4 @@ def _residual(scenario: Scenario, result, t: np.ndarray, q: np.ndarray) -> float
     if hasattr(result, "dense"):
         return scenario.residual(result).tip_range
     inside = (t >= lo) & (t <= hi)
-    return float(np.ptp(frame_position(scenario.model, q[inside], scenario.tip_frame)[:, scenario.vertical]))
+    return float(np.ptp(frame_positions(scenario.model, q[inside], [scenario.tip_frame])[:, 0, scenario.vertical]))

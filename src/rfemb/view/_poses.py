@@ -1,4 +1,4 @@
-"""Poses of everything drawn, from joint coordinates, by rfemb's own kinematics (paper, Eqs. 1a-1b).
+"""Poses of everything drawn, from joint coordinates, by rfemb's own compiled kinematics (paper, Eqs. 1a-1b).
 
 The deflection is magnified by scaling the beam's SDE coordinates about the rigid
 configuration (all SDE angles zero) before the kinematics: the robot's motion stays exact and
@@ -11,9 +11,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from rfemb.dynamics import orientations, positions
+from rfemb.dynamics._frames import poses as chain_poses
 from rfemb.model import Model
-from rfemb.view._layout import Layout
+from rfemb.view._layout import WORLD, Layout
 
 __all__ = ["Poses", "poses", "quaternions", "magnified"]
 
@@ -52,41 +52,41 @@ def magnified(layout: Layout, q: np.ndarray, magnification: float) -> np.ndarray
 def poses(model: Model, layout: Layout, q: np.ndarray, magnification: float = 1.0) -> Poses:
     """The :class:`Poses` of every drawn part at joint coordinates q (N, n), rad (m)."""
     q = magnified(layout, np.atleast_2d(q), magnification)
-    T, T_parent = orientations(model, q)
-    _, origin, _ = positions(model, q, T, T_parent)
-    N = q.shape[0]
-    T_ext = np.concatenate([np.broadcast_to(np.eye(3), (N, 1, 3, 3)), T], axis=1)  # body -1 (base) first
-    o_ext = np.concatenate([np.zeros((N, 1, 3)), origin], axis=1)
-
-    def point(body, local):
-        return o_ext[:, body + 1] + np.einsum("...ij,...j->...i", T_ext[:, body + 1], local)
-
-    link_start = point(layout.link_bodies[:, 0], layout.link_points[:, 0])
-    link_end = point(layout.link_bodies[:, 1], layout.link_points[:, 1])
-    names = layout.frames
-    frame_bodies = np.array([model.frames[f][0] for f in names], dtype=int)
-    frame_local = np.array([model.frames[f][1] for f in names], dtype=float).reshape(-1, 3)
-    frame_position = point(frame_bodies, frame_local)
-    frame_wxyz = quaternions(T_ext[:, frame_bodies + 1])
-    if layout.look is None:
-        empty = np.zeros((N, 0, 3))
-        return Poses(
-            empty, empty[..., 0], np.zeros((N, 0, 4)), link_start, link_end, frame_position, frame_wxyz, empty[:, 0]
-        )
-    clamp = point(layout.carriers[:1], layout.clamp_local[None])[:, 0]
-    tip = point(layout.carriers[-1:], layout.tip_local[None])[:, 0]
-    joints = np.concatenate([clamp[:, None], origin[:, layout.sde_bodies], tip[:, None]], axis=1)  # (N, m + 2, 3)
-    rotation = T_ext[:, layout.carriers + 1] @ layout.axes
+    N, L, F = q.shape[0], len(layout.link_bodies), len(layout.frames)
+    frame_bodies = [model.frames[f][0] for f in layout.frames]
+    frame_local = [model.frames[f][1] for f in layout.frames]
+    m1 = len(layout.carriers)
+    beam_bodies = [*layout.carriers[:1], *layout.sde_bodies, *layout.carriers[-1:], *layout.carriers] if m1 else []
+    beam_points = [layout.clamp_local, *np.zeros((len(layout.sde_bodies), 3)), layout.tip_local, *np.zeros((m1, 3))]
+    bodies = [*layout.link_bodies.ravel(), *frame_bodies, *beam_bodies]
+    points = [*layout.link_points.reshape(-1, 3), *frame_local, *(beam_points if m1 else [])]
+    position, rotation = _points(model, q, np.array(bodies, dtype=int), np.array(points, dtype=float).reshape(-1, 3))
+    links = position[:, : 2 * L].reshape(N, L, 2, 3)
+    frames = slice(2 * L, 2 * L + F)
+    beam = slice(2 * L + F, None)
+    joints, carried = position[:, beam][:, : m1 + 1], rotation[:, beam][:, m1 + 1 :]  # (N, m + 2, 3), (N, m + 1, 3, 3)
     return Poses(
         joints[:, :-1],
         np.linalg.norm(np.diff(joints, axis=1), axis=-1),
-        quaternions(rotation),
-        link_start,
-        link_end,
-        frame_position,
-        frame_wxyz,
-        tip,
+        quaternions(carried @ layout.axes) if m1 else np.zeros((N, 0, 4)),
+        links[:, :, 0],
+        links[:, :, 1],
+        position[:, frames],
+        quaternions(rotation[:, frames]),
+        joints[:, -1] if m1 else np.zeros((N, 3)),
     )
+
+
+def _points(model: Model, q: np.ndarray, bodies: np.ndarray, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Positions (N, P, 3) m and orientations (N, P, 3, 3) of P points fixed to bodies (:data:`WORLD` for
+    the base) at q (N, n): the compiled chain kinematics (:mod:`rfemb.dynamics._frames`) for the moving ones."""
+    N = q.shape[0]
+    position = np.broadcast_to(points, (N,) + points.shape).copy()
+    rotation = np.broadcast_to(np.eye(3), (N, len(bodies), 3, 3)).copy()
+    moving = np.flatnonzero(bodies != WORLD)
+    if moving.size:
+        position[:, moving], rotation[:, moving] = chain_poses(model, q, bodies[moving], points[moving])
+    return position, rotation
 
 
 def quaternions(R: np.ndarray) -> np.ndarray:
