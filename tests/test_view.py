@@ -140,12 +140,44 @@ def test_result_of_another_model_is_refused(spatial, spatial_run):
 
 
 def test_cli_errors_are_one_line(capsys, monkeypatch):
-    """--replay without robot-log support, --magnify outside [1, 100]: one line, exit 2; without viser the
-    command says how to install the extra."""
-    assert_one_line_error(["view", "spatial", "--replay", "x.csv"], "--replay", capsys)
+    """A missing log, a log of 7 joints on a model driving 5, --result with --replay, --magnify outside
+    [1, 100]: one line, exit 2; without viser the command says how to install the extra."""
+    from pathlib import Path
+
+    log = str(Path(__file__).parent / "data" / "panda_strip_ocp_Z_15cm_1_every2ms.csv.xz")
+    assert_one_line_error(
+        ["view", "spatial", "--replay", "nosuch.csv"], "nosuch.csv: cannot read the robot log", capsys
+    )
+    assert_one_line_error(
+        ["view", "spatial", "--replay", log], "the log has 7 joints but the model drives only 5", capsys
+    )
+    assert_one_line_error(["view", "spatial", "--replay", log, "--result", "r.npz"], "not both", capsys)
     assert_one_line_error(["view", "spatial", "--magnify", "500"], "--magnify must lie in [1, 100]", capsys)
     monkeypatch.setitem(sys.modules, "viser", None)  # import viser raises ImportError
     assert_one_line_error(["view", "spatial"], "pip install 'rfemb[view]'", capsys)
+
+
+def test_replayed_log_drives_the_robot_joints():
+    """--replay: the Panda's 7 joints follow the log (its commanded motion, exact drives), the beam is
+    free, the motion runs to the log's last sample and phase B is the logged motion (Mamedov et al.,
+    ICRA 2023, `beam_handling`: tests/data)."""
+    from pathlib import Path
+
+    from rfemb.cli._view import replayed
+    from rfemb.io import read_robot_log
+    from rfemb.model import Piecewise
+
+    path = Path(__file__).parent / "data" / "panda_strip_ocp_Z_15cm_1_every2ms.csv.xz"
+    base = load_scenario("panda-strip")
+    scenario = replayed(base, path)
+    log = read_robot_log(path)
+    robot = sorted(base.drives)[: log.joints]
+    assert all(isinstance(scenario.drives[j], Piecewise) for j in robot)
+    assert scenario.t_end == pytest.approx(log.t[-1]) and scenario.t_stop == pytest.approx(log.t_stop)
+    assert 0.0 < scenario.t_brake < scenario.t_stop and scenario.braking_time is None
+    assert scenario.solver["method"] == "modal-radau"
+    q = np.array([scenario.drives[j](0.3)[0] for j in robot])  # mid-motion: the commanded pose
+    assert np.abs(q - log.q_d[np.searchsorted(log.t, 0.3)]).max() < 2e-3
 
 
 @pytest.mark.slow

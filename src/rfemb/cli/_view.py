@@ -6,9 +6,13 @@ without it the command says how to install the extra and exits with status 2.
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
-from rfemb.io import load_result
+from rfemb.analysis import Scenario
+from rfemb.io import load_result, log_drives, read_robot_log
+from rfemb.io._robotlog import motion_span
+from rfemb.validation._replay import robot_joints
 
 from ._common import InputError, add_model_arguments, finite, output_directory, positive_int, scenario_of
 
@@ -20,7 +24,12 @@ def register(sub) -> None:
     p = sub.add_parser("view", help="show robot and beam in 3D in the browser (live, or --export a recording)")
     add_model_arguments(p)
     p.add_argument("--result", type=Path, metavar="FILE", help="show a stored result (rfemb simulate --out) instead")
-    p.add_argument("--replay", type=Path, metavar="LOG", help="show a replayed robot log (needs robot-log support)")
+    p.add_argument(
+        "--replay",
+        type=Path,
+        metavar="LOG",
+        help="show the beam under a robot log's motion (as `rfemb replay` runs it)",
+    )
     p.add_argument(
         "--port", type=positive_int("--port"), metavar="P", help="TCP port on 127.0.0.1 (default: a free one)"
     )
@@ -48,16 +57,38 @@ def _viewer_module():
     return rfemb.view
 
 
+def replayed(scenario: Scenario, path: Path) -> Scenario:
+    """`scenario` driven by the robot log at `path` (its first driven joints follow the commanded
+    motion, :func:`rfemb.io.log_drives`), from t = 0 to the log's end; phase B is the logged motion."""
+    log = read_robot_log(path)
+    drives = scenario.drives | dict(zip(robot_joints(scenario.model, scenario.drives, log.joints), log_drives(log)))
+    span = motion_span(log)
+    start, stop = (0.0, 0.0) if span is None else (float(log.t[span[0]]), float(log.t_stop))
+    return dataclasses.replace(
+        scenario,
+        name=f"{scenario.name} · {log.name}",
+        drives=drives,
+        braking_time=None,
+        equivalent_time=None,
+        t_brake=start,
+        t_stop=stop,
+        t_end=float(log.t[-1]),
+        solver=scenario.solver | {"method": "modal-radau"},  # as rfemb replay: the logged motion is not modal's
+    )
+
+
 def run(args) -> int:
     """Run `rfemb view`; returns the exit status."""
     view = _viewer_module()
     if not 1.0 <= args.magnify <= 100.0:
         raise InputError(f"--magnify must lie in [1, 100], got {args.magnify:g}")
-    if args.replay is not None:
-        raise InputError("--replay: this rfemb cannot read robot logs yet (it comes with `rfemb replay`)")
+    if args.replay is not None and args.result is not None:
+        raise InputError("give --result or --replay, not both")
     if args.port is not None and args.port > 65535:
         raise InputError(f"--port must be at most 65535, got {args.port}")
     scenario = scenario_of(args)
+    if args.replay is not None:
+        scenario = replayed(scenario, args.replay)
     result = load_result(args.result) if args.result is not None else None
     if args.export is not None:
         directory = output_directory(args.export)

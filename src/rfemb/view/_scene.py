@@ -114,8 +114,8 @@ class Drawing:
             "/frames",
             batched_wxyzs=np.tile([1.0, 0.0, 0.0, 0.0], (len(layout.frames), 1)),
             batched_positions=np.zeros((len(layout.frames), 3)),
-            axes_length=0.08 * size,
-            axes_radius=0.004 * size,
+            axes_length=0.05 * size,
+            axes_radius=0.0025 * size,
         )
         self.elements = None
         if layout.look is not None:

@@ -37,6 +37,15 @@ FPS = 30.0
 """Frames per second of playback."""
 
 PHASE_TEXT = {"A": "moving at speed", "B": "stopping", "C": "stopped, the beam rings out"}
+"""What the robot does in each phase of a braking test."""
+
+MOTION_PHASE_TEXT = {"A": "before the motion", "B": "moving", "C": "stopped, the beam rings out"}
+"""The same for other drives (a replayed log, piecewise motions): B from the first to the last breakpoint."""
+
+
+def phase_text(motion: Motion, phase: str) -> str:
+    """What the robot does in `phase` of `motion`."""
+    return (PHASE_TEXT if motion.braking_time is not None else MOTION_PHASE_TEXT)[phase]
 
 
 def import_viser():
@@ -60,7 +69,7 @@ def caption(name: str, motion: Motion, i: int, magnification: float) -> str:
     t = motion.t[i]
     phase = motion.phase(t)
     return (
-        f"{name} · t = {t:.2f} s · phase {phase}: {PHASE_TEXT[phase]} · "
+        f"{name} · t = {t:.2f} s · phase {phase}: {phase_text(motion, phase)} · "
         f"tip {motion.tip_deflection[i] * 1e3:+.1f} mm · bending drawn ×{magnification:g}"
     )
 
@@ -122,7 +131,7 @@ class Viewer:
         gui.add_markdown(
             f"**{self.scenario.name}**: the robot (grey links between its joint origins) carries an elastic "
             "beam (red: its rigid finite elements, the real cross-section). The tip's trace is coloured by "
-            "phase: **A** blue, moving · **B** amber, stopping · **C** green, stopped. Drag to turn the "
+            "phase (**A** blue, **B** amber, **C** green: what each is, under Time). Drag to turn the "
             "scene, scroll to zoom."
         )
         with gui.add_folder("Time"):
@@ -147,6 +156,7 @@ class Viewer:
                 deflection,
                 ({"label": "t (s)"}, {"label": "tip (mm)", "stroke": "#bbb"}, {"label": "so far", "stroke": "#e63c14"}),
                 title="tip deflection, mm (vertical, from the rigid beam)",
+                scales={"x": {"time": False}},
                 aspect=1.6,
             )
             torques = (motion.t, *motion.torques.T)
@@ -154,7 +164,9 @@ class Viewer:
             series = [{"label": "t (s)"}] + [
                 {"label": name, "stroke": colors[k % len(colors)]} for k, name in enumerate(motion.torque_names)
             ]
-            self.torque_plot = gui.add_uplot(torques, tuple(series), title="driving torques, N·m (N)", aspect=1.6)
+            self.torque_plot = gui.add_uplot(
+                torques, tuple(series), title="driving torques, N·m (N)", scales={"x": {"time": False}}, aspect=1.6
+            )
 
     def use_motion(self, motion: Motion) -> None:
         """Show `motion` (a new simulation or magnification): recompute the poses, redraw."""
@@ -175,7 +187,7 @@ class Viewer:
             phase = motion.phase(motion.t[i])
             color = "#{:02x}{:02x}{:02x}".format(*PHASE_COLORS[phase])
             self.phase.content = (
-                f"<span style='color:{color}'>■</span> phase **{phase}**: {PHASE_TEXT[phase]} "
+                f"<span style='color:{color}'>■</span> phase **{phase}**: {phase_text(motion, phase)} "
                 f"(B from t_bo = {motion.t_brake:.3g} s to t_bf = {motion.t_stop:.3g} s)"
             )
             so_far = motion.tip_deflection * 1e3
