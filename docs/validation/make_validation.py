@@ -94,12 +94,29 @@ def main() -> None:
     parser.add_argument("logs", type=Path)
     parser.add_argument("--out", type=Path, default=Path(__file__).parent)
     parser.add_argument("--directions", action="store_true", help="only the strip's direction from the impulse tests")
+    parser.add_argument(
+        "--per-log", action="store_true", help="only the stiffness and damping fitted to each log alone"
+    )
     args = parser.parse_args()
     warnings.simplefilter("ignore", RuntimeWarning)
     logs = [read_robot_log(p) for p in sorted(args.logs.glob("*.csv.xz"))]
     if args.directions:
         impulses = [log for log in logs if log.t_stop is None and log.name.endswith("_1")]
         (args.out / "directions.json").write_text(json.dumps(directions(impulses), indent=1))
+        return
+    if args.per_log:
+        nominal = load_scenario("panda-strip")
+        per_log = {}
+        for log in logs:
+            found = identify(nominal, [log])
+            f, zeta = found.frequencies[log.name]
+            per_log[log.name] = {
+                "scale": found.stiffness_scale,
+                "zeta": found.damping_ratio,
+                "f_hz": f,
+                "fit": found.fit,
+            }
+        (args.out / "per_log.json").write_text(json.dumps(per_log, indent=1))
         return
     motions = [log for log in logs if log.t_stop is not None]
     nominal = load_scenario("panda-strip")
