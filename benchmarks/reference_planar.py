@@ -75,7 +75,7 @@ def _rhs(t, y, piece, arrays, free, driven, profile, k, c, rest, q, qd, M, F, bo
         q[j], qd[j], qdd_d[m] = _drive(t, piece, profile[m, 0], profile[m, 1], profile[m, 2], profile[m, 3])
     for m in range(nf):
         q[free[m]], qd[free[m]] = y[m], y[nf + m]
-    mass_matrix_and_bias_into(arrays.parent, arrays.revolute, arrays.body, q, qd, M, F, bodies)
+    mass_matrix_and_bias_into(arrays.body, q, qd, M, F, bodies)
     Mff = np.empty((nf, nf))
     b = np.empty(nf)
     for r in range(nf):

@@ -129,7 +129,7 @@ def bench_mass_matrix() -> None:
             {
                 "pin": (lambda: (pin.crba(pm, data, qp), pin.rnea(pm, data, qp, vp, zero)), True),
                 "public": (lambda: fast_mass_matrix_and_bias(model, q, qd), True),
-                "into": (lambda: mass_matrix_and_bias_into(*tree, q, qd, M, F, ws.bodies), True),
+                "into": (lambda: mass_matrix_and_bias_into(tree.body, q, qd, M, F, ws.bodies), True),
                 "loop": (lambda calls: in_compiled_loop(tree, q, qd, M, F, ws, calls), False),
             }
         )

@@ -16,8 +16,8 @@
 Error measure: ``rel(got, ref) = max|got - ref| / max|ref|`` over a whole array (as in
 tests/test_dynamics.py). The two formulations are different algorithms (recursive passes
 vs. table sums, spatial vectors about the base origin vs. lever arms from each joint), so
-they agree to round-off only, not bitwise: measured worst 8.7e-15 for M and F over all the
-trees below (1.6e-15 on the scenarios), hence the 1e-13 tolerance (11x margin; any modelling
+they agree to round-off only, not bitwise: measured worst 1.4e-14 for M and F over all the
+trees below (1.4e-15 on the scenarios), hence the 1e-13 tolerance (7x margin; any modelling
 difference, a wrong lever arm or a missing term, is >= 1e-3). The load tables agree to
 3.1e-15 (trees) and 4.4e-16 (scenarios), under the same tolerance.
 
@@ -48,7 +48,7 @@ from rfemb.integrate._free_dynamics import (
 )
 from rfemb.model import Braking, Locked, Prescribed, braking_profile
 
-# Compiled kernel vs NumPy reference: round-off only (measured worst 7.6e-15).
+# Compiled kernel vs NumPy reference: round-off only (measured worst 1.4e-14).
 KERNEL_RTOL = 1e-13
 # Partitioned solve, Python (NumPy LU) vs compiled (Cholesky): the same M and F up to ~1e-15, then
 # two different backward-stable solves with M_ff, whose condition number is 6.3e4
@@ -211,13 +211,14 @@ def test_kernel_cache_follows_the_model():
 
 
 def test_kernel_model_arrays_are_the_models():
-    # the kernel layout: C-contiguous int64 joint rows and one float64 row per body (the base's: gravity)
+    # the kernel layout: C-contiguous int64 joint rows and one float64 row per body (the base's: gravity);
+    # the rows repeat the tree (parent, kind) as floats, which the passes read
     model = random_tree(np.random.default_rng(5), 7)
     km = kernel_model(model)
     assert isinstance(km.arrays(), KernelArrays)
     parent, revolute, body = km.arrays()
     assert parent.dtype == revolute.dtype == np.int64 and body.dtype == np.float64
-    assert all(a.flags.c_contiguous for a in km.arrays()) and body.shape == (8, 19)
+    assert all(a.flags.c_contiguous for a in km.arrays()) and body.shape == (8, 21)
     np.testing.assert_array_equal(parent, model.parent)
     np.testing.assert_array_equal(revolute, model.is_revolute)
     for got, ref in (
@@ -225,9 +226,11 @@ def test_kernel_model_arrays_are_the_models():
         (body[:7, 3:6], model.origin),
         (body[:7, 6:9], model.com),
         (body[:7, 9], model.mass),
-        (body[:7, 10:], model.inertia.reshape(7, 9)),
+        (body[:7, 10:19], model.inertia.reshape(7, 9)),
+        (body[:7, 19], model.parent),
+        (body[:7, 20], model.is_revolute),
         (body[7, :3], model.gravity),
-        (body[7, 3:], np.zeros(16)),
+        (body[7, 3:], np.zeros(18)),
         (km.stiffness, model.stiffness),
         (km.damping, model.damping),
         (km.rest, model.rest),

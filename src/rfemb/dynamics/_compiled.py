@@ -27,9 +27,9 @@ tables from the same quantities. The kernels agree with the NumPy reference to r
 
 The tree is one :class:`KernelArrays` and the scratch one :class:`KernelWorkspace`
 (NamedTuples of arrays, free to pass between compiled functions). From Python each argument
-costs ~0.1 µs to type and a NamedTuple several µs, so :func:`mass_matrix_and_bias_into` takes
-the tree's three arrays one by one instead. Compiled functions are cached on disk
-(``cache=True``): only the first run ever compiles.
+costs ~0.1 µs to type and a NamedTuple several µs, so the passes read the whole tree from one
+array (:attr:`KernelArrays.body`) and :func:`mass_matrix_and_bias_into` takes six arrays.
+Compiled functions are cached on disk (``cache=True``): only the first run ever compiles.
 """
 
 from __future__ import annotations
@@ -55,10 +55,10 @@ __all__ = [
     "fast_mass_matrix_and_bias",
 ]
 
-# Columns of a row of KernelArrays.body: the joint axis, its location, the mass centre, the mass and the
-# inertia (row-major); row n (the base) holds gravity in columns 0..2.
-_AXIS, _ORIGIN, _COM, _M, _INERTIA = 0, 3, 6, 9, 10
-_BODY_COLUMNS = 19
+# Columns of a row of KernelArrays.body: the joint axis, its location, the mass centre, the mass, the inertia
+# (row-major), the predecessor and the joint kind; row n (the base) holds gravity in columns 0..2.
+_AXIS, _ORIGIN, _COM, _M, _INERTIA, _PARENT, _REVOLUTE = 0, 3, 6, 9, 10, 19, 20
+_BODY_COLUMNS = 21
 
 # Columns of a row of KernelWorkspace.bodies. The subtree block FA .. MASS is contiguous, so that the backward
 # pass adds it to the predecessor's in one loop; SA, SL (S_i), W, V (V_i), AA, AL (A_i), FA, FL and UA, UL are
@@ -75,9 +75,10 @@ class KernelArrays(NamedTuple):
     Attributes:
       parent: (n,) int64, index of the direct predecessor, -1 for the base.
       revolute: (n,) int64, 1 for a revolute joint, 0 for a prismatic one.
-      body: (n + 1, 19) float64, per body: the unit joint axis and the joint's location (m) in the parent
-        frame, the mass centre in the body frame (m), the mass (kg) and the inertia about the mass centre in
-        the body frame (9, row-major, kg·m²); row n: gravity (m/s², base frame) in columns 0..2, zeros.
+      body: (n + 1, 21) float64, per body: the unit joint axis and the joint's location (m) in the parent
+        frame, the mass centre in the body frame (m), the mass (kg), the inertia about the mass centre in the
+        body frame (9, row-major, kg·m²), and `parent` and `revolute` again as floats (the kernels read the
+        tree from this one array); row n: gravity (m/s², base frame) in columns 0..2, zeros.
     """
 
     parent: np.ndarray
@@ -110,7 +111,9 @@ def kernel_arrays(model: Model) -> KernelArrays:
     body[:n, _ORIGIN : _ORIGIN + 3] = model.origin
     body[:n, _COM : _COM + 3] = model.com
     body[:n, _M] = model.mass
-    body[:n, _INERTIA:] = np.reshape(model.inertia, (n, 9))
+    body[:n, _INERTIA : _INERTIA + 9] = np.reshape(model.inertia, (n, 9))
+    body[:n, _PARENT] = model.parent
+    body[:n, _REVOLUTE] = model.is_revolute
     body[n, :3] = model.gravity
     ints = (np.array(a, dtype=np.int64) for a in (model.parent, model.is_revolute))
     return KernelArrays(*ints, body)
@@ -161,21 +164,19 @@ def make_workspace(n: int) -> KernelWorkspace:
 
 
 @njit(cache=True)
-def mass_matrix_and_bias_into(parent, revolute, body, q, qd, M, F, bodies):
-    """M and F of :func:`fill_mass_matrix_and_bias` (not the tables), the arrays one by one (``*km.arrays()``):
-    the cheapest call from Python.
+def mass_matrix_and_bias_into(body, q, qd, M, F, bodies):
+    """M and F of :func:`fill_mass_matrix_and_bias` (not the tables) from the tree's one array: the cheapest
+    call from Python.
 
     Args:
-      parent: (n,) int64, :attr:`KernelArrays.parent`.
-      revolute: (n,) int64, :attr:`KernelArrays.revolute`.
-      body: (n + 1, 19) float64, :attr:`KernelArrays.body`.
+      body: (n + 1, 21) float64, :attr:`KernelArrays.body`.
       q: (n,) joint coordinates, rad or m.
       qd: (n,) joint rates, rad/s or m/s.
       M: (n, n) output, the mass matrix (kg·m², kg, kg·m).
       F: (n,) output, the bias forces (N·m or N).
       bodies: (n + 1, 55) float64 scratch (:attr:`KernelWorkspace.bodies`).
     """
-    _mass_matrix_and_bias(KernelArrays(parent, revolute, body), q, qd, M, F, bodies)
+    _mass_matrix_and_bias(body, q, qd, M, F, bodies)
 
 
 @njit(cache=True)
@@ -194,21 +195,28 @@ def fill_mass_matrix_and_bias(tree, q, qd, M, F, ws):
       F: (n,) output, the bias forces (N·m or N).
       ws: :class:`KernelWorkspace` of n bodies (:func:`make_workspace`).
     """
-    _mass_matrix_and_bias(tree, q, qd, M, F, ws.bodies)
+    _mass_matrix_and_bias(tree.body, q, qd, M, F, ws.bodies)
     fill_load_tables(tree, ws)
 
 
 @njit(cache=True, inline="always")
-def _mass_matrix_and_bias(tree, q, qd, M, F, B):
-    """M and F of :func:`fill_mass_matrix_and_bias` with the workspace's `bodies` B (n + 1, 55)."""
-    _forward_pass(tree, q, qd, B)
-    _backward_pass(tree.parent, B, M, F)
+def _mass_matrix_and_bias(body, q, qd, M, F, B):
+    """M and F of :func:`fill_mass_matrix_and_bias` from the tree's `body` (n + 1, 21) and the workspace's
+    `bodies` B (n + 1, 55)."""
+    _forward_pass(body, q, qd, B)
+    _backward_pass(body, B, M, F)
 
 
 # The steps work on whole arrays with explicit indices and on scalars (3-vectors as three floats): no array
 # view is made per body, whose reference counting would cost more than the arithmetic. They are inlined.
 
 # -- small steps on 3-vectors held as scalars -----------------------------------------------------------------
+
+
+@njit(cache=True, inline="always")
+def _parent(body, i):
+    """Body i's predecessor (-1: the base), from its row of :attr:`KernelArrays.body`."""
+    return int(body[i, _PARENT])
 
 
 @njit(cache=True, inline="always")
@@ -255,15 +263,15 @@ def _inertia_times(B, i, k, col):
 
 
 @njit(cache=True, inline="always")
-def _pair(B, i, k, col):
-    """S_k . f, the motion of joint k paired with the force in B[i, col : col + 6]."""
+def _motion_times(B, k, f0, f1, f2, f3, f4, f5):
+    """S_k . f, the motion of joint k paired with the force f (moment about the base origin f0..f2, force f3..f5)."""
     return (
-        B[k, _SA] * B[i, col]
-        + B[k, _SA + 1] * B[i, col + 1]
-        + B[k, _SA + 2] * B[i, col + 2]
-        + B[k, _SL] * B[i, col + 3]
-        + B[k, _SL + 1] * B[i, col + 4]
-        + B[k, _SL + 2] * B[i, col + 5]
+        B[k, _SA] * f0
+        + B[k, _SA + 1] * f1
+        + B[k, _SA + 2] * f2
+        + B[k, _SL] * f3
+        + B[k, _SL + 1] * f4
+        + B[k, _SL + 2] * f5
     )
 
 
@@ -271,24 +279,23 @@ def _pair(B, i, k, col):
 
 
 @njit(cache=True, inline="always")
-def _forward_pass(tree, q, qd, B):
+def _forward_pass(body, q, qd, B):
     """Eqs. 1-2 and Eq. 4 (at q'' = 0) for every body, predecessors first.
 
     Args:
-      tree: the model's :class:`KernelArrays` (n bodies, predecessors first).
+      body: (n + 1, 21) :attr:`KernelArrays.body` (predecessors first).
       q: (n,) joint coordinates, rad or m.
       qd: (n,) joint rates, rad/s or m/s.
       B: (n + 1, 55) :attr:`KernelWorkspace.bodies`; fills columns T .. AL and each body's own load and inertia
         in the subtree block (the backward pass adds the successors').
     """
     n = q.size
-    _base_row(tree.body, B, n)
+    _base_row(body, B, n)
     for i in range(n):
-        p = tree.parent[i] if tree.parent[i] >= 0 else n
-        _place_joint(tree, i, p, q[i], B)
+        p = _parent(body, i)
+        _place_joint(body, i, n if p < 0 else p, q[i], B)
         _joint_motion(i, p, qd[i], B)
-        _body_inertia(tree.body, i, B)
-        _body_load(i, B)
+        _body_inertia_and_load(body, i, B)
 
 
 @njit(cache=True, inline="always")
@@ -302,18 +309,18 @@ def _base_row(body, B, n):
 
 
 @njit(cache=True, inline="always")
-def _place_joint(tree, i, p, q_i, B):
+def _place_joint(body, i, p, q_i, B):
     """Eq. 1: body i's orientation T^i, origin o^i and joint motion S_i from its predecessor's row p.
 
     T^i = T^p R(axis, q_i) and o^i = o^p + T^p origin for a revolute joint, S_i = (e, o^i x e) with
     e = T^p axis; T^i = T^p and o^i = o^p + T^p (origin + q_i axis) for a prismatic one, S_i = (0, a).
     """
-    x0, x1, x2 = _get3(tree.body, i, _AXIS)
+    x0, x1, x2 = _get3(body, i, _AXIS)
     s0, s1, s2 = _matvec(B, p, _T, x0, x1, x2)
-    g0, g1, g2 = _get3(tree.body, i, _ORIGIN)
+    g0, g1, g2 = _get3(body, i, _ORIGIN)
     l0, l1, l2 = _matvec(B, p, _T, g0, g1, g2)
     o0, o1, o2 = B[p, _O] + l0, B[p, _O + 1] + l1, B[p, _O + 2] + l2
-    if tree.revolute[i] != 0:
+    if body[i, _REVOLUTE] != 0.0:
         _rotate(B, p, i, x0, x1, x2, q_i)
         _set3(B, i, _SA, s0, s1, s2)
         c0, c1, c2 = _cross(o0, o1, o2, s0, s1, s2)
@@ -360,23 +367,56 @@ def _joint_motion(i, p, qd_i, B):
 
 
 @njit(cache=True, inline="always")
-def _body_inertia(body, i, B):
-    """Body i's spatial inertia in the base frame: mass m, first moment h = m x^i with x^i = o^i + T^i c
-    (Eq. 1b), and J = T^i I T^iᵀ + m (|x|² 1 - x xᵀ) about the base origin (symmetric: six products)."""
+def _body_inertia_and_load(body, i, B):
+    """Eq. 4 at q'' = 0 for body i, and its spatial inertia in the base frame for the composite of Eq. 5.
+
+    With x = o^i + T^i c the mass centre (Eq. 1b), Ic = T^i I T^iᵀ its inertia about x in the base frame and
+    a_x = a + alpha x x + w x (v + w x x) its acceleration at q'' = 0 (from the spatial acceleration (alpha, a)
+    and velocity (w, v)): the force f = m a_x and the moment about the base origin x x f + Ic alpha + w x Ic w
+    (Newton and Euler). The inertia: mass m, first moment m x and J = Ic + m (|x|² 1 - x xᵀ) about the base origin.
+    """
     m = body[i, _M]
     c0, c1, c2 = _matvec(B, i, _T, body[i, _COM], body[i, _COM + 1], body[i, _COM + 2])
-    x = (B[i, _O] + c0, B[i, _O + 1] + c1, B[i, _O + 2] + c2)
-    _set3(B, i, _H, m * x[0], m * x[1], m * x[2])
+    x0, x1, x2 = B[i, _O] + c0, B[i, _O + 1] + c1, B[i, _O + 2] + c2
+    i00, i01, i02, i11, i12, i22 = _rotated_inertia(body, i, B)
+    w0, w1, w2 = _get3(B, i, _W)
+    v0, v1, v2 = _get3(B, i, _V)
+    e0, e1, e2 = _cross(w0, w1, w2, x0, x1, x2)
+    e0, e1, e2 = _cross(w0, w1, w2, v0 + e0, v1 + e1, v2 + e2)  # w x (velocity of x)
+    a0, a1, a2 = _get3(B, i, _AA)
+    d0, d1, d2 = _cross(a0, a1, a2, x0, x1, x2)
+    f0, f1, f2 = m * (B[i, _AL] + d0 + e0), m * (B[i, _AL + 1] + d1 + e1), m * (B[i, _AL + 2] + d2 + e2)
+    p0, p1, p2 = i00 * w0 + i01 * w1 + i02 * w2, i01 * w0 + i11 * w1 + i12 * w2, i02 * w0 + i12 * w1 + i22 * w2
+    g0, g1, g2 = _cross(w0, w1, w2, p0, p1, p2)
+    n0, n1, n2 = _cross(x0, x1, x2, f0, f1, f2)
+    n0 += g0 + i00 * a0 + i01 * a1 + i02 * a2
+    n1 += g1 + i01 * a0 + i11 * a1 + i12 * a2
+    n2 += g2 + i02 * a0 + i12 * a1 + i22 * a2
+    _set3(B, i, _FA, n0, n1, n2)
+    _set3(B, i, _FL, f0, f1, f2)
+    _set3(B, i, _H, m * x0, m * x1, m * x2)
     B[i, _MASS] = m
-    xx = x[0] * x[0] + x[1] * x[1] + x[2] * x[2]
-    for r in range(3):
-        k0, k1, k2 = _row_times(B, i, r, body, i, _INERTIA)  # row r of T I
-        for c in range(r, 3):
-            v = k0 * B[i, _T + 3 * c] + k1 * B[i, _T + 3 * c + 1] + k2 * B[i, _T + 3 * c + 2] - m * x[r] * x[c]
-            if r == c:
-                v += m * xx
-            B[i, _J + 3 * r + c] = v
-            B[i, _J + 3 * c + r] = v
+    xx = x0 * x0 + x1 * x1 + x2 * x2
+    _set_symmetric(
+        B, i, _J, i00 + m * (xx - x0 * x0), i01 - m * x0 * x1, i02 - m * x0 * x2,
+        i11 + m * (xx - x1 * x1), i12 - m * x1 * x2, i22 + m * (xx - x2 * x2),
+    )  # fmt: skip
+
+
+@njit(cache=True, inline="always")
+def _rotated_inertia(body, i, B):
+    """T^i I T^iᵀ (body i's inertia about its mass centre, base frame): its entries 00, 01, 02, 11, 12, 22."""
+    k0, k1, k2 = _row_times(B, i, 0, body, i, _INERTIA)  # row 0 of T I
+    l0, l1, l2 = _row_times(B, i, 1, body, i, _INERTIA)
+    m0, m1, m2 = _row_times(B, i, 2, body, i, _INERTIA)
+    return (
+        k0 * B[i, _T] + k1 * B[i, _T + 1] + k2 * B[i, _T + 2],
+        k0 * B[i, _T + 3] + k1 * B[i, _T + 4] + k2 * B[i, _T + 5],
+        k0 * B[i, _T + 6] + k1 * B[i, _T + 7] + k2 * B[i, _T + 8],
+        l0 * B[i, _T + 3] + l1 * B[i, _T + 4] + l2 * B[i, _T + 5],
+        l0 * B[i, _T + 6] + l1 * B[i, _T + 7] + l2 * B[i, _T + 8],
+        m0 * B[i, _T + 6] + m1 * B[i, _T + 7] + m2 * B[i, _T + 8],
+    )
 
 
 @njit(cache=True, inline="always")
@@ -391,56 +431,47 @@ def _row_times(B, i, r, A, k, col):
 
 
 @njit(cache=True, inline="always")
-def _body_load(i, B):
-    """Eq. 4 at q'' = 0 for body i: I_i A_i + V_i x* I_i V_i, with the force cross product
-    (w, v) x* (pa, pl) = (w x pa + v x pl, w x pl)."""
-    w0, w1, w2 = _get3(B, i, _W)
-    v0, v1, v2 = _get3(B, i, _V)
-    pa0, pa1, pa2, pl0, pl1, pl2 = _inertia_times(B, i, i, _W)
-    fa0, fa1, fa2, fl0, fl1, fl2 = _inertia_times(B, i, i, _AA)
-    c0, c1, c2 = _cross(w0, w1, w2, pa0, pa1, pa2)
-    d0, d1, d2 = _cross(v0, v1, v2, pl0, pl1, pl2)
-    e0, e1, e2 = _cross(w0, w1, w2, pl0, pl1, pl2)
-    _set3(B, i, _FA, fa0 + c0 + d0, fa1 + c1 + d1, fa2 + c2 + d2)
-    _set3(B, i, _FL, fl0 + e0, fl1 + e1, fl2 + e2)
+def _set_symmetric(B, i, col, a00, a01, a02, a11, a12, a22):
+    """B[i, col : col + 9] = the symmetric 3x3 matrix with these entries, row-major."""
+    B[i, col], B[i, col + 1], B[i, col + 2] = a00, a01, a02
+    B[i, col + 3], B[i, col + 4], B[i, col + 5] = a01, a11, a12
+    B[i, col + 6], B[i, col + 7], B[i, col + 8] = a02, a12, a22
 
 
 # -- backward pass: Eq. 5 accumulated towards the base, Eq. 6 projected on the joints ---------------------------
 
 
 @njit(cache=True, inline="always")
-def _backward_pass(parent, B, M, F):
+def _backward_pass(body, B, M, F):
     """Eqs. 5-6 for every body, leaves first: F_i = S_i . f_i (RNEA), M's column i above the diagonal,
     M[k, i] = S_k . I^c_i S_i for k on i's chain (CRBA), then the subtree's block added into the predecessor's.
 
     Args:
-      parent: (n,) int64 predecessors.
+      body: (n + 1, 21) :attr:`KernelArrays.body`.
       B: (n + 1, 55) :attr:`KernelWorkspace.bodies` after :func:`_forward_pass`; completes the subtree block and
         fills columns UA, UL (I^c_i S_i).
       M: (n, n) output, kg·m², kg, kg·m.
       F: (n,) output, N·m or N.
     """
     n = F.size
-    for i in range(n):
-        for j in range(i + 1, n):
-            M[i, j] = 0.0  # joints on no common chain; the others are set below
+    M[:] = 0.0  # joints on no common chain; the others are set below
     for i in range(n - 1, -1, -1):
-        F[i] = _pair(B, i, i, _FA)
-        u = _inertia_times(B, i, i, _SA)
-        for c in range(6):
-            B[i, _UA + c] = u[c]
-        M[i, i] = _pair(B, i, i, _UA)
-        k = parent[i]
-        while k >= 0:
-            M[k, i] = _pair(B, i, k, _UA)
-            k = parent[k]
-        p = parent[i]
+        f0, f1, f2 = _get3(B, i, _FA)
+        f3, f4, f5 = _get3(B, i, _FL)
+        F[i] = _motion_times(B, i, f0, f1, f2, f3, f4, f5)
+        u0, u1, u2, u3, u4, u5 = _inertia_times(B, i, i, _SA)
+        _set3(B, i, _UA, u0, u1, u2)
+        _set3(B, i, _UL, u3, u4, u5)
+        k = i
+        while k >= 0:  # i itself and the joints on its chain
+            v = _motion_times(B, k, u0, u1, u2, u3, u4, u5)
+            M[k, i] = v
+            M[i, k] = v
+            k = _parent(body, k)
+        p = _parent(body, i)
         if p >= 0:
             for c in range(_FA, _FA + _SUBTREE):
                 B[p, c] += B[i, c]
-    for i in range(n):
-        for j in range(i + 1, n):
-            M[j, i] = M[i, j]
 
 
 # -- Eq. 5 tables: every joint's load per unit q''_j ----------------------------------------------------------
@@ -492,6 +523,6 @@ def fast_mass_matrix_and_bias(model: Model, q, qd) -> tuple[np.ndarray, np.ndarr
     M = np.empty((km.n, km.n))
     F = np.empty(km.n)
     mass_matrix_and_bias_into(
-        *km.arrays(), np.asarray(q, dtype=np.float64), np.asarray(qd, dtype=np.float64), M, F, km.bodies
+        km.arrays().body, np.asarray(q, dtype=np.float64), np.asarray(qd, dtype=np.float64), M, F, km.bodies
     )
     return M, F
