@@ -32,6 +32,7 @@ from rfemb.analysis._plan import _Beam, _Evaluation, _Problem
 from rfemb.analysis._plan_basis import StopBasis
 from rfemb.analysis._plan_linear import final_pose, response_matrix, weights
 from rfemb.cli import main
+from rfemb.dynamics import frame_position
 from rfemb.integrate import simulate
 from rfemb.model import Braking, Locked
 from rfemb.paper import planar
@@ -242,3 +243,20 @@ def test_stop_advisor_against_the_full_simulation(tuned):
     assert left <= residual_vibration(braking, window, frame="tip", vertical=1).tip_range / 10.0
     c = advice.coefficients
     assert (np.abs(c).max(axis=1) <= np.array([2.5, 2.5, 5.0]) * (1 + 1e-12)).all()  # the hull: |a| ≤ max |c|
+
+
+@pytest.mark.slow
+def test_tip_measure_is_the_simulated_tails_mean_square(tuned, linear):
+    """δz(T)ᵀ W δz(T) against the mean square of the simulated tip's vertical deviation from its
+    equilibrium over the window (the simulation's own tail, sampled every 15 µs): the map from the
+    stop's end state to the measure is exact (measured 3e-7: the tip's second-order kinematics)."""
+    problem, pose = linear
+    beam = _Beam(tuned, pose, response_matrix(pose, problem.basis), weights(pose, "tip"), 1.0, None)
+    evaluation = _Evaluation(problem, beam, problem.particular)
+    case, result = evaluation.case, evaluation.result
+    t = np.linspace(*case.window, 100_001)
+    q_eq = result.state([case.t_end])[0][0]
+    q_eq[result.free] = pose.z_eq[: result.free.size]
+    y = result.frame_positions("tip", t)[:, case.vertical] - frame_position(case.model, q_eq, "tip")[case.vertical]
+    mean_square = (np.sum(y**2) - 0.5 * (y[0] ** 2 + y[-1] ** 2)) / (t.size - 1)  # trapezoidal rule
+    assert mean_square == pytest.approx(evaluation.measure, rel=1e-6)
