@@ -15,9 +15,27 @@ import pytest
 
 from rfemb.cli import main
 from rfemb.io import load_scenario, read_robot_log
+from rfemb.io._tomlout import toml_text
 from rfemb.validation import identify, replay, torque_residual
 
 FIXTURE = Path(__file__).parent / "data" / "panda_strip_ocp_Z_15cm_1_every2ms.csv.xz"
+
+
+@pytest.mark.slow  # two models built, one from its URDF
+def test_the_shipped_joints_are_the_setup_descriptions_urdf(tmp_path):
+    """panda-strip.toml writes the URDF's joints out (no URDF reader needed); the URDF builds the same tree."""
+    pytest.importorskip("yourdfpy")
+    shipped = load_scenario("panda-strip")
+    document = dict(shipped.parameters["model"])
+    joints = [j for j in document["joints"] if j["name"] == "clamp"]
+    document["joints"] = [joints[0] | {"parent": "beam", "origin": [0.0, 0.0, 0.0], "axis": "y"}]
+    document["robot"] = {"urdf": "rfemb:robots/panda_strip.urdf"}
+    path = tmp_path / "urdf.toml"
+    path.write_text(toml_text(document))
+    a, b = shipped.model, load_scenario(path).model
+    assert a.names == b.names
+    for key in ("parent", "axis", "origin", "mass", "com", "inertia"):
+        np.testing.assert_allclose(getattr(a, key), getattr(b, key), rtol=1e-12, atol=1e-15, err_msg=key)
 
 
 @pytest.mark.slow  # scipy.signal's import alone takes seconds
