@@ -29,7 +29,7 @@ from rfemb.integrate._remainder import modal_setup
 from rfemb.integrate._simulate import METHODS, MODAL_METHODS
 
 STEPPERS = {
-    "modal": (modal.integrate_piece, modal.ModalPiece, 1e-2, 1e-12),
+    "modal": (modal.integrate_piece, modal.ModalPiece, 1e-1, 1e-12),
     "modal-radau": (radau.integrate_piece, radau.RadauPiece, 2e-3, 1e-6),
 }
 """method -> (stepper, its piece class, step s, tolerance of the piece's end against z(t1))."""
@@ -90,7 +90,9 @@ def test_stepper_returns_a_dense_piece_its_end_state_and_counts(method, planar_s
     assert isinstance(piece, piece_class) and isinstance(piece, DensePiece)
     assert (piece.t0, piece.t1) == (t0, t1)
     assert isinstance(counts, PieceCounts)
-    assert counts.steps == math.ceil((t1 - t0) / step - 1e-9) and counts.evaluations > counts.steps
+    if method == "modal-radau":  # a uniform grid
+        assert counts.steps == math.ceil((t1 - t0) / step - 1e-9)
+    assert counts.steps > 0 and counts.evaluations > counts.steps
     nf = system.free.size
     assert z1.shape == (2 * nf,) and np.isfinite(z1).all()
     y = piece(np.linspace(t0, t1, 7))

@@ -5,8 +5,8 @@
 * ``fallback="raise"`` raises :class:`ModalNotApplicable` (a SimulationError) instead, and
   warns nothing: why, for which method, at which time and state. For an assumption not
   tied to a time (an uncompiled drive) that is the start; for a failed step check, the
-  step's time and state (a 1 ns braking of the planar robot: past the stop the beam
-  swings beyond the 0.01 rad bound).
+  step's time and state (a 1 ns braking of the small beam at 40 rad/s: past the stop the beam
+  swings beyond the 0.5 rad sanity bound).
 * Any other value is refused with a ModelError naming `fallback` and the allowed values.
 """
 
@@ -23,8 +23,7 @@ from rfemb._errors import FallbackWarning, ModelError, SimulationError
 from rfemb.integrate import ModalNotApplicable, simulate
 from rfemb.integrate._modal import MAX_DEFLECTION
 from rfemb.integrate._simulate import FALLBACKS, initial_equilibrium
-from rfemb.model import Locked, Prescribed, add_beam, beam_from_elements
-from rfemb.paper import planar
+from rfemb.model import Braking, Locked, Prescribed, add_beam, beam_from_elements
 
 SHAPE = np.array([1.0, -0.6, 0.4])
 """Deflection pattern of the small beam's three SDEs (times an amplitude, rad)."""
@@ -86,7 +85,7 @@ def test_the_reason_is_the_one_the_fallback_records():
 
 def test_large_initial_deflection_raises_at_the_first_step():
     model = small_beam()
-    q0 = 0.2 * SHAPE
+    q0 = 0.9 * SHAPE
     err = _raised(model, {0: Locked(0.0)}, 0.1, q_free0=q0)
     assert err.method == "modal" and "deflection" in err.reason and f"{MAX_DEFLECTION}" in err.reason
     assert err.t == 0.0
@@ -94,12 +93,14 @@ def test_large_initial_deflection_raises_at_the_first_step():
 
 
 def test_failed_check_after_the_stop_raises_at_its_time_and_state():
-    sc = planar(1e-9, damping=1.0, t_end=1.1)
-    err = _raised(sc.model, sc.drives, sc.t_end)
-    assert sc.t_stop < err.t < sc.t_end and f"at t = {err.t:.6g} s" in err.reason
-    free = sc.system.free
-    assert np.abs(err.q[free]).max() > MAX_DEFLECTION  # the state of the refused step
-    np.testing.assert_array_equal(err.q[sc.system.driven], sc.system.driven_motion(err.t)[0])
+    model = small_beam()
+    drives = {0: Braking(40.0, 0.05, 1e-9)}
+    err = _raised(model, drives, 0.3)
+    assert 0.05 < err.t < 0.3 and f"at t = {err.t:.6g} s" in err.reason
+    system = rfemb.dynamics.PartitionedSystem(model, drives)
+    deviation = err.q[system.free] - initial_equilibrium(system, err.t)  # from the split's reference
+    assert np.abs(deviation).max() > 0.9 * MAX_DEFLECTION  # the state before the refused step
+    np.testing.assert_array_equal(err.q[system.driven], system.driven_motion(err.t)[0])
 
 
 def test_raise_changes_nothing_where_the_modal_method_applies_or_none_is_asked():

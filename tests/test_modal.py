@@ -13,8 +13,8 @@
 
 Module-scoped fixtures compute each Radau reference once (~25-35 s per planar case, ~12 s
 spatial on this machine; a modal run takes ~20-150 ms). "Default" below means
-`simulate`'s default modal step (`rfemb.integrate._simulate.MODAL_MAX_STEP`); tests about the step
-pass `max_step` explicitly.
+`simulate`'s default step rule (`rfemb.integrate._modal.TOLERANCE`); tests about the step take
+fixed steps (:data:`FIXED` with `max_step`).
 """
 
 from __future__ import annotations
@@ -43,6 +43,9 @@ from rfemb.paper import planar, spatial
 
 REFERENCE = dict(method="Radau", rtol=1e-9, atol=1e-11)
 """The tight reference integration."""
+FIXED = dict(step_tol=1e30)
+"""A step-rule tolerance no step fails: every step is `max_step` (but where a piece ends: a last step up to 1 %
+longer, or two equal ones instead of a sliver)."""
 
 # Residual vibration, modal vs the Radau reference: within 0.1 %. Measured (tip,
 # SDE ranges): 0.509 s: 7.0e-6, 1.3e-6; 0.469 s: 6.2e-7, 2.5e-6; near minimum
@@ -169,7 +172,7 @@ def test_spatial_residual_matches_radau(spatial_case):
 @pytest.mark.slow
 def test_residual_converges_when_halving_the_step(planar_509):
     sc = planar_509.sc
-    tips = [residual(sc.simulate(max_step=h), sc).tip_range for h in (20e-3, 10e-3, 5e-3, 2.5e-3)]
+    tips = [residual(sc.simulate(max_step=h, **FIXED), sc).tip_range for h in (20e-3, 10e-3, 5e-3, 2.5e-3)]
     changes = np.abs(np.diff(tips))
     # measured changes: 7.2e-9, 3.2e-9, 2.2e-10 m (the residual is 5.05e-3 m)
     assert changes[0] > changes[1] > changes[2], changes
@@ -201,7 +204,7 @@ def test_dense_state_during_motion_matches_reference(planar_509):
     scale_q, scale_v = np.abs(y_ref[:, :nf]).max(), np.abs(y_ref[:, nf:]).max()
     errors = {}
     for h in (10e-3, 5e-3, 2.5e-3):
-        res = sc.simulate(max_step=h)
+        res = sc.simulate(max_step=h, **FIXED)
         assert isinstance(res.dense[0], modal.ModalPiece) and isinstance(res.dense[1], modal.ModalPiece)
         q, qd = res.state(t)
         q_ref, qd_ref = ref.state(t)
@@ -232,11 +235,11 @@ def test_step_values_and_dense_output_agree(planar_509):
     nf = ref.free.size
     worst = {}
     for h in (5e-3, 2.5e-3):
-        res = planar_509.sc.simulate(max_step=h)
+        res = planar_509.sc.simulate(max_step=h, **FIXED)
         err, scale = 0.0, 0.0
         for piece in res.dense[:2]:
-            times = piece.t0 + piece.h * np.arange(piece.W.shape[0])
-            nodes = (piece.V @ piece.W.T).real.T
+            times = piece.T
+            nodes = (piece.V @ piece.W.T).real.T + piece.z_ref
             y_ref = ref.free_state(times)
             err = max(err, np.abs(nodes[:, :nf] - y_ref[:, :nf]).max())
             scale = max(scale, np.abs(y_ref[:, :nf]).max())
@@ -370,19 +373,24 @@ def test_fallback_for_an_uncompiled_drive():
     assert ok.method == "modal" and ok.fallback is None
 
 
-def test_fallback_for_a_large_deflection():
+def test_large_deflection_runs_modal_and_beyond_the_sanity_bound_falls_back():
+    """The split is about the piece's start (here the locked beam's static equilibrium after the "stop" at t = 0),
+    so a 0.2 rad vibration is integrated by the modal method (its step rule shortens the steps: the remainder holds
+    the mass matrix's change times the stiff springs); only beyond MAX_DEFLECTION (0.5 rad from the reference) the
+    modal coordinates are refused and Radau runs."""
     model = small_beam()
-    q0 = 0.2 * SHAPE  # 0.2 rad: beyond the modal split's 0.01 rad
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        res = simulate(model, {0: Locked(0.0)}, 0.1, q_free0=0.2 * SHAPE)
+    assert res.method == "modal" and res.fallback is None
+    np.testing.assert_allclose(res.free_state([0.0])[0][:3], 0.2 * SHAPE, rtol=0, atol=1e-15)
+    q0 = 0.9 * SHAPE
     with pytest.warns(UserWarning, match="deflection"):
         res = simulate(model, {0: Locked(0.0)}, 0.1, q_free0=q0)
     assert res.method == "Radau" and res.success
     assert "deflection" in res.fallback and f"{modal.MAX_DEFLECTION}" in res.fallback
     # the Radau run starts from the requested state
     np.testing.assert_allclose(res.free_state([0.0])[0][:3], q0, rtol=0, atol=1e-15)
-    # a deflection inside the limits stays modal
-    # (without gravity: this soft beam's own sag is ~0.009 rad)
-    weightless = small_beam(gravity=(0.0, 0.0, 0.0))
-    assert simulate(weightless, {0: Locked(0.0)}, 0.1, q_free0=0.008 * SHAPE).method == "modal"
 
 
 # --------------------------------------------------------------------------------------
@@ -425,19 +433,18 @@ def test_energy_conserved_by_the_linear_solution_when_everything_is_locked():
 
 
 def test_etdrk4_converges_above_the_linear_limit():
-    """δ = 0.02 rad, beyond the modal default's 0.01 rad bound (where simulate falls back),
-    integrated as one ETDRK4 piece directly: the energy error is the integrator's and falls
-    ~h³ (measured over 1 s: 2.7e-3 at 5 ms, 1.9e-5 at 1 ms). The remainder N holds the mass
-    matrix's change times the stiff springs (ω up to 1331 rad/s), which is why the default
-    refuses such deflections."""
+    """δ = 0.02 rad, beyond the linear tail's 0.01 rad bound, integrated as one ETDRK4 piece: the energy error is the
+    integrator's and falls with the step rule's tolerance (measured over 1 s: 1.2e-3, 5.1e-6, 4.5e-7 at 1e-4, 1e-5,
+    1e-6, in 1052, 2812, 5937 steps). The remainder N holds the mass matrix's change times the stiff springs (ω up
+    to 1331 rad/s), hence the short steps; `simulate(..., step_tol=1e-6)` keeps such an energy to 1e-6."""
     model = small_beam(gravity=(0.0, 0.0, 0.0), damping=0.0)
     system = PartitionedSystem(model, {0: Locked(0.0)})
     z0 = np.concatenate([0.02 * SHAPE, np.zeros(SHAPE.size)])
     setup = modal_setup(system, z0[: SHAPE.size])
     t = np.linspace(0.0, 1.0, 1001)
     drift = {}
-    for h in (5e-3, 1e-3):
-        piece, _, _ = modal.integrate_piece(system, setup, 0.0, 1.0, z0, h, max_deflection=0.05)
+    for tol in (1e-4, 1e-6):
+        piece, _, _ = modal.integrate_piece(system, setup, 0.0, 1.0, z0, 0.1, tol=tol)
         y = piece(t).T
         E = [
             mechanical_energy(
@@ -445,30 +452,9 @@ def test_etdrk4_converges_above_the_linear_limit():
             )
             for yi in y
         ]
-        drift[h] = np.ptp(E) / E[0]
-    assert drift[1e-3] <= 1e-4, drift
-    assert drift[5e-3] >= 50 * drift[1e-3], drift  # it is the step's error (measured ratio 143)
-
-
-@pytest.mark.slow
-def test_modal_default_accuracy_does_not_drop_across_the_linear_limit():
-    """Below the linear tail's bound (0.01 rad on Σ_k |V_ik c_k|, which exceeds the largest
-    deflection, so amplitudes up to ~0.006 rad of this shape qualify) the whole locked run is
-    the linear solution (energy drift O(δ²): measured 3.0e-5 at 0.006 rad); above 0.01 rad the
-    default falls back to Radau (measured 2.0e-6) rather than stepping a stiff remainder with
-    ETDRK4 (which drifted 1.2e-3 at 10 ms)."""
-    model = small_beam(gravity=(0.0, 0.0, 0.0), damping=0.0)
-    t = np.linspace(0.0, 1.0, 1001)
-    drift = {}
-    for amp in (0.006, 0.0101):
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            res = simulate(model, {0: Locked(0.0)}, 1.0, q_free0=amp * SHAPE)
-        assert res.method == ("modal" if amp < 0.01 else "Radau")
-        E, _, _ = _energy(model, res, t)
-        drift[amp] = np.ptp(E) / E[0]
-    # a larger deflection must not make the default result worse
-    assert drift[0.0101] <= 2.0 * drift[0.006], drift
+        drift[tol] = np.ptp(E) / E[0]
+    assert drift[1e-6] <= 1e-6, drift
+    assert drift[1e-4] >= 100 * drift[1e-6], drift  # it is the step rule's error (measured ratio 2600)
 
 
 def test_energy_decreases_with_damping():

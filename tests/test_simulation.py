@@ -609,14 +609,22 @@ def test_result_of_scipy_method_records_its_settings(planar_radau):
 
 
 @pytest.mark.slow
-def test_fast_motion_after_a_very_short_stop_falls_back():
+def test_fast_motion_after_a_very_short_stop_is_stepped_about_the_final_equilibrium():
     """Braking over 1 ns leaves the beam barely bent but moving fast at the stop: the linear
-    tail's bound covers position and speed, so the default refuses it and Radau runs (the
-    post-stop amplitude, ~24 mrad undamped, is beyond the 0.01 rad linearisation limit)."""
+    tail's bound covers position and speed, so the default refuses it (the post-stop amplitude,
+    ~24 mrad undamped, is beyond the 0.01 rad linearisation limit) and steps the vibration with
+    ETDRK4 about the final equilibrium instead, against Radau (rtol 1e-8) within 1e-5 of the
+    deviation from the equilibrium (measured 1.6e-6 against rtol 1e-9: 6e-8 rad on 0.038 rad)."""
     sc = planar(1e-9, damping=1.0, t_end=1.1)  # 0.1 s after the stop keeps the Radau run short
-    with pytest.warns(UserWarning):
-        res = sc.simulate()
-    assert res.method == "Radau" and res.fallback
+    res = sc.simulate(fallback="raise")
+    assert res.method == "modal" and isinstance(res.dense[-1], rfemb.integrate._modal.ModalPiece)
+    ref = sc.simulate(method="Radau", rtol=1e-8, atol=1e-10)
+    t = np.linspace(sc.t_stop, sc.t_end, 501)
+    y, y_ref = res.free_state(t), ref.free_state(t)
+    nf = res.free.size
+    deviation = np.abs(y_ref[:, :nf] - res.dense[-1].z_ref[:nf]).max()
+    assert deviation > 0.01
+    assert np.abs(y[:, :nf] - y_ref[:, :nf]).max() <= 1e-5 * deviation
 
 
 def test_uncompiled_drive_falls_back_with_one_warning():

@@ -102,23 +102,22 @@ def braking_sweep(scenario: Scenario, braking_times, *, max_step: float = MODAL_
 
 
 def _braked_states(cases: list[Scenario], max_step: float) -> list[np.ndarray]:
-    """Free state (2nf,) at every case's t_stop: shared phase A, own phase B (ETDRK4)."""
-    order = np.argsort([c.t_brake for c in cases])
-    latest = cases[order[-1]]  # its drives are still in phase A at every other case's t_bo
+    """Free state (2nf,) at every case's t_stop: phase A shared (one run of the step rule, branched at every
+    t_bo exactly as the case's own simulation would step, :func:`rfemb.integrate._modal.branch_states`), phase B
+    its own (ETDRK4)."""
+    latest = max(cases, key=lambda c: c.t_brake)  # its drives are still in phase A at every other case's t_bo
     system = latest.system
     nf = system.free.size
     q0 = initial_equilibrium(system, 0.0)
-    setup = modal_setup(system, q0)
-    z, t = np.concatenate([q0, np.zeros(nf)]), 0.0
-    states = [None] * len(cases)
-    for i in order:
-        case = cases[i]
-        if case.t_brake > t:
-            _, z, _ = modal.integrate_piece(system, setup, t, case.t_brake, z, max_step)
-            t = case.t_brake
+    setup = modal_setup(system, q0).about(system, q0, 0.0)
+    z0 = np.concatenate([q0, np.zeros(nf)])
+    starts = np.array([c.t_brake for c in cases])
+    braking, _ = modal.branch_states(system, setup, 0.0, z0, starts, max_step)
+    states = []
+    for case, z in zip(cases, braking):
         own = case.system
-        own_setup = dataclasses.replace(setup, table=drive_table(own.drives))
-        _, states[i], _ = modal.integrate_piece(own, own_setup, case.t_brake, case.t_stop, z, max_step)
+        own_setup = dataclasses.replace(setup, table=drive_table(own.drives)).about(own, z[:nf], case.t_brake)
+        states.append(modal.integrate_piece(own, own_setup, case.t_brake, case.t_stop, z, max_step)[1])
     return states
 
 

@@ -1,4 +1,4 @@
-"""Exponential integration on a uniform grid: the step rule, step lookup and φ-functions."""
+"""Exponential integration: grids (uniform, or the times of an adaptive rule), step lookup and φ-functions."""
 
 from __future__ import annotations
 
@@ -6,8 +6,9 @@ import math
 from typing import NamedTuple
 
 import numpy as np
+from numba import njit
 
-__all__ = ["UniformGrid", "uniform_grid", "step_of", "phi_functions"]
+__all__ = ["UniformGrid", "uniform_grid", "step_of", "steps_of", "phi_functions", "phi123"]
 
 
 class UniformGrid(NamedTuple):
@@ -47,6 +48,33 @@ def step_of(t: np.ndarray, t0: float, h: float, steps: int) -> tuple[np.ndarray,
     """
     k = np.clip(np.floor((t - t0) / h).astype(int), 0, steps - 1)
     return k, (t - (t0 + k * h))[:, None]
+
+
+def steps_of(t: np.ndarray, T: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(step index k (M,), time into the step τ (M, 1), its length h (M, 1)) of times t (M,) s on the grid T (S + 1,) s.
+
+    Times beyond the grid fall in its first or last step.
+    """
+    k = np.clip(np.searchsorted(T, t, side="right") - 1, 0, T.size - 2)
+    return k, (t - T[k])[:, None], (T[k + 1] - T[k])[:, None]
+
+
+@njit(cache=True)
+def phi123(z):
+    """(φ1(z), φ2(z), φ3(z)) of one complex z: the series Σ_k z^k/(k + p)! where |z| < 0.5 (16 terms, exact to
+    round-off there), the closed forms φ_p = (φ_{p-1} - 1/(p-1)!)/z elsewhere (their cancellation costs at most
+    eps/|z|³ ≤ 8 eps)."""
+    if abs(z) < 0.5:
+        p1, p2, p3 = 0.0j, 0.0j, 0.0j
+        for k in range(15, -1, -1):  # Horner: φ_p = Σ z^k / (k + p)!
+            p1 = p1 * z / (k + 2) + 1.0
+            p2 = p2 * z / (k + 3) + 1.0
+            p3 = p3 * z / (k + 4) + 1.0
+        return p1, p2 / 2.0, p3 / 6.0
+    e = np.exp(z)
+    p1 = (e - 1.0) / z
+    p2 = (p1 - 1.0) / z
+    return p1, p2, (p2 - 0.5) / z
 
 
 def phi_functions(z: np.ndarray, count: int) -> list[np.ndarray]:

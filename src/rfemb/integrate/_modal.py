@@ -2,35 +2,49 @@
 
 The free (SDE) dynamics M_ff(q) q''_f = -K q_f - C q'_f - F_f - M_fd q''_d are split
 exactly into a constant linear part and a remainder (:mod:`rfemb.integrate._remainder`),
+about a reference state z_ref = (q_ref, 0) that follows the motion:
 
-    z' = A z + [0; N(t, z)],   z = (q_f, q'_f),   A = [[0, I], [-M0⁻¹K, -M0⁻¹C]],
-    N = q''_f(t, z) - (-M0⁻¹K q_f - M0⁻¹C q'_f),
+    δ' = A δ + [0; N(t, δ)],   δ = z - z_ref,   A = [[0, I], [-M0⁻¹K, -M0⁻¹C]],
+    N = q''_f(t, z_ref + δ) - (-M0⁻¹K δ_q - M0⁻¹C δ_v),
 
-with M0 the beam's mass matrix at the initial state and K, C the SDE springs and dampers.
+with M0 the beam's mass matrix at the reference and K, C the SDE springs and dampers. Every
+smooth piece of the drives is split about the configuration where it starts; after the stop
+(all drives at rest) about the final static equilibrium. A static sag therefore stays out of
+δ: a beam sagging 0.1 rad vibrates about its sag, and only that vibration is δ.
 A holds every stiff mode and is integrated exactly mode by mode (A = V Λ V⁻¹); N —
 gravity, the inertial forcing of the robot's motion, Coriolis and centrifugal terms and
-the mass matrix's change — is smooth and small and is stepped explicitly with the
-fourth-order exponential Runge-Kutta method ETDRK4 (Cox & Matthews 2002; φ-function
-coefficients by contour integrals, Kassam & Trefethen 2005). N is evaluated exactly
-(compiled kernel of the paper's formulation), so the method only approximates its time
-dependence within a step.
+the mass matrix's change — is stepped explicitly with the fourth-order exponential
+Runge-Kutta method ETDRK4 (Cox & Matthews 2002; φ-functions by their series for |hλ| < 0.5,
+closed forms elsewhere). N is evaluated exactly (compiled kernel of the paper's formulation),
+so the method only approximates its time dependence within a step.
 
-Step rule (documented instead of an error estimate): within every smooth piece of the
-drives the step is the largest h ≤ `max_step` that divides the piece evenly; pieces
-restart exactly at drive breakpoints.
+Step rule (error per step): every step is checked against the exponential trapezoid rule
+through the same step's ends, E w + h(φ1 - φ2) N(t) + h φ2 N(t + h), whose own local error is
+O(h³); their difference e (m,) in modal coordinates, mapped to the free coordinates by the
+bound Σ_k max_i |V_ik| |e_k| (position rows of V), must not exceed `tol` times the scale of
+the free coordinates, max(|q_ref|, |q_f(t0)|, :data:`MIN_SCALE`) rad. The remainder at the step's
+end is the next step's first stage (no extra evaluation). A step that fails is retried,
+and every step's successor chosen, with h·min(4, max(0.2, 0.9 err^(-1/3))) (err the ratio to
+the tolerance), at most `max_step`; a piece ends exactly at its breakpoint (a last step up
+to 1 % longer, or two equal steps instead of a sliver). Since ETDRK4 is fourth order the
+estimate is an upper one (local extrapolation, as in Dormand-Prince). Default
+:data:`TOLERANCE` 2e-4: the 200-case planar sweep within 1.6e-4 of its converged reference
+(about 30 steps per braking, 20-45 ms). It controls the residual vibration, not the energy
+of stiff modes: an undamped beam keeps its energy to 1e-6 over 1 s at ``tol=1e-6``.
 
-After the stop (all drives at rest) the system is autonomous; its solution is taken as
-the exact solution of the system linearised about the final static equilibrium,
+After the stop the system is autonomous; its solution is taken as the exact solution of
+the system linearised about the final static equilibrium,
 δz(t) = V_c exp(Λ_c (t - t_stop)) V_c⁻¹ δz(t_stop), which errs by the square of the
-residual deflection (relative ~1e-5 for the paper's cases).
+residual deflection (relative ~1e-5 for the paper's cases), when that deviation stays
+below :data:`MAX_LINEAR_DEFLECTION` (the equilibrium itself may sag by any amount);
+otherwise ETDRK4 steps on about the equilibrium.
 
 Assumptions checked (the caller falls back to the general Radau method when one fails,
 and records why): drives are polynomial (`Braking`, `Locked`, `Piecewise`: one compiled
-piece table, :func:`rfemb.integrate._free_dynamics.drive_table`); A is diagonalisable with a well-conditioned
-eigenbasis; during the motion the deflections stay small
-(|q_f| ≤ `max_deflection`) and the mass matrix close to M0 (relative change ≤
-`max_mass_change`); after the stop the residual deflection is small enough for the
-linearisation (≤ `max_linear_deflection`).
+piece table, :func:`rfemb.integrate._free_dynamics.drive_table`); A is diagonalisable with a
+well-conditioned eigenbasis; the deviation from the reference stays below the sanity bound
+`max_deflection` (:data:`MAX_DEFLECTION`, measured from the reference, not from zero); the
+step rule needs no step below 1e-9 of the piece and at most :data:`MAX_STEPS` steps.
 """
 
 from __future__ import annotations
@@ -43,166 +57,213 @@ import numpy as np
 from numba import njit
 
 from rfemb.integrate._errors import ModalUnsupported
-from rfemb.integrate._etd import phi_functions, step_of, uniform_grid
+from rfemb.integrate._etd import phi123, phi_functions, steps_of
 from rfemb.integrate._remainder import ModalSetup, make_remainder_workspace, remainder
 from rfemb.integrate._stepper import PieceCounts
 
 __all__ = [
     "integrate_piece",
-    "phi_coefficients",
-    "Etdrk4Coefficients",
+    "branch_states",
+    "Steps",
+    "StepControl",
     "LinearResponse",
     "ModalPiece",
     "linear_response",
 ]
 
-MAX_DEFLECTION = 0.01
-"""rad, largest SDE angle for which the modal split is trusted (the same bound as the linear
-tail's). ETDRK4 has no error estimate here; the remainder grows with the deflection, and on
-an undamped three-section beam a 0.0101 rad oscillation already drifted the energy by 1e-3
-over 1 s at 10 ms steps, so larger deflections go to the general method. The paper's cases
-stay below 6e-3 rad."""
-MAX_MASS_CHANGE = 0.02
-"""largest relative change of M_ff from M0 during the motion."""
+MAX_DEFLECTION = 0.5
+"""rad, largest SDE deviation |q_f - q_ref| from the split's reference accepted during the motion: a sanity bound
+(the accuracy is the step rule's business); beyond it the modal coordinates of one split are not trusted."""
 MAX_LINEAR_DEFLECTION = 0.01
 """rad, largest SDE deviation from the final equilibrium for the linear post-stop solution."""
+TOLERANCE = 2e-4
+"""Default local error tolerance of the step rule, relative to the free coordinates' scale (see the module
+docstring)."""
+MIN_SCALE = 1e-6
+"""rad, the smallest scale of the free coordinates the tolerance is relative to."""
+MAX_STEP = 0.1
+"""s, default largest step."""
+MAX_STEPS = 200_000
+"""Most steps in one piece; a piece that needs more is refused (the step rule asks for too short steps)."""
+_CHUNK = 256
+"""Steps stored per call of the compiled stepper."""
 
 
-class Etdrk4Coefficients(NamedTuple):
-    """ETDRK4's coefficients for one step h (Cox & Matthews 2002), each (m,) complex.
-
-    Attributes:
-      E: exp(hλ).
-      E2: exp(hλ/2).
-      Q: s, the half-step weight of the remainder.
-      f1, f2, f3: s, the full step's weights of the stage remainders.
-    """
-
-    E: np.ndarray
-    E2: np.ndarray
-    Q: np.ndarray
-    f1: np.ndarray
-    f2: np.ndarray
-    f3: np.ndarray
-
-
-class StepChecks(NamedTuple):
-    """What ETDRK4 checks at every step.
+class StepControl(NamedTuple):
+    """The step rule's settings.
 
     Attributes:
-      M0: (nf, nf) the free mass matrix of the split.
-      max_deflection: rad, largest |q_f|.
-      max_mass_change: largest max|M_ff - M0| relative to max|M0|.
+      tol: rad, largest estimated local error of one step in the free coordinates (max norm bound).
+      weights: (m,) max_i |V_iq| over the position rows of V: |Re(V e)_q| ≤ Σ_k weights_k |e_k|.
+      max_step: s, largest step.
+      min_step: s, smallest step (a shorter one is refused).
+      max_deflection: rad, largest |q_f - q_ref| accepted.
     """
 
-    M0: np.ndarray
+    tol: float
+    weights: np.ndarray
+    max_step: float
+    min_step: float
     max_deflection: float
-    max_mass_change: float
 
 
 @njit(cache=True)
-def _etdrk4_piece(split, grid, w0, coeffs, checks, W, N):
-    """ETDRK4 over a :class:`rfemb.integrate._etd.UniformGrid`; fills W and N (steps + 1, m) complex.
+def _coefficients(lam, h, c):
+    """Fill c (8, m) with ETDRK4's and the embedded estimate's weights of step h (s) for rates lam (m,).
+
+    Rows: E = exp(hλ), E2 = exp(hλ/2), Q = h/2 φ1(hλ/2), f1 = h(φ1 - 3φ2 + 4φ3), f2 = h(φ2 - 2φ3),
+    f3 = h(-φ2 + 4φ3) (Cox & Matthews 2002), g1 = h(φ1 - φ2), g2 = h φ2 (the exponential trapezoid rule).
+    """
+    for k in range(lam.size):
+        z = h * lam[k]
+        p1, p2, p3 = phi123(z)
+        q1, _, _ = phi123(0.5 * z)
+        c[0, k] = np.exp(z)
+        c[1, k] = np.exp(0.5 * z)
+        c[2, k] = 0.5 * h * q1
+        c[3, k] = h * (p1 - 3.0 * p2 + 4.0 * p3)
+        c[4, k] = h * (p2 - 2.0 * p3)
+        c[5, k] = h * (4.0 * p3 - p2)
+        c[6, k] = h * (p1 - p2)
+        c[7, k] = h * p2
+
+
+@njit(cache=True)
+def _trapezoid_error(wn, w, Nw, Nn, c, weights):
+    """rad, Σ_k weights_k |e_k| with e = ETDRK4's step wn (m,) minus the exponential trapezoid rule's
+    E w + g1 N(t) + g2 N(t + h) (coefficient rows of :func:`_coefficients` in c): the O(h³) error of the
+    lower-order rule, an upper estimate of ETDRK4's."""
+    err = 0.0
+    for i in range(w.size):
+        e = wn[i] - (c[0, i] * w[i] + c[6, i] * Nw[i] + c[7, i] * Nn[i])
+        err += weights[i] * abs(e)
+    return err
+
+
+@njit(cache=True)
+def _etdrk4_adaptive(split, t0, t1, h, w0, control, T, W, N, H):
+    """ETDRK4 with the step rule of the module docstring from (t0, w0) toward t1; fills T, W, N, H up to their size.
 
     Args:
       split: the :class:`rfemb.integrate._remainder.ModalSplit`.
-      grid: the steps.
-      w0: (m,) complex modal state at grid.t0.
-      coeffs: :class:`Etdrk4Coefficients` of grid.h.
-      checks: :class:`StepChecks`.
-      W: (steps + 1, m) output, the modal states.
-      N: (steps + 1, m) output, the remainders at those states.
+      t0: s, start; t1: s, end of the piece (the drives' piece is the one containing their middle).
+      h: s, first step to try.
+      w0: (m,) complex modal state at t0.
+      control: :class:`StepControl`.
+      T: (S + 1,) output, s, the accepted times (T[0] = t0).
+      W: (S + 1, m) complex output, the modal states there.
+      N: (S + 1, m) complex output, the remainders there.
+      H: (S + 1,) output, s, the step the rule proposes after each accepted time (H[0] = h), before it is
+        limited by control.max_step and by the end of the piece.
 
-    Returns (0, steps) on success, (1, s) if a check failed at step s (W valid up to row s).
+    Returns (status, steps stored, remainder evaluations, next step s): status 0 reached t1, 2 the arrays are
+    full (continue from the last row), 1 the step fell below control.min_step, 3 the deflection left
+    control.max_deflection (the last row is the state before the refused step).
     """
-    t0, h, steps = grid
-    E, E2, Q, f1, f2, f3 = coeffs
-    piece = t0 + 0.5 * h * steps
     m = w0.size
-    W[0] = w0
+    piece = 0.5 * (t0 + t1)
+    ws = make_remainder_workspace(split)
+    c = np.empty((8, m), dtype=np.complex128)
     Na = np.empty(m, dtype=np.complex128)
     Nb = np.empty(m, dtype=np.complex128)
     Nc = np.empty(m, dtype=np.complex128)
+    Nn = np.empty(m, dtype=np.complex128)
+    a = np.empty(m, dtype=np.complex128)
+    b = np.empty(m, dtype=np.complex128)
+    wn = np.empty(m, dtype=np.complex128)
+    t, w = t0, w0.copy()
     Nw = np.empty(m, dtype=np.complex128)
-    M0norm = np.abs(checks.M0).max()
-    ws = make_remainder_workspace(split)
-    w = w0.copy()
-    for s in range(steps):
-        t = t0 + s * h
-        dmax, Mff = remainder(split, t, piece, w, Nw, ws)
-        if dmax > checks.max_deflection or np.abs(Mff - checks.M0).max() > checks.max_mass_change * M0norm:
-            return 1, s
-        N[s] = Nw
-        a = E2 * w + Q * Nw
+    dmax, _ = remainder(split, t, piece, w, Nw, ws)
+    evaluations = 1
+    T[0], W[0], N[0], H[0] = t, w, Nw, h
+    if dmax > control.max_deflection:
+        return 3, 0, evaluations, h
+    k, last_h = 0, -1.0
+    while k < T.size - 1:
+        left = t1 - t
+        if left <= 1e-12 * max(1.0, abs(t1)):
+            return 0, k, evaluations, h
+        h = min(h, control.max_step)
+        if 1.01 * h >= left:  # land on t1
+            h = left
+        elif 2.0 * h > left:  # two equal steps rather than a sliver
+            h = 0.5 * left
+        if h != last_h:
+            _coefficients(split.lam, h, c)
+            last_h = h
+        for i in range(m):
+            a[i] = c[1, i] * w[i] + c[2, i] * Nw[i]
         remainder(split, t + 0.5 * h, piece, a, Na, ws)
-        b = E2 * w + Q * Na
+        for i in range(m):
+            b[i] = c[1, i] * w[i] + c[2, i] * Na[i]
         remainder(split, t + 0.5 * h, piece, b, Nb, ws)
-        c = E2 * a + Q * (2.0 * Nb - Nw)
-        remainder(split, t + h, piece, c, Nc, ws)
-        w = E * w + f1 * Nw + 2.0 * f2 * (Na + Nb) + f3 * Nc
-        W[s + 1] = w
-    remainder(split, t0 + steps * h, piece, w, Nw, ws)
-    N[steps] = Nw
-    return 0, steps
-
-
-def phi_coefficients(lam: np.ndarray, h: float, points: int = 32) -> Etdrk4Coefficients:
-    """ETDRK4 coefficients of one step.
-
-    Contour integrals over a circle of radius 1 around each h·λ avoid the cancellation of
-    the φ-functions for small |h·λ| (Kassam & Trefethen 2005).
-
-    Args:
-      lam: (m,) complex modal rates, 1/s.
-      h: s, step.
-      points: quadrature points on each circle.
-    """
-    z = h * lam[:, None] + np.exp(2j * np.pi * (np.arange(points) + 0.5) / points)[None, :]
-    ez, ez2 = np.exp(z), np.exp(z / 2)
-    Q = h * np.mean((ez2 - 1.0) / z, axis=1)
-    f1 = h * np.mean((-4.0 - z + ez * (4.0 - 3.0 * z + z * z)) / z**3, axis=1)
-    f2 = h * np.mean((2.0 + z + ez * (z - 2.0)) / z**3, axis=1)
-    f3 = h * np.mean((-4.0 - 3.0 * z - z * z + ez * (4.0 - z)) / z**3, axis=1)
-    return Etdrk4Coefficients(np.exp(h * lam), np.exp(0.5 * h * lam), Q, f1, f2, f3)
+        for i in range(m):
+            b[i] = c[1, i] * a[i] + c[2, i] * (2.0 * Nb[i] - Nw[i])
+        remainder(split, t + h, piece, b, Nc, ws)
+        for i in range(m):
+            wn[i] = c[0, i] * w[i] + c[3, i] * Nw[i] + 2.0 * c[4, i] * (Na[i] + Nb[i]) + c[5, i] * Nc[i]
+        dmax, _ = remainder(split, t + h, piece, wn, Nn, ws)
+        evaluations += 4
+        err = _trapezoid_error(wn, w, Nw, Nn, c, control.weights) / control.tol
+        if not np.isfinite(err):
+            err = 1e300
+        accepted = err <= 1.0 and dmax <= control.max_deflection
+        if accepted:
+            t = t + h if h != left else t1
+            k += 1
+            w[:] = wn
+            Nw[:] = Nn
+            T[k], W[k], N[k] = t, w, Nw
+        elif dmax > control.max_deflection and err <= 1.0:
+            return 3, k, evaluations, h
+        factor = 4.0 if err == 0.0 else min(4.0, max(0.2, 0.9 * err ** (-1.0 / 3.0)))
+        h = h * factor
+        if accepted:
+            H[k] = h
+        if h < control.min_step and t1 - t > 1e-12 * max(1.0, abs(t1)):
+            return 1, k, evaluations, h
+    return 2, k, evaluations, h
 
 
 @dataclass(frozen=True, eq=False)
 class ModalPiece:
-    """Dense solution over one smooth piece [t0, t1], t1 = t0 + steps·h: callable t (M,) -> y (2nf, M).
+    """Dense solution over one smooth piece [t0, t1] on the accepted steps T: callable t (M,) -> y (2nf, M).
 
-    Within step k: the linear part exactly, the remainder linear between its values at the
+    Within step k (length h): the linear part exactly, the remainder linear between its values at the
     step's ends (w = e^{λτ} w_k + τ φ1 N_k + τ² φ2 (N_{k+1} - N_k)/h), plus (τ/h)² times
     that formula's O(h³) miss of the ETDRK4 value at the step's end, so the dense solution
     passes through every step value and is continuous across steps and pieces.
 
     Attributes:
       t0, t1: s, the piece.
-      h: s, the step.
+      T: (steps + 1,) s, the accepted times (T[0] = t0, T[-1] = t1).
       lam: (m,) complex modal rates, 1/s.
       V: (m, m) complex eigenvectors.
       W: (steps + 1, m) complex modal states at the steps.
       N: (steps + 1, m) complex remainders there.
+      z_ref: (2nf,) the split's reference state: y = z_ref + Re(V w).
     """
 
     t0: float
     t1: float
-    h: float
+    T: np.ndarray
     lam: np.ndarray
     V: np.ndarray
     W: np.ndarray
     N: np.ndarray
+    z_ref: np.ndarray
 
     def __call__(self, t) -> np.ndarray:
         t = np.atleast_1d(np.asarray(t, dtype=float))
-        k, tau = step_of(t, self.t0, self.h, self.W.shape[0] - 1)
-        w = self._interpolant(k, tau)
-        miss = self.W[k + 1] - self._interpolant(k, np.full_like(tau, self.h))
-        return (self.V @ (w + (tau / self.h) ** 2 * miss).T).real
+        k, tau, h = steps_of(t, self.T)
+        w = self._interpolant(k, tau, h)
+        miss = self.W[k + 1] - self._interpolant(k, h, h)
+        return (self.V @ (w + (tau / h) ** 2 * miss).T).real + self.z_ref[:, None]
 
-    def _interpolant(self, k: np.ndarray, tau: np.ndarray) -> np.ndarray:
+    def _interpolant(self, k: np.ndarray, tau: np.ndarray, h: np.ndarray) -> np.ndarray:
         z = self.lam[None, :] * tau
         phi1, phi2 = phi_functions(z, 2)
-        slope = (self.N[k + 1] - self.N[k]) / self.h
+        slope = (self.N[k + 1] - self.N[k]) / h
         return np.exp(z) * self.W[k] + tau * phi1 * self.N[k] + tau**2 * phi2 * slope
 
 
@@ -238,6 +299,24 @@ class LinearResponse:
         return float(np.abs(self.V[:nf] * self.c[None, :]).sum(axis=1).max())
 
 
+class Steps(NamedTuple):
+    """The accepted steps of one run of the step rule (S steps, m modes).
+
+    Attributes:
+      T: (S + 1,) s, the accepted times.  W: (S + 1, m) complex, the modal states there.
+      N: (S + 1, m) complex, the remainders there.  H: (S + 1,) s, the step proposed after each.
+      scale: rad, the free coordinates' scale the tolerance was relative to.
+      counts: :class:`rfemb.integrate._stepper.PieceCounts`.
+    """
+
+    T: np.ndarray
+    W: np.ndarray
+    N: np.ndarray
+    H: np.ndarray
+    scale: float
+    counts: PieceCounts
+
+
 def integrate_piece(
     system,
     setup: ModalSetup,
@@ -246,49 +325,110 @@ def integrate_piece(
     z0: np.ndarray,
     max_step: float,
     *,
+    tol: float = TOLERANCE,
+    first_step: float | None = None,
     max_deflection: float = MAX_DEFLECTION,
-    max_mass_change: float = MAX_MASS_CHANGE,
 ):
-    """ETDRK4 over one smooth piece (a :class:`rfemb.integrate._stepper.PieceIntegrator`).
+    """ETDRK4 with the step rule over one smooth piece (a :class:`rfemb.integrate._stepper.PieceIntegrator`).
 
     Args:
       system: the :class:`rfemb.dynamics.PartitionedSystem`.
-      setup: its :class:`rfemb.integrate._remainder.ModalSetup`.
+      setup: its :class:`rfemb.integrate._remainder.ModalSetup` (the split about its reference).
       t0, t1: s, the piece (no drive breakpoint inside).
       z0: (2nf,) free state (q_f, q'_f) at t0.
-      max_step: s, largest step (:func:`rfemb.integrate._etd.uniform_grid`).
-      max_deflection: rad, largest |q_f| accepted.
-      max_mass_change: largest relative change of M_ff from M0 accepted.
+      max_step: s, largest step.
+      tol: the step rule's tolerance, relative to max(|q_ref|, |q_f(t0)|, MIN_SCALE) (rad).
+      first_step: s, the first step to try (default `max_step`; the rule shortens it if needed).
+      max_deflection: rad, largest |q_f - q_ref| accepted.
 
     Returns:
       (ModalPiece, z(t1) (2nf,), PieceCounts).
 
     Raises:
-      ModalUnsupported: a check failed (its time and state attached).
+      ModalUnsupported: the step rule asked for a step below 1e-9 of the piece or for more than
+        :data:`MAX_STEPS` steps, or the deflection left `max_deflection` (its time and state attached).
     """
-    grid = uniform_grid(t0, t1, max_step)
-    W = np.empty((grid.steps + 1, setup.lam.size), dtype=np.complex128)
-    N = np.empty_like(W)
-    checks = StepChecks(setup.M0, max_deflection, max_mass_change)
-    status, done = _etdrk4_piece(
-        setup.split(system),
-        grid,
-        setup.Vinv @ z0.astype(np.complex128),
-        phi_coefficients(setup.lam, grid.h),
-        checks,
-        W,
-        N,
-    )
-    if status != 0:
-        t_fail = grid.t0 + done * grid.h
-        raise ModalUnsupported(
-            f"at t = {t_fail:.6g} s the deflection exceeds {max_deflection} rad or the mass matrix "
-            f"changed by more than {max_mass_change:.0%} from M0",
-            t_fail,
-            (setup.V @ W[done]).real,
+    run = _steps(system, setup, t0, t1, z0, max_step, tol, first_step, max_deflection)
+    piece = ModalPiece(float(t0), float(t1), run.T, setup.lam, setup.V, run.W, run.N, setup.z_ref)
+    return piece, setup.physical(run.W[-1]), run.counts
+
+
+def branch_states(
+    system, setup: ModalSetup, t0: float, z0: np.ndarray, times, max_step: float, *, tol: float = TOLERANCE
+) -> tuple[np.ndarray, PieceCounts]:
+    """The states at several ends of one smooth piece, each exactly as :func:`integrate_piece` from (t0, z0) to it.
+
+    The step rule's steps do not depend on the piece's end until the end is near (the step to land on it), so one
+    run to the last end is shared: for every end τ the run branches at the first accepted time whose next step
+    would land on τ and continues from there on its own (same steps, same proposals, same scale), which gives
+    :func:`integrate_piece`'s result to the bit at a fraction of the cost.
+
+    Args:
+      system: the :class:`rfemb.dynamics.PartitionedSystem`, its drives on one smooth piece from t0 to every end.
+      setup: its :class:`rfemb.integrate._remainder.ModalSetup`.
+      t0: s, start.
+      z0: (2nf,) free state at t0.
+      times: (B,) s, the ends, each > t0.
+      max_step: s, largest step.
+      tol: the step rule's tolerance.
+
+    Returns:
+      ((B, 2nf) the free states at the ends, PieceCounts of all the work).
+    """
+    times = np.asarray(times, dtype=float)
+    shared = _steps(system, setup, t0, times.max(), z0, max_step, tol, None, MAX_DEFLECTION)
+    states = np.empty((times.size, z0.size))
+    evaluations, steps = shared.counts
+    first = np.minimum(shared.H, max_step)
+    for i, end in enumerate(times):
+        k = int(np.flatnonzero(2.0 * first >= end - shared.T)[0])  # the first step that sees the end
+        run = _steps(
+            system, setup, shared.T[k], end, shared.W[k], max_step, tol, shared.H[k], MAX_DEFLECTION, shared.scale
         )
-    piece = ModalPiece(grid.t0, float(t1), grid.h, setup.lam, setup.V, W, N)
-    return piece, (setup.V @ W[-1]).real, PieceCounts(4 * grid.steps + 1, grid.steps)
+        states[i] = setup.physical(run.W[-1])
+        evaluations, steps = evaluations + run.counts.evaluations, steps + run.counts.steps
+    return states, PieceCounts(evaluations, steps)
+
+
+def _steps(system, setup, t0, t1, start, max_step, tol, first_step, max_deflection, scale=None) -> Steps:
+    """The :class:`Steps` of the step rule from t0 to t1 (s), from the free state `start` (2nf,) real or its modal
+    coordinates (m,) complex (with `scale` given); `scale` (rad) default max(|q_ref|, |q_f(t0)|, MIN_SCALE).
+    Raises ModalUnsupported as :func:`integrate_piece`."""
+    nf = setup.z_ref.size // 2
+    split = setup.split(system)
+    if scale is None:
+        scale = max(np.abs(setup.z_ref[:nf]).max(), np.abs(start[:nf]).max(), MIN_SCALE)
+    weights = np.abs(setup.V[:nf]).max(axis=0)
+    control = StepControl(tol * scale, weights, max_step, 1e-9 * max(t1 - t0, 1e-3), max_deflection)
+    h = max_step if first_step is None else min(first_step, max_step)
+    w = start.copy() if np.iscomplexobj(start) else setup.modal(start)
+    t = float(t0)
+    parts, evaluations, steps = [], 0, 0
+    while True:
+        T, H = np.empty(_CHUNK + 1), np.empty(_CHUNK + 1)
+        W = np.empty((_CHUNK + 1, w.size), dtype=np.complex128)
+        N = np.empty_like(W)
+        status, done, count, h = _etdrk4_adaptive(split, t, float(t1), h, w, control, T, W, N, H)
+        parts.append((T[: done + 1], W[: done + 1], N[: done + 1], H[: done + 1]))
+        evaluations, steps = evaluations + count, steps + done
+        t, w = T[done], W[done].copy()
+        if status == 0:
+            break
+        if status != 2 or steps > MAX_STEPS:
+            raise _refusal(status, t, setup.physical(w), max_deflection)
+    joined = [np.concatenate([parts[0][j]] + [p[j][1:] for p in parts[1:]]) for j in range(4)]
+    return Steps(*joined, float(scale), PieceCounts(evaluations, steps))
+
+
+def _refusal(status: int, t: float, z: np.ndarray, max_deflection: float) -> ModalUnsupported:
+    """Why the stepper stopped at t (s) in state z (2nf,): status 1 (step too short), 2 (too many steps) or 3."""
+    if status == 3:
+        why = f"the deflection from the split's reference exceeds {max_deflection} rad"
+    elif status == 1:
+        why = "the step rule asked for a step below 1e-9 of the piece"
+    else:
+        why = f"the step rule needed more than {MAX_STEPS} steps in one piece"
+    return ModalUnsupported(f"at t = {t:.6g} s {why}", t, z)
 
 
 def linear_response(linear, z_eq: np.ndarray, t0: float, z0: np.ndarray) -> LinearResponse:

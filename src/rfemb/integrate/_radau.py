@@ -148,6 +148,7 @@ class RadauPiece:
       V: (m, m) complex eigenvectors.
       W: (steps + 1, m) complex modal states at the steps.
       G: (steps, 3, m) complex stage remainders.
+      z_ref: (2nf,) the split's reference state: y = z_ref + Re(V w).
     """
 
     t0: float
@@ -157,6 +158,7 @@ class RadauPiece:
     V: np.ndarray
     W: np.ndarray
     G: np.ndarray
+    z_ref: np.ndarray
 
     def __call__(self, t) -> np.ndarray:
         t = np.atleast_1d(np.asarray(t, dtype=float))
@@ -168,7 +170,7 @@ class RadauPiece:
         phi1, phi2, phi3 = phi_functions(z, 3)
         bk = b[k]
         w = np.exp(z) * self.W[k] + bk[:, 0] * tau * phi1 + bk[:, 1] * tau**2 * phi2 + 2 * bk[:, 2] * tau**3 * phi3
-        return (self.V @ w.T).real
+        return (self.V @ w.T).real + self.z_ref[:, None]
 
 
 def integrate_piece(
@@ -206,7 +208,7 @@ def integrate_piece(
     status, done, evaluations = _radau_piece(
         setup.split(system),
         grid,
-        setup.Vinv @ z0.astype(np.complex128),
+        setup.modal(z0),
         _radau_step(setup.lam, grid.h, tol, max_iter),
         W,
         G,
@@ -217,7 +219,7 @@ def integrate_piece(
             f"Radau stage iteration did not converge at t = {t_fail:.6g} s (nonlinearity too "
             "strong for the linear part's Jacobian)",
             t_fail,
-            (setup.V @ W[done]).real,
+            setup.physical(W[done]),
         )
-    piece = RadauPiece(grid.t0, float(t1), grid.h, setup.lam, setup.V, W, G)
-    return piece, (setup.V @ W[-1]).real, PieceCounts(evaluations, grid.steps)
+    piece = RadauPiece(grid.t0, float(t1), grid.h, setup.lam, setup.V, W, G, setup.z_ref)
+    return piece, setup.physical(W[-1]), PieceCounts(evaluations, grid.steps)

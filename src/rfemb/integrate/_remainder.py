@@ -1,16 +1,26 @@
-"""The exact split of the free dynamics in the modal coordinates of its linear part.
+"""The exact split of the free dynamics in the modal coordinates of its linear part, about a reference state.
 
-    z' = A z + [0; N(t, z)],   z = (q_f, q'_f),   A = [[0, I], [-M0⁻¹K, -M0⁻¹C]],
+    δ' = A δ + [0; N(t, δ)],   δ = z - z_ref,   z = (q_f, q'_f),   A = [[0, I], A_v],
 
-with M0 the free mass matrix at the initial state and K, C the free springs and dampers;
-in the eigenbasis A = V Λ V⁻¹ the state is w = V⁻¹ z and w' = Λ w + V⁻¹ [0; N]. Both
-integrators in modal coordinates (:mod:`rfemb.integrate._modal`, :mod:`rfemb.integrate._radau`)
-step this form: :func:`modal_setup` computes the split once, :func:`remainder` evaluates the
-remainder exactly (compiled, from :func:`rfemb.integrate._free_dynamics.free_accelerations`).
+with z_ref = (q_ref, 0) a reference configuration at rest (the state where a piece starts, or the
+static equilibrium after the stop), A_v = -M0⁻¹ [K, C] with M0 the free mass matrix there and K, C
+the free springs and dampers; N = q''_f(t, z_ref + δ) - A_v δ holds everything else (gravity, the
+robot's inertial forcing, Coriolis and centrifugal terms, the change of M), exactly. In the
+eigenbasis A = V Λ V⁻¹ the state is w = V⁻¹ δ and w' = Λ w + V⁻¹ [0; N]. Both integrators in modal
+coordinates (:mod:`rfemb.integrate._modal`, :mod:`rfemb.integrate._radau`) step this form:
+:func:`modal_setup` computes the split, :meth:`ModalSetup.about` moves it to another reference
+(keeping the eigenbasis while the mass matrix there stays within :data:`REUSE_MASS_CHANGE` of M0),
+:func:`remainder` evaluates the remainder exactly (compiled, from
+:func:`rfemb.integrate._free_dynamics.free_accelerations`).
+
+Measuring the state from a reference that follows the motion (instead of from the undeflected
+beam) keeps a large static sag out of δ: a beam sagging 0.1 rad under gravity vibrates about its sag,
+and it is that vibration, not the sag, that the step rule and the checks see.
 """
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from typing import NamedTuple
 
@@ -28,6 +38,10 @@ from rfemb.integrate._free_dynamics import (
 
 __all__ = ["ModalSetup", "modal_setup", "ModalSplit", "RemainderWorkspace", "make_remainder_workspace", "remainder"]
 
+REUSE_MASS_CHANGE = 1e-3
+"""Largest relative change max|M_ff - M0| / max|M0| at a new reference for which :meth:`ModalSetup.about` keeps
+the eigenbasis (the split stays exact; the remainder grows by that fraction of the spring forces)."""
+
 
 class ModalSplit(NamedTuple):
     """The split as the compiled steppers take it (nf free joints, m = 2nf modes).
@@ -37,12 +51,16 @@ class ModalSplit(NamedTuple):
       A_v: (nf, 2nf) lower rows of A, [-M0⁻¹K, -M0⁻¹C] (1/s², 1/s).
       V: (m, m) complex eigenvectors of A.
       Vinv_v: (m, nf) complex, the columns of V⁻¹ that act on the rates.
+      q_ref: (nf,) rad (m), the reference configuration; δ = z - (q_ref, 0).
+      lam: (m,) complex eigenvalues of A, 1/s.
     """
 
     problem: FreeProblem
     A_v: np.ndarray
     V: np.ndarray
     Vinv_v: np.ndarray
+    q_ref: np.ndarray
+    lam: np.ndarray
 
 
 class RemainderWorkspace(NamedTuple):
@@ -50,28 +68,32 @@ class RemainderWorkspace(NamedTuple):
 
     Attributes:
       stage: :class:`rfemb.integrate._free_dynamics.StageWorkspace` of the free accelerations.
-      acc: (nf,) q''_f, then N_v, rad/s².
-      q_free: (nf,) free coordinates z_q = Re(V w)[:nf], rad (m).
+      acc: (nf,) N_v, rad/s².
+      q_free: (nf,) free coordinates z_q = q_ref + Re(V w)[:nf], rad (m).
       v_free: (nf,) free rates z_v = Re(V w)[nf:], rad/s (m/s).
+      qdd: (nf,) q''_f, rad/s².
     """
 
     stage: StageWorkspace
     acc: np.ndarray
     q_free: np.ndarray
     v_free: np.ndarray
+    qdd: np.ndarray
 
 
 @dataclass(frozen=True, eq=False)
 class ModalSetup:
-    """What the modal integrators precompute for a partitioned system.
+    """What the modal integrators precompute for a partitioned system: the split about z_ref.
 
     Attributes:
-      M0: (nf, nf) free mass matrix at the initial state.
+      M0: (nf, nf) free mass matrix at the reference.
       lam: (2nf,) complex eigenvalues of A, 1/s.
       V: (2nf, 2nf) complex eigenvectors of A.
       Vinv: (2nf, 2nf) complex, the inverse of V.
       A_v: (nf, 2nf) lower rows of A.
       table: (k, P, D + 2) compiled drives (:func:`rfemb.integrate._free_dynamics.drive_table`).
+      z_ref: (2nf,) the reference state (q_ref, 0).
+      max_condition: the largest accepted condition number of V (kept for :meth:`about`).
     """
 
     M0: np.ndarray
@@ -80,31 +102,71 @@ class ModalSetup:
     Vinv: np.ndarray
     A_v: np.ndarray
     table: np.ndarray
+    z_ref: np.ndarray
+    max_condition: float = 1e8
 
     def split(self, system) -> ModalSplit:
         """The :class:`ModalSplit` of `system` (a PartitionedSystem) with this setup's drive table."""
         nf = self.A_v.shape[0]
-        return ModalSplit(free_problem(system, self.table), self.A_v, self.V, np.ascontiguousarray(self.Vinv[:, nf:]))
+        return ModalSplit(
+            free_problem(system, self.table),
+            self.A_v,
+            self.V,
+            np.ascontiguousarray(self.Vinv[:, nf:]),
+            np.ascontiguousarray(self.z_ref[:nf]),
+            self.lam,
+        )
+
+    def modal(self, z: np.ndarray) -> np.ndarray:
+        """(m,) complex modal coordinates w = V⁻¹ (z - z_ref) of free states z (2nf,)."""
+        return self.Vinv @ (z - self.z_ref).astype(np.complex128)
+
+    def physical(self, w: np.ndarray) -> np.ndarray:
+        """Free states z = z_ref + Re(V w), (2nf,) for w (m,), or (2nf, M) for w (m, M)."""
+        z = (self.V @ w).real
+        return z + (self.z_ref if z.ndim == 1 else self.z_ref[:, None])
+
+    def about(self, system, q_ref: np.ndarray, t: float = 0.0) -> ModalSetup:
+        """The split of `system` about the reference (q_ref (nf,), 0), its mass matrix taken at time t (s): this
+        eigenbasis when M_ff there is within :data:`REUSE_MASS_CHANGE` of M0, else a new one (:func:`modal_setup`
+        with this setup's drive table and settings)."""
+        q_ref = np.ascontiguousarray(q_ref, dtype=float)
+        M = _free_mass_matrix(free_problem(system, self.table), float(t), float(t), q_ref)
+        if np.abs(M - self.M0).max() > REUSE_MASS_CHANGE * np.abs(self.M0).max():
+            return _decompose(system, self.table, M, q_ref, self.max_condition)
+        return dataclasses.replace(self, z_ref=np.concatenate([q_ref, np.zeros(q_ref.size)]))
 
 
-def modal_setup(system, q_free0: np.ndarray, *, max_condition: float = 1e8) -> ModalSetup:
-    """Modal split of `system` about its initial free state.
+def modal_setup(system, q_ref: np.ndarray, *, t: float = 0.0, max_condition: float = 1e8) -> ModalSetup:
+    """Modal split of `system` about the reference (q_ref, 0) at time t.
+
+    A's lower rows A_v = -M0⁻¹ [K, C], the SDE springs and dampers on the free mass matrix M0 at the reference.
+    (A_v from the whole Jacobian there, gravity's and the motion's stiffness and the gyroscopic terms included,
+    was measured to double ETDRK4's error on the planar sweep: those terms change along the motion, so they
+    stay first order in the remainder either way.)
 
     Args:
       system: a :class:`rfemb.dynamics.PartitionedSystem`.
-      q_free0: (nf,) initial free coordinates, rad (m); the mass matrix M0 is taken there at t = 0.
+      q_ref: (nf,) reference free coordinates, rad (m), e.g. the initial state's; M0 is taken there.
+      t: s, the time whose driven pose M0 is taken at (M_ff does not depend on it for a beam on a robot).
       max_condition: largest accepted condition number of the eigenbasis V.
 
     Raises:
       ModalUnsupported: a drive is not polynomial, or V is ill-conditioned.
     """
     problem = free_problem(system)
-    nf = system.free.size
-    M0 = free_accelerations(
-        problem, 0.0, 0.0, q_free0, np.zeros(nf), np.empty(nf), make_stage_workspace(problem)
-    ).copy()
+    q_ref = np.ascontiguousarray(q_ref, dtype=float)
+    M0 = _free_mass_matrix(problem, float(t), float(t), q_ref)
+    return _decompose(system, problem.table, M0, q_ref, max_condition)
+
+
+def _decompose(system, table: np.ndarray, M0: np.ndarray, q_ref: np.ndarray, max_condition: float) -> ModalSetup:
+    """The :class:`ModalSetup` of A = [[0, I], [-M0⁻¹K, -M0⁻¹C]] about (q_ref, 0); raises ModalUnsupported when
+    its eigenbasis is ill-conditioned."""
+    nf = q_ref.size
+    model = system.model
     M0inv = np.linalg.inv(M0)
-    A_v = np.hstack([-M0inv * problem.stiffness[system.free], -M0inv * problem.damping[system.free]])
+    A_v = np.hstack([-M0inv * model.stiffness[system.free], -M0inv * model.damping[system.free]])
     A = np.vstack([np.hstack([np.zeros((nf, nf)), np.eye(nf)]), A_v])
     lam, V = np.linalg.eig(A)
     cond = np.linalg.cond(V)
@@ -118,20 +180,33 @@ def modal_setup(system, q_free0: np.ndarray, *, max_condition: float = 1e8) -> M
         V.astype(np.complex128),
         np.linalg.inv(V).astype(np.complex128),
         A_v,
-        problem.table,
+        table,
+        np.concatenate([q_ref, np.zeros(nf)]),
+        max_condition,
     )
+
+
+@njit(cache=True)
+def _free_mass_matrix(problem, t, piece, q_ref):
+    """(nf, nf) M_ff at the free configuration q_ref (nf,) at rest, time t (s) on the drives' piece containing
+    `piece` (s)."""
+    nf = q_ref.size
+    ws = make_stage_workspace(problem)
+    return free_accelerations(problem, t, piece, q_ref, np.zeros(nf), np.empty(nf), ws).copy()
 
 
 @njit(cache=True)
 def make_remainder_workspace(split):
     """The :class:`RemainderWorkspace` of a :class:`ModalSplit` (once per integration)."""
     nf = split.problem.free.size
-    return RemainderWorkspace(make_stage_workspace(split.problem), np.empty(nf), np.empty(nf), np.empty(nf))
+    return RemainderWorkspace(
+        make_stage_workspace(split.problem), np.empty(nf), np.empty(nf), np.empty(nf), np.empty(nf)
+    )
 
 
 @njit(cache=True)
 def remainder(split, t, piece, w, out, ws):
-    """N in modal coordinates: out = V⁻¹[0; q''_f - A_v z] with z = Re(V w); returns (max|q_f|, M_ff).
+    """N in modal coordinates: out = V⁻¹[0; q''_f - A_v δ] with δ = Re(V w); returns (max|δ_q|, M_ff).
 
     Args:
       split: the :class:`ModalSplit`.
@@ -141,8 +216,8 @@ def remainder(split, t, piece, w, out, ws):
       out: (m,) complex output, 1/s times the state's units.
       ws: :class:`RemainderWorkspace`; the returned M_ff (nf, nf) is its array.
     """
-    problem, A_v, V, Vinv_v = split
-    stage, acc, zq, zv = ws
+    problem, A_v, V, Vinv_v, q_ref, _ = split
+    stage, acc, zq, zv, qdd = ws
     nf = problem.free.size
     m = w.size
     dmax = 0.0
@@ -151,16 +226,20 @@ def remainder(split, t, piece, w, out, ws):
         for c in range(m):
             s += (V[r, c] * w[c]).real
         if r < nf:
-            zq[r] = s
+            zq[r] = s  # δ_q for now
             dmax = max(dmax, abs(s))
         else:
             zv[r - nf] = s
-    Mff = free_accelerations(problem, t, piece, zq, zv, acc, stage)
-    for r in range(nf):  # N_v = q''_f - A_v z, kept in acc
-        s = acc[r]
+    for r in range(nf):  # N_v = q''_f - A_v δ, kept in acc
+        s = 0.0
         for c in range(nf):
             s -= A_v[r, c] * zq[c] + A_v[r, nf + c] * zv[c]
         acc[r] = s
+    for r in range(nf):
+        zq[r] += q_ref[r]
+    Mff = free_accelerations(problem, t, piece, zq, zv, qdd, stage)
+    for r in range(nf):
+        acc[r] += qdd[r]
     for r in range(m):
         s = 0.0 + 0.0j
         for c in range(nf):

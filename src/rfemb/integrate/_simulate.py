@@ -61,9 +61,8 @@ METHODS = ("modal", "modal-radau") + SCIPY_METHODS
 FALLBACKS = ("radau", "raise")
 """What :func:`simulate` does when a modal method does not apply: run SciPy's Radau, or raise."""
 
-MODAL_MAX_STEP = 1e-2
-"""s, default largest step of the modal integrator during the motion (worst error 2e-5 relative
-over the 200-case planar sweep against h = 0.5 ms; 4th order in h)."""
+MODAL_MAX_STEP = modal.MAX_STEP
+"""s, default largest step of the modal integrator (its step rule chooses the steps below it)."""
 
 MODAL_RADAU_MAX_STEP = 2e-3
 """s, default step of the compiled Radau IIA-5 in modal coordinates (planar case: 5e-6 relative
@@ -78,15 +77,18 @@ class ModalMethod:
       stepper: its piece integrator.
       linear_tail: whether the exact linear solution replaces the stepper once every drive is at rest.
       max_step: s, its default largest step.
+      tolerance: the stepper's keyword for the step rule's tolerance (`simulate`'s `step_tol`), None if it
+        has no error-controlled step rule.
     """
 
     stepper: PieceIntegrator
     linear_tail: bool
     max_step: float
+    tolerance: str | None = None
 
 
 MODAL_METHODS: dict[str, ModalMethod] = {
-    "modal": ModalMethod(modal.integrate_piece, True, MODAL_MAX_STEP),
+    "modal": ModalMethod(modal.integrate_piece, True, MODAL_MAX_STEP, "tol"),
     "modal-radau": ModalMethod(radau.integrate_piece, False, MODAL_RADAU_MAX_STEP),
 }
 """The methods of :data:`METHODS` in modal coordinates."""
@@ -281,7 +283,7 @@ class SimulationResult:
         return self._samples["loads"]
 
 
-def _check_options(model, t_start, t_end, method, rtol, atol, sample_dt, max_step, loads_at, fallback):
+def _check_options(model, t_start, t_end, method, rtol, atol, sample_dt, max_step, loads_at, fallback, extra=()):
     if fallback not in FALLBACKS:
         raise ModelError(f"`fallback` must be one of {', '.join(map(repr, FALLBACKS))}, got {fallback!r}")
     for key, val in (("t_start", t_start), ("t_end", t_end)):
@@ -291,7 +293,7 @@ def _check_options(model, t_start, t_end, method, rtol, atol, sample_dt, max_ste
         raise ModelError(f"`t_end` must exceed `t_start` ({t_start} s), got {t_end}")
     if method not in METHODS:
         raise ModelError(f"`method` must be one of {', '.join(METHODS)}, got {method!r}")
-    for key, val in (("rtol", rtol), ("atol", atol), ("sample_dt", sample_dt), ("max_step", max_step)):
+    for key, val in (("rtol", rtol), ("atol", atol), ("sample_dt", sample_dt), ("max_step", max_step), *extra):
         if not (isinstance(val, (int, float, np.floating)) and val > 0 and not math.isnan(val)):
             raise ModelError(f"`{key}` must be a number > 0, got {val!r}")
     return tuple(model.joint_index(j) for j in loads_at)
@@ -312,6 +314,7 @@ def simulate(
     loads_at=(),
     max_step: float | None = None,
     fallback: str = "radau",
+    step_tol: float | None = None,
 ) -> SimulationResult:
     """Simulate `model` with the joints in `drives` prescribed and the others free.
 
@@ -332,10 +335,13 @@ def simulate(
       atol: absolute error tolerance of the SciPy methods (and of a modal fallback).
       sample_dt: s, spacing of the samples (`t`, `q`, ...; the dense solution is exact).
       loads_at: joints whose full interaction loads (Eq. 5) are sampled.
-      max_step: s, largest step (default: 10 ms for "modal", 2 ms for "modal-radau", unbounded for SciPy).
+      max_step: s, largest step (default: 0.1 s for "modal", whose step rule chooses shorter ones, 2 ms for
+        "modal-radau", unbounded for SciPy).
       fallback: one of :data:`FALLBACKS`, when a modal method's assumptions fail: "radau" (default) runs SciPy's
         "Radau" instead, warns (:class:`rfemb.FallbackWarning`) and records why (`SimulationResult.fallback`);
         "raise" raises :class:`ModalNotApplicable`.
+      step_tol: the "modal" step rule's local error tolerance, relative to the free coordinates' scale (default
+        :data:`rfemb.integrate._modal.TOLERANCE`; see :mod:`rfemb.integrate._modal`).
 
     Raises:
       ModelError: bad input.
@@ -343,7 +349,8 @@ def simulate(
       ModalNotApplicable: with ``fallback="raise"``, the modal method does not apply (why, time and state given).
     """
     step = _default_max_step(method) if max_step is None else max_step
-    loads_idx = _check_options(model, t_start, t_end, method, rtol, atol, sample_dt, step, loads_at, fallback)
+    extra = () if step_tol is None else (("step_tol", step_tol),)
+    loads_idx = _check_options(model, t_start, t_end, method, rtol, atol, sample_dt, step, loads_at, fallback, extra)
     system = PartitionedSystem(model, drives)
     y0 = _initial_state(system, t_start, q_free0, qd_free0)
     times = _piece_boundaries(system, t_start, t_end)
@@ -351,7 +358,7 @@ def simulate(
     reason = None
     if method in MODAL_METHODS:
         try:
-            return _simulate_modal(system, times, y0, method, step, common)
+            return _simulate_modal(system, times, y0, method, step, common, step_tol)
         except ModalUnsupported as why:
             reason = _fall_back(system, method, why, fallback, t_start, y0)
             method, step = "Radau", (math.inf if max_step is None else max_step)
@@ -408,7 +415,7 @@ def _common_fields(system, times, sample_dt, loads_at) -> dict:
     )
 
 
-def _simulate_modal(system, times, y0, method, max_step, common) -> SimulationResult:
+def _simulate_modal(system, times, y0, method, max_step, common, step_tol=None) -> SimulationResult:
     """The result of a method of :data:`MODAL_METHODS`; raises ModalUnsupported when it does not apply.
 
     Args:
@@ -418,8 +425,9 @@ def _simulate_modal(system, times, y0, method, max_step, common) -> SimulationRe
       method: its name in :data:`MODAL_METHODS`.
       max_step: s, largest step.
       common: the fields of :func:`_common_fields`.
+      step_tol: the step rule's tolerance, None for the method's default.
     """
-    dense, counts = _integrate_modal(system, times, y0, max_step, MODAL_METHODS[method])
+    dense, counts = _integrate_modal(system, times, y0, max_step, MODAL_METHODS[method], step_tol)
     return SimulationResult(
         dense=dense,
         nfev=counts.evaluations,
@@ -545,21 +553,25 @@ def _solve_piece(system, a, b, y, method, rtol, atol, max_step):
     return sol
 
 
-def _integrate_modal(system, times, y, max_step, method: ModalMethod):
+def _integrate_modal(system, times, y, max_step, method: ModalMethod, step_tol=None):
     """`method`'s stepper on every piece; with its linear tail the exact linear solution once
-    every drive is at rest. Returns (dense pieces, PieceCounts of all pieces)."""
-    setup = modal_setup(system, y[: system.free.size])
-    at_rest = max((b for d in system.drives for b in d.breakpoints), default=times[0])
+    every drive is at rest; `step_tol` (None: the default) goes to a stepper with a step rule. Returns (dense
+    pieces, PieceCounts of all pieces)."""
+    options = {method.tolerance: step_tol} if method.tolerance and step_tol is not None else {}
     nf = system.free.size
+    setup = modal_setup(system, y[:nf], t=times[0])
+    at_rest = max((b for d in system.drives for b in d.breakpoints), default=times[0])
     dense, evals, steps = [], 0, 0
     for a, b in zip(times[:-1], times[1:]):
-        if method.linear_tail and a >= at_rest - 1e-12:
-            response = _linear_tail(system, a, y)
-            if response is not None:
+        reference = y[:nf]  # during the motion: the configuration where the piece starts
+        if a >= at_rest - 1e-12:
+            response, reference = _linear_tail(system, a, y)
+            if method.linear_tail and response is not None:
                 dense.append(response)
                 y = response(b)[:, 0]
                 continue
-        piece, y, counts = method.stepper(system, setup, a, b, y, max_step)
+        setup = setup.about(system, reference, a)
+        piece, y, counts = method.stepper(system, setup, a, b, y, max_step, **options)
         if not np.isfinite(y).all():
             q, qd, _ = system.full_state(b, y[:nf], y[nf:], b)
             raise SimulationError("non-finite state in the modal integrator", b, q, qd)
@@ -570,8 +582,8 @@ def _integrate_modal(system, times, y, max_step, method: ModalMethod):
 
 
 def _linear_tail(system, a, y):
-    """The exact solution of the system linearised at `a`, or None when its deflection bound (position and speed)
-    exceeds :data:`rfemb.integrate._modal.MAX_LINEAR_DEFLECTION`.
+    """(the exact solution of the system linearised at `a`, or None when its deflection bound (position and
+    speed) exceeds :data:`rfemb.integrate._modal.MAX_LINEAR_DEFLECTION`; the static equilibrium q_f (nf,)).
 
     Args:
       system: the :class:`PartitionedSystem`, every drive at rest from `a` on.
@@ -581,7 +593,7 @@ def _linear_tail(system, a, y):
     linear = linearize(system, a)
     z_eq = np.concatenate([linear.q[system.free], np.zeros(system.free.size)])
     response = modal.linear_response(linear, z_eq, a, y)
-    return response if response.deflection_bound() <= modal.MAX_LINEAR_DEFLECTION else None
+    return (response if response.deflection_bound() <= modal.MAX_LINEAR_DEFLECTION else None), z_eq[: z_eq.size // 2]
 
 
 def _vector(name, value, size):
