@@ -30,9 +30,13 @@ from rfemb.analysis._plan import SMOOTHING, Limits, _Problem
 from rfemb.analysis._plan_basis import StopBasis
 from rfemb.analysis._plan_linear import free_response, held_pose, response_matrix, weights
 from rfemb.analysis._scenario import Scenario
+from rfemb.dynamics import fast_mass_matrix_and_bias
 from rfemb.integrate import ModalNotApplicable, simulate
 
-__all__ = ["StopState", "StopAdvice", "StopAdvisor", "DEFECT_ROUNDS"]
+__all__ = ["StopState", "StopAdvice", "StopAdvisor", "DEFECT_ROUNDS", "HULLS"]
+
+HULLS = ("velocity", "acceleration", "jerk")
+"""The limits a query checks, on their B-spline coefficients."""
 
 DEFECT_ROUNDS = 2
 """Simulations per table entry that learn its defect."""
@@ -84,13 +88,16 @@ class StopAdvice:
 @dataclass(frozen=True, eq=False)
 class _Entry:
     """One start pose and duration: the gain C (c = C x), the end state's map (δz(T) = end x), the
-    measure's (S end: the measure is its squared norm), the end pose's equilibrium z_eq (2nf,)."""
+    measure's (S end: the measure is its squared norm), the end pose's equilibrium z_eq (2nf,) and
+    its slope (2nf, k) in the planned joints' pose (the equilibrium of a stop ending Δq further is
+    z_eq + slope Δq)."""
 
     basis: StopBasis
     C: np.ndarray
     end: np.ndarray
     measure: np.ndarray
     z_eq: np.ndarray
+    slope: np.ndarray
 
 
 class StopAdvisor:
@@ -119,6 +126,8 @@ class StopAdvisor:
         nf2 = 2 * scenario.system.free.size
         self.defects = np.zeros((self.starts.size, self.durations.size, nf2))
         self._hulls = [self._hull(self.tables[0][n].basis) for n in range(self.durations.size)]
+        self._slopes = np.array([[entry.slope for entry in row] for row in self.tables])  # (P, N, 2nf, k)
+        self._z_eq = np.array([[entry.z_eq for entry in row] for row in self.tables])  # (P, N, 2nf)
         for _ in range(DEFECT_ROUNDS):
             self._learn_defects()
 
@@ -159,17 +168,60 @@ class StopAdvisor:
         Y = np.linalg.lstsq(A, -np.vstack([S @ inputs, np.zeros((R.shape[0], inputs.shape[1]))]), rcond=None)[0]
         C = np.hstack([P, np.zeros((P.shape[0], inputs.shape[1] - P.shape[1]))]) + N @ Y
         end = G @ C + np.hstack([np.zeros_like(G @ P), inputs[:, P.shape[1] :]])
-        return _Entry(basis, C, end, S @ end, model.z_eq)
+        return _Entry(basis, C, end, S @ end, model.z_eq, self._slope(model, pose, driven))
 
-    def _hull(self, basis: StopBasis) -> dict:
+    def _slope(self, model, pose: np.ndarray, driven: list, step: float = 1e-6) -> np.ndarray:
+        """(2nf, k) ∂z_eq/∂q of the planned joints: K⁻¹ ∂f/∂q_d, f the free joints' static force
+        (springs, gravity) at the equilibrium, by central differences (f is smooth: error O(step²))."""
+        system = self.scenario.system
+        free = system.free
+        q = np.zeros(self.scenario.model.n)
+        q[system.driven], q[free] = pose, model.z_eq[: free.size]
+        zero = np.zeros_like(q)
+
+        def force(q):
+            _, F = fast_mass_matrix_and_bias(self.scenario.model, q, zero)
+            return self.scenario.model.spring_damper_forces(q, zero)[free] - F[free]
+
+        columns = []
+        for j in self.joints:
+            e = np.zeros_like(q)
+            e[j] = step
+            columns.append(np.linalg.solve(model.K, (force(q + e) - force(q - e)) / (2.0 * step)))
+        return np.vstack([np.column_stack(columns), np.zeros((free.size, len(self.joints)))])
+
+    def _hull(self, basis: StopBasis) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(rows (R, k·nb), quantity (R,) index in :data:`HULLS`, joint (R,)): every hull coefficient."""
         k = len(self.joints)
-        return {q: np.kron(np.eye(k), basis.hull(q)) for q in ("velocity", "acceleration", "jerk")}
+        blocks, quantity, joint = [], [], []
+        for r, key in enumerate(HULLS):
+            H = basis.hull(key)
+            blocks.append(np.kron(np.eye(k), H))
+            quantity.append(np.full(k * H.shape[0], r))
+            joint.append(np.repeat(np.arange(k), H.shape[0]))
+        return np.vstack(blocks), np.concatenate(quantity), np.concatenate(joint)
 
     def _x(self, state: StopState, p: int, n: int) -> np.ndarray:
+        """x of `state` for entry (p, n): the end pose's equilibrium moved by the state's offset from
+        pose p, the defect interpolated along the path between p and its neighbour on the state's side."""
         k = len(self.joints)
         a0 = np.zeros(k) if state.qdd is None else np.asarray(state.qdd, dtype=float)
         u = np.column_stack([a0, -np.asarray(state.qd, dtype=float)]).ravel()
-        return np.concatenate([u, np.asarray(state.z, dtype=float) - self.tables[p][n].z_eq, self.defects[p, n]])
+        entry = self.tables[p][n]
+        offset = np.asarray(state.q, dtype=float) - self._poses[p]
+        z_eq = entry.z_eq + entry.slope @ offset
+        return np.concatenate([u, np.asarray(state.z, dtype=float) - z_eq, self._defects_along(offset, p)[n]])
+
+    def _defects_along(self, offset: np.ndarray, p: int) -> np.ndarray:
+        """(N, 2nf) the defects of pose p interpolated towards its neighbour on the offset's side of the path."""
+        for other in (p + 1, p - 1):
+            if 0 <= other < self.starts.size:
+                along = self._poses[other] - self._poses[p]
+                share = float(offset @ along / (along @ along))
+                if share > 0.0:
+                    share = min(share, 1.0)
+                    return (1.0 - share) * self.defects[p] + share * self.defects[other]
+        return self.defects[p]
 
     def _learn_defects(self) -> None:
         """One round: simulate every entry's advice from its path state, keep what the linear model missed."""
@@ -188,20 +240,32 @@ class StopAdvisor:
                     run = simulate(self.scenario.model, drives, end + 0.01, fallback="raise", **options)
                 except ModalNotApplicable:
                     continue  # a stop too hard for this duration; its limits will refuse it anyway
-                self.defects[p, n] += run.free_state([end])[0] - entry.z_eq - entry.end @ x
+                self.defects[p, n] += run.free_state([end])[0] - entry.z_eq - entry.end @ x  # offset 0
 
     def plan_stop(self, state: StopState, limits: Limits | None = None) -> StopAdvice:
         """The shortest candidate stop from `state` whose coefficient hulls meet `limits` (ModelError if none)."""
         limits = Limits() if limits is None else limits
         k = len(self.joints)
         w = np.asarray(state.qd, dtype=float)
-        bounds = {key: limits.values(key, k) for key in ("velocity", "acceleration", "jerk")}
-        p = int(np.argmin(np.abs(self._poses - np.asarray(state.q, dtype=float)).sum(axis=1)))
+        table = np.full((3, k), np.inf)  # velocity, acceleration, jerk bounds per joint
+        for r, key in enumerate(HULLS):
+            given = limits.values(key, k)
+            if given is not None:
+                table[r] = given
+        q = np.asarray(state.q, dtype=float)
+        p = int(np.argmin(np.abs(self._poses - q).sum(axis=1)))
+        offset = q - self._poses[p]
+        a0 = np.zeros(k) if state.qdd is None else np.asarray(state.qdd, dtype=float)
+        deviation = np.asarray(state.z, dtype=float) - self._z_eq[p] - self._slopes[p] @ offset  # (N, 2nf)
+        tails = np.hstack([deviation, self._defects_along(offset, p)])
+        u = np.column_stack([a0, -w]).ravel()
 
         def candidate(n):
-            x = self._x(state, p, n)
+            x = np.concatenate([u, tails[n]])
             c = self.tables[p][n].C @ x
-            return (c, x) if self._within(c, w, n, bounds) else None
+            rows, quantity, joint = self._hulls[n]
+            values = rows @ c + np.where(quantity == 0, w[joint], 0.0)
+            return (c, x) if (np.abs(values) <= table[quantity, joint]).all() else None
 
         lo, hi = -1, self.durations.size - 1  # bisection: feasibility taken to grow with the duration
         best = candidate(hi)
@@ -223,15 +287,3 @@ class StopAdvisor:
         return StopAdvice(
             self.joints, float(self.durations[found]), entry.basis, c.reshape(k, -1), p, float(m @ m), state
         )
-
-    def _within(self, c: np.ndarray, w: np.ndarray, n: int, bounds: dict) -> bool:
-        hulls = self._hulls[n]
-        for key, lim in bounds.items():
-            if lim is None:
-                continue
-            values = (hulls[key] @ c).reshape(len(w), -1)
-            if key == "velocity":
-                values = values + w[:, None]
-            if (np.abs(values).max(axis=1) > lim).any():
-                return False
-        return True
