@@ -83,6 +83,8 @@ def test_the_replay_command_writes_the_prediction(tmp_path, capsys):
     record = json.loads(capsys.readouterr().out)["logs"][0]
     assert record["log"] == "panda_strip_ocp_Z_15cm_1_every2ms"
     assert record["measured"]["frequency_hz"] == pytest.approx(2.9325, abs=1e-3)
+    # the torque sensors ring 1.45 times more than the filtered external-torque estimate
+    assert record["measured_tau_J"]["residual_Nm"] / record["measured"]["residual_Nm"] == pytest.approx(1.45, abs=0.05)
     table = np.genfromtxt(record["prediction_file"], delimiter=",", names=True)
     assert table.dtype.names[:2] == ("t", "tau_ext_1") and table.dtype.names[-1] == "tip_deflection"
     np.testing.assert_array_equal(table["meas_tau_ext_4"], read_robot_log(FIXTURE).tau_ext[:, 3])

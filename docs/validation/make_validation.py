@@ -19,7 +19,7 @@ import numpy as np
 
 from rfemb.io import load_scenario, read_robot_log
 from rfemb.io._tomlout import toml_text
-from rfemb.validation import band_passed, identify, replay
+from rfemb.validation import band_passed, identify, metric_stop, replay, torque_residual
 from rfemb.validation._identify import fitted_document
 
 
@@ -40,8 +40,10 @@ def replayed(scenario, logs, signal="commanded") -> dict:
     for log in logs:
         r = replay(scenario, log, signal=signal)
         m, p = r.residuals()
+        sensors = torque_residual(log.t, log.tau_J, r.t_stop)
         out[log.name] = {
             "measured": [m.residual, m.frequency, m.joint],
+            "measured_tau_J": [sensors.residual, sensors.frequency, sensors.joint],
             "predicted": [p.residual, p.frequency, p.joint],
             "fit": r.fit(),
             "wall": r.wall_time,
@@ -89,11 +91,30 @@ def directions(logs) -> dict:
     return out
 
 
+def sensors(logs) -> dict:
+    """tau_ext_hat_filtered against the joint torque sensors' tau_J after each stop, on the most excited joint:
+    the lag (s) that best aligns them (cross-correlation of the band-passed torques) and the RMS ratio."""
+    out = {}
+    for log in logs:
+        _, ext = band_passed(log.t, log.tau_ext, metric_stop(log))
+        _, raw = band_passed(log.t, log.tau_J, metric_stop(log))
+        j = int(np.argmax((ext**2).mean(axis=0)))
+        lags = np.arange(0, 150)
+        score = [np.dot(raw[: raw.shape[0] - k, j], ext[k:, j]) for k in lags]
+        out[log.name] = {
+            "joint": j + 1,
+            "lag_s": 1e-3 * float(lags[int(np.argmax(score))]),
+            "rms_ratio": float(np.sqrt((ext[:, j] ** 2).mean() / (raw[:, j] ** 2).mean())),
+        }
+    return out
+
+
 def main() -> None:
     parser = argparse.ArgumentParser()
     parser.add_argument("logs", type=Path)
     parser.add_argument("--out", type=Path, default=Path(__file__).parent)
     parser.add_argument("--directions", action="store_true", help="only the strip's direction from the impulse tests")
+    parser.add_argument("--sensors", action="store_true", help="only tau_ext_hat_filtered against tau_J")
     parser.add_argument(
         "--per-log", action="store_true", help="only the stiffness and damping fitted to each log alone"
     )
@@ -103,6 +124,9 @@ def main() -> None:
     if args.directions:
         impulses = [log for log in logs if log.t_stop is None and log.name.endswith("_1")]
         (args.out / "directions.json").write_text(json.dumps(directions(impulses), indent=1))
+        return
+    if args.sensors:
+        (args.out / "sensors.json").write_text(json.dumps(sensors(logs), indent=1))
         return
     if args.per_log:
         nominal = load_scenario("panda-strip")

@@ -9,7 +9,7 @@ from pathlib import Path
 
 from rfemb.io import read_robot_log
 from rfemb.io._robotlog import SIGNALS
-from rfemb.validation import Replay, replay
+from rfemb.validation import Replay, replay, torque_residual
 from rfemb.validation._prediction_file import write_prediction
 
 from ._common import add_model_arguments, output_directory, scenario_of
@@ -32,13 +32,16 @@ def register(sub) -> None:
 
 
 def summary(result: Replay) -> dict:
-    """The JSON record of one replayed log: the metric measured and predicted, the fit, timings."""
+    """The JSON record of one replayed log: the metric of the measured (tau_ext_hat_filtered) and predicted
+    torques, of the joint torque sensors' tau_J (unfiltered: docs/validation.md), the fit, timings."""
     measured, predicted = result.residuals()
+    sensors = torque_residual(result.t, result.log.tau_J, result.t_stop)
     return {
         "log": result.log.name,
         "t_stop": result.t_stop,
         "measured": _metric(measured),
         "predicted": _metric(predicted),
+        "measured_tau_J": _metric(sensors),
         "fit_nrmse": result.fit(),
         "wall_time_s": result.wall_time,
     }
