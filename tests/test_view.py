@@ -62,6 +62,7 @@ def test_quaternions_round_trip(rng):
     assert np.abs(_matrices(q) - R).max() < 1e-12
 
 
+@pytest.mark.slow
 def test_layout_reads_the_real_cross_sections(spatial):
     """Spatial: element data, d = 2·sqrt(2·J_axial/m) = 0.02 m, RFE_0 = 0.1 m (1.6 m beam, SDE 1 at 0.1 m);
     gantry: "20 mm" from physics, RFE_0 = Δ/2 = 1.2 m / 24; both rods, one link per arm."""
@@ -157,6 +158,7 @@ def test_cli_errors_are_one_line(capsys, monkeypatch):
     assert_one_line_error(["view", "spatial"], "pip install 'rfemb[view]'", capsys)
 
 
+@pytest.mark.slow
 def test_replayed_log_drives_the_robot_joints():
     """--replay: the Panda's 7 joints follow the log (its commanded motion, exact drives), the beam is
     free, the motion runs to the log's last sample and phase B is the logged motion (Mamedov et al.,

@@ -3,7 +3,9 @@
 The braking length changes the drives only (:meth:`rfemb.analysis.Scenario.with_braking`, no
 model rebuild: the fast path). Damping and stiffness scale the model file's beam tables
 (``beams[i].damping`` and ``beams[i].stiffness_scale``) and reload the model, once per pair of
-values. Changes arriving during a simulation are merged: the newest values run next. Every rescaled model is
+values. Each change runs with one BLAS thread: for matrices of this size (tens of modes) the threads of a
+multithreaded BLAS cost more than they give, most of all on a loaded machine (docs/view.md measures it).
+Changes arriving during a simulation are merged: the newest values run next. Every rescaled model is
 kept, so returning to earlier values needs no reload.
 """
 
@@ -108,6 +110,12 @@ class Live:
         return self.times[-1]
 
     def _change(self, braking, damping_scale, stiffness_scale, start) -> None:
+        from threadpoolctl import threadpool_limits  # the view extra's, like viser
+
+        with threadpool_limits(limits=1, user_api="blas"):  # BLAS threads cost more than they give on these sizes
+            self._resimulate(braking, damping_scale, stiffness_scale, start)
+
+    def _resimulate(self, braking, damping_scale, stiffness_scale, start) -> None:
         try:
             key = (damping_scale, stiffness_scale)
             if key not in self._models:
