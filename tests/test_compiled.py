@@ -218,7 +218,7 @@ def test_kernel_model_arrays_are_the_models():
     assert isinstance(km.arrays(), KernelArrays)
     parent, revolute, body = km.arrays()
     assert parent.dtype == revolute.dtype == np.int64 and body.dtype == np.float64
-    assert all(a.flags.c_contiguous for a in km.arrays()) and body.shape == (8, 21)
+    assert all(a.flags.c_contiguous for a in km.arrays()) and body.shape == (8, 22)
     np.testing.assert_array_equal(parent, model.parent)
     np.testing.assert_array_equal(revolute, model.is_revolute)
     for got, ref in (
@@ -229,8 +229,9 @@ def test_kernel_model_arrays_are_the_models():
         (body[:7, 10:19], model.inertia.reshape(7, 9)),
         (body[:7, 19], model.parent),
         (body[:7, 20], model.is_revolute),
+        (body[:7, 21], (model.mass == 0.0) & (model.inertia == 0.0).all(axis=(1, 2))),
         (body[7, :3], model.gravity),
-        (body[7, 3:], np.zeros(18)),
+        (body[7, 3:], np.zeros(19)),
         (km.stiffness, model.stiffness),
         (km.damping, model.damping),
         (km.rest, model.rest),

@@ -56,9 +56,10 @@ __all__ = [
 ]
 
 # Columns of a row of KernelArrays.body: the joint axis, its location, the mass centre, the mass, the inertia
-# (row-major), the predecessor and the joint kind; row n (the base) holds gravity in columns 0..2.
-_AXIS, _ORIGIN, _COM, _M, _INERTIA, _PARENT, _REVOLUTE = 0, 3, 6, 9, 10, 19, 20
-_BODY_COLUMNS = 21
+# (row-major), the predecessor, the joint kind and whether the body has no inertia at all; row n (the base)
+# holds gravity in columns 0..2.
+_AXIS, _ORIGIN, _COM, _M, _INERTIA, _PARENT, _REVOLUTE, _MASSLESS = 0, 3, 6, 9, 10, 19, 20, 21
+_BODY_COLUMNS = 22
 
 # Columns of a row of KernelWorkspace.bodies. The subtree block FA .. MASS is contiguous, so that the backward
 # pass adds it to the predecessor's in one loop; SA, SL (S_i), W, V (V_i), AA, AL (A_i), FA, FL and UA, UL are
@@ -75,10 +76,11 @@ class KernelArrays(NamedTuple):
     Attributes:
       parent: (n,) int64, index of the direct predecessor, -1 for the base.
       revolute: (n,) int64, 1 for a revolute joint, 0 for a prismatic one.
-      body: (n + 1, 21) float64, per body: the unit joint axis and the joint's location (m) in the parent
+      body: (n + 1, 22) float64, per body: the unit joint axis and the joint's location (m) in the parent
         frame, the mass centre in the body frame (m), the mass (kg), the inertia about the mass centre in the
-        body frame (9, row-major, kg·m²), and `parent` and `revolute` again as floats (the kernels read the
-        tree from this one array); row n: gravity (m/s², base frame) in columns 0..2, zeros.
+        body frame (9, row-major, kg·m²), `parent` and `revolute` again as floats (the kernels read the tree
+        from this one array), and 1 for a body without mass and inertia (a connector), else 0; row n: gravity
+        (m/s², base frame) in columns 0..2, zeros.
     """
 
     parent: np.ndarray
@@ -114,6 +116,7 @@ def kernel_arrays(model: Model) -> KernelArrays:
     body[:n, _INERTIA : _INERTIA + 9] = np.reshape(model.inertia, (n, 9))
     body[:n, _PARENT] = model.parent
     body[:n, _REVOLUTE] = model.is_revolute
+    body[:n, _MASSLESS] = (model.mass == 0.0) & ~np.reshape(model.inertia, (n, 9)).any(axis=1)
     body[n, :3] = model.gravity
     ints = (np.array(a, dtype=np.int64) for a in (model.parent, model.is_revolute))
     return KernelArrays(*ints, body)
@@ -169,7 +172,7 @@ def mass_matrix_and_bias_into(body, q, qd, M, F, bodies):
     call from Python.
 
     Args:
-      body: (n + 1, 21) float64, :attr:`KernelArrays.body`.
+      body: (n + 1, 22) float64, :attr:`KernelArrays.body`.
       q: (n,) joint coordinates, rad or m.
       qd: (n,) joint rates, rad/s or m/s.
       M: (n, n) output, the mass matrix (kg·m², kg, kg·m).
@@ -201,7 +204,7 @@ def fill_mass_matrix_and_bias(tree, q, qd, M, F, ws):
 
 @njit(cache=True, inline="always")
 def _mass_matrix_and_bias(body, q, qd, M, F, B):
-    """M and F of :func:`fill_mass_matrix_and_bias` from the tree's `body` (n + 1, 21) and the workspace's
+    """M and F of :func:`fill_mass_matrix_and_bias` from the tree's `body` (n + 1, 22) and the workspace's
     `bodies` B (n + 1, 55)."""
     _forward_pass(body, q, qd, B)
     _backward_pass(body, B, M, F)
@@ -283,7 +286,7 @@ def _forward_pass(body, q, qd, B):
     """Eqs. 1-2 and Eq. 4 (at q'' = 0) for every body, predecessors first.
 
     Args:
-      body: (n + 1, 21) :attr:`KernelArrays.body` (predecessors first).
+      body: (n + 1, 22) :attr:`KernelArrays.body` (predecessors first).
       q: (n,) joint coordinates, rad or m.
       qd: (n,) joint rates, rad/s or m/s.
       B: (n + 1, 55) :attr:`KernelWorkspace.bodies`; fills columns T .. AL and each body's own load and inertia
@@ -375,6 +378,10 @@ def _body_inertia_and_load(body, i, B):
     and velocity (w, v)): the force f = m a_x and the moment about the base origin x x f + Ic alpha + w x Ic w
     (Newton and Euler). The inertia: mass m, first moment m x and J = Ic + m (|x|² 1 - x xᵀ) about the base origin.
     """
+    if body[i, _MASSLESS] != 0.0:  # a connector: no load, no inertia
+        for c in range(_FA, _FA + _SUBTREE):
+            B[i, c] = 0.0
+        return
     m = body[i, _M]
     c0, c1, c2 = _matvec(B, i, _T, body[i, _COM], body[i, _COM + 1], body[i, _COM + 2])
     x0, x1, x2 = B[i, _O] + c0, B[i, _O + 1] + c1, B[i, _O + 2] + c2
@@ -447,7 +454,7 @@ def _backward_pass(body, B, M, F):
     M[k, i] = S_k . I^c_i S_i for k on i's chain (CRBA), then the subtree's block added into the predecessor's.
 
     Args:
-      body: (n + 1, 21) :attr:`KernelArrays.body`.
+      body: (n + 1, 22) :attr:`KernelArrays.body`.
       B: (n + 1, 55) :attr:`KernelWorkspace.bodies` after :func:`_forward_pass`; completes the subtree block and
         fills columns UA, UL (I^c_i S_i).
       M: (n, n) output, kg·m², kg, kg·m.
