@@ -119,6 +119,33 @@ def observation_rows(model, q_eq: np.ndarray, free: np.ndarray, frame: str, vert
     return rows
 
 
+def _samples_until_bounded(amplitudes, lam, tau, block: int = 128):
+    """(τ (S',), highs (R, S'), lows (R, S')): the signals Re Σ_k a_rk exp(λ_k τ) at the first S' ≤ S times of tau
+    (S,), sampled in blocks; a signal is no longer sampled after the block whose end's envelope bound
+    Σ_k |a_rk| exp(Re λ_k τ) lies within its sampled range (only when every Re λ_k ≤ 0, so that the bound holds for
+    all later times): its later entries are -inf in highs and +inf in lows; S' ends with the last block sampled."""
+    R = amplitudes.shape[0]
+    decaying = bool(np.all(lam.real <= 0.0))
+    size = np.abs(amplitudes)  # (R, m)
+    highs, lows = np.full((R, tau.size), -np.inf), np.full((R, tau.size), np.inf)
+    top, bottom = np.full(R, -np.inf), np.full(R, np.inf)
+    active, stop = np.arange(R), 0
+    for start in range(0, tau.size, block):
+        stop = min(start + block, tau.size)
+        part = (amplitudes[active] @ np.exp(np.outer(lam, tau[start:stop]))).real
+        highs[active, start:stop], lows[active, start:stop] = part, part
+        top[active], bottom[active] = (
+            np.maximum(top[active], part.max(axis=1)),
+            np.minimum(bottom[active], part.min(axis=1)),
+        )
+        if decaying:
+            envelope = size[active] @ np.exp(lam.real * tau[stop - 1])
+            active = active[(envelope > top[active]) | (-envelope < bottom[active])]
+            if active.size == 0:
+                break
+    return tau[:stop], highs[:, :stop], lows[:, :stop]
+
+
 def modal_ranges(
     amplitudes: np.ndarray, lam: np.ndarray, tau0: float, tau1: float, *, coarse: float = 5e-4, candidates: int = 4
 ) -> np.ndarray:
@@ -127,6 +154,9 @@ def modal_ranges(
     The signals are sampled every `coarse` s; the best `candidates` sampled maxima and
     minima of each are refined by Newton steps on s'(τ) = 0 (s' and s'' are analytic),
     and the window ends are candidates too, so the extrema are located exactly.
+
+    Sampling of a signal stops early once its envelope bound Σ_k |a_rk| exp(Re λ_k τ) lies inside
+    the extremes already sampled (every mode decaying): nothing later can exceed them.
 
     Args:
       amplitudes: (R, m) complex modal amplitudes.  lam: (m,) complex modal rates.
@@ -137,10 +167,10 @@ def modal_ranges(
     size = np.abs(amplitudes).max(axis=0) * np.exp(lam.real * tau0)
     alive = size > 1e-15 * size.max()  # modes already decayed below round-off contribute nothing
     amplitudes, lam = amplitudes[:, alive], lam[alive]
-    samples = (amplitudes @ np.exp(np.outer(lam, tau))).real  # (R, S)
+    tau, highs, lows = _samples_until_bounded(amplitudes, lam, tau)
     spans = np.empty(amplitudes.shape[0])
     for sign, store in ((1.0, "max"), (-1.0, "min")):
-        values = sign * samples
+        values = highs if sign > 0 else -lows
         best = np.argpartition(values, -candidates, axis=1)[:, -candidates:]  # (R, c) largest samples
         t = tau[best]
         for _ in range(6):  # Newton on the derivative, kept inside the bracketing samples

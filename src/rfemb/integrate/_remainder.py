@@ -169,7 +169,8 @@ def _decompose(system, table: np.ndarray, M0: np.ndarray, q_ref: np.ndarray, max
     A_v = np.hstack([-M0inv * model.stiffness[system.free], -M0inv * model.damping[system.free]])
     A = np.vstack([np.hstack([np.zeros((nf, nf)), np.eye(nf)]), A_v])
     lam, V = np.linalg.eig(A)
-    cond = np.linalg.cond(V)
+    Vinv = np.linalg.inv(V)
+    cond = np.abs(V).sum(axis=0).max() * np.abs(Vinv).sum(axis=0).max()  # 1-norm condition number, no SVD
     if not np.isfinite(cond) or cond > max_condition:
         raise ModalUnsupported(
             f"the linear part's eigenbasis is ill-conditioned (cond {cond:.2g} > {max_condition:.0e})"
@@ -178,7 +179,7 @@ def _decompose(system, table: np.ndarray, M0: np.ndarray, q_ref: np.ndarray, max
         M0,
         lam.astype(np.complex128),
         V.astype(np.complex128),
-        np.linalg.inv(V).astype(np.complex128),
+        Vinv.astype(np.complex128),
         A_v,
         table,
         np.concatenate([q_ref, np.zeros(nf)]),
