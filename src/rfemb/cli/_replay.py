@@ -27,6 +27,12 @@ def register(sub) -> None:
         default="commanded",
         help="the logged positions the robot follows (default commanded)",
     )
+    p.add_argument(
+        "--linear-tail",
+        action="store_true",
+        help="after the stop, the exact solution linearised about the final equilibrium (about twice as fast; "
+        "docs/validation.md gives the difference)",
+    )
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     p.set_defaults(run=run)
 
@@ -64,7 +70,7 @@ def run(args) -> int:
         log = read_robot_log(path)
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", RuntimeWarning)
-            result = replay(scenario, log, signal=args.signal)
+            result = replay(scenario, log, signal=args.signal, tail="linear" if args.linear_tail else "modal")
         record = summary(result)
         if out is not None:
             record["prediction_file"] = str(write_prediction(result, out / f"{log.name}.pred.csv"))

@@ -118,14 +118,15 @@ def beam_only(scenario: Scenario, robot: list[int]) -> Model:
 
 
 def replay(
-    scenario: Scenario, log: RobotLog, *, signal: str = "commanded", method: str | None = None, tail: str = "linear"
+    scenario: Scenario, log: RobotLog, *, signal: str = "commanded", method: str | None = None, tail: str = "modal"
 ) -> Replay:
     """The beam of `scenario` under the motion of `log`, from its static equilibrium at the first sample.
 
     The motion is simulated with `method` ("modal-radau" where a modal method does not apply); from the stop
-    on the beam rings freely: with `tail` "linear", the exact solution of the beam linearised about its final
-    equilibrium (what "modal" does after a stop, here whatever the amplitude: docs/validation.md measures
-    the difference), else simulated on with `tail` as the method.
+    on the beam rings freely, simulated on with `tail` as the method (default "modal": its exact linear
+    solution while the ringing is small, its split about the final equilibrium otherwise), or with `tail`
+    "linear" as the exact solution of the beam linearised about its final equilibrium whatever the
+    amplitude (faster; docs/validation.md measures the difference).
 
     Args:
       scenario: a model with a beam on a body of its own (module docstring).
