@@ -12,6 +12,7 @@
   braking's, limits kept at the controller's rate; `rfemb plan` writes a model file that
   `rfemb simulate` brings to the same residual, a controller table, and one-line errors.
 * The stop advisor from a phase-A state of its table, simulated in full.
+* `rfemb plan --to`: a rest-to-rest motion of the panda-strip model's held joints.
 """
 
 from __future__ import annotations
@@ -28,12 +29,13 @@ from scipy.linalg import expm
 from conftest import assert_one_line_error
 from rfemb._errors import ModelError
 from rfemb.analysis import Limits, StopAdvisor, StopState, controller_samples, plan_stop, residual_vibration
-from rfemb.analysis._plan import _Beam, _Evaluation, _Problem
+from rfemb.analysis._plan import VERIFY, _Beam, _Evaluation, _Problem
 from rfemb.analysis._plan_basis import StopBasis
 from rfemb.analysis._plan_linear import final_pose, response_matrix, weights
 from rfemb.cli import main
 from rfemb.dynamics import frame_position
 from rfemb.integrate import simulate
+from rfemb.io import load_scenario
 from rfemb.model import Braking, Locked
 from rfemb.paper import planar
 
@@ -157,7 +159,7 @@ def test_planar_stop_at_the_tuned_duration(tuned):
     plan = plan_stop(tuned, TUNED, limits=Limits(acceleration=[2.5, 2.5, 5.0], jerk=150.0))
     braking = tuned.residual(tuned.simulate()).tip_range  # 0.2464 mm
     assert plan.tip_range <= braking / 100.0
-    check = plan.scenario.residual(plan.scenario.simulate()).tip_range  # the plan simulated afresh
+    check = plan.scenario.residual(plan.scenario.simulate(**VERIFY)).tip_range  # the plan simulated afresh
     assert check == pytest.approx(plan.tip_range, rel=1e-9)
     rows = controller_samples(plan, 1000.0)
     assert (np.abs(rows["qdd"]).max(axis=0) <= np.array([2.5, 2.5, 5.0]) * (1 + 1e-9)).all()
@@ -184,10 +186,10 @@ def test_cli_plan_writes_a_model_file_that_simulates_to_the_plan(tmp_path, capsy
     limits.write_text("acceleration = { joint1 = 2.5, joint2 = 2.5, joint3 = 5.0 }\njerk = 150.0\n")
     assert main(["plan", "planar", "--duration", str(TUNED), "--limits", str(limits), "--out", str(out), "--json"]) == 0
     summary = json.loads(capsys.readouterr().out)
-    assert summary["residual_tip_range_mm"] <= summary["same_duration_braking_residual_tip_range_mm"] / 100.0
-    assert main(["simulate", str(out), "--json"]) == 0
-    simulated = json.loads(capsys.readouterr().out)
-    assert simulated["residual_tip_range_mm"] == pytest.approx(summary["residual_tip_range_mm"], rel=1e-9)
+    assert summary["residual_tip_range_mm"] <= summary["same_duration_reference_residual_tip_range_mm"] / 100.0
+    written = load_scenario(out)  # the model file, simulated as the plan was verified
+    check = written.residual(written.simulate(**VERIFY), joints=()).tip_range
+    assert check * 1e3 == pytest.approx(summary["residual_tip_range_mm"], rel=1e-9)
     table = tmp_path / "plan.csv"
     assert main(["plan", "planar", "--duration", str(TUNED), "--out", str(table), "--rate", "500"]) == 0
     rows = np.loadtxt(table, delimiter=",", skiprows=1)
@@ -260,3 +262,28 @@ def test_tip_measure_is_the_simulated_tails_mean_square(tuned, linear):
     y = result.frame_positions("tip", t)[:, case.vertical] - frame_position(case.model, q_eq, "tip")[case.vertical]
     mean_square = (np.sum(y**2) - 0.5 * (y[0] ** 2 + y[-1] ** 2)) / (t.size - 1)  # trapezoidal rule
     assert mean_square == pytest.approx(evaluation.measure, rel=1e-6)
+
+
+@pytest.mark.slow
+def test_cli_plan_to_a_pose_on_the_panda_strip(tmp_path, capsys):
+    """Rest-to-rest motion of two held Panda joints in 0.5 s: the written model file (its first-mode
+    damping ratio fixed as the loss time the plan used) simulates to the plan's residual, the joints
+    end at their targets, and the minimum-jerk motion of the same length leaves ≥ 100× more."""
+    out = tmp_path / "motion.toml"
+    argv = ["plan", "panda-strip", "--to", "panda_joint4=-1.8944", "panda_joint2=-0.4236", "--duration", "0.5"]
+    assert main([*argv, "--out", str(out), "--json"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["task"] == "motion" and summary["t_stop"] == pytest.approx(0.5)
+    assert summary["residual_tip_range_mm"] <= summary["same_duration_reference_residual_tip_range_mm"] / 100.0
+    moved = load_scenario(out)
+    check = moved.residual(moved.simulate(**VERIFY), joints=()).tip_range
+    assert check * 1e3 == pytest.approx(summary["residual_tip_range_mm"], rel=1e-9)
+    for name, end in (("panda_joint4", -1.8944), ("panda_joint2", -0.4236)):
+        assert moved.drives[moved.model.names.index(name)](1.0) == pytest.approx((end, 0.0, 0.0), abs=1e-12)
+
+
+def test_cli_plan_to_bad_input(capsys):
+    assert_one_line_error(["plan", "panda-strip", "--to", "panda_joint4=-1.9"], "--to needs --duration", capsys)
+    assert_one_line_error(
+        ["plan", "panda-strip", "--to", "joint9=1", "--duration", "0.5"], "--to: expected JOINT=VALUE", capsys
+    )

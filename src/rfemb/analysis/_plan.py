@@ -46,7 +46,7 @@ from rfemb.analysis._robust import _damping_band, check_percent, perturbed_scena
 from rfemb.analysis._scenario import Scenario
 from rfemb.dynamics import fast_mass_matrix_and_bias
 from rfemb.integrate import ModalNotApplicable
-from rfemb.model import Braking, Piecewise
+from rfemb.model import Braking, Locked, Piecewise
 
 __all__ = ["Limits", "StopPlan", "plan_stop", "min_time_stop", "controller_samples", "PER_INTERVAL", "FINAL"]
 
@@ -115,7 +115,7 @@ class StopPlan:
       duration: T, s.  intervals: L.  coefficients: (k, nb) rad/s² (m/s²).
       objective: the measure minimised.  final: "fixed" or "free".
       measure: the measure of the last simulation (nominal, or the band's worst), m² or J.
-      tip_range: m, the nominal model's simulated residual tip range.
+      tip_range: m, the nominal model's simulated residual tip range (:data:`VERIFY` settings).
       band: ((stiffness scale, damping or None, tip range m, measure), ...) per band sample
         (only the nominal one without a band).  worst_tip_range: m, the largest of them.
       peaks: {"velocity", "acceleration", "jerk", "torque"}: (k,) the largest |value| during the
@@ -162,33 +162,30 @@ class _Beam:
 class _Problem:
     """The stop of one duration: basis, equalities (null-space form), limits as linear inequalities."""
 
-    def __init__(self, scenario: Scenario, duration: float, intervals: int, final: str):
+    def __init__(self, scenario: Scenario, duration: float, intervals: int, final: str, target: dict | None = None):
+        """target: None (the stop of the braked joints) or {joint: end position}, a rest-to-rest motion of
+        those joints (held by :class:`rfemb.model.Locked` drives) from t = 0 (the final pose fixed)."""
         self.scenario = scenario
-        braked = {j: d for j, d in scenario.drives.items() if isinstance(d, Braking)}
-        if not braked:
-            raise ModelError(f"scenario {scenario.name!r} has no braking drive: there is no stop to plan")
-        self.joints = tuple(sorted(braked))
-        self.speeds = np.array([braked[j].speed for j in self.joints])
-        self.starts = np.array([braked[j].start for j in self.joints])
         length = finite_number("duration", duration, "a finite number > 0 s", lambda v: v > 0.0)
-        longest = 2.0 * scenario.equivalent_time
-        if length > longest:
-            raise ModelError(f"`duration` must be ≤ 2·T_eq = {longest:g} s, got {length!r}")
-        self.t_brake = scenario.equivalent_time - 0.5 * length
+        if target is None:
+            self._stop(scenario, length)
+        else:
+            self._motion(scenario, target, length)
+            final = "fixed"
         self.basis = StopBasis(length, intervals)
         self.final = final
         k, nb = len(self.joints), self.basis.size
         rows, rhs = [], []
         first, last = np.eye(nb)[0], np.eye(nb)[-1]
-        ends = [(first, 0.0), (last, 0.0), (self.basis.end("velocity"), -1.0)]
-        if final == "fixed":
-            ends.append((self.basis.end("position"), -0.5 * length))
-        for i, w in enumerate(self.speeds):
-            for row, per_speed in ends:
+        for i, (w, D) in enumerate(zip(self.speeds, self.displacements)):
+            ends = [(first, 0.0), (last, 0.0), (self.basis.end("velocity"), -w)]
+            if final == "fixed":
+                ends.append((self.basis.end("position"), D - w * length))  # ∫∫a = D - w·T
+            for row, value in ends:
                 full = np.zeros(k * nb)
                 full[i * nb : (i + 1) * nb] = row
                 rows.append(full)
-                rhs.append(per_speed * w)
+                rhs.append(value)
         E, e = np.array(rows), np.array(rhs)
         self.particular = np.linalg.lstsq(E, e, rcond=None)[0]
         _, sv, vt = np.linalg.svd(E)
@@ -197,9 +194,44 @@ class _Problem:
         self.tau = self.basis.samples(PER_INTERVAL)
         self.maps = {q: self.basis.matrix(self.tau, q) for q in ("velocity", "acceleration", "jerk")}
 
+    def _stop(self, scenario: Scenario, length: float) -> None:
+        """The braked joints from their phase-A speeds, covering w·T/2 from t_bo = T_eq - T/2."""
+        braked = {j: d for j, d in scenario.drives.items() if isinstance(d, Braking)}
+        if not braked:
+            raise ModelError(f"scenario {scenario.name!r} has no braking drive: there is no stop to plan")
+        self.joints = tuple(sorted(braked))
+        self.speeds = np.array([braked[j].speed for j in self.joints])
+        self.starts = np.array([braked[j].start for j in self.joints])
+        longest = 2.0 * scenario.equivalent_time
+        if length > longest:
+            raise ModelError(f"`duration` must be ≤ 2·T_eq = {longest:g} s, got {length!r}")
+        self.t_brake = scenario.equivalent_time - 0.5 * length
+        self.displacements = 0.5 * self.speeds * length
+
+    def _motion(self, scenario: Scenario, target: dict, length: float) -> None:
+        """The held joints of `target` from rest at t = 0 to rest at their targets."""
+        if not target:
+            raise ModelError("`target` must name at least one joint to move")
+        for j in target:
+            if not isinstance(scenario.drives.get(j), Locked):
+                raise ModelError(
+                    f"joint {j + 1} must be held by a Locked drive to move to a target, got {scenario.drives.get(j)!r}"
+                )
+        self.joints = tuple(sorted(target))
+        self.speeds = np.zeros(len(self.joints))
+        self.starts = np.array([scenario.drives[j].value for j in self.joints])
+        ends = np.array([finite_number("target", target[j]) for j in self.joints])
+        self.t_brake = 0.0
+        self.displacements = ends - self.starts
+
     @property
     def size(self) -> int:
         return self.null.shape[1]
+
+    def columns(self, driven) -> np.ndarray:
+        """(k·nb,) the columns of the planned joints in a response matrix over every driven joint (`driven` order)."""
+        order, nb = list(driven), self.basis.size
+        return np.concatenate([np.arange(nb) + nb * order.index(j) for j in self.joints])
 
     def coefficients(self, y: np.ndarray) -> np.ndarray:
         """(k·nb,) c of the null-space coordinates y, projected back onto the equalities to round-off."""
@@ -249,7 +281,8 @@ class _Problem:
         acceleration's (s⁻⁴) spline coefficients (:meth:`StopBasis.hull`): ≈ their mean square."""
         nb = self.basis.size
         H = self.basis.hull(quantity) * math.sqrt(self.basis.step / self.basis.duration)
-        rows = [H @ self.null[i * nb : (i + 1) * nb] / abs(w) for i, w in enumerate(self.speeds)]
+        scales = np.maximum(np.abs(self.speeds), np.abs(self.displacements) / self.basis.duration)
+        rows = [H @ self.null[i * nb : (i + 1) * nb] / max(v, 1e-300) for i, v in enumerate(scales)]
         return np.vstack(rows)
 
     def scenario_of(self, c: np.ndarray, base: Scenario) -> Scenario:
@@ -269,11 +302,24 @@ class _Problem:
         )
 
 
-def _simulate(case: Scenario, general: bool):
+GRID = {"max_step": 2.5e-3, "step_tol": 1e300}
+"""The optimiser's simulations: the modal integrator on 10 ms steps whatever the error estimate, so that
+the end state is a smooth function of the coefficients (an error-controlled step choice jumps with them);
+on the planned planar stop its residual is within 3e-4 of a simulation at ``step_tol=1e-9``. The reported
+residuals are simulated with :data:`VERIFY`."""
+
+VERIFY = {"step_tol": 1e-6}
+"""The simulations that verify a plan: the modal integrator's step rule at a tolerance 200 times tighter
+than its default (2e-4), which leaves an error of ~0.09 mm in the planned planar stop's 0.0012 mm (its
+tolerance is relative to the beam's static sag); at 1e-6 it is within 4e-5 of ``step_tol=1e-9`` and of
+SciPy's Radau at rtol 1e-8."""
+
+
+def _simulate(case: Scenario, general: bool, options=GRID):
     """The simulation of a planned case: the modal integrator; where it refuses, "modal-radau" if
     `general`, else None (a trial plan that deflects the beam that far is refused anyway)."""
     try:
-        return case.simulate(fallback="raise")
+        return case.simulate(fallback="raise", **options)
     except ModalNotApplicable:
         return case.simulate(method="modal-radau") if general else None
 
@@ -355,11 +401,13 @@ def plan_stop(
     intervals: int | None = None,
     iterations: int = ITERATIONS,
     rtol: float = 1e-2,
+    target: dict | None = None,
 ) -> StopPlan:
     """The stop of the braked joints in `duration` s that minimises the residual measure.
 
     Args:
-      scenario: with :class:`rfemb.model.Braking` drives (their phase-A speeds are kept).
+      scenario: with :class:`rfemb.model.Braking` drives (their phase-A speeds are kept), or,
+        with `target`, :class:`rfemb.model.Locked` drives on the joints to move.
       duration: T, s, 0 < T ≤ 2·T_eq.
       limits: :class:`Limits` (default none).
       objective: one of :data:`rfemb.analysis._plan_linear.OBJECTIVES`.
@@ -369,6 +417,8 @@ def plan_stop(
       intervals: L, spline intervals (default :func:`_default_intervals`).
       iterations: most outer iterations.
       rtol: stop iterating when the simulated worst measure changes by less than this (relative).
+      target: {joint index: end position rad (m)}: instead of a stop, the rest-to-rest motion of
+        those joints from t = 0 to these positions in `duration` s (point to point; `final` is "fixed").
 
     Raises:
       ModelError: bad input, or limits that no stop of this duration meets.
@@ -380,17 +430,20 @@ def plan_stop(
         raise ModelError(f"`final` must be one of {', '.join(FINAL)}, got {final!r}")
     limits = Limits() if limits is None else limits
     L = _default_intervals(scenario, duration) if intervals is None else int(intervals)
-    problem = _Problem(scenario, duration, L, final)
+    problem = _Problem(scenario, duration, L, final, target)
     nominal_case = problem.scenario_of(problem.particular, scenario)
     beams = []
     for case, s, c in _beams(scenario, stiffness_pct, damping_range, problem.basis.duration):
         planned = dataclasses.replace(nominal_case, model=case.model, damping=case.damping, parameters=case.parameters)
         pose = final_pose(planned)
-        beams.append(_Beam(case, pose, response_matrix(pose, problem.basis), weights(pose, objective), s, c))
+        G = response_matrix(pose, problem.basis)[:, problem.columns(planned.system.driven)]
+        beams.append(_Beam(case, pose, G, weights(pose, objective), s, c))
     y, evaluations, history, runs = _iterate(problem, beams, limits, iterations, rtol)
     c = problem.coefficients(y)
     nominal = evaluations[0]
-    band = tuple((b.stiffness, b.damping, e.tip_range, e.measure) for b, e in zip(beams, evaluations))
+    verified = [_simulate(e.case, True, VERIFY) for e in evaluations]
+    ranges = [e.case.residual(r, joints=()).tip_range for e, r in zip(evaluations, verified)]
+    band = tuple((b.stiffness, b.damping, r, e.measure) for b, e, r in zip(beams, evaluations, ranges))
     peaks = {key: np.abs(problem.per_joint(c, key)).max(axis=1) for key in ("velocity", "acceleration", "jerk")}
     torque = nominal.torque if nominal.torque is not None else _torque_data(problem, nominal.result, c)
     peaks["torque"] = np.abs(torque[0]).max(axis=1)
@@ -404,7 +457,7 @@ def plan_stop(
         objective=objective,
         final=final,
         measure=max(e.measure for e in evaluations),
-        tip_range=nominal.tip_range,
+        tip_range=ranges[0],
         band=band,
         worst_tip_range=max(b[2] for b in band),
         peaks=peaks,

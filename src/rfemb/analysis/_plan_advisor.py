@@ -26,7 +26,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from rfemb._errors import ModelError
-from rfemb.analysis._plan import SMOOTHING, Limits, _Problem
+from rfemb.analysis._plan import GRID, SMOOTHING, Limits, _Problem
 from rfemb.analysis._plan_basis import StopBasis
 from rfemb.analysis._plan_linear import free_response, held_pose, response_matrix, weights
 from rfemb.analysis._scenario import Scenario
@@ -119,7 +119,7 @@ class StopAdvisor:
         self.durations = np.sort(np.asarray(durations, dtype=float))
         self.starts = np.linspace(0.0, scenario.t_stop - period, 9) if starts is None else np.asarray(starts, float)
         self.scenario = scenario
-        path = scenario.simulate()
+        path = scenario.simulate(**GRID)
         self._states = [self._path_state(path, float(t)) for t in self.starts]
         self._poses = np.array([s.q for s in self._states])
         self.tables = [[self._entry(s.q, T, period, objective) for T in self.durations] for s in self._states]
@@ -237,7 +237,7 @@ class StopAdvisor:
                 options = dict(t_start=state.t, q_free0=state.z[:nf], qd_free0=state.z[nf:])
                 drives = self.scenario.drives | advice.drives()
                 try:
-                    run = simulate(self.scenario.model, drives, end + 0.01, fallback="raise", **options)
+                    run = simulate(self.scenario.model, drives, end + 0.01, fallback="raise", **options, **GRID)
                 except ModalNotApplicable:
                     continue  # a stop too hard for this duration; its limits will refuse it anyway
                 self.defects[p, n] += run.free_state([end])[0] - entry.z_eq - entry.end @ x  # offset 0

@@ -13,16 +13,20 @@ it); `--out PLAN.csv` the controller's table t, q, q', q'' of each planned joint
 from __future__ import annotations
 
 import csv
+import dataclasses
 import json
 import math
 import tomllib
 from pathlib import Path
 
+import numpy as np
+
 from rfemb.analysis import Limits, Scenario, StopPlan, controller_samples, min_time_stop, plan_stop
-from rfemb.analysis._plan import FINAL
+from rfemb.analysis._plan import FINAL, VERIFY
 from rfemb.analysis._plan_linear import OBJECTIVES
 from rfemb.io import atomic_write
 from rfemb.io._modelfile import resolve_source
+from rfemb.model import Piecewise
 
 from ._common import InputError, add_model_arguments, check_output, finite, positive_int, require_braking, scenario_of
 
@@ -33,8 +37,13 @@ def register(sub) -> None:
     """Add the `plan` subcommand to the subparsers `sub`."""
     p = sub.add_parser("plan", help="the stop (a designed motion of the braked joints) leaving the least vibration")
     add_model_arguments(p, braking=False)
-    p.add_argument(
-        "--stop", action="store_true", help="plan the stop from the phase-A speeds to rest (the default task)"
+    task = p.add_mutually_exclusive_group()
+    task.add_argument("--stop", action="store_true", help="plan the stop from the phase-A speeds to rest (default)")
+    task.add_argument(
+        "--to",
+        nargs="+",
+        metavar="JOINT=VALUE",
+        help="plan the rest-to-rest motion of these held joints to these positions (rad or m), from t = 0",
     )
     when = p.add_mutually_exclusive_group()
     when.add_argument("--duration", type=finite("--duration"), metavar="T", help="stop duration, s (default: Δt_b)")
@@ -110,7 +119,27 @@ def read_limits(path: Path, scenario: Scenario, joints) -> Limits:
     return Limits(**values)
 
 
+def _targets(args, scenario: Scenario) -> dict | None:
+    """{joint index: position} of --to (InputError on bad input), None without it."""
+    if args.to is None:
+        return None
+    out = {}
+    for item in args.to:
+        name, sep, text = item.partition("=")
+        if not sep or name not in scenario.model.names:
+            raise InputError(f"--to: expected JOINT=VALUE with a joint of the model, got {item!r}")
+        try:
+            out[scenario.model.names.index(name)] = float(text)
+        except ValueError:
+            raise InputError(f"--to: {name}: expected a number, got {text!r}") from None
+        if not math.isfinite(out[scenario.model.names.index(name)]):
+            raise InputError(f"--to: {name}: expected a finite number, got {text!r}")
+    return out
+
+
 def _check(args) -> None:
+    if args.to is not None and args.duration is None and not args.min_time:
+        raise InputError("--to needs --duration T or --min-time")
     if args.target is not None and not args.min_time:
         raise InputError("--target needs --min-time")
     if args.target is not None and not args.target > 0:
@@ -129,10 +158,12 @@ def _check(args) -> None:
 def run(args) -> int:
     _check(args)
     scenario = scenario_of(args)
-    require_braking(scenario, "rfemb plan")
+    target = _targets(args, scenario)
+    if target is None:
+        require_braking(scenario, "rfemb plan")
     from rfemb.analysis._plan import _Problem
 
-    joints = _Problem(scenario, scenario.braking_time, 1, "free").joints
+    joints = _Problem(scenario, scenario.braking_time or 1.0, 1, "free", target).joints
     limits = read_limits(args.limits, scenario, joints) if args.limits is not None else Limits()
     options = dict(
         limits=limits,
@@ -141,17 +172,28 @@ def run(args) -> int:
         stiffness_pct=args.robust,
         damping_range=args.damping_range,
         intervals=args.intervals,
+        target=target,
     )
-    braking = _braking_residual(scenario, scenario.braking_time)
+    period = float(scenario.modes().periods_s[0])
+    if target is None:
+        reference = _braking_residual(scenario, scenario.braking_time)
+        longest = scenario.braking_time
+    else:
+        longest = args.duration or 4.0
+        reference = _quintic_residual(scenario, target, longest)
     if args.min_time:
-        target = 0.05 * braking if args.target is None else args.target * 1e-3
-        period = float(scenario.modes().periods_s[0])
-        plan = min_time_stop(scenario, target, bounds=(period, scenario.braking_time), **options)
+        goal = 0.05 * reference if args.target is None else args.target * 1e-3
+        plan = min_time_stop(scenario, goal, bounds=(period, longest), **options)
     else:
         plan = plan_stop(scenario, scenario.braking_time if args.duration is None else args.duration, **options)
     if args.out is not None:
         _write(args.out, plan, scenario, args.rate)
-    summary = _summary(plan, scenario, braking, _braking_residual(scenario, plan.duration), args)
+    same = (
+        _braking_residual(scenario, plan.duration)
+        if target is None
+        else _quintic_residual(scenario, target, plan.duration)
+    )
+    summary = _summary(plan, scenario, reference, same, args)
     if args.json:
         print(json.dumps(summary))
     else:
@@ -162,7 +204,20 @@ def run(args) -> int:
 def _braking_residual(scenario: Scenario, duration: float) -> float:
     """m, the residual tip range of the model's constant braking lasting `duration`."""
     case = scenario.with_braking(duration)
-    return case.residual(case.simulate(), joints=()).tip_range
+    return case.residual(case.simulate(**VERIFY), joints=()).tip_range
+
+
+def _quintic_residual(scenario: Scenario, target: dict, duration: float) -> float:
+    """m, the residual tip range of the minimum-jerk (quintic) rest-to-rest motion to `target` in `duration` s."""
+    drives = dict(scenario.drives)
+    for j, end in target.items():
+        q0, dq, T = scenario.drives[j].value, end - scenario.drives[j].value, duration
+        coefficients = [[q0, 0.0, 0.0, 10 * dq / T**3, -15 * dq / T**4, 6 * dq / T**5]]
+        drives[j] = Piecewise.polynomial([0.0, T], np.array(coefficients)[:, ::-1].T)
+    case = dataclasses.replace(
+        scenario, drives=drives, t_brake=0.0, t_stop=duration, t_end=duration + scenario.t_end - scenario.t_stop
+    )
+    return case.residual(case.simulate(**VERIFY), joints=()).tip_range
 
 
 def _summary(plan: StopPlan, scenario: Scenario, braking: float, same: float, args) -> dict:
@@ -182,9 +237,11 @@ def _summary(plan: StopPlan, scenario: Scenario, braking: float, same: float, ar
         "residual_tip_range_mm": plan.tip_range * 1e3,
         "worst_residual_tip_range_mm": plan.worst_tip_range * 1e3,
         "band": [{"stiffness_scale": s, "damping": c, "residual_tip_range_mm": r * 1e3} for s, c, r, _ in plan.band],
+        "task": "stop" if args.to is None else "motion",
         "braking_time": scenario.braking_time,
-        "braking_residual_tip_range_mm": braking * 1e3,
-        "same_duration_braking_residual_tip_range_mm": same * 1e3,
+        "reference": "the model's braking" if args.to is None else "the minimum-jerk motion of --duration (or 4 s)",
+        "reference_residual_tip_range_mm": braking * 1e3,
+        "same_duration_reference_residual_tip_range_mm": same * 1e3,
         "peaks": {key: dict(zip(names, values.tolist())) for key, values in plan.peaks.items()},
         "history": list(plan.history),
         "n_simulations": plan.n_simulations,
@@ -195,12 +252,13 @@ def _summary(plan: StopPlan, scenario: Scenario, braking: float, same: float, ar
 
 def _print(s: dict) -> None:
     print(
-        f"plan      {s['scenario']}: stop of {s['duration_s']:.6g} s from t = {s['t_brake']:.6g} s "
+        f"plan      {s['scenario']}: {s['task']} of {s['duration_s']:.6g} s from t = {s['t_brake']:.6g} s "
         f"({', '.join(s['joints'])}; {s['intervals']} spline intervals, objective {s['objective']}, pose {s['final']})"
     )
     print(
-        f"residual  {s['residual_tip_range_mm']:.4g} mm simulated; the constant braking of the same length "
-        f"leaves {s['same_duration_braking_residual_tip_range_mm']:.4g} mm"
+        f"residual  {s['residual_tip_range_mm']:.4g} mm simulated; the "
+        f"{'constant braking' if s['task'] == 'stop' else 'minimum-jerk motion'} of the same length "
+        f"leaves {s['same_duration_reference_residual_tip_range_mm']:.4g} mm"
     )
     if len(s["band"]) > 1:
         print(f"band      worst {s['worst_residual_tip_range_mm']:.4g} mm over {len(s['band'])} models")
@@ -239,6 +297,7 @@ def plan_document(plan: StopPlan, scenario: Scenario) -> dict:
             drive.update(
                 joint=joint, type="polynomial", breaks=pieces[:, 0].tolist(), coefficients=pieces[:-1, 1:].tolist()
             )
+    _fix_ratio_damping(document, scenario)
     simulation = document.setdefault("simulation", {})
     simulation.pop("t_end", None)
     simulation["settle"] = plan.scenario.t_end - plan.scenario.t_stop
@@ -250,6 +309,21 @@ def plan_document(plan: StopPlan, scenario: Scenario) -> dict:
         f"{document.get('description', '')} (stop planned by rfemb plan: {plan.duration:.6g} s)".strip()
     )
     return document
+
+
+def _fix_ratio_damping(document: dict, scenario: Scenario) -> None:
+    """Beams damped by a first-mode ratio get its solved loss time: the ratio is solved at the final
+    pose, which the plan may move, so the written file keeps the damping the plan was made with."""
+    beams = [
+        b
+        for b in document.get("beams", [])
+        if isinstance(b.get("damping"), dict) and "first_mode_ratio" in b["damping"]
+    ]
+    if beams and scenario.beam is not None:
+        j = int(np.ravel(scenario.beam.sde_joints)[0])
+        tau = float(scenario.model.damping[j] / scenario.model.stiffness[j])
+        for beam in beams:
+            beam["damping"] = {"loss_time": tau}
 
 
 def toml_text(document: dict) -> str:
