@@ -39,6 +39,13 @@ def register(sub) -> None:
     sim.add_argument(
         "--atol", type=finite("--atol"), help="absolute tolerance of SciPy methods (default: the model's, 1e-8)"
     )
+    sim.add_argument(
+        "--max-wall",
+        type=finite("--max-wall"),
+        metavar="S",
+        help="wall-time budget of the integration, s: past it the run stops with an error naming t and the state "
+        "(default: the model's [simulation] max_wall, else 3600)",
+    )
     sim.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     sim.add_argument(
         "--out",
@@ -55,11 +62,12 @@ def _scenario(args) -> Scenario:
     """The scenario of the command line: the model with its overrides, solver options included."""
     if args.method is not None and args.method not in METHODS:
         raise InputError(f"--method must be one of {', '.join(METHODS)}, got {args.method!r}")
-    for flag, value in (("--rtol", args.rtol), ("--atol", args.atol)):
+    for flag, value in (("--rtol", args.rtol), ("--atol", args.atol), ("--max-wall", args.max_wall)):
         if value is not None and value <= 0:
             raise InputError(f"{flag} must be > 0, got {value}")
     check_output("--out", args.out)
     settings = {"t_end": args.t_end, "method": args.method, "rtol": args.rtol, "atol": args.atol}
+    settings["max_wall"] = args.max_wall
     overrides = model_overrides(args) | {f"simulation.{k}": v for k, v in settings.items() if v is not None}
     return load_scenario(args.scenario, overrides)
 

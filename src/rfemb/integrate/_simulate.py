@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import enum
 import math
+import time
 import warnings
 from dataclasses import dataclass, field
 from functools import cached_property
@@ -63,6 +64,14 @@ FALLBACKS = ("radau", "raise")
 
 MODAL_MAX_STEP = modal.MAX_STEP
 """s, default largest step of the modal integrator (its step rule chooses the steps below it)."""
+
+MAX_WALL = 3600.0
+"""s, the default wall-time budget of one :func:`simulate` (finite: a run that creeps, e.g. on a
+drive's undeclared jump, stops with a SimulationError)."""
+
+MAX_EVALUATIONS = 100_000_000
+"""The default budget of free-dynamics evaluations of one :func:`simulate` (a 100-section spatial
+beam under Radau takes ~1e5)."""
 
 MODAL_RADAU_MAX_STEP = 2e-3
 """s, default step of the compiled Radau IIA-5 in modal coordinates (planar case: 5e-6 relative
@@ -315,6 +324,8 @@ def simulate(
     max_step: float | None = None,
     fallback: str = "radau",
     step_tol: float | None = None,
+    max_wall: float = MAX_WALL,
+    max_evaluations: int = MAX_EVALUATIONS,
 ) -> SimulationResult:
     """Simulate `model` with the joints in `drives` prescribed and the others free.
 
@@ -342,27 +353,64 @@ def simulate(
         "raise" raises :class:`ModalNotApplicable`.
       step_tol: the "modal" step rule's local error tolerance, relative to the free coordinates' scale (default
         :data:`rfemb.integrate._modal.TOLERANCE`; see :mod:`rfemb.integrate._modal`).
+      max_wall: s of wall time the integration may take (default :data:`MAX_WALL`; inf: no limit).
+      max_evaluations: free-dynamics evaluations it may spend (default :data:`MAX_EVALUATIONS`).
 
     Raises:
       ModelError: bad input.
-      SimulationError: the integrator failed (time and state given).
+      SimulationError: the integrator failed, or used up `max_wall` or `max_evaluations` (time and state given).
       ModalNotApplicable: with ``fallback="raise"``, the modal method does not apply (why, time and state given).
     """
     step = _default_max_step(method) if max_step is None else max_step
-    extra = () if step_tol is None else (("step_tol", step_tol),)
+    extra = (("max_wall", max_wall), ("max_evaluations", max_evaluations))
+    extra += () if step_tol is None else (("step_tol", step_tol),)
     loads_idx = _check_options(model, t_start, t_end, method, rtol, atol, sample_dt, step, loads_at, fallback, extra)
     system = PartitionedSystem(model, drives)
     y0 = _initial_state(system, t_start, q_free0, qd_free0)
     times = _piece_boundaries(system, t_start, t_end)
     common = _common_fields(system, times, sample_dt, loads_idx)
+    budget = _Budget(system, max_wall, max_evaluations)
     reason = None
     if method in MODAL_METHODS:
         try:
-            return _simulate_modal(system, times, y0, method, step, common, step_tol)
+            return _simulate_modal(system, times, y0, method, step, common, step_tol, budget)
         except ModalUnsupported as why:
             reason = _fall_back(system, method, why, fallback, t_start, y0)
             method, step = "Radau", (math.inf if max_step is None else max_step)
-    return _simulate_scipy(system, times, y0, method, rtol, atol, step, common, fallback=reason)
+    return _simulate_scipy(system, times, y0, method, rtol, atol, step, common, budget, fallback=reason)
+
+
+class _Budget:
+    """The wall time and free-dynamics evaluations one :func:`simulate` may spend.
+
+    Args:
+      system: the :class:`PartitionedSystem` (for the state in the error).
+      max_wall: s from now.
+      max_evaluations: evaluations.
+    """
+
+    def __init__(self, system, max_wall: float, max_evaluations: float):
+        self.system, self.max_wall, self.max_evaluations = system, max_wall, max_evaluations
+        self.deadline, self.evaluations = time.perf_counter() + max_wall, 0
+
+    def charge(self, evaluations: int, t: float, z: np.ndarray, piece: float | None = None) -> None:
+        """Count `evaluations` more, made up to time `t` (s) in free state `z` (2nf,); SimulationError
+        naming t and the state once either budget is used up."""
+        self.evaluations += evaluations
+        if self.evaluations > self.max_evaluations:
+            what = f"evaluation budget used up ({self.evaluations} > max_evaluations = {self.max_evaluations})"
+        elif time.perf_counter() > self.deadline:
+            what = f"wall-time budget used up (max_wall = {self.max_wall:g} s)"
+        else:
+            return
+        nf = self.system.free.size
+        q, qd, _ = self.system.full_state(t, z[:nf], z[nf:], piece)
+        raise SimulationError(what, t, q, qd)
+
+    def rhs(self, t: float, y: np.ndarray, piece: float | None = None) -> np.ndarray:
+        """The system's right-hand side, each call charged."""
+        self.charge(1, t, y, piece)
+        return self.system.rhs(t, y, piece)
 
 
 def _default_max_step(method) -> float:
@@ -415,7 +463,7 @@ def _common_fields(system, times, sample_dt, loads_at) -> dict:
     )
 
 
-def _simulate_modal(system, times, y0, method, max_step, common, step_tol=None) -> SimulationResult:
+def _simulate_modal(system, times, y0, method, max_step, common, step_tol, budget) -> SimulationResult:
     """The result of a method of :data:`MODAL_METHODS`; raises ModalUnsupported when it does not apply.
 
     Args:
@@ -425,9 +473,10 @@ def _simulate_modal(system, times, y0, method, max_step, common, step_tol=None) 
       method: its name in :data:`MODAL_METHODS`.
       max_step: s, largest step.
       common: the fields of :func:`_common_fields`.
+      budget: the :class:`_Budget` its evaluations are charged to.
       step_tol: the step rule's tolerance, None for the method's default.
     """
-    dense, counts = _integrate_modal(system, times, y0, max_step, MODAL_METHODS[method], step_tol)
+    dense, counts = _integrate_modal(system, times, y0, max_step, MODAL_METHODS[method], step_tol, budget)
     return SimulationResult(
         dense=dense,
         nfev=counts.evaluations,
@@ -461,7 +510,7 @@ def _fall_back(system, method, why: ModalUnsupported, fallback, t_start, y0) -> 
     return reason
 
 
-def _simulate_scipy(system, times, y0, method, rtol, atol, max_step, common, fallback=None) -> SimulationResult:
+def _simulate_scipy(system, times, y0, method, rtol, atol, max_step, common, budget, fallback=None) -> SimulationResult:
     """The result of a SciPy method (:data:`SCIPY_METHODS`).
 
     Args:
@@ -473,9 +522,10 @@ def _simulate_scipy(system, times, y0, method, rtol, atol, max_step, common, fal
       atol: absolute error tolerance.
       max_step: s, largest step.
       common: the fields of :func:`_common_fields`.
+      budget: the :class:`_Budget` its evaluations are charged to.
       fallback: why a modal method fell back to this one, None if none did.
     """
-    dense, counts = _integrate_scipy(system, times, y0, method, rtol, atol, max_step)
+    dense, counts = _integrate_scipy(system, times, y0, method, rtol, atol, max_step, budget)
     return SimulationResult(
         dense=dense,
         nfev=int(counts[0]),
@@ -499,18 +549,18 @@ def _not_applicable(system, method, why: ModalUnsupported, t_start, y0) -> Modal
     return ModalNotApplicable(method, str(why), t, q, qd)
 
 
-def _integrate_scipy(system, times, y, method, rtol, atol, max_step):
+def _integrate_scipy(system, times, y, method, rtol, atol, max_step, budget):
     """solve_ivp piece by piece; returns (dense callables, counts (nfev, njev, nlu, steps))."""
     dense, counts = [], np.zeros(4, dtype=int)
     for a, b in zip(times[:-1], times[1:]):
-        sol = _solve_piece(system, a, b, y, method, rtol, atol, max_step)
+        sol = _solve_piece(system, a, b, y, method, rtol, atol, max_step, budget)
         counts += (sol.nfev, sol.njev, sol.nlu, sol.t.size - 1)
         dense.append(sol.sol)
         y = sol.y[:, -1]
     return tuple(dense), counts
 
 
-def _solve_piece(system, a, b, y, method, rtol, atol, max_step):
+def _solve_piece(system, a, b, y, method, rtol, atol, max_step, budget):
     """solve_ivp's solution over one piece, the drives' motion being that of the piece.
 
     Args:
@@ -522,9 +572,10 @@ def _solve_piece(system, a, b, y, method, rtol, atol, max_step):
       rtol: relative error tolerance.
       atol: absolute error tolerance.
       max_step: s, largest step.
+      budget: the :class:`_Budget` every right-hand side evaluation is charged to.
 
     Raises:
-      SimulationError: non-finite accelerations or a failed step (time and state given).
+      SimulationError: non-finite accelerations, a failed step or a used-up budget (time and state given).
     """
     from scipy.integrate import solve_ivp  # imported here: scipy.integrate costs ~0.6 s at start-up
 
@@ -533,7 +584,7 @@ def _solve_piece(system, a, b, y, method, rtol, atol, max_step):
     implicit = {"jac": system.stiff_jacobian} if method in ("Radau", "BDF") else {}
     try:
         sol = solve_ivp(
-            system.rhs,
+            budget.rhs,
             (a, b),
             y,
             method=method,
@@ -553,10 +604,10 @@ def _solve_piece(system, a, b, y, method, rtol, atol, max_step):
     return sol
 
 
-def _integrate_modal(system, times, y, max_step, method: ModalMethod, step_tol=None):
+def _integrate_modal(system, times, y, max_step, method: ModalMethod, step_tol, budget):
     """`method`'s stepper on every piece; with its linear tail the exact linear solution once
-    every drive is at rest; `step_tol` (None: the default) goes to a stepper with a step rule. Returns (dense
-    pieces, PieceCounts of all pieces)."""
+    every drive is at rest; `step_tol` (None: the default) goes to a stepper with a step rule; every piece's
+    evaluations are charged to `budget`. Returns (dense pieces, PieceCounts of all pieces)."""
     options = {method.tolerance: step_tol} if method.tolerance and step_tol is not None else {}
     nf = system.free.size
     setup = modal_setup(system, y[:nf], t=times[0])
@@ -578,6 +629,7 @@ def _integrate_modal(system, times, y, max_step, method: ModalMethod, step_tol=N
         dense.append(piece)
         evals += counts.evaluations
         steps += counts.steps
+        budget.charge(counts.evaluations, b, y, b)
     return tuple(dense), PieceCounts(evals, steps)
 
 
