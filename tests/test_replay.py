@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import lzma
 from pathlib import Path
 
 import numpy as np
@@ -88,6 +89,17 @@ def test_the_replay_command_writes_the_prediction(tmp_path, capsys):
     table = np.genfromtxt(record["prediction_file"], delimiter=",", names=True)
     assert table.dtype.names[:2] == ("t", "tau_ext_1") and table.dtype.names[-1] == "tip_deflection"
     np.testing.assert_array_equal(table["meas_tau_ext_4"], read_robot_log(FIXTURE).tau_ext[:, 3])
+
+
+@pytest.mark.slow
+def test_a_log_too_short_for_the_metric_is_still_replayed(tmp_path, capsys):
+    short = tmp_path / "short.csv"
+    with lzma.open(FIXTURE, "rt") as fh:
+        short.write_text("".join(fh.readlines()[:1500]))  # 3 s: the window (t_stop + 0.1, t_stop + 5.1) is not inside
+    assert main(["replay", "panda-strip", str(short), "--out-dir", str(tmp_path), "--json"]) == 0
+    record = json.loads(capsys.readouterr().out)["logs"][0]
+    assert record["measured"] is None and "window" in record["note"]
+    assert np.genfromtxt(record["prediction_file"], delimiter=",", names=True).size == 1499
 
 
 def test_a_bad_log_exits_with_one_line(tmp_path, capsys):

@@ -7,6 +7,7 @@ import math
 import warnings
 from pathlib import Path
 
+from rfemb._errors import ModelError
 from rfemb.io import read_robot_log
 from rfemb.io._robotlog import SIGNALS
 from rfemb.validation import Replay, replay, torque_residual
@@ -39,17 +40,20 @@ def register(sub) -> None:
 
 def summary(result: Replay) -> dict:
     """The JSON record of one replayed log: the metric of the measured (tau_ext_hat_filtered) and predicted
-    torques, of the joint torque sensors' tau_J (unfiltered: docs/validation.md), the fit, timings."""
-    measured, predicted = result.residuals()
-    sensors = torque_residual(result.t, result.log.tau_J, result.t_stop)
-    return {
-        "log": result.log.name,
-        "t_stop": result.t_stop,
+    torques, of the joint torque sensors' tau_J (unfiltered: docs/validation.md), the fit, timings. A log too
+    short for the metric's window has null metrics and a `note` saying why."""
+    record = {"log": result.log.name, "t_stop": result.t_stop, "wall_time_s": result.wall_time}
+    try:
+        measured, predicted = result.residuals()
+        sensors = torque_residual(result.t, result.log.tau_J, result.t_stop)
+        fit = result.fit()
+    except ModelError as err:
+        return record | dict.fromkeys(("measured", "predicted", "measured_tau_J", "fit_nrmse")) | {"note": str(err)}
+    return record | {
         "measured": _metric(measured),
         "predicted": _metric(predicted),
         "measured_tau_J": _metric(sensors),
-        "fit_nrmse": result.fit(),
-        "wall_time_s": result.wall_time,
+        "fit_nrmse": fit,
     }
 
 
@@ -71,9 +75,8 @@ def run(args) -> int:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", RuntimeWarning)
             result = replay(scenario, log, signal=args.signal, tail="linear" if args.linear_tail else "modal")
-        record = summary(result)
-        if out is not None:
-            record["prediction_file"] = str(write_prediction(result, out / f"{log.name}.pred.csv"))
+        written = None if out is None else write_prediction(result, out / f"{log.name}.pred.csv")
+        record = summary(result) | ({} if written is None else {"prediction_file": str(written)})
         records.append(record)
         if not args.json:
             _print(record)
@@ -84,6 +87,9 @@ def run(args) -> int:
 
 def _print(record: dict) -> None:
     m, p = record["measured"], record["predicted"]
+    if m is None:
+        print(f"{record['log']}: no metric ({record['note']}) ({record['wall_time_s']:.2f} s)")
+        return
     print(
         f"{record['log']}: residual {1e3 * m['residual_Nm']:.0f} mN·m measured, {1e3 * p['residual_Nm']:.0f} predicted;"
         f" f {_hz(m['frequency_hz'])} measured, {_hz(p['frequency_hz'])} predicted; fit {record['fit_nrmse']:.2f}"
