@@ -3,11 +3,15 @@ clear answer, never a traceback, a hang or a NaN."""
 
 from __future__ import annotations
 
+import contextlib
+import io
 import json
 import warnings
 
 import numpy as np
 import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 from conftest import assert_one_line_error
 from rfemb._errors import ModelError, ModelFileError
@@ -18,6 +22,8 @@ from rfemb.io import load_scenario
 from rfemb.io._modelfile import SHIPPED_DIR
 from rfemb.io._schema import MAX_DEPTH, MAX_FILE_BYTES
 from rfemb.model import beam_from_elements, beam_from_physics
+from rfemb.studies import read_spec
+from test_modelfile import DOCUMENTS, mutated, to_toml
 
 PLANAR = (SHIPPED_DIR / "planar.toml").read_text()
 
@@ -166,3 +172,53 @@ def test_modes_command_reports_an_unstable_beam(tmp_path, capsys):
     assert main(["modes", str(file)]) == 0
     table = capsys.readouterr().out
     assert "unstable" in table and "nan" not in table.lower()
+
+
+# -- the command line over mutated model files and random specs --------------------------------
+
+
+def check_status(argv) -> tuple[int, list[str]]:
+    """(exit status, stderr lines) of `rfemb argv` run in this process."""
+    err = io.StringIO()
+    with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(err):
+        status = main(argv)
+    return status, [line for line in err.getvalue().splitlines() if not line.startswith("rfemb: warning:")]
+
+
+def assert_result_or_one_line(argv) -> None:
+    status, lines = check_status(argv)
+    assert status == 0 and not lines or status == 2 and len(lines) == 1 and lines[0].startswith("rfemb: error:"), (
+        status,
+        lines[:3],
+    )
+
+
+FUZZ = dict(deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture], derandomize=True)
+
+
+@settings(max_examples=15, **FUZZ)
+@given(data=st.data(), name=st.sampled_from(sorted(DOCUMENTS)))
+def test_mutated_model_files_through_the_command_line(tmp_path, data, name):
+    """`rfemb check` of a mutated file: a result (exit 0) or one line and exit 2, in this process."""
+    path = tmp_path / "mutated.toml"
+    path.write_text(to_toml(mutated(data.draw, DOCUMENTS[name])))
+    assert_result_or_one_line(["check", str(path), "--json"])
+
+
+@pytest.mark.slow
+@settings(max_examples=300, **FUZZ)
+@given(data=st.data(), name=st.sampled_from(sorted(DOCUMENTS)))
+def test_many_mutated_model_files_through_the_command_line(tmp_path, data, name):
+    path = tmp_path / "mutated.toml"
+    path.write_text(to_toml(mutated(data.draw, DOCUMENTS[name])))
+    assert_result_or_one_line(["check", str(path), "--json"])
+
+
+@settings(max_examples=40, **FUZZ)
+@given(raw=st.binary(max_size=300) | st.text(max_size=300).map(str.encode))
+def test_any_bytes_as_a_model_file_or_a_study_spec(tmp_path, raw):
+    path = tmp_path / "any.toml"
+    path.write_bytes(raw)
+    assert_result_or_one_line(["check", str(path)])
+    with contextlib.suppress(ModelError):
+        read_spec(path)
