@@ -1,7 +1,8 @@
 """The numbers and figures of docs/planning.md (planar scenario, c = 1).
 
 Usage: python examples/planning.py OUT_DIR   (writes planning.png, planning_gradient.png and
-planning.json there, and prints the planned stops at 0.955 s and the stop advisor's table).
+planning.json there, and prints the planned stops at 0.955 s and the stop advisor's table). Every
+residual is simulated at the planner's verification tolerance (rfemb.analysis._plan.VERIFY).
 """
 
 import json
@@ -27,7 +28,7 @@ from rfemb.analysis import (
     residual_vibration,
     shaped_scenario,
 )
-from rfemb.analysis._plan import _Beam, _Evaluation, _Problem
+from rfemb.analysis._plan import GRID, VERIFY, _Beam, _Evaluation, _Problem
 from rfemb.analysis._plan_linear import final_pose, response_matrix, weights
 from rfemb.integrate import simulate, warm_up
 from rfemb.model import Braking
@@ -43,11 +44,11 @@ LIMITS = Limits(acceleration=zvd_peak.tolist(), jerk=150.0)
 
 
 def resid(case):
-    return case.residual(case.simulate(), joints=()).tip_range
+    return case.residual(case.simulate(**VERIFY), joints=()).tip_range
 
 
 def row(name, case, duration):
-    r = case.simulate()
+    r = case.simulate(**VERIFY)
     nom = case.residual(r, joints=()).tip_range
     soft = resid(perturbed_scenario(case, 0.9))
     stiff = resid(perturbed_scenario(case, 1.1))
@@ -190,7 +191,7 @@ for T, kw in ((0.955, {}), (0.955, dict(stiffness_pct=10, intervals=30)), (0.476
     p = plan_stop(sc, T, **kw)
     dt = time.perf_counter() - t0
     case = p.scenario
-    r = case.simulate()
+    r = case.simulate(**VERIFY)
     out_rows.append(
         dict(
             T=T,
@@ -213,7 +214,7 @@ for T, kw in ((0.955, {}), (0.955, dict(stiffness_pct=10, intervals=30)), (0.476
 t = time.perf_counter()
 adv = StopAdvisor(sc)
 pre = time.perf_counter() - t
-res = sc.simulate()
+res = sc.simulate(**GRID)  # the path the advisor learnt from
 lim = Limits(acceleration=[2.5, 2.5, 5.0], jerk=150.0)
 print("precompute", pre, "starts", adv.starts.round(4).tolist())
 for ta in [*adv.starts[:6], 0.2, 0.3, 0.5]:
@@ -231,7 +232,7 @@ for ta in [*adv.starts[:6], 0.2, 0.3, 0.5]:
         a = adv.plan_stop(st, lim)
     dt = (time.perf_counter() - t) / 500
     end = ta + a.duration
-    o = dict(t_start=ta, q_free0=z[:10], qd_free0=z[10:])
+    o = dict(t_start=ta, q_free0=z[:10], qd_free0=z[10:], **VERIFY)
     r = simulate(sc.model, a.drives(), end + 1.5, **o)
     rb = simulate(sc.model, {j: Braking(float(w), ta, a.duration) for j, w in zip(adv.joints, st.qd)}, end + 1.5, **o)
     win = (end + 0.05, end + 1.5)

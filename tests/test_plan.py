@@ -29,7 +29,7 @@ from scipy.linalg import expm
 from conftest import assert_one_line_error
 from rfemb._errors import ModelError
 from rfemb.analysis import Limits, StopAdvisor, StopState, controller_samples, plan_stop, residual_vibration
-from rfemb.analysis._plan import VERIFY, _Beam, _Evaluation, _Problem
+from rfemb.analysis._plan import GRID, VERIFY, _Beam, _Evaluation, _Problem
 from rfemb.analysis._plan_basis import StopBasis
 from rfemb.analysis._plan_linear import final_pose, response_matrix, weights
 from rfemb.cli import main
@@ -225,7 +225,7 @@ def test_stop_advisor_against_the_full_simulation(tuned):
     """From a state on its table (phase A), the advice beats the constant braking of the same length
     by ≥ 10× when simulated in full; a query is a few small matrix products."""
     advisor = StopAdvisor(tuned)
-    path = tuned.simulate()
+    path = tuned.simulate(**GRID)  # the path the advisor learnt from
     t = float(advisor.starts[4])
     motion = [tuned.drives[j](t) for j in advisor.joints]
     state = StopState(t, *(np.array([m[i] for m in motion]) for i in (0, 1)), path.free_state([t])[0])
@@ -235,7 +235,7 @@ def test_stop_advisor_against_the_full_simulation(tuned):
     assert time.perf_counter() - start < 0.05  # ~0.5 ms on a loaded machine; generous for CI
     nf = state.z.size // 2
     end = t + advice.duration
-    options = dict(t_start=t, q_free0=state.z[:nf], qd_free0=state.z[nf:])
+    options = dict(t_start=t, q_free0=state.z[:nf], qd_free0=state.z[nf:], **VERIFY)
     window = (end + 0.05, end + 1.5)
     planned = simulate(tuned.model, advice.drives(), end + 1.5, **options)
     braking = simulate(
