@@ -117,9 +117,13 @@ def _coefficients(lam, h, c):
     for k in range(lam.size):
         z = h * lam[k]
         p1, p2, p3 = phi123(z)
-        q1, _, _ = phi123(0.5 * z)
-        c[0, k] = np.exp(z)
-        c[1, k] = np.exp(0.5 * z)
+        half = np.exp(0.5 * z)
+        if abs(z) < 1.0:
+            q1, _, _ = phi123(0.5 * z)
+        else:  # φ1(z/2) = (e^{z/2} - 1)/(z/2), no cancellation for |z/2| ≥ 0.5
+            q1 = (half - 1.0) / (0.5 * z)
+        c[0, k] = half * half
+        c[1, k] = half
         c[2, k] = 0.5 * h * q1
         c[3, k] = h * (p1 - 3.0 * p2 + 4.0 * p3)
         c[4, k] = h * (p2 - 2.0 * p3)
