@@ -36,7 +36,6 @@ import time
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.optimize import minimize
 
 from rfemb._errors import ModelError
 from rfemb._validate import finite_number
@@ -559,6 +558,8 @@ def _solve(terms, smooth: np.ndarray, ineq, y0: np.ndarray, prox) -> np.ndarray:
         A, b = ineq
         A1 = np.hstack([A, np.zeros((A.shape[0], 1))])
         constraints.append({"type": "ineq", "fun": lambda x: b - A1 @ x, "jac": lambda x: -A1})
+    from scipy.optimize import minimize  # imported here: scipy.optimize costs ~0.2 s at start-up
+
     found = minimize(
         lambda x: x[-1] + x[:-1] @ reg @ x[:-1] - 2.0 * shift @ x[:-1],
         x0,

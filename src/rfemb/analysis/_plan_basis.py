@@ -15,7 +15,6 @@ from dataclasses import dataclass
 from functools import cached_property
 
 import numpy as np
-from scipy.interpolate import BSpline
 
 from rfemb.model import Piecewise
 
@@ -54,6 +53,8 @@ class StopBasis:
     @cached_property
     def local(self) -> np.ndarray:
         """(nb, L, 4) b[j, l, k]: B_j(s_l + τ) = Σ_k b[j, l, k] τ^k on interval l (rad/s² per unit c)."""
+        from scipy.interpolate import BSpline  # imported here: scipy.interpolate costs ~0.2 s at start-up
+
         knots = self.knots
         out = np.empty((self.size, self.intervals, 4))
         middle = self.starts + 0.5 * self.step  # evaluated inside each interval, Taylor-shifted to its start

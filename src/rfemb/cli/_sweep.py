@@ -23,7 +23,6 @@ import numpy as np
 from rfemb._version import __version__
 from rfemb.analysis import Scenario, SweepResult, braking_sweep, local_minima
 from rfemb.io import atomic_write, load_scenario
-from rfemb.paper import plot_sweep
 from rfemb.studies._executor import chunked, local, run_chunks
 
 from ._common import (
@@ -271,6 +270,8 @@ def run(args) -> int:
     results = _swept(args, overrides, scenario, times, period)
     summary = _summary(args, scenario, times, results, period)
     if args.plot is not None:
+        from rfemb.paper import plot_sweep  # imported here: the paper's modules cost ~0.1 s at start-up
+
         tip = [c["residual_tip_range_mm"] for c in summary["cases"]]
         title = f"{scenario.name}, c = {scenario.damping:g} N·m·s/rad: residual tip range (T₁ = {period:.5f} s)"
         plot_sweep(args.plot, times, np.array(tip), period, title)
