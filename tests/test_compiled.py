@@ -61,9 +61,9 @@ PARTITION_RTOL = 1e-12
 # spring, gravity and inertial forces (~k·q_f), so a forward comparison measures that
 # cancellation (measured up to 2.2e-11 relative), not the solve. The meaningful check is
 # backward: the compiled q''_f satisfies the Python equations M_ff q''_f = Q_f - F_f -
-# M_fd q''_d to round-off of the terms' magnitudes; measured up to 1.2e-14 of that scale
-# (spatial, 21 coordinates, on simulated states; 8.7e-15 from an equilibrium differing by
-# 1e-17 relative: the recursive kernel's round-off, not a discrepancy).
+# M_fd q''_d to round-off of the terms' magnitudes: measured 7e-15 to 1.4e-14 of that scale on
+# the simulated spatial states (21 coordinates; the spread follows round-off-level changes of
+# the trajectory, e.g. of the initial equilibrium at 1e-17 relative), 2.5e-15 on the planar ones.
 BACKWARD_RTOL = 3e-14
 
 SIZES = (1, 2, 3, 4, 6, 9, 13, 20, 30)
