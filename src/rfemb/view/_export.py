@@ -4,7 +4,8 @@ viser records the scene's messages (:meth:`viser.ViserServer.get_scene_serialize
 time between frames and writes them, with its bundled browser client, into one HTML file
 (``StateSerializer.as_html``): double-click ``index.html``, no Python and no network needed.
 The recording plays with the client's own play/pause, time bar and speed; the panel (sliders,
-plots) is not part of it, the caption in the scene carries time, phase and deflection.
+plots) is not part of it. Its caption says what is shown once (a label re-drawn every frame lags
+behind the scene in the client's playback); the trace's colours mark the phases.
 """
 
 from __future__ import annotations
@@ -21,7 +22,7 @@ from rfemb.view._layout import layout_of
 from rfemb.view._motion import Motion
 from rfemb.view._poses import poses
 from rfemb.view._scene import Drawing, up_direction
-from rfemb.view._viewer import DEFAULT_MAGNIFICATION, caption, free_port, import_viser, place_camera
+from rfemb.view._viewer import DEFAULT_MAGNIFICATION, free_port, import_viser, place_camera
 
 __all__ = ["export_recording", "RECORDING_FPS"]
 
@@ -56,9 +57,10 @@ def export_recording(
         everything = poses(scenario.model, layout, motion.q, magnification)
         drawing.show_trace(everything, motion)
         place_camera(server.initial_camera, drawing, everything, up_direction(scenario.model.gravity))
+        drawing.set_caption(_caption(scenario.name, motion, magnification))
         serializer = server.get_scene_serializer()
-        for k, i in enumerate(frames):
-            drawing.show(shown, k, caption(scenario.name, motion, i, magnification))
+        for k in range(frames.size):
+            drawing.show(shown, k)
             serializer.insert_sleep(1.0 / RECORDING_FPS)
         html = serializer.as_html()
     finally:
@@ -68,3 +70,13 @@ def export_recording(
     with atomic_write(path, "w") as fh:
         fh.write(html)
     return path
+
+
+def _caption(name: str, motion: Motion, magnification: float) -> str:
+    """The recording's caption: what is shown, the phases' colours, the residual."""
+    stop = "stopping" if motion.braking_time is not None else "moving"
+    residual = "" if motion.residual is None else f" · residual {motion.residual * 1e3:.3g} mm"
+    return (
+        f"{name} · bending drawn ×{magnification:g} · tip trace: A blue, B amber ({stop} "
+        f"{motion.t_brake:.3g}-{motion.t_stop:.3g} s), C green{residual}"
+    )

@@ -136,8 +136,8 @@ class Drawing:
         self.caption_at = np.zeros(3)
         self.caption = scene.add_label("/caption", "", anchor="bottom-center", font_screen_scale=1.2)
 
-    def show(self, poses: Poses, i: int, caption: str) -> None:
-        """Move every part to sample `i` of `poses` and set the caption."""
+    def show(self, poses: Poses, i: int, caption: str | None = None) -> None:
+        """Move every part to sample `i` of `poses` and set the caption (None: keep it)."""
         start, end = poses.link_start[i], poses.link_end[i]
         if len(start):
             wxyz = _segment_quaternions(start, end)
@@ -157,7 +157,11 @@ class Drawing:
             self.elements.batched_scales = _f32(
                 poses.element_length[i][:, None] * [1.0, 0.0, 0.0] + self.section * [0, 1, 1]
             )
-        # a new label node, not a text update: recordings replay only a label's first text
+        if caption is not None:
+            self.set_caption(caption)
+
+    def set_caption(self, caption: str) -> None:
+        """The caption's text (a new label node: the client keeps a label's first text)."""
         self.caption = self.scene.add_label(
             "/caption", caption, position=tuple(self.caption_at), anchor="bottom-center", font_screen_scale=1.2
         )
