@@ -13,8 +13,9 @@ bodies. The correspondence with the paper:
   V_i = V_p + S_i q'_i (Eqs. 2a-2b); the acceleration at q'' = 0, A_i = A_p + q'_i V_i x S_i with
   A_base = (0, -g): the remainders omega^{i,R}, x^{i,R} of Eqs. 2c-2d with gravity, the external
   force m^k g of Eq. 4, carried as a base acceleration.
-- per body (Eq. 4): the Newton-Euler load at q'' = 0, I_i A_i + V_i x* I_i V_i, with I_i the body's
-  spatial inertia in the base frame (mass, first moment m x^i, inertia about the base origin).
+- per body (Eq. 4): the Newton-Euler load at q'' = 0, I_i A_i + V_i x* I_i V_i with I_i the body's
+  spatial inertia in the base frame (mass, first moment m x^i, inertia about the base origin),
+  evaluated as in Eq. 4 about the mass centre: m^i x''^i and I^i omega'^i + omega^i x I^i omega^i.
 - backward pass, leaves first (Eq. 5, the kinetostatic principle): each subtree's load and
   composite inertia I^c added into its predecessor's (all moments are about one point: no shift).
 - Eq. 6: F_i = S_i . (subtree load of i) (the RNEA's projection) and M[k, i] = S_k . I^c_i S_i for
