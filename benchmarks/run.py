@@ -92,10 +92,36 @@ def bench_mass_matrix() -> None:
     import pinocchio as pin
     from numba import njit
 
+    from rfemb.dynamics import PartitionedSystem, initial_equilibrium
+    from rfemb.integrate._remainder import make_remainder_workspace, modal_setup, remainder
+
     @njit
     def in_compiled_loop(tree, q, qd, M, F, ws, calls):
         for _ in range(calls):
             fill_mass_matrix_and_bias(tree, q, qd, M, F, ws)
+
+    @njit
+    def lean_in_compiled_loop(tree, q, qd, M, F, ws, calls):
+        for _ in range(calls):
+            mass_matrix_and_bias_into(tree.body, q, qd, M, F, ws.bodies)
+
+    @njit
+    def remainders(split, w, out, ws, calls):
+        for k in range(calls):
+            remainder(split, 0.3 + 1e-9 * k, 0.3, w, out, ws)
+
+    def remainder_loop(sc):
+        """The integrator's hot loop: one modal remainder evaluation at a deflected, moving state, t = 0.3 s."""
+        system = PartitionedSystem(sc.model, sc.drives)
+        q_f = initial_equilibrium(system, 0.0)
+        setup = modal_setup(system, q_f)
+        split = setup.split(system)
+        nf = q_f.size
+        z = np.concatenate([q_f + 1e-3 * rng.normal(size=nf), 0.1 * rng.normal(size=nf)])
+        w = setup.Vinv @ z.astype(np.complex128)
+        args = (split, w, np.empty_like(w), make_remainder_workspace(split))
+        remainders(*args, 1)
+        return lambda calls: remainders(*args, calls)
 
     def fastest(contenders: dict, batches: int = 60, calls: int = 300) -> dict:
         best = dict.fromkeys(contenders, np.inf)
@@ -124,6 +150,7 @@ def bench_mass_matrix() -> None:
         tree, ws = kernel_model(model).arrays(), make_workspace(n)
         M, F = np.empty((n, n)), np.empty(n)
         in_compiled_loop(tree, q, qd, M, F, ws, 1)
+        lean_in_compiled_loop(tree, q, qd, M, F, ws, 1)
         fast_mass_matrix_and_bias(model, q, qd)
         t = fastest(
             {
@@ -131,6 +158,8 @@ def bench_mass_matrix() -> None:
                 "public": (lambda: fast_mass_matrix_and_bias(model, q, qd), True),
                 "into": (lambda: mass_matrix_and_bias_into(tree.body, q, qd, M, F, ws.bodies), True),
                 "loop": (lambda calls: in_compiled_loop(tree, q, qd, M, F, ws, calls), False),
+                "lean": (lambda calls: lean_in_compiled_loop(tree, q, qd, M, F, ws, calls), False),
+                "remainder": (remainder_loop(sc), False),
             }
         )
         t_numpy = median_time(lambda: rfemb.dynamics.mass_matrix_and_bias(model, q, qd), inner=200)
@@ -138,6 +167,8 @@ def bench_mass_matrix() -> None:
         print(row(f"rfemb fast_mass_matrix_and_bias, n = {n}", t["public"]))
         print(row(f"rfemb kernel, scratch reused, n = {n}", t["into"]))
         print(row(f"rfemb kernel in compiled code (+ load tables), n = {n}", t["loop"]))
+        print(row(f"rfemb kernel in compiled code (M, F only), n = {n}", t["lean"]))
+        print(row(f"rfemb modal remainder evaluation, n = {n}", t["remainder"]))
         print(row(f"rfemb NumPy reference (paper's tables), n = {n}", t_numpy))
         ratios.append((n, t["pin"] / t["public"], t["pin"] / t["into"]))
     for n, public, into in ratios:
