@@ -35,7 +35,7 @@ from rfemb.analysis._plan_linear import final_pose, response_matrix, weights
 from rfemb.cli import main
 from rfemb.dynamics import frame_position
 from rfemb.integrate import simulate
-from rfemb.io import load_scenario
+from rfemb.io import load_scenario, read_robot_log
 from rfemb.model import Braking, Locked
 from rfemb.paper import planar
 
@@ -275,7 +275,15 @@ def test_cli_plan_to_a_pose_on_the_panda_strip(tmp_path, capsys):
     summary = json.loads(capsys.readouterr().out)
     assert summary["task"] == "motion" and summary["t_stop"] == pytest.approx(0.5)
     assert summary["residual_tip_range_mm"] <= summary["same_duration_reference_residual_tip_range_mm"] / 100.0
+    log = tmp_path / "motion.log.csv"
+    assert main([*argv, "--out", str(log)]) == 0
+    capsys.readouterr()
+    record = read_robot_log(log)  # rfemb replay's reader: the seven Panda joints, the clamp left out
+    assert record.joints == 7 and record.t[-1] >= 0.5 + 5.1
     moved = load_scenario(out)
+    robot = [moved.model.names.index(f"panda_joint{i}") for i in range(1, 8)]
+    expected = np.stack([moved.drives[j](record.t)[0] * np.ones_like(record.t) for j in robot], axis=1)
+    assert np.abs(record.q_d - expected).max() <= 1e-12
     check = moved.residual(moved.simulate(**VERIFY), joints=()).tip_range
     assert check * 1e3 == pytest.approx(summary["residual_tip_range_mm"], rel=1e-9)
     for name, end in (("panda_joint4", -1.8944), ("panda_joint2", -0.4236)):

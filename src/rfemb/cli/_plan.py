@@ -26,11 +26,14 @@ from rfemb.analysis._plan import FINAL, VERIFY
 from rfemb.analysis._plan_linear import OBJECTIVES
 from rfemb.io import atomic_write
 from rfemb.io._modelfile import resolve_source
-from rfemb.model import Piecewise
+from rfemb.model import Locked, Piecewise
 
 from ._common import InputError, add_model_arguments, check_output, finite, positive_int, require_braking, scenario_of
 
 LIMIT_KEYS = ("velocity", "acceleration", "jerk", "torque")
+
+LOG_SETTLE = 6.0
+"""s at rest after the stop in a written robot log (`rfemb replay`'s metric needs 5.1 s)."""
 
 
 def register(sub) -> None:
@@ -83,7 +86,10 @@ def register(sub) -> None:
         help="controller rate of --out .csv (default 1000)",
     )
     p.add_argument(
-        "--out", type=Path, metavar="PLAN.toml|PLAN.csv", help="write the plan as a model file or a controller table"
+        "--out",
+        type=Path,
+        metavar="PLAN.toml|PLAN.csv|PLAN.log.csv",
+        help="write the plan as a model file, a controller table or a robot log (rfemb replay reads it)",
     )
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     p.set_defaults(run=run)
@@ -151,7 +157,7 @@ def _check(args) -> None:
     if not args.rate > 0:
         raise InputError(f"--rate must be > 0 Hz, got {args.rate:g}")
     if args.out is not None and args.out.suffix not in (".toml", ".csv"):
-        raise InputError(f"--out: expected a .toml or .csv file, got {str(args.out)!r}")
+        raise InputError(f"--out: expected a .toml, .csv or .log.csv file, got {str(args.out)!r}")
     check_output("--out", args.out)
 
 
@@ -271,6 +277,9 @@ def _print(s: dict) -> None:
 
 
 def _write(path: Path, plan: StopPlan, scenario: Scenario, rate: float) -> None:
+    if path.name.endswith(".log.csv"):
+        _write_log(path, plan, rate)
+        return
     if path.suffix == ".csv":
         rows = controller_samples(plan, rate)
         names = [scenario.model.names[j] for j in plan.joints]
@@ -282,6 +291,26 @@ def _write(path: Path, plan: StopPlan, scenario: Scenario, rate: float) -> None:
         return
     with atomic_write(path) as fh:
         fh.write(toml_text(plan_document(plan, scenario)))
+
+
+def _write_log(path: Path, plan: StopPlan, rate: float) -> None:
+    """The plan as a robot log (:mod:`rfemb.io._robotlog`'s format, which `rfemb replay` reads): every
+    driven joint in model order but a locked clamp, commanded = "measured" motion, zero torques,
+    from t = 0 to :data:`LOG_SETTLE` after the stop (or t_end) at `rate` Hz."""
+    case = plan.scenario
+    clamp = case.gripper_joint if isinstance(case.drives.get(case.gripper_joint), Locked) else None
+    joints = [j for j in sorted(case.drives) if j != clamp]  # a locked clamp holding the beam is no robot joint
+    t = np.arange(0.0, max(case.t_end, case.t_stop + LOG_SETTLE), 1.0 / rate)
+    motion = [case.drives[j](t) for j in joints]
+    q, dq = (np.stack([np.broadcast_to(m[n], t.shape) for m in motion], axis=1) for n in (0, 1))
+    k = len(joints)
+    names = [f"{group}[{i}]" for group in ("q", "q_d", "dq", "dq_d", "tau_J", "tau_ext_hat_filtered") for i in range(k)]
+    zero = np.zeros_like(q)
+    table = np.hstack([1e3 * t[:, None], q, q, dq, dq, zero, zero])
+    with atomic_write(path) as fh:
+        fh.write(",".join(["duration", *names]) + "\n")
+        for row in table:
+            fh.write(",".join(repr(float(v)) for v in row) + "\n")
 
 
 def plan_document(plan: StopPlan, scenario: Scenario) -> dict:
