@@ -205,7 +205,7 @@ def test_cli_plan_writes_a_model_file_that_simulates_to_the_plan(tmp_path, capsy
         (["--target", "0.01"], "--target needs --min-time"),
         (["--robust", "60"], "--robust must be"),
         (["--damping-range", "0", "1"], "--damping-range needs --robust"),
-        (["--out", "plan.npz"], "expected a .toml or .csv"),
+        (["--out", "plan.npz"], "expected a .toml, .csv or .log.csv"),
     ],
 )
 def test_cli_plan_bad_input(argv, message, capsys):
