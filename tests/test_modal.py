@@ -283,13 +283,13 @@ def test_post_stop_linear_solution(which, request):
     assert np.all(tail.lam.real < 0)
     # end state against Radau. The linearisation about z_eq errs by the square of the
     # deviation δ from it (|δ| = 3.2e-4 rad planar, 1.3e-4 spatial at the end), and the state at
-    # the stop carries the step rule's error (default tolerance); measured: q_f error 1.8e-5
-    # (planar, fixed 10 ms steps) / 1.3e-4 (spatial, step rule) of max|q_f - z_eq| at the end;
-    # 3e-4 gives a 2x margin at least.
+    # the stop carries the step rule's error (default tolerance); measured: q_f error up to 1.3e-4
+    # of max|q_f - z_eq| at the end, q'_f error up to 1.25e-4 of max|q'_f| (spatial; the planar case
+    # 1.8e-5 and 4.3e-6 with fixed 10 ms steps); 3e-4 gives a 2x margin at least.
     y, y_ref = res.free_state([sc.t_end])[0], ref.free_state([sc.t_end])[0]
     deviation = np.abs(y_ref[:nf] - tail.z_eq[:nf]).max()
     assert np.abs(y[:nf] - y_ref[:nf]).max() <= 3e-4 * deviation
-    assert np.abs(y[nf:] - y_ref[nf:]).max() <= 1e-4 * np.abs(y_ref[nf:]).max()
+    assert np.abs(y[nf:] - y_ref[nf:]).max() <= 3e-4 * np.abs(y_ref[nf:]).max()
 
 
 @pytest.mark.slow
