@@ -269,7 +269,11 @@ class StopAdvisor:
 
         lo, hi = -1, self.durations.size - 1  # bisection: feasibility taken to grow with the duration
         best = candidate(hi)
-        if best is None:
+        if best is None:  # not so here (a stop begun mid-braking): the shortest feasible by a scan
+            for n in range(self.durations.size - 1):
+                best = candidate(n)
+                if best is not None:
+                    return self._advice(state, p, n, *best)
             raise ModelError(
                 f"no candidate stop ({self.durations[0]:.4g} to {self.durations[-1]:.4g} s) meets the limits"
             )
@@ -281,9 +285,10 @@ class StopAdvisor:
                 lo = mid
             else:
                 hi, best, found = mid, trial, mid
-        c, x = best
-        entry = self.tables[p][found]
+        return self._advice(state, p, found, *best)
+
+    def _advice(self, state: StopState, p: int, n: int, c: np.ndarray, x: np.ndarray) -> StopAdvice:
+        entry = self.tables[p][n]
         m = entry.measure @ x
-        return StopAdvice(
-            self.joints, float(self.durations[found]), entry.basis, c.reshape(k, -1), p, float(m @ m), state
-        )
+        k = len(self.joints)
+        return StopAdvice(self.joints, float(self.durations[n]), entry.basis, c.reshape(k, -1), p, float(m @ m), state)
