@@ -5,6 +5,7 @@ their compiled twin (Numba, equal to round-off), the split into driven and free 
 with the initial equilibrium, and the free subsystem linearised about an equilibrium.
 """
 
+from rfemb import _kernel_cache
 from rfemb.dynamics._compiled import fast_mass_matrix_and_bias as fast_mass_matrix_and_bias
 from rfemb.dynamics._kinematics import Kinematics as Kinematics
 from rfemb.dynamics._kinematics import frame_position as frame_position
@@ -22,6 +23,8 @@ from rfemb.dynamics._newton_euler import mass_matrix_and_bias as mass_matrix_and
 from rfemb.dynamics._newton_euler import mechanical_energy as mechanical_energy
 from rfemb.dynamics._partitioned import PartitionedSystem as PartitionedSystem
 from rfemb.dynamics._partitioned import initial_equilibrium as initial_equilibrium
+
+_kernel_cache.check()  # before any cached kernel loads (kernels compile or load on first call)
 
 __all__ = [
     "Kinematics",
