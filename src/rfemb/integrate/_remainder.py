@@ -119,12 +119,13 @@ class ModalSetup:
 
     def modal(self, z: np.ndarray) -> np.ndarray:
         """(m,) complex modal coordinates w = V⁻¹ (z - z_ref) of free states z (2nf,)."""
-        return self.Vinv @ (z - self.z_ref).astype(np.complex128)
+        return (self.Vinv * (z - self.z_ref)[None, :]).sum(axis=1)  # elementwise: BLAS threads stall on a matvec
 
     def physical(self, w: np.ndarray) -> np.ndarray:
         """Free states z = z_ref + Re(V w), (2nf,) for w (m,), or (2nf, M) for w (m, M)."""
-        z = (self.V @ w).real
-        return z + (self.z_ref if z.ndim == 1 else self.z_ref[:, None])
+        if w.ndim == 1:
+            return (self.V * w[None, :]).sum(axis=1).real + self.z_ref
+        return (self.V @ w).real + self.z_ref[:, None]
 
     def about(self, system, q_ref: np.ndarray, t: float = 0.0) -> ModalSetup:
         """The split of `system` about the reference (q_ref (nf,), 0), its mass matrix taken at time t (s): this
