@@ -548,3 +548,14 @@ def test_the_reference_page_example_loads_and_simulates(tmp_path):
     assert first_ratio(scenario) == pytest.approx(0.01, rel=1e-9)
     result = scenario.simulate()
     assert result.success and result.fallback is None
+
+
+def test_the_modal_step_rule_tolerance_from_the_model_file():
+    """[simulation] step_tol reaches the modal step rule; a tighter one takes more steps."""
+    default = load_scenario("planar")
+    tight = load_scenario("planar", {"simulation.step_tol": 1e-6})
+    assert "step_tol" not in default.solver and tight.solver["step_tol"] == 1e-6
+    assert tight.simulate().n_steps > default.simulate().n_steps
+    for value in (0, -1.0, "x"):
+        with pytest.raises(ModelFileError, match="step_tol"):
+            load_scenario("planar", {"simulation.step_tol": value})

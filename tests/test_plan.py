@@ -187,8 +187,9 @@ def test_cli_plan_writes_a_model_file_that_simulates_to_the_plan(tmp_path, capsy
     assert main(["plan", "planar", "--duration", str(TUNED), "--limits", str(limits), "--out", str(out), "--json"]) == 0
     summary = json.loads(capsys.readouterr().out)
     assert summary["residual_tip_range_mm"] <= summary["same_duration_reference_residual_tip_range_mm"] / 100.0
-    written = load_scenario(out)  # the model file, simulated as the plan was verified
-    check = written.residual(written.simulate(**VERIFY), joints=()).tip_range
+    written = load_scenario(out)  # the model file carries the tolerance the plan was verified at
+    assert written.solver["step_tol"] == VERIFY["step_tol"]
+    check = written.residual(written.simulate(), joints=()).tip_range
     assert check * 1e3 == pytest.approx(summary["residual_tip_range_mm"], rel=1e-9)
     table = tmp_path / "plan.csv"
     assert main(["plan", "planar", "--duration", str(TUNED), "--out", str(table), "--rate", "500"]) == 0

@@ -330,6 +330,8 @@ def plan_document(plan: StopPlan, scenario: Scenario) -> dict:
     simulation = document.setdefault("simulation", {})
     simulation.pop("t_end", None)
     simulation["settle"] = plan.scenario.t_end - plan.scenario.t_stop
+    if simulation.get("method", "modal") == "modal":  # the residual is verified at this tolerance
+        simulation["step_tol"] = VERIFY["step_tol"]
     robot = document.get("robot")
     if isinstance(robot, dict) and isinstance(robot.get("urdf"), str) and not robot["urdf"].startswith("rfemb:"):
         folder = resolve_source(scenario.source)[0].parent

@@ -98,7 +98,7 @@ DRIVE_KEYS = {
     "polynomial": ("breaks", "coefficients"),
     "tabulated": ("t", "q", "speed_start", "speed_end"),
 }
-SIMULATION = ("t_end", "settle", "method", "rtol", "atol", "max_wall", "max_evaluations")
+SIMULATION = ("t_end", "settle", "method", "rtol", "atol", "step_tol", "max_wall", "max_evaluations")
 OUTPUTS = ("tip_frame", "vertical", "residual_joints", "loads_at", "gripper")
 RFE_VARIANTS = ("planar", "spatial", "classical")
 MAX_SECTIONS = 1000
@@ -685,6 +685,8 @@ class _Reader:
             "rtol": sim.number("rtol", 1e-6, low=0.0, strict=True),
             "atol": sim.number("atol", 1e-8, low=0.0, strict=True),
         }
+        if "step_tol" in sim:  # else the modal step rule's default
+            solver["step_tol"] = sim.number("step_tol", low=0.0, strict=True)
         if "max_wall" in sim:  # else simulate's finite default budget
             solver["max_wall"] = sim.number("max_wall", unit="time", low=0.0, strict=True)
         if "max_evaluations" in sim:
