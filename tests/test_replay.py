@@ -14,10 +14,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from rfemb._errors import ModelError
 from rfemb.cli import main
 from rfemb.io import load_scenario, read_robot_log
 from rfemb.io._tomlout import toml_text
-from rfemb.validation import identify, replay, torque_residual
+from rfemb.validation import Measurement, fit_measurement, identify, measurement_of, replay, torque_residual
 
 FIXTURE = Path(__file__).parent / "data" / "panda_strip_ocp_Z_15cm_1_every2ms.csv.xz"
 
@@ -66,14 +67,18 @@ def test_the_nominal_model_rings_at_the_measured_frequency(replayed):
     assert measured.frequency == pytest.approx(2.9325, abs=1e-3)
     assert predicted.frequency == pytest.approx(measured.frequency, rel=0.01)  # the issue's target: 3 % nominal
     assert measured.joint == predicted.joint == 3  # joint 4 feels the vertical ringing most
-    # nominal damping (1 % of critical) leaves more vibration than measured: 0.84 against 0.56 N·m
-    assert 1.2 < predicted.residual / measured.residual < 1.8
+    # the beam's torques themselves ring 1.5 times more than the Franka's filtered estimate (0.84 against
+    # 0.56 N·m); seen through the estimate's filter (panda-strip.toml's [measurement]) about as much (0.59)
+    raw = torque_residual(replayed.t, replayed.torques, replayed.t_stop)
+    assert 1.2 < raw.residual / measured.residual < 1.8
+    assert 0.9 < predicted.residual / measured.residual < 1.2
 
 
 @pytest.mark.slow
 def test_the_static_prediction_and_the_tip(replayed):
     # the strip's weight (0.327 kg) on the joints at the first sample; joint 1 is vertical, joint 7 along the flange
     np.testing.assert_allclose(replayed.predicted[0], [0.0, -1.238, -0.416, 1.516, 0.833, 0.283, 0.0], atol=2e-3)
+    np.testing.assert_array_equal(replayed.predicted[0], replayed.torques[0])  # the filter starts at rest
     assert replayed.tip_deflection[0] == pytest.approx(0.04415, abs=1e-4)  # m, the static sag of the horizontal strip
     assert replayed.t.shape == replayed.predicted[:, 0].shape == (2888,)
 
@@ -134,6 +139,43 @@ def test_the_identify_command_writes_a_model_every_command_reads(tmp_path, capsy
     assert 0.95 < record["stiffness_scale"] < 1.05 and 0.005 < record["first_mode_damping_ratio"] < 0.05
     fitted = load_scenario(out)
     assert fitted.parameters["model"]["beams"][0]["stiffness_scale"] == pytest.approx(record["stiffness_scale"])
+    seen = measurement_of(fitted)  # the estimate's filter fitted from this log's tau_J and tau_ext
+    assert seen.time_constant == pytest.approx(record["measurement"]["filter_time_constant_s"])
+    assert 0.02 < seen.time_constant < 0.06 and 0.6 < seen.gain < 1.0
     assert main(["check", str(out)]) == 0
     assert main(["identify", "panda-strip", str(FIXTURE), "--out", str(tmp_path / "missing" / "f.toml")]) == 2
     assert "does not exist" in capsys.readouterr().err
+
+
+@pytest.mark.slow  # scipy.signal
+def test_the_measurement_filter_of_a_tone():
+    """A first-order low-pass of time constant T and gain g: amplitude g / sqrt(1 + (ωT)²), lag atan(ωT) / ω."""
+    t = np.arange(0.0, 6.0, 1e-3)
+    w, T = 2 * np.pi * 3.0, 0.035
+    seen = Measurement(T, 0.8).seen(t, np.column_stack([1.0 + np.sin(w * t)]))
+    late = t > 1.0  # the filter's start transient (at rest at t = 0) has decayed by exp(-1 / T)
+    lag = np.arctan(w * T) / w
+    expected = 1.0 + 0.8 / np.hypot(1.0, w * T) * np.sin(w * (t - lag))
+    # the 1 ms steps' discretisation (exact decay, trapezoidal input) is second order: 1e-4 of the amplitude at 3 Hz
+    np.testing.assert_allclose(seen[late, 0], expected[late], atol=2e-4)
+    np.testing.assert_array_equal(Measurement().seen(t, np.column_stack([t])), np.column_stack([t]))
+
+
+@pytest.mark.slow
+def test_fit_measurement_recovers_a_known_filter():
+    """The fixture's tau_ext replaced by its tau_J through a known filter: the fit finds it."""
+    log = read_robot_log(FIXTURE)
+    synthetic = dataclasses.replace(log, tau_ext=Measurement(0.035, 0.8).seen(log.t, log.tau_J))
+    found = fit_measurement([synthetic])
+    # the fit filters the band-passed window (the metric's edges), not the whole log: 1 % apart
+    assert found.time_constant == pytest.approx(0.035, rel=0.01) and found.gain == pytest.approx(0.8, rel=0.01)
+    assert found.fit < 0.05
+
+
+def test_a_bad_measurement_table_is_named():
+    scenario = load_scenario("panda-strip", {"measurement": {"filter_gain": -1.0}})
+    with pytest.raises(ModelError, match="measurement.filter_gain"):
+        measurement_of(scenario)
+    scenario = load_scenario("panda-strip", {"measurement": {"time_constant": 0.01}})
+    with pytest.raises(ModelError, match="filter_time_constant"):
+        measurement_of(scenario)

@@ -19,7 +19,7 @@ import numpy as np
 
 from rfemb.io import load_scenario, read_robot_log
 from rfemb.io._tomlout import toml_text
-from rfemb.validation import band_passed, identify, metric_stop, replay, torque_residual
+from rfemb.validation import band_passed, fit_measurement, identify, metric_stop, replay, torque_residual
 from rfemb.validation._identify import fitted_document
 
 
@@ -41,8 +41,10 @@ def replayed(scenario, logs, signal="commanded") -> dict:
         r = replay(scenario, log, signal=signal)
         m, p = r.residuals()
         sensors = torque_residual(log.t, log.tau_J, r.t_stop)
+        raw = torque_residual(log.t, r.torques, r.t_stop)
         out[log.name] = {
             "measured": [m.residual, m.frequency, m.joint],
+            "predicted_unfiltered": [raw.residual, raw.frequency, raw.joint],
             "measured_tau_J": [sensors.residual, sensors.frequency, sensors.joint],
             "predicted": [p.residual, p.frequency, p.joint],
             "fit": r.fit(),
@@ -93,8 +95,12 @@ def directions(logs) -> dict:
 
 def sensors(logs) -> dict:
     """tau_ext_hat_filtered against the joint torque sensors' tau_J after each stop, on the most excited joint:
-    the lag (s) that best aligns them (cross-correlation of the band-passed torques) and the RMS ratio."""
+    the lag (s) that best aligns them (cross-correlation of the band-passed torques) and the RMS ratio; the
+    measurement model (first-order low-pass and gain) fitted to each log, to the impulse tests, to the motions
+    and to all."""
     out = {}
+    groups = {"all": logs, "impulse": [g for g in logs if g.t_stop is None], "motions": [g for g in logs if g.t_stop]}
+    fits = {name: _measurement_record(fit_measurement(group)) for name, group in groups.items()}
     for log in logs:
         _, ext = band_passed(log.t, log.tau_ext, metric_stop(log))
         _, raw = band_passed(log.t, log.tau_J, metric_stop(log))
@@ -105,8 +111,19 @@ def sensors(logs) -> dict:
             "joint": j + 1,
             "lag_s": 1e-3 * float(lags[int(np.argmax(score))]),
             "rms_ratio": float(np.sqrt((ext[:, j] ** 2).mean() / (raw[:, j] ** 2).mean())),
+            "fitted": _measurement_record(fit_measurement([log])),
         }
-    return out
+    return {"logs": out, "fits": fits}
+
+
+def _measurement_record(found) -> dict:
+    return {
+        "time_constant_s": found.time_constant,
+        "time_constant_ci": found.time_constant_ci,
+        "gain": found.gain,
+        "gain_ci": found.gain_ci,
+        "fit": found.fit,
+    }
 
 
 def main() -> None:
@@ -211,6 +228,7 @@ def _fit_record(found) -> dict:
         "fit": found.fit,
         "logs": len(found.logs),
         "wall_s": found.wall_time,
+        "measurement": _measurement_record(found.measurement),
     }
 
 

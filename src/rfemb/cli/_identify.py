@@ -32,6 +32,13 @@ def summary(result: Identified, out: Path) -> dict:
         "first_mode_damping_ratio": result.damping_ratio,
         "first_mode_damping_ratio_ci95": result.damping_ci,
         "fit_nrmse": result.fit,
+        "measurement": {
+            "filter_time_constant_s": result.measurement.time_constant,
+            "filter_time_constant_ci95": result.measurement.time_constant_ci,
+            "filter_gain": result.measurement.gain,
+            "filter_gain_ci95": result.measurement.gain_ci,
+            "fit_nrmse": result.measurement.fit,
+        },
         "first_mode": {name: {"frequency_hz": f, "damping_ratio": z} for name, (f, z) in result.frequencies.items()},
         "evaluations": result.evaluations,
         "wall_time_s": result.wall_time,
@@ -49,7 +56,9 @@ def run(args) -> int:
         f"{scenario.name} with its beam identified by `rfemb identify` from {len(logs)} logs "
         f"({', '.join(result.logs[:4])}{', ...' if len(logs) > 4 else ''}):\n"
         f"stiffness scale {result.stiffness_scale:.5f} ± {result.stiffness_ci:.5f}, first-mode damping ratio "
-        f"{result.damping_ratio:.5f} ± {result.damping_ci:.5f} (95 %), normalised RMS residual {result.fit:.3f}."
+        f"{result.damping_ratio:.5f} ± {result.damping_ci:.5f} (95 %), normalised RMS residual {result.fit:.3f};\n"
+        f"the logged tau_ext against tau_J: filter time constant {1e3 * result.measurement.time_constant:.2f} ms, "
+        f"gain {result.measurement.gain:.4f}."
     )
     text = toml_text(fitted_document(scenario, result, folder), header)
     with atomic_write(args.out) as fh:
@@ -61,6 +70,7 @@ def run(args) -> int:
         print(
             f"stiffness scale {result.stiffness_scale:.4f} ± {result.stiffness_ci:.4f}, "
             f"ζ₁ {result.damping_ratio:.4f} ± {result.damping_ci:.4f} (95 %); residual {result.fit:.3f}; "
+            f"measurement filter {1e3 * result.measurement.time_constant:.1f} ms, gain {result.measurement.gain:.3f}; "
             f"wrote {args.out} ({result.wall_time:.1f} s)"
         )
     return 0

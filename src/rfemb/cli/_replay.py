@@ -40,18 +40,28 @@ def register(sub) -> None:
 
 def summary(result: Replay) -> dict:
     """The JSON record of one replayed log: the metric of the measured (tau_ext_hat_filtered) and predicted
-    torques, of the joint torque sensors' tau_J (unfiltered: docs/validation.md), the fit, timings. A log too
-    short for the metric's window has null metrics and a `note` saying why."""
-    record = {"log": result.log.name, "t_stop": result.t_stop, "wall_time_s": result.wall_time}
+    torques (as the log's signal sees them: the model's [measurement]), of the predicted torques unfiltered,
+    of the joint torque sensors' tau_J (docs/validation.md), the fit, timings. A log too short for the
+    metric's window has null metrics and a `note` saying why."""
+    seen = result.measurement
+    record = {
+        "log": result.log.name,
+        "t_stop": result.t_stop,
+        "measurement": {"filter_time_constant_s": seen.time_constant, "filter_gain": seen.gain},
+        "wall_time_s": result.wall_time,
+    }
+    keys = ("measured", "predicted", "predicted_unfiltered", "measured_tau_J", "fit_nrmse")
     try:
         measured, predicted = result.residuals()
+        unfiltered = torque_residual(result.t, result.torques, result.t_stop)
         sensors = torque_residual(result.t, result.log.tau_J, result.t_stop)
         fit = result.fit()
     except ModelError as err:
-        return record | dict.fromkeys(("measured", "predicted", "measured_tau_J", "fit_nrmse")) | {"note": str(err)}
+        return record | dict.fromkeys(keys) | {"note": str(err)}
     return record | {
         "measured": _metric(measured),
         "predicted": _metric(predicted),
+        "predicted_unfiltered": _metric(unfiltered),
         "measured_tau_J": _metric(sensors),
         "fit_nrmse": fit,
     }

@@ -58,6 +58,7 @@ TOP = (
     "drives",
     "simulation",
     "outputs",
+    "measurement",  # how a robot log's torque signal sees the beam (rfemb.validation.measurement_of)
 )
 JOINT = ("name", "type", "parent", "axis", "origin", "stiffness", "damping", "rest", "mass", "com", "inertia")
 PART = ("body", "mass", "com", "inertia")

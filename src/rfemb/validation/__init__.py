@@ -2,7 +2,10 @@
 logged torques, and the beam identified from them (docs/validation.md)."""
 
 from rfemb.validation._identify import Identified as Identified
+from rfemb.validation._identify import fit_measurement as fit_measurement
 from rfemb.validation._identify import identify as identify
+from rfemb.validation._measurement import Measurement as Measurement
+from rfemb.validation._measurement import measurement_of as measurement_of
 from rfemb.validation._metric import TorqueResidual as TorqueResidual
 from rfemb.validation._metric import band_passed as band_passed
 from rfemb.validation._metric import fit_error as fit_error
@@ -21,4 +24,7 @@ __all__ = [
     "metric_stop",
     "Identified",
     "identify",
+    "Measurement",
+    "measurement_of",
+    "fit_measurement",
 ]

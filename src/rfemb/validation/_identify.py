@@ -20,6 +20,11 @@ evaluation is a few small eigenproblems and filters. Every log counts alike: its
 divided by the RMS of its band-passed measurement. Residuals are sampled every
 1/(2·6 Hz) s, about independent in the band, for the confidence intervals (from the Jacobian at
 the optimum, σ² = SSR/(N - 2)).
+
+A linear filter of the measured signal does not change a decay's λ (only its complex amplitude), so the
+beam's fit is immune to the filter of ``tau_ext_hat_filtered``; the filter itself is fitted apart, the
+logged ``tau_ext`` against the joint torque sensors' ``tau_J`` (:func:`fit_measurement`), for replay's
+predictions of the logged signal (:class:`rfemb.validation.Measurement`).
 """
 
 from __future__ import annotations
@@ -36,15 +41,20 @@ from rfemb.analysis import Scenario
 from rfemb.dynamics import PartitionedSystem, fast_mass_matrix_and_bias, linearize
 from rfemb.io import RobotLog
 from rfemb.model import Locked
-from rfemb.validation._metric import BAND, GRID, band_passed
+from rfemb.validation._measurement import Measurement
+from rfemb.validation._metric import BAND, GRID, WINDOW, band_passed
 from rfemb.validation._replay import beam_only, metric_stop, robot_joints
 
-__all__ = ["Identified", "identify", "fitted_document"]
+__all__ = ["Identified", "identify", "fit_measurement", "fitted_document"]
 
 SPACING = 1.0 / (2.0 * BAND[1])
 """s, the spacing of the fitted residuals: about independent samples of a band-limited signal."""
 BOUNDS = ((0.5, 1e-4), (2.0, 0.3))
 """(lower, upper) of (stiffness scale, first-mode damping ratio)."""
+BOUNDS_FILTER = (1e-4, 0.3)
+"""s, (lower, upper) of the measurement filter's time constant."""
+LEAD = 0.5
+"""s, how long before the metric's window :func:`fit_measurement` starts the filter."""
 
 
 @dataclass(frozen=True)
@@ -172,6 +182,7 @@ class Identified:
       frequencies: log name -> (Hz, ζ) of the identified first mode at the log's final pose.
       fit: the normalised RMS residual over every log's band-passed decay (0 is perfect).
       logs: the names of the logs used.  evaluations: residual evaluations.  wall_time: s (reading the logs excluded).
+      measurement: the :class:`rfemb.validation.Measurement` of the logs' tau_ext (:func:`fit_measurement`).
     """
 
     stiffness_scale: float
@@ -183,6 +194,7 @@ class Identified:
     logs: tuple[str, ...]
     evaluations: int
     wall_time: float
+    measurement: Measurement
 
 
 def identify(scenario: Scenario, logs, *, start=(1.0, 0.01)) -> Identified:
@@ -219,6 +231,7 @@ def identify(scenario: Scenario, logs, *, start=(1.0, 0.01)) -> Identified:
         lam, _ = d.linear.first_mode(scale, tau)
         frequencies[d.name] = (abs(lam) / (2 * np.pi), -lam.real / abs(lam))
     measured = np.concatenate([d.measured[d.picks].ravel() / d.scale for d in decays])
+    measurement = fit_measurement(logs)
     return Identified(
         scale,
         float(half[0]),
@@ -229,17 +242,65 @@ def identify(scenario: Scenario, logs, *, start=(1.0, 0.01)) -> Identified:
         tuple(d.name for d in decays),
         count[0],
         time.perf_counter() - begin,
+        measurement,
     )
 
 
 def fitted_document(scenario: Scenario, identified: Identified, folder: Path) -> dict:
     """The model-file document of `scenario` with the identified beam: stiffness_scale × the fitted scale,
-    damping ``{first_mode_ratio = ζ₁}``; relative file references made absolute (from `folder`, the model's)."""
+    damping ``{first_mode_ratio = ζ₁}``, the fitted ``[measurement]``; relative file references made absolute
+    (from `folder`, the model's)."""
     document = copy.deepcopy(scenario.parameters["model"])
     beam = document["beams"][0]
     beam["stiffness_scale"] = float(beam.get("stiffness_scale", 1.0)) * identified.stiffness_scale
     beam["damping"] = {"first_mode_ratio": identified.damping_ratio}
+    document["measurement"] = identified.measurement.document()
     robot = document.get("robot")
     if robot and "urdf" in robot and not str(robot["urdf"]).startswith("rfemb:"):
         robot["urdf"] = str((folder / robot["urdf"]).resolve())
     return document
+
+
+def fit_measurement(logs) -> Measurement:
+    """The :class:`rfemb.validation.Measurement` that turns each log's joint torque sensors ``tau_J`` into its
+    ``tau_ext`` over the metric's window: least squares on (time constant, gain; the gain projected out), both
+    band-passed as the metric, every log weighing alike, residuals every :data:`SPACING` s (the filter started
+    :data:`LEAD` s before the window, ≥ 10 time constants: its start does not show).
+
+    Args:
+      logs: the :class:`rfemb.io.RobotLog` to fit.
+    """
+    from scipy.optimize import minimize_scalar
+
+    pairs = []
+    for log in logs:
+        stop = metric_stop(log)
+        near = (log.t >= stop + WINDOW[0] - LEAD) & (log.t <= stop + WINDOW[1] + GRID)
+        estimate = band_passed(log.t, log.tau_ext, stop)[1]
+        picks = np.arange(0, estimate.shape[0], max(round(SPACING / GRID), 1))
+        pairs.append(
+            (log.t[near], log.tau_J[near], stop, estimate[picks], picks, np.sqrt((estimate[picks] ** 2).mean()))
+        )
+    if not pairs:
+        raise ModelError("fit_measurement needs at least one log")
+
+    def shapes(time_constant):  # the band-passed filtered sensors at gain 1 (the gain is linear: projected out)
+        seen = Measurement(time_constant)
+        return [(band_passed(t, seen.seen(t, tau), stop)[1][p]).ravel() / w for t, tau, stop, _, p, w in pairs]
+
+    target = np.concatenate([pair[3].ravel() / pair[5] for pair in pairs])
+
+    def projected(time_constant):
+        x = np.concatenate(shapes(time_constant))
+        return float(np.sum((target - (x @ target) / (x @ x) * x) ** 2))
+
+    T = float(minimize_scalar(projected, bounds=BOUNDS_FILTER, method="bounded", options={"xatol": 1e-6}).x)
+    x = np.concatenate(shapes(T))
+    gain = float((x @ target) / (x @ x))
+    r = target - gain * x
+    h = 1e-5  # s: the Jacobian in the time constant by central differences, for the intervals
+    J = np.column_stack([gain * (np.concatenate(shapes(T + h)) - np.concatenate(shapes(T - h))) / (2 * h), x])
+    half = 1.96 * np.sqrt(np.diag(np.linalg.pinv(J.T @ J)) * float(r @ r) / max(r.size - 2, 1))
+    return Measurement(
+        float(T), gain, float(half[0]), float(half[1]), float(np.linalg.norm(r) / np.linalg.norm(target))
+    )

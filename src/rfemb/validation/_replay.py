@@ -8,8 +8,9 @@ The torques the beam exerts on the robot are the driving torques of the robot jo
 model with every body outside the beam massless (the robot's own inertia is the
 controller's business): Q_d = M_df q''_f + F_d over the beam's bodies. The sign is that of
 the Franka's ``tau_ext_hat_filtered``: the torque the joints add to carry the load (positive
-Q_d), static part included. This needs the beam on a body of its own, e.g. a locked clamp
-joint as in ``panda-strip.toml``: a body shared with a robot link would count the link.
+Q_d), static part included, then as the log's signal sees them (the model file's ``[measurement]``:
+:class:`rfemb.validation.Measurement`, the estimate's filter). This needs the beam on a body of its own,
+e.g. a locked clamp joint as in ``panda-strip.toml``: a body shared with a robot link would count the link.
 """
 
 from __future__ import annotations
@@ -28,6 +29,7 @@ from rfemb.integrate._free_dynamics import empty_samples, free_problem, sample_p
 from rfemb.integrate._modal import linear_response
 from rfemb.io import RobotLog, log_drives
 from rfemb.model import Model
+from rfemb.validation._measurement import Measurement, measurement_of
 from rfemb.validation._metric import TorqueResidual, fit_error, torque_residual
 
 __all__ = ["Replay", "replay", "robot_joints", "beam_only", "metric_stop"]
@@ -40,7 +42,10 @@ class Replay:
     Attributes:
       log: the :class:`rfemb.io.RobotLog`.
       t: (N,) s, the log's time base.
-      predicted: (N, k) N·m, the external joint torques the beam exerts, static part included.
+      predicted: (N, k) N·m, the external joint torques the beam exerts, static part included, as the log's
+        signal sees them (`measurement`).
+      torques: (N, k) N·m, the same torques unfiltered.
+      measurement: the :class:`rfemb.validation.Measurement` applied.
       measured: (N, k) N·m, the log's ``tau_ext_hat_filtered``.
       tip_deflection: (N,) m, the tip's displacement from where a rigid beam's tip would be,
         along the first bending direction (positive for positive SDE angles).
@@ -53,6 +58,8 @@ class Replay:
     log: RobotLog
     t: np.ndarray
     predicted: np.ndarray
+    torques: np.ndarray
+    measurement: Measurement
     measured: np.ndarray
     tip_deflection: np.ndarray
     results: tuple
@@ -118,7 +125,13 @@ def beam_only(scenario: Scenario, robot: list[int]) -> Model:
 
 
 def replay(
-    scenario: Scenario, log: RobotLog, *, signal: str = "commanded", method: str | None = None, tail: str = "modal"
+    scenario: Scenario,
+    log: RobotLog,
+    *,
+    signal: str = "commanded",
+    method: str | None = None,
+    tail: str = "modal",
+    measurement: Measurement | None = None,
 ) -> Replay:
     """The beam of `scenario` under the motion of `log`, from its static equilibrium at the first sample.
 
@@ -134,6 +147,7 @@ def replay(
       signal: the drives follow "commanded" (q_d) or "measured" (q) positions (:func:`rfemb.io.log_drives`).
       method: the integrator during the motion (default the scenario's).
       tail: "linear" or an integrator for the free ringing after the stop.
+      measurement: how the log's signal sees the torques (default the model file's, :func:`measurement_of`).
     """
     start = time.perf_counter()
     robot = robot_joints(scenario.model, scenario.drives, log.joints)
@@ -146,10 +160,13 @@ def replay(
     for part in parts:
         inside = (log.t >= part.t0) & (log.t <= part.t1)
         q[inside], Q[inside] = part.sampled(log.t[inside])
+    seen = measurement_of(scenario) if measurement is None else measurement
     return Replay(
         log,
         log.t,
+        seen.seen(log.t, Q[:, robot]),
         Q[:, robot],
+        seen,
         log.tau_ext,
         _tip_deflection(model, q, scenario),
         tuple(p.result for p in parts),
