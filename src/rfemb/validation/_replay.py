@@ -24,6 +24,7 @@ import numpy as np
 from rfemb._errors import ModelError
 from rfemb.analysis import Scenario
 from rfemb.dynamics import PartitionedSystem, linearize
+from rfemb.dynamics._frames import poses
 from rfemb.integrate import ModalNotApplicable, SimulationResult, simulate
 from rfemb.integrate._free_dynamics import empty_samples, free_problem, sample_partitioned
 from rfemb.integrate._modal import linear_response
@@ -242,25 +243,9 @@ def _tip_deflection(model: Model, q: np.ndarray, scenario: Scenario) -> np.ndarr
 
 
 def _tip_from_clamp(model: Model, q: np.ndarray, scenario: Scenario) -> np.ndarray:
-    """(N, 3) m, the tip in the clamp body's frame (parallel to the base at q = 0) for joint coordinates q (N, n):
-    Eq. 1 along the chain from the clamp to the tip's body only."""
+    """(N, 3) m, the tip in the clamp body's frame (parallel to the base at q = 0) for joint coordinates q (N, n),
+    by the compiled kinematics."""
     clamp = int(model.parent[int(scenario.beam.sde_joints[0, 0])])
     body, local = model.frames[scenario.tip_frame]
-    chain = [body]
-    while model.parent[chain[-1]] != clamp:
-        chain.append(int(model.parent[chain[-1]]))
-    R = np.broadcast_to(np.eye(3), (q.shape[0], 3, 3))
-    p = np.zeros((q.shape[0], 3))
-    for j in reversed(chain):
-        slide = 0.0 if model.is_revolute[j] else q[:, j, None] * model.axis[j]
-        p = p + R @ model.origin[j] + np.einsum("nab,nb->na", R, np.broadcast_to(slide, p.shape))
-        if model.is_revolute[j]:
-            R = R @ _rotation(model.axis[j], q[:, j])
-    return p + R @ local
-
-
-def _rotation(axis: np.ndarray, angle: np.ndarray) -> np.ndarray:
-    """(N, 3, 3) rotations by `angle` (N,) rad about unit `axis` (3,) (Rodrigues' formula)."""
-    K = np.array([[0.0, -axis[2], axis[1]], [axis[2], 0.0, -axis[0]], [-axis[1], axis[0], 0.0]])
-    s, c = np.sin(angle)[:, None, None], np.cos(angle)[:, None, None]
-    return np.eye(3) + s * K + (1.0 - c) * (K @ K)
+    position, rotation = poses(model, q, [body, clamp], np.array([local, np.zeros(3)]))
+    return np.einsum("nab,na->nb", rotation[:, 1], position[:, 0] - position[:, 1])
