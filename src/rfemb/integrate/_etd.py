@@ -87,12 +87,15 @@ def phi_functions(z: np.ndarray, count: int) -> list[np.ndarray]:
 
     Returns: [φ1(z), ..., φ_count(z)], each of z's shape.
     """
+    z = np.asarray(z)
     small = np.abs(z) < 0.2
     zs = np.where(small, 1.0, z)
+    near = z[small]  # the series only where it is used (dense output evaluates few small arguments)
     out, closed, term = [], np.exp(zs), np.ones_like(zs)
     for p in range(1, count + 1):
         closed = (closed - term) / zs  # φ_p = (φ_{p-1} - 1/(p-1)!)/z, φ_0 = e^z
         term = np.full_like(zs, 1.0 / math.factorial(p))
-        series = sum(z**k / math.factorial(k + p) for k in range(8))
-        out.append(np.where(small, series, closed))
+        phi = np.array(closed)  # a copy, 0-d for a scalar argument as np.where gave
+        phi[small] = sum(near**k / math.factorial(k + p) for k in range(8))
+        out.append(phi)
     return out
