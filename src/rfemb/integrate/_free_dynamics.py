@@ -20,9 +20,10 @@ from numba import njit
 from rfemb.dynamics._compiled import (
     KernelArrays,
     KernelWorkspace,
-    fill_mass_matrix_and_bias,
+    fill_load_tables,
     kernel_model,
     make_workspace,
+    mass_matrix_and_bias_into,
 )
 from rfemb.integrate._errors import ModalUnsupported
 from rfemb.model import PolynomialDrive
@@ -236,7 +237,7 @@ def free_accelerations(problem, t, piece, qf, vf, out_acc, ws):
     for j in range(nf):
         q[free[j]] = qf[j]
         qd[free[j]] = vf[j]
-    fill_mass_matrix_and_bias(tree, q, qd, M, F, kernel_ws)
+    mass_matrix_and_bias_into(tree.body, q, qd, M, F, kernel_ws.bodies)  # M and F only: no Eq. 5 tables
     Mff, factor = blocks[0], blocks[1]
     for a in range(nf):
         i = free[a]
@@ -285,6 +286,7 @@ def sample_partitioned(problem, t, piece, y, loads, out):
     qdd = np.empty(n)
     for s in range(t.size):
         free_accelerations(problem, t[s], piece[s], y[s, :nf], y[s, nf:], acc, ws)
+        fill_load_tables(problem.tree, ws.kernel)
         for j in range(driven.size):
             qdd[driven[j]] = motion[2, j]
         for j in range(nf):
