@@ -91,6 +91,10 @@ def test_the_replay_command_writes_the_prediction(tmp_path, capsys):
     assert record["measured"]["frequency_hz"] == pytest.approx(2.9325, abs=1e-3)
     # the torque sensors ring 1.45 times more than the filtered external-torque estimate
     assert record["measured_tau_J"]["residual_Nm"] / record["measured"]["residual_Nm"] == pytest.approx(1.45, abs=0.05)
+    # panda-strip.toml's measurement filter, and the prediction through it: the beam's own torques ring 1.4 times more
+    assert record["measurement"] == {"filter_time_constant_s": pytest.approx(0.038), "filter_gain": 0.864}
+    ratio = record["predicted_unfiltered"]["residual_Nm"] / record["predicted"]["residual_Nm"]
+    assert ratio == pytest.approx(1.4, abs=0.1)
     table = np.genfromtxt(record["prediction_file"], delimiter=",", names=True)
     assert table.dtype.names[:2] == ("t", "tau_ext_1") and table.dtype.names[-1] == "tip_deflection"
     np.testing.assert_array_equal(table["meas_tau_ext_4"], read_robot_log(FIXTURE).tau_ext[:, 3])
