@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from conftest import assert_one_line_error  # tests/ is on sys.path under pytest
 from rfemb._errors import ModelError
 from rfemb.cli import main
 from rfemb.io import load_scenario, read_robot_log
@@ -176,10 +177,11 @@ def test_fit_measurement_recovers_a_known_filter():
     assert found.fit < 0.05
 
 
-def test_a_bad_measurement_table_is_named():
-    scenario = load_scenario("panda-strip", {"measurement": {"filter_gain": -1.0}})
+def test_a_bad_measurement_table_is_named_on_loading(capsys):
+    """Refused when the model file is read (so `rfemb check` refuses it too), not first in replay."""
     with pytest.raises(ModelError, match="measurement.filter_gain"):
-        measurement_of(scenario)
-    scenario = load_scenario("panda-strip", {"measurement": {"time_constant": 0.01}})
+        load_scenario("panda-strip", {"measurement": {"filter_gain": -1.0}})
     with pytest.raises(ModelError, match="filter_time_constant"):
-        measurement_of(scenario)
+        load_scenario("panda-strip", {"measurement": {"time_constant": 0.01}})
+    assert_one_line_error(["check", "panda-strip", "--set", "measurement.filter_gain=0"], "filter_gain", capsys)
+    assert measurement_of(load_scenario("panda-strip", {"measurement.filter_gain": 0.5})).gain == 0.5

@@ -60,6 +60,8 @@ TOP = (
     "outputs",
     "measurement",  # how a robot log's torque signal sees the beam (rfemb.validation.measurement_of)
 )
+MEASUREMENT = ("filter_time_constant", "filter_gain")
+"""The keys of ``[measurement]``: how a robot log's torque signal sees the beam (rfemb.validation)."""
 JOINT = ("name", "type", "parent", "axis", "origin", "stiffness", "damping", "rest", "mass", "com", "inertia")
 PART = ("body", "mass", "com", "inertia")
 FRAME = ("name", "body", "position")
@@ -219,6 +221,16 @@ class _Places:
             )
 
 
+def measurement_filter(sec: Section) -> tuple[float, float]:
+    """(time constant s, gain) of a ``[measurement]`` table; (0, 1), no filter, when it is empty.
+
+    Args:
+      sec: the table (:data:`MEASUREMENT` keys).
+    """
+    time_constant = sec.number("filter_time_constant", 0.0, unit="time", low=0.0, high=10.0)
+    return time_constant, sec.number("filter_gain", 1.0, low=0.0, strict=True, high=10.0)
+
+
 class _Reader:
     """Builds a scenario from a validated document (one instance per load)."""
 
@@ -242,6 +254,7 @@ class _Reader:
         model = self._built(top, None, self.builder.compile)
         drives, timing = self._drives(model, beams)
         t_end, solver = self._simulation(timing["t_stop"])
+        measurement_filter(top.section("measurement", MEASUREMENT))  # checked on loading, used by rfemb.validation
         model = self._ratio_damping(model, beams, drives, timing["t_stop"])
         return self._assemble(name, model, drives, timing, t_end, solver, beams)
 

@@ -20,13 +20,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from rfemb.analysis import Scenario
+from rfemb.io._modelfile import MEASUREMENT, measurement_filter
 from rfemb.io._schema import Section
 from rfemb.validation._metric import GRID
 
-__all__ = ["Measurement", "measurement_of", "low_pass", "MEASUREMENT"]
-
-MEASUREMENT = ("filter_time_constant", "filter_gain")
-"""The keys of a model file's ``[measurement]`` table."""
+__all__ = ["Measurement", "measurement_of", "low_pass"]
 
 
 @dataclass(frozen=True)
@@ -78,8 +76,4 @@ def measurement_of(scenario: Scenario) -> Measurement:
     table = scenario.parameters.get("model", {}).get("measurement")
     if table is None:
         return Measurement()
-    sec = Section(table, scenario.source, "measurement", MEASUREMENT)
-    return Measurement(
-        sec.number("filter_time_constant", 0.0, unit="time", low=0.0, high=10.0),
-        sec.number("filter_gain", 1.0, low=0.0, strict=True, high=10.0),
-    )
+    return Measurement(*measurement_filter(Section(table, scenario.source, "measurement", MEASUREMENT)))
