@@ -8,19 +8,28 @@ rfemb's batched sweep vs a MuJoCo loop, rfemb's worst error against the RK4 refe
 (``data/reference_sweep_planar.json``); (d) the spatial case; (e) scaling with the number
 of beam sections; (f) whole processes of ``rfemb simulate planar --json`` (first run with an
 empty Numba cache, and cached) and of the other commands, against a whole MuJoCo process doing
-the planar case (``mujoco_process.py``), and the commands' ``wall_time_s``.
+the planar case (``mujoco_process.py``), and the commands' ``wall_time_s`` (``optimize planar
+--robust 10`` among them); (g) a 0.1 rad static-sag strip (the steel strip of
+``tests/test_integrate_sag.py``: 20 sections, 10 s motion); (h) study throughput (a 2,000-case planar
+grid on 2 workers) and the stiffness study. At its end the script prints issue 11's "against the
+targets" table, each row's figure recorded by the section that measured it (:data:`MEASURED`).
 
 Every timing is the median of repeated runs in this process (warm: compilation excluded
 except in (f)); ratios are peer time / rfemb time. ``--quick`` shortens the MuJoCo sweep
-loop to 20 cases (its total is then extrapolated, and says so) and the scaling to 80
-sections. Needs the ``bench`` extra.
+loop to 20 cases (its total is then extrapolated, and says so) and skips the stiffness study
+(minutes). Needs the ``bench`` extra (and the ``test`` extra: (g) imports the test's strip).
 """
 
 from __future__ import annotations
 
+import os
+
+# One BLAS thread: the matrices here are small (≤ 163 × 163), and on a loaded machine OpenBLAS's worker threads
+# spin-wait for a core and stall each call (set before NumPy is imported, which reads it once).
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
 import json
 import math
-import os
 import pathlib
 import resource
 import statistics
@@ -34,6 +43,7 @@ import numpy as np
 
 HERE = pathlib.Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
+sys.path.insert(1, str(HERE.parent / "tests"))
 import peers
 import rfemb
 from rfemb.analysis import (
@@ -49,9 +59,27 @@ from rfemb.dynamics._compiled import (
 )
 from rfemb.io import to_pinocchio
 from rfemb.paper import planar, spatial
+from rfemb.studies import summary_path
 
 DATA = HERE / "data"
 QUICK = "--quick" in sys.argv[1:]
+MEASURED: dict[str, tuple[float, str]] = {}
+"""Issue 11's targets as measured in this run: key -> (figure, how it reads), filled by the sections."""
+TARGETS = {
+    "simulate_vs_mujoco": ("`simulate planar --json` `wall_time_s` vs MuJoCo's 1 % setting", "≥ 50×", 50.0, True),
+    "planar": ("planar case, simulation only, warm", "≤ 1 ms", 1e-3, False),
+    "spatial": ("spatial case (21 coordinates), warm, with its residual", "≤ 5 ms", 5e-3, False),
+    "sweep": ("200-case sweep, `sweep --num 200 --json` `wall_time_s`", "≤ 0.1 s", 0.1, False),
+    "process": ("whole `rfemb simulate planar --json` process vs a whole MuJoCo process", "≥ 1×", 1.0, True),
+    "sections_160": ("160 sections, one simulation", "≤ 50 ms", 50e-3, False),
+    "growth": ("growth of one simulation with the sections (log-log fit)", "≤ m^1.2", 1.2, False),
+    "modes": ("`modes planar --json` `wall_time_s`", "≤ 10 ms", 10e-3, False),
+    "robust": ("`optimize planar --robust 10` `wall_time_s`", "≤ 0.5 s", 0.5, False),
+    "study": ("study throughput (planar grid, 2 workers)", "≥ 3,000 cases/s", 3000.0, True),
+    "stiffness": ("stiffness study, `stiffness-study --json` `wall_time_s`", "≤ 20 s", 20.0, False),
+    "sag": ("0.1 rad static sag case (strip, 20 sections, 10 s motion)", "≤ 20 ms", 20e-3, False),
+}
+"""Issue 11's targets table: key -> (what, target as written, bound, True if the figure must reach the bound)."""
 
 
 def median_time(fn, repeats: int = 7, inner: int = 1) -> float:
@@ -78,10 +106,39 @@ def header(title: str) -> None:
     print(f"|{'-' * 48}|{'-' * 17}|{'-' * 13}|{'-' * 13}|")
 
 
-def tip_range(scenario, **options) -> float:
+def seconds_text(seconds: float) -> str:
+    return f"{seconds * 1e3:.3g} ms" if seconds < 1 else f"{seconds:.3g} s"
+
+
+def record(key: str, value: float, text: str | None = None) -> None:
+    """Record the figure of target `key` (seconds unless `text` says how it reads) for :func:`print_targets`."""
+    MEASURED[key] = (value, seconds_text(value) if text is None else text)
+
+
+def print_targets() -> None:
+    """Issue 11's "against the targets" table from the figures the sections recorded."""
+    print("\n### Against the targets (issue 11)\n")
+    print("| what | measured now | target | |")
+    print("|---|---|---|---|")
+    for key, (what, target, bound, at_least) in TARGETS.items():
+        if key not in MEASURED:
+            print(f"| {what} | not measured in this run | {target} | |")
+            continue
+        value, text = MEASURED[key]
+        met = value >= bound if at_least else value <= bound
+        factor = bound / value if at_least else value / bound
+        print(f"| {what} | {text} | {target} | {'met' if met else f'missed ({factor:.3g}× off)'} |")
+
+
+def quiet_simulate(scenario, **options):
+    """`scenario.simulate(**options)` with its warnings silenced."""
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        res = scenario.simulate(**options)
+        return scenario.simulate(**options)
+
+
+def tip_range(scenario, **options) -> float:
+    res = quiet_simulate(scenario, **options)
     return residual_vibration(res, scenario.window, frame=scenario.tip_frame, vertical=scenario.vertical).tip_range
 
 
@@ -192,6 +249,9 @@ def bench_planar_case(peer_steps: dict, references: dict) -> None:
             )
         base = runs["modal"][0]
         print(row(f"Δt_b = {dtb}: rfemb default (modal)", base, None, runs["modal"][1]))
+        simulation = median_time(lambda s=sc: quiet_simulate(s), repeats=5)
+        print(row(f"Δt_b = {dtb}: rfemb default (modal), simulation only", simulation))
+        record("planar", max(simulation, MEASURED.get("planar", (0.0,))[0]))
         print(
             row(
                 f"Δt_b = {dtb}: rfemb general stiff (modal-radau)", runs["modal-radau"][0], base, runs["modal-radau"][1]
@@ -257,6 +317,7 @@ def bench_spatial() -> None:
     tip_range(sc)
     t = median_time(lambda: tip_range(sc), repeats=5)
     print(row("rfemb default (modal)", t, None, tip_range(sc) / ref - 1))
+    record("spatial", t)
     t_r = median_time(lambda: tip_range(sc, method="modal-radau"), repeats=3)
     print(row("rfemb general stiff (modal-radau, 2 ms)", t_r, t, tip_range(sc, method="modal-radau") / ref - 1))
 
@@ -264,7 +325,7 @@ def bench_spatial() -> None:
 # -- (e) ------------------------------------------------------------------------------------
 def bench_scaling() -> None:
     header("(e) scaling with the number of beam sections (planar beam from physics)")
-    sections = (10, 20, 40, 80) if QUICK else (10, 20, 40, 80, 160)
+    sections = (10, 20, 40, 80, 160)
     rng = np.random.default_rng(1)
     mf, sim = [], []
     for m in sections:
@@ -278,10 +339,10 @@ def bench_scaling() -> None:
         print(row(f"{m} sections (n = {n}): one M + F", mf[-1]))
         print(row(f"{m} sections (n = {n}): one simulation (modal)", sim[-1]))
     x = np.log(np.array(sections, dtype=float))
-    print(
-        f"| fitted growth: M + F ∝ m^{np.polyfit(x, np.log(mf), 1)[0]:.2f}, "
-        f"simulation ∝ m^{np.polyfit(x, np.log(sim), 1)[0]:.2f} |"
-    )
+    growth = np.polyfit(x, np.log(sim), 1)[0]
+    print(f"| fitted growth: M + F ∝ m^{np.polyfit(x, np.log(mf), 1)[0]:.2f}, simulation ∝ m^{growth:.2f} |")
+    record("sections_160", sim[-1])
+    record("growth", growth, f"m^{growth:.2f} (fit over {', '.join(map(str, sections))} sections)")
 
 
 # -- (f) ------------------------------------------------------------------------------------
@@ -291,6 +352,7 @@ CLI_COMMANDS = {
     "sweep planar --num 200 --json": ["sweep", "planar", "--from", "0.4", "--to", "0.6", "--num", "200", "--json"],
     "check planar --json": ["check", "planar", "--json"],
     "export planar --mjcf": ["export", "planar", "--mjcf", "{tmp}/planar_export.xml"],
+    "optimize planar --robust 10 --json": ["optimize", "planar", "--robust", "10", "--json"],
 }
 """The commands whose whole processes (f) times, by label."""
 
@@ -328,6 +390,13 @@ def bench_cli() -> None:
     print(row(f"MuJoCo simulation alone, dt = {dt:g} s", sim_mj, wall["simulate planar --json"]))
     print(row("modes planar --json: wall_time_s", wall["modes planar --json"]))
     print(row("sweep planar --num 200 --json: wall_time_s", wall["sweep planar --num 200 --json"]))
+    print(row("optimize planar --robust 10 --json: wall_time_s", wall["optimize planar --robust 10 --json"]))
+    mj_process = statistics.median(r[0] for r in mj)
+    record("simulate_vs_mujoco", sim_mj / wall[sim], f"{sim_mj / wall[sim]:.3g}×")
+    record("process", mj_process / cached[sim], f"{mj_process / cached[sim]:.3g}× ({seconds_text(cached[sim])})")
+    record("modes", wall["modes planar --json"])
+    record("sweep", wall["sweep planar --num 200 --json"])
+    record("robust", wall["optimize planar --robust 10 --json"])
 
 
 def _timed_run(cmd, env) -> tuple[float, dict, float]:
@@ -344,6 +413,62 @@ def _timed_run(cmd, env) -> tuple[float, dict, float]:
         return seconds, {}, cpu
 
 
+# -- (g) ------------------------------------------------------------------------------------
+def bench_sag() -> None:
+    """The steel strip of ``tests/test_integrate_sag.py`` (imported, not copied: 0.52 × 0.08 × 0.001 m, 20 sections,
+    0.108 rad static sag at its tip), its 10 s motion and residual window, on the fast path (``fallback="raise"``).
+    Not the shipped ``panda-strip`` model: that one locks the robot (its motion comes from a log)."""
+    from rfemb.integrate import simulate
+    from test_integrate_sag import STRIP_DRIVES, STRIP_WINDOW, strip
+
+    header("(g) 0.1 rad static sag: steel strip, 20 sections, 10 s motion (fast path only)")
+    model = strip()
+
+    def case() -> float:
+        res = simulate(model, STRIP_DRIVES, STRIP_WINDOW[1], fallback="raise")
+        return residual_vibration(res, STRIP_WINDOW, frame="tip", vertical=1).tip_range
+
+    case()
+    t_sim = median_time(lambda: simulate(model, STRIP_DRIVES, STRIP_WINDOW[1], fallback="raise"), repeats=5)
+    t_case = median_time(case, repeats=5)
+    print(row("rfemb default (modal), simulation only", t_sim))
+    print(row("rfemb default (modal), simulation + residual", t_case))
+    record("sag", t_case, f"{seconds_text(t_case)} with its residual ({seconds_text(t_sim)} simulation only)")
+
+
+# -- (h) ------------------------------------------------------------------------------------
+STUDY_SPEC = """model = "planar"
+[parameters]
+"braking.time" = { start = 0.30, stop = 0.80, num = 200 }
+"beams[0].damping.per_sde" = [1.0, 1.5, 2.0, 2.5, 3.0, 3.5, 4.0, 4.5, 5.0, 5.5]
+[settings]
+metrics = ["residual_tip_range_mm"]
+"""
+"""(h)'s study: 200 braking lengths × 10 dampings = 2,000 planar cases."""
+
+
+def bench_studies() -> None:
+    """(h) `rfemb study` of :data:`STUDY_SPEC` on 2 local workers (its summary's cases/s: compute time only) and the
+    stiffness study's ``wall_time_s`` (not with ``--quick``: minutes)."""
+    header("(h) studies: `rfemb study` (2,000 planar cases, 2 workers) and `rfemb stiffness-study`")
+    exe = str(pathlib.Path(sys.executable).with_name("rfemb"))
+    with tempfile.TemporaryDirectory() as tmp:
+        spec, table = pathlib.Path(tmp) / "study.toml", pathlib.Path(tmp) / "study.csv"
+        spec.write_text(STUDY_SPEC)
+        seconds = _timed_run([exe, "study", str(spec), "--out", str(table), "--workers", "2", "--quiet"], os.environ)[0]
+        summary = json.loads(summary_path(table).read_text())
+    rate = summary["cases_per_s"]
+    print(row(f"study, {summary['n_cases']} cases, compute time ({rate:.0f} cases/s)", summary["compute_time_s"]))
+    print(row("study, whole command", seconds))
+    record("study", rate, f"{rate:,.0f} cases/s ({summary['n_cases']:,} cases, whole command {seconds:.1f} s)")
+    if QUICK:
+        print("| stiffness study: not run with --quick |")
+        return
+    wall = _timed_run([exe, "stiffness-study", "--json"], os.environ)[1]["wall_time_s"]
+    print(row("stiffness-study --json: wall_time_s", wall))
+    record("stiffness", wall)
+
+
 def main() -> None:
     peer_data = json.loads((DATA / "peers_planar.json").read_text())
     steps = {
@@ -357,6 +482,9 @@ def main() -> None:
     bench_spatial()
     bench_scaling()
     bench_cli()
+    bench_sag()
+    bench_studies()
+    print_targets()
 
 
 if __name__ == "__main__":
