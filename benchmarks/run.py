@@ -66,6 +66,9 @@ QUICK = "--quick" in sys.argv[1:]
 MEASURED: dict[str, tuple[float, str]] = {}
 """Issue 11's targets as measured in this run: key -> (figure, how it reads), filled by the sections."""
 TARGETS = {
+    "mf_13": ("one M + F, 13 coordinates (public call) vs Pinocchio crba + rnea from Python", "≥ 3×", 3.0, True),
+    "mf_21": ("one M + F, 21 coordinates (public call) vs Pinocchio crba + rnea from Python", "≥ 2×", 2.0, True),
+    "remainder": ("one modal remainder evaluation, planar case", "≤ 3 µs", 3e-6, False),
     "simulate_vs_mujoco": ("`simulate planar --json` `wall_time_s` vs MuJoCo's 1 % setting", "≥ 50×", 50.0, True),
     "planar": ("planar case, simulation only, warm", "≤ 1 ms", 1e-3, False),
     "spatial": ("spatial case (21 coordinates), warm, with its residual", "≤ 5 ms", 5e-3, False),
@@ -79,7 +82,8 @@ TARGETS = {
     "stiffness": ("stiffness study, `stiffness-study --json` `wall_time_s`", "≤ 20 s", 20.0, False),
     "sag": ("0.1 rad static sag case (strip, 20 sections, 10 s motion)", "≤ 20 ms", 20e-3, False),
 }
-"""Issue 11's targets table: key -> (what, target as written, bound, True if the figure must reach the bound)."""
+"""Issue 11's targets: its "What must work" items 1-2 (M + F, remainder), then its Targets table; key -> (what,
+target as written, bound, True if the figure must reach the bound)."""
 
 
 def median_time(fn, repeats: int = 7, inner: int = 1) -> float:
@@ -107,6 +111,7 @@ def header(title: str) -> None:
 
 
 def seconds_text(seconds: float) -> str:
+    """`seconds` (s) as ms below 1 s, else s, three significant digits."""
     return f"{seconds * 1e3:.3g} ms" if seconds < 1 else f"{seconds:.3g} s"
 
 
@@ -228,11 +233,14 @@ def bench_mass_matrix() -> None:
         print(row(f"rfemb modal remainder evaluation, n = {n}", t["remainder"]))
         print(row(f"rfemb NumPy reference (paper's tables), n = {n}", t_numpy))
         ratios.append((n, t["pin"] / t["public"], t["pin"] / t["into"]))
+        if n == 13:
+            record("remainder", t["remainder"], f"{t['remainder'] * 1e6:.2f} µs")
     for n, public, into in ratios:
         print(
             f"|   n = {n}: Pinocchio / rfemb public {public:.2f}×, / kernel {into:.2f}× "
             f"(target ≥ {targets.get(n, float('nan')):g}×) |"
         )
+        record(f"mf_{n}", public, f"{public:.2f}× (scratch-reusing kernel {into:.2f}×)")
 
 
 # -- (b) ------------------------------------------------------------------------------------
