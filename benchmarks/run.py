@@ -132,7 +132,8 @@ def print_targets() -> None:
         value, text = MEASURED[key]
         met = value >= bound if at_least else value <= bound
         factor = bound / value if at_least else value / bound
-        print(f"| {what} | {text} | {target} | {'met' if met else f'missed ({factor:.3g}× off)'} |")
+        off = "" if key == "growth" else f" ({factor:.3g}× off)"  # an exponent is compared, not scaled
+        print(f"| {what} | {text} | {target} | {'met' if met else f'missed{off}'} |")
 
 
 def quiet_simulate(scenario, **options):
