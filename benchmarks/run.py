@@ -473,7 +473,12 @@ def bench_studies() -> None:
     if QUICK:
         print("| stiffness study: not run with --quick |")
         return
-    wall = _timed_run([exe, "stiffness-study", "--json"], os.environ)[1]["wall_time_s"]
+    try:
+        wall = _timed_run([exe, "stiffness-study", "--json"], os.environ)[1]["wall_time_s"]
+    except subprocess.CalledProcessError as err:  # reported, and the targets table still printed
+        last = (err.stderr or "").strip().splitlines()[-1:] or ["no message"]
+        print(f"| stiffness-study failed (exit {err.returncode}): {last[0]} |")
+        return
     print(row("stiffness-study --json: wall_time_s", wall))
     record("stiffness", wall)
 
