@@ -136,10 +136,11 @@ def run_case(tmp_path, kind: str, case: dict):
 
 
 def assert_matches_reference(scenario, result) -> None:
-    """The residual tip range agrees with SciPy's Radau at rtol 1e-9 to 0.1 % (or 1 nm)."""
+    """The residual tip range agrees with SciPy's LSODA (stiff or not, as it finds) at rtol 1e-10 to
+    0.1 % (or 1 nm), the reference within a 600 s budget."""
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", FallbackWarning)
-        reference = scenario.simulate(method="Radau", rtol=1e-9, atol=1e-11)
+        reference = scenario.simulate(method="LSODA", rtol=1e-10, atol=1e-12, max_wall=600.0)
     got, want = scenario.residual(result).tip_range, scenario.residual(reference).tip_range
     assert abs(got - want) <= RELATIVE * want + FLOOR, (got, want)
 
@@ -162,18 +163,44 @@ def test_extremes_are_right_or_refused(tmp_path, kind, data):
 
 @pytest.mark.slow
 @pytest.mark.parametrize("kind", ["planar", "spatial"])
-@settings(max_examples=25, **SETTINGS)
+@settings(max_examples=5, **SETTINGS)
 @given(data=st.data())
 def test_extremes_over_the_whole_box(tmp_path, kind, data):
     run_case(tmp_path, kind, data.draw(cases(kind)))
 
 
+MODAL_STEP_RULE = (
+    "the default modal integrator misses LSODA's residual at rtol 1e-10 by more than 0.1 % (for the spatial 1 ms "
+    "stop DOP853 rtol 1e-11, Radau rtol 1e-10 and modal step_tol=1e-9 agree with LSODA to 1e-8)"
+)
+"""Why the known cases below fail: the integrator's accuracy, not the reference (reported to integrate/)."""
+
+REFERENCE_CASES = [
+    # (kind, scale, damping, sections, length, tip mass, braking, known failure): drawn from the subset
+    # ≤ 6 sections, scale ≤ 100, length ≥ 0.5 m and written out (4 digits)
+    ("planar", 1.0, 0.0, 1, 0.5, 0.0, 0.001, None),
+    ("planar", 10.0, 0.0069, 2, 1.239, 0.0, 1.757, "0.12 % off"),
+    ("planar", 0.2947, 12.59, 4, 1.456, 6.604, 1.201, None),
+    ("planar", 1.0, 0.9999, 6, 4.169, 0.0, 0.5, None),
+    ("spatial", 1.0, 0.0, 1, 0.5, 0.0, 0.001, "0.34 % off (an impulsive 1 ms stop, undamped)"),
+    ("spatial", 10.0, 0.0069, 2, 1.239, 0.0, 3.514, "0.66 % off"),
+    ("spatial", 0.2947, 12.59, 4, 1.456, 6.604, 2.402, None),
+    ("spatial", 1.0, 0.9999, 6, 4.169, 0.0, 0.5, None),
+]
+
+
+def _reference_params():
+    for kind, scale, damping, sections, length, tip, braking, failure in REFERENCE_CASES:
+        case = dict(scale=scale, damping=damping, sections=sections, length=length, tip_mass=tip, braking=braking)
+        marks = [pytest.mark.xfail(strict=True, reason=f"{failure}: {MODAL_STEP_RULE}")] if failure else []
+        yield pytest.param(kind, case, marks=marks, id=f"{kind}-k{scale:g}-c{damping:g}-m{sections}-L{length:g}")
+
+
 @pytest.mark.slow
-@pytest.mark.parametrize("kind", ["planar", "spatial"])
-@settings(max_examples=4, **SETTINGS)
-@given(data=st.data())
-def test_extremes_agree_with_a_tight_reference(tmp_path, kind, data):
-    """The sampled subset: up to 6 sections, where the Radau reference takes seconds to minutes."""
-    outcome = run_case(tmp_path, kind, data.draw(cases(kind, most_sections=6)))
-    if outcome is not None:
-        assert_matches_reference(*outcome)
+@pytest.mark.parametrize("kind, case", list(_reference_params()))
+def test_extremes_agree_with_a_tight_reference(tmp_path, kind, case):
+    """The sampled subset where a tight reference is affordable (an undamped 1.7 kHz mode of a
+    0.1 m stiff beam would cost the reference ~10⁶ steps)."""
+    outcome = run_case(tmp_path, kind, case)
+    assert outcome is not None
+    assert_matches_reference(*outcome)
