@@ -7,6 +7,7 @@ sampling stops well before the window's end; with an undamped mode (Re λ = 0) i
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from rfemb.analysis._metrics import _samples_until_bounded, modal_ranges, sample_times
 
@@ -46,3 +47,21 @@ def test_no_early_stop_without_decay():
     used, _, _ = _samples_until_bounded(amplitudes, lam, tau)
     assert used.size == tau.size
     np.testing.assert_allclose(modal_ranges(amplitudes, lam, 0.0, 0.4), _brute(amplitudes, lam, 0.0, 0.4), rtol=3e-6)
+
+
+def test_no_signals_give_no_ranges():
+    """A batch in which the linear tail accepts no case (the stiffness study's soft beams) asks for none."""
+    lam = -1.0 + 10j * np.arange(1, 5)
+    assert modal_ranges(np.empty((0, 4), complex), lam, 0.0, 1.0).shape == (0,)
+
+
+def test_a_sweep_whose_stops_the_linear_tail_refuses_falls_back_case_by_case(monkeypatch):
+    """Every case refused by the linear tail is simulated on its own; the batch path must not fail on none."""
+    from rfemb.analysis import _sweep
+    from rfemb.paper import planar
+
+    monkeypatch.setattr(_sweep._PhaseC, "accepts", lambda self, states: np.zeros(len(states), dtype=bool))
+    scenario = planar()
+    sweep = _sweep.braking_sweep(scenario, [scenario.braking_time])
+    reference = scenario.residual(scenario.simulate()).tip_range
+    assert sweep.tip_range[0] == pytest.approx(reference, rel=1e-3)

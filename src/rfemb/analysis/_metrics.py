@@ -163,6 +163,8 @@ def modal_ranges(
     Returns:
       (R,) peak-to-peak values.
     """
+    if amplitudes.shape[0] == 0:
+        return np.empty(0)
     tau = sample_times(tau0, tau1, coarse)
     size = np.abs(amplitudes).max(axis=0) * np.exp(lam.real * tau0)
     alive = size > 1e-15 * size.max()  # modes already decayed below round-off contribute nothing

@@ -151,4 +151,4 @@ class _PhaseC:
         c = (states - self.z_eq) @ self.Vinv.T  # (N, 2nf) modal coordinates at the stop
         amplitudes = (self.modal_rows[None, :, :] * c[:, None, :]).reshape(-1, self.lam.size)
         spans = modal_ranges(amplitudes, self.lam, *self.window)
-        return spans.reshape(states.shape[0], -1)
+        return spans.reshape(states.shape[0], self.modal_rows.shape[0])
