@@ -169,31 +169,26 @@ def test_extremes_over_the_whole_box(tmp_path, kind, data):
     run_case(tmp_path, kind, data.draw(cases(kind)))
 
 
-MODAL_STEP_RULE = (
-    "the default modal integrator misses LSODA's residual at rtol 1e-10 by more than 0.1 % (for the spatial 1 ms "
-    "stop DOP853 rtol 1e-11, Radau rtol 1e-10 and modal step_tol=1e-9 agree with LSODA to 1e-8)"
-)
-"""Why the known cases below fail: the integrator's accuracy, not the reference (reported to integrate/)."""
-
 REFERENCE_CASES = [
-    # (kind, scale, damping, sections, length, tip mass, braking, known failure): drawn from the subset
-    # ≤ 6 sections, scale ≤ 100, length ≥ 0.5 m and written out (4 digits)
-    ("planar", 1.0, 0.0, 1, 0.5, 0.0, 0.001, None),
-    ("planar", 10.0, 0.0069, 2, 1.239, 0.0, 1.757, "0.12 % off"),
-    ("planar", 0.2947, 12.59, 4, 1.456, 6.604, 1.201, None),
-    ("planar", 1.0, 0.9999, 6, 4.169, 0.0, 0.5, None),
-    ("spatial", 1.0, 0.0, 1, 0.5, 0.0, 0.001, "0.34 % off (an impulsive 1 ms stop, undamped)"),
-    ("spatial", 10.0, 0.0069, 2, 1.239, 0.0, 3.514, "0.66 % off"),
-    ("spatial", 0.2947, 12.59, 4, 1.456, 6.604, 2.402, None),
-    ("spatial", 1.0, 0.9999, 6, 4.169, 0.0, 0.5, None),
+    # (kind, scale, damping, sections, length, tip mass, braking): drawn from the subset ≤ 6 sections,
+    # scale ≤ 100, length ≥ 0.5 m and written out (4 digits). At the modal step rule's default tolerance
+    # (1e-5) they agree with the modal method at 1e-9 to 1.3e-7 .. 6.1e-5; the first default, 2e-4, missed
+    # the second, fifth and sixth by 0.13-0.4 % (an undamped 1 ms stop, stiff two-section beams).
+    ("planar", 1.0, 0.0, 1, 0.5, 0.0, 0.001),
+    ("planar", 10.0, 0.0069, 2, 1.239, 0.0, 1.757),
+    ("planar", 0.2947, 12.59, 4, 1.456, 6.604, 1.201),
+    ("planar", 1.0, 0.9999, 6, 4.169, 0.0, 0.5),
+    ("spatial", 1.0, 0.0, 1, 0.5, 0.0, 0.001),
+    ("spatial", 10.0, 0.0069, 2, 1.239, 0.0, 3.514),
+    ("spatial", 0.2947, 12.59, 4, 1.456, 6.604, 2.402),
+    ("spatial", 1.0, 0.9999, 6, 4.169, 0.0, 0.5),
 ]
 
 
 def _reference_params():
-    for kind, scale, damping, sections, length, tip, braking, failure in REFERENCE_CASES:
+    for kind, scale, damping, sections, length, tip, braking in REFERENCE_CASES:
         case = dict(scale=scale, damping=damping, sections=sections, length=length, tip_mass=tip, braking=braking)
-        marks = [pytest.mark.xfail(strict=True, reason=f"{failure}: {MODAL_STEP_RULE}")] if failure else []
-        yield pytest.param(kind, case, marks=marks, id=f"{kind}-k{scale:g}-c{damping:g}-m{sections}-L{length:g}")
+        yield pytest.param(kind, case, id=f"{kind}-k{scale:g}-c{damping:g}-m{sections}-L{length:g}")
 
 
 @pytest.mark.slow

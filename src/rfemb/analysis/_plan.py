@@ -308,10 +308,10 @@ on the planned planar stop its residual is within 3e-4 of a simulation at ``step
 residuals are simulated with :data:`VERIFY`."""
 
 VERIFY = {"step_tol": 1e-6}
-"""The simulations that verify a plan: the modal integrator's step rule at a tolerance 200 times tighter
-than its default (2e-4), which leaves an error of ~0.09 mm in the planned planar stop's 0.0012 mm (its
-tolerance is relative to the beam's static sag); at 1e-6 it is within 4e-5 of ``step_tol=1e-9`` and of
-SciPy's Radau at rtol 1e-8."""
+"""The simulations that verify a plan: the modal integrator's step rule at a tolerance 10 times tighter
+than its default (1e-5, which leaves 0.2 % on the planned planar stop's 0.00126 mm; the first default,
+2e-4, left ~0.01 mm: the tolerance is relative to the beam's static sag); at 1e-6 it is within 4e-5
+of ``step_tol=1e-9`` and of SciPy's Radau at rtol 1e-8."""
 
 
 def _simulate(case: Scenario, general: bool, options=GRID):

@@ -28,8 +28,10 @@ and every step's successor chosen, with h·min(4, max(0.2, 0.9 err^(-1/3))) (err
 the tolerance), at most `max_step`; a piece ends exactly at its breakpoint (a last step up
 to 1 % longer, or two equal steps instead of a sliver). Since ETDRK4 is fourth order the
 estimate is an upper one (local extrapolation, as in Dormand-Prince). Default
-:data:`TOLERANCE` 2e-4: the 200-case planar sweep within 1.6e-4 of its converged reference
-(about 30 steps per braking, 20-45 ms). It controls the residual vibration, not the energy
+:data:`TOLERANCE` 1e-5: the 200-case planar sweep within 1.3e-5 of its converged reference, and
+the eight written-out extreme cases of tests/test_extremes.py within 6.1e-5 of ``tol=1e-9`` (2e-4,
+the first default, missed three of them by 0.13-0.4 % and a planned stop's micrometre residual by
+90×; the planar case then takes 220 steps instead of 76). It controls the residual vibration, not the energy
 of stiff modes: an undamped beam keeps its energy to 1e-6 over 1 s at ``tol=1e-6``.
 
 After the stop the system is autonomous; its solution is taken as the exact solution of
@@ -76,7 +78,7 @@ MAX_DEFLECTION = 0.5
 (the accuracy is the step rule's business); beyond it the modal coordinates of one split are not trusted."""
 MAX_LINEAR_DEFLECTION = 0.01
 """rad, largest SDE deviation from the final equilibrium for the linear post-stop solution."""
-TOLERANCE = 2e-4
+TOLERANCE = 1e-5
 """Default local error tolerance of the step rule, relative to the free coordinates' scale (see the module
 docstring)."""
 MIN_SCALE = 1e-6
