@@ -10,6 +10,7 @@
 * Fallback to Radau with a message and a warning (unsupported drive, large deflection).
 * Energy: conserved by a free undamped oscillation, dissipated with damping.
 * The initial state: equilibrium, and the result's state at t = 0.
+* The compiled dense output against its formula in NumPy.
 
 Module-scoped fixtures compute each Radau reference once (~25-35 s per planar case, ~12 s
 spatial on this machine; a modal run takes ~20-150 ms). "Default" below means
@@ -37,6 +38,7 @@ from rfemb.dynamics import (
 )
 from rfemb.integrate import _modal as modal
 from rfemb.integrate import simulate
+from rfemb.integrate._etd import phi123, steps_of
 from rfemb.integrate._remainder import modal_setup
 from rfemb.model import Locked, Prescribed, add_beam, beam_from_elements
 from rfemb.paper import planar, spatial
@@ -528,3 +530,41 @@ def test_initial_state_is_q_free0_to_round_off(planar_509):
     q, qd = res.state([0.0])
     np.testing.assert_allclose(q[0, res.free], q0, rtol=0, atol=1e-14 * np.abs(q0).max())
     np.testing.assert_allclose(qd[0, res.free], 0.0, rtol=0, atol=1e-14)
+
+
+# --------------------------------------------------------------------------------------
+# 7. The compiled dense output
+# --------------------------------------------------------------------------------------
+
+
+def _dense_reference(piece, t):
+    """ModalPiece's formula evaluated in NumPy (its former implementation), φ1 and φ2 by phi123 elementwise."""
+    k, tau, h = steps_of(t, piece.T)
+
+    def interpolant(tau):
+        z = piece.lam[None, :] * tau
+        phi1, phi2 = (np.vectorize(lambda x, p=p: phi123(x)[p])(z) for p in (0, 1))
+        slope = (piece.N[k + 1] - piece.N[k]) / h
+        return np.exp(z) * piece.W[k] + tau * phi1 * piece.N[k] + tau**2 * phi2 * slope
+
+    miss = piece.W[k + 1] - interpolant(h)
+    return (piece.V @ (interpolant(tau) + (tau / h) ** 2 * miss).T).real + piece.z_ref[:, None]
+
+
+@pytest.mark.parametrize("scenario", [planar(0.509, 1.0), spatial(2.0, 10.0)], ids=["planar", "spatial"])
+def test_compiled_dense_output_equals_the_numpy_formula(scenario):
+    """The compiled ModalPiece evaluation against the same formula in NumPy, on 1001 times per piece (unsorted, so
+    that the per-step miss is recomputed as the step changes) and at the step times. Only round-off differs (the
+    V·w sum, BLAS vs a loop, and the complex exponential): measured up to 8e-15 of the deviation from the reference
+    (planar, first piece); 1e-13 bounds it. (The former NumPy evaluation took φ below |λτ| = 0.2 from an 8-term
+    series, whose truncation, up to 0.2⁸/9! ≈ 7e-12 relative, is the only larger difference: 3e-10 of the
+    deviation.)"""
+    res = scenario.simulate()
+    pieces = [(d, seg) for d, seg in zip(res.dense, res.segments) if isinstance(d, modal.ModalPiece)]
+    assert len(pieces) >= 2
+    rng = np.random.default_rng(0)
+    for piece, (a, b) in pieces:
+        t = np.concatenate([rng.permutation(np.linspace(a, b, 1001)), piece.T])
+        ref = _dense_reference(piece, t)
+        scale = np.abs(ref - piece.z_ref[:, None]).max()
+        np.testing.assert_allclose(piece(t), ref, rtol=0, atol=1e-13 * scale)

@@ -59,7 +59,7 @@ import numpy as np
 from numba import njit
 
 from rfemb.integrate._errors import ModalUnsupported
-from rfemb.integrate._etd import phi123, phi_functions, steps_of
+from rfemb.integrate._etd import phi123, steps_of
 from rfemb.integrate._remainder import ModalSetup, make_remainder_workspace, remainder
 from rfemb.integrate._stepper import PieceCounts
 
@@ -238,7 +238,8 @@ class ModalPiece:
     Within step k (length h): the linear part exactly, the remainder linear between its values at the
     step's ends (w = e^{λτ} w_k + τ φ1 N_k + τ² φ2 (N_{k+1} - N_k)/h), plus (τ/h)² times
     that formula's O(h³) miss of the ETDRK4 value at the step's end, so the dense solution
-    passes through every step value and is continuous across steps and pieces.
+    passes through every step value and is continuous across steps and pieces. Evaluated by a compiled kernel,
+    the miss once per step, φ1 and φ2 by :func:`rfemb.integrate._etd.phi123`.
 
     Attributes:
       t0, t1: s, the piece.
@@ -262,15 +263,51 @@ class ModalPiece:
     def __call__(self, t) -> np.ndarray:
         t = np.atleast_1d(np.asarray(t, dtype=float))
         k, tau, h = steps_of(t, self.T)
-        w = self._interpolant(k, tau, h)
-        miss = self.W[k + 1] - self._interpolant(k, h, h)
-        return (self.V @ (w + (tau / h) ** 2 * miss).T).real + self.z_ref[:, None]
+        y = np.empty((self.z_ref.size, t.size))
+        _piece_dense(k, tau[:, 0], h[:, 0], self.lam, self.V, self.W, self.N, self.z_ref, y)
+        return y
 
-    def _interpolant(self, k: np.ndarray, tau: np.ndarray, h: np.ndarray) -> np.ndarray:
-        z = self.lam[None, :] * tau
-        phi1, phi2 = phi_functions(z, 2)
-        slope = (self.N[k + 1] - self.N[k]) / h
-        return np.exp(z) * self.W[k] + tau * phi1 * self.N[k] + tau**2 * phi2 * slope
+
+@njit(cache=True)
+def _interpolant(lam, W, N, k, tau, h, out):
+    """out (m,) complex: the step-k interpolant e^{λτ} W_k + τ φ1(λτ) N_k + τ² φ2(λτ) (N_{k+1} - N_k)/h at τ (s)."""
+    for i in range(lam.size):
+        z = lam[i] * tau
+        phi1, phi2, _ = phi123(z)
+        slope = (N[k + 1, i] - N[k, i]) / h
+        out[i] = np.exp(z) * W[k, i] + tau * phi1 * N[k, i] + tau * tau * phi2 * slope
+
+
+@njit(cache=True)
+def _piece_dense(k, tau, h, lam, V, W, N, z_ref, y):
+    """Fill y (2nf, M) with :class:`ModalPiece`'s dense solution at M times, given by their step k (M,), time into
+    it tau (M,) s and its length h (M,) s; the step's miss (:class:`ModalPiece`) is computed once per run of equal k
+    (once per step for sorted times)."""
+    m = lam.size
+    w = np.empty(m, dtype=np.complex128)
+    miss = np.empty(m, dtype=np.complex128)
+    last = -1
+    for j in range(k.size):
+        if k[j] != last:
+            last = k[j]
+            _interpolant(lam, W, N, last, h[j], h[j], miss)
+            for i in range(m):
+                miss[i] = W[last + 1, i] - miss[i]
+        _interpolant(lam, W, N, k[j], tau[j], h[j], w)
+        r = (tau[j] / h[j]) ** 2
+        for i in range(m):
+            w[i] += r * miss[i]
+        _real_map(V, w, z_ref, y, j)
+
+
+@njit(cache=True)
+def _real_map(V, w, offset, y, j):
+    """y[:, j] = offset + Re(V w): V (r, m) complex, w (m,) complex, offset (r,)."""
+    for row in range(V.shape[0]):
+        acc = 0.0
+        for i in range(w.size):
+            acc += V[row, i].real * w[i].real - V[row, i].imag * w[i].imag
+        y[row, j] = offset[row] + acc
 
 
 @dataclass(frozen=True, eq=False)
