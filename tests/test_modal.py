@@ -568,3 +568,17 @@ def test_compiled_dense_output_equals_the_numpy_formula(scenario):
         ref = _dense_reference(piece, t)
         scale = np.abs(ref - piece.z_ref[:, None]).max()
         np.testing.assert_allclose(piece(t), ref, rtol=0, atol=1e-13 * scale)
+
+
+@pytest.mark.parametrize("scenario", [planar(0.509, 1.0), spatial(2.0, 10.0)], ids=["planar", "spatial"])
+def test_linear_tail_equals_the_full_modal_sum(scenario):
+    """LinearResponse (one mode of each conjugate pair, doubled) against the full sum z_eq + Re(V diag(e^{λ dt}) c)
+    on 3001 times over the tail. c pairs up only to round-off (a complex solve), so they differ by it: measured
+    8e-15 (planar) and 1.4e-14 (spatial) of the deviation from z_eq; 1e-13 bounds it."""
+    tail = scenario.simulate().dense[-1]
+    assert isinstance(tail, modal.LinearResponse)
+    assert tail._terms[0].size < tail.lam.size  # the modes paired up
+    t = tail.t0 + np.linspace(0.0, 3.0, 3001)
+    ref = tail.z_eq[:, None] + (tail.V @ (np.exp(np.outer(tail.lam, t - tail.t0)) * tail.c[:, None])).real
+    scale = np.abs(ref - tail.z_eq[:, None]).max()
+    np.testing.assert_allclose(tail(t), ref, rtol=0, atol=1e-13 * scale)

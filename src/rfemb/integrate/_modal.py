@@ -53,6 +53,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import cached_property
 from typing import NamedTuple
 
 import numpy as np
@@ -334,7 +335,21 @@ class LinearResponse:
 
     def __call__(self, t) -> np.ndarray:
         t = np.atleast_1d(np.asarray(t, dtype=float))
-        return self.z_eq[:, None] + (self.V @ (np.exp(np.outer(self.lam, t - self.t0)) * self.c[:, None])).real
+        lam, B = self._terms
+        E = np.exp(np.outer(lam, t - self.t0))
+        return self.z_eq[:, None] + B.real @ E.real - B.imag @ E.imag
+
+    @cached_property
+    def _terms(self) -> tuple[np.ndarray, np.ndarray]:
+        """(λ (p,), B (2nf, p)) with y = z_eq + Re(B exp(λ (t - t0))): B = V diag(c), of each conjugate pair of modes
+        the one with Im λ > 0 doubled (the pair's sum is twice its real part, the state being real), when the modes
+        pair up exactly (as the eigensolver of the real system gives them)."""
+        B = self.V * self.c[None, :]
+        up, down = self.lam.imag > 0, self.lam.imag < 0
+        if not np.array_equal(np.sort_complex(self.lam[up]), np.sort_complex(self.lam[down].conj())):
+            return self.lam, B
+        keep = ~down
+        return self.lam[keep], B[:, keep] * np.where(up[keep], 2.0, 1.0)
 
     def deflection_bound(self) -> float:
         """rad, an upper bound of |q_f(t) - q_eq| for all t ≥ t0: Σ_k |V_ik c_k| (decaying modes)."""
