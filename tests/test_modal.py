@@ -555,7 +555,7 @@ def _dense_reference(piece, t):
 def test_compiled_dense_output_equals_the_numpy_formula(scenario):
     """The compiled ModalPiece evaluation against the same formula in NumPy, on 1001 times per piece (unsorted, so
     that the per-step miss is recomputed as the step changes) and at the step times. Only round-off differs (the
-    V·w sum, BLAS vs a loop, and the complex exponential): measured up to 8e-15 of the deviation from the reference
+    V·w sum, BLAS vs a loop, and the complex exponential): measured up to 3e-15 of the deviation from the reference
     (planar, first piece); 1e-13 bounds it. (The former NumPy evaluation took φ below |λτ| = 0.2 from an 8-term
     series, whose truncation, up to 0.2⁸/9! ≈ 7e-12 relative, is the only larger difference: 3e-10 of the
     deviation.)"""
@@ -574,7 +574,7 @@ def test_compiled_dense_output_equals_the_numpy_formula(scenario):
 def test_linear_tail_equals_the_full_modal_sum(scenario):
     """LinearResponse (one mode of each conjugate pair, doubled) against the full sum z_eq + Re(V diag(e^{λ dt}) c)
     on 3001 times over the tail. c pairs up only to round-off (a complex solve), so they differ by it: measured
-    8e-15 (planar) and 1.4e-14 (spatial) of the deviation from z_eq; 1e-13 bounds it."""
+    1.2e-14 (planar) and 2.6e-15 (spatial) of the deviation from z_eq; 1e-13 bounds it."""
     tail = scenario.simulate().dense[-1]
     assert isinstance(tail, modal.LinearResponse)
     assert tail._terms[0].size < tail.lam.size  # the modes paired up
