@@ -12,26 +12,14 @@ from conftest import assert_one_line_error
 from rfemb._errors import ModelFileError, SimulationError
 from rfemb.cli import main
 from rfemb.integrate import simulate
-from rfemb.integrate._simulate import MAX_EVALUATIONS, MAX_WALL
+from rfemb.integrate._simulate import MAX_EVALUATIONS, MAX_WALL, warm_up_model
 from rfemb.io import load_scenario
-from rfemb.model import Braking, TreeBuilder, add_beam, beam_from_elements
+from rfemb.model import Braking
 
 
 def pendulum_beam():
     """A braked joint carrying a one-section beam (the model simulate's warm-up uses): (model, drives)."""
-    builder = TreeBuilder(gravity=(0.0, -9.81, 0.0))
-    root = builder.revolute("root", parent=None, axis="z")
-    beam = beam_from_elements(
-        length=0.2,
-        sde_positions=[0.1],
-        masses=[0.1, 0.1],
-        perpendicular=[1e-4, 1e-4],
-        axial=1e-6,
-        stiffness=100.0,
-        damping=0.1,
-    )
-    add_beam(builder, beam, parent=root, axis="x", bending_axis="z")
-    return builder.compile(), {0: Braking(1.0, 0.05, 0.05)}
+    return warm_up_model(), {0: Braking(1.0, 0.05, 0.05)}
 
 
 def test_the_default_budget_is_finite():

@@ -25,8 +25,9 @@ import rfemb
 from rfemb.analysis import residual_vibration
 from rfemb.dynamics import PartitionedSystem, initial_equilibrium, mechanical_energy
 from rfemb.integrate import simulate
-from rfemb.model import Braking, CrossSection, Locked, TreeBuilder, add_beam, beam_from_elements, beam_from_physics
+from rfemb.model import Braking, CrossSection, Locked, TreeBuilder, add_beam, beam_from_physics
 from rfemb.paper import planar
+from test_modal import small_beam as modal_small_beam  # tests/ is on sys.path under pytest
 
 REFERENCE = dict(method="Radau", rtol=1e-9, atol=1e-11)
 """The tight reference integration."""
@@ -99,20 +100,7 @@ def test_soft_planar_beam_matches_radau():
 
 def small_beam():
     """A weightless, undamped 3-section planar beam (k = 200 N·m/rad) on a revolute root; 4 joints, root first."""
-    b = TreeBuilder(gravity=(0.0, 0.0, 0.0))
-    root = b.revolute("root", parent=None, axis="z")
-    b.add_mass(root, mass=1.0, com=(0.0, 0.1, 0.0), inertia=np.eye(3) * 0.01)
-    beam = beam_from_elements(
-        length=0.6,
-        sde_positions=[0.1, 0.3, 0.5],
-        masses=[0.1, 0.2, 0.2, 0.1],
-        perpendicular=[1e-4, 6e-4, 6e-4, 1e-4],
-        axial=1e-6,
-        stiffness=200.0,
-        damping=0.0,
-    )
-    add_beam(b, beam, parent=root, axis="x", bending_axis="z", variant="planar", root="merge")
-    return b.compile()
+    return modal_small_beam(gravity=(0.0, 0.0, 0.0), damping=0.0)
 
 
 @pytest.mark.slow

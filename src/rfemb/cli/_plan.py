@@ -26,6 +26,7 @@ from rfemb.analysis._plan import FINAL, VERIFY
 from rfemb.analysis._plan_linear import OBJECTIVES
 from rfemb.io import atomic_write
 from rfemb.io._modelfile import resolve_source
+from rfemb.io._tomlout import toml_text
 from rfemb.model import Locked, Piecewise
 
 from ._common import InputError, add_model_arguments, check_output, finite, positive_int, require_braking, scenario_of
@@ -355,44 +356,3 @@ def _fix_ratio_damping(document: dict, scenario: Scenario) -> None:
         tau = float(scenario.model.damping[j] / scenario.model.stiffness[j])
         for beam in beams:
             beam["damping"] = {"loss_time": tau}
-
-
-def toml_text(document: dict) -> str:
-    """TOML text of a model-file document: its plain keys, then its tables and arrays of tables
-    (tables below those written inline)."""
-    lines = [_line(k, v) for k, v in document.items() if not (isinstance(v, dict) or _is_tables(v))]
-    for key, value in document.items():
-        if isinstance(value, dict):
-            lines += ["", f"[{key}]"] + [_line(k, v) for k, v in value.items()]
-        elif _is_tables(value):
-            for item in value:
-                lines += ["", f"[[{key}]]"] + [_line(k, v) for k, v in item.items()]
-    return "\n".join(lines) + "\n"
-
-
-def _is_tables(value) -> bool:
-    return isinstance(value, list) and bool(value) and all(isinstance(v, dict) for v in value)
-
-
-def _line(key: str, value) -> str:
-    return f"{_key(key)} = {_value(value)}"
-
-
-def _key(key: str) -> str:
-    return key if key.replace("_", "").replace("-", "").isalnum() else json.dumps(key)
-
-
-def _value(value) -> str:
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    if isinstance(value, (int, float)):
-        return (
-            repr(value) if math.isfinite(value) else ("nan" if math.isnan(value) else ("inf" if value > 0 else "-inf"))
-        )
-    if isinstance(value, str):
-        return json.dumps(value, ensure_ascii=False)
-    if isinstance(value, list):
-        return "[" + ", ".join(_value(v) for v in value) + "]"
-    if isinstance(value, dict):
-        return "{ " + ", ".join(f"{_key(k)} = {_value(v)}" for k, v in value.items()) + " }"
-    raise InputError(f"cannot write {value!r} to a model file")

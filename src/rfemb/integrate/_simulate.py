@@ -48,6 +48,7 @@ __all__ = [
     "simulate",
     "initial_equilibrium",
     "warm_up",
+    "warm_up_model",
     "METHODS",
     "FALLBACKS",
     "ModalMethod",
@@ -661,7 +662,16 @@ def warm_up() -> None:
     Simulates a one-section beam on a braked revolute joint, so that timings taken after
     this call exclude Numba's one-time work (loading its on-disk cache costs ~1 s per process).
     """
-    from rfemb.model import Braking, TreeBuilder, add_beam, beam_from_elements
+    from rfemb.model import Braking
+
+    result = simulate(warm_up_model(), {0: Braking(0.1, 0.05, 0.05)}, 0.2, loads_at=(0,))
+    _ = result.driving_torques  # the compiled sampling
+
+
+def warm_up_model() -> Model:
+    """The model :func:`warm_up` simulates: a braked revolute joint ``root`` (joint 0, about z) carrying a 0.2 m
+    one-section beam along x."""
+    from rfemb.model import TreeBuilder, add_beam, beam_from_elements
 
     builder = TreeBuilder(gravity=(0.0, -9.81, 0.0))
     root = builder.revolute("root", parent=None, axis="z")
@@ -675,5 +685,4 @@ def warm_up() -> None:
         damping=0.1,
     )
     add_beam(builder, beam, parent=root, axis="x", bending_axis="z")
-    result = simulate(builder.compile(), {0: Braking(0.1, 0.05, 0.05)}, 0.2, loads_at=(0,))
-    _ = result.driving_torques  # the compiled sampling
+    return builder.compile()
