@@ -9,6 +9,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import lzma
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -19,7 +20,7 @@ from rfemb._errors import ModelError
 from rfemb.cli import main
 from rfemb.io import load_scenario, read_robot_log
 from rfemb.io._tomlout import toml_text
-from rfemb.validation import Measurement, fit_measurement, identify, measurement_of, replay, torque_residual
+from rfemb.validation import Measurement, fit_error, fit_measurement, identify, measurement_of, replay, torque_residual
 
 FIXTURE = Path(__file__).parent / "data" / "panda_strip_ocp_Z_15cm_1_every2ms.csv.xz"
 
@@ -55,6 +56,16 @@ def test_the_metric_of_a_known_signal():
     assert value.rms[1] == pytest.approx(0.3 / np.sqrt(2), rel=0.02)  # the filter's gain at 3 Hz is 1 within 2 %
     assert value.rms[2] < 0.1 * 0.1 / np.sqrt(2) and value.rms[0] == 0.0  # 30 Hz: what passes is the window's edges
     assert value.window == pytest.approx((1.101, 6.099))
+
+
+def test_the_fit_against_a_log_without_torques_is_none_without_a_warning():
+    t = np.arange(0.0, 8.0, 1e-3)
+    predicted = np.zeros((t.size, 2))
+    predicted[:, 0] = 0.3 * np.sin(2 * np.pi * 3.0 * t)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # a plan's log measures no torques: no 0/0 on the way
+        assert fit_error(t, predicted, np.zeros_like(predicted), 1.0) is None
+        assert fit_error(t, predicted, predicted, 1.0) == 0.0
 
 
 @pytest.fixture(scope="module")

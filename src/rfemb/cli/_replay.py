@@ -102,9 +102,13 @@ def _print(record: dict) -> None:
         return
     print(
         f"{record['log']}: residual {1e3 * m['residual_Nm']:.0f} mN·m measured, {1e3 * p['residual_Nm']:.0f} predicted;"
-        f" f {_hz(m['frequency_hz'])} measured, {_hz(p['frequency_hz'])} predicted; fit {record['fit_nrmse']:.2f}"
+        f" f {_hz(m['frequency_hz'])} measured, {_hz(p['frequency_hz'])} predicted; fit {_fit(record['fit_nrmse'])}"
         f" ({record['wall_time_s']:.2f} s)"
     )
+
+
+def _fit(value) -> str:
+    return "none (no torques measured)" if value is None else f"{value:.2f}"
 
 
 def _hz(value) -> str:

@@ -95,9 +95,11 @@ def _zero_crossing_frequency(t: np.ndarray, y: np.ndarray) -> float:
     return float((crossings.size - 1) / (2.0 * (crossings[-1] - crossings[0])))
 
 
-def fit_error(t, predicted, measured, t_stop: float) -> float:
+def fit_error(t, predicted, measured, t_stop: float) -> float | None:
     """Normalised RMS error of `predicted` against `measured` (N, k) over the free decay: the norm of the
-    band-passed difference over the window divided by that of the band-passed measurement (0 is perfect)."""
+    band-passed difference over the window divided by that of the band-passed measurement (0 is perfect);
+    None where the band-passed measurement is zero (a log of a plan, with no torques measured)."""
     _, p = band_passed(t, predicted, t_stop)
     _, m = band_passed(t, measured, t_stop)
-    return float(np.linalg.norm(p - m) / np.linalg.norm(m))
+    scale = np.linalg.norm(m)
+    return float(np.linalg.norm(p - m) / scale) if scale > 0.0 else None

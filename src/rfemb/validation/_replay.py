@@ -74,8 +74,8 @@ class Replay:
             torque_residual(self.t, self.predicted, self.t_stop),
         )
 
-    def fit(self) -> float:
-        """:func:`rfemb.validation.fit_error` of the prediction over the free decay."""
+    def fit(self) -> float | None:
+        """:func:`rfemb.validation.fit_error` of the prediction over the free decay (None without measured torques)."""
         return fit_error(self.t, self.predicted, self.measured, self.t_stop)
 
 
