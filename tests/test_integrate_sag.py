@@ -11,7 +11,8 @@ Radau at rtol 1e-9, atol 1e-11:
   constant speed at t = 9 s: braking 9.5-10 s, window 10.05-11 s);
 * the paper's planar robot with its beam 10 times softer (k = 1586.5 N·m/rad, static sag 0.015 rad per SDE);
 * a free undamped vibration of 0.3 rad on a 3-section beam (everything locked, no gravity): energy drift ≤ 1e-6 over
-  1 s at ``step_tol=1e-6``.
+  1 s at ``step_tol=1e-6``, with "modal" and with "modal-radau"'s energy step rule (without it, at its fixed 2 ms,
+  Radau's L-stable damping takes 28 % of the energy in that second).
 
 The residual tolerance is the issue's 0.1 %; the measured errors are in each test.
 """
@@ -103,13 +104,28 @@ def small_beam():
     return modal_small_beam(gravity=(0.0, 0.0, 0.0), damping=0.0)
 
 
-@pytest.mark.slow
-def test_large_vibration_keeps_its_energy():
+def _energy_drift(method: str, step_tol: float | None) -> tuple[float, int]:
+    """(relative energy range over 1 s, steps) of the 0.3 rad free vibration of the undamped 3-section beam."""
     model = small_beam()
     q0 = 0.3 * np.array([1.0, -0.6, 0.4])
-    res = simulate(model, {0: Locked(0.0)}, 1.0, q_free0=q0, fallback="raise", step_tol=1e-6)
-    assert res.method == "modal"
+    res = simulate(model, {0: Locked(0.0)}, 1.0, q_free0=q0, method=method, fallback="raise", step_tol=step_tol)
+    assert res.method == method
     t = np.linspace(0.0, 1.0, 2001)
     q, qd = res.state(t)
     E = np.array([mechanical_energy(model, a, b) for a, b in zip(q, qd)])
-    assert np.ptp(E) <= 1e-6 * E[0], np.ptp(E) / E[0]
+    return float(np.ptp(E) / E[0]), res.n_steps
+
+
+@pytest.mark.slow
+def test_large_vibration_keeps_its_energy():
+    drift, _ = _energy_drift("modal", 1e-6)
+    assert drift <= 1e-6, drift
+
+
+@pytest.mark.slow
+def test_modal_radau_keeps_the_energy_with_its_energy_step_rule():
+    """ω_max = 1331 rad/s: at 1e-6/s the rule asks for h ≤ (3600e-6/1331⁶)^(1/5) = 58 µs (measured drift 2.3e-7 in
+    17,291 steps); the fixed 2 ms loses 28 %, as ε(ωh) = (ωh)⁶/3600 per step predicts for the stiffest mode."""
+    drift, steps = _energy_drift("modal-radau", 1e-6)
+    assert drift <= 1e-6 and steps >= 17_000, (drift, steps)
+    assert _energy_drift("modal-radau", None)[0] >= 0.2

@@ -17,6 +17,20 @@ falls back to SciPy's adaptive Radau.
 Step rule (documented instead of an error estimate): the largest h ≤ `max_step` that
 divides each smooth piece evenly. Dense output is exponential: within a step the
 remainder is the quadratic through its three stage values and the linear part is exact.
+
+Energy. Through the linear part every mode meets Radau IIA-5's stability function R, which
+L-stability makes dissipative: an undamped mode of frequency ω keeps |R(iωh)|² = 1 - ε(ωh) of
+its energy per step, ε(y) = y⁶/3600 (1 + O(y²)) (:data:`ENERGY_LOSS`: 2.78e-4 y⁶ at y ≤ 0.2,
+2.61e-4 at y = 1). At the default 2 ms a stiff beam mode loses most of its energy within a second
+(29 % of a 3-section beam's over 1 s). With `energy_tol` the step also obeys the stiffest mode's
+loss rate, ε(ω_max h)/h ≤ `energy_tol` per second:
+
+    h ≤ (3600 · energy_tol / ω_max⁶)^(1/5),
+
+ω_max the largest |λ| of the oscillatory modes. That is the price of an energy-keeping Radau on a
+stiff beam: 58 µs steps for the 3-section test beam at 1e-6/s (ω_max = 1331 rad/s), 3 µs for the
+planar scenario (15,500 rad/s); "modal", whose linear part is exact, keeps the energy at its
+ordinary steps.
 """
 
 from __future__ import annotations
@@ -33,7 +47,7 @@ from rfemb.integrate._etd import phi_functions, step_of, uniform_grid
 from rfemb.integrate._remainder import ModalSetup, make_remainder_workspace, remainder
 from rfemb.integrate._stepper import PieceCounts
 
-__all__ = ["RADAU_A", "RADAU_C", "RadauStep", "RadauPiece", "integrate_piece"]
+__all__ = ["RADAU_A", "RADAU_C", "ENERGY_LOSS", "RadauStep", "RadauPiece", "energy_step", "integrate_piece"]
 
 _S6 = math.sqrt(6.0)
 RADAU_C = np.array([(4.0 - _S6) / 10.0, (4.0 + _S6) / 10.0, 1.0])
@@ -46,6 +60,24 @@ RADAU_A = np.array(
     ]
 )
 """Butcher matrix of Radau IIA-5 (stiffly accurate: the last row is the weights)."""
+
+ENERGY_LOSS = 1.0 / 3600.0
+"""ε(y)/y⁶ as y → 0: the energy an undamped mode loses per Radau IIA-5 step, 1 - |R(iy)|², y = ωh."""
+
+
+def energy_step(lam: np.ndarray, energy_tol: float) -> float:
+    """s, the longest step at which no oscillatory mode loses more than `energy_tol` of its energy per second.
+
+    Args:
+      lam: (m,) complex modal rates, 1/s.
+      energy_tol: 1/s, the relative energy loss per second allowed to each undamped mode.
+
+    Returns: (energy_tol / (ENERGY_LOSS ω_max⁶))^(1/5), inf without an oscillatory mode.
+    """
+    oscillatory = np.abs(lam[np.abs(lam.imag) > 0.0])
+    if oscillatory.size == 0:
+        return math.inf
+    return float((energy_tol / (ENERGY_LOSS * oscillatory.max() ** 6)) ** 0.2)
 
 
 class RadauStep(NamedTuple):
@@ -183,6 +215,7 @@ def integrate_piece(
     *,
     tol: float = 1e-12,
     max_iter: int = 12,
+    energy_tol: float | None = None,
 ):
     """Radau IIA-5 over one smooth piece (a :class:`rfemb.integrate._stepper.PieceIntegrator`).
 
@@ -194,6 +227,8 @@ def integrate_piece(
       max_step: s, largest step (:func:`rfemb.integrate._etd.uniform_grid`).
       tol: relative tolerance of the stage iteration.
       max_iter: most stage iterations per step.
+      energy_tol: 1/s, with it the step is at most :func:`energy_step` (each undamped mode loses at most this
+        fraction of its energy per second); None: `max_step` alone.
 
     Returns:
       (RadauPiece, z(t1) (2nf,), PieceCounts).
@@ -201,6 +236,8 @@ def integrate_piece(
     Raises:
       ModalUnsupported: the stage iteration did not converge (its time and state attached).
     """
+    if energy_tol is not None:
+        max_step = min(max_step, energy_step(setup.lam, energy_tol))
     grid = uniform_grid(t0, t1, max_step)
     m = setup.lam.size
     W = np.empty((grid.steps + 1, m), dtype=np.complex128)

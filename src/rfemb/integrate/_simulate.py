@@ -99,7 +99,7 @@ class ModalMethod:
 
 MODAL_METHODS: dict[str, ModalMethod] = {
     "modal": ModalMethod(modal.integrate_piece, True, MODAL_MAX_STEP, "tol"),
-    "modal-radau": ModalMethod(radau.integrate_piece, False, MODAL_RADAU_MAX_STEP),
+    "modal-radau": ModalMethod(radau.integrate_piece, False, MODAL_RADAU_MAX_STEP, "energy_tol"),
 }
 """The methods of :data:`METHODS` in modal coordinates."""
 
@@ -353,7 +353,9 @@ def simulate(
         "Radau" instead, warns (:class:`rfemb.FallbackWarning`) and records why (`SimulationResult.fallback`);
         "raise" raises :class:`ModalNotApplicable`.
       step_tol: the "modal" step rule's local error tolerance, relative to the free coordinates' scale (default
-        :data:`rfemb.integrate._modal.TOLERANCE`; see :mod:`rfemb.integrate._modal`).
+        :data:`rfemb.integrate._modal.TOLERANCE`; see :mod:`rfemb.integrate._modal`); for "modal-radau" the
+        energy each undamped mode may lose per second (1/s; default none, fixed steps; see
+        :mod:`rfemb.integrate._radau`).
       max_wall: s of wall time the integration may take (default :data:`MAX_WALL`; inf: no limit).
       max_evaluations: free-dynamics evaluations it may spend (default :data:`MAX_EVALUATIONS`).
 
