@@ -35,6 +35,15 @@ from rfemb.analysis._plan import plan_stop as plan_stop
 from rfemb.analysis._plan_advisor import StopAdvice as StopAdvice
 from rfemb.analysis._plan_advisor import StopAdvisor as StopAdvisor
 from rfemb.analysis._plan_advisor import StopState as StopState
+from rfemb.analysis._plan_baseline import double_s as double_s
+from rfemb.analysis._plan_baseline import motion_scenario as motion_scenario
+from rfemb.analysis._plan_baseline import time_optimal_drives as time_optimal_drives
+from rfemb.analysis._plan_baseline import zv_drives as zv_drives
+from rfemb.analysis._plan_task import FrameTarget as FrameTarget
+from rfemb.analysis._plan_task import along_bending as along_bending
+from rfemb.analysis._plan_task import frame_target as frame_target
+from rfemb.analysis._plan_task import held_at as held_at
+from rfemb.analysis._plan_task import task_joints as task_joints
 from rfemb.analysis._robust import RobustResult as RobustResult
 from rfemb.analysis._robust import perturbed_scenario as perturbed_scenario
 from rfemb.analysis._robust import robust_braking as robust_braking
@@ -88,6 +97,15 @@ __all__ = [
     "Limits",
     "StopPlan",
     "plan_stop",
+    "double_s",
+    "motion_scenario",
+    "time_optimal_drives",
+    "zv_drives",
+    "FrameTarget",
+    "along_bending",
+    "frame_target",
+    "held_at",
+    "task_joints",
     "min_time_stop",
     "controller_samples",
     "StopState",

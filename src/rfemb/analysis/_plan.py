@@ -79,12 +79,29 @@ class Limits:
     Attributes (each None for no bound, a number, or (k,) values):
       velocity: rad/s (m/s).  acceleration: rad/s² (m/s²).  jerk: rad/s³ (m/s³).
       torque: N·m (N), the driving torque (checked on the simulation; imposed linearised).
+      position: None, (2,) or (k, 2): the lower and upper position bounds, rad (m), imposed at the
+        :data:`PER_INTERVAL` samples of the planned motion (the ±1e300 of an absent side).
     """
 
     velocity: object = None
     acceleration: object = None
     jerk: object = None
     torque: object = None
+    position: object = None
+
+    def range(self, k: int) -> np.ndarray | None:
+        """(k, 2) lower and upper position bounds, or None."""
+        if self.position is None:
+            return None
+        given = np.asarray(self.position, dtype=float)
+        if given.shape == (2,):
+            given = np.broadcast_to(given, (k, 2)).copy()
+        if given.shape != (k, 2) or np.isnan(given).any() or not (given[:, 0] < given[:, 1]).all():
+            raise ModelError(
+                f"limit `position` must be (lower, upper) with lower < upper, once or for each of {k} joints, "
+                f"got {self.position!r}"
+            )
+        return given
 
     def values(self, key: str, k: int) -> np.ndarray | None:
         """(k,) bounds of `key`, or None."""
@@ -191,7 +208,7 @@ class _Problem:
         self.null = vt[int((sv > 1e-12 * sv[0]).sum()) :].T  # (k·nb, free)
         self.E, self.e = E, e
         self.tau = self.basis.samples(PER_INTERVAL)
-        self.maps = {q: self.basis.matrix(self.tau, q) for q in ("velocity", "acceleration", "jerk")}
+        self.maps = {q: self.basis.matrix(self.tau, q) for q in ("position", "velocity", "acceleration", "jerk")}
 
     def _stop(self, scenario: Scenario, length: float) -> None:
         """The braked joints from their phase-A speeds, covering w·T/2 from t_bo = T_eq - T/2."""
@@ -261,6 +278,19 @@ class _Problem:
                 offset = H @ self.particular[sel] + (self.speeds[i] if key == "velocity" else 0.0)
                 blocks += [M, -M]
                 bounds += [lim[i] - offset, lim[i] + offset]
+        bounds_q = limits.range(k)
+        if bounds_q is not None:
+            tau = self.tau
+            for i in range(k):
+                sel = slice(i * nb, (i + 1) * nb)
+                M = self.maps["position"] @ self.null[sel]
+                offset = (
+                    self.maps["position"] @ self.particular[sel]
+                    + self.starts[i]
+                    + self.speeds[i] * (self.t_brake + tau)
+                )
+                blocks += [M, -M]
+                bounds += [bounds_q[i, 1] - offset, offset - bounds_q[i, 0]]
         lim = limits.values("torque", k)
         if lim is not None and torque is not None:
             Q, M_dd, a_old = torque
@@ -274,6 +304,32 @@ class _Problem:
         if not blocks:
             return None
         return np.vstack(blocks), np.concatenate(bounds)
+
+    def start_within(self, limits: Limits) -> None:
+        """Move the particular solution (the first plan, y = 0) inside the velocity, acceleration, jerk and
+        position limits if it breaks them: to the Chebyshev centre of the feasible set (SciPy's HiGHS), the
+        point farthest from every bound (each row normalised). ModelError if the set is empty."""
+        ineq = self.inequalities(limits)
+        if ineq is None or (ineq[1] >= 0.0).all():
+            return
+        from scipy.optimize import linprog
+
+        A, b = ineq
+        norms = np.linalg.norm(A, axis=1)
+        keep = norms > 1e-12 * norms.max()
+        if (b[~keep] < 0.0).any():
+            raise ModelError("no motion of this duration meets the limits (a bound the motion cannot change is broken)")
+        A, b, norms = A[keep] / norms[keep, None], b[keep] / norms[keep], norms[keep]
+        found = linprog(
+            np.append(np.zeros(A.shape[1]), -1.0),
+            A_ub=np.hstack([A, np.ones((A.shape[0], 1))]),
+            b_ub=b,
+            bounds=[(None, None)] * A.shape[1] + [(None, 1e3 * np.abs(b).max())],
+            method="highs",
+        )
+        if found.status != 0 or found.x[-1] <= 0.0:
+            raise ModelError("no motion of this duration meets the limits (none within the B-splines' hulls)")
+        self.particular = self.coefficients(found.x[:-1])
 
     def smoothing(self, quantity: str = "jerk") -> np.ndarray:
         """(rows, free): Σ_i |H (c_i/w_i)|²·h/T of the null-space part, H the jerk's (s⁻⁶) or the
@@ -382,10 +438,16 @@ def _beams(scenario: Scenario, stiffness_pct, damping_range, duration: float) ->
     return out
 
 
-def _default_intervals(scenario: Scenario, duration: float) -> int:
-    """L: :data:`INTERVALS_PER_PERIOD` per first-mode period over the stop, at least 6."""
+def _default_intervals(scenario: Scenario, duration: float, limits: Limits | None = None, k: int = 0) -> int:
+    """L: :data:`INTERVALS_PER_PERIOD` per first-mode period over the stop, at least 6; with `limits` (a
+    point-to-point motion of k joints), also at least one interval per rise time a_j/j_j of the
+    acceleration (the time-optimal motion's shortest piece), so that the hulls can follow it."""
     period = float(scenario.modes().periods_s[0])
-    return max(6, math.ceil(INTERVALS_PER_PERIOD * duration / period))
+    L = max(6, math.ceil(INTERVALS_PER_PERIOD * duration / period))
+    a, j = (None, None) if limits is None else (limits.values("acceleration", k), limits.values("jerk", k))
+    if a is not None and j is not None:
+        L = max(L, math.ceil(duration * float(np.max(j / a)) - 1e-9))
+    return L
 
 
 def plan_stop(
@@ -428,8 +490,14 @@ def plan_stop(
     if final not in FINAL:
         raise ModelError(f"`final` must be one of {', '.join(FINAL)}, got {final!r}")
     limits = Limits() if limits is None else limits
-    L = _default_intervals(scenario, duration) if intervals is None else int(intervals)
+    if intervals is not None:
+        L = int(intervals)
+    elif target is None:
+        L = _default_intervals(scenario, duration)
+    else:
+        L = _default_intervals(scenario, duration, limits, len(target))
     problem = _Problem(scenario, duration, L, final, target)
+    problem.start_within(limits)
     nominal_case = problem.scenario_of(problem.particular, scenario)
     beams = []
     for case, s, c in _beams(scenario, stiffness_pct, damping_range, problem.basis.duration):

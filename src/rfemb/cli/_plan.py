@@ -13,7 +13,6 @@ it); `--out PLAN.csv` the controller's table t, q, q', q'' of each planned joint
 from __future__ import annotations
 
 import csv
-import dataclasses
 import json
 import math
 import tomllib
@@ -21,7 +20,21 @@ from pathlib import Path
 
 import numpy as np
 
-from rfemb.analysis import Limits, Scenario, StopPlan, controller_samples, min_time_stop, plan_stop
+from rfemb._errors import ModelError
+from rfemb.analysis import (
+    FrameTarget,
+    Limits,
+    Scenario,
+    StopPlan,
+    along_bending,
+    controller_samples,
+    frame_target,
+    held_at,
+    min_time_stop,
+    motion_scenario,
+    plan_stop,
+    task_joints,
+)
 from rfemb.analysis._plan import FINAL, VERIFY
 from rfemb.analysis._plan_linear import OBJECTIVES
 from rfemb.io import atomic_write
@@ -31,7 +44,7 @@ from rfemb.model import Locked, Piecewise
 
 from ._common import InputError, add_model_arguments, check_output, finite, positive_int, require_braking, scenario_of
 
-LIMIT_KEYS = ("velocity", "acceleration", "jerk", "torque")
+LIMIT_KEYS = ("velocity", "acceleration", "jerk", "torque", "position")
 
 LOG_SETTLE = 6.0
 """s at rest after the stop in a written robot log (`rfemb replay`'s metric needs 5.1 s)."""
@@ -48,6 +61,33 @@ def register(sub) -> None:
         nargs="+",
         metavar="JOINT=VALUE",
         help="plan the rest-to-rest motion of these held joints to these positions (rad or m), from t = 0",
+    )
+    task.add_argument(
+        "--to-frame",
+        metavar="FRAME",
+        help="plan the rest-to-rest motion that moves this frame or body (e.g. clamp) by --move (inverse kinematics)",
+    )
+    p.add_argument(
+        "--move",
+        type=finite("--move"),
+        nargs=3,
+        metavar=("DX", "DY", "DZ"),
+        help="with --to-frame: the frame's displacement in the base frame, m",
+    )
+    p.add_argument(
+        "--orientation-at",
+        type=finite("--orientation-at"),
+        nargs="+",
+        metavar="Q",
+        help="with --to-frame: end with the frame's orientation at these positions of the moved joints "
+        "(default: the orientation kept)",
+    )
+    p.add_argument(
+        "--from",
+        dest="start",
+        nargs="+",
+        metavar="JOINT=VALUE",
+        help="start a motion with these held joints at these positions (rad or m) instead of the model's",
     )
     when = p.add_mutually_exclusive_group()
     when.add_argument("--duration", type=finite("--duration"), metavar="T", help="stop duration, s (default: Δt_b)")
@@ -109,6 +149,7 @@ def read_limits(path: Path, scenario: Scenario, joints) -> Limits:
         raise InputError(f"--limits: {path}: unknown key {stray[0]!r}; expected {', '.join(LIMIT_KEYS)}")
     names = [scenario.model.names[j] for j in joints]
     values = {}
+    position = _position_limits(path, document.pop("position"), names) if "position" in document else None
     for key, given in document.items():
         if isinstance(given, dict):
             unknown = sorted(set(given) - set(names))
@@ -123,30 +164,91 @@ def read_limits(path: Path, scenario: Scenario, joints) -> Limits:
         if not all(isinstance(v, (int, float)) and not isinstance(v, bool) and v > 0 for v in items):
             raise InputError(f"--limits: {path}: {key}: expected numbers > 0, got {given!r}")
         values[key] = [1e300 if v == math.inf else float(v) for v in items] if isinstance(given, list) else float(given)
-    return Limits(**values)
+    return Limits(**values, position=position)
 
 
-def _targets(args, scenario: Scenario) -> dict | None:
-    """{joint index: position} of --to (InputError on bad input), None without it."""
-    if args.to is None:
-        return None
+def _position_limits(path: Path, given, names: list) -> list:
+    """(k, 2) lower and upper bounds of a limits file's `position`: one [lower, upper] for every joint or a
+    table {joint name = [lower, upper]} (a joint left out unbounded)."""
+    where = f"--limits: {path}: position"
+    if isinstance(given, dict):
+        unknown = sorted(set(given) - set(names))
+        if unknown:
+            raise InputError(f"{where}: {unknown[0]!r} is not a planned joint ({', '.join(names)})")
+        pairs = [given.get(n, [-1e300, 1e300]) for n in names]
+    else:
+        pairs = [given] * len(names)
+    for pair in pairs:
+        numbers = isinstance(pair, list) and len(pair) == 2
+        if not numbers or not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in pair):
+            raise InputError(f"{where}: expected [lower, upper] (rad or m) or a table of them, got {pair!r}")
+        if not (math.isfinite(pair[0]) or pair[0] == -1e300) or not pair[0] < pair[1]:
+            raise InputError(f"{where}: expected finite lower < upper, got {pair!r}")
+    return [[float(lo), float(hi)] for lo, hi in pairs]
+
+
+def _assignments(flag: str, items, scenario: Scenario) -> dict:
+    """{joint index: position} of JOINT=VALUE items (InputError on bad input)."""
     out = {}
-    for item in args.to:
+    for item in items:
         name, sep, text = item.partition("=")
         if not sep or name not in scenario.model.names:
-            raise InputError(f"--to: expected JOINT=VALUE with a joint of the model, got {item!r}")
+            raise InputError(f"{flag}: expected JOINT=VALUE with a joint of the model, got {item!r}")
         try:
-            out[scenario.model.names.index(name)] = float(text)
+            value = float(text)
         except ValueError:
-            raise InputError(f"--to: {name}: expected a number, got {text!r}") from None
-        if not math.isfinite(out[scenario.model.names.index(name)]):
-            raise InputError(f"--to: {name}: expected a finite number, got {text!r}")
+            raise InputError(f"{flag}: {name}: expected a number, got {text!r}") from None
+        if not math.isfinite(value):
+            raise InputError(f"{flag}: {name}: expected a finite number, got {text!r}")
+        out[scenario.model.names.index(name)] = value
     return out
 
 
+def _start(args, scenario: Scenario) -> Scenario:
+    """The scenario with --from's start pose (InputError on bad input)."""
+    if args.start is None:
+        return scenario
+    pose = _assignments("--from", args.start, scenario)
+    for j in pose:
+        if not isinstance(scenario.drives.get(j), Locked):
+            raise InputError(f"--from: {scenario.model.names[j]} is not held by a locked drive in the model")
+    return held_at(scenario, pose)
+
+
+def _frame_task(args, scenario: Scenario) -> tuple[FrameTarget, Limits]:
+    """The inverse kinematics of --to-frame/--move/--orientation-at and the limits of its joints."""
+    try:
+        joints = task_joints(scenario, args.to_frame)
+    except ModelError as err:
+        raise InputError(f"--to-frame: {err}") from None
+    if not joints:
+        raise InputError(f"--to-frame: no joint held by a locked drive moves {args.to_frame!r}")
+    limits = read_limits(args.limits, scenario, joints) if args.limits is not None else Limits()
+    if args.orientation_at is not None and len(args.orientation_at) != len(joints):
+        names = ", ".join(scenario.model.names[j] for j in joints)
+        raise InputError(
+            f"--orientation-at: expected {len(joints)} positions ({names}), got {len(args.orientation_at)}"
+        )
+    try:
+        task = frame_target(
+            scenario, args.to_frame, args.move, orientation_at=args.orientation_at, bounds=limits.range(len(joints))
+        )
+    except ModelError as err:
+        raise InputError(f"--to-frame: {err}") from None
+    return task, limits
+
+
 def _check(args) -> None:
-    if args.to is not None and args.duration is None and not args.min_time:
-        raise InputError("--to needs --duration T or --min-time")
+    for flag, given in (("--to", args.to), ("--to-frame", args.to_frame)):
+        if given is not None and args.duration is None and not args.min_time:
+            raise InputError(f"{flag} needs --duration T or --min-time")
+    if args.to_frame is not None and args.move is None:
+        raise InputError("--to-frame needs --move DX DY DZ")
+    for flag, given in (("--move", args.move), ("--orientation-at", args.orientation_at)):
+        if given is not None and args.to_frame is None:
+            raise InputError(f"{flag} needs --to-frame FRAME")
+    if args.start is not None and args.to is None and args.to_frame is None:
+        raise InputError("--from needs --to or --to-frame")
     if args.target is not None and not args.min_time:
         raise InputError("--target needs --min-time")
     if args.target is not None and not args.target > 0:
@@ -164,14 +266,21 @@ def _check(args) -> None:
 
 def run(args) -> int:
     _check(args)
-    scenario = scenario_of(args)
-    target = _targets(args, scenario)
-    if target is None:
-        require_braking(scenario, "rfemb plan")
-    from rfemb.analysis._plan import _Problem
+    scenario = _start(args, scenario_of(args))
+    task = None
+    if args.to_frame is not None:
+        task, limits = _frame_task(args, scenario)
+        target = task.target
+    else:
+        target = None if args.to is None else _assignments("--to", args.to, scenario)
+        if target is None:
+            require_braking(scenario, "rfemb plan")
+        from rfemb.analysis._plan import _Problem
 
-    joints = _Problem(scenario, scenario.braking_time or 1.0, 1, "free", target).joints
-    limits = read_limits(args.limits, scenario, joints) if args.limits is not None else Limits()
+        joints = _Problem(scenario, scenario.braking_time or 1.0, 1, "free", target).joints
+        limits = read_limits(args.limits, scenario, joints) if args.limits is not None else Limits()
+    if target is not None:
+        scenario = along_bending(scenario, target)
     options = dict(
         limits=limits,
         objective=args.objective,
@@ -201,6 +310,8 @@ def run(args) -> int:
         else _quintic_residual(scenario, target, plan.duration)
     )
     summary = _summary(plan, scenario, reference, same, args)
+    if task is not None:
+        summary["cartesian"] = _task_summary(task, scenario)
     if args.json:
         print(json.dumps(summary))
     else:
@@ -216,14 +327,12 @@ def _braking_residual(scenario: Scenario, duration: float) -> float:
 
 def _quintic_residual(scenario: Scenario, target: dict, duration: float) -> float:
     """m, the residual tip range of the minimum-jerk (quintic) rest-to-rest motion to `target` in `duration` s."""
-    drives = dict(scenario.drives)
+    drives = {}
     for j, end in target.items():
         q0, dq, T = scenario.drives[j].value, end - scenario.drives[j].value, duration
         coefficients = [[q0, 0.0, 0.0, 10 * dq / T**3, -15 * dq / T**4, 6 * dq / T**5]]
         drives[j] = Piecewise.polynomial([0.0, T], np.array(coefficients)[:, ::-1].T)
-    case = dataclasses.replace(
-        scenario, drives=drives, t_brake=0.0, t_stop=duration, t_end=duration + scenario.t_end - scenario.t_stop
-    )
+    case = motion_scenario(scenario, drives)
     return case.residual(case.simulate(**VERIFY), joints=()).tip_range
 
 
@@ -238,15 +347,18 @@ def _summary(plan: StopPlan, scenario: Scenario, braking: float, same: float, ar
         "joints": names,
         "speeds": plan.speeds.tolist(),
         "intervals": plan.intervals,
+        "tip_axis": "xyz"[scenario.vertical],
         "objective": plan.objective,
         "final": plan.final,
         "robust_pct": args.robust,
         "residual_tip_range_mm": plan.tip_range * 1e3,
         "worst_residual_tip_range_mm": plan.worst_tip_range * 1e3,
         "band": [{"stiffness_scale": s, "damping": c, "residual_tip_range_mm": r * 1e3} for s, c, r, _ in plan.band],
-        "task": "stop" if args.to is None else "motion",
+        "task": "stop" if args.to is None and args.to_frame is None else "motion",
         "braking_time": scenario.braking_time,
-        "reference": "the model's braking" if args.to is None else "the minimum-jerk motion of --duration (or 4 s)",
+        "reference": "the model's braking"
+        if args.to is None and args.to_frame is None
+        else "the minimum-jerk motion of --duration (or 4 s)",
         "reference_residual_tip_range_mm": braking * 1e3,
         "same_duration_reference_residual_tip_range_mm": same * 1e3,
         "peaks": {key: dict(zip(names, values.tolist())) for key, values in plan.peaks.items()},
@@ -257,7 +369,27 @@ def _summary(plan: StopPlan, scenario: Scenario, braking: float, same: float, ar
     }
 
 
+def _task_summary(task: FrameTarget, scenario: Scenario) -> dict:
+    """The JSON record of a Cartesian task's inverse kinematics."""
+    names = [scenario.model.names[j] for j in task.target]
+    return {
+        "frame": task.frame,
+        "move_m": task.displacement.tolist(),
+        "position_m": task.solution.position.tolist(),
+        "start": dict(zip(names, task.start.tolist())),
+        "target": dict(zip(names, task.target.values())),
+        "position_error_m": task.position_error,
+        "orientation_error_rad": task.orientation_error,
+    }
+
+
 def _print(s: dict) -> None:
+    if "cartesian" in s:
+        c = s["cartesian"]
+        print(
+            f"task      {c['frame']} moved by ({', '.join(f'{v:g}' for v in c['move_m'])}) m: inverse kinematics "
+            f"leaves {c['position_error_m']:.2g} m, {c['orientation_error_rad']:.2g} rad"
+        )
     print(
         f"plan      {s['scenario']}: {s['task']} of {s['duration_s']:.6g} s from t = {s['t_brake']:.6g} s "
         f"({', '.join(s['joints'])}; {s['intervals']} spline intervals, objective {s['objective']}, pose {s['final']})"
