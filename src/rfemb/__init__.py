@@ -14,21 +14,24 @@ and :mod:`rfemb.paper` (the paper's scenarios, figures and report) and :mod:`rfe
 command. Every public name has one home, listed in docs/api.md.
 """
 
-import importlib
+from typing import TYPE_CHECKING
 
-from rfemb import analysis as analysis
-from rfemb import dynamics as dynamics
-from rfemb import integrate as integrate
-from rfemb import io as io
-from rfemb import model as model
 from rfemb._errors import FallbackWarning as FallbackWarning
 from rfemb._errors import ModelError as ModelError
 from rfemb._errors import ModelFileError as ModelFileError
 from rfemb._errors import SimulationError as SimulationError
+from rfemb._lazy import lazy_exports
 from rfemb._version import __version__ as __version__
 
-_LAZY = ("paper", "studies", "validation")
-"""Subpackages loaded on first use (their plots and clusters need optional extras)."""
+if TYPE_CHECKING:  # the subpackages load on first use (rfemb._lazy): a command imports only those it needs
+    from rfemb import analysis as analysis
+    from rfemb import dynamics as dynamics
+    from rfemb import integrate as integrate
+    from rfemb import io as io
+    from rfemb import model as model
+    from rfemb import paper as paper
+    from rfemb import studies as studies
+    from rfemb import validation as validation
 
 __all__ = [
     "FallbackWarning",
@@ -47,7 +50,4 @@ __all__ = [
 ]
 
 
-def __getattr__(name: str):
-    if name in _LAZY:
-        return importlib.import_module(f"rfemb.{name}")
-    raise AttributeError(f"module 'rfemb' has no attribute {name!r}")
+__getattr__, __dir__ = lazy_exports(__name__, __file__)

@@ -19,27 +19,32 @@ matplotlib figures), ``_animation`` (the GIF), ``_report`` (the report's templat
 ``_stiffness_study`` (where tuning pays off).
 """
 
-from rfemb.paper._cases import StudyNumbers as StudyNumbers
-from rfemb.paper._cases import compute_numbers as compute_numbers
-from rfemb.paper._comparisons import ComparisonResult as ComparisonResult
-from rfemb.paper._comparisons import DiscretisationCase as DiscretisationCase
-from rfemb.paper._comparisons import classical_vs_modified as classical_vs_modified
-from rfemb.paper._comparisons import discretisation_study as discretisation_study
-from rfemb.paper._comparisons import euler_bernoulli_frequencies as euler_bernoulli_frequencies
-from rfemb.paper._explain import explain as explain
-from rfemb.paper._figures import FiguresResult as FiguresResult
-from rfemb.paper._figures import make_figures as make_figures
-from rfemb.paper._plots import SweepMark as SweepMark
-from rfemb.paper._plots import plot_sweep as plot_sweep
-from rfemb.paper._report import write_report as write_report
-from rfemb.paper._scenarios import PAPER as PAPER
-from rfemb.paper._scenarios import PLANAR_BEAM as PLANAR_BEAM
-from rfemb.paper._scenarios import planar as planar
-from rfemb.paper._scenarios import spatial as spatial
-from rfemb.paper._stiffness_study import BrakingPick as BrakingPick
-from rfemb.paper._stiffness_study import StiffnessCase as StiffnessCase
-from rfemb.paper._stiffness_study import StiffnessStudy as StiffnessStudy
-from rfemb.paper._stiffness_study import stiffness_study as stiffness_study
+from typing import TYPE_CHECKING
+
+from rfemb._lazy import lazy_exports
+
+if TYPE_CHECKING:  # imported on first use (rfemb._lazy): a command loads only the modules it needs
+    from rfemb.paper._cases import StudyNumbers as StudyNumbers
+    from rfemb.paper._cases import compute_numbers as compute_numbers
+    from rfemb.paper._comparisons import ComparisonResult as ComparisonResult
+    from rfemb.paper._comparisons import DiscretisationCase as DiscretisationCase
+    from rfemb.paper._comparisons import classical_vs_modified as classical_vs_modified
+    from rfemb.paper._comparisons import discretisation_study as discretisation_study
+    from rfemb.paper._comparisons import euler_bernoulli_frequencies as euler_bernoulli_frequencies
+    from rfemb.paper._explain import explain as explain
+    from rfemb.paper._figures import FiguresResult as FiguresResult
+    from rfemb.paper._figures import make_figures as make_figures
+    from rfemb.paper._plots import SweepMark as SweepMark
+    from rfemb.paper._plots import plot_sweep as plot_sweep
+    from rfemb.paper._report import write_report as write_report
+    from rfemb.paper._scenarios import PAPER as PAPER
+    from rfemb.paper._scenarios import PLANAR_BEAM as PLANAR_BEAM
+    from rfemb.paper._scenarios import planar as planar
+    from rfemb.paper._scenarios import spatial as spatial
+    from rfemb.paper._stiffness_study import BrakingPick as BrakingPick
+    from rfemb.paper._stiffness_study import StiffnessCase as StiffnessCase
+    from rfemb.paper._stiffness_study import StiffnessStudy as StiffnessStudy
+    from rfemb.paper._stiffness_study import stiffness_study as stiffness_study
 
 __all__ = [
     "PAPER",
@@ -64,3 +69,5 @@ __all__ = [
     "StiffnessCase",
     "BrakingPick",
 ]
+
+__getattr__, __dir__ = lazy_exports(__name__, __file__)

@@ -16,34 +16,39 @@ Modules: ``_spec`` (the spec), ``_study`` (the study), ``_evaluate`` (its cases 
 ``_plot`` (the plot).
 """
 
-from rfemb.studies._cluster import START_TIMEOUT as START_TIMEOUT
-from rfemb.studies._cluster import ClusterError as ClusterError
-from rfemb.studies._cluster import scheduler_address as scheduler_address
-from rfemb.studies._cluster import study_client as study_client
-from rfemb.studies._evaluate import Chunk as Chunk
-from rfemb.studies._evaluate import Outcome as Outcome
-from rfemb.studies._evaluate import evaluate_chunk as evaluate_chunk
-from rfemb.studies._plot import plot_study as plot_study
-from rfemb.studies._run import StudyInterrupted as StudyInterrupted
-from rfemb.studies._run import StudySummary as StudySummary
-from rfemb.studies._run import run_study as run_study
-from rfemb.studies._run import summary_path as summary_path
-from rfemb.studies._run import write_summary as write_summary
-from rfemb.studies._spec import BRAKING as BRAKING
-from rfemb.studies._spec import DEFAULT_CHUNK as DEFAULT_CHUNK
-from rfemb.studies._spec import MAX_CASES as MAX_CASES
-from rfemb.studies._spec import METRICS as METRICS
-from rfemb.studies._spec import StudySpec as StudySpec
-from rfemb.studies._spec import parse_param_option as parse_param_option
-from rfemb.studies._spec import read_spec as read_spec
-from rfemb.studies._spec import resolve_model as resolve_model
-from rfemb.studies._spec import spec_from_mapping as spec_from_mapping
-from rfemb.studies._study import Study as Study
-from rfemb.studies._study import prepare_study as prepare_study
-from rfemb.studies._table import StudyTable as StudyTable
-from rfemb.studies._table import check_table_path as check_table_path
-from rfemb.studies._table import read_table as read_table
-from rfemb.studies._table import resumable_rows as resumable_rows
+from typing import TYPE_CHECKING
+
+from rfemb._lazy import lazy_exports
+
+if TYPE_CHECKING:  # imported on first use (rfemb._lazy): a command loads only the modules it needs
+    from rfemb.studies._cluster import START_TIMEOUT as START_TIMEOUT
+    from rfemb.studies._cluster import ClusterError as ClusterError
+    from rfemb.studies._cluster import scheduler_address as scheduler_address
+    from rfemb.studies._cluster import study_client as study_client
+    from rfemb.studies._evaluate import Chunk as Chunk
+    from rfemb.studies._evaluate import Outcome as Outcome
+    from rfemb.studies._evaluate import evaluate_chunk as evaluate_chunk
+    from rfemb.studies._plot import plot_study as plot_study
+    from rfemb.studies._run import StudyInterrupted as StudyInterrupted
+    from rfemb.studies._run import StudySummary as StudySummary
+    from rfemb.studies._run import run_study as run_study
+    from rfemb.studies._run import summary_path as summary_path
+    from rfemb.studies._run import write_summary as write_summary
+    from rfemb.studies._spec import BRAKING as BRAKING
+    from rfemb.studies._spec import DEFAULT_CHUNK as DEFAULT_CHUNK
+    from rfemb.studies._spec import MAX_CASES as MAX_CASES
+    from rfemb.studies._spec import METRICS as METRICS
+    from rfemb.studies._spec import StudySpec as StudySpec
+    from rfemb.studies._spec import parse_param_option as parse_param_option
+    from rfemb.studies._spec import read_spec as read_spec
+    from rfemb.studies._spec import resolve_model as resolve_model
+    from rfemb.studies._spec import spec_from_mapping as spec_from_mapping
+    from rfemb.studies._study import Study as Study
+    from rfemb.studies._study import prepare_study as prepare_study
+    from rfemb.studies._table import StudyTable as StudyTable
+    from rfemb.studies._table import check_table_path as check_table_path
+    from rfemb.studies._table import read_table as read_table
+    from rfemb.studies._table import resumable_rows as resumable_rows
 
 __all__ = [
     "START_TIMEOUT",
@@ -75,3 +80,5 @@ __all__ = [
     "read_table",
     "resumable_rows",
 ]
+
+__getattr__, __dir__ = lazy_exports(__name__, __file__)

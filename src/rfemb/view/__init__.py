@@ -14,17 +14,22 @@ Modules: ``_layout`` (links, elements, cross-section), ``_poses`` (kinematics, m
 server and its panel), ``_live`` (the parameter sliders), ``_export`` (the recording).
 """
 
-from rfemb.view._export import export_recording as export_recording
-from rfemb.view._layout import BeamLook as BeamLook
-from rfemb.view._layout import Layout as Layout
-from rfemb.view._layout import layout_of as layout_of
-from rfemb.view._motion import Motion as Motion
-from rfemb.view._motion import motion_of as motion_of
-from rfemb.view._motion import simulate_motion as simulate_motion
-from rfemb.view._poses import Poses as Poses
-from rfemb.view._poses import poses as poses
-from rfemb.view._viewer import Viewer as Viewer
-from rfemb.view._viewer import serve as serve
+from typing import TYPE_CHECKING
+
+from rfemb._lazy import lazy_exports
+
+if TYPE_CHECKING:  # imported on first use (rfemb._lazy): a command loads only the modules it needs
+    from rfemb.view._export import export_recording as export_recording
+    from rfemb.view._layout import BeamLook as BeamLook
+    from rfemb.view._layout import Layout as Layout
+    from rfemb.view._layout import layout_of as layout_of
+    from rfemb.view._motion import Motion as Motion
+    from rfemb.view._motion import motion_of as motion_of
+    from rfemb.view._motion import simulate_motion as simulate_motion
+    from rfemb.view._poses import Poses as Poses
+    from rfemb.view._poses import poses as poses
+    from rfemb.view._viewer import Viewer as Viewer
+    from rfemb.view._viewer import serve as serve
 
 __all__ = [
     "serve",
@@ -39,3 +44,5 @@ __all__ = [
     "Poses",
     "poses",
 ]
+
+__getattr__, __dir__ = lazy_exports(__name__, __file__)
