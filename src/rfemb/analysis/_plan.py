@@ -34,17 +34,20 @@ import dataclasses
 import math
 import time
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
 from rfemb._errors import ModelError
 from rfemb._validate import finite_number
 from rfemb.analysis._plan_basis import StopBasis
+from rfemb.analysis._plan_gradient import end_state_jacobian
 from rfemb.analysis._plan_linear import OBJECTIVES, FinalPose, final_pose, response_matrix, weights
 from rfemb.analysis._robust import _damping_band, check_percent, perturbed_scenario, stiffness_samples
 from rfemb.analysis._scenario import Scenario
 from rfemb.dynamics import fast_mass_matrix_and_bias
 from rfemb.integrate import ModalNotApplicable
+from rfemb.integrate._errors import ModalUnsupported
 from rfemb.model import Braking, Locked, Piecewise
 
 __all__ = ["Limits", "StopPlan", "plan_stop", "min_time_stop", "controller_samples", "PER_INTERVAL", "FINAL"]
@@ -390,11 +393,19 @@ class _Evaluation:
             self.measure, self.tip_range, self.torque = math.inf, math.inf, None
             return
         z = result.free_state([case.t_stop])[0] - beam.pose.z_eq
-        self.delta = z
-        self.defect = z - beam.G @ c
+        self.delta, self.c, self._problem, self._beam = z, c, problem, beam
         self.measure = float(z @ beam.W @ z)
         self.tip_range = case.residual(result, joints=()).tip_range
         self.torque = _torque_data(problem, result, c) if torques else None
+
+    @cached_property
+    def jacobian(self) -> np.ndarray:
+        """(2nf, k·nb) ∂δz(T)/∂c: this simulation's exact derivative (:mod:`rfemb.analysis._plan_gradient`), or the
+        final-pose linear model's G where that does not apply (another integrator, a new eigenbasis)."""
+        try:
+            return end_state_jacobian(self._problem, self.case, self.result)
+        except ModalUnsupported:
+            return self._beam.G
 
 
 def _torque_data(problem: _Problem, result, c: np.ndarray):
@@ -537,7 +548,8 @@ def plan_stop(
 def _iterate(problem: _Problem, beams: list, limits: Limits, iterations: int, rtol: float):
     """The outer iterations; returns (y, evaluations, history, runs).
 
-    Each solves the convex problem with the defects of the last accepted plan. A plan whose
+    Each solves the convex problem δz ≈ J c + d with J the exact Jacobian of the first plan's simulation
+    (:attr:`_Evaluation.jacobian`, kept: a chord iteration) and d = δz - J c of the last accepted plan. A plan whose
     simulated worst measure is not lower than the accepted one's is refused and the step
     shortened (Levenberg-Marquardt: a penalty μ on the change of the accelerations, ×
     :data:`DAMPING_GROWTH`); an accepted plan divides μ by it.
@@ -559,9 +571,10 @@ def _iterate(problem: _Problem, beams: list, limits: Limits, iterations: int, rt
     runs = len(beams)
     scale = max(e.measure for e in evaluations) or 1.0
     history = [max(e.measure for e in evaluations)]
+    jacobians = [e.jacobian for e in evaluations]  # exact at the first plan, then kept: a chord iteration
     mu = 0.0
     for _ in range(iterations):
-        terms = [_term(problem, b, e.defect, scale) for b, e in zip(beams, evaluations)]
+        terms = [_term(problem, G, b.W, e.delta - G @ e.c, scale) for G, b, e in zip(jacobians, beams, evaluations)]
         ineq = problem.inequalities(limits, evaluations[0].torque)
         y_new = _solve(terms, smooth, ineq, y, (math.sqrt(mu) * change, y))
         trial = evaluate(y_new)
@@ -588,11 +601,11 @@ def _within(problem: _Problem, limits: Limits, nominal: _Evaluation) -> bool:
     return bool((np.abs(nominal.torque[0]).max(axis=1) <= 1.001 * lim).all())
 
 
-def _term(problem: _Problem, beam: _Beam, defect: np.ndarray, scale: float) -> tuple[np.ndarray, np.ndarray]:
-    """(M, r): the beam's measure / scale = |M y + r|² (W = Sᵀ S by its eigen-decomposition)."""
-    ev, U = np.linalg.eigh(beam.W)
+def _term(problem: _Problem, G: np.ndarray, W: np.ndarray, defect: np.ndarray, scale: float):
+    """(M, r): the measure δzᵀ W δz / scale of δz = G c + d as |M y + r|² (W = Sᵀ S by its eigen-decomposition)."""
+    ev, U = np.linalg.eigh(W)
     S = (U * np.sqrt(np.clip(ev, 0.0, None))).T / math.sqrt(scale)
-    return S @ beam.G @ problem.null, S @ (beam.G @ problem.particular + defect)
+    return S @ G @ problem.null, S @ (G @ problem.particular + defect)
 
 
 def _solve(terms, smooth: np.ndarray, ineq, y0: np.ndarray, prox) -> np.ndarray:

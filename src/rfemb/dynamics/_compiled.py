@@ -162,9 +162,11 @@ def kernel_model(model: Model) -> KernelModel:
 
 
 @njit(cache=True)
-def make_workspace(n: int) -> KernelWorkspace:
-    """The :class:`KernelWorkspace` of n bodies (allocate once, reuse per call)."""
-    return KernelWorkspace(np.empty((n + 1, _COLUMNS)), np.empty((2, n, 3, n + 1)))
+def make_workspace(n: int, dtype=np.float64) -> KernelWorkspace:
+    """The :class:`KernelWorkspace` of n bodies (allocate once, reuse per call); `dtype` np.complex128 for the
+    complex-step evaluations of :func:`mass_matrix_and_bias_into` (the passes are dtype-generic: arithmetic,
+    cos and sin only, so q + i·h·dq gives the exact directional derivative h·(dM, dF) in the imaginary part)."""
+    return KernelWorkspace(np.empty((n + 1, _COLUMNS), dtype), np.empty((2, n, 3, n + 1), dtype))
 
 
 @njit(cache=True)

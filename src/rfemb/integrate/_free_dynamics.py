@@ -37,6 +37,7 @@ __all__ = [
     "free_problem",
     "make_stage_workspace",
     "free_accelerations",
+    "motion_free_accelerations",
     "empty_samples",
     "sample_partitioned",
 ]
@@ -176,17 +177,18 @@ def free_problem(system, table: np.ndarray | None = None) -> FreeProblem:
 
 
 @njit(cache=True)
-def make_stage_workspace(problem):
-    """The :class:`StageWorkspace` of a :class:`FreeProblem`."""
+def make_stage_workspace(problem, dtype=np.float64):
+    """The :class:`StageWorkspace` of a :class:`FreeProblem`; `dtype` np.complex128 for the complex-step
+    evaluations of :func:`motion_free_accelerations`."""
     n, nf, nd = problem.tree.parent.size, problem.free.size, problem.driven.size
     return StageWorkspace(
-        make_workspace(n),
-        np.empty((2, n)),
-        np.empty((3, nd)),
-        np.empty((n, n)),
-        np.empty(n),
-        np.empty((2, nf, nf)),
-        np.empty(nf),
+        make_workspace(n, dtype),
+        np.empty((2, n), dtype),
+        np.empty((3, nd), dtype),
+        np.empty((n, n), dtype),
+        np.empty(n, dtype),
+        np.empty((2, nf, nf), dtype),
+        np.empty(nf, dtype),
     )
 
 
@@ -226,11 +228,30 @@ def free_accelerations(problem, t, piece, qf, vf, out_acc, ws):
       ws: :class:`StageWorkspace`; the returned M_ff is its array, and it keeps the full
         state, M and F of this evaluation.
     """
-    tree, free, driven, table, stiffness, damping, rest = problem
+    motion = ws.motion
+    driven_motion(problem.table, t, piece, motion[0], motion[1], motion[2])
+    return motion_free_accelerations(problem, qf, vf, out_acc, ws)
+
+
+@njit(cache=True, inline="always")
+def motion_free_accelerations(problem, qf, vf, out_acc, ws):
+    """:func:`free_accelerations` with the drives' motion given: (q_d, q'_d, q''_d) in ws.motion (3, nd).
+
+    Dtype-generic: with complex qf, vf, ws.motion and a complex workspace (``make_stage_workspace(problem,
+    np.complex128)``) every operation (arithmetic, cos, sin, the Cholesky factor's square roots) is analytic, so
+    inputs x + i·h·dx with h ~ 1e-30 give out_acc = q''_f(x) + i·h·(∂q''_f/∂x) dx to round-off (complex step).
+
+    Args:
+      problem: the :class:`FreeProblem` (its table is not read).
+      qf: (nf,) free coordinates, rad (m).
+      vf: (nf,) free rates, rad/s (m/s).
+      out_acc: (nf,) output.
+      ws: :class:`StageWorkspace` of the inputs' dtype, its `motion` filled; returns its M_ff.
+    """
+    tree, free, driven, _, stiffness, damping, rest = problem
     kernel_ws, state, motion, M, F, blocks, rhs = ws
     q, qd = state[0], state[1]
     nf, nd = free.size, driven.size
-    driven_motion(table, t, piece, motion[0], motion[1], motion[2])
     for j in range(nd):
         q[driven[j]] = motion[0, j]
         qd[driven[j]] = motion[1, j]

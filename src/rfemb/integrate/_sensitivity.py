@@ -1,0 +1,244 @@
+"""Exact forward sensitivities of the modal integrator's solution to parameters of the drives.
+
+The drives' compiled piece table (:func:`rfemb.integrate._free_dynamics.drive_table`) is taken to be
+affine in p parameters, table(c) = table₀ + Σ_j c_j D_j, each D_j a table of the same layout whose
+coefficients are ∂table/∂c_j (its start column the table's own): the drives' motion and its
+derivative at any time are then the same Horner evaluation of the two tables. The sensitivity of the
+free state, P = ∂z/∂c (2nf, p), is the derivative of the integrator's own arithmetic (internal
+differentiation of ETDRK4 on the simulation's accepted steps), not of the differential equation, so it
+is exact to round-off for the discrete solution whenever the steps do not depend on c (a fixed grid:
+``step_tol`` so large that every step is the largest one, the planner's setting).
+
+**One step.** In a piece split about z_ref = (q_ref, 0) (:mod:`rfemb.integrate._remainder`) the state is
+w = V⁻¹ (z - z_ref) and ETDRK4 (:mod:`rfemb.integrate._modal`, coefficients E, E2, Q, f1, f2, f3 of
+:func:`rfemb.integrate._modal._coefficients`, constant in c) steps
+
+    a = E2 w + Q N(t, w),   b = E2 w + Q N(t + h/2, a),   c = E2 a + Q (2 N(t + h/2, b) - N(t, w)),
+    w⁺ = E w + f1 N(t, w) + 2 f2 (N(t + h/2, a) + N(t + h/2, b)) + f3 N(t + h, c),
+
+all linear combinations with c-independent weights, so S = ∂w/∂c (m, p) complex steps by the same
+combinations of the stage sensitivities, S_a = E2 S + Q Ṅ_w, ..., S⁺ = E S + f1 Ṅ_w + 2 f2 (Ṅ_a + Ṅ_b)
++ f3 Ṅ_c, with Ṅ = ∂N/∂c at each stage (x, S_x):
+
+    Ṅ = V_v⁻¹ [∂q''_f · (ṗ_q, ṗ_v, ṁ) - A_v Re(V S_x)],   ṗ_q = P_ref + Re(V S_x)_q,  ṗ_v = Re(V S_x)_v,
+
+with N = V_v⁻¹ [q''_f(q_ref + δ_q, δ_v, m(t)) - A_v δ], δ = Re(V x), m(t) = (q_d, q'_d, q''_d) the
+drives' motion, ṁ = (Σ_j ∂m/∂c_j) its derivative from the D_j and P_ref = ∂q_ref/∂c. The directional
+derivative of q''_f along each column (ṗ_q, ṗ_v, ṁ)_j is the complex step
+Im q''_f(x + i·h·ẋ_j)/h (h = :data:`COMPLEX_STEP`) of the compiled free dynamics
+(:func:`rfemb.integrate._free_dynamics.motion_free_accelerations`, dtype-generic): exact to round-off,
+one complex evaluation per parameter and stage (4 per step; p of them where the 2nf + 3nd columns of the
+full Jacobian would take as many and a product with S besides).
+
+**Pieces.** A piece starts from the end state of the last, and the simulation moves the reference there:
+q_ref = z_q, so P_ref = P_q and S₀ = V⁻¹ [0; P_v]; at its end P = [P_ref; 0] + Re(V S). The eigenbasis
+is that of the first split as long as :meth:`rfemb.integrate._remainder.ModalSetup.about` keeps it (a
+beam's free mass matrix on a robot does not depend on the robot's pose, so it does); a re-decomposition
+where P ≠ 0 would make V depend on c, and raises instead. Pieces before the first one on which a D_j acts
+have P = 0 and cost nothing.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from rfemb._errors import ModelError
+from rfemb.integrate._errors import ModalUnsupported
+from rfemb.integrate._free_dynamics import (
+    driven_motion,
+    free_problem,
+    make_stage_workspace,
+    motion_free_accelerations,
+)
+from rfemb.integrate._modal import ModalPiece, _coefficients
+from rfemb.integrate._remainder import make_remainder_workspace, modal_setup, remainder
+
+__all__ = ["state_sensitivity", "COMPLEX_STEP"]
+
+COMPLEX_STEP = 1e-30
+"""h of the complex step: far below round-off (the h² terms vanish), far above underflow."""
+
+
+def state_sensitivity(result, directions: np.ndarray, t: float) -> np.ndarray:
+    """(2nf, p) ∂z(t)/∂c: the exact derivative of a "modal" simulation's free state z = (q_f, q'_f) at a
+    piece boundary t, the drives' table being table₀ + Σ_j c_j directions[j] (module docstring).
+
+    Args:
+      result: the :class:`rfemb.integrate.SimulationResult` of ``method="modal"`` on steps that do not
+        depend on c (e.g. ``step_tol=1e300`` and a `max_step`), every piece up to t a stepped one.
+      directions: (p, k, P, D + 2) ∂table/∂c_j, the layout of the drives' table (its start column ignored).
+      t: s, a piece boundary during the motion (the stop, at the latest).
+
+    Raises:
+      ModelError: t is not a piece boundary or `directions` has the wrong shape.
+      ModalUnsupported: a piece up to t is not a :class:`rfemb.integrate._modal.ModalPiece` (another method, the
+        linear tail) or the eigenbasis is decomposed anew after the parameters began to act.
+    """
+    system = result.system
+    nf = system.free.size
+    table = free_problem(system).table
+    directions = np.asarray(directions, dtype=float)
+    if directions.ndim != 4 or directions.shape[1:] != table.shape:
+        raise ModelError(
+            f"`directions` must have shape (p, {', '.join(map(str, table.shape))}), got {directions.shape}"
+        )
+    ends = np.array([b for _, b in result.segments])
+    if not np.isclose(ends, t, rtol=0.0, atol=1e-12).any():
+        raise ModelError(f"`t` must be a piece boundary of the simulation, got {t!r}")
+    tables = np.ascontiguousarray(directions.copy())
+    tables[:, :, :, 0] = table[None, :, :, 0]
+    P = np.zeros((2 * nf, directions.shape[0]))
+    setup, acting = None, False
+    for (a, b), piece in zip(result.segments, result.dense):
+        if a >= t - 1e-12:
+            break
+        if not isinstance(piece, ModalPiece):
+            raise ModalUnsupported(f"the piece [{a:g}, {b:g}] s is not a modal ETDRK4 piece: no sensitivity")
+        z_ref = piece.z_ref[:nf]
+        if setup is None:
+            setup = modal_setup(system, z_ref, t=a)
+        moved = setup.about(system, z_ref, a)
+        if acting and moved.V is not setup.V:
+            raise ModalUnsupported(f"the eigenbasis is decomposed anew at t = {a:g} s: its derivative is not computed")
+        setup = moved
+        acting = acting or _acts(tables, table, 0.5 * (a + b))
+        if acting:
+            P = _piece(system, setup, piece, 0.5 * (a + b), tables, P)
+    return P
+
+
+def _acts(tables: np.ndarray, table: np.ndarray, piece: float) -> bool:
+    """Whether any direction's coefficients are nonzero on the drives' pieces containing `piece` (s)."""
+    for j in range(table.shape[0]):
+        row = max(int(np.searchsorted(table[j, :, 0], piece, side="right")) - 1, 0)
+        if tables[:, j, row, 1:].any():
+            return True
+    return False
+
+
+def _piece(system, setup, piece: ModalPiece, middle: float, tables: np.ndarray, P: np.ndarray) -> np.ndarray:
+    """P (2nf, p) at the end of `piece` from P at its start: S₀ = V⁻¹ [0; P_v], ETDRK4's derivative over its
+    steps, then [P_q; 0] + Re(V S)."""
+    nf = setup.z_ref.size // 2
+    if not np.array_equal(setup.V, piece.V):
+        raise ModalUnsupported("the piece's eigenbasis is not the split's: the result does not come from this system")
+    S = np.ascontiguousarray(setup.Vinv[:, nf:] @ P[nf:].astype(np.complex128))
+    reference = np.ascontiguousarray(P[:nf])
+    _steps(setup.split(system), piece.T, piece.W, piece.N, middle, tables, reference, S)
+    out = (setup.V @ S).real
+    out[:nf] += reference
+    return out
+
+
+@njit(cache=True)
+def _steps(split, T, W, N, piece, tables, reference, S):
+    """S (m, p) complex from the piece's first step to its last (T (K + 1,) s, W, N (K + 1, m) the simulation's
+    modal states and remainders there), in place; `reference` (nf, p) is ∂q_ref/∂c, `piece` (s) the time that
+    chooses the drives' piece, `tables` (p, k, P, D + 2) the drive directions."""
+    m, p = S.shape
+    ws = make_remainder_workspace(split)
+    scratch = _scratch(split, p)
+    coef = np.empty((8, m), dtype=np.complex128)
+    a = np.empty(m, dtype=np.complex128)
+    b = np.empty(m, dtype=np.complex128)
+    c = np.empty(m, dtype=np.complex128)
+    Na = np.empty(m, dtype=np.complex128)
+    Nb = np.empty(m, dtype=np.complex128)
+    Sa = np.empty((m, p), dtype=np.complex128)
+    Sb = np.empty((m, p), dtype=np.complex128)
+    Sc = np.empty((m, p), dtype=np.complex128)
+    dw = np.empty((m, p), dtype=np.complex128)
+    da = np.empty((m, p), dtype=np.complex128)
+    db = np.empty((m, p), dtype=np.complex128)
+    dc = np.empty((m, p), dtype=np.complex128)
+    for k in range(T.size - 1):
+        t, h = T[k], T[k + 1] - T[k]
+        _coefficients(split.lam, h, coef)
+        w, Nw = W[k], N[k]
+        _stage(split, t, piece, w, S, reference, tables, dw, scratch)
+        for i in range(m):
+            a[i] = coef[1, i] * w[i] + coef[2, i] * Nw[i]
+            for j in range(p):
+                Sa[i, j] = coef[1, i] * S[i, j] + coef[2, i] * dw[i, j]
+        remainder(split, t + 0.5 * h, piece, a, Na, ws)
+        _stage(split, t + 0.5 * h, piece, a, Sa, reference, tables, da, scratch)
+        for i in range(m):
+            b[i] = coef[1, i] * w[i] + coef[2, i] * Na[i]
+            for j in range(p):
+                Sb[i, j] = coef[1, i] * S[i, j] + coef[2, i] * da[i, j]
+        remainder(split, t + 0.5 * h, piece, b, Nb, ws)
+        _stage(split, t + 0.5 * h, piece, b, Sb, reference, tables, db, scratch)
+        for i in range(m):
+            c[i] = coef[1, i] * a[i] + coef[2, i] * (2.0 * Nb[i] - Nw[i])
+            for j in range(p):
+                Sc[i, j] = coef[1, i] * Sa[i, j] + coef[2, i] * (2.0 * db[i, j] - dw[i, j])
+        _stage(split, t + h, piece, c, Sc, reference, tables, dc, scratch)
+        for i in range(m):
+            for j in range(p):
+                S[i, j] = (
+                    coef[0, i] * S[i, j]
+                    + coef[3, i] * dw[i, j]
+                    + 2.0 * coef[4, i] * (da[i, j] + db[i, j])
+                    + coef[5, i] * dc[i, j]
+                )
+
+
+@njit(cache=True)
+def _scratch(split, p):
+    """The arrays of :func:`_stage`: (complex stage workspace, real motion (3, k), its derivative (3, k), δ (m,),
+    Re(V S) (m, p), complex q_f, q'_f, q''_f (nf,), g (nf,))."""
+    problem = split.problem
+    nf, nd, m = problem.free.size, problem.driven.size, split.lam.size
+    return (
+        make_stage_workspace(problem, np.complex128),
+        np.empty((3, nd)),
+        np.empty((3, nd)),
+        np.empty(m),
+        np.empty((m, p)),
+        np.empty(nf, dtype=np.complex128),
+        np.empty(nf, dtype=np.complex128),
+        np.empty(nf, dtype=np.complex128),
+        np.empty(nf),
+    )
+
+
+@njit(cache=True)
+def _stage(split, t, piece, x, Sx, reference, tables, out, scratch):
+    """out (m, p) = Ṅ, ∂N/∂c at the stage (t s, modal state x (m,), its sensitivity Sx (m, p)): one complex-step
+    evaluation of q''_f per parameter (module docstring)."""
+    problem, A_v, V, Vinv_v, q_ref, _ = split
+    cws, motion, dmotion, delta, ddelta, qc, vc, acc, g = scratch
+    nf, nd = problem.free.size, problem.driven.size
+    m, p = Sx.shape
+    h = COMPLEX_STEP
+    for r in range(m):
+        s = 0.0
+        for col in range(m):
+            s += (V[r, col] * x[col]).real
+        delta[r] = s
+        for j in range(p):
+            s = 0.0
+            for col in range(m):
+                s += (V[r, col] * Sx[col, j]).real
+            ddelta[r, j] = s
+    driven_motion(problem.table, t, piece, motion[0], motion[1], motion[2])
+    for j in range(p):
+        driven_motion(tables[j], t, piece, dmotion[0], dmotion[1], dmotion[2])
+        for r in range(3):
+            for d in range(nd):
+                cws.motion[r, d] = motion[r, d] + 1j * h * dmotion[r, d]
+        for r in range(nf):
+            qc[r] = q_ref[r] + delta[r] + 1j * h * (reference[r, j] + ddelta[r, j])
+            vc[r] = delta[nf + r] + 1j * h * ddelta[nf + r, j]
+        motion_free_accelerations(problem, qc, vc, acc, cws)
+        for r in range(nf):
+            s = acc[r].imag / h
+            for col in range(nf):
+                s -= A_v[r, col] * ddelta[col, j] + A_v[r, nf + col] * ddelta[nf + col, j]
+            g[r] = s
+        for r in range(m):
+            s = 0.0 + 0.0j
+            for col in range(nf):
+                s += Vinv_v[r, col] * g[col]
+            out[r, j] = s
