@@ -17,6 +17,7 @@ on its own with the Radau fallback (and is marked so).
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import time
 import warnings
@@ -27,7 +28,7 @@ import numpy as np
 from rfemb._errors import FallbackWarning, ModelError
 from rfemb.analysis._metrics import modal_ranges, observation_rows
 from rfemb.analysis._scenario import WINDOW_DELAY, Scenario
-from rfemb.dynamics import initial_equilibrium, linearize
+from rfemb.dynamics import PartitionedSystem, initial_equilibrium, linearize
 from rfemb.integrate import _modal as modal
 from rfemb.integrate._errors import ModalUnsupported
 from rfemb.integrate._free_dynamics import drive_table
@@ -115,10 +116,17 @@ def _braked_states(cases: list[Scenario], max_step: float) -> list[np.ndarray]:
     braking, _ = modal.branch_states(system, setup, 0.0, z0, starts, max_step)
     states = []
     for case, z in zip(cases, braking):
-        own = case.system
+        own = _driven_by(system, case)
         own_setup = dataclasses.replace(setup, table=drive_table(own.drives)).about(own, z[:nf], case.t_brake)
         states.append(modal.integrate_piece(own, own_setup, case.t_brake, case.t_stop, z, max_step)[1])
     return states
+
+
+def _driven_by(system: PartitionedSystem, case: Scenario) -> PartitionedSystem:
+    """`system` with the drives of `case`, which drives the same joints (a copy; not split and validated again)."""
+    own = copy.copy(system)
+    own.drives = tuple(case.drives[int(j)] for j in system.driven)
+    return own
 
 
 class _PhaseC:

@@ -12,6 +12,7 @@ from __future__ import annotations
 import json
 
 from rfemb.analysis import BrakingOptimum, RobustResult, Scenario, optimize_braking, robust_braking
+from rfemb.integrate import warm_up
 from rfemb.model import Braking
 from rfemb.paper import explain
 
@@ -207,6 +208,7 @@ def run(args) -> int:
     require_braking(scenario, "rfemb optimize")
     _check(args, 2.0 * scenario.equivalent_time)
     joint = _joint(args.objective, scenario)
+    warm_up()  # Numba's one-time loading is not part of wall_time_s (DESIGN §4)
     opt = optimize_braking(
         scenario,
         near=args.near,
@@ -226,6 +228,7 @@ def run(args) -> int:
             bounds=None if args.range is None else tuple(args.range),
         )
         summary["robust"] = _robust_summary(robust)
+        summary["wall_time_s"] += robust.wall_time_s  # the whole command's work: nominal optimum and robust search
     if args.json:
         print(json.dumps(summary))
         return 0

@@ -22,6 +22,7 @@ import numpy as np
 
 from rfemb._version import __version__
 from rfemb.analysis import Scenario, SweepResult, braking_sweep, local_minima
+from rfemb.integrate import warm_up
 from rfemb.io import atomic_write, load_scenario
 from rfemb.studies._executor import chunked, local, run_chunks
 
@@ -265,7 +266,10 @@ def _print_table(summary: dict, joints, period: float) -> None:
 def run(args) -> int:
     """Run `rfemb sweep`; returns the exit status."""
     start = time.perf_counter()
-    overrides, scenario, times = _checked_inputs(args)
+    overrides, scenario, times = _checked_inputs(args)  # bad input fails before the compiled kernels load
+    built = time.perf_counter() - start
+    warm_up()  # Numba's one-time loading is not part of wall_time_s (DESIGN §4)
+    start = time.perf_counter() - built
     period = float(scenario.modes().periods_s[0])
     results = _swept(args, overrides, scenario, times, period)
     summary = _summary(args, scenario, times, results, period)
