@@ -8,9 +8,10 @@ rfemb's batched sweep vs a MuJoCo loop, rfemb's worst error against the RK4 refe
 (``data/reference_sweep_planar.json``); (d) the spatial case; (e) scaling with the number
 of beam sections; (f) whole processes of ``rfemb simulate planar --json`` (first run with an
 empty Numba cache, and cached) and of the other commands, against a whole MuJoCo process doing
-the planar case (``mujoco_process.py``), and the commands' ``wall_time_s`` (``optimize planar
---robust 10`` among them); (g) a 0.1 rad static-sag strip (the steel strip of
-``tests/test_integrate_sag.py``: 20 sections, 10 s motion); (h) study throughput (a 2,000-case planar
+the planar case (``mujoco_process.py``), the commands' ``wall_time_s`` (``optimize planar
+--robust 10`` among them) and a start-up table by command (imports, Numba, SciPy's linear
+algebra); (g) a 0.1 rad static-sag strip (the steel strip of ``tests/test_integrate_sag.py``: 20
+sections, 10 s motion); (h) study throughput (a 2,000-case planar
 grid on 2 workers) and the stiffness study. At its end the script prints issue 11's "against the
 targets" table, each row's figure recorded by the section that measured it (:data:`MEASURED`).
 
@@ -362,8 +363,12 @@ CLI_COMMANDS = {
     "check planar --json": ["check", "planar", "--json"],
     "export planar --mjcf": ["export", "planar", "--mjcf", "{tmp}/planar_export.xml"],
     "optimize planar --robust 10 --json": ["optimize", "planar", "--robust", "10", "--json"],
+    "--help": ["--help"],
 }
 """The commands whose whole processes (f) times, by label."""
+
+HEAVY_IMPORTS = ("numba", "scipy.linalg")
+"""Modules whose import (f)'s start-up table reports per command: Numba, and SciPy's linear algebra."""
 
 
 def bench_cli() -> None:
@@ -376,6 +381,7 @@ def bench_cli() -> None:
     dt = json.loads((DATA / "peers_planar.json").read_text())["cases"][0]["mujoco"]["step"]
     with tempfile.TemporaryDirectory() as tmp:
         env = dict(os.environ, NUMBA_CACHE_DIR=str(pathlib.Path(tmp) / "numba"))
+        env.pop("PYTHONDONTWRITEBYTECODE", None)  # as installed: an installed package has its bytecode compiled
         mujoco_process.prepare(pathlib.Path(tmp), planar(0.509, 1.0), dt)
         peer = [sys.executable, str(HERE / "mujoco_process.py"), tmp]
         first = _timed_run([exe, *CLI_COMMANDS["simulate planar --json"]], env)[0]
@@ -384,6 +390,12 @@ def bench_cli() -> None:
             for label, cmd in CLI_COMMANDS.items()
         }
         mj = [_timed_run(peer, env) for _ in range(3)]
+        imports = {
+            label: _imports(
+                [sys.executable, "-X", "importtime", "-m", "rfemb.cli", *(a.format(tmp=tmp) for a in cmd)], env
+            )
+            for label, cmd in CLI_COMMANDS.items()
+        }
     cached = {label: statistics.median(r[0] for r in rs) for label, rs in runs.items()}
     cpu = {label: statistics.median(r[2] for r in rs) for label, rs in runs.items()}
     wall = {label: statistics.median(r[1].get("wall_time_s", math.nan) for r in rs) for label, rs in runs.items()}
@@ -401,11 +413,47 @@ def bench_cli() -> None:
     print(row("sweep planar --num 200 --json: wall_time_s", wall["sweep planar --num 200 --json"]))
     print(row("optimize planar --robust 10 --json: wall_time_s", wall["optimize planar --robust 10 --json"]))
     mj_process = statistics.median(r[0] for r in mj)
+    _print_startup(cached, wall, imports, mj_process)
     record("simulate_vs_mujoco", sim_mj / wall[sim], f"{sim_mj / wall[sim]:.3g}×")
     record("process", mj_process / cached[sim], f"{mj_process / cached[sim]:.3g}× ({seconds_text(cached[sim])})")
     record("modes", wall["modes planar --json"])
     record("sweep", wall["sweep planar --num 200 --json"])
     record("robust", wall["optimize planar --robust 10 --json"])
+
+
+def _imports(cmd, env) -> tuple[float, dict]:
+    """(s spent importing, {module of :data:`HEAVY_IMPORTS`: s, or None if not imported}) of one whole process
+    `cmd` run under ``python -X importtime`` (whose own bookkeeping adds a little)."""
+    stderr = subprocess.run(cmd, env=env, check=True, capture_output=True, text=True).stderr
+    total, heavy = 0.0, dict.fromkeys(HEAVY_IMPORTS)
+    for line in stderr.splitlines():
+        if not line.startswith("import time:") or "cumulative" in line:
+            continue
+        _, cumulative, name = line[len("import time:") :].split("|")
+        if not name[1:].startswith(" "):  # a top-level import (nested ones are indented)
+            total += int(cumulative) * 1e-6
+        if name.strip() in heavy:
+            heavy[name.strip()] = int(cumulative) * 1e-6
+    return total, heavy
+
+
+def _print_startup(cached: dict, wall: dict, imports: dict, mj_process: float) -> None:
+    """(f)'s start-up table: per command, its whole process (cached kernels), the time its imports take, which
+    heavy modules it imports, and what is left besides its own ``wall_time_s`` (interpreter, kernel loading)."""
+    print("\n#### Start-up by command (whole process with cached kernels; imports from `python -X importtime`)\n")
+    print("| command | whole process | imports | Numba | SciPy linalg | wall_time_s | rest (loading kernels, ...) |")
+    print("|---|---|---|---|---|---|---|")
+    for label, seconds in cached.items():
+        total, heavy = imports[label]
+        own = wall[label]
+        rest = seconds - total - (0.0 if math.isnan(own) else own)
+        shown = [("no" if heavy[m] is None else seconds_text(heavy[m])) for m in HEAVY_IMPORTS]
+        own_text = "" if math.isnan(own) else seconds_text(own)
+        print(
+            f"| `rfemb {label}` | {seconds_text(seconds)} | {seconds_text(total)} | {' | '.join(shown)} | "
+            f"{own_text} | {seconds_text(rest)} |"
+        )
+    print(f"| whole MuJoCo process (import, build, simulate, residual) | {seconds_text(mj_process)} | | | | | |")
 
 
 def _timed_run(cmd, env) -> tuple[float, dict, float]:
