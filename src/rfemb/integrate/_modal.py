@@ -180,7 +180,7 @@ def _etdrk4_adaptive(split, t0, t1, h, w0, control, T, W, N, H):
     wn = np.empty(m, dtype=np.complex128)
     t, w = t0, w0.copy()
     Nw = np.empty(m, dtype=np.complex128)
-    dmax, _ = remainder(split, t, piece, w, Nw, ws)
+    dmax = remainder(split, t, piece, w, Nw, ws)
     evaluations = 1
     T[0], W[0], N[0], H[0] = t, w, Nw, h
     if dmax > control.max_deflection:
@@ -209,7 +209,7 @@ def _etdrk4_adaptive(split, t0, t1, h, w0, control, T, W, N, H):
         remainder(split, t + h, piece, b, Nc, ws)
         for i in range(m):
             wn[i] = c[0, i] * w[i] + c[3, i] * Nw[i] + 2.0 * c[4, i] * (Na[i] + Nb[i]) + c[5, i] * Nc[i]
-        dmax, _ = remainder(split, t + h, piece, wn, Nn, ws)
+        dmax = remainder(split, t + h, piece, wn, Nn, ws)
         evaluations += 4
         err = _trapezoid_error(wn, w, Nw, Nn, c, control.weights) / control.tol
         if not np.isfinite(err):

@@ -11,7 +11,7 @@ coordinates (:mod:`rfemb.integrate._modal`, :mod:`rfemb.integrate._radau`) step 
 :func:`modal_setup` computes the split, :meth:`ModalSetup.about` moves it to another reference
 (keeping the eigenbasis while the mass matrix there stays within :data:`REUSE_MASS_CHANGE` of M0),
 :func:`remainder` evaluates the remainder exactly (compiled, from
-:func:`rfemb.integrate._free_dynamics.free_accelerations`).
+:func:`rfemb.integrate._free_dynamics.hybrid_free_accelerations`, the O(n) articulated-body pass).
 
 Measuring the state from a reference that follows the motion (instead of from the undeflected
 beam) keeps a large static sag out of δ: a beam sagging 0.1 rad under gravity vibrates about its sag,
@@ -33,6 +33,7 @@ from rfemb.integrate._free_dynamics import (
     StageWorkspace,
     free_accelerations,
     free_problem,
+    hybrid_free_accelerations,
     make_stage_workspace,
 )
 
@@ -208,7 +209,7 @@ def make_remainder_workspace(split):
 
 @njit(cache=True)
 def remainder(split, t, piece, w, out, ws):
-    """N in modal coordinates: out = V⁻¹[0; q''_f - A_v δ] with δ = Re(V w); returns (max|δ_q|, M_ff).
+    """N in modal coordinates: out = V⁻¹[0; q''_f - A_v δ] with δ = Re(V w); returns max|δ_q| (rad).
 
     Args:
       split: the :class:`ModalSplit`.
@@ -216,7 +217,7 @@ def remainder(split, t, piece, w, out, ws):
       piece: s, a time inside the drives' smooth piece.
       w: (m,) complex modal state.
       out: (m,) complex output, 1/s times the state's units.
-      ws: :class:`RemainderWorkspace`; the returned M_ff (nf, nf) is its array.
+      ws: :class:`RemainderWorkspace`.
     """
     problem, A_v, V, Vinv_v, q_ref, _ = split
     stage, acc, zq, zv, qdd = ws
@@ -239,7 +240,7 @@ def remainder(split, t, piece, w, out, ws):
         acc[r] = s
     for r in range(nf):
         zq[r] += q_ref[r]
-    Mff = free_accelerations(problem, t, piece, zq, zv, qdd, stage)
+    hybrid_free_accelerations(problem, t, piece, zq, zv, qdd, stage)
     for r in range(nf):
         acc[r] += qdd[r]
     for r in range(m):
@@ -247,4 +248,4 @@ def remainder(split, t, piece, w, out, ws):
         for c in range(nf):
             s += Vinv_v[r, c] * acc[c]
         out[r] = s
-    return dmax, Mff
+    return dmax

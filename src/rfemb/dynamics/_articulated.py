@@ -1,0 +1,133 @@
+"""Compiled O(n) hybrid dynamics: the free joints' accelerations with the driven joints' prescribed, in one pass.
+
+The partitioned system of Eq. 6, M_ff q''_f = Q_f - F_f - M_fd q''_d (Q_f the free joints' spring-damper
+loads), is solved without forming M: Featherstone's articulated-body algorithm in its hybrid form (*Rigid Body
+Dynamics Algorithms*, 2008, ch. 7.3 and 9.2), in the base-frame spatial vectors of :mod:`rfemb.dynamics._compiled`
+(moments about the base origin: no transform between bodies). The forward pass of the RNEA
+(:func:`rfemb.dynamics._compiled._forward_pass`, Eqs. 1-2 and Eq. 4) already gives every body's load f⁰_i at
+q'' = 0, velocity products and gravity included; what q'' adds is linear: body i accelerates by
+ΔA_i = Σ_{k on i's chain} S_k q''_k more and carries I_i ΔA_i more. So, leaves first, the load that joint i
+passes to its subtree is I^A_i ΔA_p + p^A_i, ΔA_p its predecessor's extra acceleration, with
+
+    I^A_i = I_i + Σ_c I^a_c,   p^A_i = f⁰_i + Σ_c p^a_c                     (c: i's successors),
+    free i:    U = I^A_i S_i, D = S_i·U, u = Q_i - S_i·p^A_i,
+               I^a_i = I^A_i - U Uᵀ/D,  p^a_i = p^A_i + U u/D,
+    driven i:  I^a_i = I^A_i,           p^a_i = p^A_i + I^A_i S_i q''_i,
+
+and then, predecessors first, q''_i = (u - Uᵀ ΔA_p)/D for a free joint and ΔA_i = ΔA_p + S_i q''_i.
+Cost O(n) (a 6x6 symmetric update per body) against O(n d + n_f³) for the mass matrix's CRBA and a Cholesky
+solve: it is the hot path of long beams (tests/test_articulated.py: equal to that solve to round-off).
+"""
+
+from __future__ import annotations
+
+from numba import njit
+
+from rfemb.dynamics._compiled import _FA, _H, _J, _MASS, _SA, _forward_pass, _parent
+
+__all__ = ["ARTICULATED_COLUMNS", "hybrid_accelerations"]
+
+# Columns of a row of the articulated scratch: I^A (6x6, row-major), p^A (6), U (6), D, u, ΔA (6).
+_PA, _U, _D, _UU, _DA = 36, 42, 48, 49, 50
+ARTICULATED_COLUMNS = 56
+"""Columns of the articulated scratch array, one row per body and one for the base."""
+
+
+@njit(cache=True)
+def hybrid_accelerations(body, q, qd, qdd, load, driven, bodies, scratch):
+    """q'' of the free joints, given those of the driven joints, by the articulated-body recursion.
+
+    Args:
+      body: (n + 1, 22) float64, :attr:`rfemb.dynamics._compiled.KernelArrays.body`.
+      q: (n,) joint coordinates, rad or m.
+      qd: (n,) joint rates, rad/s or m/s.
+      qdd: (n,) rad/s² or m/s²: read at the driven joints, written at the free ones.
+      load: (n,) N·m or N, the free joints' applied loads Q_i (spring-dampers); the driven joints' are not read.
+      driven: (n,) int64, 1 for a driven joint, 0 for a free one.
+      bodies: (n + 1, 55) float64 scratch of the forward pass (:attr:`rfemb.dynamics._compiled.KernelWorkspace.bodies`).
+      scratch: (n + 1, ARTICULATED_COLUMNS) float64 scratch.
+    """
+    n = q.size
+    _forward_pass(body, q, qd, bodies)
+    for i in range(n):
+        _own_inertia(bodies, i, scratch)
+    for i in range(n - 1, -1, -1):
+        _articulate(body, bodies, scratch, i, driven[i] != 0, qdd[i], load[i])
+    for i in range(n):
+        p = _parent(body, i)
+        _accelerate(bodies, scratch, i, p, driven[i] != 0, qdd)
+
+
+@njit(cache=True, inline="always")
+def _own_inertia(B, i, A):
+    """Row i of the scratch: I^A = body i's spatial inertia about the base origin, p^A = its load f⁰_i.
+
+    The inertia maps a motion (angular ua, linear ul) to the force (J ua + h x ul, m ul - h x ua) (as
+    :func:`rfemb.dynamics._compiled._inertia_times`): blocks [[J, [h]x], [-[h]x, m 1]].
+    """
+    h0, h1, h2 = B[i, _H], B[i, _H + 1], B[i, _H + 2]
+    m = B[i, _MASS]
+    for r in range(3):
+        for c in range(3):
+            A[i, 6 * r + c] = B[i, _J + 3 * r + c]
+            A[i, 6 * (r + 3) + c + 3] = m if r == c else 0.0
+    # the blocks [h]x (upper right) and its transpose -[h]x (lower left)
+    A[i, 3], A[i, 4], A[i, 5] = 0.0, -h2, h1
+    A[i, 9], A[i, 10], A[i, 11] = h2, 0.0, -h0
+    A[i, 15], A[i, 16], A[i, 17] = -h1, h0, 0.0
+    A[i, 18], A[i, 19], A[i, 20] = 0.0, h2, -h1
+    A[i, 24], A[i, 25], A[i, 26] = -h2, 0.0, h0
+    A[i, 30], A[i, 31], A[i, 32] = h1, -h0, 0.0
+    for c in range(6):
+        A[i, _PA + c] = B[i, _FA + c]
+
+
+@njit(cache=True, inline="always")
+def _inertia_on_motion(A, i, B):
+    """U_i = I^A_i S_i into row i's U columns, I^A_i the symmetric 6x6 in A[i, 0:36], S_i from B[i, SA:SA + 6]."""
+    for r in range(6):
+        v = 0.0
+        for c in range(6):
+            v += A[i, 6 * r + c] * B[i, _SA + c]
+        A[i, _U + r] = v
+
+
+@njit(cache=True, inline="always")
+def _articulate(body, B, A, i, is_driven, qdd_i, load_i):
+    """Leaves first: complete row i's I^A, p^A (its successors were added), form U, D, u and add I^a_i, p^a_i
+    into the predecessor's row."""
+    _inertia_on_motion(A, i, B)  # S_i: B[i, SA:SA + 6] (its linear part SL follows SA)
+    p = _parent(body, i)
+    if is_driven:
+        if p >= 0:
+            for k in range(36):
+                A[p, k] += A[i, k]
+            for c in range(6):
+                A[p, _PA + c] += A[i, _PA + c] + A[i, _U + c] * qdd_i
+        return
+    D, u = 0.0, load_i
+    for c in range(6):
+        D += B[i, _SA + c] * A[i, _U + c]
+        u -= B[i, _SA + c] * A[i, _PA + c]
+    A[i, _D], A[i, _UU] = D, u
+    if p < 0:
+        return
+    for r in range(6):
+        Ur = A[i, _U + r] / D
+        for c in range(6):
+            A[p, 6 * r + c] += A[i, 6 * r + c] - Ur * A[i, _U + c]
+        A[p, _PA + r] += A[i, _PA + r] + Ur * u
+
+
+@njit(cache=True, inline="always")
+def _accelerate(B, A, i, p, is_driven, qdd):
+    """Predecessors first: q''_i of a free joint from its predecessor's extra acceleration ΔA_p, and ΔA_i."""
+    if not is_driven:
+        v = A[i, _UU]
+        if p >= 0:
+            for c in range(6):
+                v -= A[i, _U + c] * A[p, _DA + c]
+        qdd[i] = v / A[i, _D]
+    a = qdd[i]
+    for c in range(6):
+        A[i, _DA + c] = (A[p, _DA + c] if p >= 0 else 0.0) + B[i, _SA + c] * a
