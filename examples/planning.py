@@ -1,8 +1,9 @@
 """The numbers and figures of docs/planning.md (planar scenario, c = 1).
 
 Usage: python examples/planning.py OUT_DIR   (writes planning.png, planning_gradient.png and
-planning.json there, and prints the planned stops at 0.955 s and the stop advisor's table). Every
-residual is simulated at the planner's verification tolerance (rfemb.analysis._plan.VERIFY).
+planning.json there, and prints the planned stops at 0.955 s; the stop advisor's table is
+examples/advisor.py's). Every residual is simulated at the planner's verification tolerance
+(rfemb.analysis._plan.VERIFY).
 """
 
 import json
@@ -12,26 +13,20 @@ import time
 import matplotlib
 import numpy as np
 
-from rfemb._errors import ModelError
-
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 
 from rfemb.analysis import (
     Limits,
-    StopAdvisor,
-    StopState,
     min_time_stop,
     peak_driving_torques,
     perturbed_scenario,
     plan_stop,
-    residual_vibration,
     shaped_scenario,
 )
-from rfemb.analysis._plan import GRID, VERIFY, _Beam, _Evaluation, _Problem
+from rfemb.analysis._plan import VERIFY, _Beam, _Evaluation, _Problem
 from rfemb.analysis._plan_linear import final_pose, response_matrix, weights
-from rfemb.integrate import simulate, warm_up
-from rfemb.model import Braking
+from rfemb.integrate import warm_up
 from rfemb.paper import planar
 
 out = sys.argv[1]
@@ -208,33 +203,3 @@ for T, kw in ((0.955, {}), (0.955, dict(stiffness_pct=10, intervals=30)), (0.476
         )
     )
     print(out_rows[-1], flush=True)
-
-# the stop advisor from states of phase A, against the full simulation of its advice
-
-t = time.perf_counter()
-adv = StopAdvisor(sc)
-pre = time.perf_counter() - t
-res = sc.simulate(**GRID)  # the path the advisor learnt from
-lim = Limits(acceleration=[2.5, 2.5, 5.0], jerk=150.0)
-print("precompute", pre, "starts", adv.starts.round(4).tolist())
-for ta in [*adv.starts[:6], 0.2, 0.3, 0.5]:
-    ta = float(ta)
-    z = res.free_state([ta])[0]
-    mo = [sc.drives[j](ta) for j in adv.joints]
-    st = StopState(ta, np.array([m[0] for m in mo]), np.array([m[1] for m in mo]), z)
-    try:
-        adv.plan_stop(st, lim)
-    except ModelError as e:
-        print(ta, "fails", e)
-        continue
-    t = time.perf_counter()
-    for _ in range(500):
-        a = adv.plan_stop(st, lim)
-    dt = (time.perf_counter() - t) / 500
-    end = ta + a.duration
-    o = dict(t_start=ta, q_free0=z[:10], qd_free0=z[10:], **VERIFY)
-    r = simulate(sc.model, a.drives(), end + 1.5, **o)
-    rb = simulate(sc.model, {j: Braking(float(w), ta, a.duration) for j, w in zip(adv.joints, st.qd)}, end + 1.5, **o)
-    win = (end + 0.05, end + 1.5)
-    advised, braked = (residual_vibration(x, win, frame="tip", vertical=1).tip_range * 1e3 for x in (r, rb))
-    print(f"t={ta:.4f} query_ms={dt * 1e3:.3f} T={a.duration:.4f} advice_mm={advised:.4g} braking_mm={braked:.4g}")

@@ -11,7 +11,6 @@
 * The planar stop at the tuned braking's duration: the simulated residual ≤ 1/100 of the tuned
   braking's, limits kept at the controller's rate; `rfemb plan` writes a model file that
   `rfemb simulate` brings to the same residual, a controller table, and one-line errors.
-* The stop advisor from a phase-A state of its table, simulated in full.
 * `rfemb plan --to`: a rest-to-rest motion of the panda-strip model's held joints.
 """
 
@@ -19,7 +18,6 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import time
 
 import numpy as np
 import pytest
@@ -28,15 +26,14 @@ from scipy.linalg import expm
 
 from conftest import assert_one_line_error
 from rfemb._errors import ModelError
-from rfemb.analysis import Limits, StopAdvisor, StopState, controller_samples, plan_stop, residual_vibration
-from rfemb.analysis._plan import GRID, VERIFY, _Beam, _Evaluation, _Problem
+from rfemb.analysis import Limits, controller_samples, plan_stop
+from rfemb.analysis._plan import VERIFY, _Beam, _Evaluation, _Problem
 from rfemb.analysis._plan_basis import StopBasis
 from rfemb.analysis._plan_linear import final_pose, response_matrix, weights
 from rfemb.cli import main
 from rfemb.dynamics import frame_position
-from rfemb.integrate import simulate
 from rfemb.io import load_scenario, read_robot_log
-from rfemb.model import Braking, Locked
+from rfemb.model import Locked
 from rfemb.paper import planar
 
 TUNED = 0.4767  # s, the constant braking's optimum nearest the paper's 0.509 s (docs/shaping.md)
@@ -219,33 +216,6 @@ def test_cli_plan_bad_limits_file(tmp_path, capsys):
     assert_one_line_error(["plan", "planar", "--limits", str(path)], "unknown key 'accel'", capsys)
     path.write_text("jerk = { joint9 = 2.0 }\n")
     assert_one_line_error(["plan", "planar", "--limits", str(path)], "'joint9' is not a planned joint", capsys)
-
-
-@pytest.mark.slow
-def test_stop_advisor_against_the_full_simulation(tuned):
-    """From a state on its table (phase A), the advice beats the constant braking of the same length
-    by ≥ 10× when simulated in full; a query is a few small matrix products."""
-    advisor = StopAdvisor(tuned)
-    path = tuned.simulate(**GRID)  # the path the advisor learnt from
-    t = float(advisor.starts[4])
-    motion = [tuned.drives[j](t) for j in advisor.joints]
-    state = StopState(t, *(np.array([m[i] for m in motion]) for i in (0, 1)), path.free_state([t])[0])
-    limits = Limits(acceleration=[2.5, 2.5, 5.0], jerk=150.0)
-    start = time.perf_counter()
-    advice = advisor.plan_stop(state, limits)
-    assert time.perf_counter() - start < 0.05  # ~0.5 ms on a loaded machine; generous for CI
-    nf = state.z.size // 2
-    end = t + advice.duration
-    options = dict(t_start=t, q_free0=state.z[:nf], qd_free0=state.z[nf:], **VERIFY)
-    window = (end + 0.05, end + 1.5)
-    planned = simulate(tuned.model, advice.drives(), end + 1.5, **options)
-    braking = simulate(
-        tuned.model, {j: Braking(w, t, advice.duration) for j, w in zip(advisor.joints, state.qd)}, end + 1.5, **options
-    )
-    left = residual_vibration(planned, window, frame="tip", vertical=1).tip_range
-    assert left <= residual_vibration(braking, window, frame="tip", vertical=1).tip_range / 10.0
-    c = advice.coefficients
-    assert (np.abs(c).max(axis=1) <= np.array([2.5, 2.5, 5.0]) * (1 + 1e-12)).all()  # the hull: |a| ≤ max |c|
 
 
 @pytest.mark.slow

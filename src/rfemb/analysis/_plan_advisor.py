@@ -1,28 +1,33 @@
 """A stop advisor: from a state during a motion, the stop within limits that leaves the least vibration.
 
-Precomputed per model (:class:`StopAdvisor`), for each start state x_p on the scenario's path
-(phase A and its braking, where an abort or a protective stop may come) and each candidate
-duration T_n: the stop's accelerations c = P u + N y (:class:`rfemb.analysis._plan_basis.StopBasis`,
-u = (a₀_i, -w_i) per planned joint: the exact boundary conditions a(0) = a₀, a(T) = 0, from the
-speed w to rest, the final pose q + w·T/2 as for the paper's braking of length T), and a model of
-the beam's end state, its deviation from the end pose's equilibrium,
+Precomputed per model (:class:`StopAdvisor`), for each table state x_p on the scenario's path (phase
+A and its braking, where an abort or a protective stop may come; both sides of braking's jump of the
+acceleration) and each candidate duration T_n: the stop's accelerations c = P u + N y
+(:class:`rfemb.analysis._plan_basis.StopBasis`, u = (a₀_i, -w_i) per planned joint: the exact
+boundary conditions a(0) = a₀, a(T) = 0, from the speed w to rest, ending at q + w·T/2 + a₀·T²/12
+where the smoothest such stop ends, for a₀ = 0 the end of the paper's braking of length T), and a
+model of the beam's end state, its deviation from the end pose's equilibrium,
 
-    δz(T) ≈ e_b + G N (y - y_b) + K (x - x_p),   x = (q, w, a₀, z) the state,
+    δz(T) ≈ e_b + J (y - y_b) + K (x - x_p),   x = (q, w, a₀, z) the state (3k + 2nf,),
 
-with (y_b, e_b) a simulated stop from x_p (the last of :data:`DEFECT_ROUNDS` rounds of the
-planner's fixed point), G the beam linearised at the end pose (:mod:`rfemb.analysis._plan_linear`),
-and K the simulated end state's sensitivity to the state: by finite differences of full
-simulations in the joints' q, w and a₀ and in the beam's :data:`LEARNT_MODES` slowest modes (the
-vibration the beam carries: its phase changes faster along the path than the table's poses), the
-linear model's exact free response elsewhere. The measure's minimiser y(x) is then affine in x, and
-so are the advised coefficients, their predicted residual and (linearised: the base stop's
-simulated torques, their sensitivity K_τ to the state, and M_dd Δa for the change of the
-accelerations) the joints' torques at :data:`PER_INTERVAL` samples per spline interval.
+with (y_b, e_b) a simulated stop from x_p (the best of :data:`DEFECT_ROUNDS` rounds of the planner's
+fixed point), K the simulated end state's sensitivity to the state (finite differences of full
+simulations in the joints' q, w and a₀ and in the beam's :data:`LEARNT_MODES` slowest modes, whose
+phase along the path turns faster than the table's states follow; the linear model's exact free
+response in the faster modes, dead by the stop's end) and J the beam linearised at the end pose
+(:mod:`rfemb.analysis._plan_linear`, in the deviation from the current pose's equilibrium), its
+columns along the plan's largest gains replaced by the simulation's finite differences. The
+measure's minimiser y(x) is then affine in x, and so are the advised coefficients, their predicted
+residual and the joints' torques at :data:`PER_INTERVAL` samples per spline interval (linearised:
+the base stop's simulated torques, their simulated sensitivity, and M_dd Δa for the rest).
 
-A query (:meth:`StopAdvisor.plan_stop`) blends the affine maps of the two table states the query's
-pose lies between and bisects the durations for the shortest whose velocity, acceleration and jerk
-coefficient hulls (:meth:`rfemb.analysis._plan_basis.StopBasis.hull`) and sampled torques meet the
-limits: a few small matrix products per probe.
+A query (:meth:`StopAdvisor.plan_stop`) finds the chord between two neighbouring table states that
+the state's pose lies on, interpolates each quantity along it by cubic Hermite (the two ends' values
+and their affine maps' derivatives along the chord: the pose's second-order effects, gravity's,
+follow), adds the two maps' blend applied to the state's offset from the chord (the vibration's
+phase, speeds or a deflected beam off the path), and bisects the durations for the shortest whose
+velocity, acceleration and jerk coefficient hulls (:meth:`rfemb.analysis._plan_basis.StopBasis.hull`)
+and predicted torques meet the limits: a few small matrix products per probe.
 """
 
 from __future__ import annotations
@@ -42,7 +47,7 @@ from rfemb.analysis._scenario import Scenario
 from rfemb.dynamics import fast_mass_matrix_and_bias
 from rfemb.integrate import ModalNotApplicable, simulate
 
-__all__ = ["StopState", "StopAdvice", "StopAdvisor", "DEFECT_ROUNDS", "HULLS", "LEARNT_MODES"]
+__all__ = ["StopState", "StopAdvice", "StopAdvisor", "DEFECT_ROUNDS", "HULLS", "LEARNT_MODES", "TORQUE_MARGIN"]
 
 HULLS = ("velocity", "acceleration", "jerk")
 """The limits a query checks on their B-spline coefficients (the torque on samples)."""
@@ -64,6 +69,10 @@ within 2× of the planner's weight on the path)."""
 LEARNING = {"max_step": 5e-3, "step_tol": 1e300}
 """The learning simulations: the modal integrator on fixed 5 ms steps (a smooth function of the
 state and the plan; their end state is within 1e-9 of :data:`rfemb.analysis._plan.GRID`'s 2.5 ms)."""
+
+TORQUE_MARGIN = 0.02
+"""The predicted torques (linearised) must keep this fraction below the torque limit: on the planar
+path they are within 1.2 % of the simulated ones (docs/planning.md)."""
 
 STEPS = {"q": 1e-3, "w": 1e-2, "a": 1e-1, "mode": 1e-4, "c": 5e-2}
 """Finite-difference steps: rad, rad/s, rad/s² on the joints; rad on a mode's largest joint angle;
@@ -484,7 +493,7 @@ class StopAdvisor:
             if not (np.abs(values) <= table[quantity, joint]).all():
                 return None
             tau = np.abs(self._value(where, n, "torque")).reshape(k, -1).max(axis=1)
-            if torque is not None and (tau > torque).any():
+            if torque is not None and (tau > (1.0 - TORQUE_MARGIN) * torque).any():
                 return None
             return n, c, tau
 
