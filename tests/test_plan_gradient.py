@@ -11,6 +11,8 @@
   plateau: measured 4e-11 to 2e-9 from 1e-3 to 1e-2; the truncation error grows as the step², round-off as
   1/step, and 1e-6 leaves room for both on a loaded machine's unchanged arithmetic).
 * The objective's gradient 2 J_yᵀ W δz against central differences of the simulated measure.
+* The planner: a linear model that mispredicts hands over to the exact Jacobian, whose first step lands
+  near the optimum (the planar stop: the measure 1.5e7 times lower after one step, against 6.4e4 with G).
 """
 
 from __future__ import annotations
@@ -19,9 +21,10 @@ import numpy as np
 import pytest
 
 from rfemb._errors import ModelError
-from rfemb.analysis._plan import GRID, _default_intervals, _Problem, _simulate
+from rfemb.analysis import Limits, _plan, plan_stop
+from rfemb.analysis._plan import GRID, _Beam, _default_intervals, _iterate, _Problem, _simulate
 from rfemb.analysis._plan_gradient import drive_directions, end_state_jacobian, objective_gradient
-from rfemb.analysis._plan_linear import final_pose, weights
+from rfemb.analysis._plan_linear import final_pose, response_matrix, weights
 from rfemb.dynamics import initial_equilibrium
 from rfemb.integrate._errors import ModalUnsupported
 from rfemb.integrate._free_dynamics import (
@@ -150,3 +153,30 @@ def test_sensitivity_refuses_what_it_cannot_differentiate(motion):
     with pytest.raises(ModalUnsupported, match="not a modal ETDRK4 piece"):
         state_sensitivity(radau, dirs, case.t_stop)
     assert GRID["step_tol"] >= 1e300  # the sensitivity assumes steps that do not move with c
+
+
+@pytest.mark.slow
+def test_a_mispredicting_linear_model_hands_over_to_the_exact_jacobian(stop):
+    """With G of the wrong sign every step of the linear model raises the measure: the first is refused, the exact
+    Jacobian of the accepted (first) plan takes over, and its first step lowers the measure by > 1e5."""
+    scenario, problem = stop
+    nominal = problem.scenario_of(problem.particular, scenario)
+    pose = final_pose(nominal)
+    G = response_matrix(pose, problem.basis)[:, problem.columns(nominal.system.driven)]
+    beam = _Beam(scenario, pose, -G, weights(pose, "tip"), 1.0, None)
+    _, _, history, runs = _iterate(problem, [beam], Limits(), 8, 1e-2)
+    assert history[1] <= 1e-5 * history[0]
+    assert runs <= 6
+
+
+@pytest.mark.slow
+def test_the_exact_jacobians_first_step_lands_near_the_optimum(stop, monkeypatch):
+    """The planar stop without limits: one step of the exact Jacobian lowers the measure by > 1e6 (measured 1.5e7),
+    the linear model's first step by 6.4e4."""
+    scenario, _ = stop
+    monkeypatch.setattr(_plan, "JACOBIAN", "exact")
+    exact = plan_stop(scenario, TUNED).history
+    monkeypatch.setattr(_plan, "JACOBIAN", "linear")
+    linear = plan_stop(scenario, TUNED).history
+    assert exact[1] <= 1e-6 * exact[0] and linear[1] > 1e-6 * linear[0]
+    assert exact[-1] == pytest.approx(linear[-1], rel=0.05)

@@ -20,7 +20,9 @@ problem (a least-squares problem, or with limits or a band SciPy's SLSQP with th
 2 Gᵀ W (G c + d)). With d's own sensitivity neglected this is a fixed-point iteration; where the
 least measure is ~0 it converges to the nonlinear simulation's zero, and each iterate's measure
 is verified by simulation (:attr:`StopPlan.history`). The measure after the stop is exact given
-δz(T): the simulation's linear tail is the same linear model.
+δz(T): the simulation's linear tail is the same linear model. The exact Jacobian of the simulated
+δz(T) (:mod:`rfemb.analysis._plan_gradient`) replaces G once a step of G fails to lower the measure
+(:data:`JACOBIAN`: or from the first plan on, a Gauss-Newton chord iteration).
 
 **Robust** (`stiffness_pct`, `damping_range`): the worst measure over the band's samples
 (:func:`rfemb.analysis._robust.stiffness_samples`, each model with its own linearisation and
@@ -360,6 +362,12 @@ class _Problem:
         )
 
 
+JACOBIAN = "on-refusal"
+"""The outer iteration's Jacobian (:func:`_iterate`): "linear" (the final-pose model's G, 1.3 ms), "exact" (the
+first plan's simulation differentiated, :mod:`rfemb.analysis._plan_gradient`: the iteration then converges in
+one step fewer, but one Jacobian costs 20-35 simulations of the planar stop, docs/planning.md "Cost") or
+"on-refusal" (G, and the exact Jacobian of the accepted plan once a step of G fails to lower the measure)."""
+
 GRID = {"max_step": 2.5e-3, "step_tol": 1e300}
 """The optimiser's simulations: the modal integrator on 10 ms steps whatever the error estimate, so that
 the end state is a smooth function of the coefficients (an error-controlled step choice jumps with them);
@@ -548,11 +556,12 @@ def plan_stop(
 def _iterate(problem: _Problem, beams: list, limits: Limits, iterations: int, rtol: float):
     """The outer iterations; returns (y, evaluations, history, runs).
 
-    Each solves the convex problem δz ≈ J c + d with J the exact Jacobian of the first plan's simulation
-    (:attr:`_Evaluation.jacobian`, kept: a chord iteration) and d = δz - J c of the last accepted plan. A plan whose
-    simulated worst measure is not lower than the accepted one's is refused and the step
-    shortened (Levenberg-Marquardt: a penalty μ on the change of the accelerations, ×
-    :data:`DAMPING_GROWTH`); an accepted plan divides μ by it.
+    Each solves the convex problem δz ≈ J c + d with d = δz - J c of the last accepted plan and J as
+    :data:`JACOBIAN` says: the final-pose linear model's G, or the exact Jacobian of a plan's simulation
+    (:attr:`_Evaluation.jacobian`, then kept: a chord iteration). A plan whose simulated worst measure is not
+    lower than the accepted one's is refused; with G ("on-refusal") the exact Jacobian of the accepted plan
+    replaces it and the step is solved again, otherwise the step is shortened (Levenberg-Marquardt: a penalty μ on
+    the change of the accelerations, × :data:`DAMPING_GROWTH`); an accepted plan divides μ by it.
     """
     torques = limits.torque is not None
     y = np.zeros(problem.size)
@@ -571,7 +580,8 @@ def _iterate(problem: _Problem, beams: list, limits: Limits, iterations: int, rt
     runs = len(beams)
     scale = max(e.measure for e in evaluations) or 1.0
     history = [max(e.measure for e in evaluations)]
-    jacobians = [e.jacobian for e in evaluations]  # exact at the first plan, then kept: a chord iteration
+    exact = JACOBIAN == "exact"
+    jacobians = [e.jacobian if exact else b.G for b, e in zip(beams, evaluations)]
     mu = 0.0
     for _ in range(iterations):
         terms = [_term(problem, G, b.W, e.delta - G @ e.c, scale) for G, b, e in zip(jacobians, beams, evaluations)]
@@ -583,6 +593,9 @@ def _iterate(problem: _Problem, beams: list, limits: Limits, iterations: int, rt
         if worst >= history[-1]:
             if worst - history[-1] <= rtol * history[-1]:
                 break  # no step improves it: converged
+            if JACOBIAN == "on-refusal" and not exact:  # the linear model mispredicted: the exact Jacobian from here
+                exact, jacobians = True, [e.jacobian for e in evaluations]
+                continue
             mu = max(mu * DAMPING_GROWTH, DAMPING_START)
             continue
         converged = history[-1] - worst <= rtol * worst

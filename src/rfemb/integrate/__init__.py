@@ -12,6 +12,7 @@ from rfemb._lazy import lazy_exports
 
 if TYPE_CHECKING:  # imported on first use (rfemb._lazy): a command loads only the modules it needs
     from rfemb.integrate._errors import ModalNotApplicable as ModalNotApplicable
+    from rfemb.integrate._sensitivity import state_sensitivity as state_sensitivity
     from rfemb.integrate._simulate import SimulationResult as SimulationResult
     from rfemb.integrate._simulate import Status as Status
     from rfemb.integrate._simulate import simulate as simulate
@@ -27,6 +28,7 @@ __all__ = [
     "SimulationResult",
     "Status",
     "warm_up",
+    "state_sensitivity",
     "ModalNotApplicable",
     "PieceIntegrator",
     "DensePiece",
