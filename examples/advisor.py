@@ -72,8 +72,10 @@ def row(scenario, advisor, path, t, kind, limits, speed=1.0, deflection=0.0) -> 
 def main():
     warm_up()
     scenario = planar(braking_time=0.4767)
+    cpu = time.process_time()
     advisor = StopAdvisor(scenario)
-    print(f"precomputation {advisor.precompute_s:.1f} s, {advisor.n_simulations} simulations")
+    cpu = time.process_time() - cpu
+    print(f"precomputation {advisor.precompute_s:.1f} s wall, {cpu:.1f} s CPU, {advisor.n_simulations} simulations")
     print(
         f"table states at t = {advisor.starts.round(4).tolist()} s; durations {advisor.durations.round(3).tolist()} s"
     )

@@ -52,8 +52,9 @@ __all__ = ["StopState", "StopAdvice", "StopAdvisor", "DEFECT_ROUNDS", "HULLS", "
 HULLS = ("velocity", "acceleration", "jerk")
 """The limits a query checks on their B-spline coefficients (the torque on samples)."""
 
-DEFECT_ROUNDS = 3
-"""Simulations per table entry of the planner's fixed point before its sensitivities are learnt."""
+DEFECT_ROUNDS = 2
+"""Simulations per table entry of the planner's fixed point before its sensitivities are learnt (a third
+changes the advice's simulated residual by < 1e-4 mm: the learnt sensitivities make the last step Newton's)."""
 
 LEARNT_MODES = 2
 """The beam's slowest modes whose effect on the end state is learnt by simulation (the faster ones
@@ -169,18 +170,13 @@ class _Stop:
 @dataclass(frozen=True, eq=False)
 class _Segment:
     """The stops between two neighbouring table states x_0, x_1 (Δ = x_1 - x_0), per duration: for each
-    quantity {"coefficients", "measure", "torque"}: (b0, b1) the values at x_0, x_1, (A0, A1) their
-    affine maps' matrices (∂/∂x), (A0 Δ, A1 Δ) the tangents along the chord."""
+    quantity {"coefficients", "measure", "torque", "hull"} the matrix M with the quantity M v at the
+    chord's point s (0 at x_0, 1 at x_1) plus an offset ξ from it, v = (h₀₀, h₁₀, h₀₁, h₁₁, (1 - s) ξ, s ξ)
+    (the cubic Hermite basis of the ends' values b₀, b₁ and tangents A₀Δ, A₁Δ, then the ends' affine
+    maps A₀, A₁ blended); "hull" is the coefficients' hull rows (:meth:`StopAdvisor._check_rows`)."""
 
     first: int
-    x0: np.ndarray
-    delta: np.ndarray
     maps: list
-
-    def along(self, q: np.ndarray, k: int) -> float:
-        """s: the position of the pose q (k,) along the chord's poses (0 at x_0, 1 at x_1), unclamped."""
-        d = self.delta[:k]
-        return float((q - self.x0[:k]) @ d / (d @ d))
 
 
 class StopAdvisor:
@@ -221,7 +217,9 @@ class StopAdvisor:
         self.bases = [self._basis(T) for T in self.durations]
         self._checks = [self._check_rows(b) for b in self.bases]
         self.tables = [[self._learn(s, n) for n in range(self.durations.size)] for s in self._states]
-        self._segments = [self._segment(p) for p in np.flatnonzero(steps > 0.0)]
+        chords = np.flatnonzero(steps > 0.0)
+        self._segments = [self._segment(p) for p in chords]
+        self._chords = (self._x[chords], self._x[chords + 1] - self._x[chords])  # (S, dx) each: start, Δ
         self.precompute_s = time.perf_counter() - begin
 
     def _path_state(self, result, t: float, left: bool = False) -> StopState:
@@ -433,43 +431,30 @@ class StopAdvisor:
         """The chord from table state p to p + 1 and its Hermite data per duration."""
         delta = self._x[p + 1] - self._x[p]
 
-        def ends(one, two):
-            return {key: (one[key], two[key], one[key][0] @ delta, two[key][0] @ delta) for key in one}
+        def ends(one, two, n):
+            out = {}
+            for key in one:
+                (A0, b0), (A1, b1) = one[key], two[key]
+                out[key] = np.column_stack([b0, A0 @ delta, b1, A1 @ delta, A0, A1])
+            out["hull"] = self._checks[n][0] @ out["coefficients"]
+            return out
 
-        return _Segment(p, self._x[p], delta, [ends(*pair) for pair in zip(self.tables[p], self.tables[p + 1])])
+        return _Segment(p, [ends(*pair, n) for n, pair in enumerate(zip(self.tables[p], self.tables[p + 1]))])
 
-    def _locate(self, x: np.ndarray):
-        """How a query's value is formed: ("hermite", segment, s, x - chord point) between two table
-        states, or ("linear", table index, x - x_p) beyond either end of the table."""
+    def _locate(self, x: np.ndarray) -> tuple[int, np.ndarray]:
+        """(segment, v): the chord whose pose is nearest the query's (at a jump of the acceleration, the
+        one whose a₀ is) and the vector v of :class:`_Segment` (s clamped to the chord: beyond the table's
+        ends the end state's affine map alone)."""
         k = len(self.joints)
-        q = x[:k]
-        best = None
-        for i, seg in enumerate(self._segments):
-            s = seg.along(q, k)
-            clamped = min(max(s, 0.0), 1.0)
-            gap = np.abs(x - seg.x0 - clamped * seg.delta)
-            gap = float(gap[:k].sum() + 1e-6 * gap[2 * k : 3 * k].sum())  # the pose's, then (at a jump) a₀'s
-            if best is None or gap < best[0]:
-                best = (gap, i, s)
-        _, i, s = best
-        seg = self._segments[i]
-        if (s < 0.0 and i == 0) or (s > 1.0 and i == len(self._segments) - 1):
-            p = seg.first + (s > 1.0)
-            return ("linear", p, x - self._x[p])
-        s = min(max(s, 0.0), 1.0)
-        return ("hermite", i, s, x - seg.x0 - s * seg.delta)
-
-    def _value(self, where, n: int, key: str) -> np.ndarray:
-        """The quantity `key` of the advice for duration n at the located query (cubic Hermite along the
-        chord, the two ends' affine maps blended across it)."""
-        if where[0] == "linear":
-            A, b = self.tables[where[1]][n][key]
-            return A @ where[2] + b
-        _, i, s, off = where
-        (A0, b0), (A1, b1), t0, t1 = self._segments[i].maps[n][key]
-        s2, s3 = s * s, s * s * s
-        value = (2 * s3 - 3 * s2 + 1) * b0 + (s3 - 2 * s2 + s) * t0 + (3 * s2 - 2 * s3) * b1 + (s3 - s2) * t1
-        return value + (1.0 - s) * (A0 @ off) + s * (A1 @ off)
+        x0, delta = self._chords
+        d = delta[:, :k]
+        s = np.clip(np.einsum("ij,ij->i", x[:k] - x0[:, :k], d) / np.einsum("ij,ij->i", d, d), 0.0, 1.0)
+        gap = np.abs(x - x0 - s[:, None] * delta)
+        i = int(np.argmin(gap[:, :k].sum(axis=1) + 1e-6 * gap[:, 2 * k : 3 * k].sum(axis=1)))
+        s = float(s[i])
+        off = x - x0[i] - s * delta[i]
+        hermite = [2 * s**3 - 3 * s**2 + 1, s**3 - 2 * s**2 + s, 3 * s**2 - 2 * s**3, s**3 - s**2]
+        return i, np.concatenate([hermite, (1.0 - s) * off, s * off])
 
     def plan_stop(self, state: StopState, limits: Limits | None = None) -> StopAdvice:
         """The shortest candidate stop from `state` whose coefficient hulls and sampled torques meet
@@ -484,27 +469,26 @@ class StopAdvisor:
             if given is not None:
                 table[r] = given
         torque = limits.values("torque", k)
-        where = self._locate(x)
+        i, v = self._locate(x)
+        maps = self._segments[i].maps
 
         def candidate(n):
-            c = self._value(where, n, "coefficients")
-            rows, quantity, joint, _ = self._checks[n]
-            values = rows @ c + np.where(quantity == 0, w[joint], 0.0)
-            if not (np.abs(values) <= table[quantity, joint]).all():
+            _, quantity, joint, _ = self._checks[n]
+            if not (np.abs(maps[n]["hull"] @ v + (quantity == 0) * w[joint]) <= table[quantity, joint]).all():
                 return None
-            tau = np.abs(self._value(where, n, "torque")).reshape(k, -1).max(axis=1)
+            tau = np.abs(maps[n]["torque"] @ v).reshape(k, -1).max(axis=1)
             if torque is not None and (tau > (1.0 - TORQUE_MARGIN) * torque).any():
                 return None
-            return n, c, tau
+            return n, tau
 
         best = self._shortest(candidate)
         if best is None:
             raise ModelError(
                 f"no candidate stop ({self.durations[0]:.4g} to {self.durations[-1]:.4g} s) meets the limits"
             )
-        n, c, tau = best
-        m = self._value(where, n, "measure")
-        nearer = where[1] if where[0] == "linear" else self._segments[where[1]].first + int(where[2] > 0.5)
+        n, tau = best
+        c, m = maps[n]["coefficients"] @ v, maps[n]["measure"] @ v
+        nearer = self._segments[i].first + int(v[2] > 0.5)
         basis = self.bases[n]
         return StopAdvice(self.joints, basis.duration, basis, c.reshape(k, -1), nearer, float(m @ m), tau, state)
 
