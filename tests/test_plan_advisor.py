@@ -4,9 +4,10 @@ A small table on the planar scenario at the tuned braking (6 path states: three 
 of braking's start, one mid-braking; 4 durations): from states on it, between its states (phase A and
 mid-braking, where the beam's vibration has a different phase), and off the path (speeds scaled 0.9×,
 the beam deflected), the advice simulated at the planner's verification tolerance leaves ≥ 100× less
-residual than the constant braking of the same length from the same state (measured 700–20000×: see
-docs/planning.md, `examples/advisor.py`). Every advice keeps the velocity, acceleration and jerk limits
-at a controller's 1 kHz (the B-spline hulls bound them everywhere), and a torque limit on its simulation.
+residual than the constant braking of the same length from the same state (measured 790–6600× here;
+the full table of docs/planning.md, `examples/advisor.py`: 370–49000×). Every advice keeps the
+velocity, acceleration and jerk limits at a controller's 1 kHz (the B-spline hulls bound them
+everywhere), and a torque limit on its simulation.
 """
 
 from __future__ import annotations

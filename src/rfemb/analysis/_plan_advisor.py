@@ -337,7 +337,7 @@ class StopAdvisor:
             out[np.ix_(np.arange(k) * S + s, np.arange(k) * S + s)] = M
         return out
 
-    def _learn(self, state: StopState, n: int) -> list:
+    def _learn(self, state: StopState, n: int) -> dict:
         """The table entry of a path state and the n-th duration: {quantity: (A, b)}, the affine maps of
         x - x_p (see the module docstring)."""
         stop = self._stop(state, self.bases[n])
@@ -387,10 +387,11 @@ class StopAdvisor:
             raise ModelError(f"the modal integrator refuses every stop of {stop.basis.duration:.4g} s from t = {t:.4g}")
         return best
 
-    def _jacobian(self, stop: _Stop, x: np.ndarray, t: float, base, Ty) -> tuple[np.ndarray, np.ndarray]:
-        """(G N (2nf, free), torque per y (k·S, free)): the linear model's G N with its directions that
-        the least-measure solution uses (the :data:`LEARNT_MODES` pairs' largest gains of Y) replaced by
-        the simulation's finite differences (step :data:`STEPS` ["c"]); the torques' from them alone."""
+    def _jacobian(self, stop: _Stop, x: np.ndarray, t: float, base, Ty: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(J (2nf, free), J_τ (k·S, free)): δz(T) and the sampled torques per y, the linear model's G N
+        and `Ty` with their columns along the directions the least-measure solution uses (Y's
+        2·:data:`LEARNT_MODES` largest gains) replaced by the simulation's finite differences (step
+        :data:`STEPS` ["c"])."""
         y_b, e_b, Q_b = base
         GN = stop.G @ stop.N
         gains = np.linalg.svd(_solver(stop.S, GN, stop.R), full_matrices=False)[0][:, : 2 * LEARNT_MODES]
