@@ -27,8 +27,11 @@ drives' motion, ṁ = (Σ_j ∂m/∂c_j) its derivative from the D_j and P_ref =
 derivative of q''_f along each column (ṗ_q, ṗ_v, ṁ)_j is the complex step
 Im q''_f(x + i·h·ẋ_j)/h (h = :data:`COMPLEX_STEP`) of the compiled free dynamics
 (:func:`rfemb.integrate._free_dynamics.motion_free_accelerations`, dtype-generic): exact to round-off,
-one complex evaluation per parameter and stage (4 per step; p of them where the 2nf + 3nd columns of the
-full Jacobian would take as many and a product with S besides).
+one complex evaluation per parameter and stage ("directions"). Or ("columns") the Jacobian
+∂q''_f/∂(q_f, q'_f, q_d, q'_d, q''_d) restricted to the a driven joints the parameters move: 2nf + 2a
+complex steps along unit inputs and the q''_d columns -M_ff⁻¹ M_fd (q''_d enters linearly), then its
+product with each parameter's inputs; :func:`state_sensitivity` takes the one with fewer evaluations
+(the planar stop: 26 columns against 36 parameters; a panda-strip motion: 28 against 10).
 
 **Pieces.** A piece starts from the end state of the last, and the simulation moves the reference there:
 q_ref = z_q, so P_ref = P_q and S₀ = V⁻¹ [0; P_v]; at its end P = [P_ref; 0] + Re(V S). The eigenbasis
@@ -54,13 +57,16 @@ from rfemb.integrate._free_dynamics import (
 from rfemb.integrate._modal import ModalPiece, _coefficients
 from rfemb.integrate._remainder import make_remainder_workspace, modal_setup, remainder
 
-__all__ = ["state_sensitivity", "COMPLEX_STEP"]
+__all__ = ["state_sensitivity", "COMPLEX_STEP", "METHODS"]
+
+METHODS = ("auto", "directions", "columns")
+"""How :func:`state_sensitivity` takes the free accelerations' derivative at each stage."""
 
 COMPLEX_STEP = 1e-30
 """h of the complex step: far below round-off (the h² terms vanish), far above underflow."""
 
 
-def state_sensitivity(result, directions: np.ndarray, t: float) -> np.ndarray:
+def state_sensitivity(result, directions: np.ndarray, t: float, *, method: str = "auto") -> np.ndarray:
     """(2nf, p) ∂z(t)/∂c: the exact derivative of a "modal" simulation's free state z = (q_f, q'_f) at a
     piece boundary t, the drives' table being table₀ + Σ_j c_j directions[j] (module docstring).
 
@@ -69,6 +75,10 @@ def state_sensitivity(result, directions: np.ndarray, t: float) -> np.ndarray:
         depend on c (e.g. ``step_tol=1e300`` and a `max_step`), every piece up to t a stepped one.
       directions: (p, k, P, D + 2) ∂table/∂c_j, the layout of the drives' table (its start column ignored).
       t: s, a piece boundary during the motion (the stop, at the latest).
+      method: how ∂q''_f is taken at each stage (:data:`METHODS`): "directions" (one complex step per
+        parameter), "columns" (the Jacobian's 2nf + 2a columns by complex steps, a the driven joints the
+        directions move, the q''_d columns -M_ff⁻¹ M_fd, then its product with the inputs' sensitivities),
+        "auto" the one with fewer evaluations. Both give the same derivative to round-off.
 
     Raises:
       ModelError: t is not a piece boundary or `directions` has the wrong shape.
@@ -86,8 +96,14 @@ def state_sensitivity(result, directions: np.ndarray, t: float) -> np.ndarray:
     ends = np.array([b for _, b in result.segments])
     if not np.isclose(ends, t, rtol=0.0, atol=1e-12).any():
         raise ModelError(f"`t` must be a piece boundary of the simulation, got {t!r}")
+    if method not in METHODS:
+        raise ModelError(f"`method` must be one of {', '.join(METHODS)}, got {method!r}")
     tables = np.ascontiguousarray(directions.copy())
     tables[:, :, :, 0] = table[None, :, :, 0]
+    active = np.flatnonzero(tables[..., 1:].any(axis=(0, 2, 3))).astype(np.int64)  # driven joints the c move
+    if method == "auto":
+        method = "columns" if 2 * nf + 2 * active.size < tables.shape[0] else "directions"
+    columns = active if method == "columns" else np.empty(0, dtype=np.int64)
     P = np.zeros((2 * nf, directions.shape[0]))
     setup, acting = None, False
     for (a, b), piece in zip(result.segments, result.dense):
@@ -104,7 +120,7 @@ def state_sensitivity(result, directions: np.ndarray, t: float) -> np.ndarray:
         setup = moved
         acting = acting or _acts(tables, table, 0.5 * (a + b))
         if acting:
-            P = _piece(system, setup, piece, 0.5 * (a + b), tables, P)
+            P = _piece(system, setup, piece, 0.5 * (a + b), tables, P, columns)
     return P
 
 
@@ -117,28 +133,29 @@ def _acts(tables: np.ndarray, table: np.ndarray, piece: float) -> bool:
     return False
 
 
-def _piece(system, setup, piece: ModalPiece, middle: float, tables: np.ndarray, P: np.ndarray) -> np.ndarray:
+def _piece(system, setup, piece: ModalPiece, middle: float, tables, P: np.ndarray, columns) -> np.ndarray:
     """P (2nf, p) at the end of `piece` from P at its start: S₀ = V⁻¹ [0; P_v], ETDRK4's derivative over its
-    steps, then [P_q; 0] + Re(V S)."""
+    steps, then [P_q; 0] + Re(V S); `columns` the active driven joints for the "columns" method, else empty."""
     nf = setup.z_ref.size // 2
     if not np.array_equal(setup.V, piece.V):
         raise ModalUnsupported("the piece's eigenbasis is not the split's: the result does not come from this system")
     S = np.ascontiguousarray(setup.Vinv[:, nf:] @ P[nf:].astype(np.complex128))
     reference = np.ascontiguousarray(P[:nf])
-    _steps(setup.split(system), piece.T, piece.W, piece.N, middle, tables, reference, S)
+    _steps(setup.split(system), piece.T, piece.W, piece.N, middle, tables, reference, S, columns)
     out = (setup.V @ S).real
     out[:nf] += reference
     return out
 
 
 @njit(cache=True)
-def _steps(split, T, W, N, piece, tables, reference, S):
+def _steps(split, T, W, N, piece, tables, reference, S, columns):
     """S (m, p) complex from the piece's first step to its last (T (K + 1,) s, W, N (K + 1, m) the simulation's
     modal states and remainders there), in place; `reference` (nf, p) is ∂q_ref/∂c, `piece` (s) the time that
-    chooses the drives' piece, `tables` (p, k, P, D + 2) the drive directions."""
+    chooses the drives' piece, `tables` (p, k, P, D + 2) the drive directions, `columns` (a,) the driven joints
+    of the "columns" method (empty: "directions")."""
     m, p = S.shape
     ws = make_remainder_workspace(split)
-    scratch = _scratch(split, p)
+    scratch = _scratch(split, p, columns.size)
     coef = np.empty((8, m), dtype=np.complex128)
     a = np.empty(m, dtype=np.complex128)
     b = np.empty(m, dtype=np.complex128)
@@ -156,24 +173,24 @@ def _steps(split, T, W, N, piece, tables, reference, S):
         t, h = T[k], T[k + 1] - T[k]
         _coefficients(split.lam, h, coef)
         w, Nw = W[k], N[k]
-        _stage(split, t, piece, w, S, reference, tables, dw, scratch)
+        _stage(split, t, piece, w, S, reference, tables, columns, dw, scratch)
         for i in range(m):
             a[i] = coef[1, i] * w[i] + coef[2, i] * Nw[i]
             for j in range(p):
                 Sa[i, j] = coef[1, i] * S[i, j] + coef[2, i] * dw[i, j]
         remainder(split, t + 0.5 * h, piece, a, Na, ws)
-        _stage(split, t + 0.5 * h, piece, a, Sa, reference, tables, da, scratch)
+        _stage(split, t + 0.5 * h, piece, a, Sa, reference, tables, columns, da, scratch)
         for i in range(m):
             b[i] = coef[1, i] * w[i] + coef[2, i] * Na[i]
             for j in range(p):
                 Sb[i, j] = coef[1, i] * S[i, j] + coef[2, i] * da[i, j]
         remainder(split, t + 0.5 * h, piece, b, Nb, ws)
-        _stage(split, t + 0.5 * h, piece, b, Sb, reference, tables, db, scratch)
+        _stage(split, t + 0.5 * h, piece, b, Sb, reference, tables, columns, db, scratch)
         for i in range(m):
             c[i] = coef[1, i] * a[i] + coef[2, i] * (2.0 * Nb[i] - Nw[i])
             for j in range(p):
                 Sc[i, j] = coef[1, i] * Sa[i, j] + coef[2, i] * (2.0 * db[i, j] - dw[i, j])
-        _stage(split, t + h, piece, c, Sc, reference, tables, dc, scratch)
+        _stage(split, t + h, piece, c, Sc, reference, tables, columns, dc, scratch)
         for i in range(m):
             for j in range(p):
                 S[i, j] = (
@@ -185,30 +202,32 @@ def _steps(split, T, W, N, piece, tables, reference, S):
 
 
 @njit(cache=True)
-def _scratch(split, p):
-    """The arrays of :func:`_stage`: (complex stage workspace, real motion (3, k), its derivative (3, k), δ (m,),
-    Re(V S) (m, p), complex q_f, q'_f, q''_f (nf,), g (nf,))."""
+def _scratch(split, p, a):
+    """The arrays of :func:`_stage` for p parameters and a column joints: (complex stage workspace, real motion
+    (3, k), the parameters' motion derivatives (p, 3, k), δ (m,), Re(V S) (m, p), complex q_f, q'_f, q''_f (nf,),
+    g (nf,), the Jacobian's columns (nf, 2nf + 3a))."""
     problem = split.problem
     nf, nd, m = problem.free.size, problem.driven.size, split.lam.size
     return (
         make_stage_workspace(problem, np.complex128),
         np.empty((3, nd)),
-        np.empty((3, nd)),
+        np.empty((p, 3, nd)),
         np.empty(m),
         np.empty((m, p)),
         np.empty(nf, dtype=np.complex128),
         np.empty(nf, dtype=np.complex128),
         np.empty(nf, dtype=np.complex128),
         np.empty(nf),
+        np.empty((nf, 2 * nf + 3 * a)),
     )
 
 
 @njit(cache=True)
-def _stage(split, t, piece, x, Sx, reference, tables, out, scratch):
-    """out (m, p) = Ṅ, ∂N/∂c at the stage (t s, modal state x (m,), its sensitivity Sx (m, p)): one complex-step
-    evaluation of q''_f per parameter (module docstring)."""
+def _stage(split, t, piece, x, Sx, reference, tables, columns, out, scratch):
+    """out (m, p) = Ṅ, ∂N/∂c at the stage (t s, modal state x (m,), its sensitivity Sx (m, p)): ∂q''_f along each
+    parameter's inputs by one complex step each, or (`columns` not empty) by the Jacobian's columns."""
     problem, A_v, V, Vinv_v, q_ref, _ = split
-    cws, motion, dmotion, delta, ddelta, qc, vc, acc, g = scratch
+    cws, motion, dmotion, delta, ddelta, qc, vc, acc, g, jac = scratch
     nf, nd = problem.free.size, problem.driven.size
     m, p = Sx.shape
     h = COMPLEX_STEP
@@ -224,16 +243,24 @@ def _stage(split, t, piece, x, Sx, reference, tables, out, scratch):
             ddelta[r, j] = s
     driven_motion(problem.table, t, piece, motion[0], motion[1], motion[2])
     for j in range(p):
-        driven_motion(tables[j], t, piece, dmotion[0], dmotion[1], dmotion[2])
-        for r in range(3):
-            for d in range(nd):
-                cws.motion[r, d] = motion[r, d] + 1j * h * dmotion[r, d]
+        driven_motion(tables[j], t, piece, dmotion[j, 0], dmotion[j, 1], dmotion[j, 2])
+    if columns.size:
+        _jacobian(problem, q_ref, delta, motion, columns, jac, scratch)
+    for j in range(p):
+        if columns.size:
+            _jacobian_times(jac, columns, reference, ddelta, dmotion, j, g)
+        else:
+            for r in range(3):
+                for d in range(nd):
+                    cws.motion[r, d] = motion[r, d] + 1j * h * dmotion[j, r, d]
+            for r in range(nf):
+                qc[r] = q_ref[r] + delta[r] + 1j * h * (reference[r, j] + ddelta[r, j])
+                vc[r] = delta[nf + r] + 1j * h * ddelta[nf + r, j]
+            motion_free_accelerations(problem, qc, vc, acc, cws)
+            for r in range(nf):
+                g[r] = acc[r].imag / h
         for r in range(nf):
-            qc[r] = q_ref[r] + delta[r] + 1j * h * (reference[r, j] + ddelta[r, j])
-            vc[r] = delta[nf + r] + 1j * h * ddelta[nf + r, j]
-        motion_free_accelerations(problem, qc, vc, acc, cws)
-        for r in range(nf):
-            s = acc[r].imag / h
+            s = g[r]
             for col in range(nf):
                 s -= A_v[r, col] * ddelta[col, j] + A_v[r, nf + col] * ddelta[nf + col, j]
             g[r] = s
@@ -242,3 +269,56 @@ def _stage(split, t, piece, x, Sx, reference, tables, out, scratch):
             for col in range(nf):
                 s += Vinv_v[r, col] * g[col]
             out[r, j] = s
+
+
+@njit(cache=True)
+def _jacobian(problem, q_ref, delta, motion, columns, jac, scratch):
+    """jac (nf, 2nf + 3a) = ∂q''_f/∂(q_f, q'_f, q_d[columns], q'_d[columns], q''_d[columns]) at the stage's point:
+    2nf + 2a complex steps along unit inputs; the q''_d columns -M_ff⁻¹ M_fd (q''_d enters linearly) from the
+    real part of the last step's Cholesky factor."""
+    cws, _, _, _, _, qc, vc, acc, g, _ = scratch
+    nf, nd, a = problem.free.size, problem.driven.size, columns.size
+    h = COMPLEX_STEP
+    for col in range(2 * nf + 2 * a):
+        for r in range(nf):
+            qc[r] = q_ref[r] + delta[r] + (1j * h if col == r else 0.0)
+            vc[r] = delta[nf + r] + (1j * h if col == nf + r else 0.0)
+        for r in range(3):
+            for d in range(nd):
+                cws.motion[r, d] = motion[r, d]
+        if col >= 2 * nf:
+            k = col - 2 * nf
+            cws.motion[k // a, columns[k % a]] += 1j * h
+        motion_free_accelerations(problem, qc, vc, acc, cws)
+        for r in range(nf):
+            jac[r, col] = acc[r].imag / h
+    L = cws.blocks[1]
+    for k in range(a):
+        i = problem.driven[columns[k]]
+        for r in range(nf):  # forward: L y = -M_fd[:, k]
+            s = -cws.M[problem.free[r], i].real
+            for c in range(r):
+                s -= L[r, c].real * g[c]
+            g[r] = s / L[r, r].real
+        for r in range(nf - 1, -1, -1):  # backward: Lᵀ x = y
+            s = g[r]
+            for c in range(r + 1, nf):
+                s -= L[c, r].real * g[c]
+            g[r] = s / L[r, r].real
+        for r in range(nf):
+            jac[r, 2 * nf + 2 * a + k] = g[r]
+
+
+@njit(cache=True)
+def _jacobian_times(jac, columns, reference, ddelta, dmotion, j, g):
+    """g (nf,) = jac (nf, 2nf + 3a) times parameter j's inputs (∂q_f, ∂q'_f, and its drives' ∂q_d, ∂q'_d, ∂q''_d at
+    the column joints)."""
+    nf, a = g.size, columns.size
+    for r in range(nf):
+        s = 0.0
+        for col in range(nf):
+            s += jac[r, col] * (reference[col, j] + ddelta[col, j]) + jac[r, nf + col] * ddelta[nf + col, j]
+        for k in range(a):
+            for order in range(3):
+                s += jac[r, 2 * nf + order * a + k] * dmotion[j, order, columns[k]]
+        g[r] = s
