@@ -72,10 +72,15 @@ def test_hulls_bound_each_quantity_everywhere():
     basis = StopBasis(0.4, 5)
     c = np.random.default_rng(4).normal(size=basis.size)
     tau = np.linspace(0.0, 0.4, 4001)
-    for quantity in ("acceleration", "jerk", "velocity"):
+    for quantity in ("acceleration", "jerk", "velocity", "position"):
         values, hull = basis.matrix(tau, quantity) @ c, basis.hull(quantity) @ c
         assert hull.min() - 1e-12 <= values.min() and values.max() <= hull.max() + 1e-12, quantity
         assert values[-1] == pytest.approx(hull[-1], rel=1e-12)  # clamped: the end values are coefficients
+    # the position's coefficients are a degree-5 spline's, on the Greville abscissae (exact for a line)
+    t5 = np.concatenate([[0.0, 0.0], basis.knots, [0.4] * 2])
+    spline = BSpline(t5, basis.hull("position") @ c, 5)
+    assert np.abs(spline(tau) - values).max() <= 1e-12 * np.abs(values).max()
+    assert BSpline(t5, basis.greville(), 5)(tau) == pytest.approx(tau, abs=1e-12)
 
 
 def test_drive_is_the_basis_motion_and_ends_at_rest(tuned):

@@ -34,6 +34,7 @@ from rfemb.analysis._ik import frame_pose
 from rfemb.analysis._plan import VERIFY
 from rfemb.analysis._plan_baseline import jerk_profile
 from rfemb.cli import main
+from rfemb.cli._plan import write_log
 from rfemb.io import load_scenario, read_robot_log
 
 PI = math.pi
@@ -218,9 +219,11 @@ def test_cli_plan_bad_position_limits(tmp_path, capsys):
 def test_cli_plans_task_1_below_the_time_optimal_and_replay_reads_it(panda, tmp_path, capsys):
     """T1 at the study's shortest duration, 0.44 s, under the Panda's limits (the limits file): the
     plan leaves ≤ 1/30 of the time-optimal motion's residual (slowed down to 0.44 s; its minimum time
-    0.418 s), keeps the limits at 1 kHz, and its log is read by `rfemb replay`'s reader."""
+    0.418 s), keeps the limits at 1 kHz, and `rfemb replay` reads its log: the torque residual it
+    predicts is ≤ 1/30 of the slowed time-optimal motion's too."""
     log = tmp_path / "t1.log.csv"
-    argv = ["plan", "panda-strip", "--from", f"panda_joint5={-PI / 2!r}", "--to-frame", "clamp"]
+    start = [f"panda_joint{i + 1}={q!r}" for i, q in enumerate(start_pose(-PI / 2))]  # the model's are rounded
+    argv = ["plan", "panda-strip", "--from", *start, "--to-frame", "clamp"]
     argv += ["--move", "-0.2", "0", "0", "--duration", "0.44", "--limits", str(LIMITS_FILE)]
     assert main([*argv, "--out", str(log), "--json"]) == 0
     summary = json.loads(capsys.readouterr().out)
@@ -229,7 +232,13 @@ def test_cli_plans_task_1_below_the_time_optimal_and_replay_reads_it(panda, tmp_
     baseline = motion_scenario(start, time_optimal_drives(start, solved.target, PANDA, duration=0.44))
     baseline = dataclasses.replace(baseline, vertical=0)
     reference = baseline.residual(baseline.simulate(**VERIFY), joints=()).tip_range
+    assert summary["same_duration_reference_residual_tip_range_mm"] == pytest.approx(reference * 1e3, rel=1e-12)
     assert summary["residual_tip_range_mm"] * 1e-3 <= reference / 30.0
+    assert main(["replay", "panda-strip", str(log), "--json"]) == 0  # the log replayed: the beam rings less
+    replayed = json.loads(capsys.readouterr().out)["logs"][0]["predicted"]["residual_Nm"]
+    write_log(tmp_path / "fastest.log.csv", baseline, 1000.0)
+    assert main(["replay", "panda-strip", str(tmp_path / "fastest.log.csv"), "--json"]) == 0
+    assert replayed <= json.loads(capsys.readouterr().out)["logs"][0]["predicted"]["residual_Nm"] / 30.0
     record = read_robot_log(log)
     assert record.joints == 7 and record.t[-1] >= 0.44 + 5.1
     for i, name in enumerate(f"panda_joint{k}" for k in range(1, 8)):

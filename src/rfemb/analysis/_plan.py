@@ -660,7 +660,7 @@ def _solve(terms, smooth: np.ndarray, ineq, y0: np.ndarray, prox) -> np.ndarray:
         jac=lambda x: np.append(2.0 * (reg @ x[:-1] - shift), 1.0),
         constraints=constraints,
         method="SLSQP",
-        options={"maxiter": 500, "ftol": 1e-12},
+        options={"maxiter": 500, "ftol": 1e-9},
     )
     if ineq is not None and (ineq[0] @ found.x[:-1] > ineq[1] + 1e-6 * np.abs(ineq[1]).max()).any():
         raise ModelError(f"no stop of this duration meets the limits (SLSQP: {found.message})")

@@ -115,7 +115,8 @@ class StopBasis:
 
     def hull(self, quantity: str) -> np.ndarray:
         """(r, nb) the map from c to the B-spline coefficients of "acceleration" (r = nb, the identity),
-        "jerk" (its derivative, degree 2, r = nb - 1) or "velocity" (∫₀^τ a, degree 4, r = nb + 1).
+        "jerk" (its derivative, degree 2, r = nb - 1), "velocity" (∫₀^τ a, degree 4, r = nb + 1) or
+        "position" (∫₀^τ ∫ a, degree 5, r = nb + 2; its knots :meth:`greville`'s).
 
         A B-spline lies within the range of its coefficients (its basis is ≥ 0 and sums to 1),
         so bounding these bounds the quantity everywhere: a sufficient condition.
@@ -130,7 +131,18 @@ class StopBasis:
             D[np.arange(nb - 1), np.arange(1, nb)] = 3.0 / span
             return D
         weights = (t[4 : nb + 4] - t[:nb]) / 4.0  # (t_{j+4} - t_j)/4
-        return np.vstack([np.zeros(nb), np.tril(np.ones((nb, nb))) * weights[None, :]])
+        velocity = np.vstack([np.zeros(nb), np.tril(np.ones((nb, nb))) * weights[None, :]])
+        if quantity == "velocity":
+            return velocity
+        t4 = np.concatenate([[0.0], t, [self.duration]])  # the velocity's knots (degree 4)
+        weights = (t4[5 : nb + 6] - t4[: nb + 1]) / 5.0
+        return np.vstack([np.zeros(nb), np.cumsum(velocity * weights[:, None], axis=0)])
+
+    def greville(self) -> np.ndarray:
+        """(nb + 2,) s, the Greville abscissae of the position's degree-5 B-splines: a linear function's
+        coefficients are its values there (for the constant speed's share of the position)."""
+        t5 = np.concatenate([[0.0, 0.0], self.knots, [self.duration] * 2])
+        return np.array([t5[i + 1 : i + 6].mean() for i in range(self.size + 2)])
 
     def samples(self, per_interval: int) -> np.ndarray:
         """(L·per_interval + 1,) s, equally spaced times over [0, T], both ends included."""

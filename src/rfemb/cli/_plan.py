@@ -34,6 +34,7 @@ from rfemb.analysis import (
     motion_scenario,
     plan_stop,
     task_joints,
+    time_optimal_drives,
 )
 from rfemb.analysis._plan import FINAL, VERIFY
 from rfemb.analysis._plan_linear import OBJECTIVES
@@ -296,7 +297,8 @@ def run(args) -> int:
         longest = scenario.braking_time
     else:
         longest = args.duration or 4.0
-        reference = _quintic_residual(scenario, target, longest)
+        reference, shortest = _motion_reference(scenario, target, limits, None if _bounded(limits) else longest)
+        period = shortest or period
     if args.min_time:
         goal = 0.05 * reference if args.target is None else args.target * 1e-3
         plan = min_time_stop(scenario, goal, bounds=(period, longest), **options)
@@ -307,9 +309,9 @@ def run(args) -> int:
     same = (
         _braking_residual(scenario, plan.duration)
         if target is None
-        else _quintic_residual(scenario, target, plan.duration)
+        else _motion_reference(scenario, target, limits, plan.duration)[0]
     )
-    summary = _summary(plan, scenario, reference, same, args)
+    summary = _summary(plan, scenario, reference, same, args, limits)
     if task is not None:
         summary["cartesian"] = _task_summary(task, scenario)
     if args.json:
@@ -325,18 +327,32 @@ def _braking_residual(scenario: Scenario, duration: float) -> float:
     return case.residual(case.simulate(**VERIFY), joints=()).tip_range
 
 
-def _quintic_residual(scenario: Scenario, target: dict, duration: float) -> float:
-    """m, the residual tip range of the minimum-jerk (quintic) rest-to-rest motion to `target` in `duration` s."""
-    drives = {}
-    for j, end in target.items():
-        q0, dq, T = scenario.drives[j].value, end - scenario.drives[j].value, duration
-        coefficients = [[q0, 0.0, 0.0, 10 * dq / T**3, -15 * dq / T**4, 6 * dq / T**5]]
-        drives[j] = Piecewise.polynomial([0.0, T], np.array(coefficients)[:, ::-1].T)
+def _bounded(limits: Limits) -> bool:
+    """Whether `limits` bound the velocity, acceleration and jerk (the time-optimal motion exists)."""
+    return all(getattr(limits, key) is not None for key in ("velocity", "acceleration", "jerk"))
+
+
+def _motion_reference(scenario: Scenario, target: dict, limits: Limits, duration: float | None) -> tuple:
+    """(m, s or None): the residual tip range of the motion a plan is compared with and that motion's
+    minimum time: the time-optimal motion within the velocity, acceleration and jerk limits (at its
+    minimum time, or slowed to `duration` s if that is longer), or without them (None) the minimum-jerk
+    (quintic) rest-to-rest motion of `duration` s."""
+    if _bounded(limits):
+        fastest = time_optimal_drives(scenario, target, limits)
+        shortest = float(max(d.breakpoints[-1] for d in fastest.values()))
+        longer = duration is not None and duration > shortest
+        drives = time_optimal_drives(scenario, target, limits, duration=duration) if longer else fastest
+    else:
+        shortest, drives = None, {}
+        for j, end in target.items():
+            q0, dq, T = scenario.drives[j].value, end - scenario.drives[j].value, duration
+            coefficients = [[q0, 0.0, 0.0, 10 * dq / T**3, -15 * dq / T**4, 6 * dq / T**5]]
+            drives[j] = Piecewise.polynomial([0.0, T], np.array(coefficients)[:, ::-1].T)
     case = motion_scenario(scenario, drives)
-    return case.residual(case.simulate(**VERIFY), joints=()).tip_range
+    return case.residual(case.simulate(**VERIFY), joints=()).tip_range, shortest
 
 
-def _summary(plan: StopPlan, scenario: Scenario, braking: float, same: float, args) -> dict:
+def _summary(plan: StopPlan, scenario: Scenario, braking: float, same: float, args, limits: Limits) -> dict:
     names = [scenario.model.names[j] for j in plan.joints]
     return {
         "scenario": scenario.name,
@@ -358,7 +374,11 @@ def _summary(plan: StopPlan, scenario: Scenario, braking: float, same: float, ar
         "braking_time": scenario.braking_time,
         "reference": "the model's braking"
         if args.to is None and args.to_frame is None
-        else "the minimum-jerk motion of --duration (or 4 s)",
+        else (
+            "the time-optimal motion within the limits (its minimum time; of the plan's duration if longer)"
+            if _bounded(limits)
+            else "the minimum-jerk motion of --duration (or 4 s)"
+        ),
         "reference_residual_tip_range_mm": braking * 1e3,
         "same_duration_reference_residual_tip_range_mm": same * 1e3,
         "peaks": {key: dict(zip(names, values.tolist())) for key, values in plan.peaks.items()},
@@ -396,7 +416,7 @@ def _print(s: dict) -> None:
     )
     print(
         f"residual  {s['residual_tip_range_mm']:.4g} mm simulated; the "
-        f"{'constant braking' if s['task'] == 'stop' else 'minimum-jerk motion'} of the same length "
+        f"{'constant braking' if s['task'] == 'stop' else s['reference'].split(' (')[0]} of the same length "
         f"leaves {s['same_duration_reference_residual_tip_range_mm']:.4g} mm"
     )
     if len(s["band"]) > 1:
@@ -411,7 +431,7 @@ def _print(s: dict) -> None:
 
 def _write(path: Path, plan: StopPlan, scenario: Scenario, rate: float) -> None:
     if path.name.endswith(".log.csv"):
-        _write_log(path, plan, rate)
+        write_log(path, plan.scenario, rate)
         return
     if path.suffix == ".csv":
         rows = controller_samples(plan, rate)
@@ -426,11 +446,10 @@ def _write(path: Path, plan: StopPlan, scenario: Scenario, rate: float) -> None:
         fh.write(toml_text(plan_document(plan, scenario)))
 
 
-def _write_log(path: Path, plan: StopPlan, rate: float) -> None:
-    """The plan as a robot log (:mod:`rfemb.io._robotlog`'s format, which `rfemb replay` reads): every
-    driven joint in model order but a locked clamp, commanded = "measured" motion, zero torques,
-    from t = 0 to :data:`LOG_SETTLE` after the stop (or t_end) at `rate` Hz."""
-    case = plan.scenario
+def write_log(path: Path, case: Scenario, rate: float) -> None:
+    """A planned (or any) motion as a robot log (:mod:`rfemb.io._robotlog`'s format, which `rfemb replay`
+    reads): every driven joint of `case` in model order but a locked clamp, commanded = "measured" motion,
+    zero torques, from t = 0 to :data:`LOG_SETTLE` after the stop (or t_end) at `rate` Hz."""
     clamp = case.gripper_joint if isinstance(case.drives.get(case.gripper_joint), Locked) else None
     joints = [j for j in sorted(case.drives) if j != clamp]  # a locked clamp holding the beam is no robot joint
     t = np.arange(0.0, max(case.t_end, case.t_stop + LOG_SETTLE), 1.0 / rate)
