@@ -516,7 +516,8 @@ def plan_stop(
     else:
         L = _default_intervals(scenario, duration, limits, len(target))
     problem = _Problem(scenario, duration, L, final, target)
-    problem.start_within(limits)
+    if target is not None:  # a motion near its minimum time: its first plan must keep the limits
+        problem.start_within(limits)
     nominal_case = problem.scenario_of(problem.particular, scenario)
     beams = []
     for case, s, c in _beams(scenario, stiffness_pct, damping_range, problem.basis.duration):
@@ -660,7 +661,7 @@ def _solve(terms, smooth: np.ndarray, ineq, y0: np.ndarray, prox) -> np.ndarray:
         jac=lambda x: np.append(2.0 * (reg @ x[:-1] - shift), 1.0),
         constraints=constraints,
         method="SLSQP",
-        options={"maxiter": 500, "ftol": 1e-9},
+        options={"maxiter": 500, "ftol": 1e-12},
     )
     if ineq is not None and (ineq[0] @ found.x[:-1] > ineq[1] + 1e-6 * np.abs(ineq[1]).max()).any():
         raise ModelError(f"no stop of this duration meets the limits (SLSQP: {found.message})")

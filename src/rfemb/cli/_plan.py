@@ -8,6 +8,10 @@ TOML file of `velocity`, `acceleration`, `jerk` and `torque` bounds, each one nu
 braked joint or a table {joint name = bound}. `--out PLAN.toml` writes the model file with the
 braked joints' drives replaced by the plan's polynomial ones (`rfemb simulate PLAN.toml` verifies
 it); `--out PLAN.csv` the controller's table t, q, q', q'' of each planned joint at `--rate` Hz.
+`--to JOINT=VALUE ...` plans a rest-to-rest motion of held joints instead, `--to-frame FRAME --move DX DY
+DZ [--orientation-at Q...]` one that moves a frame in Cartesian space (inverse kinematics:
+:func:`rfemb.analysis.frame_target`), from the model's pose or `--from JOINT=VALUE ...`; with velocity,
+acceleration and jerk limits it is compared with the time-optimal motion within them.
 """
 
 from __future__ import annotations
