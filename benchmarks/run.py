@@ -413,36 +413,46 @@ def bench_cli() -> None:
     print(row("sweep planar --num 200 --json: wall_time_s", wall["sweep planar --num 200 --json"]))
     print(row("optimize planar --robust 10 --json: wall_time_s", wall["optimize planar --robust 10 --json"]))
     mj_process = statistics.median(r[0] for r in mj)
-    _print_startup(cached, wall, imports, mj_process)
+    mj_cpu = statistics.median(r[2] for r in mj)
+    _print_startup(cached, cpu, wall, imports, (mj_process, mj_cpu))
     record("simulate_vs_mujoco", sim_mj / wall[sim], f"{sim_mj / wall[sim]:.3g}×")
-    record("process", mj_process / cached[sim], f"{mj_process / cached[sim]:.3g}× ({seconds_text(cached[sim])})")
+    record(
+        "process",
+        mj_process / cached[sim],
+        f"{mj_process / cached[sim]:.3g}× ({seconds_text(cached[sim])}; in CPU time {mj_cpu / cpu[sim]:.3g}×)",
+    )
     record("modes", wall["modes planar --json"])
     record("sweep", wall["sweep planar --num 200 --json"])
     record("robust", wall["optimize planar --robust 10 --json"])
 
 
-def _imports(cmd, env) -> tuple[float, dict]:
-    """(s spent importing, {module of :data:`HEAVY_IMPORTS`: s, or None if not imported}) of one whole process
-    `cmd` run under ``python -X importtime`` (whose own bookkeeping adds a little)."""
-    stderr = subprocess.run(cmd, env=env, check=True, capture_output=True, text=True).stderr
-    total, heavy = 0.0, dict.fromkeys(HEAVY_IMPORTS)
-    for line in stderr.splitlines():
-        if not line.startswith("import time:") or "cumulative" in line:
-            continue
-        _, cumulative, name = line[len("import time:") :].split("|")
-        if not name[1:].startswith(" "):  # a top-level import (nested ones are indented)
-            total += int(cumulative) * 1e-6
-        if name.strip() in heavy:
-            heavy[name.strip()] = int(cumulative) * 1e-6
-    return total, heavy
+def _imports(cmd, env, repeats: int = 3) -> tuple[float, dict]:
+    """(s spent importing, {module of :data:`HEAVY_IMPORTS`: s, or None if not imported}), medians over `repeats`
+    whole processes `cmd` run under ``python -X importtime`` (whose own bookkeeping adds a little)."""
+    runs = []
+    for _ in range(repeats):
+        stderr = subprocess.run(cmd, env=env, check=True, capture_output=True, text=True).stderr
+        total, heavy = 0.0, dict.fromkeys(HEAVY_IMPORTS)
+        for line in stderr.splitlines():
+            if not line.startswith("import time:") or "cumulative" in line:
+                continue
+            _, cumulative, name = line[len("import time:") :].split("|")
+            if not name[1:].startswith(" "):  # a top-level import (nested ones are indented)
+                total += int(cumulative) * 1e-6
+            if name.strip() in heavy:
+                heavy[name.strip()] = int(cumulative) * 1e-6
+        runs.append((total, heavy))
+    heavy = {m: None if runs[0][1][m] is None else statistics.median(r[1][m] for r in runs) for m in HEAVY_IMPORTS}
+    return statistics.median(r[0] for r in runs), heavy
 
 
-def _print_startup(cached: dict, wall: dict, imports: dict, mj_process: float) -> None:
-    """(f)'s start-up table: per command, its whole process (cached kernels), the time its imports take, which
-    heavy modules it imports, and what is left besides its own ``wall_time_s`` (interpreter, kernel loading)."""
+def _print_startup(cached: dict, cpu: dict, wall: dict, imports: dict, mj_process: tuple[float, float]) -> None:
+    """(f)'s start-up table: per command, its whole process (cached kernels; wall and CPU time), the time its imports
+    take, which heavy modules it imports, and what is left besides its own ``wall_time_s`` (the interpreter, Numba's
+    set-up, loading the cached kernels; the difference of medians from separate runs, so noisy under load)."""
     print("\n#### Start-up by command (whole process with cached kernels; imports from `python -X importtime`)\n")
-    print("| command | whole process | imports | Numba | SciPy linalg | wall_time_s | rest (loading kernels, ...) |")
-    print("|---|---|---|---|---|---|---|")
+    print("| command | whole process | CPU | imports | Numba | SciPy linalg | wall_time_s | rest (kernels, ...) |")
+    print("|---|---|---|---|---|---|---|---|")
     for label, seconds in cached.items():
         total, heavy = imports[label]
         own = wall[label]
@@ -450,10 +460,13 @@ def _print_startup(cached: dict, wall: dict, imports: dict, mj_process: float) -
         shown = [("no" if heavy[m] is None else seconds_text(heavy[m])) for m in HEAVY_IMPORTS]
         own_text = "" if math.isnan(own) else seconds_text(own)
         print(
-            f"| `rfemb {label}` | {seconds_text(seconds)} | {seconds_text(total)} | {' | '.join(shown)} | "
-            f"{own_text} | {seconds_text(rest)} |"
+            f"| `rfemb {label}` | {seconds_text(seconds)} | {seconds_text(cpu[label])} | {seconds_text(total)} | "
+            f"{' | '.join(shown)} | {own_text} | {seconds_text(rest)} |"
         )
-    print(f"| whole MuJoCo process (import, build, simulate, residual) | {seconds_text(mj_process)} | | | | | |")
+    print(
+        f"| whole MuJoCo process (import, build, simulate, residual) | {seconds_text(mj_process[0])} | "
+        f"{seconds_text(mj_process[1])} | | | | | |"
+    )
 
 
 def _timed_run(cmd, env) -> tuple[float, dict, float]:

@@ -37,8 +37,10 @@ from ._common import (
     require_braking,
 )
 
-CHUNK = 20
-"""Cases per chunk: the unit of parallel work and of CSV output."""
+CHUNK = 50
+"""Cases per chunk: the unit of parallel work and of CSV output. Each chunk repeats phase A, the linear tail's
+set-up and the model's loading (~10 ms in all), so 20-case chunks cost a 200-case sweep ~15 % more CPU time than
+50-case ones."""
 
 MAX_CASES = 100_000
 """Largest sweep accepted (a typo in --step should not start a week-long run)."""
