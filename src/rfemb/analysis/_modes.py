@@ -19,7 +19,6 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.linalg import eig, eigh
 
 from rfemb.dynamics import LinearModel, frame_position, orientations, positions
 from rfemb.model import Model
@@ -73,6 +72,8 @@ def natural_modes(linear: LinearModel) -> Modes:
     with a negative stiffness eigenvalue or a growing damped eigenvalue is "unstable"
     (:attr:`Modes.kinds`), never a nan frequency.
     """
+    from scipy.linalg import eig, eigh  # imported here: SciPy's linear algebra costs ~0.15 s at start-up
+
     K = 0.5 * (linear.K + linear.K.T)
     w2, shapes = eigh(K, linear.M)
     omega = np.sqrt(np.clip(w2, 0.0, None))

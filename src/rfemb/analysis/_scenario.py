@@ -12,14 +12,17 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass
 from functools import cached_property
+from typing import TYPE_CHECKING
 
 from rfemb._errors import ModelError
 from rfemb._validate import number
-from rfemb.analysis._metrics import ResidualVibration, residual_vibration
-from rfemb.analysis._modes import Modes, natural_modes
 from rfemb.dynamics import PartitionedSystem, linearize
-from rfemb.integrate import SimulationResult, simulate
 from rfemb.model import AttachedBeam, Braking, Model, braking_profile
+
+if TYPE_CHECKING:  # the engine below is imported where it is used: `rfemb check` needs none of it
+    from rfemb.analysis._metrics import ResidualVibration
+    from rfemb.analysis._modes import Modes
+    from rfemb.integrate import SimulationResult
 
 __all__ = ["Scenario", "SETTLE", "WINDOW_DELAY", "braking_timing"]
 
@@ -100,6 +103,8 @@ class Scenario:
     def simulate(self, **options) -> SimulationResult:
         """:func:`rfemb.integrate.simulate` of this scenario (options passed through);
         the gripper joint's loads are always recorded."""
+        from rfemb.integrate import simulate
+
         loads = tuple(options.pop("loads_at", ())) + self.loads_at + (self.gripper_joint,)
         return simulate(self.model, self.drives, self.t_end, loads_at=loads, **(self.solver | options))
 
@@ -110,11 +115,15 @@ class Scenario:
 
     def modes(self, t: float | None = None) -> Modes:
         """Natural modes of the beam linearised at time `t` (s; default t_stop, the final pose)."""
+        from rfemb.analysis._modes import natural_modes
+
         return natural_modes(linearize(self.system, self.t_stop if t is None else t))
 
     def residual(self, result: SimulationResult, **options) -> ResidualVibration:
         """:func:`rfemb.analysis.residual_vibration` of `result` over this scenario's window,
         at its tip frame, vertical axis and residual joints (`options` passed through)."""
+        from rfemb.analysis._metrics import residual_vibration
+
         options = {"frame": self.tip_frame, "vertical": self.vertical, "joints": self.residual_joints} | options
         return residual_vibration(result, self.window, **options)
 
