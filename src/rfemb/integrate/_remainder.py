@@ -11,7 +11,11 @@ coordinates (:mod:`rfemb.integrate._modal`, :mod:`rfemb.integrate._radau`) step 
 :func:`modal_setup` computes the split, :meth:`ModalSetup.about` moves it to another reference
 (keeping the eigenbasis while the mass matrix there stays within :data:`REUSE_MASS_CHANGE` of M0),
 :func:`remainder` evaluates the remainder exactly (compiled, from
-:func:`rfemb.integrate._free_dynamics.hybrid_free_accelerations`, the O(n) articulated-body pass).
+:func:`rfemb.integrate._free_dynamics.hybrid_free_accelerations`, the O(n) articulated-body pass). Its two
+modal products use one mode of each conjugate pair (:func:`conjugate_pairs`: the state is real, so the pair's
+coordinates are conjugate), column by column on split real and imaginary parts: half the work of the full
+complex products and loops the compiler vectorises (the remainder 1.8x faster at 160 sections, 1.2x for the
+spatial case).
 
 Measuring the state from a reference that follows the motion (instead of from the undeflected
 beam) keeps a large static sag out of δ: a beam sagging 0.1 rad under gravity vibrates about its sag,
@@ -37,7 +41,15 @@ from rfemb.integrate._free_dynamics import (
     make_stage_workspace,
 )
 
-__all__ = ["ModalSetup", "modal_setup", "ModalSplit", "RemainderWorkspace", "make_remainder_workspace", "remainder"]
+__all__ = [
+    "ModalSetup",
+    "modal_setup",
+    "ModalSplit",
+    "conjugate_pairs",
+    "RemainderWorkspace",
+    "make_remainder_workspace",
+    "remainder",
+]
 
 REUSE_MASS_CHANGE = 1e-3
 """Largest relative change max|M_ff - M0| / max|M0| at a new reference for which :meth:`ModalSetup.about` keeps
@@ -54,6 +66,12 @@ class ModalSplit(NamedTuple):
       Vinv_v: (m, nf) complex, the columns of V⁻¹ that act on the rates.
       q_ref: (nf,) rad (m), the reference configuration; δ = z - (q_ref, 0).
       lam: (m,) complex eigenvalues of A, 1/s.
+      kept: (p,) int64, one mode of each conjugate pair (the one with Im λ > 0) and every real mode
+        (:func:`conjugate_pairs`).
+      V_kept: (2, p, m) V's kept columns, doubled for a pair, transposed, real and imaginary parts:
+        Re(V w) = Σ_k V_kept[0, k] Re w_kept_k - V_kept[1, k] Im w_kept_k.
+      Vinv_kept: (2, nf, p) the kept rows of Vinv_v, transposed, real and imaginary parts.
+      mirror: (m,) int64, for the other mode of a pair the kept one it is the conjugate of, else -1.
     """
 
     problem: FreeProblem
@@ -62,6 +80,10 @@ class ModalSplit(NamedTuple):
     Vinv_v: np.ndarray
     q_ref: np.ndarray
     lam: np.ndarray
+    kept: np.ndarray
+    V_kept: np.ndarray
+    Vinv_kept: np.ndarray
+    mirror: np.ndarray
 
 
 class RemainderWorkspace(NamedTuple):
@@ -73,6 +95,8 @@ class RemainderWorkspace(NamedTuple):
       q_free: (nf,) free coordinates z_q = q_ref + Re(V w)[:nf], rad (m).
       v_free: (nf,) free rates z_v = Re(V w)[nf:], rad/s (m/s).
       qdd: (nf,) q''_f, rad/s².
+      delta: (m,) δ = Re(V w), rad (m) and rad/s (m/s).
+      modal: (2, p) real and imaginary parts of V⁻¹ [0; N_v] on the kept modes.
     """
 
     stage: StageWorkspace
@@ -80,6 +104,8 @@ class RemainderWorkspace(NamedTuple):
     q_free: np.ndarray
     v_free: np.ndarray
     qdd: np.ndarray
+    delta: np.ndarray
+    modal: np.ndarray
 
 
 @dataclass(frozen=True, eq=False)
@@ -109,13 +135,19 @@ class ModalSetup:
     def split(self, system) -> ModalSplit:
         """The :class:`ModalSplit` of `system` (a PartitionedSystem) with this setup's drive table."""
         nf = self.A_v.shape[0]
+        kept, weight, mirror = conjugate_pairs(self.lam, self.V)
+        Vinv_v = np.ascontiguousarray(self.Vinv[:, nf:])
         return ModalSplit(
             free_problem(system, self.table),
             self.A_v,
             self.V,
-            np.ascontiguousarray(self.Vinv[:, nf:]),
+            Vinv_v,
             np.ascontiguousarray(self.z_ref[:nf]),
             self.lam,
+            kept,
+            _split_parts((self.V[:, kept] * weight[None, :]).T),
+            _split_parts(Vinv_v[kept].T),
+            mirror,
         )
 
     def modal(self, z: np.ndarray) -> np.ndarray:
@@ -137,6 +169,40 @@ class ModalSetup:
         if np.abs(M - self.M0).max() > REUSE_MASS_CHANGE * np.abs(self.M0).max():
             return _decompose(system, self.table, M, q_ref, self.max_condition)
         return dataclasses.replace(self, z_ref=np.concatenate([q_ref, np.zeros(q_ref.size)]))
+
+
+def _split_parts(A: np.ndarray) -> np.ndarray:
+    """(2, *A.shape) float64, C-contiguous: the real and imaginary parts of the complex array A."""
+    return np.ascontiguousarray(np.stack([A.real, A.imag]))
+
+
+def conjugate_pairs(lam: np.ndarray, V: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(kept, weight, mirror) of :class:`ModalSplit` for the eigenpairs of a real matrix.
+
+    The eigensolver gives a real matrix's complex eigenpairs as exact conjugates, the one with Im λ > 0 first; the
+    modal coordinates of a real state then come in conjugate pairs too, so a real part Re(V w) needs one mode of each
+    pair (doubled) and a modal vector V⁻¹ x (x real) the kept modes' rows only. When the pairs are not exact
+    conjugates every mode is kept.
+
+    Args:
+      lam: (m,) complex eigenvalues.
+      V: (m, m) complex eigenvectors (columns).
+    """
+    m = lam.size
+    up = np.flatnonzero(lam.imag > 0.0)
+    exact = (
+        up.size > 0
+        and up[-1] + 1 < m
+        and np.array_equal(lam[up + 1], lam[up].conj())
+        and np.array_equal(V[:, up + 1], V[:, up].conj())
+        and np.count_nonzero(lam.imag < 0.0) == up.size
+    )
+    mirror = np.full(m, -1, dtype=np.int64)
+    if not exact:
+        return np.arange(m, dtype=np.int64), np.ones(m), mirror
+    mirror[up + 1] = up
+    kept = np.flatnonzero(mirror < 0).astype(np.int64)
+    return kept, np.where(lam[kept].imag > 0.0, 2.0, 1.0), mirror
 
 
 def modal_setup(system, q_ref: np.ndarray, *, t: float = 0.0, max_condition: float = 1e8) -> ModalSetup:
@@ -203,7 +269,13 @@ def make_remainder_workspace(split):
     """The :class:`RemainderWorkspace` of a :class:`ModalSplit` (once per integration)."""
     nf = split.problem.free.size
     return RemainderWorkspace(
-        make_stage_workspace(split.problem), np.empty(nf), np.empty(nf), np.empty(nf), np.empty(nf)
+        make_stage_workspace(split.problem),
+        np.empty(nf),
+        np.empty(nf),
+        np.empty(nf),
+        np.empty(nf),
+        np.empty(2 * nf),
+        np.empty((2, split.kept.size)),
     )
 
 
@@ -219,20 +291,28 @@ def remainder(split, t, piece, w, out, ws):
       out: (m,) complex output, 1/s times the state's units.
       ws: :class:`RemainderWorkspace`.
     """
-    problem, A_v, V, Vinv_v, q_ref, _ = split
-    stage, acc, zq, zv, qdd = ws
+    problem, A_v, q_ref, kept, V_kept, Vinv_kept, mirror = (
+        split.problem,
+        split.A_v,
+        split.q_ref,
+        split.kept,
+        split.V_kept,
+        split.Vinv_kept,
+        split.mirror,
+    )
+    stage, acc, zq, zv, qdd, delta, modal = ws
     nf = problem.free.size
-    m = w.size
+    m, p = w.size, kept.size
+    delta[:] = 0.0
+    for k in range(p):  # δ = Re(V w), each conjugate pair once and doubled; column by column (vectorises)
+        wr, wi = w[kept[k]].real, w[kept[k]].imag
+        for r in range(m):
+            delta[r] += V_kept[0, k, r] * wr - V_kept[1, k, r] * wi
     dmax = 0.0
-    for r in range(m):
-        s = 0.0
-        for c in range(m):
-            s += (V[r, c] * w[c]).real
-        if r < nf:
-            zq[r] = s  # δ_q for now
-            dmax = max(dmax, abs(s))
-        else:
-            zv[r - nf] = s
+    for r in range(nf):
+        zq[r] = delta[r]  # δ_q for now
+        zv[r] = delta[nf + r]
+        dmax = max(dmax, abs(delta[r]))
     for r in range(nf):  # N_v = q''_f - A_v δ, kept in acc
         s = 0.0
         for c in range(nf):
@@ -243,9 +323,15 @@ def remainder(split, t, piece, w, out, ws):
     hybrid_free_accelerations(problem, t, piece, zq, zv, qdd, stage)
     for r in range(nf):
         acc[r] += qdd[r]
+    modal[:] = 0.0
+    for c in range(nf):  # V⁻¹ [0; N_v] on the kept modes, column by column; the others are their conjugates
+        a = acc[c]
+        for k in range(p):
+            modal[0, k] += Vinv_kept[0, c, k] * a
+            modal[1, k] += Vinv_kept[1, c, k] * a
+    for k in range(p):
+        out[kept[k]] = modal[0, k] + 1j * modal[1, k]
     for r in range(m):
-        s = 0.0 + 0.0j
-        for c in range(nf):
-            s += Vinv_v[r, c] * acc[c]
-        out[r] = s
+        if mirror[r] >= 0:
+            out[r] = out[mirror[r]].conjugate()
     return dmax

@@ -226,7 +226,7 @@ def _scratch(split, p, a):
 def _stage(split, t, piece, x, Sx, reference, tables, columns, out, scratch):
     """out (m, p) = Ṅ, ∂N/∂c at the stage (t s, modal state x (m,), its sensitivity Sx (m, p)): ∂q''_f along each
     parameter's inputs by one complex step each, or (`columns` not empty) by the Jacobian's columns."""
-    problem, A_v, V, Vinv_v, q_ref, _ = split
+    problem, A_v, V, Vinv_v, q_ref = split.problem, split.A_v, split.V, split.Vinv_v, split.q_ref
     cws, motion, dmotion, delta, ddelta, qc, vc, acc, g, jac = scratch
     nf, nd = problem.free.size, problem.driven.size
     m, p = Sx.shape
