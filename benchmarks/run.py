@@ -69,6 +69,8 @@ MEASURED: dict[str, tuple[float, str]] = {}
 TARGETS = {
     "mf_13": ("one M + F, 13 coordinates (public call) vs Pinocchio crba + rnea from Python", "≥ 3×", 3.0, True),
     "mf_21": ("one M + F, 21 coordinates (public call) vs Pinocchio crba + rnea from Python", "≥ 2×", 2.0, True),
+    "fa_13": ("free accelerations, 13 coordinates (hybrid pass, one call) vs Pinocchio crba + rnea", "≥ 3×", 3.0, True),
+    "fa_21": ("free accelerations, 21 coordinates (hybrid pass, one call) vs Pinocchio crba + rnea", "≥ 2×", 2.0, True),
     "remainder": ("one modal remainder evaluation, planar case", "≤ 3 µs", 3e-6, False),
     "simulate_vs_mujoco": ("`simulate planar --json` `wall_time_s` vs MuJoCo's 1 % setting", "≥ 50×", 50.0, True),
     "planar": ("planar case, simulation only, warm", "≤ 1 ms", 1e-3, False),
@@ -157,6 +159,7 @@ def bench_mass_matrix() -> None:
     from numba import njit
 
     from rfemb.dynamics import PartitionedSystem, initial_equilibrium
+    from rfemb.dynamics._articulated import ARTICULATED_COLUMNS, hybrid_accelerations
     from rfemb.integrate._remainder import make_remainder_workspace, modal_setup, remainder
 
     @njit
@@ -213,6 +216,11 @@ def bench_mass_matrix() -> None:
         qp, vp, zero = q[order], qd[order], np.zeros(n)
         tree, ws = kernel_model(model).arrays(), make_workspace(n)
         M, F = np.empty((n, n)), np.empty(n)
+        driven = np.zeros(n, dtype=np.int64)
+        driven[list(sc.drives)] = 1
+        qdd, load = np.where(driven == 1, rng.normal(size=n), 0.0), model.spring_damper_forces(q, qd)
+        scratch = np.empty((n + 1, ARTICULATED_COLUMNS))
+        hybrid_accelerations(tree.body, q, qd, qdd, load, driven, ws.bodies, scratch)
         in_compiled_loop(tree, q, qd, M, F, ws, 1)
         lean_in_compiled_loop(tree, q, qd, M, F, ws, 1)
         fast_mass_matrix_and_bias(model, q, qd)
@@ -224,6 +232,8 @@ def bench_mass_matrix() -> None:
                 "loop": (lambda calls: in_compiled_loop(tree, q, qd, M, F, ws, calls), False),
                 "lean": (lambda calls: lean_in_compiled_loop(tree, q, qd, M, F, ws, calls), False),
                 "remainder": (remainder_loop(sc), False),
+                "hybrid": (lambda: hybrid_accelerations(tree.body, q, qd, qdd, load, driven, ws.bodies, scratch), True),
+                "pin_aba": (lambda: pin.aba(pm, data, qp, vp, zero), True),
             }
         )
         t_numpy = median_time(lambda: rfemb.dynamics.mass_matrix_and_bias(model, q, qd), inner=200)
@@ -233,8 +243,15 @@ def bench_mass_matrix() -> None:
         print(row(f"rfemb kernel in compiled code (+ load tables), n = {n}", t["loop"]))
         print(row(f"rfemb kernel in compiled code (M, F only), n = {n}", t["lean"]))
         print(row(f"rfemb modal remainder evaluation, n = {n}", t["remainder"]))
+        print(row(f"rfemb free accelerations, hybrid pass, one call, n = {n}", t["hybrid"]))
+        print(row(f"Pinocchio aba (every joint free), n = {n}", t["pin_aba"]))
         print(row(f"rfemb NumPy reference (paper's tables), n = {n}", t_numpy))
         ratios.append((n, t["pin"] / t["public"], t["pin"] / t["into"]))
+        record(
+            f"fa_{n}",
+            t["pin"] / t["hybrid"],
+            f"{t['pin'] / t['hybrid']:.2f}× (Pinocchio's aba: {t['pin_aba'] * 1e6:.2f} µs)",
+        )
         if n == 13:
             record("remainder", t["remainder"], f"{t['remainder'] * 1e6:.2f} µs")
     for n, public, into in ratios:
