@@ -670,18 +670,20 @@ def _solve(terms, smooth: np.ndarray, ineq, y0: np.ndarray, prox) -> np.ndarray:
 
 def min_time_stop(
     scenario: Scenario,
-    target: float,
+    residual: float,
+    /,
     *,
     bounds: tuple[float, float],
     xtol: float = 1e-3,
     **options,
 ) -> StopPlan:
-    """The shortest plan (:func:`plan_stop`, `options` passed on) whose simulated residual tip range is ≤ target.
+    """The shortest plan (:func:`plan_stop`, `options` passed on, a motion's `target` too) whose simulated
+    residual tip range is ≤ `residual` (m).
 
     Bisection on the duration in `bounds` (s): the upper end must meet the target; a duration
     whose limits cannot be met counts as too short. The worst case over the band when one is given.
     """
-    target = finite_number("target", target, "a finite number > 0 m", lambda v: v > 0.0)
+    goal = finite_number("residual", residual, "a finite number > 0 m", lambda v: v > 0.0)
     lo, hi = (float(b) for b in bounds)
     if not 0.0 < lo < hi:
         raise ModelError(f"`bounds` must satisfy 0 < lo < hi, got {bounds!r}")
@@ -691,11 +693,11 @@ def min_time_stop(
             plan = plan_stop(scenario, T, **options)
         except ModelError:
             return None
-        return plan if plan.worst_tip_range <= target else None
+        return plan if plan.worst_tip_range <= goal else None
 
     best = attempt(hi)
     if best is None:
-        raise ModelError(f"even the longest duration {hi:g} s leaves more than {target:g} m (or breaks the limits)")
+        raise ModelError(f"even the longest duration {hi:g} s leaves more than {goal:g} m (or breaks the limits)")
     while hi - lo > xtol:
         mid = 0.5 * (lo + hi)
         plan = attempt(mid)

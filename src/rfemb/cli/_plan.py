@@ -302,7 +302,8 @@ def run(args) -> int:
     else:
         longest = args.duration or 4.0
         reference, shortest = _motion_reference(scenario, target, limits, None if _bounded(limits) else longest)
-        period = shortest or period
+        if shortest is not None:  # --min-time searches from the time-optimal motion's duration to twice it
+            period, longest = shortest, args.duration or 2.0 * shortest
     if args.min_time:
         goal = 0.05 * reference if args.target is None else args.target * 1e-3
         plan = min_time_stop(scenario, goal, bounds=(period, longest), **options)
