@@ -197,18 +197,18 @@ def figure(result, out):
 
 def table(result):
     print(
-        "| task | motion | duration (s) | nominal (mm) | worst ±10 % (mm) | energy (J) | worst energy (J) |"
-        " peak v/a/j ÷ limit | planning (s) |"
+        "| task | motion | duration (s) | nominal (mm) | worst ±10 % (mm) | energy (J) | worst energy (J) "
+        "| replay (mN·m) | peak v/a/j ÷ limit | planning (s) |"
     )
-    print("|---|---|---:|---:|---:|---:|---:|---|---:|")
+    print("|---|---|---:|---:|---:|---:|---:|---:|---|---:|")
     for task, record in result.items():
         for row in record["rows"]:
             p = row["peaks"]
             wall = "" if row["wall_time_s"] is None else f"{row['wall_time_s']:.1f}"
             print(
                 f"| {task} | {row['motion']} | {row['duration_s']:.4f} | {row['nominal_mm']:.4g} "
-                f"| {row['worst_mm']:.4g} "
-                f"| {row['energy_J']:.3g} | {row['worst_energy_J']:.3g} | {row['replay_residual_mNm']:.4g} "
+                f"| {row['worst_mm']:.4g} | {row['energy_J']:.3g} | {row['worst_energy_J']:.3g} "
+                f"| {row['replay_residual_mNm']:.4g} "
                 f"| {p['velocity']:.3f} / {p['acceleration']:.3f} / {p['jerk']:.3f} | {wall} |"
             )
 
