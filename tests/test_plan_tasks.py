@@ -247,3 +247,18 @@ def test_cli_plans_task_1_below_the_time_optimal_and_replay_reads_it(panda, tmp_
         assert np.abs(qd).max() <= PANDA.velocity[i] * (1 + 1e-9)
         qdd = np.diff(qd) / np.diff(record.t)
         assert np.abs(qdd).max() <= PANDA.acceleration[i] * (1 + 1e-6)
+
+
+@pytest.mark.slow
+def test_cli_plan_min_time_of_a_joint_motion_within_the_panda_limits(capsys):
+    """`--to ... --min-time` with the whole robot's limits file (joints not moved are ignored): the bisection
+    runs from the time-optimal motion's duration up, and the plan found meets the residual target."""
+    argv = ["plan", "panda-strip", "--to", "panda_joint4=-1.8944", "panda_joint2=-0.4236", "--min-time"]
+    assert main([*argv, "--target", "1.0", "--limits", str(LIMITS_FILE), "--json"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    start = load_scenario("panda-strip")
+    target = {3: -1.8944, 1: -0.4236}
+    limits = Limits(velocity=[2.175] * 2, acceleration=[7.5, 12.5], jerk=[187.5, 312.5])
+    fastest = motion_scenario(start, time_optimal_drives(start, target, limits)).t_stop
+    assert fastest <= summary["duration_s"] <= 2.0 * fastest
+    assert summary["residual_tip_range_mm"] <= 1.0

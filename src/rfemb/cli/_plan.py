@@ -154,10 +154,11 @@ def read_limits(path: Path, scenario: Scenario, joints) -> Limits:
         raise InputError(f"--limits: {path}: unknown key {stray[0]!r}; expected {', '.join(LIMIT_KEYS)}")
     names = [scenario.model.names[j] for j in joints]
     values = {}
-    position = _position_limits(path, document.pop("position"), names) if "position" in document else None
+    known = set(scenario.model.names)  # a table may name joints this plan does not move (a robot's whole file)
+    position = _position_limits(path, document.pop("position"), names, known) if "position" in document else None
     for key, given in document.items():
         if isinstance(given, dict):
-            unknown = sorted(set(given) - set(names))
+            unknown = sorted(set(given) - known)
             if unknown:
                 raise InputError(f"--limits: {path}: {key}: {unknown[0]!r} is not a planned joint ({', '.join(names)})")
             given = [given.get(n, math.inf) for n in names]
@@ -172,12 +173,12 @@ def read_limits(path: Path, scenario: Scenario, joints) -> Limits:
     return Limits(**values, position=position)
 
 
-def _position_limits(path: Path, given, names: list) -> list:
+def _position_limits(path: Path, given, names: list, known: set) -> list:
     """(k, 2) lower and upper bounds of a limits file's `position`: one [lower, upper] for every joint or a
-    table {joint name = [lower, upper]} (a joint left out unbounded)."""
+    table {joint name = [lower, upper]} (a joint left out unbounded; `known`: the model's joint names)."""
     where = f"--limits: {path}: position"
     if isinstance(given, dict):
-        unknown = sorted(set(given) - set(names))
+        unknown = sorted(set(given) - known)
         if unknown:
             raise InputError(f"{where}: {unknown[0]!r} is not a planned joint ({', '.join(names)})")
         pairs = [given.get(n, [-1e300, 1e300]) for n in names]
