@@ -1,5 +1,6 @@
 """Start-up: a package's public names load on first use (rfemb._lazy), so importing rfemb, its model layer or its
-file layer loads neither Numba nor SciPy's linear algebra (together ~0.3 s of a command's start)."""
+file layer loads neither Numba nor SciPy's linear algebra (together ~0.3 s of a command's start), and neither does
+`rfemb check`, which reads and validates a model file and builds its partitioned system."""
 
 from __future__ import annotations
 
@@ -24,6 +25,20 @@ print(",".join(heavy))
 def test_importing_rfemb_loads_no_kernels_and_no_scipy_linalg():
     out = subprocess.run([sys.executable, "-c", PROBE], check=True, capture_output=True, text=True).stdout
     assert out.strip() == ""  # the names of the heavy modules imported, if any
+
+
+CHECK = """
+import sys
+from rfemb.cli import main
+assert main(["check", "planar", "--json"]) == 0
+heavy = sorted(m for m in ("numba", "scipy.linalg", "rfemb.dynamics._compiled") if m in sys.modules)
+print(",".join(heavy), file=sys.stderr)
+"""
+
+
+def test_rfemb_check_loads_no_kernels_and_no_scipy_linalg():
+    err = subprocess.run([sys.executable, "-c", CHECK], check=True, capture_output=True, text=True).stderr
+    assert err.strip() == ""
 
 
 def test_a_lazy_name_is_the_module_attribute_and_is_then_cached():

@@ -11,7 +11,7 @@ import numpy as np
 from rfemb._errors import ModelError
 from rfemb.analysis import Scenario, VibrationReport, vibration_report
 from rfemb.integrate import warm_up
-from rfemb.integrate._simulate import METHODS
+from rfemb.integrate._methods import METHODS
 from rfemb.io import load_scenario, save_result
 from rfemb.io._results import FORMATS, result_format
 

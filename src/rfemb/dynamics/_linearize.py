@@ -16,8 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from rfemb.dynamics._compiled import fast_mass_matrix_and_bias
-from rfemb.dynamics._partitioned import PartitionedSystem, initial_equilibrium, per_pose
+from rfemb.dynamics._partitioned import PartitionedSystem, _mass_matrix_and_bias, initial_equilibrium, per_pose
 
 __all__ = ["LinearModel", "linearize"]
 
@@ -61,7 +60,7 @@ def linearize(system: PartitionedSystem, t: float, *, step: float = 1e-7) -> Lin
 
     def free_force(q_f, qd_f):
         q, qd, _ = system.full_state(t, q_f, qd_f, piece)
-        _, F = fast_mass_matrix_and_bias(system.model, q, qd)
+        _, F = _mass_matrix_and_bias(system.model, q, qd)
         return system.model.spring_damper_forces(q, qd)[f] - F[f]
 
     zero = np.zeros(nf)
@@ -71,6 +70,6 @@ def linearize(system: PartitionedSystem, t: float, *, step: float = 1e-7) -> Lin
         K[:, j] = -(free_force(q_f + e, zero) - free_force(q_f - e, zero)) / (2 * step)
         C[:, j] = -(free_force(q_f, e) - free_force(q_f, -e)) / (2 * step)
     q, qd, _ = system.full_state(t, q_f, zero, piece)
-    M, _ = fast_mass_matrix_and_bias(system.model, q, qd)
+    M, _ = _mass_matrix_and_bias(system.model, q, qd)
     d = system.driven
     return LinearModel(float(t), q, f.copy(), M[np.ix_(f, f)], C, K, d.copy(), M[np.ix_(f, d)])

@@ -20,13 +20,19 @@ import weakref
 from collections.abc import Mapping
 
 import numpy as np
-from scipy.linalg import eigh
 
 from rfemb._errors import ModelError, SimulationError
-from rfemb.dynamics._compiled import fast_mass_matrix_and_bias
 from rfemb.model import AbstractDrive, Model
 
 __all__ = ["PartitionedSystem", "initial_equilibrium", "per_pose"]
+
+
+def _mass_matrix_and_bias(model: Model, q, qd) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`rfemb.dynamics._compiled.fast_mass_matrix_and_bias`, its module (and Numba) imported on the first
+    call: reading a model file (``rfemb check``) builds systems without loading the kernels."""
+    from rfemb.dynamics._compiled import fast_mass_matrix_and_bias
+
+    return fast_mass_matrix_and_bias(model, q, qd)
 
 
 class _NonFinite(ArithmeticError):
@@ -96,7 +102,7 @@ class PartitionedSystem:
         """
         q, qd, motion_qdd = self.full_state(t, q_f, qd_f, piece)
         qdd_d = motion_qdd if qdd_d is None else qdd_d
-        M, F = fast_mass_matrix_and_bias(self.model, q, qd)
+        M, F = _mass_matrix_and_bias(self.model, q, qd)
         f, d = self.free, self.driven
         Q_f = self.model.spring_damper_forces(q, qd)[f]
         qdd = np.empty(self.model.n)
@@ -125,13 +131,13 @@ class PartitionedSystem:
         nf = self.free.size
         f = self.free
         q, qd, _ = self.full_state(t, y[:nf], y[nf:], piece)
-        M, F = fast_mass_matrix_and_bias(self.model, q, qd)
+        M, F = _mass_matrix_and_bias(self.model, q, qd)
         step = 1e-6 * max(1.0, np.abs(qd).max())
         dF = np.empty((nf, nf))
         for col, j in enumerate(f):
             qd_j = qd.copy()
             qd_j[j] += step
-            dF[:, col] = (fast_mass_matrix_and_bias(self.model, q, qd_j)[1][f] - F[f]) / step
+            dF[:, col] = (_mass_matrix_and_bias(self.model, q, qd_j)[1][f] - F[f]) / step
         Minv = np.linalg.inv(M[np.ix_(f, f)])
         J = np.zeros((2 * nf, 2 * nf))
         J[:nf, nf:] = np.eye(nf)
@@ -165,8 +171,10 @@ def per_pose(fn):
 
 
 def _stiffest(system: PartitionedSystem, q, qd) -> float:
+    from scipy.linalg import eigh  # on first use: SciPy's linear algebra costs 0.15 s to import
+
     """ω_max² (1/s²) of the free joints' springs on their mass matrix at (q, q')."""
-    M, _ = fast_mass_matrix_and_bias(system.model, q, qd)
+    M, _ = _mass_matrix_and_bias(system.model, q, qd)
     f = system.free
     return float(eigh(np.diag(system.model.stiffness[f]), M[np.ix_(f, f)], eigvals_only=True)[-1])
 

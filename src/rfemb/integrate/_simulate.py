@@ -37,6 +37,7 @@ from rfemb.integrate import _modal as modal
 from rfemb.integrate import _radau as radau
 from rfemb.integrate._errors import ModalNotApplicable, ModalUnsupported
 from rfemb.integrate._free_dynamics import empty_samples, free_problem, sample_partitioned
+from rfemb.integrate._methods import FALLBACKS, METHODS
 from rfemb.integrate._remainder import modal_setup
 from rfemb.integrate._stepper import PieceCounts, PieceIntegrator
 from rfemb.model import Model
@@ -55,13 +56,6 @@ __all__ = [
     "MODAL_METHODS",
     "ModalNotApplicable",
 ]
-
-SCIPY_METHODS = ("Radau", "BDF", "LSODA", "DOP853", "RK45")
-METHODS = ("modal", "modal-radau") + SCIPY_METHODS
-"""Integration methods accepted by :func:`simulate`."""
-
-FALLBACKS = ("radau", "raise")
-"""What :func:`simulate` does when a modal method does not apply: run SciPy's Radau, or raise."""
 
 MODAL_MAX_STEP = modal.MAX_STEP
 """s, default largest step of the modal integrator (its step rule chooses the steps below it)."""
@@ -514,13 +508,13 @@ def _fall_back(system, method, why: ModalUnsupported, fallback, t_start, y0) -> 
 
 
 def _simulate_scipy(system, times, y0, method, rtol, atol, max_step, common, budget, fallback=None) -> SimulationResult:
-    """The result of a SciPy method (:data:`SCIPY_METHODS`).
+    """The result of a SciPy method (:data:`rfemb.integrate._methods.SCIPY_METHODS`).
 
     Args:
       system: the :class:`PartitionedSystem`.
       times: s, the piece boundaries.
       y0: (2nf,) the initial free state.
-      method: its name in :data:`SCIPY_METHODS`.
+      method: its name in :data:`rfemb.integrate._methods.SCIPY_METHODS`.
       rtol: relative error tolerance.
       atol: absolute error tolerance.
       max_step: s, largest step.

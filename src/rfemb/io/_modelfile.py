@@ -19,7 +19,7 @@ from rfemb._errors import ModelError, ModelFileError
 from rfemb._validate import inertia_problem
 from rfemb.analysis import Scenario, with_first_mode_ratio
 from rfemb.analysis._scenario import SETTLE, WINDOW_DELAY
-from rfemb.integrate._simulate import METHODS
+from rfemb.integrate._methods import METHODS
 from rfemb.io._schema import REQUIRED, Section, apply_overrides, did_you_mean, read_limited, read_toml
 from rfemb.io._urdf import MAX_URDF_BYTES
 from rfemb.model import (
