@@ -26,6 +26,7 @@ from rfemb.analysis._plan import GRID, _Beam, _default_intervals, _iterate, _Pro
 from rfemb.analysis._plan_gradient import drive_directions, end_state_jacobian, objective_gradient
 from rfemb.analysis._plan_linear import final_pose, response_matrix, weights
 from rfemb.dynamics import initial_equilibrium
+from rfemb.integrate import _remainder
 from rfemb.integrate._errors import ModalUnsupported
 from rfemb.integrate._free_dynamics import (
     drive_table,
@@ -153,7 +154,7 @@ def test_jacobian_columns_and_parameter_directions_agree(stop):
     assert np.abs(by["directions"] - by["columns"]).max() <= 1e-10 * np.abs(by["directions"]).max()
 
 
-def test_sensitivity_refuses_what_it_cannot_differentiate(motion):
+def test_sensitivity_refuses_what_it_cannot_differentiate(motion, monkeypatch):
     scenario, problem = motion
     case = problem.scenario_of(problem.particular, scenario)
     dirs = drive_directions(problem, case.system, problem.null[:, :2])
@@ -167,6 +168,9 @@ def test_sensitivity_refuses_what_it_cannot_differentiate(motion):
     with pytest.raises(ModalUnsupported, match="not a modal ETDRK4 piece"):
         state_sensitivity(radau, dirs, case.t_stop)
     assert GRID["step_tol"] >= 1e300  # the sensitivity assumes steps that do not move with c
+    monkeypatch.setattr(_remainder, "REUSE_MASS_CHANGE", 0.0)  # a new eigenbasis at every piece
+    with pytest.raises(ModalUnsupported, match="decomposed anew"):
+        state_sensitivity(_simulate(case, False), dirs, case.t_stop)
 
 
 @pytest.mark.slow

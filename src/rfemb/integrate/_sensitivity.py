@@ -105,23 +105,31 @@ def state_sensitivity(result, directions: np.ndarray, t: float, *, method: str =
         method = "columns" if 2 * nf + 2 * active.size < tables.shape[0] else "directions"
     columns = active if method == "columns" else np.empty(0, dtype=np.int64)
     P = np.zeros((2 * nf, directions.shape[0]))
-    setup, acting = None, False
+    for setup, piece, middle in _acting_pieces(result, tables, table, t):
+        P = _piece(system, setup, piece, middle, tables, P, columns)
+    return P
+
+
+def _acting_pieces(result, tables: np.ndarray, table: np.ndarray, t: float) -> list:
+    """[(split setup, ModalPiece, its middle s)] of the pieces from the first one the directions act on to t, the
+    setups chained as the simulation chained them; checked before any sensitivity is computed (ModalUnsupported
+    as :func:`state_sensitivity`)."""
+    system, nf = result.system, result.system.free.size
+    out, setup = [], None
     for (a, b), piece in zip(result.segments, result.dense):
         if a >= t - 1e-12:
             break
         if not isinstance(piece, ModalPiece):
             raise ModalUnsupported(f"the piece [{a:g}, {b:g}] s is not a modal ETDRK4 piece: no sensitivity")
         z_ref = piece.z_ref[:nf]
-        if setup is None:
-            setup = modal_setup(system, z_ref, t=a)
+        setup = modal_setup(system, z_ref, t=a) if setup is None else setup
         moved = setup.about(system, z_ref, a)
-        if acting and moved.V is not setup.V:
+        if out and moved.V is not setup.V:
             raise ModalUnsupported(f"the eigenbasis is decomposed anew at t = {a:g} s: its derivative is not computed")
         setup = moved
-        acting = acting or _acts(tables, table, 0.5 * (a + b))
-        if acting:
-            P = _piece(system, setup, piece, 0.5 * (a + b), tables, P, columns)
-    return P
+        if out or _acts(tables, table, 0.5 * (a + b)):
+            out.append((setup, piece, 0.5 * (a + b)))
+    return out
 
 
 def _acts(tables: np.ndarray, table: np.ndarray, piece: float) -> bool:
