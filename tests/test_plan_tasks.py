@@ -262,3 +262,15 @@ def test_cli_plan_min_time_of_a_joint_motion_within_the_panda_limits(capsys):
     fastest = motion_scenario(start, time_optimal_drives(start, target, limits)).t_stop
     assert fastest <= summary["duration_s"] <= 2.0 * fastest
     assert summary["residual_tip_range_mm"] <= 1.0
+
+
+@pytest.mark.slow
+def test_zv_shaping_cancels_most_of_the_time_optimal_motions_vibration(panda):
+    """T2 on the nominal model: the ZV-shaped motion, half a damped period longer, leaves ≤ 1/20 of the
+    time-optimal motion's residual (measured 1/60 on the identified model: the first mode is the ringing)."""
+    start, solved = task(panda, "T2")
+    ranges = []
+    for drives in (time_optimal_drives(start, solved.target, PANDA), zv_drives(start, solved.target, PANDA)):
+        case = motion_scenario(start, drives)
+        ranges.append(case.residual(case.simulate(**VERIFY), joints=()).tip_range)
+    assert ranges[1] <= ranges[0] / 20.0
