@@ -14,6 +14,7 @@ point-to-point motion of docs/planning.md:
 """
 
 import json
+import os
 import sys
 import time
 
@@ -32,6 +33,7 @@ from rfemb.io import load_scenario, shipped_models
 from rfemb.paper import planar
 
 out = sys.argv[1] if len(sys.argv) > 1 else "."
+os.makedirs(out, exist_ok=True)
 T = 0.4767
 stop = planar(braking_time=T)
 panda = load_scenario(shipped_models()["panda-strip"])

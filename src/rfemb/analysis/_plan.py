@@ -365,7 +365,7 @@ class _Problem:
 JACOBIAN = "on-refusal"
 """The outer iteration's Jacobian (:func:`_iterate`): "linear" (the final-pose model's G, 1.3 ms), "exact" (the
 first plan's simulation differentiated, :mod:`rfemb.analysis._plan_gradient`: the iteration then converges in
-one step fewer, but one Jacobian costs 12-35 simulations, docs/planning.md "Cost") or
+one step fewer, but one Jacobian costs 11-20 simulations, docs/planning.md "Cost") or
 "on-refusal" (G, and the exact Jacobian of the accepted plan once a step of G fails to lower the measure)."""
 
 GRID = {"max_step": 2.5e-3, "step_tol": 1e300}
