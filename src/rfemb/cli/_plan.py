@@ -421,8 +421,8 @@ def _print(s: dict) -> None:
         f"({', '.join(s['joints'])}; {s['intervals']} spline intervals, objective {s['objective']}, pose {s['final']})"
     )
     print(
-        f"residual  {s['residual_tip_range_mm']:.4g} mm simulated; the "
-        f"{'constant braking' if s['task'] == 'stop' else s['reference'].split(' (')[0]} of the same length "
+        f"residual  {s['residual_tip_range_mm']:.4g} mm simulated; "
+        f"{'the constant braking' if s['task'] == 'stop' else s['reference'].split(' (')[0]} of the same length "
         f"leaves {s['same_duration_reference_residual_tip_range_mm']:.4g} mm"
     )
     if len(s["band"]) > 1:
