@@ -11,8 +11,8 @@ Radau at rtol 1e-9, atol 1e-11:
   constant speed at t = 9 s: braking 9.5-10 s, window 10.05-11 s);
 * the paper's planar robot with its beam 10 times softer (k = 1586.5 N·m/rad, static sag 0.015 rad per SDE);
 * a free undamped vibration of 0.3 rad on a 3-section beam (everything locked, no gravity): energy drift ≤ 1e-6 over
-  1 s at ``step_tol=1e-6``, with "modal" and with "modal-radau"'s energy step rule (without it, at its fixed 2 ms,
-  Radau's L-stable damping takes 28 % of the energy in that second).
+  1 s at ``step_tol=1e-6`` with "modal", and with "modal-radau"'s energy step rule at ``energy_tol=1e-6`` (without
+  it, at its fixed 2 ms, Radau's L-stable damping takes 28 % of the energy in that second).
 
 The residual tolerance is the issue's 0.1 %; the measured errors are in each test.
 """
@@ -104,11 +104,13 @@ def small_beam():
     return modal_small_beam(gravity=(0.0, 0.0, 0.0), damping=0.0)
 
 
-def _energy_drift(method: str, step_tol: float | None) -> tuple[float, int]:
-    """(relative energy range over 1 s, steps) of the 0.3 rad free vibration of the undamped 3-section beam."""
+def _energy_drift(method: str, tol: float | None) -> tuple[float, int]:
+    """(relative energy range over 1 s, steps) of the 0.3 rad free vibration of the undamped 3-section beam, with
+    "modal"'s `step_tol` or "modal-radau"'s `energy_tol`."""
     model = small_beam()
     q0 = 0.3 * np.array([1.0, -0.6, 0.4])
-    res = simulate(model, {0: Locked(0.0)}, 1.0, q_free0=q0, method=method, fallback="raise", step_tol=step_tol)
+    key = "step_tol" if method == "modal" else "energy_tol"
+    res = simulate(model, {0: Locked(0.0)}, 1.0, q_free0=q0, method=method, fallback="raise", **{key: tol})
     assert res.method == method
     t = np.linspace(0.0, 1.0, 2001)
     q, qd = res.state(t)
@@ -129,3 +131,8 @@ def test_modal_radau_keeps_the_energy_with_its_energy_step_rule():
     drift, steps = _energy_drift("modal-radau", 1e-6)
     assert drift <= 1e-6 and steps >= 17_000, (drift, steps)
     assert _energy_drift("modal-radau", None)[0] >= 0.2
+
+
+def test_the_energy_step_rule_is_modal_radaus_alone():
+    with pytest.raises(rfemb.ModelError, match="energy_tol.*modal-radau"):
+        simulate(small_beam(), {0: Locked(0.0)}, 0.1, method="modal", energy_tol=1e-6)

@@ -559,3 +559,15 @@ def test_the_modal_step_rule_tolerance_from_the_model_file():
     for value in (0, -1.0, "x"):
         with pytest.raises(ModelFileError, match="step_tol"):
             load_scenario("planar", {"simulation.step_tol": value})
+
+
+def test_modal_radaus_energy_step_rule_from_the_model_file():
+    """[simulation] energy_tol reaches modal-radau's energy step rule and belongs to that method alone (a plan's
+    `step_tol` under `--method modal-radau` keeps Radau's fixed steps)."""
+    radau = {"simulation.method": "modal-radau"}
+    assert load_scenario("planar", radau | {"simulation.energy_tol": 1e-3}).solver["energy_tol"] == 1e-3
+    assert "energy_tol" not in load_scenario("planar", radau | {"simulation.step_tol": 1e-6}).solver
+    with pytest.raises(ModelFileError, match="energy_tol.*modal-radau"):
+        load_scenario("planar", {"simulation.energy_tol": 1e-3})
+    with pytest.raises(ModelFileError, match="energy_tol"):
+        load_scenario("planar", radau | {"simulation.energy_tol": 0})

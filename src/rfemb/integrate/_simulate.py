@@ -83,17 +83,19 @@ class ModalMethod:
       max_step: s, its default largest step.
       tolerance: the stepper's keyword for the step rule's tolerance (`simulate`'s `step_tol`), None if it
         has no error-controlled step rule.
+      energy: the stepper's keyword for `simulate`'s `energy_tol`, None if it has no energy step rule.
     """
 
     stepper: PieceIntegrator
     linear_tail: bool
     max_step: float
     tolerance: str | None = None
+    energy: str | None = None
 
 
 MODAL_METHODS: dict[str, ModalMethod] = {
     "modal": ModalMethod(modal.integrate_piece, True, MODAL_MAX_STEP, "tol"),
-    "modal-radau": ModalMethod(radau.integrate_piece, False, MODAL_RADAU_MAX_STEP, "energy_tol"),
+    "modal-radau": ModalMethod(radau.integrate_piece, False, MODAL_RADAU_MAX_STEP, energy="energy_tol"),
 }
 """The methods of :data:`METHODS` in modal coordinates."""
 
@@ -319,6 +321,7 @@ def simulate(
     max_step: float | None = None,
     fallback: str = "radau",
     step_tol: float | None = None,
+    energy_tol: float | None = None,
     max_wall: float = MAX_WALL,
     max_evaluations: int = MAX_EVALUATIONS,
 ) -> SimulationResult:
@@ -347,9 +350,9 @@ def simulate(
         "Radau" instead, warns (:class:`rfemb.FallbackWarning`) and records why (`SimulationResult.fallback`);
         "raise" raises :class:`ModalNotApplicable`.
       step_tol: the "modal" step rule's local error tolerance, relative to the free coordinates' scale (default
-        :data:`rfemb.integrate._modal.TOLERANCE`; see :mod:`rfemb.integrate._modal`); for "modal-radau" the
-        energy each undamped mode may lose per second (1/s; default none, fixed steps; see
-        :mod:`rfemb.integrate._radau`).
+        :data:`rfemb.integrate._modal.TOLERANCE`; see :mod:`rfemb.integrate._modal`).
+      energy_tol: 1/s, "modal-radau" only: the energy each undamped mode may lose per second, which shortens
+        its fixed step (default none; see :mod:`rfemb.integrate._radau`).
       max_wall: s of wall time the integration may take (default :data:`MAX_WALL`; inf: no limit).
       max_evaluations: free-dynamics evaluations it may spend (default :data:`MAX_EVALUATIONS`).
 
@@ -361,7 +364,10 @@ def simulate(
     step = _default_max_step(method) if max_step is None else max_step
     extra = (("max_wall", max_wall), ("max_evaluations", max_evaluations))
     extra += () if step_tol is None else (("step_tol", step_tol),)
+    extra += () if energy_tol is None else (("energy_tol", energy_tol),)
     loads_idx = _check_options(model, t_start, t_end, method, rtol, atol, sample_dt, step, loads_at, fallback, extra)
+    if energy_tol is not None and method != "modal-radau":
+        raise ModelError(f"`energy_tol` is the step rule of method 'modal-radau'; got method {method!r}")
     system = PartitionedSystem(model, drives)
     y0 = _initial_state(system, t_start, q_free0, qd_free0)
     times = _piece_boundaries(system, t_start, t_end)
@@ -370,7 +376,7 @@ def simulate(
     reason = None
     if method in MODAL_METHODS:
         try:
-            return _simulate_modal(system, times, y0, method, step, common, step_tol, budget)
+            return _simulate_modal(system, times, y0, method, step, common, (step_tol, energy_tol), budget)
         except ModalUnsupported as why:
             reason = _fall_back(system, method, why, fallback, t_start, y0)
             method, step = "Radau", (math.inf if max_step is None else max_step)
@@ -460,7 +466,7 @@ def _common_fields(system, times, sample_dt, loads_at) -> dict:
     )
 
 
-def _simulate_modal(system, times, y0, method, max_step, common, step_tol, budget) -> SimulationResult:
+def _simulate_modal(system, times, y0, method, max_step, common, tolerances, budget) -> SimulationResult:
     """The result of a method of :data:`MODAL_METHODS`; raises ModalUnsupported when it does not apply.
 
     Args:
@@ -471,9 +477,9 @@ def _simulate_modal(system, times, y0, method, max_step, common, step_tol, budge
       max_step: s, largest step.
       common: the fields of :func:`_common_fields`.
       budget: the :class:`_Budget` its evaluations are charged to.
-      step_tol: the step rule's tolerance, None for the method's default.
+      tolerances: (step_tol, energy_tol) of :func:`simulate`, None for the method's default.
     """
-    dense, counts = _integrate_modal(system, times, y0, max_step, MODAL_METHODS[method], step_tol, budget)
+    dense, counts = _integrate_modal(system, times, y0, max_step, MODAL_METHODS[method], tolerances, budget)
     return SimulationResult(
         dense=dense,
         nfev=counts.evaluations,
@@ -601,11 +607,13 @@ def _solve_piece(system, a, b, y, method, rtol, atol, max_step, budget):
     return sol
 
 
-def _integrate_modal(system, times, y, max_step, method: ModalMethod, step_tol, budget):
+def _integrate_modal(system, times, y, max_step, method: ModalMethod, tolerances, budget):
     """`method`'s stepper on every piece; with its linear tail the exact linear solution once
-    every drive is at rest; `step_tol` (None: the default) goes to a stepper with a step rule; every piece's
-    evaluations are charged to `budget`. Returns (dense pieces, PieceCounts of all pieces)."""
-    options = {method.tolerance: step_tol} if method.tolerance and step_tol is not None else {}
+    every drive is at rest; `tolerances` (step_tol, energy_tol; None: the default) go to a stepper with such a
+    step rule; every piece's evaluations are charged to `budget`. Returns (dense pieces, PieceCounts of all
+    pieces)."""
+    keys = (method.tolerance, method.energy)
+    options = {key: value for key, value in zip(keys, tolerances) if key is not None and value is not None}
     nf = system.free.size
     setup = modal_setup(system, y[:nf], t=times[0])
     at_rest = max((b for d in system.drives for b in d.breakpoints), default=times[0])

@@ -101,7 +101,7 @@ DRIVE_KEYS = {
     "polynomial": ("breaks", "coefficients"),
     "tabulated": ("t", "q", "speed_start", "speed_end"),
 }
-SIMULATION = ("t_end", "settle", "method", "rtol", "atol", "step_tol", "max_wall", "max_evaluations")
+SIMULATION = ("t_end", "settle", "method", "rtol", "atol", "step_tol", "energy_tol", "max_wall", "max_evaluations")
 OUTPUTS = ("tip_frame", "vertical", "residual_joints", "loads_at", "gripper")
 RFE_VARIANTS = ("planar", "spatial", "classical")
 MAX_SECTIONS = 1000
@@ -701,6 +701,12 @@ class _Reader:
         }
         if "step_tol" in sim:  # else the modal step rule's default
             solver["step_tol"] = sim.number("step_tol", low=0.0, strict=True)
+        if "energy_tol" in sim:  # modal-radau's energy step rule
+            if solver["method"] != "modal-radau":
+                raise sim.error(
+                    "energy_tol", f"is the step rule of method 'modal-radau'; method is {solver['method']!r}"
+                )
+            solver["energy_tol"] = sim.number("energy_tol", low=0.0, strict=True)
         if "max_wall" in sim:  # else simulate's finite default budget
             solver["max_wall"] = sim.number("max_wall", unit="time", low=0.0, strict=True)
         if "max_evaluations" in sim:
