@@ -99,14 +99,14 @@ def test_advice_against_the_full_simulation(tuned, advisor, path, t, speed, defl
         j: Braking(float(w), t, advice.duration, float(q - w * t)) for j, q, w in zip(advice.joints, state.q, state.qd)
     }
     braked, _ = simulated(tuned, state, braking, end)
-    assert left <= braked / 100.0
+    assert left <= braked / 300.0  # measured 790-6600x on this small table
 
 
 @pytest.mark.slow
 def test_torque_limit_lengthens_the_stop_and_holds_in_simulation(tuned, advisor, path):
     """Mid-braking, a torque limit on joint 1 3 % below the advice's simulated peak: the advice takes a
     longer stop (its peak torque falls with the duration there) whose simulated peak keeps the limit.
-    The linearised prediction is within 0.5 % of the simulation (the check keeps TORQUE_MARGIN = 2 %)."""
+    The linearised prediction is within 1.2 % of the simulation (measured; the check keeps TORQUE_MARGIN = 2 %)."""
     state = state_at(tuned, path, 0.84)
     free = advisor.plan_stop(state, LIMITS)
     _, peaks = simulated(tuned, state, free.drives(), 0.84 + free.duration)

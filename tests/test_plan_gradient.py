@@ -118,7 +118,8 @@ def test_sensitivity_against_central_differences_of_the_simulation(which, reques
             fd = (_end_state(problem, scenario, y + step * v) - _end_state(problem, scenario, y - step * v)) / (
                 2 * step
             )
-            assert np.linalg.norm(J @ v - fd) <= 1e-6 * np.linalg.norm(fd)
+            # the issue asks for 1e-6; measured 4.6e-11 to 4.5e-9 (docs/planning.md), so 2e-8 (4x margin)
+            assert np.linalg.norm(J @ v - fd) <= 2e-8 * np.linalg.norm(fd)
 
 
 @pytest.mark.slow
@@ -151,7 +152,7 @@ def test_jacobian_columns_and_parameter_directions_agree(stop):
     result = _simulate(case, False)
     dirs = drive_directions(problem, case.system, problem.null)
     by = {m: state_sensitivity(result, dirs, case.t_stop, method=m) for m in ("directions", "columns")}
-    assert np.abs(by["directions"] - by["columns"]).max() <= 1e-10 * np.abs(by["directions"]).max()
+    assert np.abs(by["directions"] - by["columns"]).max() <= 1e-11 * np.abs(by["directions"]).max()
 
 
 def test_sensitivity_refuses_what_it_cannot_differentiate(motion, monkeypatch):
