@@ -170,6 +170,21 @@ def test_planar_stop_at_the_tuned_duration(tuned):
     assert rows["qd"][-1] == pytest.approx(np.zeros(3), abs=1e-12)
 
 
+@pytest.mark.slow
+def test_a_position_limit_holds_everywhere(tuned):
+    """With the end pose free, an upper position bound at 90 % of each joint's free stop's travel: the bounded
+    plan keeps it at 1 kHz (through the position's B-spline coefficients: measured 4.6-19 mrad inside it), where
+    the free plan passes it."""
+    T = 0.6
+    free = controller_samples(plan_stop(tuned, T, final="free"), 1000.0)
+    start = free["q"][free["t"] >= tuned.t_brake][0]
+    upper = start + 0.9 * (free["q"][-1] - start)
+    limits = Limits(position=np.stack([start - 1.0, upper], axis=1))
+    bounded = controller_samples(plan_stop(tuned, T, final="free", limits=limits), 1000.0)
+    assert (free["q"].max(axis=0) > upper).all()
+    assert (bounded["q"].max(axis=0) <= upper).all()
+
+
 def test_bad_requests(tuned):
     with pytest.raises(ModelError, match="no braking drive"):
         plan_stop(dataclasses.replace(tuned, drives={j: Locked(0.0) for j in tuned.drives}), TUNED)
@@ -220,7 +235,7 @@ def test_cli_plan_bad_limits_file(tmp_path, capsys):
     path.write_text("accel = 2.0\n")
     assert_one_line_error(["plan", "planar", "--limits", str(path)], "unknown key 'accel'", capsys)
     path.write_text("jerk = { joint9 = 2.0 }\n")
-    assert_one_line_error(["plan", "planar", "--limits", str(path)], "'joint9' is not a planned joint", capsys)
+    assert_one_line_error(["plan", "planar", "--limits", str(path)], "'joint9' is not a joint of the model", capsys)
 
 
 @pytest.mark.slow

@@ -3,8 +3,9 @@
 Each package ``__init__`` lists its public names as ``from module import Name as Name`` under
 ``if TYPE_CHECKING:`` (what type checkers and readers see) and ends with
 ``__getattr__, __dir__ = lazy_exports(__name__, __file__)``: the first ``package.Name`` imports
-``module`` then, not when the package is imported. ``rfemb check`` thereby never loads Numba, SciPy's
-linear algebra or the integrators, and ``rfemb simulate`` not the planner, the MJCF writer or URDF.
+``module`` then, not when the package is imported. ``rfemb check planar`` thereby loads neither Numba,
+SciPy's linear algebra nor the integrators (tests/test_startup.py), and ``rfemb simulate`` not the planner,
+the MJCF writer or URDF.
 """
 
 from __future__ import annotations

@@ -4,8 +4,9 @@ A frame is a named frame of the model (its position, its body's orientation) or 
 of its joint (its origin and orientation). For a redundant arm the least change of the joint
 coordinates is taken: min ½|q - q₀|² subject to the frame's position and orientation errors being
 zero and the joints within their position bounds (SciPy's SLSQP), then polished by SciPy's bounded
-least squares on the errors alone (the Jacobian exact: e_k × (p - p_k) and e_k for a revolute
-joint k on the frame's chain, a_k and 0 for a prismatic one). The orientation error is the
+least squares on the errors alone (the Jacobian e_k × (p - p_k) and e_k for a revolute joint k on the
+frame's chain, a_k and 0 for a prismatic one: the position's exact, the orientation's exact at the
+solution, where the rotation vector's error vanishes, which is where the polish ends). The orientation error is the
 rotation vector of R(q) R_targetᵀ (rad), the position error the distance (m).
 """
 
@@ -143,8 +144,11 @@ def solve_frame(
         full(x), joints, target_p, target_R, float(np.linalg.norm(e[:3])), float(np.linalg.norm(e[3:]))
     )
     if not max(solution.position_error, solution.orientation_error) <= TOLERANCE:
+        why = "within the joints' bounds" if np.isfinite([lo, hi]).any() else "(no bounds)"
+        if k < 6:
+            why += f" with {k} joints for its 6 position and orientation equations"
         raise ModelError(
-            f"frame {frame!r} cannot reach the target within the joints' bounds: left "
+            f"frame {frame!r} cannot reach the target {why}: left "
             f"{solution.position_error:.3g} m and {math.degrees(solution.orientation_error):.3g}°"
         )
     return solution

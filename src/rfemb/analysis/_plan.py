@@ -84,8 +84,8 @@ class Limits:
     Attributes (each None for no bound, a number, or (k,) values):
       velocity: rad/s (m/s).  acceleration: rad/s² (m/s²).  jerk: rad/s³ (m/s³).
       torque: N·m (N), the driving torque (checked on the simulation; imposed linearised).
-      position: None, (2,) or (k, 2): the lower and upper position bounds, rad (m), imposed at the
-        :data:`PER_INTERVAL` samples of the planned motion (the ±1e300 of an absent side).
+      position: None, (2,) or (k, 2): the lower and upper position bounds, rad (m), imposed on the position's
+        degree-5 B-spline coefficients (so everywhere, as the other bounds; the ±1e300 of an absent side).
     """
 
     velocity: object = None
@@ -98,7 +98,10 @@ class Limits:
         """(k, 2) lower and upper position bounds, or None."""
         if self.position is None:
             return None
-        given = np.asarray(self.position, dtype=float)
+        try:
+            given = np.asarray(self.position, dtype=float)
+        except (TypeError, ValueError):
+            given = np.full(1, np.nan)
         if given.shape == (2,):
             given = np.broadcast_to(given, (k, 2)).copy()
         if given.shape != (k, 2) or np.isnan(given).any() or not (given[:, 0] < given[:, 1]).all():
@@ -235,8 +238,9 @@ class _Problem:
             raise ModelError("`target` must name at least one joint to move")
         for j in target:
             if not isinstance(scenario.drives.get(j), Locked):
+                drive = type(scenario.drives[j]).__name__ if j in scenario.drives else "free"
                 raise ModelError(
-                    f"joint {j + 1} must be held by a Locked drive to move to a target, got {scenario.drives.get(j)!r}"
+                    f"joint {scenario.model.names[j]!r} must be held by a Locked drive to move to a target, got {drive}"
                 )
         self.joints = tuple(sorted(target))
         self.speeds = np.zeros(len(self.joints))
@@ -284,16 +288,12 @@ class _Problem:
                 blocks += [M, -M]
                 bounds += [lim[i] - offset, lim[i] + offset]
         bounds_q = limits.range(k)
-        if bounds_q is not None:
-            tau = self.tau
+        if bounds_q is not None:  # q = start + w (t_brake + τ) + ∫∫a: the line's coefficients are its Greville values
+            H, line = self.basis.hull("position"), self.t_brake + self.basis.greville()
             for i in range(k):
                 sel = slice(i * nb, (i + 1) * nb)
-                M = self.maps["position"] @ self.null[sel]
-                offset = (
-                    self.maps["position"] @ self.particular[sel]
-                    + self.starts[i]
-                    + self.speeds[i] * (self.t_brake + tau)
-                )
+                M = H @ self.null[sel]
+                offset = H @ self.particular[sel] + self.starts[i] + self.speeds[i] * line
                 blocks += [M, -M]
                 bounds += [bounds_q[i, 1] - offset, offset - bounds_q[i, 0]]
         lim = limits.values("torque", k)
@@ -310,6 +310,22 @@ class _Problem:
             return None
         return np.vstack(blocks), np.concatenate(bounds)
 
+    def check_ends(self, limits: Limits) -> None:
+        """ModelError naming the joint, the value and the bound when the motion's fixed start (or, with the final
+        pose fixed, its end) lies outside the position limits: no plan can help it."""
+        bounds = limits.range(len(self.joints))
+        if bounds is None:
+            return
+        start = self.starts + self.speeds * self.t_brake
+        ends = {"start": start} | ({"end": start + self.displacements} if self.final == "fixed" else {})
+        names = self.scenario.model.names
+        for what, values in ends.items():
+            for j, value, (lo, hi) in zip(self.joints, values, bounds):
+                if not lo <= value <= hi:
+                    raise ModelError(
+                        f"joint {names[j]!r}: its {what} {value:.6g} is outside the position limit [{lo:g}, {hi:g}]"
+                    )
+
     def start_within(self, limits: Limits) -> None:
         """Move the particular solution (the first plan, y = 0) inside the velocity, acceleration, jerk and
         position limits if it breaks them: to the Chebyshev centre of the feasible set (SciPy's HiGHS), the
@@ -322,7 +338,7 @@ class _Problem:
         A, b = ineq
         norms = np.linalg.norm(A, axis=1)
         keep = norms > 1e-12 * norms.max()
-        if (b[~keep] < 0.0).any():
+        if (b[~keep] < -1e-12 * max(1.0, float(np.abs(b).max()))).any():  # a fixed coefficient: round-off only
             raise ModelError("no motion of this duration meets the limits (a bound the motion cannot change is broken)")
         A, b, norms = A[keep] / norms[keep, None], b[keep] / norms[keep], norms[keep]
         found = linprog(
@@ -369,7 +385,7 @@ one step fewer, but one Jacobian costs 11-20 simulations, docs/planning.md "Cost
 "on-refusal" (G, and the exact Jacobian of the accepted plan once a step of G fails to lower the measure)."""
 
 GRID = {"max_step": 2.5e-3, "step_tol": 1e300}
-"""The optimiser's simulations: the modal integrator on 10 ms steps whatever the error estimate, so that
+"""The optimiser's simulations: the modal integrator on 2.5 ms steps whatever the error estimate, so that
 the end state is a smooth function of the coefficients (an error-controlled step choice jumps with them);
 on the planned planar stop its residual is within 3e-4 of a simulation at ``step_tol=1e-9``. The reported
 residuals are simulated with :data:`VERIFY`."""
@@ -516,6 +532,7 @@ def plan_stop(
     else:
         L = _default_intervals(scenario, duration, limits, len(target))
     problem = _Problem(scenario, duration, L, final, target)
+    problem.check_ends(limits)
     if target is not None:  # a motion near its minimum time: its first plan must keep the limits
         problem.start_within(limits)
     nominal_case = problem.scenario_of(problem.particular, scenario)
@@ -595,8 +612,10 @@ def _iterate(problem: _Problem, beams: list, limits: Limits, iterations: int, rt
             if worst - history[-1] <= rtol * history[-1]:
                 break  # no step improves it: converged
             if JACOBIAN == "on-refusal" and not exact:  # the linear model mispredicted: the exact Jacobian from here
-                exact, jacobians = True, [e.jacobian for e in evaluations]
-                continue
+                exact, found = True, [e.jacobian for e in evaluations]
+                if any(J is not b.G for J, b in zip(found, beams)):  # else the same step again: shorten it
+                    jacobians = found
+                    continue
             mu = max(mu * DAMPING_GROWTH, DAMPING_START)
             continue
         converged = history[-1] - worst <= rtol * worst

@@ -63,12 +63,25 @@ def task_joints(scenario: Scenario, frame: str) -> tuple:
 
 
 def _held_pose(scenario: Scenario) -> np.ndarray:
-    """(n,) the scenario's coordinates with every held joint at its value (the others 0)."""
+    """(n,) the scenario's coordinates at t = 0: every driven joint where its drive starts (a held one at its
+    value), the free ones undeflected."""
     q = np.zeros(scenario.model.n)
     for j, drive in scenario.drives.items():
-        if isinstance(drive, Locked):
-            q[j] = drive.value
+        q[j] = float(np.asarray(drive(0.0)[0]))
     return q
+
+
+def _check_chain_held(scenario: Scenario, frame: str) -> None:
+    """ModelError when a driven joint on `frame`'s chain is not held: its motion would move the frame during the
+    task, which the inverse kinematics (at t = 0) does not see."""
+    body, _ = _body_and_offset(scenario.model, frame)
+    chain = scenario.model.ancestors[body]
+    for j, drive in sorted(scenario.drives.items()):
+        if chain[j] and not isinstance(drive, Locked):
+            raise ModelError(
+                f"joint {scenario.model.names[j]!r} on frame {frame!r}'s chain is driven by {type(drive).__name__}: "
+                "a Cartesian task needs every driven joint there held (Locked)"
+            )
 
 
 def held_at(scenario: Scenario, pose: dict) -> Scenario:
@@ -105,6 +118,7 @@ def frame_target(
     joints = task_joints(scenario, frame)
     if not joints:
         raise ModelError(f"no held joint moves frame {frame!r}")
+    _check_chain_held(scenario, frame)
     move = np.asarray(displacement, dtype=float)
     if move.shape != (3,) or not np.isfinite(move).all():
         raise ModelError(f"`displacement` must be 3 finite numbers (m), got {displacement!r}")

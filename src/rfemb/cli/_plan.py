@@ -5,14 +5,14 @@
 range is ≤ `--target MM` (default 5 % of the model's own braking's). `--robust PCT` minimises the
 worst case over the SDE stiffness band ±PCT % (and `--damping-range A B`). `--limits FILE` reads a
 TOML file of `velocity`, `acceleration`, `jerk` and `torque` bounds, each one number for every
-braked joint or a table {joint name = bound}. `--out PLAN.toml` writes the model file with the
-braked joints' drives replaced by the plan's polynomial ones (`rfemb simulate PLAN.toml` verifies
-it); `--out PLAN.csv` the controller's table t, q, q', q'' of each planned joint at `--rate` Hz.
-`--to JOINT=VALUE ...` plans a rest-to-rest motion of held joints instead, `--to-frame FRAME --move DX DY
-DZ [--orientation-at Q...]` one that moves a frame in Cartesian space (inverse kinematics:
-:func:`rfemb.analysis.frame_target`), from the model's pose or `--from JOINT=VALUE ...`; with velocity,
-acceleration and jerk limits it is compared with the time-optimal motion within them.
-"""
+planned joint or a table {joint name = bound}, and `position` bounds, [lower, upper] or a table of
+them. `--out PLAN.toml` writes the model file with the braked joints' drives replaced by the plan's
+polynomial ones (`rfemb simulate PLAN.toml` verifies it); `--out PLAN.csv` the controller's table t,
+q, q', q'' of each planned joint at `--rate` Hz. `--to JOINT=VALUE ...` plans a rest-to-rest motion
+of held joints instead, `--to-frame FRAME --move DX DY DZ [--orientation-at Q...]` one that moves a
+frame in Cartesian space (inverse kinematics: :func:`rfemb.analysis.frame_target`), from the model's
+pose or `--from JOINT=VALUE ...`; with velocity, acceleration and jerk limits it is compared with
+the time-optimal motion within them."""
 
 from __future__ import annotations
 
@@ -114,7 +114,10 @@ def register(sub) -> None:
         help="with --robust: SDE damping in [A, B] N·m·s/rad",
     )
     p.add_argument(
-        "--limits", type=Path, metavar="FILE", help="TOML file of velocity, acceleration, jerk, torque bounds"
+        "--limits",
+        type=Path,
+        metavar="FILE",
+        help="TOML file of velocity, acceleration, jerk, torque and position bounds",
     )
     p.add_argument("--objective", choices=OBJECTIVES, default="tip", help="residual measure minimised (default tip)")
     p.add_argument("--final", choices=FINAL, default="fixed", help="final pose: the model's (fixed, default) or free")
@@ -160,7 +163,7 @@ def read_limits(path: Path, scenario: Scenario, joints) -> Limits:
         if isinstance(given, dict):
             unknown = sorted(set(given) - known)
             if unknown:
-                raise InputError(f"--limits: {path}: {key}: {unknown[0]!r} is not a planned joint ({', '.join(names)})")
+                raise InputError(f"--limits: {path}: {key}: {unknown[0]!r} is not a joint of the model")
             given = [given.get(n, math.inf) for n in names]
         elif isinstance(given, list) and len(given) != len(names):
             raise InputError(f"--limits: {path}: {key}: expected {len(names)} values ({', '.join(names)})")
@@ -180,7 +183,7 @@ def _position_limits(path: Path, given, names: list, known: set) -> list:
     if isinstance(given, dict):
         unknown = sorted(set(given) - known)
         if unknown:
-            raise InputError(f"{where}: {unknown[0]!r} is not a planned joint ({', '.join(names)})")
+            raise InputError(f"{where}: {unknown[0]!r} is not a joint of the model")
         pairs = [given.get(n, [-1e300, 1e300]) for n in names]
     else:
         pairs = [given] * len(names)
@@ -188,7 +191,7 @@ def _position_limits(path: Path, given, names: list, known: set) -> list:
         numbers = isinstance(pair, list) and len(pair) == 2
         if not numbers or not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in pair):
             raise InputError(f"{where}: expected [lower, upper] (rad or m) or a table of them, got {pair!r}")
-        if not (math.isfinite(pair[0]) or pair[0] == -1e300) or not pair[0] < pair[1]:
+        if not (math.isfinite(pair[0]) and math.isfinite(pair[1]) and pair[0] < pair[1]):
             raise InputError(f"{where}: expected finite lower < upper, got {pair!r}")
     return [[float(lo), float(hi)] for lo, hi in pairs]
 
