@@ -22,6 +22,7 @@ from rfemb.analysis import Limits, StopAdvisor, StopState, residual_vibration
 from rfemb.analysis._plan import GRID, VERIFY
 from rfemb.analysis._plan_advisor import TORQUE_MARGIN
 from rfemb.integrate import simulate
+from rfemb.io import load_scenario
 from rfemb.model import Braking
 from rfemb.paper import planar
 
@@ -127,3 +128,16 @@ def test_no_stop_within_impossible_limits(tuned, advisor, path):
 def test_bad_starts(tuned):
     with pytest.raises(ModelError, match="non-decreasing"):
         StopAdvisor(tuned, starts=[0.3, 0.2])
+
+
+@pytest.mark.slow
+def test_a_bad_state_is_named(tuned, advisor, path):
+    good = state_at(tuned, path, 0.30)
+    for field, value in (("q", good.q[:2]), ("qd", [np.nan] * 3), ("z", good.z[:-1]), ("qdd", "x")):
+        with pytest.raises(ModelError, match=f"StopState.{field}"):
+            advisor.plan_stop(dataclasses.replace(good, **{field: value}))
+
+
+def test_a_scenario_without_braking_is_refused():
+    with pytest.raises(ModelError, match="no braking drive"):
+        StopAdvisor(load_scenario("panda-strip"))

@@ -195,6 +195,8 @@ class StopAdvisor:
 
     def __init__(self, scenario: Scenario, *, durations=None, starts=None, objective: str = "tip"):
         begin = time.perf_counter()
+        if scenario.braking_time is None:
+            raise ModelError(f"scenario {scenario.name!r} has no braking drive: the advisor stops a braked motion")
         probe = _Problem(scenario, scenario.braking_time, 1, "fixed")
         self.joints, self.speeds = probe.joints, probe.speeds
         self.period = float(scenario.modes().periods_s[0])
@@ -457,12 +459,29 @@ class StopAdvisor:
         hermite = [2 * s**3 - 3 * s**2 + 1, s**3 - 2 * s**2 + s, 3 * s**2 - 2 * s**3, s**3 - s**2]
         return i, np.concatenate([hermite, (1.0 - s) * off, s * off])
 
+    def _checked(self, state: StopState) -> np.ndarray:
+        """(3k + 2nf,) the state's vector; ModelError naming the field whose length or values are wrong."""
+        k, m = len(self.joints), 2 * self.scenario.system.free.size
+        for name, size in (("q", k), ("qd", k), ("qdd", k), ("z", m)):
+            value = getattr(state, name)
+            if value is None and name == "qdd":
+                continue
+            try:
+                array = np.asarray(value, dtype=float)
+            except (TypeError, ValueError):
+                array = np.full(1, np.nan)
+            if array.shape != (size,) or not np.isfinite(array).all():
+                raise ModelError(f"`StopState.{name}` must be {size} finite numbers, got {value!r}")
+        if not math.isfinite(float(state.t)):
+            raise ModelError(f"`StopState.t` must be a finite time (s), got {state.t!r}")
+        return state.vector()
+
     def plan_stop(self, state: StopState, limits: Limits | None = None) -> StopAdvice:
         """The shortest candidate stop from `state` whose coefficient hulls and sampled torques meet
         `limits` (ModelError if none)."""
         limits = Limits() if limits is None else limits
         k = len(self.joints)
-        x = state.vector()
+        x = self._checked(state)
         w = x[k : 2 * k]
         table = np.full((3, k), np.inf)  # velocity, acceleration, jerk bounds per joint
         for r, key in enumerate(HULLS):
