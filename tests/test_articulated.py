@@ -19,23 +19,28 @@ import numpy as np
 import pytest
 
 from conftest import random_tree  # tests/ is on sys.path under pytest
-from rfemb.dynamics import mass_matrix_and_bias
-from rfemb.dynamics._articulated import ARTICULATED_COLUMNS, hybrid_accelerations
+from rfemb.dynamics import joint_loads, mass_matrix_and_bias
+from rfemb.dynamics._articulated import ARTICULATED_COLUMNS, hybrid_accelerations, hybrid_loads
 from rfemb.dynamics._compiled import kernel_model
 from rfemb.io import load_scenario
 
 BACKWARD_RTOL = 1e-13
 
 
-def hybrid(model, q, qd, qdd, driven):
-    """q'' (n,) with the free joints' from the pass, the spring-dampers their loads."""
+def hybrid(model, q, qd, qdd, driven, loads=()):
+    """q'' (n,) with the free joints' from the pass, the spring-dampers their loads; with `loads` also
+    (Q (n,), force (L, 3), moment (L, 3)) of :func:`hybrid_loads` at those joints."""
     body = kernel_model(model).arrays().body
     out = np.where(driven, qdd, np.nan)
     load = model.spring_damper_forces(q, qd)
     B = np.empty((model.n + 1, 55))
     scratch = np.empty((model.n + 1, ARTICULATED_COLUMNS))
     hybrid_accelerations(body, q, qd, out, load, driven.astype(np.int64), B, scratch)
-    return out
+    if not len(loads):
+        return out
+    Q, force, moment = np.empty(model.n), np.empty((len(loads), 3)), np.empty((len(loads), 3))
+    hybrid_loads(body, B, scratch, Q, np.asarray(loads, dtype=np.int64), force, moment)
+    return out, Q, force, moment
 
 
 def backward_error(model, q, qd, out, driven) -> float:
@@ -84,3 +89,24 @@ def test_a_wrong_velocity_product_would_show():
     resting = hybrid(model, q, np.zeros(9), qdd, driven)
     assert backward_error(model, q, qd, resting, driven) > 1e-3
     assert backward_error(model, q, qd, moving, driven) <= BACKWARD_RTOL
+
+
+@pytest.mark.parametrize("n", (1, 3, 9, 20))
+@pytest.mark.parametrize("seed", (0, 1))
+def test_the_inverse_pass_gives_the_references_loads(seed, n):
+    """Q = M q'' + F and the Eq. 5 loads of the NumPy reference at the accelerations the pass found (round-off:
+    measured ≤ 8.1e-16 of their scale, bound 1e-13), and at the free joints Q is the spring-dampers' load the pass
+    was given."""
+    rng = np.random.default_rng(7 * seed + n)
+    model = random_tree(rng, n)
+    driven = rng.random(n) < 0.4
+    q, qd, qdd = rng.normal(size=n), rng.normal(size=n), rng.normal(size=n)
+    every = np.arange(n)
+    out, Q, force, moment = hybrid(model, q, qd, qdd, driven, every)
+    M, F = mass_matrix_and_bias(model, q, qd)
+    ref_force, ref_moment = joint_loads(model, q, qd, out, every)
+    scale = np.abs(M).max() * np.abs(out).max() + np.abs(F).max()
+    assert np.abs(Q - (M @ out + F)).max() <= 1e-13 * scale
+    np.testing.assert_allclose(Q[~driven], model.spring_damper_forces(q, qd)[~driven], rtol=0, atol=1e-13 * scale)
+    np.testing.assert_allclose(force, ref_force, rtol=0, atol=1e-13 * scale)
+    np.testing.assert_allclose(moment, ref_moment, rtol=0, atol=1e-13 * scale)

@@ -4,7 +4,8 @@
   ``rfemb.integrate._free_dynamics.free_accelerations`` (compiled, what the modal
   integrators call) give the same q, q' and q''_f.
 * ``SimulationResult._samples_python`` (any drive) and ``SimulationResult._samples_compiled``
-  (polynomial drives) give the same q, q', q'', Q = M q'' + F and Eq. 5 joint loads.
+  (polynomial drives, the articulated-body pass and its inverse dynamics) give the same q, q', q'',
+  Q = M q'' + F and Eq. 5 joint loads.
 
 On random states (q_f ~ 1e-2 rad, q'_f ~ 1 rad/s) at random times of the planar and spatial
 scenarios and of random trees (revolute and prismatic joints, three of them driven by
@@ -16,8 +17,9 @@ loads: the Python path from the NumPy reference tables), then solve with M_ff by
 different backward-stable methods (LU, Cholesky), whose forward difference is bounded by
 cond(M_ff)·ε ≈ 1e-11 for the scenarios (cond 6.3e4 planar, 2.6e4 spatial) and carries
 into Q and the loads through the mass matrix and the lever arms. Measured worst over 600
-random samples: 2.4e-13 (q''), 8.6e-13 (Q), 8.2e-13 (force), 2.3e-12 (torque at the planar
-gripper), hence SCENARIO_RTOL; the random trees are well conditioned (cond ≤ 110) and
+random samples with the Cholesky solve: 2.4e-13 (q''), 8.6e-13 (Q), 8.2e-13 (force), 2.3e-12
+(torque at the planar gripper); the samples' articulated-body pass (a third method, no M_ff
+formed) reaches 6.4e-12 (a spatial joint's torque), hence SCENARIO_RTOL = 2e-11, twice the bound; the random trees are well conditioned (cond ≤ 110) and
 agree to 2.6e-15, hence TREE_RTOL. A real drift, a term changed in one copy, is caught
 far above either (`test_the_comparison_sees_a_small_drift`).
 """
@@ -39,7 +41,7 @@ from rfemb.integrate._free_dynamics import (
 )
 from rfemb.model import Braking, Locked
 
-SCENARIO_RTOL = 5e-12
+SCENARIO_RTOL = 2e-11
 TREE_RTOL = 1e-13
 SAMPLES = 60
 

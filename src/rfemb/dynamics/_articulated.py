@@ -15,6 +15,9 @@ passes to its subtree is I^A_i ΔA_p + p^A_i, ΔA_p its predecessor's extra acce
     driven i:  I^a_i = I^A_i,           p^a_i = p^A_i + I^A_i S_i q''_i,
 
 and then, predecessors first, q''_i = (u - Uᵀ ΔA_p)/D for a free joint and ΔA_i = ΔA_p + S_i q''_i.
+:func:`hybrid_loads` then completes the inverse dynamics in O(n) as well: each body carries f_i = f⁰_i + I_i ΔA_i,
+the subtree sums give every joint's Eq. 5 load and Q_i = S_i · (subtree load) (Eq. 6): the driving torques, and
+at the free joints their applied loads again (a check of the pass).
 Cost O(n) (a 6x6 symmetric update per body) against O(n d + n_f³) for the mass matrix's CRBA and a Cholesky
 solve: it is the hot path of long beams (tests/test_articulated.py: equal to that solve to round-off).
 """
@@ -23,9 +26,9 @@ from __future__ import annotations
 
 from numba import njit
 
-from rfemb.dynamics._compiled import _FA, _H, _J, _MASS, _SA, _forward_pass, _parent
+from rfemb.dynamics._compiled import _FA, _H, _J, _MASS, _O, _SA, _forward_pass, _parent
 
-__all__ = ["ARTICULATED_COLUMNS", "hybrid_accelerations"]
+__all__ = ["ARTICULATED_COLUMNS", "hybrid_accelerations", "hybrid_loads"]
 
 # Columns of a row of the articulated scratch: I^A (6x6, row-major), p^A (6), U (6), D, u, ΔA (6).
 _PA, _U, _D, _UU, _DA = 36, 42, 48, 49, 50
@@ -131,3 +134,50 @@ def _accelerate(B, A, i, p, is_driven, qdd):
     a = qdd[i]
     for c in range(6):
         A[i, _DA + c] = (A[p, _DA + c] if p >= 0 else 0.0) + B[i, _SA + c] * a
+
+
+@njit(cache=True)
+def hybrid_loads(body, bodies, scratch, Q, loads, force, moment):
+    """After :func:`hybrid_accelerations`: Q (Eq. 6) of every joint and the Eq. 5 loads of the `loads` joints.
+
+    Args:
+      body: (n + 1, 22) float64, :attr:`rfemb.dynamics._compiled.KernelArrays.body`.
+      bodies: (n + 1, 55) the forward pass's scratch of that evaluation.
+      scratch: (n + 1, ARTICULATED_COLUMNS) its articulated scratch; its p^A columns are overwritten by the
+        subtree loads (moment about the base origin, N·m; force, N).
+      Q: (n,) output, N·m (N): S_i · subtree load.
+      loads: (L,) int64, joints whose loads are wanted.
+      force: (L, 3) output, N, base frame.
+      moment: (L, 3) output, N·m, about the joint's location o^i, base frame.
+    """
+    n = Q.size
+    for i in range(n):  # f_i = f⁰_i + I_i ΔA_i, the inertia's blocks [[J, [h]x], [-[h]x, m 1]]
+        u0, u1, u2 = scratch[i, _DA], scratch[i, _DA + 1], scratch[i, _DA + 2]
+        u3, u4, u5 = scratch[i, _DA + 3], scratch[i, _DA + 4], scratch[i, _DA + 5]
+        h0, h1, h2, m = bodies[i, _H], bodies[i, _H + 1], bodies[i, _H + 2], bodies[i, _MASS]
+        for r in range(3):
+            j = _J + 3 * r
+            scratch[i, _PA + r] = bodies[i, _FA + r] + bodies[i, j] * u0 + bodies[i, j + 1] * u1 + bodies[i, j + 2] * u2
+        scratch[i, _PA] += h1 * u5 - h2 * u4
+        scratch[i, _PA + 1] += h2 * u3 - h0 * u5
+        scratch[i, _PA + 2] += h0 * u4 - h1 * u3
+        scratch[i, _PA + 3] = bodies[i, _FA + 3] + m * u3 - (h1 * u2 - h2 * u1)
+        scratch[i, _PA + 4] = bodies[i, _FA + 4] + m * u4 - (h2 * u0 - h0 * u2)
+        scratch[i, _PA + 5] = bodies[i, _FA + 5] + m * u5 - (h0 * u1 - h1 * u0)
+    for i in range(n - 1, -1, -1):  # subtree sums (Eq. 5), leaves first
+        v = 0.0
+        for c in range(6):
+            v += bodies[i, _SA + c] * scratch[i, _PA + c]
+        Q[i] = v
+        p = _parent(body, i)
+        if p >= 0:
+            for c in range(6):
+                scratch[p, _PA + c] += scratch[i, _PA + c]
+    for k in range(loads.size):
+        i = loads[k]
+        o0, o1, o2 = bodies[i, _O], bodies[i, _O + 1], bodies[i, _O + 2]
+        f0, f1, f2 = scratch[i, _PA + 3], scratch[i, _PA + 4], scratch[i, _PA + 5]
+        force[k, 0], force[k, 1], force[k, 2] = f0, f1, f2
+        moment[k, 0] = scratch[i, _PA] - (o1 * f2 - o2 * f1)
+        moment[k, 1] = scratch[i, _PA + 1] - (o2 * f0 - o0 * f2)
+        moment[k, 2] = scratch[i, _PA + 2] - (o0 * f1 - o1 * f0)

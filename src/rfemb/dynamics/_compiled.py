@@ -190,8 +190,8 @@ def fill_mass_matrix_and_bias(tree, q, qd, M, F, ws):
     """Fill M (n, n) and F (n,) of Eq. 6 (gravity included, no spring-dampers) at (q, q'), and the Eq. 5 tables.
 
     The stages: :func:`_forward_pass` (Eqs. 1-2, and Eq. 4 per body), :func:`_backward_pass`
-    (Eqs. 5-6: F by the RNEA, M by the CRBA) and :func:`fill_load_tables` (the Eq. 5 tables, which
-    :func:`rfemb.integrate._free_dynamics.sample_partitioned` reads after each evaluation).
+    (Eqs. 5-6: F by the RNEA, M by the CRBA) and :func:`fill_load_tables` (the Eq. 5 tables: every joint's load
+    per unit q''_j; the samples take the loads of one q'' from :func:`rfemb.dynamics._articulated.hybrid_loads`).
 
     Args:
       tree: the model's :class:`KernelArrays`.

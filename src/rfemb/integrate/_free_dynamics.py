@@ -7,7 +7,7 @@ M and F from the compiled kernel and the drives from their compiled piece table,
 (:mod:`rfemb.dynamics._articulated`) without forming M: the integrators in modal coordinates evaluate
 it at every stage (1.3x faster than the Cholesky solve for the planar case's 13 joints, 3.8x at 43,
 24x at 163). :func:`sample_partitioned` adds the driving forces and the Eq. 5 joint loads on a grid
-of samples.
+of samples, by the same pass and its inverse dynamics (O(n) per sample).
 
 The kernels take their data as NamedTuples of arrays: :class:`FreeProblem` (the system),
 :class:`StageWorkspace` (scratch) and :class:`Samples` (outputs).
@@ -20,11 +20,10 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
-from rfemb.dynamics._articulated import ARTICULATED_COLUMNS, hybrid_accelerations
+from rfemb.dynamics._articulated import ARTICULATED_COLUMNS, hybrid_accelerations, hybrid_loads
 from rfemb.dynamics._compiled import (
     KernelArrays,
     KernelWorkspace,
-    fill_load_tables,
     kernel_model,
     make_workspace,
     mass_matrix_and_bias_into,
@@ -330,7 +329,8 @@ def empty_samples(size: int, n: int, loads: int) -> Samples:
 
 @njit(cache=True)
 def sample_partitioned(problem, t, piece, y, loads, out):
-    """Full q, q', q'', Q = M q'' + F and the Eq. 5 loads at `loads` joints, for samples t (N,) s.
+    """Full q, q', q'', Q = M q'' + F and the Eq. 5 loads at `loads` joints, for samples t (N,) s, each by the O(n)
+    hybrid pass and its inverse dynamics (:func:`rfemb.dynamics._articulated.hybrid_loads`).
 
     Args:
       problem: the :class:`FreeProblem`.
@@ -340,33 +340,12 @@ def sample_partitioned(problem, t, piece, y, loads, out):
       loads: (L,) int64, joints whose loads are sampled.
       out: :class:`Samples` of N samples, filled.
     """
-    free, driven = problem.free, problem.driven
-    n = problem.tree.parent.size
-    nf = free.size
+    nf = problem.free.size
     ws = make_stage_workspace(problem)
-    q, qd, motion, M, F = ws.state[0], ws.state[1], ws.motion, ws.M, ws.F
-    force, moment = ws.kernel.tables[0], ws.kernel.tables[1]
-    q_out, qd_out, qdd_out, Q_out, force_out, torque_out = out
+    q, qd, qdd = ws.state[0], ws.state[1], ws.joint[0]
     acc = np.empty(nf)
-    qdd = np.empty(n)
+    q_out, qd_out, qdd_out, Q_out, force_out, torque_out = out
     for s in range(t.size):
-        free_accelerations(problem, t[s], piece[s], y[s, :nf], y[s, nf:], acc, ws)
-        fill_load_tables(problem.tree, ws.kernel)
-        for j in range(driven.size):
-            qdd[driven[j]] = motion[2, j]
-        for j in range(nf):
-            qdd[free[j]] = acc[j]
-        for i in range(n):
-            v = F[i]
-            for j in range(n):
-                v += M[i, j] * qdd[j]
-            Q_out[s, i] = v
-            q_out[s, i], qd_out[s, i], qdd_out[s, i] = q[i], qd[i], qdd[i]
-        for m in range(loads.size):
-            i = loads[m]
-            for c in range(3):
-                f, tq = force[i, c, n], moment[i, c, n]
-                for j in range(n):
-                    f += force[i, c, j] * qdd[j]
-                    tq += moment[i, c, j] * qdd[j]
-                force_out[s, m, c], torque_out[s, m, c] = f, tq
+        hybrid_free_accelerations(problem, t[s], piece[s], y[s, :nf], y[s, nf:], acc, ws)
+        hybrid_loads(problem.tree.body, ws.kernel.bodies, ws.articulated, Q_out[s], loads, force_out[s], torque_out[s])
+        q_out[s], qd_out[s], qdd_out[s] = q, qd, qdd

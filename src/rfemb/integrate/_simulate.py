@@ -231,7 +231,7 @@ class SimulationResult:
         for s in np.unique(which):
             sel = which == s
             y[sel] = self.dense[s](t[sel]).T
-        pieces = np.array([0.5 * sum(self.segments[s]) for s in which])
+        pieces = np.array([0.5 * (a + b) for a, b in self.segments])[which]
         try:
             return self._samples_compiled(t, pieces, y)
         except ModalUnsupported:  # drives without a compiled form
