@@ -53,7 +53,6 @@ from rfemb.analysis import (
 )
 from rfemb.dynamics import fast_mass_matrix_and_bias
 from rfemb.dynamics._compiled import (
-    fill_mass_matrix_and_bias,
     kernel_model,
     make_workspace,
     mass_matrix_and_bias_into,
@@ -163,11 +162,6 @@ def bench_mass_matrix() -> None:
     from rfemb.integrate._remainder import make_remainder_workspace, modal_setup, remainder
 
     @njit
-    def in_compiled_loop(tree, q, qd, M, F, ws, calls):
-        for _ in range(calls):
-            fill_mass_matrix_and_bias(tree, q, qd, M, F, ws)
-
-    @njit
     def lean_in_compiled_loop(tree, q, qd, M, F, ws, calls):
         for _ in range(calls):
             mass_matrix_and_bias_into(tree.body, q, qd, M, F, ws.bodies)
@@ -221,7 +215,6 @@ def bench_mass_matrix() -> None:
         qdd, load = np.where(driven == 1, rng.normal(size=n), 0.0), model.spring_damper_forces(q, qd)
         scratch = np.empty((n + 1, ARTICULATED_COLUMNS))
         hybrid_accelerations(tree.body, q, qd, qdd, load, driven, ws.bodies, scratch)
-        in_compiled_loop(tree, q, qd, M, F, ws, 1)
         lean_in_compiled_loop(tree, q, qd, M, F, ws, 1)
         fast_mass_matrix_and_bias(model, q, qd)
         t = fastest(
@@ -229,7 +222,6 @@ def bench_mass_matrix() -> None:
                 "pin": (lambda: (pin.crba(pm, data, qp), pin.rnea(pm, data, qp, vp, zero)), True),
                 "public": (lambda: fast_mass_matrix_and_bias(model, q, qd), True),
                 "into": (lambda: mass_matrix_and_bias_into(tree.body, q, qd, M, F, ws.bodies), True),
-                "loop": (lambda calls: in_compiled_loop(tree, q, qd, M, F, ws, calls), False),
                 "lean": (lambda calls: lean_in_compiled_loop(tree, q, qd, M, F, ws, calls), False),
                 "remainder": (remainder_loop(sc), False),
                 "hybrid": (lambda: hybrid_accelerations(tree.body, q, qd, qdd, load, driven, ws.bodies, scratch), True),
@@ -240,7 +232,6 @@ def bench_mass_matrix() -> None:
         print(row(f"Pinocchio crba + rnea, n = {n}", t["pin"]))
         print(row(f"rfemb fast_mass_matrix_and_bias, n = {n}", t["public"]))
         print(row(f"rfemb kernel, scratch reused, n = {n}", t["into"]))
-        print(row(f"rfemb kernel in compiled code (+ load tables), n = {n}", t["loop"]))
         print(row(f"rfemb kernel in compiled code (M, F only), n = {n}", t["lean"]))
         print(row(f"rfemb modal remainder evaluation, n = {n}", t["remainder"]))
         print(row(f"rfemb free accelerations, hybrid pass, one call, n = {n}", t["hybrid"]))

@@ -33,7 +33,7 @@ def hybrid(model, q, qd, qdd, driven, loads=()):
     body = kernel_model(model).arrays().body
     out = np.where(driven, qdd, np.nan)
     load = model.spring_damper_forces(q, qd)
-    B = np.empty((model.n + 1, 55))
+    B = np.empty((model.n + 1, 49))
     scratch = np.empty((model.n + 1, ARTICULATED_COLUMNS))
     hybrid_accelerations(body, q, qd, out, load, driven.astype(np.int64), B, scratch)
     if not len(loads):

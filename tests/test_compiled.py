@@ -4,8 +4,8 @@
   `rfemb.dynamics._compiled`) equals `rfemb.dynamics.mass_matrix_and_bias` (the paper's
   Jacobian tables and subtree sums) on random branching trees — revolute and prismatic
   joints about random axes, massless connector bodies — of 1..30 bodies, and on both
-  scenarios at random states; M is symmetric. The kernel's Eq. 5 joint-load tables
-  (`fill_load_tables`) equal the reference's `interaction_tables` on the same trees.
+  scenarios at random states; M is symmetric. (The Eq. 5 joint loads of the compiled path come
+  from the hybrid pass's inverse dynamics: tests/test_articulated.py, tests/test_integrate_drift.py.)
 * The compiled partitioned solve `rfemb.integrate._free_dynamics.free_accelerations` (what the
   modal integrators evaluate) gives the free accelerations of `PartitionedSystem.accelerations`
   (the Python path SciPy's integrators use).
@@ -18,8 +18,7 @@ tests/test_dynamics.py). The two formulations are different algorithms (recursiv
 vs. table sums, spatial vectors about the base origin vs. lever arms from each joint), so
 they agree to round-off only, not bitwise: measured worst 1.4e-14 for M and F over all the
 trees below (1.4e-15 on the scenarios), hence the 1e-13 tolerance (7x margin; any modelling
-difference, a wrong lever arm or a missing term, is >= 1e-3). The load tables agree to
-3.1e-15 (trees) and 4.4e-16 (scenarios), under the same tolerance.
+difference, a wrong lever arm or a missing term, is >= 1e-3).
 
 The kernel arrays are cached per model (`rfemb.dynamics._compiled.kernel_model`); the cache must
 neither hand a new model the arrays of a dead one nor keep models alive
@@ -35,9 +34,7 @@ import pytest
 
 from conftest import random_tree  # tests/ is on sys.path under pytest
 from rfemb.dynamics import PartitionedSystem, fast_mass_matrix_and_bias, mass_matrix_and_bias
-from rfemb.dynamics._compiled import KernelArrays, fill_mass_matrix_and_bias, kernel_model, make_workspace
-from rfemb.dynamics._kinematics import kinematics
-from rfemb.dynamics._newton_euler import interaction_tables
+from rfemb.dynamics._compiled import KernelArrays, kernel_model
 from rfemb.integrate._errors import ModalUnsupported
 from rfemb.integrate._free_dynamics import (
     drive_table,
@@ -125,36 +122,6 @@ def test_kernel_matches_reference_random_trees(seed, n):
             # O(1) rad and m: large rotations, long slides, fast velocities
             q, qd = rng.normal(size=n) * 1.5, rng.normal(size=n) * 2.0
             check_kernel(model, q, qd, f"tree seed={seed} n={n} variant={k}")
-
-
-def check_load_tables(model, q, qd, what):
-    """The kernel's Eq. 5 tables (per unit q'' and at q'' = 0) against the reference's, each table judged as a whole."""
-    n = model.n
-    ws = make_workspace(n)
-    fill_mass_matrix_and_bias(kernel_model(model).arrays(), q, qd, np.empty((n, n)), np.empty(n), ws)
-    ref = interaction_tables(model, kinematics(model, q, qd))
-    force, moment = ws.tables
-    for name, got, expected in (
-        ("C1", force[:, :, :n], ref.C1),
-        ("C2", moment[:, :, :n], ref.C2),
-        ("D1 + E1", force[:, :, n], ref.D1 + ref.E1),
-        ("D2 + E2", moment[:, :, n], ref.D2 + ref.E2),
-    ):
-        assert_rel(got, expected, KERNEL_RTOL, f"{what}: {name}")
-
-
-@pytest.mark.parametrize("n", (1, 2, 5, 13, 30))
-def test_load_tables_match_reference_random_trees(n):
-    rng = np.random.default_rng(104729 + n)
-    for k, (prismatic, massless) in enumerate(((0.3, 0.15), (0.8, 0.1), (0.2, 0.6))):
-        model = random_tree(rng, n, prismatic=prismatic, massless=massless)
-        check_load_tables(model, rng.normal(size=n) * 1.5, rng.normal(size=n) * 2.0, f"tree n={n} variant={k}")
-
-
-def test_load_tables_match_reference_scenarios(planar_scenario, spatial_scenario):
-    rng = np.random.default_rng(5)
-    for scenario in (planar_scenario, spatial_scenario):
-        check_load_tables(scenario.model, *scenario_state(scenario, rng), scenario.name)
 
 
 def test_random_trees_cover_every_joint_and_body_kind():

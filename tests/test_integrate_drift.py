@@ -19,7 +19,8 @@ cond(M_ff)·ε ≈ 1e-11 for the scenarios (cond 6.3e4 planar, 2.6e4 spatial) an
 into Q and the loads through the mass matrix and the lever arms. Measured worst over 600
 random samples with the Cholesky solve: 2.4e-13 (q''), 8.6e-13 (Q), 8.2e-13 (force), 2.3e-12
 (torque at the planar gripper); the samples' articulated-body pass (a third method, no M_ff
-formed) reaches 6.4e-12 (a spatial joint's torque), hence SCENARIO_RTOL = 2e-11, twice the bound; the random trees are well conditioned (cond ≤ 110) and
+formed) reaches 6.4e-12 (a spatial joint's torque), hence SCENARIO_RTOL = 2e-11, twice the
+bound; the random trees are well conditioned (cond ≤ 110) and
 agree to 2.6e-15, hence TREE_RTOL. A real drift, a term changed in one copy, is caught
 far above either (`test_the_comparison_sees_a_small_drift`).
 """

@@ -47,7 +47,7 @@ def hybrid_accelerations(body, q, qd, qdd, load, driven, bodies, scratch):
       qdd: (n,) rad/s² or m/s²: read at the driven joints, written at the free ones.
       load: (n,) N·m or N, the free joints' applied loads Q_i (spring-dampers); the driven joints' are not read.
       driven: (n,) int64, 1 for a driven joint, 0 for a free one.
-      bodies: (n + 1, 55) float64 scratch of the forward pass (:attr:`rfemb.dynamics._compiled.KernelWorkspace.bodies`).
+      bodies: (n + 1, 49) float64 scratch of the forward pass (:attr:`rfemb.dynamics._compiled.KernelWorkspace.bodies`).
       scratch: (n + 1, ARTICULATED_COLUMNS) float64 scratch.
     """
     n = q.size
@@ -142,7 +142,7 @@ def hybrid_loads(body, bodies, scratch, Q, loads, force, moment):
 
     Args:
       body: (n + 1, 22) float64, :attr:`rfemb.dynamics._compiled.KernelArrays.body`.
-      bodies: (n + 1, 55) the forward pass's scratch of that evaluation.
+      bodies: (n + 1, 49) the forward pass's scratch of that evaluation.
       scratch: (n + 1, ARTICULATED_COLUMNS) its articulated scratch; its p^A columns are overwritten by the
         subtree loads (moment about the base origin, N·m; force, N).
       Q: (n,) output, N·m (N): S_i · subtree load.

@@ -1,6 +1,6 @@
 """Compiled (Numba) kernels of the paper's formulation, for the hot loops: recursions over the tree.
 
-`fill_mass_matrix_and_bias` evaluates the M and F of :mod:`rfemb.dynamics._newton_euler`
+`mass_matrix_and_bias_into` evaluates the M and F of :mod:`rfemb.dynamics._newton_euler`
 (Eqs. 1-6) as the recursions of Featherstone, *Rigid Body Dynamics Algorithms* (2008): a
 recursive Newton-Euler pass (RNEA, ch. 5.3) for the bias F and a composite-rigid-body pass
 (CRBA, ch. 6.2) for M. Every quantity is a spatial vector in the base frame with its moment
@@ -22,9 +22,9 @@ bodies. The correspondence with the paper:
   every joint k on body i's chain (the CRBA: a unit q''_i moves i's subtree as one rigid body).
 
 F costs O(n), M O(n d) (d the tree's depth: one 6-term product per nonzero of M), against
-O(n²) for the tables of the reference. :func:`fill_load_tables` gives the Eq. 5 joint-load
-tables from the same quantities. The kernels agree with the NumPy reference to round-off
-(tests/test_compiled.py).
+O(n²) for the tables of the reference. The kernels agree with the NumPy reference to round-off
+(tests/test_compiled.py). The forward pass also serves the O(n) hybrid dynamics of
+:mod:`rfemb.dynamics._articulated` (the free accelerations and, on samples, the Eq. 5 loads).
 
 The tree is one :class:`KernelArrays` and the scratch one :class:`KernelWorkspace`
 (NamedTuples of arrays, free to pass between compiled functions). From Python each argument
@@ -50,8 +50,6 @@ __all__ = [
     "kernel_model",
     "kernel_arrays",
     "make_workspace",
-    "fill_mass_matrix_and_bias",
-    "fill_load_tables",
     "mass_matrix_and_bias_into",
     "fast_mass_matrix_and_bias",
 ]
@@ -63,12 +61,12 @@ _AXIS, _ORIGIN, _COM, _M, _INERTIA, _PARENT, _REVOLUTE, _MASSLESS = 0, 3, 6, 9, 
 _BODY_COLUMNS = 22
 
 # Columns of a row of KernelWorkspace.bodies. The subtree block FA .. MASS is contiguous, so that the backward
-# pass adds it to the predecessor's in one loop; SA, SL (S_i), W, V (V_i), AA, AL (A_i), FA, FL and UA, UL are
-# spatial vectors of six contiguous columns (angular part first).
+# pass adds it to the predecessor's in one loop; SA, SL (S_i), W, V (V_i), AA, AL (A_i) and FA, FL are spatial
+# vectors of six contiguous columns (angular part first).
 _T, _O, _SA, _SL, _W, _V, _AA, _AL = 0, 9, 12, 15, 18, 21, 24, 27
-_FA, _FL, _H, _J, _MASS, _UA, _UL = 30, 33, 36, 39, 48, 49, 52
+_FA, _FL, _H, _J, _MASS = 30, 33, 36, 39, 48
 _SUBTREE = _MASS + 1 - _FA
-_COLUMNS = 55
+_COLUMNS = 49
 
 
 class KernelArrays(NamedTuple):
@@ -90,20 +88,17 @@ class KernelArrays(NamedTuple):
 
 
 class KernelWorkspace(NamedTuple):
-    """Scratch arrays of :func:`fill_mass_matrix_and_bias` for n bodies (:func:`make_workspace`).
+    """Scratch of :func:`mass_matrix_and_bias_into` for n bodies (:func:`make_workspace`).
 
     Attributes:
-      bodies: (n + 1, 55) one row per body, base frame, moments about the base origin; row n is the base
+      bodies: (n + 1, 49) one row per body, base frame, moments about the base origin; row n is the base
         (identity, at rest, accelerating by -g). Columns: T^i (9, row-major, Eq. 1a), origin o^i (3, m),
         the joint's motion S_i (angular e^i, linear o^i x e^i + a^i), the spatial velocity (rad/s, m/s)
-        and acceleration at q'' = 0 (rad/s², m/s²), then the subtree's load at q'' = 0 (N·m, N), first
-        moment (kg·m), inertia about the base origin (9, kg·m²) and mass (kg), and I^c_i S_i (6).
-      tables: (2, n, 3, n + 1) the Eq. 5 load of joint i (:func:`fill_load_tables`): force (N) and moment
-        about the joint's location (N·m) per unit q''_j in column j, the part at q'' = 0 in column n.
+        and acceleration at q'' = 0 (rad/s², m/s²), then the body's (after the backward pass the subtree's)
+        load at q'' = 0 (N·m, N), first moment (kg·m), inertia about the base origin (9, kg·m²) and mass (kg).
     """
 
     bodies: np.ndarray
-    tables: np.ndarray
 
 
 def kernel_arrays(model: Model) -> KernelArrays:
@@ -127,7 +122,7 @@ class KernelModel:
     """A model's arrays in the layout the kernels take, built once per model (:func:`kernel_model`).
 
     Attributes:
-      bodies: (n + 1, 55) float64, the scratch of :func:`fast_mass_matrix_and_bias`.
+      bodies: (n + 1, 49) float64, the scratch of :func:`fast_mass_matrix_and_bias`.
       stiffness: (n,) float64, joint spring stiffnesses (N·m/rad; N/m for prismatic joints).
       damping: (n,) float64, joint damping (N·m·s/rad; N·s/m).
       rest: (n,) float64, spring rest positions (rad; m).
@@ -166,13 +161,14 @@ def make_workspace(n: int, dtype=np.float64) -> KernelWorkspace:
     """The :class:`KernelWorkspace` of n bodies (allocate once, reuse per call); `dtype` np.complex128 for the
     complex-step evaluations of :func:`mass_matrix_and_bias_into` (the passes are dtype-generic: arithmetic,
     cos and sin only, so q + i·h·dq gives the exact directional derivative h·(dM, dF) in the imaginary part)."""
-    return KernelWorkspace(np.empty((n + 1, _COLUMNS), dtype), np.empty((2, n, 3, n + 1), dtype))
+    return KernelWorkspace(np.empty((n + 1, _COLUMNS), dtype))
 
 
 @njit(cache=True)
 def mass_matrix_and_bias_into(body, q, qd, M, F, bodies):
-    """M and F of :func:`fill_mass_matrix_and_bias` (not the tables) from the tree's one array: the cheapest
-    call from Python.
+    """Fill M (n, n) and F (n,) of Eq. 6 (gravity included, no spring-dampers) at (q, q') from the tree's one
+    array: :func:`_forward_pass` (Eqs. 1-2, and Eq. 4 per body), then :func:`_backward_pass` (Eqs. 5-6: F by
+    the RNEA, M by the CRBA); the cheapest call from Python.
 
     Args:
       body: (n + 1, 22) float64, :attr:`KernelArrays.body`.
@@ -180,35 +176,15 @@ def mass_matrix_and_bias_into(body, q, qd, M, F, bodies):
       qd: (n,) joint rates, rad/s or m/s.
       M: (n, n) output, the mass matrix (kg·m², kg, kg·m).
       F: (n,) output, the bias forces (N·m or N).
-      bodies: (n + 1, 55) float64 scratch (:attr:`KernelWorkspace.bodies`).
+      bodies: (n + 1, 49) float64 scratch (:attr:`KernelWorkspace.bodies`).
     """
     _mass_matrix_and_bias(body, q, qd, M, F, bodies)
 
 
-@njit(cache=True)
-def fill_mass_matrix_and_bias(tree, q, qd, M, F, ws):
-    """Fill M (n, n) and F (n,) of Eq. 6 (gravity included, no spring-dampers) at (q, q'), and the Eq. 5 tables.
-
-    The stages: :func:`_forward_pass` (Eqs. 1-2, and Eq. 4 per body), :func:`_backward_pass`
-    (Eqs. 5-6: F by the RNEA, M by the CRBA) and :func:`fill_load_tables` (the Eq. 5 tables: every joint's load
-    per unit q''_j; the samples take the loads of one q'' from :func:`rfemb.dynamics._articulated.hybrid_loads`).
-
-    Args:
-      tree: the model's :class:`KernelArrays`.
-      q: (n,) joint coordinates, rad or m.
-      qd: (n,) joint rates, rad/s or m/s.
-      M: (n, n) output, the mass matrix (kg·m², kg, kg·m), symmetric bit for bit.
-      F: (n,) output, the bias forces (N·m or N).
-      ws: :class:`KernelWorkspace` of n bodies (:func:`make_workspace`).
-    """
-    _mass_matrix_and_bias(tree.body, q, qd, M, F, ws.bodies)
-    fill_load_tables(tree, ws)
-
-
 @njit(cache=True, inline="always")
 def _mass_matrix_and_bias(body, q, qd, M, F, B):
-    """M and F of :func:`fill_mass_matrix_and_bias` from the tree's `body` (n + 1, 22) and the workspace's
-    `bodies` B (n + 1, 55)."""
+    """M and F of :func:`mass_matrix_and_bias_into` from the tree's `body` (n + 1, 22) and the workspace's
+    `bodies` B (n + 1, 49)."""
     _forward_pass(body, q, qd, B)
     _backward_pass(body, B, M, F)
 
@@ -292,7 +268,7 @@ def _forward_pass(body, q, qd, B):
       body: (n + 1, 22) :attr:`KernelArrays.body` (predecessors first).
       q: (n,) joint coordinates, rad or m.
       qd: (n,) joint rates, rad/s or m/s.
-      B: (n + 1, 55) :attr:`KernelWorkspace.bodies`; fills columns T .. AL and each body's own load and inertia
+      B: (n + 1, 49) :attr:`KernelWorkspace.bodies`; fills columns T .. AL and each body's own load and inertia
         in the subtree block (the backward pass adds the successors').
     """
     n = q.size
@@ -458,8 +434,7 @@ def _backward_pass(body, B, M, F):
 
     Args:
       body: (n + 1, 22) :attr:`KernelArrays.body`.
-      B: (n + 1, 55) :attr:`KernelWorkspace.bodies` after :func:`_forward_pass`; completes the subtree block and
-        fills columns UA, UL (I^c_i S_i).
+      B: (n + 1, 49) :attr:`KernelWorkspace.bodies` after :func:`_forward_pass`; completes the subtree block.
       M: (n, n) output, kg·m², kg, kg·m.
       F: (n,) output, N·m or N.
     """
@@ -470,8 +445,6 @@ def _backward_pass(body, B, M, F):
         f3, f4, f5 = _get3(B, i, _FL)
         F[i] = _motion_times(B, i, f0, f1, f2, f3, f4, f5)
         u0, u1, u2, u3, u4, u5 = _inertia_times(B, i, i, _SA)
-        _set3(B, i, _UA, u0, u1, u2)
-        _set3(B, i, _UL, u3, u4, u5)
         k = i
         while k >= 0:  # i itself and the joints on its chain
             v = _motion_times(B, k, u0, u1, u2, u3, u4, u5)
@@ -482,45 +455,6 @@ def _backward_pass(body, B, M, F):
         if p >= 0:
             for c in range(_FA, _FA + _SUBTREE):
                 B[p, c] += B[i, c]
-
-
-# -- Eq. 5 tables: every joint's load per unit q''_j ----------------------------------------------------------
-
-
-@njit(cache=True)
-def fill_load_tables(tree, ws):
-    """The Eq. 5 tables of the last evaluation in `ws`: joint i's load (moment about o^i) per unit q''_j and at
-    q'' = 0, O(n d) (d the tree's depth).
-
-    A unit q''_j moves the subtree of j: joint i carries I^c_i S_j when j is on i's chain (all of i's
-    subtree moves), I^c_j S_j when i is on j's chain, nothing otherwise; at q'' = 0 it carries f_i.
-
-    Args:
-      tree: the model's :class:`KernelArrays`.
-      ws: :class:`KernelWorkspace` of an evaluation (:func:`fill_mass_matrix_and_bias`); fills its `tables`.
-    """
-    parent, B, C = tree.parent, ws.bodies, ws.tables
-    n = parent.size
-    C[:] = 0.0
-    for i in range(n):
-        _put_load(C, B, i, n, _get3(B, i, _FA) + _get3(B, i, _FL))
-        u = _get3(B, i, _UA) + _get3(B, i, _UL)
-        _put_load(C, B, i, i, u)
-        k = parent[i]
-        while k >= 0:
-            _put_load(C, B, k, i, u)  # i in k's subtree: I^c_i S_i
-            _put_load(C, B, i, k, _inertia_times(B, i, k, _SA))  # k on i's chain: I^c_i S_k
-            k = parent[k]
-
-
-@njit(cache=True, inline="always")
-def _put_load(C, B, i, col, f):
-    """C[:, i, :, col] = the spatial force f (six floats: moment about the base origin, force) as force and
-    moment about the joint's location o^i."""
-    o0, o1, o2 = _get3(B, i, _O)
-    c0, c1, c2 = _cross(o0, o1, o2, f[3], f[4], f[5])
-    C[0, i, 0, col], C[0, i, 1, col], C[0, i, 2, col] = f[3], f[4], f[5]
-    C[1, i, 0, col], C[1, i, 1, col], C[1, i, 2, col] = f[0] - c0, f[1] - c1, f[2] - c2
 
 
 def fast_mass_matrix_and_bias(model: Model, q, qd) -> tuple[np.ndarray, np.ndarray]:
