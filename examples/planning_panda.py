@@ -35,9 +35,9 @@ from rfemb.analysis import (
 )
 from rfemb.analysis._plan import VERIFY
 from rfemb.analysis._plan_linear import final_pose, weights
-from rfemb.cli._plan import read_limits, write_log
+from rfemb.cli._plan import read_limits
 from rfemb.integrate import warm_up
-from rfemb.io import load_scenario, read_robot_log
+from rfemb.io import load_scenario, read_robot_log, write_robot_log
 from rfemb.validation import replay
 
 PI = math.pi
@@ -94,7 +94,7 @@ def evaluate(name, case, joints, limits, wall=None):
 def torque_metric(case, path):
     """N·m: the predicted residual of `rfemb replay` (the validation's torque metric, band-passed external
     joint torques after the stop) of the motion written as a robot log to `path`."""
-    write_log(path, case, RATE)
+    write_robot_log(path, case, RATE)
     predicted = replay(case, read_robot_log(path)).residuals()[1]
     return predicted.residual
 

@@ -34,8 +34,7 @@ from rfemb.analysis._ik import frame_pose
 from rfemb.analysis._plan import VERIFY
 from rfemb.analysis._plan_baseline import jerk_profile
 from rfemb.cli import main
-from rfemb.cli._plan import write_log
-from rfemb.io import load_scenario, read_robot_log
+from rfemb.io import load_scenario, read_robot_log, write_robot_log
 
 PI = math.pi
 LIMITS_FILE = Path(__file__).parents[1] / "examples" / "panda_limits.toml"
@@ -236,7 +235,7 @@ def test_cli_plans_task_1_below_the_time_optimal_and_replay_reads_it(panda, tmp_
     assert summary["residual_tip_range_mm"] * 1e-3 <= reference / 30.0
     assert main(["replay", "panda-strip", str(log), "--json"]) == 0  # the log replayed: the beam rings less
     replayed = json.loads(capsys.readouterr().out)["logs"][0]["predicted"]["residual_Nm"]
-    write_log(tmp_path / "fastest.log.csv", baseline, 1000.0)
+    write_robot_log(tmp_path / "fastest.log.csv", baseline, 1000.0)
     assert main(["replay", "panda-strip", str(tmp_path / "fastest.log.csv"), "--json"]) == 0
     assert replayed <= json.loads(capsys.readouterr().out)["logs"][0]["predicted"]["residual_Nm"] / 30.0
     record = read_robot_log(log)

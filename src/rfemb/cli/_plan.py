@@ -42,7 +42,7 @@ from rfemb.analysis import (
 )
 from rfemb.analysis._plan import FINAL, VERIFY
 from rfemb.analysis._plan_linear import OBJECTIVES
-from rfemb.io import atomic_write
+from rfemb.io import atomic_write, write_robot_log
 from rfemb.io._modelfile import resolve_source
 from rfemb.io._tomlout import toml_text
 from rfemb.model import Locked, Piecewise
@@ -50,9 +50,6 @@ from rfemb.model import Locked, Piecewise
 from ._common import InputError, add_model_arguments, check_output, finite, positive_int, require_braking, scenario_of
 
 LIMIT_KEYS = ("velocity", "acceleration", "jerk", "torque", "position")
-
-LOG_SETTLE = 6.0
-"""s at rest after the stop in a written robot log (`rfemb replay`'s metric needs 5.1 s)."""
 
 
 def register(sub) -> None:
@@ -440,7 +437,7 @@ def _print(s: dict) -> None:
 
 def _write(path: Path, plan: StopPlan, scenario: Scenario, rate: float) -> None:
     if path.name.endswith(".log.csv"):
-        write_log(path, plan.scenario, rate)
+        write_robot_log(path, plan.scenario, rate)
         return
     if path.suffix == ".csv":
         rows = controller_samples(plan, rate)
@@ -453,25 +450,6 @@ def _write(path: Path, plan: StopPlan, scenario: Scenario, rate: float) -> None:
         return
     with atomic_write(path) as fh:
         fh.write(toml_text(plan_document(plan, scenario)))
-
-
-def write_log(path: Path, case: Scenario, rate: float) -> None:
-    """A planned (or any) motion as a robot log (:mod:`rfemb.io._robotlog`'s format, which `rfemb replay`
-    reads): every driven joint of `case` in model order but a locked clamp, commanded = "measured" motion,
-    zero torques, from t = 0 to :data:`LOG_SETTLE` after the stop (or t_end) at `rate` Hz."""
-    clamp = case.gripper_joint if isinstance(case.drives.get(case.gripper_joint), Locked) else None
-    joints = [j for j in sorted(case.drives) if j != clamp]  # a locked clamp holding the beam is no robot joint
-    t = np.arange(0.0, max(case.t_end, case.t_stop + LOG_SETTLE), 1.0 / rate)
-    motion = [case.drives[j](t) for j in joints]
-    q, dq = (np.stack([np.broadcast_to(m[n], t.shape) for m in motion], axis=1) for n in (0, 1))
-    k = len(joints)
-    names = [f"{group}[{i}]" for group in ("q", "q_d", "dq", "dq_d", "tau_J", "tau_ext_hat_filtered") for i in range(k)]
-    zero = np.zeros_like(q)
-    table = np.hstack([1e3 * t[:, None], q, q, dq, dq, zero, zero])
-    with atomic_write(path) as fh:
-        fh.write(",".join(["duration", *names]) + "\n")
-        for row in table:
-            fh.write(",".join(repr(float(v)) for v in row) + "\n")
 
 
 def plan_document(plan: StopPlan, scenario: Scenario) -> dict:

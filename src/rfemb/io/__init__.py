@@ -21,6 +21,7 @@ if TYPE_CHECKING:  # imported on first use (rfemb._lazy): a command loads only t
     from rfemb.io._robotlog import RobotLog as RobotLog
     from rfemb.io._robotlog import log_drives as log_drives
     from rfemb.io._robotlog import read_robot_log as read_robot_log
+    from rfemb.io._robotlog import write_robot_log as write_robot_log
     from rfemb.io._urdf import LinkPlacement as LinkPlacement
     from rfemb.io._urdf import UrdfRobot as UrdfRobot
     from rfemb.io._urdf import add_urdf as add_urdf
@@ -42,6 +43,7 @@ __all__ = [
     "load_result",
     "RobotLog",
     "read_robot_log",
+    "write_robot_log",
     "log_drives",
     "atomic_path",
     "atomic_write",

@@ -35,9 +35,13 @@ import numpy as np
 
 from rfemb._errors import ModelError
 from rfemb._validate import number
+from rfemb.io._files import atomic_write
 from rfemb.model import Locked, Piecewise
 
-__all__ = ["RobotLog", "read_robot_log", "log_drives", "motion_span", "SIGNALS", "MOVING_SPEED"]
+__all__ = ["RobotLog", "read_robot_log", "write_robot_log", "log_drives", "motion_span", "SIGNALS", "MOVING_SPEED"]
+
+LOG_SETTLE = 6.0
+"""s at rest after the stop in a written robot log (`rfemb replay`'s metric needs 5.1 s)."""
 
 SIGNALS = ("commanded", "measured")
 """The joint positions a drive follows: ``q_d`` (commanded) or ``q`` (measured)."""
@@ -269,3 +273,29 @@ def _fitted_drive(basis: _Basis, coef: np.ndarray, q: np.ndarray, dq: np.ndarray
         x = np.concatenate([[0.0], x])
         c = np.hstack([np.array([[0.0], [0.0], [0.0], [c[-1, 0]]]), c])
     return Piecewise.polynomial(x, c)
+
+
+def write_robot_log(path: Path, case, rate: float) -> None:
+    """A motion as a robot log in the format :func:`read_robot_log` reads (and so `rfemb replay`).
+
+    Every driven joint of `case` in model order but a locked clamp, commanded = "measured" motion, zero torques,
+    from t = 0 to :data:`LOG_SETTLE` s after the stop (or to t_end) at `rate` Hz; written atomically.
+
+    Args:
+      path: the file (.csv).
+      case: a :class:`rfemb.analysis.Scenario` (e.g. a plan's).
+      rate: Hz, the sampling rate.
+    """
+    clamp = case.gripper_joint if isinstance(case.drives.get(case.gripper_joint), Locked) else None
+    joints = [j for j in sorted(case.drives) if j != clamp]  # a locked clamp holding the beam is no robot joint
+    t = np.arange(0.0, max(case.t_end, case.t_stop + LOG_SETTLE), 1.0 / rate)
+    motion = [case.drives[j](t) for j in joints]
+    q, dq = (np.stack([np.broadcast_to(m[n], t.shape) for m in motion], axis=1) for n in (0, 1))
+    k = len(joints)
+    names = [f"{group}[{i}]" for group in ("q", "q_d", "dq", "dq_d", "tau_J", "tau_ext_hat_filtered") for i in range(k)]
+    zero = np.zeros_like(q)
+    table = np.hstack([1e3 * t[:, None], q, q, dq, dq, zero, zero])
+    with atomic_write(path) as fh:
+        fh.write(",".join(["duration", *names]) + "\n")
+        for row in table:
+            fh.write(",".join(repr(float(v)) for v in row) + "\n")
