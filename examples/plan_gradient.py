@@ -8,7 +8,7 @@ point-to-point motion of docs/planning.md:
   G v against central differences of the planner's simulation (GRID), three random directions, steps
   1e-1 to 1e-5;
 * the cost of one exact Jacobian against one simulation (same run, medians of 5);
-* the planner with the exact Jacobian of the first plan (rfemb.analysis._plan.JACOBIAN = "exact") against
+* the planner with the exact Jacobian of the first plan (plan_stop(..., jacobian="exact")) against
   the planner with the linear model's G ("linear"; the default "on-refusal" is G on these problems, where
   no step of G is refused): accepted measures, simulations, time.
 """
@@ -111,13 +111,11 @@ plans = {
     "panda-strip point to point": (panda, 0.5, dict(target=target)),
     "planar robust ±10 % (L = 20)": (stop, T, dict(limits=limits, stiffness_pct=10, intervals=20)),
 }
-default = _plan.JACOBIAN
 planner = {}
 plan_stop(stop, T)  # warm
 for name, (scenario, duration, options) in plans.items():
     for label in ("exact", "linear"):
-        _plan.JACOBIAN = label
-        plan = plan_stop(scenario, duration, **options)
+        plan = plan_stop(scenario, duration, jacobian=label, **options)
         planner[f"{name}, {label}"] = dict(
             history=list(plan.history), simulations=plan.n_simulations, wall_s=plan.wall_time_s, tip_m=plan.tip_range
         )
@@ -125,7 +123,6 @@ for name, (scenario, duration, options) in plans.items():
             f"{name}, {label}: measures {' → '.join(f'{h:.3g}' for h in plan.history)}; "
             f"{plan.n_simulations} simulations, {plan.wall_time_s:.2f} s, residual {plan.tip_range * 1e3:.6g} mm"
         )
-_plan.JACOBIAN = default
 
 fig, axes = plt.subplots(1, 2, figsize=(9, 3.5), sharey=True)
 for ax, (name, rows) in zip(axes, checks.items()):

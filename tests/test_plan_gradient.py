@@ -21,7 +21,7 @@ import numpy as np
 import pytest
 
 from rfemb._errors import ModelError
-from rfemb.analysis import Limits, _plan, plan_stop
+from rfemb.analysis import Limits, plan_stop
 from rfemb.analysis._plan import GRID, _Beam, _default_intervals, _iterate, _Problem, _simulate
 from rfemb.analysis._plan_gradient import drive_directions, end_state_jacobian, objective_gradient
 from rfemb.analysis._plan_linear import final_pose, response_matrix, weights
@@ -183,19 +183,17 @@ def test_a_mispredicting_linear_model_hands_over_to_the_exact_jacobian(stop):
     pose = final_pose(nominal)
     G = response_matrix(pose, problem.basis)[:, problem.columns(nominal.system.driven)]
     beam = _Beam(scenario, pose, -G, weights(pose, "tip"), 1.0, None)
-    _, _, history, runs = _iterate(problem, [beam], Limits(), 8, 1e-2)
+    _, _, history, runs = _iterate(problem, [beam], Limits(), 8, 1e-2, "on-refusal")
     assert history[1] <= 1e-5 * history[0]
     assert runs <= 6
 
 
 @pytest.mark.slow
-def test_the_exact_jacobians_first_step_lands_near_the_optimum(stop, monkeypatch):
+def test_the_exact_jacobians_first_step_lands_near_the_optimum(stop):
     """The planar stop without limits: one step of the exact Jacobian lowers the measure by > 1e6 (measured 1.5e7),
     the linear model's first step by 6.4e4."""
     scenario, _ = stop
-    monkeypatch.setattr(_plan, "JACOBIAN", "exact")
-    exact = plan_stop(scenario, TUNED).history
-    monkeypatch.setattr(_plan, "JACOBIAN", "linear")
-    linear = plan_stop(scenario, TUNED).history
+    exact = plan_stop(scenario, TUNED, jacobian="exact").history
+    linear = plan_stop(scenario, TUNED, jacobian="linear").history
     assert exact[1] <= 1e-6 * exact[0] and linear[1] > 1e-6 * linear[0]
     assert exact[-1] == pytest.approx(linear[-1], rel=0.05)

@@ -22,7 +22,7 @@ least measure is ~0 it converges to the nonlinear simulation's zero, and each it
 is verified by simulation (:attr:`StopPlan.history`). The measure after the stop is exact given
 δz(T): the simulation's linear tail is the same linear model. The exact Jacobian of the simulated
 δz(T) (:mod:`rfemb.analysis._plan_gradient`) replaces G once a step of G fails to lower the measure
-(:data:`JACOBIAN`: or from the first plan on, a Gauss-Newton chord iteration).
+(`jacobian`, :data:`JACOBIANS`: or from the first plan on, a Gauss-Newton chord iteration).
 
 **Robust** (`stiffness_pct`, `damping_range`): the worst measure over the band's samples
 (:func:`rfemb.analysis._robust.stiffness_samples`, each model with its own linearisation and
@@ -378,11 +378,12 @@ class _Problem:
         )
 
 
-JACOBIAN = "on-refusal"
-"""The outer iteration's Jacobian (:func:`_iterate`): "linear" (the final-pose model's G, 1.3 ms), "exact" (the
-first plan's simulation differentiated, :mod:`rfemb.analysis._plan_gradient`: the iteration then converges in
-one step fewer, but one Jacobian costs 11-20 simulations, docs/planning.md "Cost") or
-"on-refusal" (G, and the exact Jacobian of the accepted plan once a step of G fails to lower the measure)."""
+JACOBIANS = ("on-refusal", "exact", "linear")
+"""The outer iteration's Jacobians (:func:`plan_stop`'s `jacobian`, :func:`_iterate`): "on-refusal" (the default:
+G, and the exact Jacobian of the accepted plan once a step of G fails to lower the measure), "exact" (the first
+plan's simulation differentiated, :mod:`rfemb.analysis._plan_gradient`: the iteration then converges in one step
+fewer, but one Jacobian costs 11-20 simulations, docs/planning.md "Cost") or "linear" (the final-pose model's G,
+1.3 ms, throughout)."""
 
 GRID = {"max_step": 2.5e-3, "step_tol": 1e300}
 """The optimiser's simulations: the modal integrator on 2.5 ms steps whatever the error estimate, so that
@@ -498,6 +499,7 @@ def plan_stop(
     iterations: int = ITERATIONS,
     rtol: float = 1e-2,
     target: dict | None = None,
+    jacobian: str = "on-refusal",
 ) -> StopPlan:
     """The stop of the braked joints in `duration` s that minimises the residual measure.
 
@@ -515,6 +517,7 @@ def plan_stop(
       rtol: stop iterating when the simulated worst measure changes by less than this (relative).
       target: {joint index: end position rad (m)}: instead of a stop, the rest-to-rest motion of
         those joints from t = 0 to these positions in `duration` s (point to point; `final` is "fixed").
+      jacobian: one of :data:`JACOBIANS`, the outer iteration's Jacobian.
 
     Raises:
       ModelError: bad input, or limits that no stop of this duration meets.
@@ -524,6 +527,8 @@ def plan_stop(
         raise ModelError(f"`objective` must be one of {', '.join(OBJECTIVES)}, got {objective!r}")
     if final not in FINAL:
         raise ModelError(f"`final` must be one of {', '.join(FINAL)}, got {final!r}")
+    if jacobian not in JACOBIANS:
+        raise ModelError(f"`jacobian` must be one of {', '.join(JACOBIANS)}, got {jacobian!r}")
     limits = Limits() if limits is None else limits
     if intervals is not None:
         L = int(intervals)
@@ -542,7 +547,7 @@ def plan_stop(
         pose = final_pose(planned)
         G = response_matrix(pose, problem.basis)[:, problem.columns(planned.system.driven)]
         beams.append(_Beam(case, pose, G, weights(pose, objective), s, c))
-    y, evaluations, history, runs = _iterate(problem, beams, limits, iterations, rtol)
+    y, evaluations, history, runs = _iterate(problem, beams, limits, iterations, rtol, jacobian)
     c = problem.coefficients(y)
     nominal = evaluations[0]
     verified = [_simulate(e.case, True, VERIFY) for e in evaluations]
@@ -571,11 +576,11 @@ def plan_stop(
     )
 
 
-def _iterate(problem: _Problem, beams: list, limits: Limits, iterations: int, rtol: float):
+def _iterate(problem: _Problem, beams: list, limits: Limits, iterations: int, rtol: float, jacobian: str):
     """The outer iterations; returns (y, evaluations, history, runs).
 
     Each solves the convex problem δz ≈ J c + d with d = δz - J c of the last accepted plan and J as
-    :data:`JACOBIAN` says: the final-pose linear model's G, or the exact Jacobian of a plan's simulation
+    `jacobian` (:data:`JACOBIANS`) says: the final-pose linear model's G, or the exact Jacobian of a plan's simulation
     (:attr:`_Evaluation.jacobian`, then kept: a chord iteration). A plan whose simulated worst measure is not
     lower than the accepted one's is refused; with G ("on-refusal") the exact Jacobian of the accepted plan
     replaces it and the step is solved again, otherwise the step is shortened (Levenberg-Marquardt: a penalty μ on
@@ -598,7 +603,7 @@ def _iterate(problem: _Problem, beams: list, limits: Limits, iterations: int, rt
     runs = len(beams)
     scale = max(e.measure for e in evaluations) or 1.0
     history = [max(e.measure for e in evaluations)]
-    exact = JACOBIAN == "exact"
+    exact = jacobian == "exact"
     jacobians = [e.jacobian if exact else b.G for b, e in zip(beams, evaluations)]
     mu = 0.0
     for _ in range(iterations):
@@ -611,7 +616,7 @@ def _iterate(problem: _Problem, beams: list, limits: Limits, iterations: int, rt
         if worst >= history[-1]:
             if worst - history[-1] <= rtol * history[-1]:
                 break  # no step improves it: converged
-            if JACOBIAN == "on-refusal" and not exact:  # the linear model mispredicted: the exact Jacobian from here
+            if jacobian == "on-refusal" and not exact:  # the linear model mispredicted: the exact Jacobian from here
                 exact, found = True, [e.jacobian for e in evaluations]
                 if any(J is not b.G for J, b in zip(found, beams)):  # else the same step again: shorten it
                     jacobians = found
