@@ -26,6 +26,7 @@ from rfemb.analysis import (
     double_s,
     frame_target,
     held_at,
+    min_jerk_drives,
     motion_scenario,
     time_optimal_drives,
     zv_drives,
@@ -273,3 +274,16 @@ def test_zv_shaping_cancels_most_of_the_time_optimal_motions_vibration(panda):
         case = motion_scenario(start, drives)
         ranges.append(case.residual(case.simulate(**VERIFY), joints=()).tip_range)
     assert ranges[1] <= ranges[0] / 20.0
+
+
+def test_the_minimum_jerk_motion_is_the_quintic_from_rest_to_rest():
+    scenario = load_scenario("panda-strip")
+    j = scenario.model.joint_index("panda_joint4")
+    q0 = scenario.drives[j].value
+    drive = min_jerk_drives(scenario, {j: q0 + 0.2}, 0.5)[j]
+    q, qd, qdd = drive(np.array([0.0, 0.25, 0.5]))
+    np.testing.assert_allclose(q, [q0, q0 + 0.1, q0 + 0.2], rtol=0, atol=1e-15)
+    np.testing.assert_allclose(qd, [0.0, 1.875 * 0.2 / 0.5, 0.0], rtol=0, atol=1e-13)  # peak speed 15/8 Δq/T
+    np.testing.assert_allclose(qdd[[0, 2]], 0.0, atol=1e-12)
+    with pytest.raises(ModelError, match="duration"):
+        min_jerk_drives(scenario, {j: q0 + 0.2}, 0.0)

@@ -41,6 +41,7 @@ if TYPE_CHECKING:  # imported on first use (rfemb._lazy): a command loads only t
     from rfemb.analysis._plan_advisor import StopAdvisor as StopAdvisor
     from rfemb.analysis._plan_advisor import StopState as StopState
     from rfemb.analysis._plan_baseline import double_s as double_s
+    from rfemb.analysis._plan_baseline import min_jerk_drives as min_jerk_drives
     from rfemb.analysis._plan_baseline import motion_scenario as motion_scenario
     from rfemb.analysis._plan_baseline import time_optimal_drives as time_optimal_drives
     from rfemb.analysis._plan_baseline import zv_drives as zv_drives
@@ -105,6 +106,7 @@ __all__ = [
     "double_s",
     "motion_scenario",
     "time_optimal_drives",
+    "min_jerk_drives",
     "zv_drives",
     "FrameTarget",
     "along_bending",

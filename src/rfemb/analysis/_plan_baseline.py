@@ -29,7 +29,15 @@ from rfemb.analysis._plan_linear import held_pose
 from rfemb.analysis._scenario import Scenario
 from rfemb.model import Locked, Piecewise
 
-__all__ = ["double_s", "time_optimal_drives", "zv_drives", "zv_shaper", "motion_scenario", "jerk_profile"]
+__all__ = [
+    "double_s",
+    "time_optimal_drives",
+    "min_jerk_drives",
+    "zv_drives",
+    "zv_shaper",
+    "motion_scenario",
+    "jerk_profile",
+]
 
 _KEYS = ("velocity", "acceleration", "jerk")
 
@@ -75,16 +83,21 @@ def jerk_profile(breaks: np.ndarray, jerks: np.ndarray) -> np.ndarray:
     return c
 
 
-def _line(scenario: Scenario, target: dict, limits) -> tuple[list, np.ndarray, np.ndarray, tuple]:
-    """(joints, q₀ (k,), Δq (k,), (V, A, J) of s) of the straight-line motion to `target`."""
+def _start_and_change(scenario: Scenario, target: dict) -> tuple[list, np.ndarray, np.ndarray]:
+    """(joints (sorted), q₀ (k,), Δq (k,)) of a rest-to-rest motion of held joints to `target`."""
     if not target:
         raise ModelError("`target` must name at least one joint to move")
     joints = sorted(target)
     for j in joints:
         if not isinstance(scenario.drives.get(j), Locked):
-            raise ModelError(f"joint {j + 1} must be held by a Locked drive to move to a target")
+            raise ModelError(f"joint {scenario.model.names[j]!r} must be held by a Locked drive to move to a target")
     q0 = np.array([scenario.drives[j].value for j in joints])
-    dq = np.array([float(target[j]) for j in joints]) - q0
+    return joints, q0, np.array([float(target[j]) for j in joints]) - q0
+
+
+def _line(scenario: Scenario, target: dict, limits) -> tuple[list, np.ndarray, np.ndarray, tuple]:
+    """(joints, q₀ (k,), Δq (k,), (V, A, J) of s) of the straight-line motion to `target`."""
+    joints, q0, dq = _start_and_change(scenario, target)
     moving = np.abs(dq) > 0.0
     if not moving.any():
         raise ModelError("`target` equals the start pose: there is no motion")
@@ -92,7 +105,7 @@ def _line(scenario: Scenario, target: dict, limits) -> tuple[list, np.ndarray, n
     for key in _KEYS:
         values = limits.values(key, len(joints))
         if values is None:
-            raise ModelError(f"the time-optimal motion needs a {key} limit")
+            raise ModelError(f"the time-optimal motion needs {'an' if key[0] in 'aeiou' else 'a'} {key} limit")
         bounds.append(float(np.min(values[moving] / np.abs(dq[moving]))))
     return joints, q0, dq, tuple(bounds)
 
@@ -125,6 +138,23 @@ def time_optimal_drives(scenario: Scenario, target: dict, limits, *, duration: f
             raise ModelError(f"`duration` must be ≥ the minimum time {breaks[-1]:.6g} s, got {duration!r}")
         breaks, jerks = breaks * factor, jerks / factor**3
     return _drives(joints, q0, dq, breaks, jerk_profile(breaks, jerks))
+
+
+def min_jerk_drives(scenario: Scenario, target: dict, duration: float) -> dict:
+    """joint -> :class:`rfemb.model.Piecewise`: the minimum-jerk rest-to-rest motion to `target` in `duration` s,
+    q₀ + Δq (10 τ³ - 15 τ⁴ + 6 τ⁵) with τ = t/T (the reference motion without limits).
+
+    Args:
+      scenario: the joints of `target` held by :class:`rfemb.model.Locked` drives (the start pose).
+      target: {joint index: end position rad (m)}.
+      duration: T, s.
+    """
+    T = float(duration)
+    if not (math.isfinite(T) and T > 0.0):
+        raise ModelError(f"`duration` must be a finite number > 0 s, got {duration!r}")
+    quintic = np.array([6.0, -15.0, 10.0, 0.0, 0.0, 0.0]) / T ** np.arange(5, -1, -1)  # highest power first
+    joints, q0, dq = _start_and_change(scenario, target)
+    return _drives(joints, q0, dq, np.array([0.0, T]), quintic[:, None].copy())
 
 
 def zv_shaper(scenario: Scenario, target: dict) -> tuple[np.ndarray, np.ndarray]:

@@ -34,6 +34,7 @@ from rfemb.analysis import (
     controller_samples,
     frame_target,
     held_at,
+    min_jerk_drives,
     min_time_stop,
     motion_scenario,
     plan_stop,
@@ -45,7 +46,7 @@ from rfemb.analysis._plan_linear import OBJECTIVES
 from rfemb.io import atomic_write, write_robot_log
 from rfemb.io._modelfile import resolve_source
 from rfemb.io._tomlout import toml_text
-from rfemb.model import Locked, Piecewise
+from rfemb.model import Locked
 
 from ._common import InputError, add_model_arguments, check_output, finite, positive_int, require_braking, scenario_of
 
@@ -349,11 +350,7 @@ def _motion_reference(scenario: Scenario, target: dict, limits: Limits, duration
         longer = duration is not None and duration > shortest
         drives = time_optimal_drives(scenario, target, limits, duration=duration) if longer else fastest
     else:
-        shortest, drives = None, {}
-        for j, end in target.items():
-            q0, dq, T = scenario.drives[j].value, end - scenario.drives[j].value, duration
-            coefficients = [[q0, 0.0, 0.0, 10 * dq / T**3, -15 * dq / T**4, 6 * dq / T**5]]
-            drives[j] = Piecewise.polynomial([0.0, T], np.array(coefficients)[:, ::-1].T)
+        shortest, drives = None, min_jerk_drives(scenario, target, duration)
     case = motion_scenario(scenario, drives)
     return case.residual(case.simulate(**VERIFY), joints=()).tip_range, shortest
 
