@@ -23,7 +23,7 @@ import pytest
 from rfemb._errors import ModelError
 from rfemb.analysis import Limits, plan_stop
 from rfemb.analysis._plan import GRID, _Beam, _default_intervals, _iterate, _Problem, _simulate
-from rfemb.analysis._plan_gradient import drive_directions, end_state_jacobian, objective_gradient
+from rfemb.analysis._plan_gradient import drive_directions, end_state_jacobian
 from rfemb.analysis._plan_linear import final_pose, response_matrix, weights
 from rfemb.dynamics import initial_equilibrium
 from rfemb.integrate import _remainder
@@ -136,7 +136,7 @@ def test_objective_gradient_against_central_differences(stop):
 
     result = _simulate(case, False)
     delta = result.free_state([case.t_stop])[0] - pose.z_eq
-    gradient = objective_gradient(end_state_jacobian(problem, case, result) @ problem.null, W, delta)
+    gradient = 2.0 * (end_state_jacobian(problem, case, result) @ problem.null).T @ (W @ delta)  # ∇ δzᵀWδz
     v = np.random.default_rng(6).normal(size=problem.size)
     step = 1e-3
     fd = (measure(y + step * v) - measure(y - step * v)) / (2 * step)

@@ -37,6 +37,7 @@ if TYPE_CHECKING:  # imported on first use (rfemb._lazy): a command loads only t
     from rfemb.analysis._plan import controller_samples as controller_samples
     from rfemb.analysis._plan import min_time_stop as min_time_stop
     from rfemb.analysis._plan import plan_stop as plan_stop
+    from rfemb.analysis._plan import planned_joints as planned_joints
     from rfemb.analysis._plan_advisor import StopAdvice as StopAdvice
     from rfemb.analysis._plan_advisor import StopAdvisor as StopAdvisor
     from rfemb.analysis._plan_advisor import StopState as StopState
@@ -103,6 +104,7 @@ __all__ = [
     "Limits",
     "StopPlan",
     "plan_stop",
+    "planned_joints",
     "double_s",
     "motion_scenario",
     "time_optimal_drives",

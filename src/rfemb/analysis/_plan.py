@@ -183,6 +183,14 @@ class _Beam:
     damping: float | None
 
 
+def planned_joints(scenario: Scenario, target: dict | None = None) -> tuple:
+    """The joints a plan moves, sorted: those of `target` ({joint index: end position}) for a motion, else the
+    braked joints (:class:`rfemb.model.Braking` drives) of the scenario's stop."""
+    if target is not None:
+        return tuple(sorted(target))
+    return tuple(sorted(j for j, d in scenario.drives.items() if isinstance(d, Braking)))
+
+
 class _Problem:
     """The stop of one duration: basis, equalities (null-space form), limits as linear inequalities."""
 
@@ -220,12 +228,11 @@ class _Problem:
 
     def _stop(self, scenario: Scenario, length: float) -> None:
         """The braked joints from their phase-A speeds, covering w·T/2 from t_bo = T_eq - T/2."""
-        braked = {j: d for j, d in scenario.drives.items() if isinstance(d, Braking)}
-        if not braked:
+        self.joints = planned_joints(scenario)
+        if not self.joints:
             raise ModelError(f"scenario {scenario.name!r} has no braking drive: there is no stop to plan")
-        self.joints = tuple(sorted(braked))
-        self.speeds = np.array([braked[j].speed for j in self.joints])
-        self.starts = np.array([braked[j].start for j in self.joints])
+        self.speeds = np.array([scenario.drives[j].speed for j in self.joints])
+        self.starts = np.array([scenario.drives[j].start for j in self.joints])
         longest = 2.0 * scenario.equivalent_time
         if length > longest:
             raise ModelError(f"`duration` must be ≤ 2·T_eq = {longest:g} s, got {length!r}")
@@ -242,7 +249,7 @@ class _Problem:
                 raise ModelError(
                     f"joint {scenario.model.names[j]!r} must be held by a Locked drive to move to a target, got {drive}"
                 )
-        self.joints = tuple(sorted(target))
+        self.joints = planned_joints(scenario, target)
         self.speeds = np.zeros(len(self.joints))
         self.starts = np.array([scenario.drives[j].value for j in self.joints])
         ends = np.array([finite_number("target", target[j]) for j in self.joints])

@@ -31,7 +31,7 @@ import numpy as np
 from rfemb.integrate._free_dynamics import drive_table
 from rfemb.integrate._sensitivity import state_sensitivity
 
-__all__ = ["drive_directions", "end_state_jacobian", "objective_gradient"]
+__all__ = ["drive_directions", "end_state_jacobian"]
 
 
 def drive_directions(problem, system, directions: np.ndarray) -> np.ndarray:
@@ -75,8 +75,3 @@ def end_state_jacobian(problem, case, result) -> np.ndarray:
       rfemb.integrate._errors.ModalUnsupported: the simulation is not one the sensitivity applies to.
     """
     return state_sensitivity(result, drive_directions(problem, case.system, problem.null), case.t_stop) @ problem.null.T
-
-
-def objective_gradient(J: np.ndarray, W: np.ndarray, delta: np.ndarray) -> np.ndarray:
-    """∇ (δzᵀ W δz) = 2 Jᵀ W δz for the Jacobian J (2nf, p) of δz (2nf,) and the symmetric weight W (2nf, 2nf)."""
-    return 2.0 * J.T @ (W @ delta)

@@ -38,6 +38,7 @@ from rfemb.analysis import (
     min_time_stop,
     motion_scenario,
     plan_stop,
+    planned_joints,
     task_joints,
     time_optimal_drives,
 )
@@ -282,9 +283,7 @@ def run(args) -> int:
         target = None if args.to is None else _assignments("--to", args.to, scenario)
         if target is None:
             require_braking(scenario, "rfemb plan")
-        from rfemb.analysis._plan import _Problem
-
-        joints = _Problem(scenario, scenario.braking_time or 1.0, 1, "free", target).joints
+        joints = planned_joints(scenario, target)
         limits = read_limits(args.limits, scenario, joints) if args.limits is not None else Limits()
     if target is not None:
         scenario = along_bending(scenario, target)
