@@ -135,6 +135,20 @@ def _coefficients(lam, h, c):
         c[7, k] = h * p2
 
 
+@njit(cache=True, inline="always")
+def half_stage(c, k, x, n):
+    """Mode k of ETDRK4's half-step stage from x with the remainder value n: e^{hλ/2} x + h/2 φ1(hλ/2) n (the
+    stages a = (w, N(w)), b = (w, N(a)) and c = (a, 2N(b) - N(w)) of Cox & Matthews; c the rows of
+    :func:`_coefficients`). Linear in (x, n): the same combination steps the sensitivities."""
+    return c[1, k] * x + c[2, k] * n
+
+
+@njit(cache=True, inline="always")
+def full_step(c, k, w, nw, na, nb, nc):
+    """Mode k of ETDRK4's step: e^{hλ} w + f1 N(w) + 2 f2 (N(a) + N(b)) + f3 N(c) (linear in its arguments)."""
+    return c[0, k] * w + c[3, k] * nw + 2.0 * c[4, k] * (na + nb) + c[5, k] * nc
+
+
 @njit(cache=True)
 def _trapezoid_error(wn, w, Nw, Nn, c, weights):
     """rad, Σ_k weights_k |e_k| with e = ETDRK4's step wn (m,) minus the exponential trapezoid rule's
@@ -199,16 +213,16 @@ def _etdrk4_adaptive(split, t0, t1, h, w0, control, T, W, N, H):
             _coefficients(split.lam, h, c)
             last_h = h
         for i in range(m):
-            a[i] = c[1, i] * w[i] + c[2, i] * Nw[i]
+            a[i] = half_stage(c, i, w[i], Nw[i])
         remainder(split, t + 0.5 * h, piece, a, Na, ws)
         for i in range(m):
-            b[i] = c[1, i] * w[i] + c[2, i] * Na[i]
+            b[i] = half_stage(c, i, w[i], Na[i])
         remainder(split, t + 0.5 * h, piece, b, Nb, ws)
         for i in range(m):
-            b[i] = c[1, i] * a[i] + c[2, i] * (2.0 * Nb[i] - Nw[i])
+            b[i] = half_stage(c, i, a[i], 2.0 * Nb[i] - Nw[i])
         remainder(split, t + h, piece, b, Nc, ws)
         for i in range(m):
-            wn[i] = c[0, i] * w[i] + c[3, i] * Nw[i] + 2.0 * c[4, i] * (Na[i] + Nb[i]) + c[5, i] * Nc[i]
+            wn[i] = full_step(c, i, w[i], Nw[i], Na[i], Nb[i], Nc[i])
         dmax = remainder(split, t + h, piece, wn, Nn, ws)
         evaluations += 4
         err = _trapezoid_error(wn, w, Nw, Nn, c, control.weights) / control.tol

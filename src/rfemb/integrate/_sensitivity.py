@@ -54,7 +54,7 @@ from rfemb.integrate._free_dynamics import (
     make_stage_workspace,
     motion_free_accelerations,
 )
-from rfemb.integrate._modal import ModalPiece, _coefficients
+from rfemb.integrate._modal import ModalPiece, _coefficients, full_step, half_stage
 from rfemb.integrate._remainder import make_remainder_workspace, modal_setup, remainder
 
 __all__ = ["state_sensitivity", "COMPLEX_STEP", "METHODS"]
@@ -183,30 +183,25 @@ def _steps(split, T, W, N, piece, tables, reference, S, columns):
         w, Nw = W[k], N[k]
         _stage(split, t, piece, w, S, reference, tables, columns, dw, scratch)
         for i in range(m):
-            a[i] = coef[1, i] * w[i] + coef[2, i] * Nw[i]
+            a[i] = half_stage(coef, i, w[i], Nw[i])
             for j in range(p):
-                Sa[i, j] = coef[1, i] * S[i, j] + coef[2, i] * dw[i, j]
+                Sa[i, j] = half_stage(coef, i, S[i, j], dw[i, j])
         remainder(split, t + 0.5 * h, piece, a, Na, ws)
         _stage(split, t + 0.5 * h, piece, a, Sa, reference, tables, columns, da, scratch)
         for i in range(m):
-            b[i] = coef[1, i] * w[i] + coef[2, i] * Na[i]
+            b[i] = half_stage(coef, i, w[i], Na[i])
             for j in range(p):
-                Sb[i, j] = coef[1, i] * S[i, j] + coef[2, i] * da[i, j]
+                Sb[i, j] = half_stage(coef, i, S[i, j], da[i, j])
         remainder(split, t + 0.5 * h, piece, b, Nb, ws)
         _stage(split, t + 0.5 * h, piece, b, Sb, reference, tables, columns, db, scratch)
         for i in range(m):
-            c[i] = coef[1, i] * a[i] + coef[2, i] * (2.0 * Nb[i] - Nw[i])
+            c[i] = half_stage(coef, i, a[i], 2.0 * Nb[i] - Nw[i])
             for j in range(p):
-                Sc[i, j] = coef[1, i] * Sa[i, j] + coef[2, i] * (2.0 * db[i, j] - dw[i, j])
+                Sc[i, j] = half_stage(coef, i, Sa[i, j], 2.0 * db[i, j] - dw[i, j])
         _stage(split, t + h, piece, c, Sc, reference, tables, columns, dc, scratch)
         for i in range(m):
             for j in range(p):
-                S[i, j] = (
-                    coef[0, i] * S[i, j]
-                    + coef[3, i] * dw[i, j]
-                    + 2.0 * coef[4, i] * (da[i, j] + db[i, j])
-                    + coef[5, i] * dc[i, j]
-                )
+                S[i, j] = full_step(coef, i, S[i, j], dw[i, j], da[i, j], db[i, j], dc[i, j])
 
 
 @njit(cache=True)
