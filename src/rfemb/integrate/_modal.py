@@ -61,7 +61,7 @@ from numba import njit
 
 from rfemb.integrate._errors import ModalUnsupported
 from rfemb.integrate._etd import phi123, steps_of
-from rfemb.integrate._remainder import ModalSetup, make_remainder_workspace, remainder
+from rfemb.integrate._remainder import ModalSetup, conjugate_pairs, make_remainder_workspace, remainder
 from rfemb.integrate._stepper import PieceCounts
 
 __all__ = [
@@ -357,13 +357,9 @@ class LinearResponse:
     def _terms(self) -> tuple[np.ndarray, np.ndarray]:
         """(λ (p,), B (2nf, p)) with y = z_eq + Re(B exp(λ (t - t0))): B = V diag(c), of each conjugate pair of modes
         the one with Im λ > 0 doubled (the pair's sum is twice its real part, the state being real), when the modes
-        pair up exactly (as the eigensolver of the real system gives them)."""
-        B = self.V * self.c[None, :]
-        up, down = self.lam.imag > 0, self.lam.imag < 0
-        if not np.array_equal(np.sort_complex(self.lam[up]), np.sort_complex(self.lam[down].conj())):
-            return self.lam, B
-        keep = ~down
-        return self.lam[keep], B[:, keep] * np.where(up[keep], 2.0, 1.0)
+        pair up exactly (:func:`rfemb.integrate._remainder.conjugate_pairs`, as the eigensolver gives them)."""
+        kept, weight, _ = conjugate_pairs(self.lam, self.V)
+        return self.lam[kept], self.V[:, kept] * (self.c[kept] * weight)[None, :]
 
     def deflection_bound(self) -> float:
         """rad, an upper bound of |q_f(t) - q_eq| for all t ≥ t0: Σ_k |V_ik c_k| (decaying modes)."""
@@ -420,7 +416,7 @@ def integrate_piece(
       ModalUnsupported: the step rule asked for a step below 1e-9 of the piece or for more than
         :data:`MAX_STEPS` steps, or the deflection left `max_deflection` (its time and state attached).
     """
-    run = _steps(system, setup, t0, t1, z0, max_step, tol, first_step, max_deflection)
+    run = _steps(setup.split(system), setup, t0, t1, z0, max_step, tol, first_step, max_deflection)
     piece = ModalPiece(float(t0), float(t1), run.T, setup.lam, setup.V, run.W, run.N, setup.z_ref)
     return piece, setup.physical(run.W[-1]), run.counts
 
@@ -448,26 +444,26 @@ def branch_states(
       ((B, 2nf) the free states at the ends, PieceCounts of all the work).
     """
     times = np.asarray(times, dtype=float)
-    shared = _steps(system, setup, t0, times.max(), z0, max_step, tol, None, MAX_DEFLECTION)
+    split = setup.split(system)
+    shared = _steps(split, setup, t0, times.max(), z0, max_step, tol, None, MAX_DEFLECTION)
     states = np.empty((times.size, z0.size))
     evaluations, steps = shared.counts
     first = np.minimum(shared.H, max_step)
     for i, end in enumerate(times):
         k = int(np.flatnonzero(2.0 * first >= end - shared.T)[0])  # the first step that sees the end
         run = _steps(
-            system, setup, shared.T[k], end, shared.W[k], max_step, tol, shared.H[k], MAX_DEFLECTION, shared.scale
+            split, setup, shared.T[k], end, shared.W[k], max_step, tol, shared.H[k], MAX_DEFLECTION, shared.scale
         )
         states[i] = setup.physical(run.W[-1])
         evaluations, steps = evaluations + run.counts.evaluations, steps + run.counts.steps
     return states, PieceCounts(evaluations, steps)
 
 
-def _steps(system, setup, t0, t1, start, max_step, tol, first_step, max_deflection, scale=None) -> Steps:
-    """The :class:`Steps` of the step rule from t0 to t1 (s), from the free state `start` (2nf,) real or its modal
-    coordinates (m,) complex (with `scale` given); `scale` (rad) default max(|q_ref|, |q_f(t0)|, MIN_SCALE).
-    Raises ModalUnsupported as :func:`integrate_piece`."""
+def _steps(split, setup, t0, t1, start, max_step, tol, first_step, max_deflection, scale=None) -> Steps:
+    """The :class:`Steps` of the step rule on `split` (`setup`'s :class:`ModalSplit`) from t0 to t1 (s), from the
+    free state `start` (2nf,) real or its modal coordinates (m,) complex (with `scale` given); `scale` (rad)
+    default max(|q_ref|, |q_f(t0)|, MIN_SCALE). Raises ModalUnsupported as :func:`integrate_piece`."""
     nf = setup.z_ref.size // 2
-    split = setup.split(system)
     if scale is None:
         scale = max(np.abs(setup.z_ref[:nf]).max(), np.abs(start[:nf]).max(), MIN_SCALE)
     weights = np.abs(setup.V[:nf]).max(axis=0)

@@ -120,6 +120,8 @@ class ModalSetup:
       A_v: (nf, 2nf) lower rows of A.
       table: (k, P, D + 2) compiled drives (:func:`rfemb.integrate._free_dynamics.drive_table`).
       z_ref: (2nf,) the reference state (q_ref, 0).
+      products: (Vinv_v, kept, V_kept, Vinv_kept, mirror) of :class:`ModalSplit`, the eigenbasis's arrays the
+        remainder reads (:func:`basis_products`, once per eigenbasis).
       max_condition: the largest accepted condition number of V (kept for :meth:`about`).
     """
 
@@ -130,13 +132,13 @@ class ModalSetup:
     A_v: np.ndarray
     table: np.ndarray
     z_ref: np.ndarray
+    products: tuple
     max_condition: float = 1e8
 
     def split(self, system) -> ModalSplit:
         """The :class:`ModalSplit` of `system` (a PartitionedSystem) with this setup's drive table."""
         nf = self.A_v.shape[0]
-        kept, weight, mirror = conjugate_pairs(self.lam, self.V)
-        Vinv_v = np.ascontiguousarray(self.Vinv[:, nf:])
+        Vinv_v, kept, V_kept, Vinv_kept, mirror = self.products
         return ModalSplit(
             free_problem(system, self.table),
             self.A_v,
@@ -145,8 +147,8 @@ class ModalSetup:
             np.ascontiguousarray(self.z_ref[:nf]),
             self.lam,
             kept,
-            _split_parts((self.V[:, kept] * weight[None, :]).T),
-            _split_parts(Vinv_v[kept].T),
+            V_kept,
+            Vinv_kept,
             mirror,
         )
 
@@ -174,6 +176,15 @@ class ModalSetup:
 def _split_parts(A: np.ndarray) -> np.ndarray:
     """(2, *A.shape) float64, C-contiguous: the real and imaginary parts of the complex array A."""
     return np.ascontiguousarray(np.stack([A.real, A.imag]))
+
+
+def basis_products(lam: np.ndarray, V: np.ndarray, Vinv: np.ndarray) -> tuple:
+    """(Vinv_v, kept, V_kept, Vinv_kept, mirror) of :class:`ModalSplit` for the eigenbasis (lam (m,), V, Vinv
+    (m, m)): the columns of V⁻¹ acting on the rates, and the conjugate-pair form of both modal products."""
+    nf = lam.size // 2
+    kept, weight, mirror = conjugate_pairs(lam, V)
+    Vinv_v = np.ascontiguousarray(Vinv[:, nf:])
+    return Vinv_v, kept, _split_parts((V[:, kept] * weight[None, :]).T), _split_parts(Vinv_v[kept].T), mirror
 
 
 def conjugate_pairs(lam: np.ndarray, V: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -243,15 +254,9 @@ def _decompose(system, table: np.ndarray, M0: np.ndarray, q_ref: np.ndarray, max
         raise ModalUnsupported(
             f"the linear part's eigenbasis is ill-conditioned (cond {cond:.2g} > {max_condition:.0e})"
         )
+    lam, V, Vinv = lam.astype(np.complex128), V.astype(np.complex128), Vinv.astype(np.complex128)
     return ModalSetup(
-        M0,
-        lam.astype(np.complex128),
-        V.astype(np.complex128),
-        Vinv.astype(np.complex128),
-        A_v,
-        table,
-        np.concatenate([q_ref, np.zeros(nf)]),
-        max_condition,
+        M0, lam, V, Vinv, A_v, table, np.concatenate([q_ref, np.zeros(nf)]), basis_products(lam, V, Vinv), max_condition
     )
 
 
