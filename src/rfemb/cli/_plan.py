@@ -298,11 +298,12 @@ def run(args) -> int:
     )
     period = float(scenario.modes().periods_s[0])
     if target is None:
-        reference = _braking_residual(scenario, scenario.braking_time)
-        longest = scenario.braking_time
+        longest = compared = scenario.braking_time
+        reference = _braking_residual(scenario, compared)
     else:
         longest = args.duration or 4.0
-        reference, shortest = _motion_reference(scenario, target, limits, None if _bounded(limits) else longest)
+        compared = None if _bounded(limits) else longest
+        reference, shortest = _motion_reference(scenario, target, limits, compared)
         if shortest is not None:  # --min-time searches from the time-optimal motion's duration to twice it
             period, longest = shortest, args.duration or 2.0 * shortest
     if args.min_time:
@@ -312,11 +313,12 @@ def run(args) -> int:
         plan = plan_stop(scenario, scenario.braking_time if args.duration is None else args.duration, **options)
     if args.out is not None:
         _write(args.out, plan, scenario, args.rate)
-    same = (
-        _braking_residual(scenario, plan.duration)
-        if target is None
-        else _motion_reference(scenario, target, limits, plan.duration)[0]
-    )
+    if plan.duration == compared:  # the reference already is of the plan's duration
+        same = reference
+    elif target is None:
+        same = _braking_residual(scenario, plan.duration)
+    else:
+        same = _motion_reference(scenario, target, limits, plan.duration)[0]
     summary = _summary(plan, scenario, reference, same, args, limits)
     if task is not None:
         summary["cartesian"] = _task_summary(task, scenario)
