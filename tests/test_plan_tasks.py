@@ -215,6 +215,14 @@ def test_cli_plan_bad_position_limits(tmp_path, capsys):
     assert_one_line_error([*argv, "--limits", str(path)], "position: expected [lower, upper]", capsys)
 
 
+def test_cli_plan_refuses_a_duration_below_the_time_optimal_motion(capsys):
+    """A --duration shorter than the time-optimal motion within the limits (0.296 s for this move) cannot meet
+    them: refused before any simulation, with the minimum time."""
+    argv = ["plan", "panda-strip", "--to", "panda_joint4=-1.8944", "panda_joint2=-0.4236", "--duration", "0.2"]
+    message = "--duration 0.2 s is shorter than the time-optimal motion within the limits (0.296125 s)"
+    assert_one_line_error([*argv, "--limits", str(LIMITS_FILE)], message, capsys)
+
+
 @pytest.mark.slow
 def test_cli_plans_task_1_below_the_time_optimal_and_replay_reads_it(panda, tmp_path, capsys):
     """T1 at the study's shortest duration, 0.44 s, under the Panda's limits (the limits file): the

@@ -303,9 +303,15 @@ def run(args) -> int:
     else:
         longest = args.duration or 4.0
         compared = None if _bounded(limits) else longest
-        reference, shortest = _motion_reference(scenario, target, limits, compared)
+        shortest = _shortest(scenario, target, limits)
+        if shortest is not None and args.duration is not None and args.duration < shortest:
+            raise InputError(
+                f"--duration {args.duration:g} s is shorter than the time-optimal motion within the limits "
+                f"({shortest:.6g} s): no motion that short meets them"
+            )
+        reference = _motion_reference(scenario, target, limits, compared)
         if shortest is not None:  # --min-time searches from the time-optimal motion's duration to twice it
-            period, longest = shortest, args.duration or 2.0 * shortest
+            period, longest = shortest, 2.0 * shortest
     if args.min_time:
         goal = 0.05 * reference if args.target is None else args.target * 1e-3
         plan = min_time_stop(scenario, goal, bounds=(period, longest), **options)
@@ -318,7 +324,7 @@ def run(args) -> int:
     elif target is None:
         same = _braking_residual(scenario, plan.duration)
     else:
-        same = _motion_reference(scenario, target, limits, plan.duration)[0]
+        same = _motion_reference(scenario, target, limits, plan.duration)
     summary = _summary(plan, scenario, reference, same, args, limits)
     if task is not None:
         summary["cartesian"] = _task_summary(task, scenario)
@@ -340,20 +346,24 @@ def _bounded(limits: Limits) -> bool:
     return all(getattr(limits, key) is not None for key in ("velocity", "acceleration", "jerk"))
 
 
-def _motion_reference(scenario: Scenario, target: dict, limits: Limits, duration: float | None) -> tuple:
-    """(m, s or None): the residual tip range of the motion a plan is compared with and that motion's
-    minimum time: the time-optimal motion within the velocity, acceleration and jerk limits (at its
-    minimum time, or slowed to `duration` s if that is longer), or without them (None) the minimum-jerk
-    (quintic) rest-to-rest motion of `duration` s."""
+def _shortest(scenario: Scenario, target: dict, limits: Limits) -> float | None:
+    """s, the time-optimal motion's duration within the velocity, acceleration and jerk limits (None without
+    all three)."""
+    if not _bounded(limits):
+        return None
+    return float(max(d.breakpoints[-1] for d in time_optimal_drives(scenario, target, limits).values()))
+
+
+def _motion_reference(scenario: Scenario, target: dict, limits: Limits, duration: float | None) -> float:
+    """m, the residual tip range of the motion a plan is compared with: the time-optimal motion within the
+    velocity, acceleration and jerk limits (at its minimum time, or slowed to `duration` s if that is longer),
+    or without them the minimum-jerk (quintic) rest-to-rest motion of `duration` s."""
     if _bounded(limits):
-        fastest = time_optimal_drives(scenario, target, limits)
-        shortest = float(max(d.breakpoints[-1] for d in fastest.values()))
-        longer = duration is not None and duration > shortest
-        drives = time_optimal_drives(scenario, target, limits, duration=duration) if longer else fastest
+        drives = time_optimal_drives(scenario, target, limits, duration=duration)
     else:
-        shortest, drives = None, min_jerk_drives(scenario, target, duration)
+        drives = min_jerk_drives(scenario, target, duration)
     case = motion_scenario(scenario, drives)
-    return case.residual(case.simulate(**VERIFY), joints=()).tip_range, shortest
+    return case.residual(case.simulate(**VERIFY), joints=()).tip_range
 
 
 def _summary(plan: StopPlan, scenario: Scenario, braking: float, same: float, args, limits: Limits) -> dict:
