@@ -31,7 +31,7 @@ from rfemb.analysis import (
     time_optimal_drives,
     zv_drives,
 )
-from rfemb.analysis._ik import frame_pose
+from rfemb.analysis._ik import frame_pose, solve_frame
 from rfemb.analysis._plan import VERIFY
 from rfemb.analysis._plan_baseline import jerk_profile
 from rfemb.cli import main
@@ -120,6 +120,17 @@ def test_inverse_kinematics_out_of_reach(panda):
         frame_target(start, "gripper9", (0.1, 0.0, 0.0))
     with pytest.raises(ModelError, match="orientation_at"):
         frame_target(start, "clamp", (0.1, 0.0, 0.0), orientation_at=[0.0, 1.0])
+
+
+def test_inverse_kinematics_counts_only_the_joints_on_the_frames_chain(panda):
+    """Three arm joints and a beam SDE (below the clamp, so it cannot move it) out of reach: the message counts
+    the 3 joints that move the frame, not the 4 given."""
+    model = panda.model
+    q = np.zeros(model.n)
+    sde = int(panda.system.free[0])
+    p, R = frame_pose(model, q, "clamp")
+    with pytest.raises(ModelError, match="with 3 joints on its chain for its 6"):
+        solve_frame(model, q, "clamp", p + 2.0, R, joints=(0, 1, 2, sde))
 
 
 def test_double_s_is_minimum_time():

@@ -145,8 +145,8 @@ def solve_frame(
     )
     if not max(solution.position_error, solution.orientation_error) <= TOLERANCE:
         why = "within the joints' bounds" if np.isfinite([lo, hi]).any() else "(no bounds)"
-        if k < 6:
-            why += f" with {k} joints for its 6 position and orientation equations"
+        if len(on_chain) < 6:  # joints off the frame's chain do not move it
+            why += f" with {len(on_chain)} joints on its chain for its 6 position and orientation equations"
         raise ModelError(
             f"frame {frame!r} cannot reach the target {why}: left "
             f"{solution.position_error:.3g} m and {math.degrees(solution.orientation_error):.3g}°"
