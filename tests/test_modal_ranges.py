@@ -65,3 +65,28 @@ def test_a_sweep_whose_stops_the_linear_tail_refuses_falls_back_case_by_case(mon
     sweep = _sweep.braking_sweep(scenario, [scenario.braking_time])
     reference = scenario.residual(scenario.simulate()).tip_range
     assert sweep.tip_range[0] == pytest.approx(reference, rel=1e-3)
+
+
+def test_a_sweep_case_refused_in_its_braking_goes_alone_and_the_others_keep_the_batch(monkeypatch):
+    """One case whose phase B the modal method refuses is simulated on its own and records why; the other cases
+    of the batch keep their batched values to the bit (a refusal used to send every case to the general path)."""
+    from rfemb.analysis import _sweep
+    from rfemb.integrate._errors import ModalUnsupported
+    from rfemb.paper import planar
+
+    scenario = planar()
+    times = [0.45, 0.5, 0.55]
+    batched = _sweep.braking_sweep(scenario, times)
+    integrate_piece = _sweep.modal.integrate_piece
+
+    def refuse_the_middle(system, setup, t0, t1, *args):
+        if abs((t1 - t0) - 0.5) < 1e-9:
+            raise ModalUnsupported("refused for the test")
+        return integrate_piece(system, setup, t0, t1, *args)
+
+    monkeypatch.setattr(_sweep.modal, "integrate_piece", refuse_the_middle)
+    sweep = _sweep.braking_sweep(scenario, times)
+    assert sweep.fallbacks == (None, "refused for the test", None)
+    assert sweep.tip_range[[0, 2]].tolist() == batched.tip_range[[0, 2]].tolist()
+    case = scenario.with_braking(0.5)  # its own simulation's integrator is not the patched name
+    assert sweep.tip_range[1] == case.residual(case.simulate()).tip_range

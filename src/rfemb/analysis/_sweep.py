@@ -95,9 +95,9 @@ class Sweeper:
         if times.ndim != 1 or times.size == 0 or not np.isfinite(times).all():
             raise ModelError(f"`braking_times` must be a non-empty 1-D array of finite values, got shape {times.shape}")
         cases = [scenario.with_braking(float(b)) for b in times]
-        linear, spans, why = self._modal(cases)
+        linear, spans, fallbacks = self._modal(cases)
         tip, joint = spans[:, 0].copy(), spans[:, 1:].copy()
-        methods, fallbacks = ["modal"] * len(cases), [why] * len(cases)
+        methods = ["modal"] * len(cases)
         for i in np.flatnonzero(~linear):  # each on its own, with the general fallback
             case = cases[i]
             with warnings.catch_warnings():
@@ -125,19 +125,21 @@ class Sweeper:
         linear, spans, _ = self._modal([self.scenario.with_braking(float(braking_time))])
         return float(spans[0, 0]) if linear[0] else None
 
-    def _modal(self, cases: list[Scenario]) -> tuple[np.ndarray, np.ndarray, str | None]:
+    def _modal(self, cases: list[Scenario]) -> tuple[np.ndarray, np.ndarray, list]:
         """(linear (N,) bool: the cases the modal path gives, their (tip, joint ranges) (N, 1 + k), nan elsewhere,
-        why every case was refused or None)."""
+        (N,) why each case's modal path was refused, None where it was not)."""
         spans = np.full((len(cases), 1 + len(self.scenario.residual_joints)), np.nan)
         try:
             if self._tail is None:
                 self._tail = _PhaseC(self.scenario)
-            states = np.array(self._braked_states(cases))
-            linear = self._tail.accepts(states)
-            spans[linear] = self._tail.ranges(states[linear])
-            return linear, spans, None
-        except ModalUnsupported as why:
-            return np.zeros(len(cases), dtype=bool), spans, str(why)
+            system, shared = self._phase_a(cases)
+        except ModalUnsupported as why:  # the linear tail or phase A: every case
+            return np.zeros(len(cases), dtype=bool), spans, [str(why)] * len(cases)
+        states, whys = self._braked_states(system, shared, cases)
+        linear = np.array([why is None for why in whys])
+        linear[linear] = self._tail.accepts(states[linear])
+        spans[linear] = self._tail.ranges(states[linear])
+        return linear, spans, whys
 
     def _phase_a(self, cases: list[Scenario]):
         """(system, modal.Trunk) reaching every case's t_bo: the kept one, else a new one to the latest t_bo (its
@@ -151,18 +153,21 @@ class Sweeper:
             self._trunk = system, modal.trunk(system, setup, 0.0, z0, latest.t_brake, self.max_step)
         return self._trunk
 
-    def _braked_states(self, cases: list[Scenario]) -> list[np.ndarray]:
-        """Free state (2nf,) at every case's t_stop: phase A shared (the trunk, branched at every t_bo exactly as
-        the case's own simulation would step), phase B its own (ETDRK4)."""
-        system, shared = self._phase_a(cases)
+    def _braked_states(self, system: PartitionedSystem, shared, cases: list[Scenario]) -> tuple[np.ndarray, list]:
+        """((N, 2nf) free states at every case's t_stop, nan where its phase B was refused; (N,) why each was
+        refused or None): phase A shared (the trunk `shared` of `system`, branched at every t_bo exactly as the
+        case's own simulation would step), phase B its own (ETDRK4)."""
         setup, nf = shared.setup, system.free.size
         braking, _ = shared.states([c.t_brake for c in cases])
-        states = []
-        for case, z in zip(cases, braking):
+        states, whys = np.full((len(cases), 2 * nf), np.nan), [None] * len(cases)
+        for i, (case, z) in enumerate(zip(cases, braking)):
             own = _driven_by(system, case)
-            own_setup = dataclasses.replace(setup, table=drive_table(own.drives)).about(own, z[:nf], case.t_brake)
-            states.append(modal.integrate_piece(own, own_setup, case.t_brake, case.t_stop, z, self.max_step)[1])
-        return states
+            try:
+                own_setup = dataclasses.replace(setup, table=drive_table(own.drives)).about(own, z[:nf], case.t_brake)
+                states[i] = modal.integrate_piece(own, own_setup, case.t_brake, case.t_stop, z, self.max_step)[1]
+            except ModalUnsupported as why:  # this case alone takes the general path
+                whys[i] = str(why)
+        return states, whys
 
 
 def _driven_by(system: PartitionedSystem, case: Scenario) -> PartitionedSystem:
