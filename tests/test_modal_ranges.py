@@ -60,7 +60,7 @@ def test_a_sweep_whose_stops_the_linear_tail_refuses_falls_back_case_by_case(mon
     from rfemb.analysis import _sweep
     from rfemb.paper import planar
 
-    monkeypatch.setattr(_sweep._PhaseC, "accepts", lambda self, states: np.zeros(len(states), dtype=bool))
+    monkeypatch.setattr(_sweep.LinearTail, "accepts", lambda self, states: np.zeros(len(states), dtype=bool))
     scenario = planar()
     sweep = _sweep.braking_sweep(scenario, [scenario.braking_time])
     reference = scenario.residual(scenario.simulate()).tip_range

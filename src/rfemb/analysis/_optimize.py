@@ -32,9 +32,9 @@ import numpy as np
 
 from rfemb._errors import ModelError
 from rfemb.analysis._metrics import modal_ranges, peak_driving_torques
-from rfemb.analysis._modes import frame_jacobian, state_space
-from rfemb.analysis._scenario import WINDOW_DELAY, Scenario
-from rfemb.analysis._sweep import Sweeper
+from rfemb.analysis._modes import frame_jacobian
+from rfemb.analysis._scenario import Scenario
+from rfemb.analysis._sweep import LinearTail, Sweeper
 from rfemb.dynamics import PartitionedSystem, frame_position, initial_equilibrium, linearize
 from rfemb.integrate import simulate
 from rfemb.model import Braking, Locked
@@ -168,17 +168,15 @@ def linear_residual(scenario: Scenario, braking_times, *, joint: int | None = No
 
 
 class _LinearModel:
-    """:func:`linear_residual` of one scenario and objective, its linearisation and modes computed once."""
+    """:func:`linear_residual` of one scenario and objective: the final pose's modes and observation row
+    (:class:`rfemb.analysis._sweep.LinearTail`) and the braking's modal forcing, computed once."""
 
     def __init__(self, scenario: Scenario, joint: int | None):
-        system = scenario.system
-        linear = linearize(system, scenario.t_stop)
-        ss = state_space(linear, scenario.model, scenario.tip_frame)
-        row = ss.C[scenario.vertical] if joint is None else ss.C[3 + list(system.free).index(joint)]
-        self.lam, V = np.linalg.eig(ss.A)
-        self.forcing = np.linalg.solve(V, ss.B @ -_speeds(system))  # per unit 1/Δt_b
-        self.modal_row = row @ V
-        self.window = (WINDOW_DELAY, scenario.t_end - scenario.t_stop)
+        tail = LinearTail(dataclasses.replace(scenario, residual_joints=() if joint is None else (joint,)))
+        linear, nf = tail.linear, scenario.system.free.size
+        velocity = -np.linalg.solve(linear.M, linear.M_fd @ -_speeds(scenario.system))  # B u's q'_f rows
+        self.lam, self.modal_row, self.window = tail.lam, tail.modal_rows[-1], tail.window
+        self.forcing = tail.Vinv[:, nf:] @ velocity  # per unit 1/Δt_b
 
     def __call__(self, braking_times) -> np.ndarray:
         """(N,) residuals of the braking lengths (N,) s."""

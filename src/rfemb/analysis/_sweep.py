@@ -131,7 +131,7 @@ class Sweeper:
         spans = np.full((len(cases), 1 + len(self.scenario.residual_joints)), np.nan)
         try:
             if self._tail is None:
-                self._tail = _PhaseC(self.scenario)
+                self._tail = LinearTail(self.scenario)
             system, shared = self._phase_a(cases)
         except ModalUnsupported as why:  # the linear tail or phase A: every case
             return np.zeros(len(cases), dtype=bool), spans, [str(why)] * len(cases)
@@ -177,13 +177,14 @@ def _driven_by(system: PartitionedSystem, case: Scenario) -> PartitionedSystem:
     return own
 
 
-class _PhaseC:
-    """The shared linear tail: final equilibrium, its modes and the observation rows."""
+class LinearTail:
+    """The shared linear tail: final equilibrium, its linearisation (`linear`), its modes and the observation rows
+    of the tip and the scenario's residual joints."""
 
     def __init__(self, scenario: Scenario):
         system = scenario.system
         nf = system.free.size
-        linear = linearize(system, scenario.t_stop)
+        self.linear = linear = linearize(system, scenario.t_stop)
         self.z_eq = np.concatenate([linear.q[system.free], np.zeros(nf)])
         response = modal.linear_response(linear, self.z_eq, 0.0, self.z_eq)  # its modes only
         self.lam = response.lam
