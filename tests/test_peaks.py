@@ -4,7 +4,8 @@ The reference samples every piece every 0.1 ms (both one-sided limits at its end
 neighbourhood every 0.5 µs and takes the parabola through the three best of those: the sampled peak then misses the
 continuous one by ~s''·(0.25 µs)² ≈ 1e-11 relative. The coarse search (steps' ends, ringing modes resolved, refined
 candidates) must find the same peaks (measured: 5e-14 relative, times within 1e-8 s), and at least the 0.1 ms grid's
-best sample.
+best sample. The reference evaluates the loads by the general path (SimulationResult's samples, the rotations by
+body_rotations), the search by the compiled one of rfemb.analysis._sampled.
 """
 
 from __future__ import annotations
@@ -23,16 +24,20 @@ CLOSE = 5e-7  # s, the resampling around its best sample
 
 def brute_force(result, loads: _Loads) -> tuple[np.ndarray, np.ndarray]:
     """(values (P,), times (P,)) of the reference peaks (module docstring)."""
+
+    def evaluate(t, which):
+        return loads.scalars(loads.raw(t, which))
+
     times = [np.linspace(a, b, int(np.ceil((b - a) / FINE)) + 1) for a, b in result.segments]
     t = np.concatenate(times)
     which = np.concatenate([np.full(x.size, s) for s, x in enumerate(times)])
-    values = loads.at(t, which)
+    values = evaluate(t, which)
     peaks, when = np.empty(values.shape[1]), np.empty(values.shape[1])
     for r in range(values.shape[1]):
         i = int(values[:, r].argmax())
         a, b = result.segments[which[i]]
         near = np.clip(t[i] + np.arange(-100, 101) * CLOSE, a, b)
-        v = loads.at(near, np.full(near.size, which[i]))[:, r]
+        v = evaluate(near, np.full(near.size, which[i]))[:, r]
         k = int(np.clip(v.argmax(), 1, near.size - 2))
         lo, mid, hi = v[k - 1 : k + 2]
         curve = lo - 2 * mid + hi

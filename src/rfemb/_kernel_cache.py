@@ -21,7 +21,7 @@ import pathlib
 
 __all__ = ["KERNEL_PACKAGES", "STAMP", "check", "sources_digest"]
 
-KERNEL_PACKAGES = ("dynamics", "integrate")
+KERNEL_PACKAGES = ("dynamics", "integrate", "analysis")
 """The subpackages of rfemb whose modules define compiled (Numba) kernels."""
 STAMP = "rfemb-kernels.sha1"
 """Name of the digest file written beside the cached kernels."""

@@ -9,7 +9,8 @@ import numpy as np
 
 from rfemb._errors import ModelError
 from rfemb.analysis._modes import frame_jacobian
-from rfemb.analysis._peaks import motion_peaks, refined_maxima
+from rfemb.analysis._peaks import _parabola, motion_peaks, refined_maxima, sample_times
+from rfemb.analysis._sampled import dense_pieces, piece_coordinates
 from rfemb.dynamics import frame_position, initial_equilibrium, orientations, positions
 from rfemb.dynamics._frames import frame_positions
 from rfemb.integrate import SimulationResult
@@ -18,7 +19,6 @@ from rfemb.integrate._modal import LinearResponse
 __all__ = [
     "ResidualVibration",
     "residual_vibration",
-    "sample_times",
     "observation_rows",
     "modal_ranges",
     "VibrationReport",
@@ -39,12 +39,6 @@ rule. Against 0.02 ms samples of the planar and spatial cases: the RMS within 8e
 standard deviation every 5e-4 s, as before, missed by up to 6e-5), joint 4's range equal to the exact one on the
 modal sum to 6e-15 (before: 2.2e-6), the tip's displacement range within 1.4e-6 (its minimum, near zero, is a cusp
 of |tip - tip_eq|; before: 1.5e-3)."""
-
-
-def sample_times(start: float, end: float, dt: float = SAMPLE_DT) -> np.ndarray:
-    """Equally spaced times covering [start, end] with spacing ≤ dt, both ends included."""
-    count = max(2, math.ceil((end - start) / dt - 1e-9) + 1)
-    return np.linspace(start, end, count)
 
 
 @dataclass(frozen=True)
@@ -282,12 +276,13 @@ def vibration_report(
     if gripper is not None and gripper not in result.loads_at:
         raise ModelError(f"the loads of joint {gripper + 1} were not recorded (simulate with loads_at)")
     t = sample_times(lo, min(hi, t_hi), dt)
-    q, _ = result.state(t)
+    coordinates = _coordinates(result)
+    q = coordinates(t)
     q_eq = q[-1].copy()
     q_eq[result.free] = initial_equilibrium(result.system, t[-1])
     tip_eq = frame_positions(result.model, q_eq, [frame])[0]
     joints = [int(j) for j in joints]
-    signals = _window_signals(result, frame, joints, tip_eq)
+    signals = _window_signals(result.model, coordinates, frame, joints, tip_eq)
     values = signals(q)  # (N, 4 + J): tip x, y, z, d = |tip - tip_eq|, joints
     both = np.hstack([values, -values])
     extremes, _ = refined_maxima([(t, np.zeros(t.size, dtype=int), both, None)], lambda x, _: signals(x, both=True))
@@ -312,13 +307,29 @@ def vibration_report(
     )
 
 
-def _window_signals(result: SimulationResult, frame: str, joints: list, tip_eq: np.ndarray):
+def _coordinates(result: SimulationResult):
+    """times (N,) s -> (N, n) joint coordinates of the continuous solution: one compiled call on a modal result
+    (:func:`rfemb.analysis._sampled.piece_coordinates`), else :meth:`SimulationResult.state`."""
+    pieces = dense_pieces(result)
+    if pieces is None:
+        return lambda t: result.state(t)[0]
+
+    def coordinates(t: np.ndarray) -> np.ndarray:
+        q = np.empty((t.size, result.model.n))
+        piece_coordinates(result._problem, pieces, t, result._piece_of(t), q)
+        return q
+
+    return coordinates
+
+
+def _window_signals(model, coordinates, frame: str, joints: list, tip_eq: np.ndarray):
     """The window's signals: (q (N, n) or times (N,) s, both) -> (N, 4 + J) tip x, y, z (m), d = |tip - tip_eq| (m)
-    and the joints' coordinates; from joint coordinates, or at times (`both`: the signals and their negatives)."""
+    and the joints' coordinates; from joint coordinates, or at times (`both`: the signals and their negatives, the
+    coordinates from `coordinates`, :func:`_coordinates`)."""
 
     def signals(x: np.ndarray, both: bool = False) -> np.ndarray:
-        q = result.state(x)[0] if both else x
-        tip = frame_positions(result.model, q, [frame])[:, 0]
+        q = coordinates(x) if both else x
+        tip = frame_positions(model, q, [frame])[:, 0]
         d = np.sqrt(((tip - tip_eq) ** 2).sum(axis=1))
         out = np.column_stack([tip, d, q[:, joints]])
         return np.hstack([out, -out]) if both else out
@@ -334,18 +345,6 @@ def _trapezoid_rms(x: np.ndarray) -> np.ndarray:
     w /= w.sum()
     mean = w @ x
     return np.sqrt(np.maximum(w @ (x - mean) ** 2, 0.0))
-
-
-def _parabola_peak(x: np.ndarray, k: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Value and offset (in samples, |offset| ≤ 1/2) of the vertex of the parabola through x[k-1], x[k], x[k+1],
-    for local maxima k (M,) of equally spaced samples x; the sample itself at either end of x."""
-    inner = (k > 0) & (k < x.size - 1)
-    a, b, c = x[np.clip(k - 1, 0, None)], x[k], x[np.clip(k + 1, None, x.size - 1)]
-    curve = a - 2.0 * b + c
-    use = inner & (curve < 0.0)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        offset = np.where(use, 0.5 * (a - c) / curve, 0.0)
-    return b - 0.25 * (a - c) * offset, offset
 
 
 def decay_rate(t: np.ndarray, deviation: np.ndarray) -> tuple[float, float, int]:
@@ -371,8 +370,8 @@ def decay_rate(t: np.ndarray, deviation: np.ndarray) -> tuple[float, float, int]
     peaks = peaks[d[peaks] > 0]
     if peaks.size < 3:
         return math.nan, math.nan, int(peaks.size)
-    value, offset = _parabola_peak(d, peaks)
-    times = t[peaks] + offset * (t[1] - t[0])
+    three = np.stack([peaks - 1, peaks, peaks + 1])  # every peak lies strictly inside: between two crossings
+    times, value = _parabola(t[three], d[three], t[peaks - 1], t[peaks + 1])
     slope, intercept = np.polyfit(times - t[0], np.log(value), 1)
     return float(-slope), float(math.exp(intercept)), int(peaks.size)
 

@@ -47,12 +47,14 @@ import math
 
 import numpy as np
 
+from rfemb.analysis._sampled import dense_pieces, piece_loads
 from rfemb.dynamics._frames import body_rotations
 from rfemb.integrate._modal import LinearResponse, ModalPiece
 
 __all__ = [
     "motion_peaks",
     "refined_maxima",
+    "sample_times",
     "RINGING",
     "RESOLUTION",
     "ROUND_OFF",
@@ -84,6 +86,7 @@ class _Loads:
     def __init__(self, result, gripper: int | None, axis: np.ndarray | None):
         self.result, self.gripper, self.axis = result, gripper, axis
         self.k = result.driven.size
+        self.pieces = dense_pieces(result)
 
     def raw(self, t, which) -> np.ndarray:
         """(M, R) raw components at times t (M,) on pieces `which` (M,) (one-sided limits at piece ends)."""
@@ -115,8 +118,14 @@ class _Loads:
         return np.hstack([out, norms])
 
     def at(self, t, which) -> np.ndarray:
-        """(M, P) the magnitudes at times t on pieces `which`."""
-        return self.scalars(self.raw(t, which))
+        """(M, P) the magnitudes at times t on pieces `which`: in one compiled call on a modal result
+        (:func:`rfemb.analysis._sampled.piece_loads`), else from :meth:`raw`."""
+        if self.pieces is None:
+            return self.scalars(self.raw(t, which))
+        out = np.empty((t.size, self.k + (0 if self.gripper is None else 3)))
+        gripper, axis = (-1, np.zeros(3)) if self.gripper is None else (self.gripper, self.axis)
+        piece_loads(self.result._problem, self.pieces, t, which.astype(np.int64), gripper, axis, out)
+        return out
 
 
 def motion_peaks(result, gripper: int | None, axis: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
@@ -128,18 +137,25 @@ def motion_peaks(result, gripper: int | None, axis: np.ndarray | None) -> tuple[
       axis: (3,) the beam's unit direction in the gripper body's frame (``beam_axis``), None without a gripper.
     """
     loads = _Loads(result, gripper, axis)
-    samples = []  # (t, which, values (M, P), extra margin (P,)) of each piece
     modal = [piece for piece in result.dense if isinstance(piece, ModalPiece)]
     scale = max([(np.abs(p.W) * _acceleration_gain(p)).max(initial=0.0) for p in modal], default=0.0)
-    linear = []
+    times, linear = {}, []
     for s, piece in enumerate(result.dense):
         a, b = result.segments[s]
         if isinstance(piece, LinearResponse):
             linear.append((s, piece, b))
-            continue
-        t = _modal_times(piece, scale) if isinstance(piece, ModalPiece) else _uniform_times(a, b, result.sample_dt)
-        which = np.full(t.size, s)
-        samples.append((t, which, loads.at(t, which), None))
+        else:
+            times[s] = (
+                _modal_times(piece, scale) if isinstance(piece, ModalPiece) else sample_times(a, b, result.sample_dt)
+            )
+    samples = []  # (t, which, values (M, P), extra margin (P,)) of each piece, sampled in one call
+    if times:
+        which = [np.full(t.size, s) for s, t in times.items()]
+        values = np.split(
+            loads.at(np.concatenate(list(times.values())), np.concatenate(which)),
+            np.cumsum([t.size for t in times.values()])[:-1],
+        )
+        samples = [(t, w, v, None) for t, w, v in zip(times.values(), which, values)]
     best = np.max([v.max(axis=0) for (_, _, v, _) in samples], axis=0) if samples else None
     for s, piece, b in linear:
         part = _linear_samples(loads, s, piece, b, best)
@@ -179,9 +195,9 @@ def refined_maxima(samples: list, evaluate) -> tuple[np.ndarray, np.ndarray]:
                 best[r], when[r] = value, time
 
 
-def _uniform_times(a: float, b: float, dt: float) -> np.ndarray:
-    """(M,) s, [a, b] in equal parts of at most dt, both ends included."""
-    return np.linspace(a, b, max(2, math.ceil((b - a) / dt - 1e-9) + 1))
+def sample_times(start: float, end: float, dt: float) -> np.ndarray:
+    """(M,) s, equally spaced times covering [start, end] with spacing ≤ dt, both ends included."""
+    return np.linspace(start, end, max(2, math.ceil((end - start) / dt - 1e-9) + 1))
 
 
 def _acceleration_gain(piece: ModalPiece) -> np.ndarray:

@@ -12,6 +12,7 @@ from __future__ import annotations
 import json
 
 from rfemb.analysis import BrakingOptimum, RobustResult, Scenario, optimize_braking, robust_braking
+from rfemb.analysis._sampled import warm_up as warm_up_report
 from rfemb.integrate import warm_up
 from rfemb.model import Braking
 from rfemb.paper import explain
@@ -209,6 +210,8 @@ def run(args) -> int:
     _check(args, 2.0 * scenario.equivalent_time)
     joint = _joint(args.objective, scenario)
     warm_up()  # Numba's one-time loading is not part of wall_time_s (DESIGN §4)
+    if args.max_torque is not None:  # the peak torques' samples
+        warm_up_report()
     opt = optimize_braking(
         scenario,
         near=args.near,

@@ -10,6 +10,7 @@ import numpy as np
 
 from rfemb._errors import ModelError
 from rfemb.analysis import Scenario, VibrationReport, vibration_report
+from rfemb.analysis._sampled import warm_up as warm_up_report
 from rfemb.integrate import warm_up
 from rfemb.integrate._methods import METHODS
 from rfemb.io import load_scenario, save_result
@@ -178,6 +179,7 @@ def run(args) -> int:
     scenario = _scenario(args)  # bad input fails before the compiled kernels load
     built = time.perf_counter() - start
     warm_up()  # Numba's one-time loading is not part of wall_time_s (DESIGN §4)
+    warm_up_report()
     start = time.perf_counter()
     period, modal_decay = _first_mode(scenario)
     _check_long_enough(scenario, period)

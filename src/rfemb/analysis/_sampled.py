@@ -1,0 +1,201 @@
+"""A modal result's loads and joint coordinates at many times, in one compiled call each (the report's samples).
+
+:class:`DensePieces` holds every piece of a result of the modal integrator in one set of arrays: a piece of
+ETDRK4 steps (:class:`rfemb.integrate._modal.ModalPiece`) by its steps, an exact linear piece
+(:class:`rfemb.integrate._modal.LinearResponse`) as one "step" from its start with the modes' amplitudes B,
+y = z_eq + Re(B e^{λ τ}). :func:`piece_loads` gives the magnitudes the report's peaks are of (|Q_d| of every driven
+joint and at the gripper |a × τ|, |force|, |torque|, Eq. 5), :func:`piece_coordinates` the joint coordinates. The
+dense solution is :class:`ModalPiece`'s (its compiled interpolant and end-of-step miss, the miss once per run of
+samples in one step), the loads those of :func:`rfemb.integrate._free_dynamics.sample_partitioned` (the hybrid
+articulated-body pass and its inverse dynamics, O(n) per sample), to round-off. (At a step's end q''_f could come
+from w' = Λ w + N, N being stored there, leaving only the inverse dynamics: measured, that saves 5 % of a sample,
+the forward pass's kinematics and inertias being most of its cost.)
+"""
+
+from __future__ import annotations
+
+import weakref
+from typing import NamedTuple
+
+import numpy as np
+from numba import njit
+
+from rfemb.dynamics._articulated import hybrid_loads
+from rfemb.dynamics._compiled import _T
+from rfemb.integrate._free_dynamics import driven_motion, hybrid_free_accelerations, make_stage_workspace
+from rfemb.integrate._modal import LinearResponse, ModalPiece, _interpolant, _real_map
+
+__all__ = ["DensePieces", "dense_pieces", "piece_loads", "piece_coordinates", "warm_up"]
+
+
+class DensePieces(NamedTuple):
+    """The pieces of a modal result (S pieces, R stored rows in all, m modes, 2nf free states).
+
+    Attributes:
+      linear: (S,) int64, 1 for an exact linear piece, 0 for a piece of steps.
+      modes: (S,) int64, the modes each piece sums (a linear piece's p conjugate pairs, else m).
+      first: (S + 1,) int64, piece s's rows are first[s] .. first[s + 1] - 1 (one row for a linear piece).
+      T: (R,) s, the steps' times (a linear piece's start).
+      W: (R, m) complex, the modal states there (a linear piece's: zeros).
+      N: (R, m) complex, the remainders there (zeros).
+      lam: (S, m) complex, 1/s, each piece's modal rates (a linear piece's padded with zeros).
+      V: (S, 2nf, m) complex, its modes (a linear piece's amplitudes B, padded with zeros).
+      offset: (S, 2nf), its reference state (z_ref, or the equilibrium z_eq).
+      middle: (S,) s, the middle of each piece (selecting its drives' polynomials).
+    """
+
+    linear: np.ndarray
+    modes: np.ndarray
+    first: np.ndarray
+    T: np.ndarray
+    W: np.ndarray
+    N: np.ndarray
+    lam: np.ndarray
+    V: np.ndarray
+    offset: np.ndarray
+    middle: np.ndarray
+
+
+def dense_pieces(result) -> DensePieces | None:
+    """The :class:`DensePieces` of a :class:`rfemb.integrate.SimulationResult` (built once per result), or None
+    unless every piece is a modal one and the drives are compiled."""
+    if result not in _CACHE:
+        _CACHE[result] = _pack(result)
+    return _CACHE[result]
+
+
+_CACHE: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
+def _pack(result) -> DensePieces | None:
+    """:func:`dense_pieces`, built."""
+    if result._problem is None or not all(isinstance(p, (ModalPiece, LinearResponse)) for p in result.dense):
+        return None
+    m = 2 * result.free.size
+    S = len(result.dense)
+    rows = [p.T.size if isinstance(p, ModalPiece) else 1 for p in result.dense]
+    first = np.concatenate([[0], np.cumsum(rows)]).astype(np.int64)
+    T = np.empty(first[-1])
+    W, N = np.zeros((first[-1], m), complex), np.zeros((first[-1], m), complex)
+    lam, V = np.zeros((S, m), complex), np.zeros((S, m, m), complex)
+    offset, linear, modes = np.empty((S, m)), np.zeros(S, dtype=np.int64), np.full(S, m, dtype=np.int64)
+    for s, piece in enumerate(result.dense):
+        a, b = first[s], first[s + 1]
+        if isinstance(piece, ModalPiece):
+            T[a:b], W[a:b], N[a:b] = piece.T, piece.W, piece.N
+            lam[s], V[s], offset[s] = piece.lam, piece.V, piece.z_ref
+        else:
+            rates, B = piece._terms
+            T[a], linear[s], modes[s], offset[s] = piece.t0, 1, rates.size, piece.z_eq
+            lam[s, : rates.size], V[s, :, : rates.size] = rates, B
+    return DensePieces(linear, modes, first, T, W, N, lam, V, offset, result._middles)
+
+
+@njit(cache=True)
+def _free_state(pieces, s, t, y, w, miss, last):
+    """Fill y (2nf, 1) with the free state at t (s) on piece s (:class:`ModalPiece`'s dense solution, or the linear
+    piece's modal sum; on a linear piece only y's rows, which may be the coordinates' nf); w, miss (m,) complex
+    scratch; last (2,) int64 the (piece, step) whose miss is in `miss`, updated."""
+    a, b = pieces.first[s], pieces.first[s + 1]
+    lam, V, offset = pieces.lam[s], pieces.V[s], pieces.offset[s]
+    if pieces.linear[s]:
+        tau = t - pieces.T[a]
+        p = pieces.modes[s]
+        for i in range(p):
+            w[i] = np.exp(lam[i] * tau)
+        for r in range(y.shape[0]):
+            acc = offset[r]
+            for i in range(p):
+                acc += V[r, i].real * w[i].real - V[r, i].imag * w[i].imag
+            y[r, 0] = acc
+        return
+    T, W, N = pieces.T[a:b], pieces.W[a:b], pieces.N[a:b]
+    k = min(max(np.searchsorted(T, t, side="right") - 1, 0), T.size - 2)
+    tau, h = t - T[k], T[k + 1] - T[k]
+    if tau == 0.0 or tau == h:
+        _real_map(V, W[k + (tau != 0.0)], offset, y, 0)
+        return
+    if last[0] != s or last[1] != k:
+        last[0], last[1] = s, k
+        _interpolant(lam, W, N, k, h, h, miss)
+        for i in range(lam.size):
+            miss[i] = W[k + 1, i] - miss[i]
+    _interpolant(lam, W, N, k, tau, h, w)
+    r = (tau / h) ** 2
+    for i in range(lam.size):
+        w[i] += r * miss[i]
+    _real_map(V, w, offset, y, 0)
+
+
+@njit(cache=True)
+def piece_loads(problem, pieces, t, which, gripper, axis, out):
+    """out (M, P): at times t (M,) s on pieces `which` (M,) (a time at a piece's end: its one-sided limit), |Q_d| of
+    the k driven joints and, when gripper ≥ 0, at that joint |a × τ|, |force|, |torque| (Eq. 5; a = T axis the beam's
+    direction in the base frame, τ the torque about the joint; P = k + 3, else k).
+
+    Args:
+      problem: the result's :class:`rfemb.integrate._free_dynamics.FreeProblem`.
+      pieces: its :class:`DensePieces`.
+      t: (M,) s.  which: (M,) int64.  gripper: joint index or -1.  axis: (3,) the beam's direction in the
+        gripper body's frame.  out: (M, P) output, N·m (N).
+    """
+    nf, n, k = problem.free.size, problem.tree.parent.size, problem.driven.size
+    ws = make_stage_workspace(problem)
+    m = pieces.lam.shape[1]
+    y, w, miss = np.empty((2 * nf, 1)), np.empty(m, np.complex128), np.empty(m, np.complex128)
+    last = np.array([-1, -1])
+    acc, Q = np.empty(nf), np.empty(n)
+    loads = np.array([max(gripper, 0)])
+    force, torque = np.empty((1, 3)), np.empty((1, 3))
+    for j in range(t.size):
+        s = which[j]
+        _free_state(pieces, s, t[j], y, w, miss, last)
+        hybrid_free_accelerations(problem, t[j], pieces.middle[s], y[:nf, 0], y[nf:, 0], acc, ws)
+        hybrid_loads(problem.tree.body, ws.kernel.bodies, ws.articulated, Q, loads, force, torque)
+        for c in range(k):
+            out[j, c] = abs(Q[problem.driven[c]])
+        if gripper < 0:
+            continue
+        R = ws.kernel.bodies[gripper, _T : _T + 9]
+        a0 = R[0] * axis[0] + R[1] * axis[1] + R[2] * axis[2]
+        a1 = R[3] * axis[0] + R[4] * axis[1] + R[5] * axis[2]
+        a2 = R[6] * axis[0] + R[7] * axis[1] + R[8] * axis[2]
+        f, m_ = force[0], torque[0]
+        c0, c1, c2 = a1 * m_[2] - a2 * m_[1], a2 * m_[0] - a0 * m_[2], a0 * m_[1] - a1 * m_[0]
+        out[j, k] = np.sqrt(c0 * c0 + c1 * c1 + c2 * c2)
+        out[j, k + 1] = np.sqrt(f[0] * f[0] + f[1] * f[1] + f[2] * f[2])
+        out[j, k + 2] = np.sqrt(m_[0] * m_[0] + m_[1] * m_[1] + m_[2] * m_[2])
+
+
+@njit(cache=True)
+def piece_coordinates(problem, pieces, t, which, out):
+    """out (M, n): the joint coordinates at times t (M,) s on pieces `which` (M,) int64 (:func:`piece_loads`)."""
+    nf = problem.free.size
+    m = pieces.lam.shape[1]
+    y, w, miss = np.empty((2 * nf, 1)), np.empty(m, np.complex128), np.empty(m, np.complex128)
+    last = np.array([-1, -1])
+    motion = np.empty((3, problem.driven.size))
+    for j in range(t.size):
+        s = which[j]
+        _free_state(pieces, s, t[j], y[:nf] if pieces.linear[s] else y, w, miss, last)  # the rates are not needed
+        driven_motion(problem.table, t[j], pieces.middle[s], motion[0], motion[1], motion[2])
+        for c in range(nf):
+            out[j, problem.free[c]] = y[c, 0]
+        for c in range(problem.driven.size):
+            out[j, problem.driven[c]] = motion[0, c]
+
+
+def warm_up() -> None:
+    """Load (on the very first run, compile) this module's kernels, as :func:`rfemb.integrate.warm_up` does the
+    integrator's, so that timings taken after it exclude Numba's one-time work: on the warm-up model
+    (:func:`rfemb.integrate._simulate.warm_up_model`, a braked joint carrying a beam along x) at one time."""
+    from rfemb.integrate import simulate
+    from rfemb.integrate._simulate import warm_up_model
+    from rfemb.model import Braking
+
+    result = simulate(warm_up_model(), {0: Braking(0.1, 0.05, 0.05)}, 0.2, loads_at=(0,))
+    t = np.array([0.1])
+    which = result._piece_of(t)
+    pieces = dense_pieces(result)
+    piece_loads(result._problem, pieces, t, which, 0, np.array([1.0, 0.0, 0.0]), np.empty((1, 4)))
+    piece_coordinates(result._problem, pieces, t, which, np.empty((1, result.model.n)))
