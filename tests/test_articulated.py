@@ -21,7 +21,7 @@ import pytest
 from conftest import random_tree  # tests/ is on sys.path under pytest
 from rfemb.dynamics import joint_loads, mass_matrix_and_bias
 from rfemb.dynamics._articulated import ARTICULATED_COLUMNS, hybrid_accelerations, hybrid_loads
-from rfemb.dynamics._compiled import kernel_model
+from rfemb.dynamics._compiled import kernel_model, make_workspace
 from rfemb.io import load_scenario
 
 BACKWARD_RTOL = 1e-13
@@ -33,7 +33,7 @@ def hybrid(model, q, qd, qdd, driven, loads=()):
     body = kernel_model(model).arrays().body
     out = np.where(driven, qdd, np.nan)
     load = model.spring_damper_forces(q, qd)
-    B = np.empty((model.n + 1, 49))
+    B = make_workspace(model.n).bodies
     scratch = np.empty((model.n + 1, ARTICULATED_COLUMNS))
     hybrid_accelerations(body, q, qd, out, load, driven.astype(np.int64), B, scratch)
     if not len(loads):

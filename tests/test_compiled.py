@@ -27,6 +27,7 @@ neither hand a new model the arrays of a dead one nor keep models alive
 
 from __future__ import annotations
 
+import dataclasses
 import weakref
 
 import numpy as np
@@ -93,6 +94,11 @@ def check_kernel(model, q, qd, what):
     return M, F
 
 
+def diagonal_inertias(model):
+    """The model with each body's inertia reduced to its diagonal (still positive definite)."""
+    return dataclasses.replace(model, inertia=model.inertia * np.eye(3))
+
+
 def scenario_state(scenario, rng):
     """Random state: robot joints O(1) rad and rad/s, beam SDEs O(1e-2) rad, O(1) rad/s."""
     n = scenario.model.n
@@ -110,12 +116,14 @@ def scenario_state(scenario, rng):
 @pytest.mark.parametrize("seed", SEEDS)
 def test_kernel_matches_reference_random_trees(seed, n):
     rng = np.random.default_rng(7919 * seed + n)
-    # default mix (30 % prismatic, 15 % massless connectors), a prismatic-heavy tree and
-    # a connector-heavy one; all kept alive for the whole test (distinct ids in the cache)
+    # default mix (30 % prismatic, 15 % massless connectors), a prismatic-heavy tree, a
+    # connector-heavy one and one of inertias diagonal in the body frames (the kernel's cheaper
+    # rotation of those); all kept alive for the whole test (distinct ids in the cache)
     models = [
         random_tree(rng, n),
         random_tree(rng, n, prismatic=0.8, massless=0.1),
         random_tree(rng, n, prismatic=0.2, massless=0.6),
+        diagonal_inertias(random_tree(rng, n)),
     ]
     for k, model in enumerate(models):
         for _ in range(3):
@@ -179,13 +187,21 @@ def test_kernel_cache_follows_the_model():
 
 def test_kernel_model_arrays_are_the_models():
     # the kernel layout: C-contiguous int64 joint rows and one float64 row per body (the base's: gravity);
-    # the rows repeat the tree (parent, kind) as floats, which the passes read
+    # the rows repeat the tree (parent, kind) as floats, which the passes read, with the kind of inertia
+    # (0 none, 1 diagonal, 2 full) and the first body of each one's run of direct predecessors
     model = random_tree(np.random.default_rng(5), 7)
+    model = dataclasses.replace(
+        model, inertia=np.where(np.arange(7)[:, None, None] % 2, model.inertia * np.eye(3), model.inertia)
+    )
+    parents = list(model.parent)
+    runs = [0] * 7
+    for i in range(7):
+        runs[i] = runs[i - 1] if i and parents[i] == i - 1 else i
     km = kernel_model(model)
     assert isinstance(km.arrays(), KernelArrays)
     parent, revolute, body = km.arrays()
     assert parent.dtype == revolute.dtype == np.int64 and body.dtype == np.float64
-    assert all(a.flags.c_contiguous for a in km.arrays()) and body.shape == (8, 22)
+    assert all(a.flags.c_contiguous for a in km.arrays()) and body.shape == (8, 23)
     np.testing.assert_array_equal(parent, model.parent)
     np.testing.assert_array_equal(revolute, model.is_revolute)
     for got, ref in (
@@ -196,9 +212,10 @@ def test_kernel_model_arrays_are_the_models():
         (body[:7, 10:19], model.inertia.reshape(7, 9)),
         (body[:7, 19], model.parent),
         (body[:7, 20], model.is_revolute),
-        (body[:7, 21], (model.mass == 0.0) & (model.inertia == 0.0).all(axis=(1, 2))),
+        (body[:7, 21], np.where(model.mass == 0.0, 0, np.where(np.arange(7) % 2, 1, 2))),
+        (body[:7, 22], runs),
         (body[7, :3], model.gravity),
-        (body[7, 3:], np.zeros(19)),
+        (body[7, 3:], np.zeros(20)),
         (km.stiffness, model.stiffness),
         (km.damping, model.damping),
         (km.rest, model.rest),

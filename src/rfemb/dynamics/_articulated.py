@@ -26,7 +26,21 @@ from __future__ import annotations
 
 from numba import njit
 
-from rfemb.dynamics._compiled import _FA, _H, _J, _MASS, _O, _SA, _forward_pass, _parent
+from rfemb.dynamics._compiled import (
+    _FA,
+    _H,
+    _J,
+    _MASS,
+    _O,
+    _SA,
+    _cross,
+    _forward_pass,
+    _get3,
+    _inertia_times,
+    _motion_times,
+    _parent,
+    _set3,
+)
 
 __all__ = ["ARTICULATED_COLUMNS", "hybrid_accelerations", "hybrid_loads"]
 
@@ -41,7 +55,7 @@ def hybrid_accelerations(body, q, qd, qdd, load, driven, bodies, scratch):
     """q'' of the free joints, given those of the driven joints, by the articulated-body recursion.
 
     Args:
-      body: (n + 1, 22) float64, :attr:`rfemb.dynamics._compiled.KernelArrays.body`.
+      body: (n + 1, 23) float64, :attr:`rfemb.dynamics._compiled.KernelArrays.body`.
       q: (n,) joint coordinates, rad or m.
       qd: (n,) joint rates, rad/s or m/s.
       qdd: (n,) rad/s² or m/s²: read at the driven joints, written at the free ones.
@@ -141,7 +155,7 @@ def hybrid_loads(body, bodies, scratch, Q, loads, force, moment):
     """After :func:`hybrid_accelerations`: Q (Eq. 6) of every joint and the Eq. 5 loads of the `loads` joints.
 
     Args:
-      body: (n + 1, 22) float64, :attr:`rfemb.dynamics._compiled.KernelArrays.body`.
+      body: (n + 1, 23) float64, :attr:`rfemb.dynamics._compiled.KernelArrays.body`.
       bodies: (n + 1, 49) the forward pass's scratch of that evaluation.
       scratch: (n + 1, ARTICULATED_COLUMNS) its articulated scratch; its p^A columns are overwritten by the
         subtree loads (moment about the base origin, N·m; force, N).
@@ -151,33 +165,23 @@ def hybrid_loads(body, bodies, scratch, Q, loads, force, moment):
       moment: (L, 3) output, N·m, about the joint's location o^i, base frame.
     """
     n = Q.size
-    for i in range(n):  # f_i = f⁰_i + I_i ΔA_i, the inertia's blocks [[J, [h]x], [-[h]x, m 1]]
-        u0, u1, u2 = scratch[i, _DA], scratch[i, _DA + 1], scratch[i, _DA + 2]
-        u3, u4, u5 = scratch[i, _DA + 3], scratch[i, _DA + 4], scratch[i, _DA + 5]
-        h0, h1, h2, m = bodies[i, _H], bodies[i, _H + 1], bodies[i, _H + 2], bodies[i, _MASS]
-        for r in range(3):
-            j = _J + 3 * r
-            scratch[i, _PA + r] = bodies[i, _FA + r] + bodies[i, j] * u0 + bodies[i, j + 1] * u1 + bodies[i, j + 2] * u2
-        scratch[i, _PA] += h1 * u5 - h2 * u4
-        scratch[i, _PA + 1] += h2 * u3 - h0 * u5
-        scratch[i, _PA + 2] += h0 * u4 - h1 * u3
-        scratch[i, _PA + 3] = bodies[i, _FA + 3] + m * u3 - (h1 * u2 - h2 * u1)
-        scratch[i, _PA + 4] = bodies[i, _FA + 4] + m * u4 - (h2 * u0 - h0 * u2)
-        scratch[i, _PA + 5] = bodies[i, _FA + 5] + m * u5 - (h0 * u1 - h1 * u0)
+    for i in range(n):  # f_i = f⁰_i + I_i ΔA_i
+        u0, u1, u2 = _get3(scratch, i, _DA)
+        u3, u4, u5 = _get3(scratch, i, _DA + 3)
+        g0, g1, g2, g3, g4, g5 = _inertia_times(bodies, i, u0, u1, u2, u3, u4, u5)
+        _set3(scratch, i, _PA, bodies[i, _FA] + g0, bodies[i, _FA + 1] + g1, bodies[i, _FA + 2] + g2)
+        _set3(scratch, i, _PA + 3, bodies[i, _FA + 3] + g3, bodies[i, _FA + 4] + g4, bodies[i, _FA + 5] + g5)
     for i in range(n - 1, -1, -1):  # subtree sums (Eq. 5), leaves first
-        v = 0.0
-        for c in range(6):
-            v += bodies[i, _SA + c] * scratch[i, _PA + c]
-        Q[i] = v
+        f0, f1, f2 = _get3(scratch, i, _PA)
+        f3, f4, f5 = _get3(scratch, i, _PA + 3)
+        Q[i] = _motion_times(bodies, i, f0, f1, f2, f3, f4, f5)
         p = _parent(body, i)
         if p >= 0:
             for c in range(6):
                 scratch[p, _PA + c] += scratch[i, _PA + c]
-    for k in range(loads.size):
+    for k in range(loads.size):  # the moment about o^i: about the base origin less o^i x f
         i = loads[k]
-        o0, o1, o2 = bodies[i, _O], bodies[i, _O + 1], bodies[i, _O + 2]
-        f0, f1, f2 = scratch[i, _PA + 3], scratch[i, _PA + 4], scratch[i, _PA + 5]
-        force[k, 0], force[k, 1], force[k, 2] = f0, f1, f2
-        moment[k, 0] = scratch[i, _PA] - (o1 * f2 - o2 * f1)
-        moment[k, 1] = scratch[i, _PA + 1] - (o2 * f0 - o0 * f2)
-        moment[k, 2] = scratch[i, _PA + 2] - (o0 * f1 - o1 * f0)
+        f0, f1, f2 = _get3(scratch, i, _PA + 3)
+        c0, c1, c2 = _cross(bodies[i, _O], bodies[i, _O + 1], bodies[i, _O + 2], f0, f1, f2)
+        _set3(force, k, 0, f0, f1, f2)
+        _set3(moment, k, 0, scratch[i, _PA] - c0, scratch[i, _PA + 1] - c1, scratch[i, _PA + 2] - c2)

@@ -44,6 +44,7 @@ from numba import njit
 from rfemb.model import Model
 
 __all__ = [
+    "FUSED",
     "KernelArrays",
     "KernelWorkspace",
     "KernelModel",
@@ -55,10 +56,17 @@ __all__ = [
 ]
 
 # Columns of a row of KernelArrays.body: the joint axis, its location, the mass centre, the mass, the inertia
-# (row-major), the predecessor, the joint kind and whether the body has no inertia at all; row n (the base)
+# (row-major), the predecessor, the joint kind, the inertia's kind (below) and the first body of the run of direct
+# predecessors that ends at this body (each body of the run the successor of the one before it); row n (the base)
 # holds gravity in columns 0..2.
-_AXIS, _ORIGIN, _COM, _M, _INERTIA, _PARENT, _REVOLUTE, _MASSLESS = 0, 3, 6, 9, 10, 19, 20, 21
-_BODY_COLUMNS = 22
+_AXIS, _ORIGIN, _COM, _M, _INERTIA, _PARENT, _REVOLUTE, _INERTIA_KIND, _RUN = 0, 3, 6, 9, 10, 19, 20, 21, 22
+_BODY_COLUMNS = 23
+# The entry points' floating-point flags: products and sums may fuse into one multiply-add (LLVM "contract": one
+# rounding instead of two, about a third fewer instructions); no reassociation, NaN and infinity kept.
+FUSED = {"contract"}
+
+# Kinds of inertia: none at all (a connector: no mass either), diagonal in the body frame, any.
+_NO_INERTIA, _DIAGONAL, _FULL = 0.0, 1.0, 2.0
 
 # Columns of a row of KernelWorkspace.bodies. The subtree block FA .. MASS is contiguous, so that the backward
 # pass adds it to the predecessor's in one loop; SA, SL (S_i), W, V (V_i), AA, AL (A_i) and FA, FL are spatial
@@ -75,7 +83,7 @@ class KernelArrays(NamedTuple):
     Attributes:
       parent: (n,) int64, index of the direct predecessor, -1 for the base.
       revolute: (n,) int64, 1 for a revolute joint, 0 for a prismatic one.
-      body: (n + 1, 22) float64, per body: the unit joint axis and the joint's location (m) in the parent
+      body: (n + 1, 23) float64, per body: the unit joint axis and the joint's location (m) in the parent
         frame, the mass centre in the body frame (m), the mass (kg), the inertia about the mass centre in the
         body frame (9, row-major, kg·m²), `parent` and `revolute` again as floats (the kernels read the tree
         from this one array), and 1 for a body without mass and inertia (a connector), else 0; row n: gravity
@@ -104,15 +112,21 @@ class KernelWorkspace(NamedTuple):
 def kernel_arrays(model: Model) -> KernelArrays:
     """A model's :class:`KernelArrays` (new arrays; :func:`kernel_model` caches them)."""
     n = model.n
+    inertia = np.reshape(model.inertia, (n, 9))
     body = np.zeros((n + 1, _BODY_COLUMNS))
     body[:n, _AXIS : _AXIS + 3] = model.axis
     body[:n, _ORIGIN : _ORIGIN + 3] = model.origin
     body[:n, _COM : _COM + 3] = model.com
     body[:n, _M] = model.mass
-    body[:n, _INERTIA : _INERTIA + 9] = np.reshape(model.inertia, (n, 9))
+    body[:n, _INERTIA : _INERTIA + 9] = inertia
     body[:n, _PARENT] = model.parent
     body[:n, _REVOLUTE] = model.is_revolute
-    body[:n, _MASSLESS] = (model.mass == 0.0) & ~np.reshape(model.inertia, (n, 9)).any(axis=1)
+    off_diagonal = inertia[:, [1, 2, 3, 5, 6, 7]].any(axis=1)
+    body[:n, _INERTIA_KIND] = np.where(
+        off_diagonal, _FULL, np.where(inertia.any(axis=1) | (model.mass != 0.0), _DIAGONAL, _NO_INERTIA)
+    )
+    for i in range(n):
+        body[i, _RUN] = body[i - 1, _RUN] if i > 0 and model.parent[i] == i - 1 else i
     body[n, :3] = model.gravity
     ints = (np.array(a, dtype=np.int64) for a in (model.parent, model.is_revolute))
     return KernelArrays(*ints, body)
@@ -164,14 +178,14 @@ def make_workspace(n: int, dtype=np.float64) -> KernelWorkspace:
     return KernelWorkspace(np.empty((n + 1, _COLUMNS), dtype))
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=FUSED)
 def mass_matrix_and_bias_into(body, q, qd, M, F, bodies):
     """Fill M (n, n) and F (n,) of Eq. 6 (gravity included, no spring-dampers) at (q, q') from the tree's one
     array: :func:`_forward_pass` (Eqs. 1-2, and Eq. 4 per body), then :func:`_backward_pass` (Eqs. 5-6: F by
     the RNEA, M by the CRBA); the cheapest call from Python.
 
     Args:
-      body: (n + 1, 22) float64, :attr:`KernelArrays.body`.
+      body: (n + 1, 23) float64, :attr:`KernelArrays.body`.
       q: (n,) joint coordinates, rad or m.
       qd: (n,) joint rates, rad/s or m/s.
       M: (n, n) output, the mass matrix (kg·m², kg, kg·m).
@@ -183,7 +197,7 @@ def mass_matrix_and_bias_into(body, q, qd, M, F, bodies):
 
 @njit(cache=True, inline="always")
 def _mass_matrix_and_bias(body, q, qd, M, F, B):
-    """M and F of :func:`mass_matrix_and_bias_into` from the tree's `body` (n + 1, 22) and the workspace's
+    """M and F of :func:`mass_matrix_and_bias_into` from the tree's `body` (n + 1, 23) and the workspace's
     `bodies` B (n + 1, 49)."""
     _forward_pass(body, q, qd, B)
     _backward_pass(body, B, M, F)
@@ -230,12 +244,10 @@ def _matvec(B, i, col, v0, v1, v2):
 
 
 @njit(cache=True, inline="always")
-def _inertia_times(B, i, k, col):
-    """I^c_i u: the subtree inertia of row i (first moment h, inertia J about the base origin, mass m) on the
-    motion u = B[k, col : col + 6] (angular, then linear); returns the force (moment about the base origin,
-    then force) J ua + h x ul, m ul - h x ua as six floats."""
-    u0, u1, u2 = _get3(B, k, col)
-    u3, u4, u5 = _get3(B, k, col + 3)
+def _inertia_times(B, i, u0, u1, u2, u3, u4, u5):
+    """I^c_i u: the (subtree) inertia of row i of B (first moment h, inertia J about the base origin, mass m) on
+    the motion u (angular u0..u2, then linear); returns the force (moment about the base origin, then force)
+    J ua + h x ul, m ul - h x ua as six floats."""
     h0, h1, h2 = _get3(B, i, _H)
     m = B[i, _MASS]
     a0, a1, a2 = _matvec(B, i, _J, u0, u1, u2)
@@ -265,7 +277,7 @@ def _forward_pass(body, q, qd, B):
     """Eqs. 1-2 and Eq. 4 (at q'' = 0) for every body, predecessors first.
 
     Args:
-      body: (n + 1, 22) :attr:`KernelArrays.body` (predecessors first).
+      body: (n + 1, 23) :attr:`KernelArrays.body` (predecessors first).
       q: (n,) joint coordinates, rad or m.
       qd: (n,) joint rates, rad/s or m/s.
       B: (n + 1, 49) :attr:`KernelWorkspace.bodies`; fills columns T .. AL and each body's own load and inertia
@@ -357,14 +369,18 @@ def _body_inertia_and_load(body, i, B):
     and velocity (w, v)): the force f = m a_x and the moment about the base origin x x f + Ic alpha + w x Ic w
     (Newton and Euler). The inertia: mass m, first moment m x and J = Ic + m (|x|² 1 - x xᵀ) about the base origin.
     """
-    if body[i, _MASSLESS] != 0.0:  # a connector: no load, no inertia
+    kind = body[i, _INERTIA_KIND]
+    if kind == _NO_INERTIA:  # a connector: no load, no inertia
         for c in range(_FA, _FA + _SUBTREE):
             B[i, c] = 0.0
         return
     m = body[i, _M]
     c0, c1, c2 = _matvec(B, i, _T, body[i, _COM], body[i, _COM + 1], body[i, _COM + 2])
     x0, x1, x2 = B[i, _O] + c0, B[i, _O + 1] + c1, B[i, _O + 2] + c2
-    i00, i01, i02, i11, i12, i22 = _rotated_inertia(body, i, B)
+    if kind == _DIAGONAL:
+        i00, i01, i02, i11, i12, i22 = _rotated_diagonal_inertia(body, i, B)
+    else:
+        i00, i01, i02, i11, i12, i22 = _rotated_inertia(body, i, B)
     w0, w1, w2 = _get3(B, i, _W)
     v0, v1, v2 = _get3(B, i, _V)
     e0, e1, e2 = _cross(w0, w1, w2, x0, x1, x2)
@@ -406,6 +422,25 @@ def _rotated_inertia(body, i, B):
 
 
 @njit(cache=True, inline="always")
+def _rotated_diagonal_inertia(body, i, B):
+    """:func:`_rotated_inertia` of a diagonal I = diag(d): (T^i I T^iᵀ)_rs = Σ_k d_k T_rk T_sk."""
+    d0, d1, d2 = body[i, _INERTIA], body[i, _INERTIA + 4], body[i, _INERTIA + 8]
+    t00, t01, t02 = _get3(B, i, _T)
+    t10, t11, t12 = _get3(B, i, _T + 3)
+    t20, t21, t22 = _get3(B, i, _T + 6)
+    u00, u01, u02 = d0 * t00, d1 * t01, d2 * t02  # row 0 of T I
+    u10, u11, u12 = d0 * t10, d1 * t11, d2 * t12
+    return (
+        u00 * t00 + u01 * t01 + u02 * t02,
+        u00 * t10 + u01 * t11 + u02 * t12,
+        u00 * t20 + u01 * t21 + u02 * t22,
+        u10 * t10 + u11 * t11 + u12 * t12,
+        u10 * t20 + u11 * t21 + u12 * t22,
+        d0 * t20 * t20 + d1 * t21 * t21 + d2 * t22 * t22,
+    )
+
+
+@njit(cache=True, inline="always")
 def _row_times(B, i, r, A, k, col):
     """Row r of T^i (in B[i, _T :]) times the 3x3 matrix stored row-major in A[k, col : col + 9]."""
     t0, t1, t2 = B[i, _T + 3 * r], B[i, _T + 3 * r + 1], B[i, _T + 3 * r + 2]
@@ -433,7 +468,7 @@ def _backward_pass(body, B, M, F):
     M[k, i] = S_k . I^c_i S_i for k on i's chain (CRBA), then the subtree's block added into the predecessor's.
 
     Args:
-      body: (n + 1, 22) :attr:`KernelArrays.body`.
+      body: (n + 1, 23) :attr:`KernelArrays.body`.
       B: (n + 1, 49) :attr:`KernelWorkspace.bodies` after :func:`_forward_pass`; completes the subtree block.
       M: (n, n) output, kg·m², kg, kg·m.
       F: (n,) output, N·m or N.
@@ -444,13 +479,17 @@ def _backward_pass(body, B, M, F):
         f0, f1, f2 = _get3(B, i, _FA)
         f3, f4, f5 = _get3(B, i, _FL)
         F[i] = _motion_times(B, i, f0, f1, f2, f3, f4, f5)
-        u0, u1, u2, u3, u4, u5 = _inertia_times(B, i, i, _SA)
+        u0, u1, u2 = _get3(B, i, _SA)
+        u3, u4, u5 = _get3(B, i, _SL)
+        u0, u1, u2, u3, u4, u5 = _inertia_times(B, i, u0, u1, u2, u3, u4, u5)
         k = i
-        while k >= 0:  # i itself and the joints on its chain
-            v = _motion_times(B, k, u0, u1, u2, u3, u4, u5)
-            M[k, i] = v
-            M[i, k] = v
-            k = _parent(body, k)
+        while k >= 0:  # i itself and the joints on its chain, run by run (no wait for each predecessor's index)
+            run = int(body[k, _RUN])
+            for j in range(k, run - 1, -1):
+                v = _motion_times(B, j, u0, u1, u2, u3, u4, u5)
+                M[j, i] = v
+                M[i, j] = v
+            k = _parent(body, run)
         p = _parent(body, i)
         if p >= 0:
             for c in range(_FA, _FA + _SUBTREE):
