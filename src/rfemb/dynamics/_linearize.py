@@ -19,7 +19,6 @@ import numpy as np
 from rfemb.dynamics._partitioned import (
     PartitionedSystem,
     _mass_matrix_and_bias,
-    free_force,
     initial_equilibrium,
     per_pose,
 )
@@ -49,27 +48,22 @@ class LinearModel:
 
 
 @per_pose
-def linearize(system: PartitionedSystem, t: float, *, step: float = 1e-7) -> LinearModel:
-    """Linearise the free dynamics about their equilibrium at time t (central differences).
+def linearize(system: PartitionedSystem, t: float) -> LinearModel:
+    """Linearise the free dynamics about their equilibrium at time t (K and C exact: the complex step of
+    :func:`rfemb.dynamics._tangent.force_jacobians`).
 
     Cached per model and driven pose and speed (:func:`rfemb.dynamics._partitioned.per_pose`).
 
     Args:
       t: s, the time whose driven pose and speed are used.
-      step: rad (rad/s), finite-difference step; the force is nearly linear in q_f, so
-        central differences err by O(step²) relative.
     """
+    from rfemb.dynamics._tangent import force_jacobians  # compiled: imported on first use
+
     nf = system.free.size
     q_f = initial_equilibrium(system, t)
     f = system.free
-    force = free_force(system, t)
-    zero = np.zeros(nf)
-    K = np.empty((nf, nf))
-    C = np.empty((nf, nf))
-    for j, e in enumerate(np.eye(nf) * step):
-        K[:, j] = -(force(q_f + e, zero) - force(q_f - e, zero)) / (2 * step)
-        C[:, j] = -(force(q_f, e) - force(q_f, -e)) / (2 * step)
-    q, qd, _ = system.full_state(t, q_f, zero, t + 1e-12)
+    K, C = force_jacobians(system, t, q_f)
+    q, qd, _ = system.full_state(t, q_f, np.zeros(nf), t + 1e-12)
     M, _ = _mass_matrix_and_bias(system.model, q, qd)
     d = system.driven
     return LinearModel(float(t), q, f.copy(), M[np.ix_(f, f)], C, K, d.copy(), M[np.ix_(f, d)])

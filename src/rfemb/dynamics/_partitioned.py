@@ -179,20 +179,14 @@ def _stiffest(system: PartitionedSystem, q, qd) -> float:
     return float(eigh(np.diag(system.model.stiffness[f]), M[np.ix_(f, f)], eigvals_only=True)[-1])
 
 
-def _newton(residual, x: np.ndarray, *, step: float = 1e-7, iterations: int = 30) -> np.ndarray:
-    """A root of `residual` (nf,) -> (nf,) near `x` by Newton's method, the Jacobian by central differences of
-    `step` and kept while each step at least halves the residual's max norm (else refreshed).
+def _newton(residual, jacobian, x: np.ndarray, *, iterations: int = 30) -> np.ndarray:
+    """A root of `residual` (nf,) -> (nf,) near `x` by Newton's method with the Jacobian `jacobian` (nf,) ->
+    (nf, nf), kept while each step at least halves the residual's max norm (else refreshed).
 
     Stops when a step changes x by ≤ 1e-13 of its size (round-off), when even a fresh Jacobian's step does not
     reduce the residual, or after `iterations`; returns the best point found (the caller checks it). It replaces
-    SciPy's hybr: about as many evaluations (~25 for ten SDEs) without importing scipy.optimize (~0.2 s at
-    start-up).
+    SciPy's hybr without importing scipy.optimize (~0.2 s at start-up).
     """
-    eye = np.eye(x.size) * step
-
-    def jacobian(x):
-        return np.column_stack([(residual(x + e) - residual(x - e)) / (2 * step) for e in eye])
-
     r = residual(x)
     J, fresh = jacobian(x), True
     for _ in range(iterations):
@@ -250,9 +244,11 @@ def initial_equilibrium(system: PartitionedSystem, t: float = 0.0, *, tol: float
     Raises:
       SimulationError: if no such state is found.
     """
+    from rfemb.dynamics._tangent import force_jacobians  # compiled: imported on first use
+
     zero = np.zeros(system.free.size)
     force = free_force(system, t)
-    q_f = _newton(lambda q_f: force(q_f, zero), zero)
+    q_f = _newton(lambda q_f: force(q_f, zero), lambda q_f: -force_jacobians(system, t, q_f, rates=False)[0], zero)
     piece = t + 1e-12
     worst = np.abs(system.accelerations(t, q_f, zero, piece, qdd_d=np.zeros(system.driven.size))[2][system.free]).max()
     q, qd, _ = system.full_state(t, q_f, zero, piece)
