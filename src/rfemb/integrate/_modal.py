@@ -35,7 +35,22 @@ quadrature does not see it (stage c's defect plus a cubic through the previous s
 an extra evaluation: 3.3x fewer evaluations on the planar case, but 1.7e-3 instead of 1.3e-5 on a beam 100
 times stiffer, whose first mode vibrates through 0.04 s steps, and two extreme cases refused; adding a
 term for the vibration's coupling, with or without one more evaluation a step, either left 1e-4 or more on
-the stiff beams or took more evaluations than this rule; measured with benchmarks/step_rule.py). Default
+the stiff beams or took more evaluations than this rule; measured with benchmarks/step_rule.py). Taking
+the coupling's resonant part into the exact part does not pay either (step_rule.py, each row's worst error):
+with each mode's rate λ_k + J_kk at the step's middle (J = V⁻¹ [0; ∂N_v/∂δ] V at δ = 0, its diagonal by
+central differences along the eigenvectors at three Chebyshev times a piece, interpolated) and that cubic
+estimate, the stiff beam leaves 1.0e-4 at 1e-5 instead of 1.7e-3 (this rule 1.3e-5), but the planar case
+1.7e-5 (1.0e-6; its J_kk is 4.5e-4 of the first mode's rate) and extreme cases 1 and 5 4.0e-4 and 7.9e-3
+(2.3e-5, 3.5e-4); at 3e-7, as accurate as this rule on every row but the stiff beam's and the strip's state at
+the stop (4.6e-6 against 2.4e-6, 1.44e-6 against 1.34e-6), it takes 830 evaluations on the planar case (918)
+and 1254 on the stiff beam (1822), but 3914 on the spatial one (3644), 10906 on extreme case 5 (8728) and 674
+on the strip (166), the diagonal's included. With this rule's estimate the diagonal cuts the stiff beams'
+errors 4-6x at the same steps and leaves the other rows within 10 %; the first-order error of ETDRK4 on the
+off-diagonal coupling never bound the step as an estimate term (applied as a correction: 170x the spatial
+case's error). The cubic estimate on the modes with |hλ| ≤ 1 only (at tol/10), this one on the others: the
+planar case 658 evaluations at 2.0e-7, but the spatial one 1.1e-6 and extreme case 5 9.1e-4 (|hλ| ≤ 0.5, at
+tol/30: more evaluations on the planar case, rejected where the estimates switch). (Rates that depend on the
+drives would also need their derivative in :mod:`rfemb.integrate._sensitivity`.) Default
 :data:`TOLERANCE` 1e-5: the 200-case planar sweep within 1.3e-5 of its converged reference, and
 the eight written-out extreme cases of tests/test_extremes.py within 6.1e-5 of ``tol=1e-9`` (2e-4,
 the first default, missed three of them by 0.13-0.4 % and a planned stop's micrometre residual by
