@@ -11,8 +11,8 @@ from rfemb._errors import ModelError
 from rfemb.analysis._modes import frame_jacobian
 from rfemb.analysis._peaks import _parabola, motion_peaks, refined_maxima, sample_times
 from rfemb.analysis._sampled import dense_pieces, piece_coordinates
-from rfemb.dynamics import frame_position, initial_equilibrium, orientations, positions
-from rfemb.dynamics._frames import frame_positions
+from rfemb.dynamics import initial_equilibrium
+from rfemb.dynamics._frames import frame_positions, poses
 from rfemb.integrate import SimulationResult
 from rfemb.integrate._modal import LinearResponse
 
@@ -26,6 +26,7 @@ __all__ = [
     "peak_driving_torques",
     "beam_axis",
     "decay_rate",
+    "warm_up",
 ]
 
 SAMPLE_DT = 1e-4
@@ -366,14 +367,21 @@ def decay_rate(t: np.ndarray, deviation: np.ndarray) -> tuple[float, float, int]
     crossings = np.flatnonzero(np.diff(np.signbit(deviation @ direction)))
     if crossings.size < 3:
         return math.nan, math.nan, 0
-    peaks = np.array([a + 1 + np.argmax(d[a + 1 : b + 1]) for a, b in zip(crossings[:-1], crossings[1:])])
+    starts = crossings[:-1] + 1  # half-period h spans samples starts[h] .. crossings[h + 1]
+    highest = np.maximum.reduceat(d[: crossings[-1] + 1], starts)
+    span = np.arange(starts[0], crossings[-1] + 1)
+    half = np.searchsorted(crossings, span, side="left") - 1  # the half-period of each sample of the spans
+    top = np.flatnonzero(d[span] == highest[half])
+    peaks = span[top[np.unique(half[top], return_index=True)[1]]]  # the first sample of each maximum
     peaks = peaks[d[peaks] > 0]
     if peaks.size < 3:
         return math.nan, math.nan, int(peaks.size)
     three = np.stack([peaks - 1, peaks, peaks + 1])  # every peak lies strictly inside: between two crossings
     times, value = _parabola(t[three], d[three], t[peaks - 1], t[peaks + 1])
-    slope, intercept = np.polyfit(times - t[0], np.log(value), 1)
-    return float(-slope), float(math.exp(intercept)), int(peaks.size)
+    x, y = times - t[0], np.log(value)
+    dx = x - x.mean()
+    slope = (dx @ (y - y.mean())) / (dx @ dx)  # least squares of log d_peak = log a - σ x
+    return float(-slope), float(math.exp(y.mean() - slope * x.mean())), int(peaks.size)
 
 
 def peak_driving_torques(result: SimulationResult) -> tuple[np.ndarray, np.ndarray]:
@@ -397,9 +405,8 @@ def beam_axis(model, gripper: int, frame: str) -> np.ndarray:
     if beyond.size == 0:
         raise ModelError(f"joint {gripper + 1} holds no beam: no joint beyond it")
     zero = np.zeros(model.n)
-    T, T_parent = orientations(model, zero)
-    start = positions(model, zero, T, T_parent)[0][beyond.min()]
-    d = frame_position(model, zero, frame) - start
+    start = poses(model, zero, [beyond.min()], np.zeros((1, 3)))[0][0]  # that joint's location
+    d = frame_positions(model, zero, [frame])[0] - start
     return d / np.linalg.norm(d)
 
 
@@ -418,3 +425,15 @@ def _motion_peaks(result: SimulationResult, gripper: int | None, frame: str | No
         "peak_gripper_force": float(values[k + 1]),
         "peak_gripper_torque": float(values[k + 2]),
     }
+
+
+def warm_up() -> None:
+    """Load (on the very first run, compile) the report's compiled kernels, as :func:`rfemb.integrate.warm_up` does
+    the integrator's, so that timings taken after it exclude Numba's one-time work: :func:`vibration_report` of the
+    warm-up model (:func:`rfemb.integrate._simulate.warm_up_model`, a braked joint carrying a beam) after its stop."""
+    from rfemb.integrate import simulate
+    from rfemb.integrate._simulate import warm_up_model
+    from rfemb.model import Braking
+
+    result = simulate(warm_up_model(), {0: Braking(0.1, 0.05, 0.05)}, 0.5, loads_at=(0,))
+    vibration_report(result, (0.2, 0.5), joints=(1,), gripper=0)

@@ -46,6 +46,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from numba import njit
 
 from rfemb.analysis._sampled import dense_pieces, piece_loads
 from rfemb.dynamics._frames import body_rotations
@@ -339,54 +340,87 @@ def _candidates(samples, bounds, best, done, first: bool) -> list:
 
 def _peak_bounds(t: np.ndarray, v: np.ndarray, extra: np.ndarray | None):
     """The sampled local maxima of the samples v (M, P) at times t (M,) of one piece, E of them: (sample (E,), load
-    (E,), bound (E,), bracket lo (E,), hi (E,), vertex (E,)): the maximum on the bracket [t_{i-1}, t_{i+1}] of the
-    parabola through the sample and its neighbours, plus twice that parabola's error bound from the local third
-    divided difference and `extra` (P,) if given."""
-    M = v.shape[0]
-    peak = np.zeros(v.shape, dtype=bool)
-    peak[1:-1] = (v[1:-1] >= v[:-2]) & (v[1:-1] >= v[2:]) & ((v[1:-1] > v[:-2]) | (v[1:-1] > v[2:]))
-    peak[0], peak[-1] = v[0] >= v[1], v[-1] >= v[-2]
-    row, signal = np.nonzero(peak)
-    left, right = np.maximum(row - 1, 0), np.minimum(row + 1, M - 1)
-    c = np.clip(row, 1, M - 2)  # centre of the three samples used
-    t3 = np.stack([t[c - 1], t[c], t[c + 1]])
-    vertex, estimate = _parabola(t3, np.stack([v[c - 1, signal], v[c, signal], v[c + 1, signal]]), t[left], t[right])
-    value = v[row, signal]
-    if M >= 4:
-        d3 = _third_differences(t, v)  # (M - 3, P)
-        third = np.maximum(
-            np.abs(d3[np.clip(row - 2, 0, M - 4), signal]), np.abs(d3[np.clip(row - 1, 0, M - 4), signal])
-        )
-        half = (t[right] - t[left]) / 2
-        margin = 2.0 * 0.385 * third * half**3  # |f'''/6| max|(t - t_{i-1})(t - t_i)(t - t_{i+1})|, doubled
-    else:
-        margin = np.ptp(v, axis=0)[signal]
-    bound = np.maximum(estimate, value) + margin + (0.0 if extra is None else extra[signal])
-    return row, signal, bound, t[left], t[right], vertex
+    (E,), bound (E,), bracket lo (E,), hi (E,), vertex (E,)), by sample and then load: the maximum on the bracket
+    [t_{i-1}, t_{i+1}] of the parabola through the sample and its neighbours, plus twice that parabola's error bound
+    from the local third divided difference and `extra` (P,) if given (:func:`_bounds`)."""
+    v = np.ascontiguousarray(v)
+    out = np.empty((6, v.size))
+    count = _bounds(t, v, np.zeros(v.shape[1]) if extra is None else extra, out)
+    row, signal = out[0, :count].astype(np.int64), out[1, :count].astype(np.int64)
+    return row, signal, out[2, :count], out[3, :count], out[4, :count], out[5, :count]
 
 
-def _third_differences(t: np.ndarray, v: np.ndarray) -> np.ndarray:
-    """(M - 3, P) third divided differences f[t_i, ..., t_{i+3}] of samples v (M, P) at times t (M,)."""
-    d = v
-    for order in (1, 2, 3):
-        d = (d[1:] - d[:-1]) / (t[order:] - t[:-order])[:, None]
-    return d
+@njit(cache=True, error_model="numpy")
+def _bounds(t, v, extra, out):
+    """:func:`_peak_bounds` into out (6, M P) (sample, load, bound, lo, hi, vertex per column); returns E.
+
+    A sample is a local maximum when no neighbour exceeds it and one is below it (an end when its one neighbour is
+    not above it). Its parabola is through the three samples centred on it (on its neighbour at an end); the error
+    bound is 2 · 0.385 · max(|f[t_{i-2}..t_{i+1}]|, |f[t_{i-1}..t_{i+2}]|) · ((t_{i+1} - t_{i-1})/2)³, i.e.
+    |f'''/6| max|(t - t_{i-1})(t - t_i)(t - t_{i+1})| doubled; with fewer than four samples the samples' range.
+    """
+    M, P = v.shape
+    count = 0
+    for i in range(M):
+        for r in range(P):
+            x = v[i, r]
+            if M < 2 or (i > 0 and v[i - 1, r] > x) or (i < M - 1 and v[i + 1, r] > x):
+                continue
+            if 0 < i < M - 1 and not (x > v[i - 1, r] or x > v[i + 1, r]):
+                continue
+            left, right = max(i - 1, 0), min(i + 1, M - 1)
+            vertex, estimate = t[i], x
+            if M >= 3:
+                c = min(max(i, 1), M - 2)
+                vertex, estimate = _vertex(
+                    t[c - 1], t[c], t[c + 1], v[c - 1, r], v[c, r], v[c + 1, r], t[left], t[right]
+                )
+            if M >= 4:
+                third = max(
+                    abs(_third(t, v, r, min(max(i - 2, 0), M - 4))), abs(_third(t, v, r, min(max(i - 1, 0), M - 4)))
+                )
+                margin = 2.0 * 0.385 * third * ((t[right] - t[left]) / 2) ** 3
+            else:
+                margin = v[:, r].max() - v[:, r].min()
+            out[0, count], out[1, count], out[2, count] = i, r, max(estimate, x) + margin + extra[r]
+            out[3, count], out[4, count], out[5, count] = t[left], t[right], vertex
+            count += 1
+    return count
 
 
-def _parabola(t3: np.ndarray, v3: np.ndarray, lo: np.ndarray, hi: np.ndarray):
+@njit(cache=True, inline="always", error_model="numpy")
+def _third(t, v, r, i):
+    """The third divided difference f[t_i, ..., t_{i+3}] of signal r of samples v (M, P) at times t (M,)."""
+    a = (v[i + 1, r] - v[i, r]) / (t[i + 1] - t[i])
+    b = (v[i + 2, r] - v[i + 1, r]) / (t[i + 2] - t[i + 1])
+    c = (v[i + 3, r] - v[i + 2, r]) / (t[i + 3] - t[i + 2])
+    return ((c - b) / (t[i + 3] - t[i + 1]) - (b - a) / (t[i + 2] - t[i])) / (t[i + 3] - t[i])
+
+
+@njit(cache=True, error_model="numpy")
+def _parabola(t3, v3, lo, hi):
     """(vertex time (E,), value there (E,)) of the parabolas through (t3[j], v3[j]), j = 0, 1, 2 (t3, v3 (3, E)), the
-    vertex clipped to [lo, hi] (E,); a parabola opening upwards (or through coinciding times) gives its best point."""
-    x0, x1, x2 = t3
-    y0, y1, y2 = v3
-    with np.errstate(divide="ignore", invalid="ignore"):
-        d01, d12 = (y1 - y0) / (x1 - x0), (y2 - y1) / (x2 - x1)
-        curve = (d12 - d01) / (x2 - x0)  # half the second derivative
-        vertex = np.clip(0.5 * (x0 + x1) - 0.5 * d01 / curve, lo, hi)
-        value = y0 + (vertex - x0) * (d01 + curve * (vertex - x1))
-    best = np.argmax(v3, axis=0)
-    ok = (curve < 0) & np.isfinite(value)
-    columns = np.arange(best.size)
-    return np.where(ok, vertex, t3[best, columns]), np.where(ok, value, v3[best, columns])
+    vertex clipped to [lo, hi] (E,) (:func:`_vertex`)."""
+    E = t3.shape[1]
+    vertex, value = np.empty(E), np.empty(E)
+    for e in range(E):
+        vertex[e], value[e] = _vertex(t3[0, e], t3[1, e], t3[2, e], v3[0, e], v3[1, e], v3[2, e], lo[e], hi[e])
+    return vertex, value
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _vertex(x0, x1, x2, y0, y1, y2, lo, hi):
+    """(time, value) of the vertex of the parabola through (x0, y0), (x1, y1), (x2, y2), clipped to [lo, hi]; a
+    parabola opening upwards (or through coinciding times) gives its best point (the first of the largest)."""
+    d01, d12 = (y1 - y0) / (x1 - x0), (y2 - y1) / (x2 - x1)
+    curve = (d12 - d01) / (x2 - x0)  # half the second derivative
+    vertex = min(max(0.5 * (x0 + x1) - 0.5 * d01 / curve, lo), hi)
+    value = y0 + (vertex - x0) * (d01 + curve * (vertex - x1))
+    if curve < 0 and np.isfinite(value):
+        return vertex, value
+    if y0 >= y1 and y0 >= y2:
+        return x0, y0
+    return (x1, y1) if y1 >= y2 else (x2, y2)
 
 
 def _refine(evaluate, found: list):
@@ -399,7 +433,7 @@ def _refine(evaluate, found: list):
     spacing = (hi - lo) / 16
     for _ in range(2):
         t3 = np.clip(centre[None, :] + np.array([-1.0, 0.0, 1.0])[:, None] * spacing[None, :], lo, hi)
-        v3 = evaluate(t3.ravel(), np.tile(which, 3)).reshape(3, signal.size, -1)[:, rows, signal]  # (3, C)
+        v3 = np.ascontiguousarray(evaluate(t3.ravel(), np.tile(which, 3)).reshape(3, signal.size, -1)[:, rows, signal])
         top = v3.argmax(axis=0)
         better = v3[top, rows] > best_v
         best_v[better], best_t[better] = v3[top, rows][better], t3[top, rows][better]

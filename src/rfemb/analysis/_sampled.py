@@ -25,7 +25,7 @@ from rfemb.dynamics._compiled import _T
 from rfemb.integrate._free_dynamics import driven_motion, hybrid_free_accelerations, make_stage_workspace
 from rfemb.integrate._modal import LinearResponse, ModalPiece, _interpolant, _real_map
 
-__all__ = ["DensePieces", "dense_pieces", "piece_loads", "piece_coordinates", "warm_up"]
+__all__ = ["DensePieces", "dense_pieces", "piece_loads", "piece_coordinates"]
 
 
 class DensePieces(NamedTuple):
@@ -91,7 +91,7 @@ def _pack(result) -> DensePieces | None:
     return DensePieces(linear, modes, first, T, W, N, lam, V, offset, result._middles)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _free_state(pieces, s, t, y, w, miss, last):
     """Fill y (2nf, 1) with the free state at t (s) on piece s (:class:`ModalPiece`'s dense solution, or the linear
     piece's modal sum; on a linear piece only y's rows, which may be the coordinates' nf); w, miss (m,) complex
@@ -183,19 +183,3 @@ def piece_coordinates(problem, pieces, t, which, out):
             out[j, problem.free[c]] = y[c, 0]
         for c in range(problem.driven.size):
             out[j, problem.driven[c]] = motion[0, c]
-
-
-def warm_up() -> None:
-    """Load (on the very first run, compile) this module's kernels, as :func:`rfemb.integrate.warm_up` does the
-    integrator's, so that timings taken after it exclude Numba's one-time work: on the warm-up model
-    (:func:`rfemb.integrate._simulate.warm_up_model`, a braked joint carrying a beam along x) at one time."""
-    from rfemb.integrate import simulate
-    from rfemb.integrate._simulate import warm_up_model
-    from rfemb.model import Braking
-
-    result = simulate(warm_up_model(), {0: Braking(0.1, 0.05, 0.05)}, 0.2, loads_at=(0,))
-    t = np.array([0.1])
-    which = result._piece_of(t)
-    pieces = dense_pieces(result)
-    piece_loads(result._problem, pieces, t, which, 0, np.array([1.0, 0.0, 0.0]), np.empty((1, 4)))
-    piece_coordinates(result._problem, pieces, t, which, np.empty((1, result.model.n)))

@@ -12,7 +12,7 @@ from __future__ import annotations
 import json
 
 from rfemb.analysis import BrakingOptimum, RobustResult, Scenario, optimize_braking, robust_braking
-from rfemb.analysis._sampled import warm_up as warm_up_report
+from rfemb.analysis._metrics import warm_up as warm_up_report
 from rfemb.integrate import warm_up
 from rfemb.model import Braking
 from rfemb.paper import explain

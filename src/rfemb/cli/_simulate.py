@@ -10,7 +10,7 @@ import numpy as np
 
 from rfemb._errors import ModelError
 from rfemb.analysis import Scenario, VibrationReport, vibration_report
-from rfemb.analysis._sampled import warm_up as warm_up_report
+from rfemb.analysis._metrics import warm_up as warm_up_report
 from rfemb.integrate import warm_up
 from rfemb.integrate._methods import METHODS
 from rfemb.io import load_scenario, save_result
