@@ -34,6 +34,7 @@ import numpy as np
 import pytest
 
 from conftest import random_tree  # tests/ is on sys.path under pytest
+from rfemb import ModelError
 from rfemb.dynamics import PartitionedSystem, fast_mass_matrix_and_bias, mass_matrix_and_bias
 from rfemb.dynamics._compiled import KernelArrays, kernel_model
 from rfemb.integrate._errors import ModalUnsupported
@@ -409,3 +410,19 @@ def test_partitioned_system_uses_the_same_drive_motion(planar_scenario):
             np.testing.assert_array_equal(qd, ref[1])
             np.testing.assert_array_equal(qdd, ref[2])
             np.testing.assert_array_equal(q, ref[0])
+
+
+def test_fast_call_converts_other_vectors_and_refuses_wrong_shapes():
+    # float64 C-contiguous vectors go straight to the compiled kernel; lists, integers and strided views are
+    # converted once (the same numbers: bit for bit the same M, F); a wrong length or a matrix is a ModelError
+    model = random_tree(np.random.default_rng(2), 5)
+    q, qd = np.arange(5.0) * 0.3, np.ones(5)
+    M, F = fast_mass_matrix_and_bias(model, q, qd)
+    wide = np.zeros((5, 2))
+    wide[:, 0] = q
+    for q_in, qd_in in ((list(q), list(qd)), (q, np.ones(5, dtype=np.int64)), (wide[:, 0], qd)):
+        M2, F2 = fast_mass_matrix_and_bias(model, q_in, qd_in)
+        assert np.array_equal(M2, M) and np.array_equal(F2, F)
+    for q_in, qd_in in ((q[:4], qd), (q, np.ones(6)), (wide, qd), (q, ["a"] * 5)):
+        with pytest.raises(ModelError, match="fast_mass_matrix_and_bias: q"):
+            fast_mass_matrix_and_bias(model, q_in, qd_in)

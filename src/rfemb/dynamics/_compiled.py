@@ -27,10 +27,13 @@ O(n²) for the tables of the reference. The kernels agree with the NumPy referen
 :mod:`rfemb.dynamics._articulated` (the free accelerations and, on samples, the Eq. 5 loads).
 
 The tree is one :class:`KernelArrays` and the scratch one :class:`KernelWorkspace`
-(NamedTuples of arrays, free to pass between compiled functions). From Python each argument
-costs ~0.1 µs to type and a NamedTuple several µs, so the passes read the whole tree from one
-array (:attr:`KernelArrays.body`) and :func:`mass_matrix_and_bias_into` takes six arrays.
-Compiled functions are cached on disk (``cache=True``): only the first run ever compiles.
+(NamedTuples of arrays, free to pass between compiled functions). From Python each array
+argument costs ~0.07 µs to type and unbox and a NamedTuple several µs, so the passes read the
+whole tree from one array (:attr:`KernelArrays.body`), :func:`mass_matrix_and_bias_into` takes
+six arrays and :func:`fast_mass_matrix_and_bias` five (tree and scratch stacked in one,
+:attr:`KernelModel.tables`) through a single compiled signature, which also stands for the type
+check of its inputs. Compiled functions are cached on disk (``cache=True``): only the first run
+ever compiles.
 """
 
 from __future__ import annotations
@@ -41,6 +44,7 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
+from rfemb._errors import ModelError
 from rfemb.model import Model
 
 __all__ = [
@@ -136,23 +140,27 @@ class KernelModel:
     """A model's arrays in the layout the kernels take, built once per model (:func:`kernel_model`).
 
     Attributes:
-      bodies: (n + 1, 49) float64, the scratch of :func:`fast_mass_matrix_and_bias`.
+      tables: (2 (n + 1), 49) float64, what :func:`fast_mass_matrix_and_bias` hands its kernel as one array:
+        rows 0..n the tree (:attr:`KernelArrays.body` in the first 23 columns), rows n + 1.. its scratch
+        (:attr:`KernelWorkspace.bodies`).
       stiffness: (n,) float64, joint spring stiffnesses (N·m/rad; N/m for prismatic joints).
       damping: (n,) float64, joint damping (N·m·s/rad; N·s/m).
       rest: (n,) float64, spring rest positions (rad; m).
       n: number of bodies.
     """
 
-    __slots__ = ("_tree", "bodies", "stiffness", "damping", "rest", "n")
+    __slots__ = ("_tree", "tables", "stiffness", "damping", "rest", "n")
 
     def __init__(self, model: Model):
+        n = model.n
         self._tree = kernel_arrays(model)
-        self.bodies = np.empty((model.n + 1, _COLUMNS))
+        self.tables = np.zeros((2 * (n + 1), _COLUMNS))
+        self.tables[: n + 1, :_BODY_COLUMNS] = self._tree.body
         f = np.ascontiguousarray
         self.stiffness, self.damping, self.rest = (
             f(a, dtype=np.float64) for a in (model.stiffness, model.damping, model.rest)
         )
-        self.n = model.n
+        self.n = n
 
     def arrays(self) -> KernelArrays:
         """The tree's :class:`KernelArrays`."""
@@ -160,13 +168,21 @@ class KernelModel:
 
 
 _CACHE: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+# The last model looked up and its KernelModel: a call repeated on one model skips the dictionary (a weak reference,
+# so it keeps no model alive; the lambda stands for a dead one).
+_last: tuple = (lambda: None, None)
 
 
 def kernel_model(model: Model) -> KernelModel:
     """The :class:`KernelModel` of a model, cached for as long as the model lives."""
+    global _last
+    ref, km = _last
+    if ref() is model:
+        return km
     km = _CACHE.get(model)
     if km is None:
         km = _CACHE[model] = KernelModel(model)
+    _last = (weakref.ref(model), km)
     return km
 
 
@@ -496,16 +512,62 @@ def _backward_pass(body, B, M, F):
                 B[p, c] += B[i, c]
 
 
+# The one signature :func:`fast_mass_matrix_and_bias` compiles: Numba's dispatcher refuses (TypeError, before any
+# compilation) every other kind of q and q', which are then converted once.
+_EVALUATE = "boolean(float64[:, ::1], float64[::1], float64[::1], float64[:, ::1], float64[::1])"
+
+
+def _evaluate(tables, q, qd, M, F):
+    """:func:`mass_matrix_and_bias_into` on :attr:`KernelModel.tables` (n = F.size); False, with nothing done,
+    when q or q' has not n entries."""
+    n = F.size
+    if q.size != n or qd.size != n:
+        return False
+    _mass_matrix_and_bias(tables[: n + 1], q, qd, M, F, tables[n + 1 :])
+    return True
+
+
+_evaluate_compiled = None  # _evaluate compiled for _EVALUATE, on first use (a signature compiles at once)
+
+
+def _compile_evaluate():
+    """:data:`_evaluate_compiled`, compiled (or loaded from the disk cache) now if not yet."""
+    global _evaluate_compiled
+    if _evaluate_compiled is None:
+        _evaluate_compiled = njit(_EVALUATE, cache=True, fastmath=FUSED)(_evaluate)
+    return _evaluate_compiled
+
+
 def fast_mass_matrix_and_bias(model: Model, q, qd) -> tuple[np.ndarray, np.ndarray]:
     """Compiled M(q) (n, n) and F(q, q') (n,); same contract as
     :func:`rfemb.dynamics._newton_euler.mass_matrix_and_bias` without external loads.
 
     The model's scratch is shared by the calls: the kernel holds the GIL, so threads take turns.
+
+    Raises:
+      ModelError: q or q' is not n numbers.
     """
     km = kernel_model(model)
-    M = np.empty((km.n, km.n))
-    F = np.empty(km.n)
-    mass_matrix_and_bias_into(
-        km.arrays().body, np.asarray(q, dtype=np.float64), np.asarray(qd, dtype=np.float64), M, F, km.bodies
-    )
+    n = km.n
+    M, F = np.empty((n, n)), np.empty(n)
+    evaluate = _evaluate_compiled or _compile_evaluate()
+    try:
+        done = evaluate(km.tables, q, qd, M, F)
+    except TypeError:  # not C-contiguous float64 vectors
+        done = evaluate(km.tables, _vector(q, "q", n), _vector(qd, "qd", n), M, F)
+    if not done:
+        raise ModelError(
+            f"fast_mass_matrix_and_bias: q and qd must have shape ({n},), got {np.shape(q)} and {np.shape(qd)}"
+        )
     return M, F
+
+
+def _vector(x, name: str, n: int) -> np.ndarray:
+    """x as a C-contiguous float64 vector; ModelError if it is not one of numbers."""
+    try:
+        v = np.ascontiguousarray(x, dtype=np.float64)
+    except (TypeError, ValueError) as e:
+        raise ModelError(f"fast_mass_matrix_and_bias: {name} must be {n} numbers ({e})") from None
+    if v.ndim != 1:
+        raise ModelError(f"fast_mass_matrix_and_bias: {name} must have shape ({n},), got {v.shape}")
+    return v
