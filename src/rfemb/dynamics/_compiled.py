@@ -143,19 +143,21 @@ class KernelModel:
       tables: (2 (n + 1), 49) float64, what :func:`fast_mass_matrix_and_bias` hands its kernel as one array:
         rows 0..n the tree (:attr:`KernelArrays.body` in the first 23 columns), rows n + 1.. its scratch
         (:attr:`KernelWorkspace.bodies`).
+      bodies: (n + 1, 49) float64, that scratch (a view of `tables`): its shape for other passes' workspaces.
       stiffness: (n,) float64, joint spring stiffnesses (N·m/rad; N/m for prismatic joints).
       damping: (n,) float64, joint damping (N·m·s/rad; N·s/m).
       rest: (n,) float64, spring rest positions (rad; m).
       n: number of bodies.
     """
 
-    __slots__ = ("_tree", "tables", "stiffness", "damping", "rest", "n")
+    __slots__ = ("_tree", "tables", "bodies", "stiffness", "damping", "rest", "n")
 
     def __init__(self, model: Model):
         n = model.n
         self._tree = kernel_arrays(model)
         self.tables = np.zeros((2 * (n + 1), _COLUMNS))
         self.tables[: n + 1, :_BODY_COLUMNS] = self._tree.body
+        self.bodies = self.tables[n + 1 :]
         f = np.ascontiguousarray
         self.stiffness, self.damping, self.rest = (
             f(a, dtype=np.float64) for a in (model.stiffness, model.damping, model.rest)
