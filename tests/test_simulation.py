@@ -635,3 +635,14 @@ def test_uncompiled_drive_falls_back_with_one_warning():
         res = rfemb.integrate.simulate(sc.model, drives, 0.2)
     assert len(caught) == 1 and "using Radau" in str(caught[0].message)
     assert res.method == "Radau" and "not compiled" in res.fallback
+
+
+def test_the_energy_rule_methods_are_the_modal_methods_with_one():
+    """`rfemb.integrate._methods.ENERGY_METHODS` (read by the model-file reader without loading the integrators)
+    names exactly the modal methods whose stepper takes `energy_tol`."""
+    from rfemb.integrate._methods import ENERGY_METHODS, energy_rule_error
+    from rfemb.integrate._simulate import MODAL_METHODS
+
+    assert tuple(name for name, m in MODAL_METHODS.items() if m.energy is not None) == ENERGY_METHODS
+    assert energy_rule_error("modal-radau") is None
+    assert energy_rule_error("modal") == "is the step rule of method 'modal-radau'; got method 'modal'"

@@ -37,7 +37,7 @@ from rfemb.integrate import _modal as modal
 from rfemb.integrate import _radau as radau
 from rfemb.integrate._errors import ModalNotApplicable, ModalUnsupported
 from rfemb.integrate._free_dynamics import driven_motions, empty_samples, free_problem, sample_partitioned
-from rfemb.integrate._methods import FALLBACKS, METHODS
+from rfemb.integrate._methods import FALLBACKS, METHODS, energy_rule_error
 from rfemb.integrate._remainder import modal_setup
 from rfemb.integrate._stepper import PieceCounts, PieceIntegrator
 from rfemb.model import Model
@@ -385,8 +385,8 @@ def simulate(
     extra += () if step_tol is None else (("step_tol", step_tol),)
     extra += () if energy_tol is None else (("energy_tol", energy_tol),)
     loads_idx = _check_options(model, t_start, t_end, method, rtol, atol, sample_dt, step, loads_at, fallback, extra)
-    if energy_tol is not None and method != "modal-radau":
-        raise ModelError(f"`energy_tol` is the step rule of method 'modal-radau'; got method {method!r}")
+    if energy_tol is not None and energy_rule_error(method) is not None:
+        raise ModelError(f"`energy_tol` {energy_rule_error(method)}")
     system = PartitionedSystem(model, drives)
     y0 = _initial_state(system, t_start, q_free0, qd_free0)
     times = _piece_boundaries(system, t_start, t_end)

@@ -19,7 +19,7 @@ from rfemb._errors import ModelError, ModelFileError
 from rfemb._validate import inertia_problem
 from rfemb.analysis import Scenario, with_first_mode_ratio
 from rfemb.analysis._scenario import SETTLE, WINDOW_DELAY
-from rfemb.integrate._methods import METHODS
+from rfemb.integrate._methods import METHODS, energy_rule_error
 from rfemb.io._schema import REQUIRED, Section, apply_overrides, did_you_mean, read_limited, read_toml
 from rfemb.io._urdf import MAX_URDF_BYTES
 from rfemb.model import (
@@ -702,10 +702,8 @@ class _Reader:
         if "step_tol" in sim:  # else the modal step rule's default
             solver["step_tol"] = sim.number("step_tol", low=0.0, strict=True)
         if "energy_tol" in sim:  # modal-radau's energy step rule
-            if solver["method"] != "modal-radau":
-                raise sim.error(
-                    "energy_tol", f"is the step rule of method 'modal-radau'; method is {solver['method']!r}"
-                )
+            if energy_rule_error(solver["method"]) is not None:
+                raise sim.error("energy_tol", energy_rule_error(solver["method"]))
             solver["energy_tol"] = sim.number("energy_tol", low=0.0, strict=True)
         if "max_wall" in sim:  # else simulate's finite default budget
             solver["max_wall"] = sim.number("max_wall", unit="time", low=0.0, strict=True)
