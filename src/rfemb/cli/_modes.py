@@ -50,9 +50,14 @@ def _linear_model(scenario: Scenario, pose: str) -> tuple[PartitionedSystem, Lin
 
 
 def _load_kernel(scenario: Scenario) -> None:
-    """Load (on the very first run, compile) the compiled M, F kernel the linearisation evaluates."""
+    """Load (on the very first run, compile) the compiled kernels the linearisation evaluates: M and F, and the
+    free force's complex-step Jacobians."""
+    from rfemb.dynamics._tangent import force_jacobians
+
     zero = np.zeros(scenario.model.n)
     fast_mass_matrix_and_bias(scenario.model, zero, zero)
+    system = scenario.system
+    force_jacobians(system, 0.0, np.zeros(system.free.size), rates=False)
 
 
 def _euler_bernoulli(beam: Cantilever | None, modes: Modes) -> dict:
