@@ -212,49 +212,80 @@ def _modal_times(piece: ModalPiece, scale: float) -> np.ndarray:
     """(M,) s, the sample times of a modal-integrator piece: its steps' ends, and within a step where a mode rings
     (module docstring) a grid resolving it for as long as its ringing, decaying as e^{Re λ τ} from the step's start,
     stays above :data:`RINGING` of `scale` (rad/s², the largest modal acceleration of the result's modal pieces; the
-    whole step if it still does at the step's end and the mode is not damped out within the step)."""
-    lam, T = piece.lam, piece.T
-    h = np.diff(T)
-    speed = np.abs(lam)
-    slope = np.diff(piece.N, axis=0) / h[:, None]
-    slope = np.vstack([slope, slope[-1:]])
-    with np.errstate(divide="ignore", invalid="ignore"):
-        free = piece.W + np.where(speed > 0, piece.N / lam + slope / lam**2, 0.0)
-    share = np.abs(free) * _acceleration_gain(piece) / max(scale, 1e-300)  # (steps + 1, m)
-    decay = np.maximum(-lam.real, 0.0)
-    with np.errstate(divide="ignore"):
-        until = np.where(share[:-1] > RINGING, np.log(share[:-1] / RINGING) / decay, 0.0)  # (steps, m) s
-    # ringing at a step's end rings through the step, unless the mode is too damped to carry it across (σ h above
-    # log(1/RINGING)): then it is the quasi-static estimate's error on a long step (forcing on the mode's own time
-    # scale would have shortened the steps)
-    across = (share[1:] > RINGING) & (decay[None, :] * h[:, None] <= -math.log(RINGING))
-    until = np.where(across, h[:, None], np.minimum(until, h[:, None]))
-    rows = np.flatnonzero((until * speed).max(axis=1) > RESOLUTION)
-    inside, row = _graded(speed, until[rows], h[rows], RESOLUTION)
-    return np.unique(np.concatenate([T, T[rows][row] + inside]))
+    whole step if it still does at the step's end and the mode is not damped out within the step; :func:`_ringing`).
+    """
+    until = _ringing(piece.lam, piece.T, piece.W, piece.N, _acceleration_gain(piece), max(scale, 1e-300))
+    h = np.diff(piece.T)
+    rows = np.flatnonzero((until * np.abs(piece.lam)).max(axis=1) > RESOLUTION)
+    inside, row = _graded(np.abs(piece.lam), until[rows], h[rows], RESOLUTION)
+    return np.unique(np.concatenate([piece.T, piece.T[rows][row] + inside]))
 
 
-def _graded(speed: np.ndarray, until: np.ndarray, span: np.ndarray, resolution: float) -> tuple[np.ndarray, np.ndarray]:
+@njit(cache=True, error_model="numpy")
+def _ringing(lam, T, W, N, gain, scale):
+    """(steps, m) s, how long each mode rings in each step of a modal piece (steps T (steps + 1,), modal states W and
+    remainders N (steps + 1, m), rates lam (m,); gain (m,) :func:`_acceleration_gain`, scale rad/s²): its free part
+    w + N/λ + N'/λ² (N' the step's slope of N) has the share |free| gain / scale of the motion's modal acceleration,
+    decaying at σ = max(-Re λ, 0), and rings until that share falls to RINGING (log(share/RINGING)/σ, at most the
+    step), or through the step if it still rings at the step's end, unless σ h > log(1/RINGING): then that is the
+    quasi-static estimate's error on a long step (forcing on the mode's own time scale would have shortened the
+    steps)."""
+    steps, m = T.size - 1, lam.size
+    share = np.empty((steps + 1, m))
+    for k in range(steps + 1):
+        j = min(k, steps - 1)  # the last time takes its step's slope
+        for i in range(m):
+            free = W[k, i]
+            if abs(lam[i]) > 0:
+                free += N[k, i] / lam[i] + (N[j + 1, i] - N[j, i]) / (T[j + 1] - T[j]) / (lam[i] * lam[i])
+            share[k, i] = abs(free) * gain[i] / scale
+    until = np.zeros((steps, m))
+    for k in range(steps):
+        h = T[k + 1] - T[k]
+        for i in range(m):
+            decay = max(-lam[i].real, 0.0)
+            if share[k + 1, i] > RINGING and decay * h <= -math.log(RINGING):
+                until[k, i] = h
+            elif share[k, i] > RINGING:
+                until[k, i] = min(math.log(share[k, i] / RINGING) / decay, h)
+    return until
+
+
+@njit(cache=True, error_model="numpy")
+def _graded(speed, until, span, resolution):
     """(times (M,) s, row (M,)): for each row r a grid over (0, span_r] whose spacing resolves at `resolution` every
-    mode of |λ| `speed` (m,) 1/s up to its time until[r] (m,) s (at least one sample, at span_r).
+    mode of |λ| `speed` (m,) 1/s up to its time until[r] (m,) s (at least one sample, at span_r): the modes sorted by
+    that time cut the row into intervals, each sampled at the fastest mode still live there.
 
     Args:
       speed: (m,) 1/s.  until: (K, m) s.  span: (K,) s.  resolution: rad of the fastest live mode per spacing.
     """
     K, m = until.shape
-    order = np.argsort(until, axis=1)
-    ends = np.minimum(np.take_along_axis(until, order, axis=1), span[:, None])  # (K, m) ascending
-    fastest = np.maximum.accumulate(speed[order][:, ::-1], axis=1)[:, ::-1]  # live on the j-th interval: sorted ≥ j
-    ends = np.hstack([np.zeros((K, 1)), ends, span[:, None]])  # (K, m + 2)
-    fastest = np.hstack([fastest, np.zeros((K, 1))])  # (K, m + 1): nothing rings after the last time
-    length = np.diff(ends, axis=1)
-    count = np.where(length > 0, np.maximum(1, np.ceil(length * fastest / resolution - 1e-9)), 0).astype(int)
-    count[:, -1] = np.where(count.sum(axis=1) == 0, 1, count[:, -1])  # a zero span still gives its end
-    flat = count.ravel()
-    index = np.repeat(np.arange(flat.size), flat)
-    within = np.arange(flat.sum()) - np.repeat(np.cumsum(flat) - flat, flat) + 1  # 1 .. count
-    lo, step = ends[:, :-1].ravel()[index], (length / np.maximum(count, 1)).ravel()[index]
-    return lo + within * step, index // (m + 1)
+    ends, count = np.empty((K, m + 2)), np.zeros((K, m + 1), dtype=np.int64)
+    for r in range(K):
+        order = np.argsort(until[r])
+        ends[r, 0], ends[r, m + 1] = 0.0, span[r]
+        for j in range(m):
+            ends[r, j + 1] = min(until[r, order[j]], span[r])
+        fastest = 0.0  # on the j-th interval, of the modes sorted j and later (none on the last)
+        for j in range(m, -1, -1):
+            if j < m:
+                fastest = max(fastest, speed[order[j]])
+            length = ends[r, j + 1] - ends[r, j]
+            if length > 0:
+                count[r, j] = max(1, math.ceil(length * fastest / resolution - 1e-9))
+        if count[r].sum() == 0:  # a zero span still gives its end
+            count[r, m] = 1
+    times, row = np.empty(count.sum()), np.empty(count.sum(), dtype=np.int64)
+    n = 0
+    for r in range(K):
+        for j in range(m + 1):
+            if count[r, j] > 0:
+                step = (ends[r, j + 1] - ends[r, j]) / count[r, j]
+                for w in range(1, count[r, j] + 1):
+                    times[n], row[n] = ends[r, j] + w * step, r
+                    n += 1
+    return times, row
 
 
 def _linear_samples(loads: _Loads, s: int, response: LinearResponse, end: float, best: np.ndarray | None):
@@ -315,7 +346,7 @@ def _linear_times(A: np.ndarray, lam: np.ndarray, span: float) -> tuple[np.ndarr
     decay = np.maximum(-lam.real, 0.0)
     with np.errstate(divide="ignore"):
         until = np.where(share > RINGING, np.log(share / RINGING) / decay, 0.0)
-    times = _graded(np.abs(lam), until[None, :], np.array([span]), 0.5 * RESOLUTION)[0]
+    times = _graded(np.abs(lam), until[None, :], np.array([float(span)]), 0.5 * RESOLUTION)[0]
     return np.unique(np.append(0.0, times)), until
 
 
