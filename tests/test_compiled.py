@@ -424,5 +424,25 @@ def test_fast_call_converts_other_vectors_and_refuses_wrong_shapes():
         M2, F2 = fast_mass_matrix_and_bias(model, q_in, qd_in)
         assert np.array_equal(M2, M) and np.array_equal(F2, F)
     for q_in, qd_in in ((q[:4], qd), (q, np.ones(6)), (wide, qd), (q, ["a"] * 5)):
-        with pytest.raises(ModelError, match="fast_mass_matrix_and_bias: q"):
+        with pytest.raises(ModelError, match="fast_mass_matrix_and_bias: .*q"):
             fast_mass_matrix_and_bias(model, q_in, qd_in)
+
+
+def test_fast_call_fills_given_outputs():
+    # out=(M, F): the same arrays back, filled with the values of a fresh call (bit for bit); outputs of another
+    # size, dtype or layout are a ModelError
+    model = random_tree(np.random.default_rng(4), 6)
+    q, qd = np.linspace(-1.0, 1.0, 6), np.ones(6)
+    out = (np.full((6, 6), np.nan), np.full(6, np.nan))
+    got = fast_mass_matrix_and_bias(model, q, qd, out=out)
+    assert got[0] is out[0] and got[1] is out[1]
+    M, F = fast_mass_matrix_and_bias(model, q, qd)
+    assert np.array_equal(out[0], M) and np.array_equal(out[1], F)
+    for bad in (
+        (np.empty((5, 5)), np.empty(5)),
+        (np.empty((6, 6)), np.empty(5)),
+        (np.empty((6, 6), dtype=np.float32), np.empty(6)),
+        (np.empty((6, 12))[:, ::2], np.empty(6)),
+    ):
+        with pytest.raises(ModelError, match="fast_mass_matrix_and_bias"):
+            fast_mass_matrix_and_bias(model, q, qd, out=bad)

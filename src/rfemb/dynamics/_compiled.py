@@ -520,10 +520,10 @@ _EVALUATE = "boolean(float64[:, ::1], float64[::1], float64[::1], float64[:, ::1
 
 
 def _evaluate(tables, q, qd, M, F):
-    """:func:`mass_matrix_and_bias_into` on :attr:`KernelModel.tables` (n = F.size); False, with nothing done,
-    when q or q' has not n entries."""
+    """:func:`mass_matrix_and_bias_into` on :attr:`KernelModel.tables` of n = F.size bodies; False, with nothing
+    done, when the tables are not of n bodies or q, q' or M not of n entries."""
     n = F.size
-    if q.size != n or qd.size != n:
+    if tables.shape[0] != 2 * (n + 1) or q.size != n or qd.size != n or M.shape[0] != n or M.shape[1] != n:
         return False
     _mass_matrix_and_bias(tables[: n + 1], q, qd, M, F, tables[n + 1 :])
     return True
@@ -540,27 +540,33 @@ def _compile_evaluate():
     return _evaluate_compiled
 
 
-def fast_mass_matrix_and_bias(model: Model, q, qd) -> tuple[np.ndarray, np.ndarray]:
+def fast_mass_matrix_and_bias(model: Model, q, qd, out: tuple | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Compiled M(q) (n, n) and F(q, q') (n,); same contract as
     :func:`rfemb.dynamics._newton_euler.mass_matrix_and_bias` without external loads.
+
+    Args:
+      model: the tree.
+      q: (n,) joint coordinates, rad or m.
+      qd: (n,) joint rates, rad/s or m/s.
+      out: optional (M, F), float64 C-contiguous arrays (n, n) and (n,) to fill and return instead of new ones
+        (a loop's evaluations without allocating, as Pinocchio's crba and rnea fill their `data`).
 
     The model's scratch is shared by the calls: the kernel holds the GIL, so threads take turns.
 
     Raises:
-      ModelError: q or q' is not n numbers.
+      ModelError: q or q' is not n numbers, or `out` not such arrays.
     """
     km = kernel_model(model)
     n = km.n
-    M, F = np.empty((n, n)), np.empty(n)
+    M, F = (np.empty((n, n)), np.empty(n)) if out is None else out
     evaluate = _evaluate_compiled or _compile_evaluate()
     try:
         done = evaluate(km.tables, q, qd, M, F)
-    except TypeError:  # not C-contiguous float64 vectors
-        done = evaluate(km.tables, _vector(q, "q", n), _vector(qd, "qd", n), M, F)
+    except TypeError:  # not C-contiguous float64 arrays: the inputs are converted once, the outputs must be
+        done = evaluate(km.tables, _vector(q, "q", n), _vector(qd, "qd", n), *_outputs(M, F))
     if not done:
-        raise ModelError(
-            f"fast_mass_matrix_and_bias: q and qd must have shape ({n},), got {np.shape(q)} and {np.shape(qd)}"
-        )
+        got = f"q {np.shape(q)}, qd {np.shape(qd)}" + ("" if out is None else f", M {M.shape}, F {F.shape}")
+        raise ModelError(f"fast_mass_matrix_and_bias: expected q, qd ({n},) and M ({n}, {n}), F ({n},); got {got}")
     return M, F
 
 
@@ -573,3 +579,13 @@ def _vector(x, name: str, n: int) -> np.ndarray:
     if v.ndim != 1:
         raise ModelError(f"fast_mass_matrix_and_bias: {name} must have shape ({n},), got {v.shape}")
     return v
+
+
+def _outputs(M, F) -> tuple[np.ndarray, np.ndarray]:
+    """(M, F) if both are C-contiguous float64 arrays of 2 and 1 dimensions, else ModelError."""
+    for name, a, ndim in (("M", M, 2), ("F", F, 1)):
+        if not (isinstance(a, np.ndarray) and a.dtype == np.float64 and a.ndim == ndim and a.flags.c_contiguous):
+            raise ModelError(
+                f"fast_mass_matrix_and_bias: out's {name} must be a C-contiguous float64 array of {ndim} dimensions"
+            )
+    return M, F
