@@ -26,7 +26,7 @@ def brute_force(result, loads: _Loads) -> tuple[np.ndarray, np.ndarray]:
     """(values (P,), times (P,)) of the reference peaks (module docstring)."""
 
     def evaluate(t, which):
-        return loads.scalars(loads.raw(t, which))
+        return loads.scalars(loads._raw(*result._samples_at(t, which)))
 
     times = [np.linspace(a, b, int(np.ceil((b - a) / FINE)) + 1) for a, b in result.segments]
     t = np.concatenate(times)

@@ -192,12 +192,12 @@ def modal_ranges(
 def _linear_ranges(result: SimulationResult, response: LinearResponse, window, frame, vertical, joints):
     """Tip vertical range and joint ranges from the exact linearised solution after the stop."""
     free = result.free
-    q_eq, _ = result.state([response.t0])
-    q_eq[0, free] = response.z_eq[: free.size]
-    rows = observation_rows(result.model, q_eq[0], free, frame, vertical, joints)
+    q_eq, q_final = _coordinates(result)(np.array([response.t0, window[1]]))
+    q_eq[free] = response.z_eq[: free.size]
+    rows = observation_rows(result.model, q_eq, free, frame, vertical, joints)
     amplitudes = (rows @ response.V) * response.c[None, :]
     spans = modal_ranges(amplitudes, response.lam, window[0] - response.t0, window[1] - response.t0)
-    tip_final = frame_positions(result.model, result.state([window[1]])[0][0], [frame])[0]
+    tip_final = frame_positions(result.model, q_final, [frame])[0]
     return float(spans[0]), {int(j): float(spans[r]) for r, j in enumerate(joints, start=1)}, tip_final
 
 

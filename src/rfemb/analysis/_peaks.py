@@ -48,7 +48,7 @@ import math
 import numpy as np
 from numba import njit
 
-from rfemb.analysis._sampled import dense_pieces, piece_loads
+from rfemb.analysis._sampled import dense_pieces, piece_loads, state_loads
 from rfemb.dynamics._frames import body_rotations
 from rfemb.integrate._modal import LinearResponse, ModalPiece
 
@@ -90,14 +90,29 @@ class _Loads:
         self.pieces = dense_pieces(result)
 
     def raw(self, t, which) -> np.ndarray:
-        """(M, R) raw components at times t (M,) on pieces `which` (M,) (one-sided limits at piece ends)."""
+        """(M, R) raw components at times t (M,) on pieces `which` (M,) (one-sided limits at piece ends): in one
+        compiled call on a modal result (:func:`rfemb.analysis._sampled.piece_loads`), else from the result's
+        samples."""
         if t.size == 0:
             return np.empty((0, self.k + 9))
-        return self._raw(*self.result._samples_at(t, which))
+        if self.pieces is None:
+            return self._raw(*self.result._samples_at(t, which))
+        out = np.empty((t.size, self.k + 9))
+        piece_loads(self.result._problem, self.pieces, t, which.astype(np.int64), *self._gripper, out)
+        return out
 
     def raw_states(self, t, which, y) -> np.ndarray:
-        """(M, R) raw components at times t (M,) on pieces `which` (M,) for free states y (M, 2nf)."""
-        return self._raw(*self.result._samples_compiled(t, self.result._middles[which], np.ascontiguousarray(y)))
+        """(M, R) raw components at times t (M,) on pieces `which` (M,) for free states y (M, 2nf) (a modal
+        result's: :func:`rfemb.analysis._sampled.state_loads`)."""
+        out = np.empty((t.size, self.k + 9))
+        pieces = self.result._middles[which]
+        state_loads(self.result._problem, t, pieces, np.ascontiguousarray(y), *self._gripper, out)
+        return out
+
+    @property
+    def _gripper(self) -> tuple[int, np.ndarray]:
+        """(gripper joint or -1, (3,) beam axis) as the kernels take them."""
+        return (-1, np.zeros(3)) if self.gripper is None else (self.gripper, self.axis)
 
     def _raw(self, joints, loads) -> np.ndarray:
         Q = joints["Q"][:, self.result.driven]
@@ -119,14 +134,8 @@ class _Loads:
         return np.hstack([out, norms])
 
     def at(self, t, which) -> np.ndarray:
-        """(M, P) the magnitudes at times t on pieces `which`: in one compiled call on a modal result
-        (:func:`rfemb.analysis._sampled.piece_loads`), else from :meth:`raw`."""
-        if self.pieces is None:
-            return self.scalars(self.raw(t, which))
-        out = np.empty((t.size, self.k + (0 if self.gripper is None else 3)))
-        gripper, axis = (-1, np.zeros(3)) if self.gripper is None else (self.gripper, self.axis)
-        piece_loads(self.result._problem, self.pieces, t, which.astype(np.int64), gripper, axis, out)
-        return out
+        """(M, P) the magnitudes at times t on pieces `which`."""
+        return self.scalars(self.raw(t, which))
 
 
 def motion_peaks(result, gripper: int | None, axis: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:

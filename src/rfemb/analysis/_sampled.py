@@ -25,7 +25,7 @@ from rfemb.dynamics._compiled import _T
 from rfemb.integrate._free_dynamics import driven_motion, hybrid_free_accelerations, make_stage_workspace
 from rfemb.integrate._modal import LinearResponse, ModalPiece, _interpolant, _real_map
 
-__all__ = ["DensePieces", "dense_pieces", "piece_loads", "piece_coordinates"]
+__all__ = ["DensePieces", "dense_pieces", "piece_loads", "state_loads", "piece_coordinates"]
 
 
 class DensePieces(NamedTuple):
@@ -129,42 +129,68 @@ def _free_state(pieces, s, t, y, w, miss, last):
 
 @njit(cache=True)
 def piece_loads(problem, pieces, t, which, gripper, axis, out):
-    """out (M, P): at times t (M,) s on pieces `which` (M,) (a time at a piece's end: its one-sided limit), |Q_d| of
-    the k driven joints and, when gripper ≥ 0, at that joint |a × τ|, |force|, |torque| (Eq. 5; a = T axis the beam's
-    direction in the base frame, τ the torque about the joint; P = k + 3, else k).
+    """out (M, k + 9): the raw load components of :class:`rfemb.analysis._peaks._Loads` at times t (M,) s on pieces
+    `which` (M,) (a time at a piece's end: its one-sided limit): Q_d of the k driven joints and at the gripper joint
+    its Eq. 5 force, torque τ (about the joint) and a × τ (a = T axis, the beam's direction in the base frame); zeros
+    for the last nine without a gripper.
 
     Args:
       problem: the result's :class:`rfemb.integrate._free_dynamics.FreeProblem`.
       pieces: its :class:`DensePieces`.
       t: (M,) s.  which: (M,) int64.  gripper: joint index or -1.  axis: (3,) the beam's direction in the
-        gripper body's frame.  out: (M, P) output, N·m (N).
+        gripper body's frame.  out: (M, k + 9) output, N·m (N).
     """
-    nf, n, k = problem.free.size, problem.tree.parent.size, problem.driven.size
+    nf = problem.free.size
     ws = make_stage_workspace(problem)
     m = pieces.lam.shape[1]
     y, w, miss = np.empty((2 * nf, 1)), np.empty(m, np.complex128), np.empty(m, np.complex128)
     last = np.array([-1, -1])
-    acc, Q = np.empty(nf), np.empty(n)
-    loads = np.array([max(gripper, 0)])
-    force, torque = np.empty((1, 3)), np.empty((1, 3))
+    scratch = _scratch(problem, gripper)
     for j in range(t.size):
         s = which[j]
         _free_state(pieces, s, t[j], y, w, miss, last)
-        hybrid_free_accelerations(problem, t[j], pieces.middle[s], y[:nf, 0], y[nf:, 0], acc, ws)
-        hybrid_loads(problem.tree.body, ws.kernel.bodies, ws.articulated, Q, loads, force, torque)
-        for c in range(k):
-            out[j, c] = abs(Q[problem.driven[c]])
-        if gripper < 0:
-            continue
-        R = ws.kernel.bodies[gripper, _T : _T + 9]
-        a0 = R[0] * axis[0] + R[1] * axis[1] + R[2] * axis[2]
-        a1 = R[3] * axis[0] + R[4] * axis[1] + R[5] * axis[2]
-        a2 = R[6] * axis[0] + R[7] * axis[1] + R[8] * axis[2]
-        f, m_ = force[0], torque[0]
-        c0, c1, c2 = a1 * m_[2] - a2 * m_[1], a2 * m_[0] - a0 * m_[2], a0 * m_[1] - a1 * m_[0]
-        out[j, k] = np.sqrt(c0 * c0 + c1 * c1 + c2 * c2)
-        out[j, k + 1] = np.sqrt(f[0] * f[0] + f[1] * f[1] + f[2] * f[2])
-        out[j, k + 2] = np.sqrt(m_[0] * m_[0] + m_[1] * m_[1] + m_[2] * m_[2])
+        _raw_loads(problem, ws, t[j], pieces.middle[s], y[:nf, 0], y[nf:, 0], gripper, axis, out[j], scratch)
+
+
+@njit(cache=True)
+def state_loads(problem, t, piece, y, gripper, axis, out):
+    """out (M, k + 9): :func:`piece_loads` for given free states y (M, 2nf) at times t (M,) s, each on the drives'
+    piece containing piece (M,) s."""
+    nf = problem.free.size
+    ws = make_stage_workspace(problem)
+    scratch = _scratch(problem, gripper)
+    for j in range(t.size):
+        _raw_loads(problem, ws, t[j], piece[j], y[j, :nf], y[j, nf:], gripper, axis, out[j], scratch)
+
+
+@njit(cache=True, inline="always")
+def _scratch(problem, gripper):
+    """Scratch of :func:`_raw_loads`: q''_f (nf,), Q (n,), the load joint (1,) and its force and torque (1, 3)."""
+    one = np.array([max(gripper, 0)])
+    return np.empty(problem.free.size), np.empty(problem.tree.parent.size), one, np.empty((1, 3)), np.empty((1, 3))
+
+
+@njit(cache=True, inline="always")
+def _raw_loads(problem, ws, t, piece, qf, vf, gripper, axis, row, scratch):
+    """row (k + 9,): the raw load components (:func:`piece_loads`) at t (s) for the free state (qf, vf) (nf,) each,
+    by the hybrid pass and its inverse dynamics; ws a StageWorkspace, scratch :func:`_scratch`."""
+    acc, Q, loads, force, torque = scratch
+    k = problem.driven.size
+    hybrid_free_accelerations(problem, t, piece, qf, vf, acc, ws)
+    hybrid_loads(problem.tree.body, ws.kernel.bodies, ws.articulated, Q, loads, force, torque)
+    for c in range(k):
+        row[c] = Q[problem.driven[c]]
+    if gripper < 0:
+        row[k:] = 0.0
+        return
+    R = ws.kernel.bodies[gripper, _T : _T + 9]
+    a0 = R[0] * axis[0] + R[1] * axis[1] + R[2] * axis[2]
+    a1 = R[3] * axis[0] + R[4] * axis[1] + R[5] * axis[2]
+    a2 = R[6] * axis[0] + R[7] * axis[1] + R[8] * axis[2]
+    f, m = force[0], torque[0]
+    row[k : k + 3] = f
+    row[k + 3 : k + 6] = m
+    row[k + 6], row[k + 7], row[k + 8] = a1 * m[2] - a2 * m[1], a2 * m[0] - a0 * m[2], a0 * m[1] - a1 * m[0]
 
 
 @njit(cache=True)
