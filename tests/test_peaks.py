@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from rfemb.analysis import vibration_report
-from rfemb.analysis._metrics import _trapezoid_rms, beam_axis
+from rfemb.analysis._metrics import _coordinates, _trapezoid_rms, beam_axis
 from rfemb.analysis._peaks import RESOLUTION, _graded, _Loads, motion_peaks
 from rfemb.io import load_scenario
 
@@ -118,3 +118,25 @@ def test_trapezoid_rms_is_the_continuous_one_to_second_order():
     exact = _trapezoid_rms(signal(2_000_001))[0]
     assert _trapezoid_rms(signal(1451))[0] == pytest.approx(exact, rel=1e-5)
     assert abs(signal(1451).std() / exact - 1) > 3e-5
+
+
+def test_compiled_samples_equal_the_general_path(planar_scenario):
+    """The report's compiled samples (rfemb.analysis._sampled) against SimulationResult's general path: the loads' raw
+    components at times on every piece (the steps' ends, inside steps, both one-sided limits at the breakpoints,
+    after the stop), for given states, and the joint coordinates, each to round-off of its largest (measured 2.5e-15,
+    0 and 2e-16)."""
+    result = planar_scenario.simulate()
+    gripper = planar_scenario.gripper_joint
+    loads = _Loads(result, gripper, beam_axis(result.model, gripper, "tip"))
+    t = np.concatenate([np.linspace(a, b, 97) for a, b in result.segments] + [result.dense[0].T])
+    which = np.concatenate([np.full(97, s) for s in range(len(result.segments))] + [np.zeros(result.dense[0].T.size)])
+    which = which.astype(np.int64)
+
+    def close(got, reference):
+        scale = np.abs(reference).max(axis=0)
+        assert np.all(np.abs(got - reference) <= 1e-13 * np.where(scale > 0, scale, 1.0))
+
+    close(loads.raw(t, which), loads._raw(*result._samples_at(t, which)))
+    y = result.free_state(t) * (1 + 1e-3)  # states off the solution
+    close(loads.raw_states(t, which, y), loads._raw(*result._samples_compiled(t, result._middles[which], y)))
+    close(_coordinates(result)(t), result.state(t)[0])
