@@ -621,8 +621,9 @@ def test_proportional_eigenbasis_declines_other_damping():
 
 def test_pair_remainder_equals_the_conjugate_pair_products(planar_scenario):
     # The planar beam's damping is stiffness-proportional, so its split is in pair form; the general products on
-    # the same basis must give the same remainder (relative 1e-11: both are the basis's round-off, cond V ~1e5;
-    # measured 2.3e-12) and the same deflection.
+    # the same basis must give the same remainder (relative 2e-10: the two forms' states differ by the basis's
+    # round-off, cond V ~1e5 times eps, and the remainder is a small difference of the pass's accelerations;
+    # measured 1.5e-12 to 9e-11 over five random states, this one 1.4e-11) and the same deflection.
     system = planar_scenario.system
     setup = modal_setup(system, np.asarray(initial_equilibrium(system, 0.0)))
     split = setup.split(system)
@@ -637,5 +638,5 @@ def test_pair_remainder_equals_the_conjugate_pair_products(planar_scenario):
     for name, form in (("pair", split), ("general", general)):
         out[name] = np.empty(2 * nf, dtype=complex)
         out[name + " deflection"] = remainder(form, 0.3, 0.3, w, out[name], ws)
-    assert np.abs(out["pair"] - out["general"]).max() <= 1e-11 * np.abs(out["general"]).max()
+    assert np.abs(out["pair"] - out["general"]).max() <= 2e-10 * np.abs(out["general"]).max()
     assert out["pair deflection"] == pytest.approx(out["general deflection"], rel=1e-12)

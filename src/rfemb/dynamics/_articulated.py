@@ -44,9 +44,10 @@ from rfemb.dynamics._compiled import (
 
 __all__ = ["ARTICULATED_COLUMNS", "hybrid_accelerations", "hybrid_loads"]
 
-# Columns of a row of the articulated scratch: I^A (6x6, row-major), p^A (6), U (6), D, u, ΔA (6).
-_PA, _U, _D, _UU, _DA = 36, 42, 48, 49, 50
-ARTICULATED_COLUMNS = 56
+# Columns of a row of the articulated scratch: I^A (symmetric 6x6, its upper triangle row by row: 21), p^A (6),
+# U (6), D, u, ΔA (6).
+_PA, _U, _D, _UU, _DA = 21, 27, 33, 34, 35
+ARTICULATED_COLUMNS = 41
 """Columns of the articulated scratch array, one row per body and one for the base."""
 
 
@@ -80,33 +81,33 @@ def _own_inertia(B, i, A):
     """Row i of the scratch: I^A = body i's spatial inertia about the base origin, p^A = its load f⁰_i.
 
     The inertia maps a motion (angular ua, linear ul) to the force (J ua + h x ul, m ul - h x ua) (as
-    :func:`rfemb.dynamics._compiled._inertia_times`): blocks [[J, [h]x], [-[h]x, m 1]].
+    :func:`rfemb.dynamics._compiled._inertia_times`): blocks [[J, [h]x], [-[h]x, m 1]], upper triangle.
     """
     h0, h1, h2 = B[i, _H], B[i, _H + 1], B[i, _H + 2]
     m = B[i, _MASS]
-    for r in range(3):
-        for c in range(3):
-            A[i, 6 * r + c] = B[i, _J + 3 * r + c]
-            A[i, 6 * (r + 3) + c + 3] = m if r == c else 0.0
-    # the blocks [h]x (upper right) and its transpose -[h]x (lower left)
-    A[i, 3], A[i, 4], A[i, 5] = 0.0, -h2, h1
-    A[i, 9], A[i, 10], A[i, 11] = h2, 0.0, -h0
-    A[i, 15], A[i, 16], A[i, 17] = -h1, h0, 0.0
-    A[i, 18], A[i, 19], A[i, 20] = 0.0, h2, -h1
-    A[i, 24], A[i, 25], A[i, 26] = -h2, 0.0, h0
-    A[i, 30], A[i, 31], A[i, 32] = h1, -h0, 0.0
+    j00, j01, j02 = _get3(B, i, _J)
+    j11, j12, j22 = B[i, _J + 4], B[i, _J + 5], B[i, _J + 8]
+    A[i, 0], A[i, 1], A[i, 2], A[i, 3], A[i, 4], A[i, 5] = j00, j01, j02, 0.0, -h2, h1  # row 0, columns 0..5
+    A[i, 6], A[i, 7], A[i, 8], A[i, 9], A[i, 10] = j11, j12, h2, 0.0, -h0  # row 1, columns 1..5
+    A[i, 11], A[i, 12], A[i, 13], A[i, 14] = j22, -h1, h0, 0.0
+    A[i, 15], A[i, 16], A[i, 17] = m, 0.0, 0.0
+    A[i, 18], A[i, 19] = m, 0.0
+    A[i, 20] = m
     for c in range(6):
         A[i, _PA + c] = B[i, _FA + c]
 
 
 @njit(cache=True, inline="always")
 def _inertia_on_motion(A, i, B):
-    """U_i = I^A_i S_i into row i's U columns, I^A_i the symmetric 6x6 in A[i, 0:36], S_i from B[i, SA:SA + 6]."""
-    for r in range(6):
-        v = 0.0
-        for c in range(6):
-            v += A[i, 6 * r + c] * B[i, _SA + c]
-        A[i, _U + r] = v
+    """U_i = I^A_i S_i into row i's U columns, I^A_i the symmetric 6x6 in A[i, 0:21], S_i from B[i, SA:SA + 6]."""
+    s0, s1, s2 = _get3(B, i, _SA)
+    s3, s4, s5 = _get3(B, i, _SA + 3)
+    A[i, _U] = A[i, 0] * s0 + A[i, 1] * s1 + A[i, 2] * s2 + A[i, 3] * s3 + A[i, 4] * s4 + A[i, 5] * s5
+    A[i, _U + 1] = A[i, 1] * s0 + A[i, 6] * s1 + A[i, 7] * s2 + A[i, 8] * s3 + A[i, 9] * s4 + A[i, 10] * s5
+    A[i, _U + 2] = A[i, 2] * s0 + A[i, 7] * s1 + A[i, 11] * s2 + A[i, 12] * s3 + A[i, 13] * s4 + A[i, 14] * s5
+    A[i, _U + 3] = A[i, 3] * s0 + A[i, 8] * s1 + A[i, 12] * s2 + A[i, 15] * s3 + A[i, 16] * s4 + A[i, 17] * s5
+    A[i, _U + 4] = A[i, 4] * s0 + A[i, 9] * s1 + A[i, 13] * s2 + A[i, 16] * s3 + A[i, 18] * s4 + A[i, 19] * s5
+    A[i, _U + 5] = A[i, 5] * s0 + A[i, 10] * s1 + A[i, 14] * s2 + A[i, 17] * s3 + A[i, 19] * s4 + A[i, 20] * s5
 
 
 @njit(cache=True, inline="always")
@@ -117,7 +118,7 @@ def _articulate(body, B, A, i, is_driven, qdd_i, load_i):
     p = _parent(body, i)
     if is_driven:
         if p >= 0:
-            for k in range(36):
+            for k in range(21):
                 A[p, k] += A[i, k]
             for c in range(6):
                 A[p, _PA + c] += A[i, _PA + c] + A[i, _U + c] * qdd_i
@@ -129,10 +130,12 @@ def _articulate(body, B, A, i, is_driven, qdd_i, load_i):
     A[i, _D], A[i, _UU] = D, u
     if p < 0:
         return
+    k = 0
     for r in range(6):
         Ur = A[i, _U + r] / D
-        for c in range(6):
-            A[p, 6 * r + c] += A[i, 6 * r + c] - Ur * A[i, _U + c]
+        for c in range(r, 6):
+            A[p, k] += A[i, k] - Ur * A[i, _U + c]
+            k += 1
         A[p, _PA + r] += A[i, _PA + r] + Ur * u
 
 
