@@ -221,6 +221,7 @@ def bench_mass_matrix() -> None:
             {
                 "pin": (lambda: (pin.crba(pm, data, qp), pin.rnea(pm, data, qp, vp, zero)), True),
                 "public": (lambda: fast_mass_matrix_and_bias(model, q, qd), True),
+                "public_out": (lambda: fast_mass_matrix_and_bias(model, q, qd, out=(M, F)), True),
                 "into": (lambda: mass_matrix_and_bias_into(tree.body, q, qd, M, F, ws.bodies), True),
                 "lean": (lambda calls: lean_in_compiled_loop(tree, q, qd, M, F, ws, calls), False),
                 "remainder": (remainder_loop(sc), False),
@@ -231,13 +232,19 @@ def bench_mass_matrix() -> None:
         t_numpy = median_time(lambda: rfemb.dynamics.mass_matrix_and_bias(model, q, qd), inner=200)
         print(row(f"Pinocchio crba + rnea, n = {n}", t["pin"]))
         print(row(f"rfemb fast_mass_matrix_and_bias, n = {n}", t["public"]))
+        print(
+            row(
+                f"rfemb fast_mass_matrix_and_bias, out=(M, F), n = {n}",
+                t["public_out"],
+            )
+        )
         print(row(f"rfemb kernel, scratch reused, n = {n}", t["into"]))
         print(row(f"rfemb kernel in compiled code (M, F only), n = {n}", t["lean"]))
         print(row(f"rfemb modal remainder evaluation, n = {n}", t["remainder"]))
         print(row(f"rfemb free accelerations, hybrid pass, one call, n = {n}", t["hybrid"]))
         print(row(f"Pinocchio aba (every joint free), n = {n}", t["pin_aba"]))
         print(row(f"rfemb NumPy reference (paper's tables), n = {n}", t_numpy))
-        ratios.append((n, t["pin"] / t["public"], t["pin"] / t["into"]))
+        ratios.append((n, t["pin"] / t["public"], t["pin"] / t["public_out"], t["pin"] / t["into"]))
         record(
             f"fa_{n}",
             t["pin"] / t["hybrid"],
@@ -245,12 +252,12 @@ def bench_mass_matrix() -> None:
         )
         if n == 13:
             record("remainder", t["remainder"], f"{t['remainder'] * 1e6:.2f} µs")
-    for n, public, into in ratios:
+    for n, public, filled, into in ratios:
         print(
-            f"|   n = {n}: Pinocchio / rfemb public {public:.2f}×, / kernel {into:.2f}× "
-            f"(target ≥ {targets.get(n, float('nan')):g}×) |"
+            f"|   n = {n}: Pinocchio / rfemb public {public:.2f}×, filling given arrays {filled:.2f}×, / kernel "
+            f"{into:.2f}× (target ≥ {targets.get(n, float('nan')):g}×) |"
         )
-        record(f"mf_{n}", public, f"{public:.2f}× (scratch-reusing kernel {into:.2f}×)")
+        record(f"mf_{n}", public, f"{public:.2f}× (filling given arrays {filled:.2f}×, kernel {into:.2f}×)")
 
 
 # -- (b) ------------------------------------------------------------------------------------
