@@ -143,14 +143,17 @@ def _too_deep(what: str) -> str:
 def nesting_depth(value) -> int:
     """Levels of tables (dict) and arrays (list) in `value`: 0 for a scalar, [1] is 1, {a = [1]} 2.
 
-    Iterative, so any depth is measured without recursion.
+    Iterative, so any depth is measured without recursion; only tables and arrays are visited.
     """
-    deepest, stack = 0, [(value, 0)]
+    nested = (dict, list)
+    if not isinstance(value, nested):
+        return 0
+    deepest, stack = 1, [(value, 1)]
     while stack:
         node, depth = stack.pop()
-        if isinstance(node, (dict, list)):
-            deepest = max(deepest, depth + 1)
-            stack.extend((child, depth + 1) for child in (node.values() if isinstance(node, dict) else node))
+        deepest = max(deepest, depth)
+        children = node.values() if isinstance(node, dict) else node
+        stack.extend((child, depth + 1) for child in children if isinstance(child, nested))
     return deepest
 
 
@@ -370,21 +373,21 @@ def parse_key_path(path: str) -> list:
 
 
 def apply_overrides(document: dict, overrides, file: str) -> dict:
-    """A copy of `document` with every ``key path -> value`` of `overrides` set.
+    """`document` with every ``key path -> value`` of `overrides` set, in place: a document as
+    :func:`read_toml` returns it (its nesting checked), which nothing else holds.
 
     Missing tables on the way are created; list indices must exist, ``[*]`` sets the key in
-    every entry. The values are checked later, with the rest of the document.
+    every entry (each a copy of the value). The values are checked later, with the rest of the
+    document.
     """
-    check_depth(document, file)
-    doc = copy.deepcopy(document)
     for path, value in dict(overrides or {}).items():
         try:
             tokens = parse_key_path(path)
         except ValueError as err:
             raise ModelFileError(file, path, str(err)) from None
         check_depth(value, file, path, len(tokens) - 1)
-        _set(doc, tokens, value, [], file)
-    return doc
+        _set(document, tokens, value, [], file)
+    return document
 
 
 def _set(node, tokens, value, done, file) -> None:
