@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 import rfemb
-from rfemb._validate import inertia_problem, number
+from rfemb._validate import INERTIA_RTOL, _gershgorin_valid, inertia_problem, number
 from rfemb.io import add_urdf, load_scenario
 
 ROD = np.diag([1e-3, 1e-3, 0.0])  # a thin rod about z: its axial moment is zero
@@ -57,6 +57,27 @@ def test_builder_model_file_and_urdf_share_the_rule(name, tmp_path):
         readers["model file"] = lambda: load_scenario("planar", {"joints[0].inertia": six})
     readers["model file 3x3"] = lambda: load_scenario("planar", {"joints[0].inertia": tensor.tolist()})
     assert {k: _accepted(f) for k, f in readers.items()} == dict.fromkeys(readers, valid)
+
+
+def test_gershgorin_shortcut_accepts_only_what_the_eigenvalues_accept():
+    # inertia_problem skips the eigenvalues when Gershgorin's discs already prove the rule; the
+    # shortcut must never accept a tensor that the eigenvalues refuse. Random symmetric tensors,
+    # rotated ones and diagonal ones close to both edges (zero moment, I1 + I2 = I3).
+    rng = np.random.default_rng(7)
+    tensors = [np.diag(rng.permutation([0.0, 1.0, 1.0])), np.diag([0.5, 0.5, 1.0])]
+    for _ in range(2000):
+        q, _ = np.linalg.qr(rng.normal(size=(3, 3)))
+        d = rng.uniform(0.0, 1.0, 3)
+        d[2] = d[0] + d[1] + rng.normal() * 10.0 ** rng.integers(-12, -1)
+        tensors += [rng.normal(size=(3, 3)) * 0.1 + np.eye(3), q @ np.diag(d) @ q.T, np.diag(d)]
+    shortcut = 0
+    for t in tensors:
+        s = 0.5 * (t + t.T) / np.abs(t).max()
+        if _gershgorin_valid(s[0, 0], s[0, 1], s[0, 2], s[1, 1], s[1, 2], s[2, 2]):
+            shortcut += 1
+            a, b, c = np.linalg.eigvalsh(s)
+            assert a >= -INERTIA_RTOL and a + b >= c - INERTIA_RTOL
+    assert shortcut > 100  # the diagonal tensors that obey the rule take it
 
 
 def test_massless_body_has_no_inertia():

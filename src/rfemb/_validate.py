@@ -201,9 +201,10 @@ def inertia_problem(mass: float, tensor: np.ndarray) -> str | None:
       tensor: (3, 3) kg·m² about the COM.
     """
     tensor = np.asarray(tensor, dtype=float)
-    if tensor.shape != (3, 3) or not np.isfinite(tensor).all():
+    flat = sum(tensor.tolist(), []) if tensor.shape == (3, 3) else None  # 9 floats: no NumPy calls on the way
+    if flat is None or not all(map(math.isfinite, flat)):
         return f"found a tensor of shape {tensor.shape} with entries {tensor.tolist()}; expected a finite 3 × 3 tensor"
-    scale = np.abs(tensor).max()
+    scale = max(map(abs, flat))
     if mass == 0.0:
         return (
             None
@@ -215,10 +216,14 @@ def inertia_problem(mass: float, tensor: np.ndarray) -> str | None:
         )
     if scale == 0.0:
         return None  # a point mass
-    unit = tensor / scale  # entries ≤ 1, tolerances INERTIA_RTOL: no overflow near the float range
-    if np.abs(unit - unit.T).max() > INERTIA_RTOL:
+    u00, u01, u02, u10, u11, u12, u20, u21, u22 = (x / scale for x in flat)  # ≤ 1: no overflow near the float range
+    if max(abs(u01 - u10), abs(u02 - u20), abs(u12 - u21)) > INERTIA_RTOL:
         return f"found a non-symmetric tensor {tensor.tolist()}; expected a symmetric one"
-    a, b, c = np.linalg.eigvalsh(0.5 * (unit + unit.T))
+    symmetric = (u00, 0.5 * (u01 + u10), 0.5 * (u02 + u20), u11, 0.5 * (u12 + u21), u22)
+    if _gershgorin_valid(*symmetric):
+        return None
+    xx, xy, xz, yy, yz, zz = symmetric
+    a, b, c = np.linalg.eigvalsh(np.array([[xx, xy, xz], [xy, yy, yz], [xz, yz, zz]]))
     principal = [float(scale * a), float(scale * b), float(scale * c)]
     if a < -INERTIA_RTOL:
         return (
@@ -228,6 +233,22 @@ def inertia_problem(mass: float, tensor: np.ndarray) -> str | None:
     if a + b < c - INERTIA_RTOL:
         return f"found principal moments {principal} kg·m²; expected the triangle inequality I1 + I2 ≥ I3"
     return None
+
+
+def _gershgorin_valid(xx: float, xy: float, xz: float, yy: float, yz: float, zz: float) -> bool:
+    """True when Gershgorin's discs prove a symmetric 3 × 3 tensor (entries ≤ 1) positive
+    semi-definite with I1 + I2 ≥ I3, without its eigenvalues: every principal moment lies in
+    some [T_ii - r_i, T_ii + r_i], r_i the sum of row i's |off-diagonal| entries, so min(T_ii - r_i)
+    ≥ 0 and trace - 2·max(T_ii + r_i) ≥ 0 suffice (exact for a diagonal tensor). False leaves
+    the decision to the eigenvalues; the bounds' round-off (~1e-16) is far inside INERTIA_RTOL.
+
+    Args:
+      xx, xy, xz, yy, yz, zz: the tensor's upper triangle.
+    """
+    rx, ry, rz = abs(xy) + abs(xz), abs(xy) + abs(yz), abs(xz) + abs(yz)
+    lowest = min(xx - rx, yy - ry, zz - rz)
+    highest = max(xx + rx, yy + ry, zz + rz)
+    return lowest >= 0.0 and xx + yy + zz - 2.0 * highest >= 0.0
 
 
 def check_inertia(mass: float, tensor: np.ndarray, *, where: str) -> None:

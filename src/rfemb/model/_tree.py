@@ -352,9 +352,12 @@ def _frozen(a: np.ndarray) -> np.ndarray:
     return a
 
 
+_EYE3 = _frozen(np.eye(3))
+
+
 def _shift_inertia(inertia: np.ndarray, mass: float, offset: np.ndarray) -> np.ndarray:
     """Inertia about a point displaced by -offset from the COM (parallel-axis theorem)."""
-    return inertia + mass * (offset @ offset * np.eye(3) - np.outer(offset, offset))
+    return inertia + mass * (offset @ offset * _EYE3 - offset[:, None] * offset[None, :])
 
 
 @dataclass(frozen=True, eq=False)
