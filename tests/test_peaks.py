@@ -123,8 +123,8 @@ def test_trapezoid_rms_is_the_continuous_one_to_second_order():
 def test_compiled_samples_equal_the_general_path(planar_scenario):
     """The report's compiled samples (rfemb.analysis._sampled) against SimulationResult's general path: the loads' raw
     components at times on every piece (the steps' ends, inside steps, both one-sided limits at the breakpoints,
-    after the stop), for given states, and the joint coordinates, each to round-off of its largest (measured 2.5e-15,
-    0 and 2e-16)."""
+    after the stop), for given states, and the joint coordinates, each to round-off of its largest (measured 1.3e-14,
+    0 and 7e-16: the compiled dense output sums one mode of each conjugate pair, doubled)."""
     result = planar_scenario.simulate()
     gripper = planar_scenario.gripper_joint
     loads = _Loads(result, gripper, beam_axis(result.model, gripper, "tip"))

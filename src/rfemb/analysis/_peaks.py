@@ -473,7 +473,9 @@ def _refine(evaluate, found: list):
     spacing = (hi - lo) / 16
     for _ in range(2):
         t3 = np.clip(centre[None, :] + np.array([-1.0, 0.0, 1.0])[:, None] * spacing[None, :], lo, hi)
-        v3 = np.ascontiguousarray(evaluate(t3.ravel(), np.tile(which, 3)).reshape(3, signal.size, -1)[:, rows, signal])
+        # each candidate's three points in a row: on a modal piece they share the step's interpolation miss
+        values = evaluate(t3.T.ravel(), np.repeat(which, 3)).reshape(signal.size, 3, -1)
+        v3 = np.ascontiguousarray(values[rows, :, signal].T)  # (3, C)
         top = v3.argmax(axis=0)
         better = v3[top, rows] > best_v
         best_v[better], best_t[better] = v3[top, rows][better], t3[top, rows][better]

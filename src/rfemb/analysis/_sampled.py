@@ -1,15 +1,16 @@
 """A modal result's loads and joint coordinates at many times, in one compiled call each (the report's samples).
 
-:class:`DensePieces` holds every piece of a result of the modal integrator in one set of arrays: a piece of
-ETDRK4 steps (:class:`rfemb.integrate._modal.ModalPiece`) by its steps, an exact linear piece
+:class:`DensePieces` holds every piece of a result of the modal integrator in one set of arrays: a piece of ETDRK4
+steps (:class:`rfemb.integrate._modal.ModalPiece`) by its steps, an exact linear piece
 (:class:`rfemb.integrate._modal.LinearResponse`) as one "step" from its start with the modes' amplitudes B,
-y = z_eq + Re(B e^{λ τ}). :func:`piece_loads` gives the magnitudes the report's peaks are of (|Q_d| of every driven
-joint and at the gripper |a × τ|, |force|, |torque|, Eq. 5), :func:`piece_coordinates` the joint coordinates. The
-dense solution is :class:`ModalPiece`'s (its compiled interpolant and end-of-step miss, the miss once per run of
-samples in one step), the loads those of :func:`rfemb.integrate._free_dynamics.sample_partitioned` (the hybrid
-articulated-body pass and its inverse dynamics, O(n) per sample), to round-off. (At a step's end q''_f could come
-from w' = Λ w + N, N being stored there, leaving only the inverse dynamics: measured, that saves 5 % of a sample,
-the forward pass's kinematics and inertias being most of its cost.)
+y = z_eq + Re(B e^{λ τ}). :func:`piece_loads` gives the loads the report's peaks are of (Q_d of every driven joint and
+at the gripper joint its Eq. 5 force, torque τ and a × τ; :func:`state_loads` for given states),
+:func:`piece_coordinates` the joint coordinates. The dense solution is :class:`ModalPiece`'s (its compiled
+interpolant and end-of-step miss, the miss once per run of samples in one step), summed over one mode of each
+conjugate pair, doubled; the loads are those of :func:`rfemb.integrate._free_dynamics.sample_partitioned` (the hybrid
+articulated-body pass and its inverse dynamics, O(n) per sample); both to round-off (tests/test_peaks.py). (At a
+step's end q''_f could come from w' = Λ w + N, N being stored there, leaving only the inverse dynamics: measured, that
+saves 5 % of a sample, the forward pass's kinematics and inertias being most of its cost.)
 """
 
 from __future__ import annotations
@@ -24,6 +25,7 @@ from rfemb.dynamics._articulated import hybrid_loads
 from rfemb.dynamics._compiled import _T
 from rfemb.integrate._free_dynamics import driven_motion, hybrid_free_accelerations, make_stage_workspace
 from rfemb.integrate._modal import LinearResponse, ModalPiece, _interpolant, _real_map
+from rfemb.integrate._remainder import conjugate_pairs
 
 __all__ = ["DensePieces", "dense_pieces", "piece_loads", "state_loads", "piece_coordinates"]
 
@@ -33,13 +35,14 @@ class DensePieces(NamedTuple):
 
     Attributes:
       linear: (S,) int64, 1 for an exact linear piece, 0 for a piece of steps.
-      modes: (S,) int64, the modes each piece sums (a linear piece's p conjugate pairs, else m).
+      modes: (S,) int64, the modes each piece sums: one of each conjugate pair (as
+        :func:`rfemb.integrate._remainder.conjugate_pairs` finds them), its column of V doubled.
       first: (S + 1,) int64, piece s's rows are first[s] .. first[s + 1] - 1 (one row for a linear piece).
       T: (R,) s, the steps' times (a linear piece's start).
-      W: (R, m) complex, the modal states there (a linear piece's: zeros).
-      N: (R, m) complex, the remainders there (zeros).
-      lam: (S, m) complex, 1/s, each piece's modal rates (a linear piece's padded with zeros).
-      V: (S, 2nf, m) complex, its modes (a linear piece's amplitudes B, padded with zeros).
+      W: (R, m) complex, the modal states there (a linear piece's: zeros), padded with zeros beyond `modes`.
+      N: (R, m) complex, the remainders there (zeros), padded so.
+      lam: (S, m) complex, 1/s, each piece's modal rates, padded so.
+      V: (S, 2nf, m) complex, its modes (a linear piece's amplitudes B), padded so.
       offset: (S, 2nf), its reference state (z_ref, or the equilibrium z_eq).
       middle: (S,) s, the middle of each piece (selecting its drives' polynomials).
     """
@@ -81,9 +84,11 @@ def _pack(result) -> DensePieces | None:
     offset, linear, modes = np.empty((S, m)), np.zeros(S, dtype=np.int64), np.full(S, m, dtype=np.int64)
     for s, piece in enumerate(result.dense):
         a, b = first[s], first[s + 1]
-        if isinstance(piece, ModalPiece):
-            T[a:b], W[a:b], N[a:b] = piece.T, piece.W, piece.N
-            lam[s], V[s], offset[s] = piece.lam, piece.V, piece.z_ref
+        if isinstance(piece, ModalPiece):  # one mode of each conjugate pair, doubled (the state is real)
+            kept, weight, _ = conjugate_pairs(piece.lam, piece.V)
+            p = modes[s] = kept.size
+            T[a:b], W[a:b, :p], N[a:b, :p] = piece.T, piece.W[:, kept], piece.N[:, kept]
+            lam[s, :p], V[s, :, :p], offset[s] = piece.lam[kept], piece.V[:, kept] * weight, piece.z_ref
         else:
             rates, B = piece._terms
             T[a], linear[s], modes[s], offset[s] = piece.t0, 1, rates.size, piece.z_eq
@@ -109,7 +114,8 @@ def _free_state(pieces, s, t, y, w, miss, last):
                 acc += V[r, i].real * w[i].real - V[r, i].imag * w[i].imag
             y[r, 0] = acc
         return
-    T, W, N = pieces.T[a:b], pieces.W[a:b], pieces.N[a:b]
+    p = pieces.modes[s]
+    T, W, N, lam, V, w, miss = pieces.T[a:b], pieces.W[a:b, :p], pieces.N[a:b, :p], lam[:p], V[:, :p], w[:p], miss[:p]
     k = min(max(np.searchsorted(T, t, side="right") - 1, 0), T.size - 2)
     tau, h = t - T[k], T[k + 1] - T[k]
     if tau == 0.0 or tau == h:
