@@ -25,6 +25,7 @@ __all__ = [
     "number",
     "unit_vector",
     "vector3",
+    "within",
 ]
 
 _AXES = {"x": (1.0, 0.0, 0.0), "y": (0.0, 1.0, 0.0), "z": (0.0, 0.0, 1.0)}
@@ -36,6 +37,11 @@ smallest principal moment (≥ -tol) and the triangle inequality (I1 + I2 ≥ I3
 
 def _prefix(where: str | None, name: str) -> str:
     return f"{where}: `{name}`" if where else f"`{name}`"
+
+
+def _numeric(value) -> bool:
+    """A real number that is not a bool."""
+    return isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, (bool, np.bool_))
 
 
 def finite_number(
@@ -51,8 +57,7 @@ def finite_number(
       valid: predicate on the float value.
       where: the caller, e.g. "add_beam" (None: no prefix).
     """
-    numeric = isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, (bool, np.bool_))
-    if not (numeric and math.isfinite(value) and valid(float(value))):
+    if not (_numeric(value) and math.isfinite(value) and valid(float(value))):
         raise ModelError(f"{_prefix(where, name)} must be {expected}, got {value!r}")
     return float(value)
 
@@ -91,12 +96,20 @@ def bounds(
     """
     parts = [] if low is None else [f"{'>' if strict else '≥'} {low:g}"]
     parts += [] if high is None else [f"≤ {high:g}"]
+    return " and ".join(parts), lambda v: within(v, low, strict, high)
 
-    def valid(v: float) -> bool:
-        above = low is None or (v > low if strict else v >= low)
-        return above and (high is None or v <= high)
 
-    return " and ".join(parts), valid
+def within(value: float, low: float | None = None, strict: bool = False, high: float | None = None) -> bool:
+    """The predicate of :func:`bounds` without its text (the fast path of every check that passes).
+
+    Args:
+      value: the number.
+      low: lower bound (None: none).
+      strict: the lower bound is exclusive.
+      high: inclusive upper bound (None: none).
+    """
+    above = low is None or (value > low if strict else value >= low)
+    return above and (high is None or value <= high)
 
 
 def number(
@@ -118,6 +131,8 @@ def number(
       strict: the lower bound is exclusive (> low) instead of inclusive (≥ low).
       high: inclusive upper bound (None: none).
     """
+    if _numeric(value) and math.isfinite(value) and within(float(value), low, strict, high):
+        return float(value)  # the usual case, without building the message
     text, valid = bounds(low, strict, high)
     expected = f"a finite number {text}" if text else "a finite number"
     return finite_number(name, value, expected, valid, where=where)

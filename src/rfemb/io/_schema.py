@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from rfemb._errors import ModelFileError
-from rfemb._validate import bounds
+from rfemb._validate import bounds, within
 
 __all__ = [
     "Section",
@@ -234,8 +234,8 @@ class Section:
             value = self._quantity(where, value, unit)
         if not math.isfinite(value):
             raise ModelFileError(self.file, where, f"found {value}; expected a finite number")
-        text, valid = bounds(low, strict, high)
-        if not valid(value):
+        if not within(value, low, strict, high):
+            text, _ = bounds(low, strict, high)
             raise ModelFileError(self.file, where, f"found {value:g}; expected a number {text}")
         return value
 

@@ -95,6 +95,7 @@ class TreeBuilder:
     def __init__(self, *, gravity=(0.0, 0.0, -9.81)):
         self.gravity = vector3("gravity", gravity, where="TreeBuilder")
         self._joints: list[_JointSpec] = []
+        self._index: dict[str, int] = {}  # joint name -> body index
         self._frames: dict[str, tuple[int, np.ndarray]] = {}
 
     # -- topology ---------------------------------------------------------------------
@@ -103,9 +104,8 @@ class TreeBuilder:
         if body is None:
             return -1
         if isinstance(body, str):
-            for i, j in enumerate(self._joints):
-                if j.name == body:
-                    return i
+            if body in self._index:
+                return self._index[body]
             names = ", ".join(j.name for j in self._joints) or "none yet"
             raise ModelError(f"unknown body {body!r}; known bodies: {names}")
         if isinstance(body, (int, np.integer)) and -1 <= int(body) < len(self._joints):
@@ -116,7 +116,7 @@ class TreeBuilder:
         where = f"joint {name!r}"
         if not isinstance(name, str) or not name:
             raise ModelError(f"joint name must be a non-empty string, got {name!r}")
-        if any(j.name == name for j in self._joints):
+        if name in self._index:
             raise ModelError(f"{where}: a joint of that name already exists")
         p = self.body_index(parent)
         for key, val in (("stiffness", stiffness), ("damping", damping)):
@@ -136,6 +136,7 @@ class TreeBuilder:
                 rest=float(rest),
             )
         )
+        self._index[name] = len(self._joints) - 1
         return len(self._joints) - 1
 
     def revolute(
@@ -194,9 +195,10 @@ class TreeBuilder:
         if total == 0.0:
             return
         new_com = (spec.mass * spec.com + mass * c) / total
-        spec.inertia = _shift_inertia(spec.inertia, spec.mass, spec.com - new_com) + _shift_inertia(
-            I, mass, c - new_com
-        )
+        part = _shift_inertia(I, mass, c - new_com)
+        # a body without mass yet has a zero tensor; its shift would add +0.0 entries, as 0.0 + part does
+        held = _shift_inertia(spec.inertia, spec.mass, spec.com - new_com) if spec.mass else 0.0
+        spec.inertia = held + part
         spec.mass, spec.com = total, new_com
 
     def add_frame(self, name: str, body, position=(0.0, 0.0, 0.0)) -> None:
