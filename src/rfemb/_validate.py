@@ -183,7 +183,7 @@ def vector3(name: str, value, *, where: str) -> np.ndarray:
         raise ModelError(f"{where}: `{name}` must be a 3-vector of numbers, got {value!r}") from None
     if v.shape != (3,):
         raise ModelError(f"{where}: `{name}` must have shape (3,), got shape {v.shape}")
-    if not np.isfinite(v).all():
+    if not all(map(math.isfinite, v.tolist())):
         raise ModelError(f"{where}: `{name}` must be finite, got {v.tolist()}")
     return v
 
@@ -197,7 +197,7 @@ def unit_vector(name: str, value, *, where: str) -> np.ndarray:
       where: the caller, for the message.
     """
     v = vector3(name, value, where=where)
-    norm = np.linalg.norm(v)
+    norm = math.sqrt(v.dot(v))  # np.linalg.norm's own formula for a vector, without its dispatch
     if norm < 1e-12:
         raise ModelError(f"{where}: `{name}` must be a non-zero vector, got {v.tolist()}")
     return v / norm

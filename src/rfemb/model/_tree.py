@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import dataclasses
 import enum
+import math
 from dataclasses import dataclass, field
 from functools import cached_property
 
@@ -120,9 +121,9 @@ class TreeBuilder:
             raise ModelError(f"{where}: a joint of that name already exists")
         p = self.body_index(parent)
         for key, val in (("stiffness", stiffness), ("damping", damping)):
-            if not np.isfinite(val) or val < 0.0:
+            if not _finite(val) or val < 0.0:
                 raise ModelError(f"{where}: `{key}` must be a finite number ≥ 0, got {val}")
-        if not np.isfinite(rest):
+        if not _finite(rest):
             raise ModelError(f"{where}: `rest` must be finite, got {rest}")
         self._joints.append(
             _JointSpec(
@@ -258,15 +259,19 @@ class TreeBuilder:
         return model
 
 
+def _finite(value) -> bool:
+    """np.isfinite(value), by math.isfinite for a Python float (a fraction of the cost)."""
+    return math.isfinite(value) if type(value) is float else bool(np.isfinite(value))
+
+
 def _parent_array(joints: list[_JointSpec]) -> np.ndarray:
     """(n,) int, the direct predecessor of every body, -1 for the base; ModelError unless parent[i] < i.
 
     Args:
       joints: the builder's n joint specifications, in body order.
     """
-    n = len(joints)
     parent = np.array([j.parent for j in joints], dtype=np.intp)
-    if any(parent[i] >= i for i in range(n)):
+    if any(j.parent >= i for i, j in enumerate(joints)):
         raise ModelError("bodies must be numbered with predecessors before successors")
     return parent
 
@@ -278,11 +283,10 @@ def _ancestor_table(parent: np.ndarray) -> np.ndarray:
       parent: (n,) int, direct predecessors, parent[i] < i (-1 for the base).
     """
     n = parent.size
-    ancestors = np.zeros((n, n), dtype=bool)
-    for i in range(n):
-        ancestors[i, i] = True
-        if parent[i] >= 0:
-            ancestors[i] |= ancestors[parent[i]]
+    ancestors = np.eye(n, dtype=bool)
+    for i, p in enumerate(parent.tolist()):  # Python ints: no NumPy scalar per step
+        if p >= 0:
+            ancestors[i] |= ancestors[p]
     return ancestors
 
 
@@ -293,12 +297,13 @@ def _chain_next_table(parent: np.ndarray) -> np.ndarray:
       parent: (n,) int, direct predecessors, parent[i] < i (-1 for the base).
     """
     n = parent.size
+    up = parent.tolist()  # Python ints: no NumPy scalar per step
     chain_next = np.full((n, n), -1, dtype=np.intp)
     for i in range(n):
         k = i
-        while parent[k] >= 0:
-            chain_next[i, parent[k]] = k
-            k = parent[k]
+        while up[k] >= 0:
+            chain_next[i, up[k]] = k
+            k = up[k]
     return chain_next
 
 
