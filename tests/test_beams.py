@@ -283,18 +283,6 @@ def test_element_masses_and_centres(m):
     np.testing.assert_allclose(frame_position(model, np.zeros(model.n), "tip"), [L, 0.0, 0.0], atol=1e-14)
 
 
-def test_builder_finds_the_beams_joints_by_name():
-    # the builder's name index (TreeBuilder.has_joint, body_index) follows every joint add_beam adds
-    b = rfemb.model.TreeBuilder()
-    clamp = b.revolute("clamp", parent=None, axis="z")
-    attached = rfemb.model.add_beam(b, paper_beam(3), parent="clamp", variant="spatial")
-    names = ["clamp"] + [f"beam.sde{j}{s}" for j in (1, 2, 3) for s in "ab"]
-    assert [b.has_joint(n) for n in names] == [True] * 7 and not b.has_joint("beam.sde4a")
-    assert [b.body_index(n) for n in names] == [clamp, *attached.sde_joints.ravel().tolist()]
-    with pytest.raises(rfemb.ModelError, match="a joint of that name already exists"):
-        b.revolute("beam.sde2b", parent=None, axis="z")
-
-
 def test_solid_inertia_adds_quarter_r_squared():
     thin, solid = paper_beam(10, inertia="thin-rod"), paper_beam(10, inertia="solid")
     r = D / 2

@@ -11,8 +11,10 @@ Radau at rtol 1e-9, atol 1e-11:
   constant speed at t = 9 s: braking 9.5-10 s, window 10.05-11 s);
 * the paper's planar robot with its beam 10 times softer (k = 1586.5 N·m/rad, static sag 0.015 rad per SDE);
 * a free undamped vibration of 0.3 rad on a 3-section beam (everything locked, no gravity): energy drift ≤ 1e-6 over
-  1 s at ``step_tol=1e-6`` with "modal", and with "modal-radau"'s energy step rule at ``energy_tol=1e-6`` (without
-  it, at its fixed 2 ms, Radau's L-stable damping takes 28 % of the energy in that second).
+  1 s at ``step_tol=1e-7`` with "modal" (the dense output's O(h³) between the steps dominates: measured 7.0e-7 on
+  2001 samples in 38962 steps; ETDRK4 alone 4.9e-7 at 1e-6 in 31026 steps, 127990 evaluations), and with
+  "modal-radau"'s energy step rule at ``energy_tol=1e-6`` (without it, at its fixed 2 ms, Radau's L-stable damping
+  takes 28 % of the energy in that second).
 
 The residual tolerance is the issue's 0.1 %; the measured errors are in each test.
 """
@@ -120,7 +122,7 @@ def _energy_drift(method: str, tol: float | None) -> tuple[float, int]:
 
 @pytest.mark.slow
 def test_large_vibration_keeps_its_energy():
-    drift, _ = _energy_drift("modal", 1e-6)
+    drift, _ = _energy_drift("modal", 1e-7)
     assert drift <= 1e-6, drift
 
 

@@ -435,11 +435,12 @@ def test_energy_conserved_by_the_linear_solution_when_everything_is_locked():
     assert kinetic.max() > 0.5 * E[0]
 
 
-def test_etdrk4_converges_above_the_linear_limit():
-    """δ = 0.02 rad, beyond the linear tail's 0.01 rad bound, integrated as one ETDRK4 piece: the energy error is the
-    integrator's and falls with the step rule's tolerance (measured over 1 s: 1.2e-3, 5.1e-6, 4.5e-7 at 1e-4, 1e-5,
-    1e-6, in 1052, 2812, 5937 steps). The remainder N holds the mass matrix's change times the stiff springs (ω up
-    to 1331 rad/s), hence the short steps; `simulate(..., step_tol=1e-6)` keeps such an energy to 1e-6."""
+def test_the_step_rule_converges_above_the_linear_limit():
+    """δ = 0.02 rad, beyond the linear tail's 0.01 rad bound, integrated as one stepped piece: the energy error (of
+    the dense output, ~10x that at the steps) is the integrator's and falls with the step rule's tolerance
+    (measured over 1 s: 1.2e-3, 1.3e-7 at 1e-4, 1e-6, in 5661, 13129 evaluations; ETDRK4 alone 4.5e-7 at 1e-6 in
+    29620). The remainder N holds the mass matrix's change times the stiff springs (ω up to 1331 rad/s), hence the
+    short steps; `simulate(..., step_tol=1e-6)` keeps such an energy to 1e-6."""
     model = small_beam(gravity=(0.0, 0.0, 0.0), damping=0.0)
     system = PartitionedSystem(model, {0: Locked(0.0)})
     z0 = np.concatenate([0.02 * SHAPE, np.zeros(SHAPE.size)])
@@ -457,7 +458,7 @@ def test_etdrk4_converges_above_the_linear_limit():
         ]
         drift[tol] = np.ptp(E) / E[0]
     assert drift[1e-6] <= 1e-6, drift
-    assert drift[1e-4] >= 100 * drift[1e-6], drift  # it is the step rule's error (measured ratio 2600)
+    assert drift[1e-4] >= 100 * drift[1e-6], drift  # it is the step rule's error (measured ratio 9000)
 
 
 def test_energy_decreases_with_damping():

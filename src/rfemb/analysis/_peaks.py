@@ -48,7 +48,7 @@ import math
 import numpy as np
 from numba import njit
 
-from rfemb.analysis._sampled import dense_pieces, piece_loads
+from rfemb.analysis._sampled import dense_pieces, piece_loads, state_loads
 from rfemb.dynamics._frames import body_rotations
 from rfemb.integrate._modal import LinearResponse, ModalPiece
 
@@ -98,18 +98,15 @@ class _Loads:
         if self.pieces is None:
             return self._raw(*self.result._samples_at(t, which))
         out = np.empty((t.size, self.k + 9))
-        free = np.empty((0, 2 * self.result.free.size))
-        piece_loads(self.result._problem, self.pieces, t, which.astype(np.int64), free, *self._gripper, out)
+        piece_loads(self.result._problem, self.pieces, t, which.astype(np.int64), *self._gripper, out)
         return out
 
     def raw_states(self, t, which, y) -> np.ndarray:
         """(M, R) raw components at times t (M,) on pieces `which` (M,) for free states y (M, 2nf) (a modal
-        result's: :func:`rfemb.analysis._sampled.piece_loads`, or the result's compiled samples)."""
-        states = np.ascontiguousarray(y)
-        if self.pieces is None:
-            return self._raw(*self.result._samples_compiled(t, self.result._middles[which], states))
+        result's: :func:`rfemb.analysis._sampled.state_loads`)."""
         out = np.empty((t.size, self.k + 9))
-        piece_loads(self.result._problem, self.pieces, t, which.astype(np.int64), states, *self._gripper, out)
+        pieces = self.result._middles[which]
+        state_loads(self.result._problem, t, pieces, np.ascontiguousarray(y), *self._gripper, out)
         return out
 
     @property

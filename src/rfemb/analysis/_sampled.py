@@ -4,7 +4,7 @@
 steps (:class:`rfemb.integrate._modal.ModalPiece`) by its steps, an exact linear piece
 (:class:`rfemb.integrate._modal.LinearResponse`) as one "step" from its start with the modes' amplitudes B,
 y = z_eq + Re(B e^{λ τ}). :func:`piece_loads` gives the loads the report's peaks are of (Q_d of every driven joint and
-at the gripper joint its Eq. 5 force, torque τ and a × τ, or for given states),
+at the gripper joint its Eq. 5 force, torque τ and a × τ; :func:`state_loads` for given states),
 :func:`piece_coordinates` the joint coordinates. The dense solution is :class:`ModalPiece`'s (its compiled
 interpolant and end-of-step miss, the miss once per run of samples in one step), summed over one mode of each
 conjugate pair, doubled; the loads are those of :func:`rfemb.integrate._free_dynamics.sample_partitioned` (the hybrid
@@ -27,7 +27,7 @@ from rfemb.integrate._free_dynamics import driven_motion, hybrid_free_accelerati
 from rfemb.integrate._modal import LinearResponse, ModalPiece, _interpolant, _real_map
 from rfemb.integrate._remainder import conjugate_pairs
 
-__all__ = ["DensePieces", "dense_pieces", "piece_loads", "piece_coordinates"]
+__all__ = ["DensePieces", "dense_pieces", "piece_loads", "state_loads", "piece_coordinates"]
 
 
 class DensePieces(NamedTuple):
@@ -134,7 +134,7 @@ def _free_state(pieces, s, t, y, w, miss, last):
 
 
 @njit(cache=True)
-def piece_loads(problem, pieces, t, which, states, gripper, axis, out):
+def piece_loads(problem, pieces, t, which, gripper, axis, out):
     """out (M, k + 9): the raw load components of :class:`rfemb.analysis._peaks._Loads` at times t (M,) s on pieces
     `which` (M,) (a time at a piece's end: its one-sided limit): Q_d of the k driven joints and at the gripper joint
     its Eq. 5 force, torque τ (about the joint) and a × τ (a = T axis, the beam's direction in the base frame); zeros
@@ -143,10 +143,8 @@ def piece_loads(problem, pieces, t, which, states, gripper, axis, out):
     Args:
       problem: the result's :class:`rfemb.integrate._free_dynamics.FreeProblem`.
       pieces: its :class:`DensePieces`.
-      t: (M,) s.  which: (M,) int64.
-      states: (M, 2nf) free states to take instead of the dense solution's, or (0, 2nf) for the dense solution.
-      gripper: joint index or -1.  axis: (3,) the beam's direction in the gripper body's frame.
-      out: (M, k + 9) output, N·m (N).
+      t: (M,) s.  which: (M,) int64.  gripper: joint index or -1.  axis: (3,) the beam's direction in the
+        gripper body's frame.  out: (M, k + 9) output, N·m (N).
     """
     nf = problem.free.size
     ws = make_stage_workspace(problem)
@@ -156,11 +154,19 @@ def piece_loads(problem, pieces, t, which, states, gripper, axis, out):
     scratch = _scratch(problem, gripper)
     for j in range(t.size):
         s = which[j]
-        if states.shape[0] > 0:
-            y[:, 0] = states[j]
-        else:
-            _free_state(pieces, s, t[j], y, w, miss, last)
+        _free_state(pieces, s, t[j], y, w, miss, last)
         _raw_loads(problem, ws, t[j], pieces.middle[s], y[:nf, 0], y[nf:, 0], gripper, axis, out[j], scratch)
+
+
+@njit(cache=True)
+def state_loads(problem, t, piece, y, gripper, axis, out):
+    """out (M, k + 9): :func:`piece_loads` for given free states y (M, 2nf) at times t (M,) s, each on the drives'
+    piece containing piece (M,) s."""
+    nf = problem.free.size
+    ws = make_stage_workspace(problem)
+    scratch = _scratch(problem, gripper)
+    for j in range(t.size):
+        _raw_loads(problem, ws, t[j], piece[j], y[j, :nf], y[j, nf:], gripper, axis, out[j], scratch)
 
 
 @njit(cache=True, inline="always")

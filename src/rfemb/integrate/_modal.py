@@ -13,56 +13,97 @@ smooth piece of the drives is split about the configuration where it starts; aft
 δ: a beam sagging 0.1 rad vibrates about its sag, and only that vibration is δ.
 A holds every stiff mode and is integrated exactly mode by mode (A = V Λ V⁻¹); N —
 gravity, the inertial forcing of the robot's motion, Coriolis and centrifugal terms and
-the mass matrix's change — is stepped explicitly with the fourth-order exponential
-Runge-Kutta method ETDRK4 (Cox & Matthews 2002; φ-functions by their series for |hλ| < 0.5,
-closed forms elsewhere). N is evaluated exactly (compiled kernel of the paper's formulation),
-so the method only approximates its time dependence within a step.
+the mass matrix's change — is evaluated exactly (compiled kernel of the paper's formulation),
+so the method only approximates its time dependence within a step. In modal coordinates
+w' = Λ w + N(t, w) and, exactly,
 
-Step rule (error per step): every step is checked against the exponential trapezoid rule
-through the same step's ends, E w + h(φ1 - φ2) N(t) + h φ2 N(t + h), whose own local error is
-O(h³); their difference e (m,) in modal coordinates, mapped to the free coordinates by the
-bound Σ_k max_i |V_ik| |e_k| (position rows of V), must not exceed `tol` times the scale of
-the free coordinates, max(|q_ref|, |q_f(t0)|, :data:`MIN_SCALE`) rad. The remainder at the step's
-end is the next step's first stage (no extra evaluation). A step that fails is retried,
-and every step's successor chosen, with h·min(4, max(0.2, 0.9 err^(-1/3))) (err the ratio to
-the tolerance), at most `max_step`; a piece ends exactly at its breakpoint (a last step up
-to 1 % longer, or two equal steps instead of a sliver). Since ETDRK4 is fourth order the
-estimate is an upper one (local extrapolation, as in Dormand-Prince). It is kept, pessimistic as
-it is for a smooth forcing, because N also holds terms linear in the vibration (the springs', dampers' and
-gyroscopic couplings' change with the robot's motion), which oscillate at the modes' own frequencies: on
-them ETDRK4's quadrature is only first order in h once |hλ| ≫ 1, and an O(h⁴) estimate from polynomial
-quadrature does not see it (stage c's defect plus a cubic through the previous step's remainder, all without
-an extra evaluation: 3.3x fewer evaluations on the planar case, but 1.7e-3 instead of 1.3e-5 on a beam 100
-times stiffer, whose first mode vibrates through 0.04 s steps, and two extreme cases refused; adding a
-term for the vibration's coupling, with or without one more evaluation a step, either left 1e-4 or more on
-the stiff beams or took more evaluations than this rule; measured with benchmarks/step_rule.py). Taking
-the coupling's resonant part into the exact part does not pay either (step_rule.py, each row's worst error):
-with each mode's rate λ_k + J_kk at the step's middle (J = V⁻¹ [0; ∂N_v/∂δ] V at δ = 0, its diagonal by
-central differences along the eigenvectors at three Chebyshev times a piece, interpolated) and that cubic
-estimate, the stiff beam leaves 1.0e-4 at 1e-5 instead of 1.7e-3 (this rule 1.3e-5), but the planar case
-1.7e-5 (1.0e-6; its J_kk is 4.5e-4 of the first mode's rate) and extreme cases 1 and 5 4.0e-4 and 7.9e-3
-(2.3e-5, 3.5e-4); at 3e-7, as accurate as this rule on every row but the stiff beam's and the strip's state at
-the stop (4.6e-6 against 2.4e-6, 1.44e-6 against 1.34e-6), it takes 830 evaluations on the planar case (918)
-and 1254 on the stiff beam (1822), but 3914 on the spatial one (3644), 10906 on extreme case 5 (8728) and 674
-on the strip (166), the diagonal's included. With this rule's estimate the diagonal cuts the stiff beams'
-errors 4-6x at the same steps and leaves the other rows within 10 %; the first-order error of ETDRK4 on the
-off-diagonal coupling never bound the step as an estimate term (applied as a correction: 170x the spatial
-case's error). The cubic estimate on the modes with |hλ| ≤ 1 only (at tol/10), this one on the others: the
-planar case 658 evaluations at 2.0e-7, but the spatial one 1.1e-6 and extreme case 5 9.1e-4 (|hλ| ≤ 0.5, at
-tol/30: more evaluations on the planar case, rejected where the estimates switch). (Rates that depend on the
-drives would also need their derivative in :mod:`rfemb.integrate._sensitivity`.) Default
-:data:`TOLERANCE` 1e-5: the 200-case planar sweep within 1.3e-5 of its converged reference, and
-the eight written-out extreme cases of tests/test_extremes.py within 6.1e-5 of ``tol=1e-9`` (2e-4,
-the first default, missed three of them by 0.13-0.4 % and a planned stop's micrometre residual by
-90×; the planar case then takes 220 steps instead of 76). It controls the residual vibration, not the energy
-of stiff modes: an undamped beam keeps its energy to 1e-6 over 1 s at ``tol=1e-6``.
+    w(t + h) = e^{hΛ} w(t) + ∫₀ʰ e^{(h - s)Λ} N(t + s) ds.
+
+Steps: exponential Adams, predict-evaluate-correct (:mod:`rfemb.integrate._adams`; Hochbruck &
+Ostermann 2010, §2.5). N is replaced by the polynomial through stored values: the predictor w_p
+through the remainders at the current and the four previous step times (degree 4, local error
+O(h⁶)); one evaluation N_p = N(t + h, w_p); the corrector w_c through N_p and the same five
+(degree 5). w_c is the state at t + h and N_p its stored remainder (no second evaluation: N_p
+differs from N(t + h, w_c) by N's Jacobian times the step's error estimate). One remainder
+evaluation a step, ETDRK4 (Cox & Matthews 2002) four. Step rule (error per step): e = w_c - w_p
+(m,), the predictor's local error and so an upper estimate of the corrector's (local
+extrapolation), mapped to the free coordinates by the bound Σ_k max_i |V_ik| |e_k| (position rows
+of V), must not exceed `tol`/:data:`ADAMS_SHARE` times the scale of the free coordinates,
+max(|q_ref|, |q_f(t0)|, :data:`MIN_SCALE`) rad. A step that fails is retried (one evaluation lost), and
+every step's successor chosen, with h·min(:data:`ADAMS_GROWTH`, max(0.2, 0.9 err^(-1/6))) (err the ratio
+to that bound), at most `max_step`; a piece ends exactly at its breakpoint (a last step up to 1 % longer,
+or two equal steps instead of a sliver). Comparing an extrapolation of N with an interpolation,
+the estimate also sees N oscillate at the modes' own frequencies (the couplings linear in the
+vibration: the springs', dampers' and gyroscopic terms' change with the robot's motion), which
+ETDRK4's quadrature integrates to first order only once |hλ| ≫ 1 and its embedded estimates do not
+see (record below): the steps resolve the modes the motion couples to (extreme case 1's second mode
+at |hλ| ≈ 1.8 where ETDRK4 stepped at 7.6).
+
+Start of a piece: N jumps at a drive breakpoint, so the history never crosses one. A piece's first
+HISTORY - 1 = 4 steps are ETDRK4's, a = E2 w + Q N(w), b = E2 w + Q N(a), c = E2 a + Q (2N(b) - N(w)),
+w⁺ = E w + f1 N(w) + 2 f2 (N(a) + N(b)) + f3 N(c) (:func:`_coefficients`), each checked against the
+exponential trapezoid rule through its ends, E w + h(φ1 - φ2) N(t) + h φ2 N(t + h) (local error O(h³)),
+whose difference must not exceed `tol` times the scale (the rule before this one, record below), steps
+h·min(4, max(0.2, 0.9 err^(-1/3))). The compiled stepper hands the last HISTORY rows to its next call,
+and a :class:`Trunk`'s branch carries them, so neither changes a step. A tolerance of :data:`FIXED_GRID`
+or more means no step rule: ETDRK4 throughout, on the largest steps (the planner's fixed grid, whose
+arithmetic :mod:`rfemb.integrate._sensitivity` differentiates; on adaptive steps that derivative is
+ETDRK4's on them, not the Adams steps', as inexact as the steps' own dependence on the parameters makes
+it anyway).
+
+Measured with ``benchmarks/step_rule.py --tols 1e-5 --sweep`` against the same method at 1e-10, as (evaluations,
+worst relative error of the tip range, joint ranges and q_f at the stop), this rule | ETDRK4 with the trapezoid
+rule on every step (the rule before), both at the default 1e-5: planar 356, 6.3e-8 | 918, 1.0e-6; spatial 911,
+2.7e-7 | 3644, 2.8e-7; beam 100x stiffer 822, 1.2e-6 | 1822, 1.3e-5; 10x softer 251, 2.3e-7 | 678, 1.9e-6; the
+strip 252, 1.6e-5 | 166, 8.4e-5; extreme case 1 1569, 2.7e-6 | 1523, 2.3e-5; extreme case 4 12742, 2.5e-8 |
+28956, 1.3e-5; extreme case 5 10019, 2.4e-5 | 8696, 3.5e-4; the 200-case planar sweep within 2.8e-6 (1.26e-5) of
+its converged reference in 46774 evaluations (71757). :data:`ADAMS_SHARE` = 50 is the share at which every row
+is as accurate as under the rule before (the spatial case's joint range binds): this estimate is about the true
+local error where ETDRK4's was 10-30x above it on a smooth forcing, so `step_tol` keeps its meaning (the
+default; a plan's verification at 1e-6: the planned planar stop's 0.126 µm residual within 1.8e-4 of 1e-10 in
+741 evaluations, ETDRK4 2.6e-4 in 3287; at the default 2.8e-3 in 570, ETDRK4 2.1e-3 in 1642: a residual 2000x
+below its excitation is the one row where the default leaves a little more than before). Measured and not taken
+(each with this share tuned to the same rows' accuracy): the predictor-evaluate-correct-evaluate form (N_p and
+N(w_c) both evaluated, the stored remainder then exact at the state) takes 1.7-1.9x these evaluations for the
+same errors, more than ETDRK4 on extreme cases 1 and 5 (1.7-1.9x), the strip (2.6x) and the sweep (1.27x); a
+fourth-order pair (predictor through four values, corrector through three and N_p, error (19/270)(w_c - w_p) as
+Milne's device) needs a 3x smaller share for the spatial case's accuracy; accepting the predictor (the corrector
+as estimate only) leaves 1e-4 on the stiff beam. The eight written-out extreme cases of tests/test_extremes.py
+stay within 6.1e-5 of ``tol=1e-9``. It controls the residual vibration, not the energy of stiff modes: an
+undamped beam vibrating by 0.02 rad keeps its energy to 1e-6 over 1 s at ``tol=1e-6`` (13129 evaluations; ETDRK4
+29620), by 0.3 rad at ``tol=1e-7`` (7.0e-7; ETDRK4 4.9e-7 at 1e-6 in 127990 evaluations): the dense output's
+O(h³) between the steps dominates there (10-100x the error at the steps).
+
+Record of the rule before (ETDRK4 on every step, the trapezoid estimate above against `tol`, at 1e-5): the
+estimate is an upper one (local extrapolation, as in Dormand-Prince), pessimistic for a smooth forcing, kept
+because on the couplings linear in the vibration ETDRK4 is only first order once |hλ| ≫ 1, and an O(h⁴)
+estimate from polynomial quadrature does not see it (stage c's defect plus a cubic through the previous step's
+remainder, all without an extra evaluation: 3.3x fewer evaluations on the planar case, but 1.7e-3 instead of
+1.3e-5 on a beam 100 times stiffer, whose first mode vibrates through 0.04 s steps, and two extreme cases
+refused; adding a term for the vibration's coupling, with or without one more evaluation a step, either left
+1e-4 or more on the stiff beams or took more evaluations than that rule; measured with
+benchmarks/step_rule.py). Taking the coupling's resonant part into the exact part does not pay either
+(step_rule.py, each row's worst error): with each mode's rate λ_k + J_kk at the step's middle (J = V⁻¹ [0;
+∂N_v/∂δ] V at δ = 0, its diagonal by central differences along the eigenvectors at three Chebyshev times a
+piece, interpolated) and that cubic estimate, the stiff beam leaves 1.0e-4 at 1e-5 instead of 1.7e-3 (that
+rule 1.3e-5), but the planar case 1.7e-5 (1.0e-6; its J_kk is 4.5e-4 of the first mode's rate) and extreme
+cases 1 and 5 4.0e-4 and 7.9e-3 (2.3e-5, 3.5e-4); at 3e-7, as accurate as that rule on every row but the stiff
+beam's and the strip's state at the stop (4.6e-6 against 2.4e-6, 1.44e-6 against 1.34e-6), it takes 830
+evaluations on the planar case (918) and 1254 on the stiff beam (1822), but 3914 on the spatial one (3644),
+10906 on extreme case 5 (8728) and 674 on the strip (166), the diagonal's included. With that rule's estimate
+the diagonal cuts the stiff beams' errors 4-6x at the same steps and leaves the other rows within 10 %; the
+first-order error of ETDRK4 on the off-diagonal coupling never bound the step as an estimate term (applied as
+a correction: 170x the spatial case's error). The cubic estimate on the modes with |hλ| ≤ 1 only (at tol/10),
+the trapezoid one on the others: the planar case 658 evaluations at 2.0e-7, but the spatial one 1.1e-6 and extreme case
+5 9.1e-4 (|hλ| ≤ 0.5, at tol/30: more evaluations on the planar case, rejected where the estimates switch).
+(Rates that depend on the drives would also need their derivative in :mod:`rfemb.integrate._sensitivity`.)
 
 After the stop the system is autonomous; its solution is taken as the exact solution of
 the system linearised about the final static equilibrium,
 δz(t) = V_c exp(Λ_c (t - t_stop)) V_c⁻¹ δz(t_stop), which errs by the square of the
 residual deflection (relative ~1e-5 for the paper's cases), when that deviation stays
 below :data:`MAX_LINEAR_DEFLECTION` (the equilibrium itself may sag by any amount);
-otherwise ETDRK4 steps on about the equilibrium.
+otherwise the step rule's steps on about the equilibrium.
 
 Assumptions checked (the caller falls back to the general Radau method when one fails,
 and records why): drives are polynomial (`Braking`, `Locked`, `Piecewise`: one compiled
@@ -82,6 +123,7 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
+from rfemb.integrate._adams import HISTORY, adams_coefficients, adams_workspace
 from rfemb.integrate._errors import ModalUnsupported
 from rfemb.integrate._etd import phi123, steps_of
 from rfemb.integrate._remainder import ModalSetup, ModalSplit, conjugate_pairs, make_remainder_workspace, remainder
@@ -114,6 +156,15 @@ MAX_STEPS = 200_000
 """Most steps in one piece; a piece that needs more is refused (the step rule asks for too short steps)."""
 _CHUNK = 256
 """Steps stored per call of the compiled stepper."""
+FIXED_GRID = 1e30
+"""A tolerance at or above which no step fails: every step is the largest one, and
+ETDRK4's (a one-step method, whose arithmetic :mod:`rfemb.integrate._sensitivity` differentiates)."""
+ADAMS_GROWTH = 2.0
+"""Largest growth of the step from one exponential Adams step to the next."""
+ADAMS_SHARE = 50.0
+"""The exponential Adams steps hold their estimate to the tolerance divided by this: at the same tolerance every
+row of benchmarks/step_rule.py is then as accurate as under the ETDRK4 rule before them, whose estimate overstated
+its error 10-30x on a smooth forcing (module docstring), so `tol` keeps its meaning."""
 
 
 class StepControl(NamedTuple):
@@ -125,6 +176,7 @@ class StepControl(NamedTuple):
       max_step: s, largest step.
       min_step: s, smallest step (a shorter one is refused).
       max_deflection: rad, largest |q_f - q_ref| accepted.
+      multistep: exponential Adams steps once a piece has HISTORY values (else ETDRK4 throughout).
     """
 
     tol: float
@@ -132,6 +184,7 @@ class StepControl(NamedTuple):
     max_step: float
     min_step: float
     max_deflection: float
+    multistep: bool
 
 
 @njit(cache=True)
@@ -195,44 +248,96 @@ def _trapezoid_error(wn, w, Nw, Nn, c, weights):
 
 
 @njit(cache=True)
-def _etdrk4_adaptive(split, t0, t1, h, w0, control, T, W, N, H):
-    """ETDRK4 with the step rule of the module docstring from (t0, w0) toward t1; fills T, W, N, H up to their size.
+def _etdrk4_step(split, t, h, piece, w, Nw, c, scratch, wn, Nn, ws):
+    """ETDRK4's step h (s) from (t, w) with N(t, w) = Nw (coefficients c of :func:`_coefficients`): wn (m,) the
+    state at t + h, Nn the remainder there; returns max|δ_q| there (rad). Four remainder evaluations."""
+    a, b, Na, Nb, Nc = scratch
+    for i in range(w.size):
+        a[i] = half_stage(c, i, w[i], Nw[i])
+    remainder(split, t + 0.5 * h, piece, a, Na, ws)
+    for i in range(w.size):
+        b[i] = half_stage(c, i, w[i], Na[i])
+    remainder(split, t + 0.5 * h, piece, b, Nb, ws)
+    for i in range(w.size):
+        b[i] = half_stage(c, i, a[i], 2.0 * Nb[i] - Nw[i])
+    remainder(split, t + h, piece, b, Nc, ws)
+    for i in range(w.size):
+        wn[i] = full_step(c, i, w[i], Nw[i], Na[i], Nb[i], Nc[i])
+    return remainder(split, t + h, piece, wn, Nn, ws)
+
+
+@njit(cache=True)
+def _adams_step(split, t, h, piece, T, W, N, k, P, C, nodes, aws, wp, wn, Nn, ws):
+    """The exponential Adams step h (s) from row k of T, W, N (its HISTORY - 1 predecessors in the same piece
+    before it): the predictor wp, N at it (Nn, the one remainder evaluation), the corrector wn (all (m,));
+    returns max|δ_q| at the predicted state (rad)."""
+    t = T[k]
+    for j in range(HISTORY):
+        nodes[j] = (T[k - j] - t) / h
+    adams_coefficients(split.lam, split.mirror, h, nodes, P, C, aws)
+    for i in range(wp.size):
+        acc = P[0, i] * W[k, i]
+        for j in range(HISTORY):
+            acc += P[1 + j, i] * N[k - j, i]
+        wp[i] = acc
+    dmax = remainder(split, t + h, piece, wp, Nn, ws)
+    for i in range(wp.size):
+        acc = P[0, i] * W[k, i] + C[0, i] * Nn[i]
+        for j in range(HISTORY):
+            acc += C[1 + j, i] * N[k - j, i]
+        wn[i] = acc
+    return dmax
+
+
+@njit(cache=True)
+def _adaptive(split, t1, h, start, fresh, control, T, W, N, H):
+    """The step rule of the module docstring from row `start` of T, W, N toward t1; fills them up to their size.
 
     Args:
       split: the :class:`rfemb.integrate._remainder.ModalSplit`.
-      t0: s, start; t1: s, end of the piece (the drives' piece is the one containing their middle).
+      t1: s, end of the piece (the drives' piece is the one containing the middle of [T[0], t1]).
       h: s, first step to try.
-      w0: (m,) complex modal state at t0.
+      start: the row holding the current time and state; rows before it are its predecessors in the same piece
+        (at most HISTORY - 1 of them are read).
+      fresh: N[start] is not given: evaluate it (else it is the run's stored remainder there).
       control: :class:`StepControl`.
-      T: (S + 1,) output, s, the accepted times (T[0] = t0).
-      W: (S + 1, m) complex output, the modal states there.
-      N: (S + 1, m) complex output, the remainders there.
-      H: (S + 1,) output, s, the step the rule proposes after each accepted time (H[0] = h), before it is
+      T: (R,) s, the times (in/out).
+      W: (R, m) complex, the modal states there (in/out).
+      N: (R, m) complex, the remainders there (in/out).
+      H: (R,) s, output: the step the rule proposes after each accepted time (H[start] = h), before it is
         limited by control.max_step and by the end of the piece.
 
-    Returns (status, steps stored, remainder evaluations, next step s): status 0 reached t1, 2 the arrays are
+    Returns (status, last row filled, remainder evaluations, next step s): status 0 reached t1, 2 the arrays are
     full (continue from the last row), 1 the step fell below control.min_step, 3 the deflection left
     control.max_deflection (the last row is the state before the refused step).
     """
-    m = w0.size
-    piece = 0.5 * (t0 + t1)
+    m = W.shape[1]
+    piece = 0.5 * (T[0] + t1)
     ws = make_remainder_workspace(split)
     c = np.empty((8, m), dtype=np.complex128)
-    Na = np.empty(m, dtype=np.complex128)
-    Nb = np.empty(m, dtype=np.complex128)
-    Nc = np.empty(m, dtype=np.complex128)
+    P = np.empty((HISTORY + 1, m), dtype=np.complex128)
+    C = np.empty((HISTORY + 1, m), dtype=np.complex128)
+    nodes = np.empty(HISTORY)
+    aws = adams_workspace()
+    scratch = (
+        np.empty(m, dtype=np.complex128),
+        np.empty(m, dtype=np.complex128),
+        np.empty(m, dtype=np.complex128),
+        np.empty(m, dtype=np.complex128),
+        np.empty(m, dtype=np.complex128),
+    )
     Nn = np.empty(m, dtype=np.complex128)
-    a = np.empty(m, dtype=np.complex128)
-    b = np.empty(m, dtype=np.complex128)
+    wp = np.empty(m, dtype=np.complex128)
     wn = np.empty(m, dtype=np.complex128)
-    t, w = t0, w0.copy()
-    Nw = np.empty(m, dtype=np.complex128)
-    dmax = remainder(split, t, piece, w, Nw, ws)
-    evaluations = 1
-    T[0], W[0], N[0], H[0] = t, w, Nw, h
-    if dmax > control.max_deflection:
-        return 3, 0, evaluations, h
-    k, last_h = 0, -1.0
+    k, t = start, T[start]
+    evaluations = 0
+    H[k] = h
+    if fresh:
+        dmax = remainder(split, t, piece, W[k], N[k], ws)
+        evaluations = 1
+        if dmax > control.max_deflection:
+            return 3, k, evaluations, h
+    last_h = -1.0
     while k < T.size - 1:
         left = t1 - t
         if left <= 1e-12 * max(1.0, abs(t1)):
@@ -242,35 +347,32 @@ def _etdrk4_adaptive(split, t0, t1, h, w0, control, T, W, N, H):
             h = left
         elif 2.0 * h > left:  # two equal steps rather than a sliver
             h = 0.5 * left
-        if h != last_h:
-            _coefficients(split.lam, split.mirror, h, c)
-            last_h = h
-        for i in range(m):
-            a[i] = half_stage(c, i, w[i], Nw[i])
-        remainder(split, t + 0.5 * h, piece, a, Na, ws)
-        for i in range(m):
-            b[i] = half_stage(c, i, w[i], Na[i])
-        remainder(split, t + 0.5 * h, piece, b, Nb, ws)
-        for i in range(m):
-            b[i] = half_stage(c, i, a[i], 2.0 * Nb[i] - Nw[i])
-        remainder(split, t + h, piece, b, Nc, ws)
-        for i in range(m):
-            wn[i] = full_step(c, i, w[i], Nw[i], Na[i], Nb[i], Nc[i])
-        dmax = remainder(split, t + h, piece, wn, Nn, ws)
-        evaluations += 4
-        err = _trapezoid_error(wn, w, Nw, Nn, c, control.weights) / control.tol
+        if control.multistep and k >= HISTORY - 1:
+            dmax = _adams_step(split, t, h, piece, T, W, N, k, P, C, nodes, aws, wp, wn, Nn, ws)
+            evaluations += 1
+            err = 0.0
+            for i in range(m):
+                err += control.weights[i] * abs(wn[i] - wp[i])
+            err *= ADAMS_SHARE / control.tol
+            order, grow = 6.0, ADAMS_GROWTH
+        else:
+            if h != last_h:
+                _coefficients(split.lam, split.mirror, h, c)
+                last_h = h
+            dmax = _etdrk4_step(split, t, h, piece, W[k], N[k], c, scratch, wn, Nn, ws)
+            evaluations += 4
+            err = _trapezoid_error(wn, W[k], N[k], Nn, c, control.weights) / control.tol
+            order, grow = 3.0, 4.0
         if not np.isfinite(err):
             err = 1e300
         accepted = err <= 1.0 and dmax <= control.max_deflection
         if accepted:
             t = t + h if h != left else t1
             k += 1
-            w[:] = wn
-            Nw[:] = Nn
-            T[k], W[k], N[k] = t, w, Nw
+            T[k], W[k], N[k] = t, wn, Nn
         elif dmax > control.max_deflection and err <= 1.0:
             return 3, k, evaluations, h
-        factor = 4.0 if err == 0.0 else min(4.0, max(0.2, 0.9 * err ** (-1.0 / 3.0)))
+        factor = grow if err == 0.0 else min(grow, max(0.2, 0.9 * err ** (-1.0 / order)))
         h = h * factor
         if accepted:
             H[k] = h
@@ -285,7 +387,7 @@ class ModalPiece:
 
     Within step k (length h): the linear part exactly, the remainder linear between its values at the
     step's ends (w = e^{λτ} w_k + τ φ1 N_k + τ² φ2 (N_{k+1} - N_k)/h), plus (τ/h)² times
-    that formula's O(h³) miss of the ETDRK4 value at the step's end, so the dense solution
+    that formula's O(h³) miss of the step's value at its end, so the dense solution
     passes through every step value and is continuous across steps and pieces. Evaluated by a compiled kernel,
     the miss once per step, φ1 and φ2 by :func:`rfemb.integrate._etd.phi123`.
 
@@ -436,7 +538,7 @@ def integrate_piece(
     first_step: float | None = None,
     max_deflection: float = MAX_DEFLECTION,
 ):
-    """ETDRK4 with the step rule over one smooth piece (a :class:`rfemb.integrate._stepper.PieceIntegrator`).
+    """The step rule's steps over one smooth piece (a :class:`rfemb.integrate._stepper.PieceIntegrator`).
 
     Args:
       system: the :class:`rfemb.dynamics.PartitionedSystem`.
@@ -466,9 +568,9 @@ class Trunk:
 
     The step rule's steps do not depend on the piece's end until the end is near (the step to land on it), so for
     every end τ up to the run's own end the run branches at the first accepted time whose next step would land on τ
-    and continues from there on its own (same steps, same proposals, same scale): :meth:`states` gives
-    :func:`integrate_piece`'s result from (t0, z0) to τ to the bit, at a fraction of the cost. Built by
-    :func:`trunk`.
+    and continues from there on its own (same steps, same proposals, same scale, and the exponential Adams
+    history of its last HISTORY rows): :meth:`states` gives :func:`integrate_piece`'s result from (t0, z0) to τ
+    to the bit, at a fraction of the cost. Built by :func:`trunk`.
 
     Attributes:
       split: the :class:`rfemb.integrate._remainder.ModalSplit` stepped.  setup: its ModalSetup.
@@ -496,6 +598,7 @@ class Trunk:
         evaluations = steps = 0
         for i, end in enumerate(times):
             k = int(np.flatnonzero(2.0 * first >= end - run.T)[0])  # the first step that sees the end
+            rows = slice(max(0, k + 1 - HISTORY), k + 1)
             branch = _steps(
                 self.split,
                 setup,
@@ -507,6 +610,7 @@ class Trunk:
                 run.H[k],
                 MAX_DEFLECTION,
                 run.scale,
+                (run.T[rows], run.W[rows], run.N[rows]),
             )
             states[i] = setup.physical(branch.W[-1])
             evaluations, steps = evaluations + branch.counts.evaluations, steps + branch.counts.steps
@@ -535,31 +639,41 @@ def trunk(
     return Trunk(split, setup, run, float(max_step), float(tol))
 
 
-def _steps(split, setup, t0, t1, start, max_step, tol, first_step, max_deflection, scale=None) -> Steps:
+def _steps(split, setup, t0, t1, start, max_step, tol, first_step, max_deflection, scale=None, history=None) -> Steps:
     """The :class:`Steps` of the step rule on `split` (`setup`'s :class:`ModalSplit`) from t0 to t1 (s), from the
     free state `start` (2nf,) real or its modal coordinates (m,) complex (with `scale` given); `scale` (rad)
-    default max(|q_ref|, |q_f(t0)|, MIN_SCALE). Raises ModalUnsupported as :func:`integrate_piece`."""
+    default max(|q_ref|, |q_f(t0)|, MIN_SCALE). `history` (T, W, N): the rows of an earlier run of the same piece
+    that end at t0 (a :class:`Trunk`'s branch: its remainders are the stored ones, its last HISTORY rows the
+    exponential Adams steps' history). Raises ModalUnsupported as :func:`integrate_piece`."""
     nf = setup.z_ref.size // 2
     if scale is None:
         scale = max(np.abs(setup.z_ref[:nf]).max(), np.abs(start[:nf]).max(), MIN_SCALE)
     weights = np.abs(setup.V[:nf]).max(axis=0)
-    control = StepControl(tol * scale, weights, max_step, 1e-9 * max(t1 - t0, 1e-3), max_deflection)
+    control = StepControl(
+        tol * scale, weights, max_step, 1e-9 * max(t1 - t0, 1e-3), max_deflection, bool(tol < FIXED_GRID)
+    )
     h = max_step if first_step is None else min(first_step, max_step)
-    w = start.copy() if np.iscomplexobj(start) else setup.modal(start)
-    t = float(t0)
+    fresh = history is None
+    if fresh:
+        w = start.copy() if np.iscomplexobj(start) else setup.modal(start)
+        history = (np.array([float(t0)]), w[None, :], np.empty((1, w.size), dtype=np.complex128))
     parts, evaluations, steps = [], 0, 0
     while True:
-        T, H = np.empty(_CHUNK + 1), np.empty(_CHUNK + 1)
-        W = np.empty((_CHUNK + 1, w.size), dtype=np.complex128)
+        rows, m = history[1].shape
+        T, H = np.empty(rows + _CHUNK), np.empty(rows + _CHUNK)
+        W = np.empty((rows + _CHUNK, m), dtype=np.complex128)
         N = np.empty_like(W)
-        status, done, count, h = _etdrk4_adaptive(split, t, float(t1), h, w, control, T, W, N, H)
-        parts.append((T[: done + 1], W[: done + 1], N[: done + 1], H[: done + 1]))
-        evaluations, steps = evaluations + count, steps + done
-        t, w = T[done], W[done].copy()
+        T[:rows], W[:rows], N[:rows] = history
+        status, last, count, h = _adaptive(split, float(t1), h, rows - 1, fresh, control, T, W, N, H)
+        fresh = False
+        parts.append((T[rows - 1 : last + 1], W[rows - 1 : last + 1], N[rows - 1 : last + 1], H[rows - 1 : last + 1]))
+        evaluations, steps = evaluations + count, steps + last - (rows - 1)
         if status == 0:
             break
         if status != 2 or steps > MAX_STEPS:
-            raise _refusal(status, t, setup.physical(w), max_deflection)
+            raise _refusal(status, T[last], setup.physical(W[last]), max_deflection)
+        keep = max(0, last + 1 - HISTORY)
+        history = (T[keep : last + 1], W[keep : last + 1], N[keep : last + 1])
     joined = [np.concatenate([parts[0][j]] + [p[j][1:] for p in parts[1:]]) for j in range(4)]
     return Steps(*joined, float(scale), PieceCounts(evaluations, steps))
 

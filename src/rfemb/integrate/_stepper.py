@@ -4,7 +4,8 @@ Like SciPy's ``OdeSolver``/``DenseOutput`` pair, a :class:`PieceIntegrator` adva
 state (q_f, q'_f) across one piece between drive breakpoints and returns a
 :class:`DensePiece` over it; :func:`rfemb.integrate._simulate.simulate` chains them and keeps
 the pieces as the continuous solution (``SimulationResult.dense``). Implementations:
-:func:`rfemb.integrate._modal.integrate_piece` (ETDRK4, :class:`~rfemb.integrate._modal.ModalPiece`),
+:func:`rfemb.integrate._modal.integrate_piece` (exponential Adams after ETDRK4 steps,
+:class:`~rfemb.integrate._modal.ModalPiece`),
 :func:`rfemb.integrate._radau.integrate_piece` (Radau IIA-5, :class:`~rfemb.integrate._radau.RadauPiece`);
 :class:`~rfemb.integrate._modal.LinearResponse`, the exact tail after the stop, is a dense piece too.
 """

@@ -184,7 +184,7 @@ class _Places:
         return ["base"] + [self.builder.name_of(i) for i in range(self.builder.n)] + links
 
     def has(self, name: str) -> bool:
-        return name == "base" or self.builder.has_joint(name) or (self.robot is not None and name in self.robot.links)
+        return name in self.known()
 
     def point(self, section: Section, key: str, name: str, position) -> tuple[int, np.ndarray]:
         """(body index, position in that body's frame) of a point given in `name`'s frame."""
@@ -206,7 +206,11 @@ class _Places:
 
     def _is_link(self, name: str) -> bool:
         """A URDF link's name (joint names of the builder take precedence)."""
-        return self.robot is not None and name in self.robot.links and not self.builder.has_joint(name)
+        return (
+            self.robot is not None
+            and name in self.robot.links
+            and name not in {self.builder.name_of(i) for i in range(self.builder.n)}
+        )
 
     def _check(self, section: Section, key: str, name: str) -> None:
         if not self.has(name):

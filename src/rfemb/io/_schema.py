@@ -303,8 +303,6 @@ class Section:
     def _flatten(self, where: str, value, unit):
         """Nested lists of numbers, quantities converted; anything else is an error."""
         if isinstance(value, list):
-            if all(type(v) is float for v in value):  # the usual row: nothing to convert
-                return value
             return [self._flatten(where, v, unit) for v in value]
         return self._quantity(where, value, unit)
 

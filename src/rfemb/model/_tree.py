@@ -113,10 +113,6 @@ class TreeBuilder:
             return int(body)
         raise ModelError(f"body index {body!r} out of range: {len(self._joints)} bodies defined so far")
 
-    def has_joint(self, name: str) -> bool:
-        """True when a joint (and body) of that name exists."""
-        return name in self._index
-
     def _add_joint(self, kind, name, parent, axis, origin, stiffness, damping, rest) -> int:
         where = f"joint {name!r}"
         if not isinstance(name, str) or not name:
