@@ -30,6 +30,8 @@ HISTORY = 5
 
 SERIES_TERMS = 24
 """Terms of φ_n's series where |z| < 2 (the next term is below 2²⁴/30! ≈ 6e-26 of the sum)."""
+_RECIPROCALS = 1.0 / np.arange(1.0, SERIES_TERMS + HISTORY + 3)
+"""1/j for j = 1, 2, ...: the series' factors (a product, not a division, per term)."""
 
 
 @njit(cache=True)
@@ -44,7 +46,7 @@ def phi_moments(z, h, g):
     if abs(z) < 2.0:
         s = 0.0j
         for k in range(SERIES_TERMS - 1, -1, -1):  # Horner: n! φ_n = Σ_k z^k n!/(k + n)!
-            s = s * z * (1.0 / (k + n + 1)) + 1.0
+            s = s * z * _RECIPROCALS[k + n] + 1.0
         factorial = 1.0
         for p in range(2, n + 1):
             factorial *= p
@@ -53,10 +55,10 @@ def phi_moments(z, h, g):
             factorial /= p + 1
             g[p - 1] = 1.0 / factorial + z * g[p]
     else:
-        prev = np.exp(z)
+        prev, inverse = np.exp(z), 1.0 / z
         factorial = 1.0
         for p in range(1, n + 1):
-            prev = (prev - 1.0 / factorial) / z
+            prev = (prev - 1.0 / factorial) * inverse
             factorial *= p
             g[p - 1] = prev
     factorial = 1.0
@@ -93,27 +95,31 @@ def _basis(x, out):
 
 
 @njit(cache=True, inline="always")
-def _weights(basis, rho, g, out, offset, k):
+def _weights(basis, rho, g, scaled, out, offset, k):
     """out[offset + j, k] = ∫₀ʰ e^{(h - s)λ} ℓ_j(s/h) ds from the moments g of :func:`phi_moments` and
-    :func:`_basis`'s (coefficients, ρ)."""
+    :func:`_basis`'s (coefficients, ρ); `scaled` (≥ n,) complex scratch for the moments of s/(hρ)."""
     n = basis.shape[0]
+    factor = 1.0
+    for i in range(n):
+        scaled[i] = g[i] * factor
+        factor /= rho
     for j in range(n):
         acc = 0.0j
-        scale = 1.0
         for i in range(n):
-            acc += basis[i, j] * g[i] * scale
-            scale /= rho
+            acc += basis[i, j] * scaled[i]
         out[offset + j, k] = acc
 
 
 @njit(cache=True)
 def adams_workspace():
     """The scratch arrays of :func:`adams_coefficients`: (nodes with the step's end (HISTORY + 1,), the two bases'
-    coefficients (HISTORY, HISTORY) and (HISTORY + 1, HISTORY + 1), the moments (HISTORY + 1,) complex)."""
+    coefficients (HISTORY, HISTORY) and (HISTORY + 1, HISTORY + 1), the moments and the scaled moments (HISTORY + 1,)
+    complex)."""
     return (
         np.empty(HISTORY + 1),
         np.empty((HISTORY, HISTORY)),
         np.empty((HISTORY + 1, HISTORY + 1)),
+        np.empty(HISTORY + 1, dtype=np.complex128),
         np.empty(HISTORY + 1, dtype=np.complex128),
     )
 
@@ -134,7 +140,7 @@ def adams_coefficients(lam, mirror, h, nodes, P, C, ws):
         C[1 + j] its weight of the value at nodes[j].
       ws: :func:`adams_workspace`.
     """
-    both, predictor, corrector, g = ws
+    both, predictor, corrector, g, scaled = ws
     n = nodes.size
     both[0] = 1.0
     both[1:] = nodes
@@ -146,8 +152,8 @@ def adams_coefficients(lam, mirror, h, nodes, P, C, ws):
         z = h * lam[k]
         phi_moments(z, h, g)
         P[0, k] = np.exp(z)
-        _weights(predictor, rho_p, g, P, 1, k)
-        _weights(corrector, rho_c, g, C, 0, k)
+        _weights(predictor, rho_p, g, scaled, P, 1, k)
+        _weights(corrector, rho_c, g, scaled, C, 0, k)
     for k in range(lam.size):
         if mirror[k] >= 0:
             for r in range(n + 1):
