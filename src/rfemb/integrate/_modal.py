@@ -54,8 +54,8 @@ it anyway).
 Measured with ``benchmarks/step_rule.py --tols 1e-5 --sweep`` against the same method at 1e-10, as (evaluations,
 worst relative error of the tip range, joint ranges and q_f at the stop), this rule | ETDRK4 with the trapezoid
 rule on every step (the rule before), both at the default 1e-5: planar 356, 6.3e-8 | 918, 1.0e-6; spatial 911,
-2.7e-7 | 3644, 2.8e-7; beam 100x stiffer 822, 1.2e-6 | 1822, 1.3e-5; 10x softer 251, 2.3e-7 | 678, 1.9e-6; the
-strip 252, 1.6e-5 | 166, 8.4e-5; extreme case 1 1569, 2.7e-6 | 1523, 2.3e-5; extreme case 4 12742, 2.5e-8 |
+2.7e-7 | 3644, 2.8e-7; beam 100x stiffer 825, 1.2e-6 | 1822, 1.3e-5; 10x softer 251, 2.3e-7 | 678, 1.9e-6; the
+strip 252, 1.6e-5 | 166, 8.4e-5; extreme case 1 1561, 2.8e-6 | 1523, 2.3e-5; extreme case 4 12742, 2.5e-8 |
 28956, 1.3e-5; extreme case 5 10019, 2.4e-5 | 8696, 3.5e-4; the 200-case planar sweep within 2.8e-6 (1.26e-5) of
 its converged reference in 46774 evaluations (71757). :data:`ADAMS_SHARE` = 50 is the share at which every row
 is as accurate as under the rule before (the spatial case's joint range binds): this estimate is about the true
