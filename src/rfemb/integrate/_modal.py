@@ -72,7 +72,13 @@ as estimate only) leaves 1e-4 on the stiff beam. The eight written-out extreme c
 stay within 6.1e-5 of ``tol=1e-9``. It controls the residual vibration, not the energy of stiff modes: an
 undamped beam vibrating by 0.02 rad keeps its energy to 1e-6 over 1 s at ``tol=1e-6`` (13129 evaluations; ETDRK4
 29620), by 0.3 rad at ``tol=1e-7`` (7.0e-7; ETDRK4 4.9e-7 at 1e-6 in 127990 evaluations): the dense output's
-O(h³) between the steps dominates there (10-100x the error at the steps).
+O(h³) between the steps dominates there (10-100x the error at the steps). Wall time, side by side with the rule
+before: the planar case 4.5 -> 3.9 ms and the spatial case 21 -> 13 ms, but a short piece takes many more of
+these steps (a sweep's 0.5 s braking 198 steps for 226 evaluations, ETDRK4 83 for 345) at about 9 µs a step,
+the weights (:func:`rfemb.integrate._adams.adams_coefficients`) costing about an evaluation and a third of the
+steps being retried, so the 200-case sweep went 325 -> 416 ms and ``optimize planar --robust 10`` 1.1 -> 1.4 s:
+a cheaper weight computation, a retuned growth or a share that does not bind the spatial case's joint range
+are what would pay there.
 
 Record of the rule before (ETDRK4 on every step, the trapezoid estimate above against `tol`, at 1e-5): the
 estimate is an upper one (local extrapolation, as in Dormand-Prince), pessimistic for a smooth forcing, kept
