@@ -79,10 +79,10 @@ def test_a_sweep_case_refused_in_its_braking_goes_alone_and_the_others_keep_the_
     batched = _sweep.braking_sweep(scenario, times)
     integrate_piece = _sweep.modal.integrate_piece
 
-    def refuse_the_middle(system, setup, t0, t1, *args):
+    def refuse_the_middle(system, setup, t0, t1, *args, **options):
         if abs((t1 - t0) - 0.5) < 1e-9:
             raise ModalUnsupported("refused for the test")
-        return integrate_piece(system, setup, t0, t1, *args)
+        return integrate_piece(system, setup, t0, t1, *args, **options)
 
     monkeypatch.setattr(_sweep.modal, "integrate_piece", refuse_the_middle)
     sweep = _sweep.braking_sweep(scenario, times)

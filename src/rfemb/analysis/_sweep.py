@@ -156,7 +156,9 @@ class Sweeper:
     def _braked_states(self, system: PartitionedSystem, shared, cases: list[Scenario]) -> tuple[np.ndarray, list]:
         """((N, 2nf) free states at every case's t_stop, nan where its phase B was refused; (N,) why each was
         refused or None): phase A shared (the trunk `shared` of `system`, branched at every t_bo exactly as the
-        case's own simulation would step), phase B its own (ETDRK4)."""
+        case's own simulation would step), phase B its own, by ETDRK4's rule (a braking piece alone: 83 steps
+        for 345 evaluations, the exponential Adams steps 198 for 226 at 1.4x the time; :mod:`rfemb.integrate._modal`'s
+        wall times)."""
         setup, nf = shared.setup, system.free.size
         braking, _ = shared.states([c.t_brake for c in cases])
         states, whys = np.full((len(cases), 2 * nf), np.nan), [None] * len(cases)
@@ -164,7 +166,9 @@ class Sweeper:
             own = _driven_by(system, case)
             try:
                 own_setup = dataclasses.replace(setup, table=drive_table(own.drives)).about(own, z[:nf], case.t_brake)
-                states[i] = modal.integrate_piece(own, own_setup, case.t_brake, case.t_stop, z, self.max_step)[1]
+                states[i] = modal.integrate_piece(
+                    own, own_setup, case.t_brake, case.t_stop, z, self.max_step, multistep=False
+                )[1]
             except ModalUnsupported as why:  # this case alone takes the general path
                 whys[i] = str(why)
         return states, whys

@@ -543,6 +543,7 @@ def integrate_piece(
     tol: float = TOLERANCE,
     first_step: float | None = None,
     max_deflection: float = MAX_DEFLECTION,
+    multistep: bool = True,
 ):
     """The step rule's steps over one smooth piece (a :class:`rfemb.integrate._stepper.PieceIntegrator`).
 
@@ -555,6 +556,8 @@ def integrate_piece(
       tol: the step rule's tolerance, relative to max(|q_ref|, |q_f(t0)|, MIN_SCALE) (rad).
       first_step: s, the first step to try (default `max_step`; the rule shortens it if needed).
       max_deflection: rad, largest |q_f - q_ref| accepted.
+      multistep: exponential Adams steps after the piece's first four (default); False: ETDRK4's rule throughout,
+        the cheaper one on a short piece such as a braking (see the module docstring's wall times).
 
     Returns:
       (ModalPiece, z(t1) (2nf,), PieceCounts).
@@ -563,7 +566,7 @@ def integrate_piece(
       ModalUnsupported: the step rule asked for a step below 1e-9 of the piece or for more than
         :data:`MAX_STEPS` steps, or the deflection left `max_deflection` (its time and state attached).
     """
-    run = _steps(setup.split(system), setup, t0, t1, z0, max_step, tol, first_step, max_deflection)
+    run = _steps(setup.split(system), setup, t0, t1, z0, max_step, tol, first_step, max_deflection, multistep=multistep)
     piece = ModalPiece(float(t0), float(t1), run.T, setup.lam, setup.V, run.W, run.N, setup.z_ref)
     return piece, setup.physical(run.W[-1]), run.counts
 
@@ -645,18 +648,21 @@ def trunk(
     return Trunk(split, setup, run, float(max_step), float(tol))
 
 
-def _steps(split, setup, t0, t1, start, max_step, tol, first_step, max_deflection, scale=None, history=None) -> Steps:
+def _steps(
+    split, setup, t0, t1, start, max_step, tol, first_step, max_deflection, scale=None, history=None, multistep=True
+) -> Steps:
     """The :class:`Steps` of the step rule on `split` (`setup`'s :class:`ModalSplit`) from t0 to t1 (s), from the
     free state `start` (2nf,) real or its modal coordinates (m,) complex (with `scale` given); `scale` (rad)
     default max(|q_ref|, |q_f(t0)|, MIN_SCALE). `history` (T, W, N): the rows of an earlier run of the same piece
     that end at t0 (a :class:`Trunk`'s branch: its remainders are the stored ones, its last HISTORY rows the
-    exponential Adams steps' history). Raises ModalUnsupported as :func:`integrate_piece`."""
+    exponential Adams steps' history); `multistep` as :func:`integrate_piece`. Raises ModalUnsupported as
+    :func:`integrate_piece`."""
     nf = setup.z_ref.size // 2
     if scale is None:
         scale = max(np.abs(setup.z_ref[:nf]).max(), np.abs(start[:nf]).max(), MIN_SCALE)
     weights = np.abs(setup.V[:nf]).max(axis=0)
     control = StepControl(
-        tol * scale, weights, max_step, 1e-9 * max(t1 - t0, 1e-3), max_deflection, bool(tol < FIXED_GRID)
+        tol * scale, weights, max_step, 1e-9 * max(t1 - t0, 1e-3), max_deflection, bool(tol < FIXED_GRID and multistep)
     )
     h = max_step if first_step is None else min(first_step, max_step)
     fresh = history is None
