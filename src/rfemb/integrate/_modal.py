@@ -76,9 +76,11 @@ O(h³) between the steps dominates there (10-100x the error at the steps). Wall 
 before: the planar case 4.5 -> 3.9 ms and the spatial case 21 -> 13 ms, but a short piece takes many more of
 these steps (a sweep's 0.5 s braking 198 steps for 226 evaluations, ETDRK4 83 for 345) at about 9 µs a step,
 the weights (:func:`rfemb.integrate._adams.adams_coefficients`) costing about an evaluation and a third of the
-steps being retried, so the 200-case sweep went 325 -> 416 ms and ``optimize planar --robust 10`` 1.1 -> 1.4 s:
-a cheaper weight computation, a retuned growth or a share that does not bind the spatial case's joint range
-are what would pay there.
+steps being retried (the sweep's 200 brakings 0.26 s under the rule before, 0.37 s under this one). So a batched
+sweep integrates its braking pieces with ``multistep=False`` (:func:`integrate_piece`): the 200-case sweep 313 ms
+and ``optimize planar --robust 10`` 1.02 s, where these steps everywhere gave 416 ms and 1.4 s. A cheaper weight
+computation, a retuned growth or a share that does not bind the spatial case's joint range would let the short
+pieces take these steps too.
 
 Record of the rule before (ETDRK4 on every step, the trapezoid estimate above against `tol`, at 1e-5): the
 estimate is an upper one (local extrapolation, as in Dormand-Prince), pessimistic for a smooth forcing, kept
